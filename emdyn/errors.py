@@ -1,0 +1,111 @@
+"""The one exception family of emdyn.
+
+Every error a user can provoke derives from :class:`EmdynError`, so
+``except emdyn.EmdynError`` catches exactly emdyn's own failures and nothing else.
+Messages follow MuJoCo's and Drake's pattern: what was wrong, where, what is valid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class EmdynError(Exception):
+    """Base class of all emdyn errors."""
+
+
+@dataclass(frozen=True)
+class SpecIssue:
+    """One problem found in a spec.
+
+    Attributes
+    ----------
+    file : str
+        Path of the YAML file the problem is in.
+    line : int or None
+        1-based line of the offending node, when known.
+    field : str
+        Dotted field path, e.g. ``motors.m1.gear``.
+    message : str
+        What is wrong and what would be valid.
+    """
+
+    file: str
+    line: int | None
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        where = f"{self.file}:{self.line}" if self.line is not None else self.file
+        return f"{where}: {self.field}: {self.message}"
+
+
+class SpecError(EmdynError):
+    """A spec is invalid. Carries every problem found, not just the first.
+
+    Attributes
+    ----------
+    issues : tuple of SpecIssue
+    """
+
+    def __init__(self, issues):
+        self.issues = tuple(issues)
+        n = len(self.issues)
+        head = f"{n} problem{'s' if n != 1 else ''} in spec"
+        super().__init__(head + ":\n" + "\n".join(f"  {i}" for i in self.issues))
+
+
+class ExpressionError(EmdynError):
+    """An input expression is outside the whitelisted grammar.
+
+    Attributes
+    ----------
+    text : str
+        The expression as written.
+    column : int
+        0-based column of the offending token.
+    """
+
+    def __init__(self, message: str, text: str, column: int):
+        self.text = text
+        self.column = column
+        self.reason = message
+        super().__init__(f"{message} at column {column + 1} of '{text}'")
+
+
+class CompileError(EmdynError):
+    """The C compiler failed. ``stderr`` holds the compiler's own output."""
+
+    def __init__(self, message: str, command: list[str] | None = None, stderr: str = ""):
+        self.command = list(command or [])
+        self.stderr = stderr
+        text = message
+        if self.command:
+            text += "\ncommand: " + " ".join(self.command)
+        if stderr:
+            text += "\ncompiler output:\n" + stderr
+        super().__init__(text)
+
+
+class SimulationError(EmdynError):
+    """A simulation failed. Says when and why and keeps the trajectory so far.
+
+    Attributes
+    ----------
+    t : float
+        Time [s] the integrator reached.
+    reason : str
+        Status name and message from the integrator.
+    result : object or None
+        The :class:`emdyn.simulate.Result` up to ``t``.
+    """
+
+    def __init__(self, message: str, t: float, reason: str, result=None):
+        self.t = t
+        self.reason = reason
+        self.result = result
+        super().__init__(message)
+
+
+class OptimizationError(EmdynError):
+    """An optimal-input problem failed; carries the solver status and best iterate."""
