@@ -4,6 +4,49 @@ Implements the method of "Dynamic simulations of electromechanical robotic syste
 driven by DC motors" (the seed paper): DC-motor equivalent circuits (seed Eq. 13-15)
 and current-feedback drivers (Eq. 23-24) embedded in a recursive relative-coordinate
 multibody formulation (Eq. 1-9, 16), integrated as a DAE by BDF + Newton (Eq. 20-21).
+
+>>> import emdyn
+>>> model = emdyn.load("specs/robot3.yaml")
 """
 
+from emdyn.errors import (
+    CompileError, EmdynError, ExpressionError, OptimizationError, SimulationError, SpecError, SpecIssue,
+)
+
 __version__ = "0.1.0"
+
+__all__ = ["load", "Model", "EmdynError", "SpecError", "SpecIssue", "ExpressionError", "CompileError",
+           "SimulationError", "OptimizationError", "__version__"]
+
+
+def load(path, *, mode=None):
+    """Load a spec file and build its symbolic model.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML spec (``format: emdyn/1``).
+    mode : {"motor", "ideal"}, optional
+        Override the spec's mode: ``ideal`` replaces motors by their commanded torque.
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    SpecError
+        Every problem of the spec, with file, line and field.
+    """
+    from emdyn.model import Model
+    from emdyn.spec.loader import load_spec
+
+    return Model(load_spec(path, mode=mode))
+
+
+def __getattr__(name):
+    if name == "Model":
+        from emdyn.model import Model
+
+        return Model
+    raise AttributeError(f"module 'emdyn' has no attribute {name!r}")

@@ -1,0 +1,581 @@
+"""YAML spec -> validated :class:`~emdyn.spec.schema.Spec` (the only public entry: :func:`load_spec`).
+
+Format (``format: emdyn/1``)::
+
+    format: emdyn/1
+    name: robot3                 # optional; default: the file name
+    gravity: [0, -9.81, 0]       # optional; default [0, 0, 0] m/s^2
+    mode: motor                  # or ideal; default motor
+    bodies:
+      <name>: {mass, com, inertia | shape, markers}
+    joints:
+      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked}
+    force_elements:
+      <name>: {type: spring_damper, joint, stiffness, damping, rest}
+    motors:
+      <name>: {catalog, joint, gear, Ka, Kb, Ra, La, ..., driver, input, command}
+
+Every problem is collected and raised together as one :class:`~emdyn.errors.SpecError`.
+Fields left out that have documented defaults are listed in ``Spec.defaults`` (and by
+``emdyn check``), so no default is hidden.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from emdyn.errors import ExpressionError, SpecError
+from emdyn.spec import units as U
+from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
+from emdyn.spec.reader import MISSING, Reader
+from emdyn.spec.schema import (
+    DRIVER_TYPES, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
+    ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
+    TableInput,
+)
+from emdyn.spec.validate import check_physics, check_tree
+from emdyn.spec.yaml_source import Document, load_document
+
+FORMAT = "emdyn/1"
+MOTOR_FORMAT = "emdyn-motor/1"
+#: Relative smoothing width of the driver's +-bus-voltage limit (fraction of the bus).
+DEFAULT_SATURATION_FRACTION = 0.01
+#: Motor-side speed [rad/s] over which Coulomb friction's sign is smoothed (tanh).
+DEFAULT_FRICTION_SMOOTHING = 1.0
+
+TOP_KEYS = ("format", "name", "description", "gravity", "mode", "bodies", "joints",
+            "force_elements", "motors")
+BODY_KEYS = ("mass", "com", "inertia", "shape", "markers", "description")
+JOINT_KEYS = ("type", "parent", "child", "axis", "parent_frame", "child_frame", "q0", "qd0",
+              "locked", "description")
+FRAME_KEYS = ("position", "rpy", "quaternion")
+SHAPE_KEYS = {"box": ("size",), "cylinder": ("radius", "length", "axis"),
+              "sphere": ("radius",), "rod": ("length", "axis")}
+MOTOR_FIELDS = {  # name: (dimension, check)
+    "Ka": (U.BACK_EMF, "positive"), "Kb": (U.TORQUE_CONSTANT, "positive"),
+    "Ra": (U.RESISTANCE, "positive"), "La": (U.INDUCTANCE, "nonnegative"),
+    "rotor_inertia": (U.INERTIA, "nonnegative"), "damping": (U.ROT_DAMPING, "nonnegative"),
+    "static_friction": (U.TORQUE, "nonnegative"), "friction_smoothing": (U.ANGULAR_VELOCITY, "positive"),
+    "peak_current": (U.CURRENT, "positive"), "bus_voltage": (U.VOLTAGE, "positive"),
+    "gear": (U.DIMENSIONLESS, "nonzero"),
+}
+CATALOG_ONLY_KEYS = ("format", "name", "vendor", "source", "mass", "description")
+MOTOR_KEYS = tuple(MOTOR_FIELDS) + ("catalog", "joint", "driver", "input", "command", "description")
+INPUT_KEYS = {
+    "constant": ("value",), "step": ("times", "levels", "initial"),
+    "table": ("times", "values", "csv", "interpolation"),
+    "sine": ("amplitude", "frequency", "phase", "offset"),
+    "cosine": ("amplitude", "frequency", "phase", "offset"),
+    "expression": ("expression",),
+}
+
+
+def load_spec(path: str | Path, *, mode: str | None = None, catalog_dirs=()) -> Spec:
+    """Read, validate and resolve a spec file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML spec.
+    mode : {"motor", "ideal"}, optional
+        Overrides the spec's ``mode`` field.
+    catalog_dirs : sequence of Path
+        Extra folders searched for ``<catalog>.yaml`` motor entries, before the
+        ``motors/`` folder beside the spec and emdyn's shipped ``specs/motors``.
+
+    Raises
+    ------
+    SpecError
+        Listing every problem, each with file, line and field.
+    """
+    doc = load_document(path)
+    search = [Path(d) for d in catalog_dirs] + [Path(path).resolve().parent / "motors", shipped_catalog()]
+    return _SpecBuilder(doc, search).build(mode)
+
+
+def shipped_catalog() -> Path:
+    """emdyn's own ``specs/motors`` folder (beside the package in a source checkout)."""
+    return Path(__file__).resolve().parents[2] / "specs" / "motors"
+
+
+class _SpecBuilder:
+    def __init__(self, doc: Document, catalog_dirs):
+        self.doc = doc
+        self.r = Reader(doc)
+        self.catalog_dirs = catalog_dirs
+
+    def build(self, mode_override):
+        r, data = self.r, self.doc.data
+        top = r.mapping((), data, required=("format", "bodies", "joints"), optional=TOP_KEYS)
+        if top is None:
+            raise SpecError(r.issues)
+        fmt = data.get("format", MISSING)
+        if fmt is not MISSING and fmt != FORMAT:
+            r.error(("format",), f"unsupported format '{fmt}'; this emdyn reads '{FORMAT}'")
+        name = r.string(("name",), data.get("name", MISSING), default=Path(self.doc.file).stem)
+        if name is not None and not _identifier(name):
+            r.error(("name",), f"name '{name}' must start with a letter and contain only letters, digits, '_'")
+        gravity = r.vector(("gravity",), data.get("gravity", MISSING), U.ACCELERATION, default=(0.0, 0.0, 0.0))
+        mode = r.choice(("mode",), data.get("mode", MISSING), MODES, default="motor")
+        if mode_override is not None:
+            mode = r.choice(("mode",), mode_override, MODES)
+
+        bodies = self._bodies(r.named_mappings(("bodies",), data.get("bodies", MISSING)))
+        body_names = [b.name for b in bodies]
+        joints = self._joints(r.named_mappings(("joints",), data.get("joints", MISSING)), body_names)
+        joint_types = {j.name: j.type for j in joints}
+        forces = self._forces(r.named_mappings(("force_elements",), data.get("force_elements", MISSING)),
+                              joint_types)
+        motors = self._motors(r.named_mappings(("motors",), data.get("motors", MISSING)), joint_types)
+        self._unique_names(data)
+        if not r.issues:
+            check_tree(r, bodies, joints)
+            check_physics(r, bodies, joints, motors)
+        if r.issues:
+            raise SpecError(r.issues)
+        return Spec(name=name, file=self.doc.file, format=FORMAT, gravity=gravity, bodies=tuple(bodies),
+                    joints=tuple(joints), force_elements=tuple(forces), motors=tuple(motors), mode=mode,
+                    defaults=tuple(r.defaults), warnings=tuple(r.warnings))
+
+    def _unique_names(self, data):
+        """Element names share one namespace: they become signal-name prefixes."""
+        seen = {WORLD: ("bodies",)}
+        for section in ("bodies", "joints", "force_elements", "motors"):
+            entries = data.get(section)
+            if not isinstance(entries, dict):
+                continue
+            for name, entry in entries.items():
+                if name in seen:
+                    self.r.error((section, name), f"name '{name}' is already used in {seen[name][0]}; "
+                                 "bodies, joints, markers, force elements and motors need distinct names")
+                else:
+                    seen[name] = (section,)
+                markers = entry.get("markers") if isinstance(entry, dict) and section == "bodies" else None
+                for marker in markers or {}:
+                    if marker in seen:
+                        self.r.error((section, name, "markers", marker),
+                                     f"name '{marker}' is already used in {seen[marker][0]}")
+                    else:
+                        seen[marker] = (section,)
+
+    # -- bodies ----------------------------------------------------------------
+    def _bodies(self, entries):
+        r, out = self.r, []
+        if not entries:
+            r.error(("bodies",), "a spec needs at least one body")
+        for name, raw in entries.items():
+            p = ("bodies", name)
+            if name == WORLD:
+                r.error(p, f"'{WORLD}' is the fixed root and cannot be declared as a body")
+                continue
+            if r.mapping(p, raw, required=("mass",), optional=BODY_KEYS) is None:
+                continue
+            mass = r.quantity(p + ("mass",), raw["mass"] if "mass" in raw else MISSING, U.MASS, nonnegative=True)
+            shape = self._shape(p + ("shape",), raw["shape"]) if "shape" in raw else None
+            if "inertia" in raw:
+                inertia = self._inertia(p + ("inertia",), raw["inertia"])
+                com = r.vector(p + ("com",), raw.get("com", MISSING), U.LENGTH,
+                               default=shape.center if shape else (0.0, 0.0, 0.0), derived=shape is not None)
+            elif shape is not None and mass is not None:
+                com_s, inertia_s = shape_mass_properties(shape, mass)
+                inertia = tuple(tuple(map(float, row)) for row in inertia_s)
+                com = r.vector(p + ("com",), raw.get("com", MISSING), U.LENGTH, default=tuple(com_s), derived=True)
+            else:
+                if mass:
+                    r.error(p, "give 'inertia' (about the centre of mass) or a 'shape' to derive it from")
+                inertia = ((0.0,) * 3,) * 3
+                com = r.vector(p + ("com",), raw.get("com", MISSING), U.LENGTH, default=(0.0, 0.0, 0.0))
+            markers = []
+            for mname, mpos in (raw.get("markers") or {}).items() if isinstance(raw.get("markers"), dict) else ():
+                pos = r.vector(p + ("markers", mname), mpos, U.LENGTH)
+                if pos is not None:
+                    markers.append(Marker(mname, name, pos))
+            if raw.get("markers") is not None and not isinstance(raw.get("markers"), dict):
+                r.error(p + ("markers",), "expected a mapping of marker name -> [x, y, z]")
+            if mass is not None and inertia is not None and com is not None:
+                out.append(Body(name, mass, com, inertia, shape, tuple(markers)))
+        return out
+
+    def _shape(self, p, raw):
+        r = self.r
+        if r.mapping(p, raw, required=("type",), optional=("type", "center", "size", "radius", "length", "axis"))\
+                is None:
+            return None
+        kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(SHAPE_KEYS))
+        if kind is None:
+            return None
+        for key in raw:
+            if key not in SHAPE_KEYS[kind] + ("type", "center"):
+                r.error(p + (key,), f"a {kind} has no field '{key}'; it takes {list(SHAPE_KEYS[kind])}")
+        center = r.vector(p + ("center",), raw.get("center", MISSING), U.LENGTH, default=(0.0, 0.0, 0.0))
+        axis = 0
+        if kind in ("cylinder", "rod"):
+            axis_name = r.choice(p + ("axis",), raw.get("axis", MISSING), ("x", "y", "z"))
+            axis = "xyz".index(axis_name) if axis_name else 0
+        if kind == "box":
+            size = r.vector(p + ("size",), raw.get("size", MISSING), U.LENGTH)
+            if size is not None and min(size) < 0:
+                r.error(p + ("size",), "box sizes must be >= 0")
+        elif kind == "cylinder":
+            rad = r.quantity(p + ("radius",), raw.get("radius", MISSING), U.LENGTH, positive=True)
+            length = r.quantity(p + ("length",), raw.get("length", MISSING), U.LENGTH, positive=True)
+            size = None if rad is None or length is None else (rad, length)
+        elif kind == "sphere":
+            rad = r.quantity(p + ("radius",), raw.get("radius", MISSING), U.LENGTH, positive=True)
+            size = None if rad is None else (rad,)
+        else:
+            length = r.quantity(p + ("length",), raw.get("length", MISSING), U.LENGTH, positive=True)
+            size = None if length is None else (length,)
+        if size is None or center is None:
+            return None
+        return Shape(kind, tuple(size), axis, center)
+
+    def _inertia(self, p, raw):
+        r = self.r
+        if isinstance(raw, list):
+            if len(raw) != 3 or not all(isinstance(row, list) and len(row) == 3 for row in raw):
+                r.error(p, "expected a 3x3 list of lists or {xx, yy, zz, xy, xz, yz}")
+                return None
+            rows = [[r.quantity(p + (i, j), raw[i][j], U.INERTIA) for j in range(3)] for i in range(3)]
+            if any(v is None for row in rows for v in row):
+                return None
+            if any(abs(rows[i][j] - rows[j][i]) > 1e-12 * (1 + abs(rows[i][j])) for i in range(3) for j in range(3)):
+                r.error(p, "inertia matrix must be symmetric")
+            return tuple(tuple(row) for row in rows)
+        if r.mapping(p, raw, required=("xx", "yy", "zz"), optional=("xy", "xz", "yz")) is None:
+            return None
+        v = {k: r.quantity(p + (k,), raw.get(k, 0.0 if k in ("xy", "xz", "yz") else MISSING), U.INERTIA)
+             for k in ("xx", "yy", "zz", "xy", "xz", "yz")}
+        if any(x is None for x in v.values()):
+            return None
+        return ((v["xx"], v["xy"], v["xz"]), (v["xy"], v["yy"], v["yz"]), (v["xz"], v["yz"], v["zz"]))
+
+    # -- joints ----------------------------------------------------------------
+    def _joints(self, entries, body_names):
+        r, out = self.r, []
+        if not entries:
+            r.error(("joints",), "a spec needs at least one joint (a body's link to the world)")
+        valid_parents = [WORLD] + list(body_names)
+        for name, raw in entries.items():
+            p = ("joints", name)
+            if r.mapping(p, raw, required=("type", "parent", "child"), optional=JOINT_KEYS) is None:
+                continue
+            jtype = r.choice(p + ("type",), raw.get("type", MISSING), JOINT_TYPES)
+            parent = r.reference(p + ("parent",), raw.get("parent", MISSING), valid_parents, "body")
+            child = r.reference(p + ("child",), raw.get("child", MISSING), list(body_names), "body")
+            if jtype is None:
+                continue
+            axis = (1.0, 0.0, 0.0)
+            if jtype in ("revolute", "prismatic"):
+                axis = r.vector(p + ("axis",), raw.get("axis", MISSING), U.DIMENSIONLESS)
+                if axis is not None:
+                    n = math.sqrt(sum(a * a for a in axis))
+                    if n == 0:
+                        r.error(p + ("axis",), "axis must be non-zero")
+                        axis = None
+                    else:
+                        axis = tuple(a / n for a in axis)
+            elif "axis" in raw:
+                r.error(p + ("axis",), f"a {jtype} joint has no axis")
+            pf = self._frame(p + ("parent_frame",), raw.get("parent_frame", MISSING))
+            cf = self._frame(p + ("child_frame",), raw.get("child_frame", MISSING))
+            q0, qd0 = self._joint_initial(p, jtype, raw)
+            locked = r.boolean(p + ("locked",), raw.get("locked", MISSING))
+            if locked and jtype not in ("revolute", "prismatic"):
+                r.error(p + ("locked",), f"only revolute and prismatic joints can be locked, not {jtype}")
+            if None in (parent, child, axis, pf, cf, q0, qd0):
+                continue
+            if jtype == "free" and cf != Frame():
+                r.error(p + ("child_frame",), "a free joint moves the child's own frame: give only parent_frame")
+            if locked and any(qd0):
+                r.error(p + ("qd0",), "a locked joint cannot have an initial velocity")
+            out.append(Joint(name, jtype, parent, child, axis, pf, cf, q0, qd0, locked))
+        return out
+
+    def _joint_initial(self, p, jtype, raw):
+        r = self.r
+        nq, nv = JOINT_NQ[jtype], JOINT_NV[jtype]
+        qdim = {"revolute": U.ANGLE, "prismatic": U.LENGTH}.get(jtype)
+        vdim = {"revolute": U.ANGULAR_VELOCITY, "prismatic": U.VELOCITY}.get(jtype)
+        if jtype == "fixed":
+            for key in ("q0", "qd0"):
+                if key in raw:
+                    r.error(p + (key,), "a fixed joint has no coordinates")
+            return (), ()
+        if jtype == "free":
+            q0 = r.number_list(p + ("q0",), raw["q0"], U.DIMENSIONLESS, min_len=7) if "q0" in raw \
+                else (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+            if q0 is not None and len(q0) != 7:
+                r.error(p + ("q0",), "a free joint's q0 is [x, y, z, qw, qx, qy, qz] (7 values)")
+                q0 = None
+            if q0 is not None:
+                n = math.sqrt(sum(c * c for c in q0[3:]))
+                if n == 0:
+                    r.error(p + ("q0",), "the quaternion part of q0 must be non-zero")
+                    q0 = None
+                else:
+                    q0 = q0[:3] + tuple(c / n for c in q0[3:])
+            qd0 = r.vector(p + ("qd0",), raw.get("qd0", MISSING), U.DIMENSIONLESS, n=6, default=(0.0,) * 6)
+            return q0, qd0
+        q0 = r.quantity(p + ("q0",), raw.get("q0", MISSING), qdim, default=0.0)
+        qd0 = r.quantity(p + ("qd0",), raw.get("qd0", MISSING), vdim, default=0.0)
+        assert nq == nv == 1
+        return (None if q0 is None else (q0,)), (None if qd0 is None else (qd0,))
+
+    def _frame(self, p, raw):
+        r = self.r
+        if raw is MISSING:
+            return Frame()
+        if r.mapping(p, raw, optional=FRAME_KEYS) is None:
+            return None
+        pos = r.vector(p + ("position",), raw.get("position", MISSING), U.LENGTH, default=(0.0, 0.0, 0.0))
+        rot = np.eye(3)
+        if "rpy" in raw and "quaternion" in raw:
+            r.error(p, "give either 'rpy' or 'quaternion', not both")
+        elif "rpy" in raw:
+            rpy = r.vector(p + ("rpy",), raw["rpy"], U.ANGLE)
+            if rpy is None:
+                return None
+            rot = rpy_matrix(*rpy)
+        elif "quaternion" in raw:
+            quat = r.number_list(p + ("quaternion",), raw["quaternion"], U.DIMENSIONLESS)
+            if quat is None or len(quat) != 4 or not any(quat):
+                r.error(p + ("quaternion",), "expected [w, x, y, z], not all zero")
+                return None
+            rot = quaternion_matrix(*quat)
+        if pos is None:
+            return None
+        return Frame(pos, tuple(tuple(float(v) for v in row) for row in rot))
+
+    # -- force elements --------------------------------------------------------
+    def _forces(self, entries, joint_types):
+        r, out = self.r, []
+        for name, raw in entries.items():
+            p = ("force_elements", name)
+            if r.mapping(p, raw, required=("type", "joint"),
+                         optional=("type", "joint", "stiffness", "damping", "rest", "description")) is None:
+                continue
+            r.choice(p + ("type",), raw.get("type", MISSING), ("spring_damper",))
+            joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
+            if joint is None:
+                continue
+            jt = joint_types[joint]
+            if jt not in ("revolute", "prismatic"):
+                r.error(p + ("joint",), f"a spring_damper acts on a revolute or prismatic joint; '{joint}' is {jt}")
+                continue
+            rot = jt == "revolute"
+            k = r.quantity(p + ("stiffness",), raw.get("stiffness", MISSING),
+                           U.ROT_STIFFNESS if rot else U.LIN_STIFFNESS, default=0.0, nonnegative=True)
+            c = r.quantity(p + ("damping",), raw.get("damping", MISSING),
+                           U.ROT_DAMPING if rot else U.LIN_DAMPING, default=0.0, nonnegative=True)
+            rest = r.quantity(p + ("rest",), raw.get("rest", MISSING), U.ANGLE if rot else U.LENGTH, default=0.0)
+            if None not in (k, c, rest):
+                out.append(SpringDamper(name, joint, k, c, rest))
+        return out
+
+    # -- motors ----------------------------------------------------------------
+    def _catalog(self, p, name):
+        """Raw fields of a catalogue entry, or None (issue recorded)."""
+        r = self.r
+        if not isinstance(name, str) or not _identifier(name.replace("-", "_")):
+            r.error(p, f"catalog entry must be a plain name, got {name!r}")
+            return None
+        for folder in self.catalog_dirs:
+            path = folder / f"{name}.yaml"
+            if path.is_file():
+                doc = load_document(path)
+                sub = Reader(doc)
+                sub.mapping((), doc.data, required=("format",), optional=CATALOG_ONLY_KEYS + tuple(MOTOR_FIELDS))
+                if isinstance(doc.data, dict) and doc.data.get("format") not in (MOTOR_FORMAT, None):
+                    sub.error(("format",), f"a motor catalogue entry has format '{MOTOR_FORMAT}'")
+                if sub.issues:
+                    raise SpecError(sub.issues)
+                return doc
+        known = sorted({f.stem for d in self.catalog_dirs if d.is_dir() for f in d.glob("*.yaml")})
+        from emdyn.spec.reader import suggestion
+        r.error(p, f"no motor catalogue entry '{name}'{suggestion(name, known)}")
+        return None
+
+    def _motors(self, entries, joint_types):
+        r, out = self.r, []
+        driven = {}
+        for name, raw in entries.items():
+            p = ("motors", name)
+            if r.mapping(p, raw, required=("joint", "driver", "input"), optional=MOTOR_KEYS) is None:
+                continue
+            cat_doc = self._catalog(p + ("catalog",), raw["catalog"]) if "catalog" in raw else None
+            joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
+            if joint is not None:
+                if joint_types[joint] not in ("revolute", "prismatic"):
+                    r.error(p + ("joint",), f"a motor drives a revolute or prismatic joint; '{joint}' is "
+                            f"{joint_types[joint]}")
+                elif joint in driven:
+                    r.error(p + ("joint",), f"joint '{joint}' is already driven by motor '{driven[joint]}'")
+                else:
+                    driven[joint] = name
+            vals = {}
+            for key, (dim, check) in MOTOR_FIELDS.items():
+                kw = {check: True}
+                if key in raw:
+                    vals[key] = r.quantity(p + (key,), raw[key], dim, **kw)
+                elif cat_doc is not None and key in cat_doc.data:
+                    sub = Reader(cat_doc)
+                    vals[key] = sub.quantity((key,), cat_doc.data[key], dim, **kw)
+                    r.issues.extend(sub.issues)
+                elif key == "friction_smoothing":
+                    vals[key] = r.quantity(p + (key,), MISSING, dim, default=DEFAULT_FRICTION_SMOOTHING)
+                elif key in ("damping", "static_friction", "rotor_inertia"):
+                    vals[key] = r.quantity(p + (key,), MISSING, dim, default=0.0)
+                else:
+                    where = f" (not in catalogue entry '{raw['catalog']}')" if cat_doc is not None else ""
+                    r.error(p, f"missing motor field '{key}' [{dim.si}]{where}")
+                    vals[key] = None
+            command = r.choice(p + ("command",), raw.get("command", MISSING), ("voltage", "torque"),
+                               default="voltage")
+            driver = self._driver(p + ("driver",), raw.get("driver", MISSING), vals.get("bus_voltage"))
+            inp = self._input(p + ("input",), raw.get("input", MISSING),
+                              U.TORQUE if command == "torque" else U.VOLTAGE)
+            if joint is None or driver is None or inp is None or any(v is None for v in vals.values()):
+                continue
+            out.append(Motor(name=name, joint=joint, driver=driver, input=inp, command=command,
+                             catalog=str(raw.get("catalog", "")), **vals))
+        return out
+
+    def _driver(self, p, raw, bus):
+        r = self.r
+        if isinstance(raw, str):
+            raw = {"type": raw}
+        if r.mapping(p, raw, required=("type",),
+                     optional=("type", "gain", "sense_resistance", "saturation_width")) is None:
+            return None
+        dtype = r.choice(p + ("type",), raw.get("type", MISSING), DRIVER_TYPES)
+        if dtype == "voltage":
+            for key in ("gain", "sense_resistance", "saturation_width"):
+                if key in raw:
+                    r.error(p + (key,), f"a voltage driver has no '{key}' (that is current_feedback's)")
+            return Driver("voltage")
+        if dtype != "current_feedback":
+            return None
+        gain = r.quantity(p + ("gain",), raw.get("gain", MISSING), U.DIMENSIONLESS, positive=True)
+        r1 = r.quantity(p + ("sense_resistance",), raw.get("sense_resistance", MISSING), U.RESISTANCE, positive=True)
+        width_default = DEFAULT_SATURATION_FRACTION * bus if bus else 1.0
+        width = r.quantity(p + ("saturation_width",), raw.get("saturation_width", MISSING), U.VOLTAGE,
+                           default=width_default, positive=True)
+        if None in (gain, r1, width):
+            return None
+        return Driver("current_feedback", gain, r1, width)
+
+    def _input(self, p, raw, dim):
+        r = self.r
+        if isinstance(raw, bool):
+            r.error(p, "an input is a number, an expression of t, or a mapping with 'type'")
+            return None
+        if isinstance(raw, (int, float)):
+            v = r.quantity(p, raw, dim)
+            return None if v is None else ConstantInput(v)
+        if isinstance(raw, str):
+            try:
+                return ConstantInput(U.to_si(raw, dim))
+            except U.UnitError:
+                return self._expression(p, raw)
+        if r.mapping(p, raw, required=("type",), optional=("type",) + sum(INPUT_KEYS.values(), ())) is None:
+            return None
+        kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(INPUT_KEYS))
+        if kind is None:
+            return None
+        for key in raw:
+            if key != "type" and key not in INPUT_KEYS[kind]:
+                r.error(p + (key,), f"a {kind} input has no field '{key}'; it takes {list(INPUT_KEYS[kind])}")
+        g = lambda key: raw.get(key, MISSING)  # noqa: E731
+        if kind == "constant":
+            v = r.quantity(p + ("value",), g("value"), dim)
+            return None if v is None else ConstantInput(v)
+        if kind == "step":
+            times = r.number_list(p + ("times",), g("times"), U.TIME)
+            levels = r.number_list(p + ("levels",), g("levels"), dim)
+            initial = r.quantity(p + ("initial",), g("initial"), dim, default=0.0)
+            if times is None or levels is None or initial is None:
+                return None
+            if len(times) != len(levels):
+                r.error(p + ("levels",), f"{len(levels)} levels for {len(times)} times; give one level per time")
+                return None
+            if any(b <= a for a, b in zip(times, times[1:])):
+                r.error(p + ("times",), "step times must be strictly increasing")
+                return None
+            return StepInput(times, levels, initial)
+        if kind == "table":
+            return self._table(p, raw, dim)
+        if kind in ("sine", "cosine"):
+            amp = r.quantity(p + ("amplitude",), g("amplitude"), dim)
+            freq = r.quantity(p + ("frequency",), g("frequency"), U.FREQUENCY, nonnegative=True)
+            phase = r.quantity(p + ("phase",), g("phase"), U.ANGLE, default=0.0)
+            offset = r.quantity(p + ("offset",), g("offset"), dim, default=0.0)
+            if None in (amp, freq, phase, offset):
+                return None
+            return SineInput(amp, freq, phase, offset, "sin" if kind == "sine" else "cos")
+        text = r.string(p + ("expression",), g("expression"))
+        return None if text is None else self._expression(p + ("expression",), text)
+
+    def _expression(self, p, text):
+        from emdyn.spec.expressions import parse_expression
+        try:
+            parse_expression(text)
+        except ExpressionError as exc:
+            self.r.error(p, f"invalid input expression: {exc}")
+            return None
+        return ExpressionInput(text)
+
+    def _table(self, p, raw, dim):
+        r = self.r
+        interp = r.choice(p + ("interpolation",), raw.get("interpolation", MISSING), ("linear", "hold"),
+                          default="linear")
+        if "csv" in raw:
+            if "times" in raw or "values" in raw:
+                r.error(p, "give either 'csv' or inline 'times'/'values', not both")
+                return None
+            csv_path = Path(self.doc.file).parent / str(raw["csv"])
+            try:
+                with open(csv_path, newline="", encoding="utf-8") as fh:
+                    rows = [row for row in csv.reader(fh) if row and not row[0].lstrip().startswith("#")]
+            except OSError as exc:
+                r.error(p + ("csv",), f"cannot read '{csv_path}': {exc.strerror}")
+                return None
+            try:
+                if rows and not _is_number(rows[0][0]):
+                    rows = rows[1:]  # header line
+                times = tuple(float(row[0]) for row in rows)
+                values = tuple(float(row[1]) for row in rows)
+            except (ValueError, IndexError):
+                r.error(p + ("csv",), f"'{csv_path}' must have two numeric columns (t [s], value [SI])")
+                return None
+            source = str(raw["csv"])
+        else:
+            times = r.number_list(p + ("times",), raw.get("times", MISSING), U.TIME)
+            values = r.number_list(p + ("values",), raw.get("values", MISSING), dim)
+            source = ""
+        if times is None or values is None or interp is None:
+            return None
+        if len(times) != len(values):
+            r.error(p, f"{len(values)} values for {len(times)} times")
+            return None
+        if any(b <= a for a, b in zip(times, times[1:])):
+            r.error(p + ("times",), "table times must be strictly increasing")
+            return None
+        return TableInput(times, values, interp, source)
+
+
+def _identifier(name) -> bool:
+    return isinstance(name, str) and name[:1].isalpha() and name.isascii() and \
+        all(c.isalnum() or c == "_" for c in name)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

@@ -1,0 +1,202 @@
+"""Typed, located access to a parsed YAML document, collecting every problem.
+
+The loader asks a :class:`Reader` for fields by path; each failed check records a
+:class:`~emdyn.errors.SpecIssue` with file, line and field path and returns ``None``, so
+one pass reports every problem at once (sympy's ``validate_system`` style).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+
+from emdyn.errors import SpecIssue
+from emdyn.spec import units
+from emdyn.spec.yaml_source import Document
+
+MISSING = object()
+
+
+def field_name(path) -> str:
+    """Dotted display form of a field path: ``motors.m1.input.levels[2]``."""
+    out = ""
+    for part in path:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "<root>"
+
+
+def suggestion(name: str, valid) -> str:
+    """`` (did you mean 'x'?)`` for the nearest valid name, and the valid names."""
+    valid = sorted(str(v) for v in valid)
+    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.6)
+    hint = f"; did you mean '{close[0]}'?" if close else ""
+    shown = ", ".join(valid[:12]) + (", ..." if len(valid) > 12 else "")
+    return f"{hint} Valid: [{shown}]" if valid else hint
+
+
+class Reader:
+    """Field access with checks over one :class:`Document`.
+
+    Attributes
+    ----------
+    issues : list of SpecIssue
+    defaults : list of str
+        Field paths filled from documented defaults, in order.
+    warnings : list of str
+    """
+
+    def __init__(self, doc: Document):
+        self.doc = doc
+        self.issues: list[SpecIssue] = []
+        self.defaults: list[str] = []
+        self.warnings: list[str] = []
+
+    # -- reporting ---------------------------------------------------------
+    def error(self, path, message: str) -> None:
+        self.issues.append(SpecIssue(self.doc.file, self.doc.line(path), field_name(path), message))
+
+    def warn(self, path, message: str) -> None:
+        line = self.doc.line(path)
+        where = f"{self.doc.file}:{line}" if line else self.doc.file
+        self.warnings.append(f"{where}: {field_name(path)}: {message}")
+
+    # -- structure ---------------------------------------------------------
+    def mapping(self, path, value, required=(), optional=()) -> dict | None:
+        """Check ``value`` is a mapping with only known keys and all required ones."""
+        if not isinstance(value, dict):
+            self.error(path, f"expected a mapping, got {_kind(value)}")
+            return None
+        allowed = tuple(required) + tuple(optional)
+        for key in value:
+            if key not in allowed:
+                self.error(tuple(path) + (key,), f"unknown field '{key}'{suggestion(key, allowed)}")
+        for key in required:
+            if key not in value:
+                self.error(path, f"missing required field '{key}'")
+        return value
+
+    def named_mappings(self, path, value) -> dict:
+        """A mapping of name -> mapping (bodies, joints, motors); names must be identifiers."""
+        if value is MISSING or value is None:
+            return {}
+        if not isinstance(value, dict):
+            self.error(path, f"expected a mapping of names to entries, got {_kind(value)}")
+            return {}
+        for name in value:
+            if not _is_identifier(name):
+                self.error(tuple(path) + (name,),
+                           f"name '{name}' must start with a letter and contain only letters, digits and '_'")
+        return value
+
+    # -- scalars -----------------------------------------------------------
+    def quantity(self, path, value, dim, *, default=MISSING, positive=False,
+                 nonnegative=False, nonzero=False):
+        """A scalar quantity converted to SI, with optional sign checks.
+
+        A missing value takes ``default`` (recorded in :attr:`defaults`) or is an error.
+        """
+        if value is MISSING:
+            if default is MISSING:
+                self.error(path, f"missing required {dim.name} [{dim.si}]")
+                return None
+            self.defaults.append(f"{field_name(path)} = {float(default):g} {dim.si}")
+            return float(default)
+        try:
+            x = units.to_si(value, dim)
+        except units.UnitError as exc:
+            self.error(path, str(exc))
+            return None
+        if not math.isfinite(x):
+            self.error(path, f"must be finite, got {value!r}")
+            return None
+        if positive and not x > 0:
+            self.error(path, f"must be > 0, got {value!r}")
+        elif nonnegative and x < 0:
+            self.error(path, f"must be >= 0, got {value!r}")
+        elif nonzero and x == 0:
+            self.error(path, "must be non-zero")
+        return x
+
+    def vector(self, path, value, dim, n=3, *, default=MISSING, derived=False):
+        """A list of ``n`` quantities, each converted to SI.
+
+        A missing value takes ``default``; it is recorded in :attr:`defaults` unless
+        ``derived`` (computed from other fields, e.g. a shape's centre of mass).
+        """
+        if value is MISSING:
+            if default is MISSING:
+                self.error(path, f"missing required {n}-vector of {dim.name} [{dim.si}]")
+                return None
+            if not derived:
+                self.defaults.append(f"{field_name(path)} = [{', '.join(f'{float(v):g}' for v in default)}] {dim.si}")
+            return tuple(float(v) for v in default)
+        if not isinstance(value, list) or len(value) != n:
+            self.error(path, f"expected a list of {n} values ({dim.name} [{dim.si}]), got {_kind(value)}")
+            return None
+        out = [self.quantity(tuple(path) + (i,), v, dim) for i, v in enumerate(value)]
+        return None if any(v is None for v in out) else tuple(out)
+
+    def number_list(self, path, value, dim, *, min_len=1):
+        if not isinstance(value, list) or len(value) < min_len:
+            self.error(path, f"expected a list of at least {min_len} {dim.name} values, got {_kind(value)}")
+            return None
+        out = [self.quantity(tuple(path) + (i,), v, dim) for i, v in enumerate(value)]
+        return None if any(v is None for v in out) else tuple(out)
+
+    def choice(self, path, value, options, *, default=MISSING):
+        if value is MISSING:
+            if default is MISSING:
+                self.error(path, f"missing required field; one of {list(options)}")
+                return None
+            return default
+        if value not in options:
+            self.error(path, f"'{value}' is not valid{suggestion(value, options)}")
+            return None
+        return value
+
+    def boolean(self, path, value, *, default=False):
+        if value is MISSING:
+            return default
+        if not isinstance(value, bool):
+            self.error(path, f"expected true or false, got {value!r}")
+            return default
+        return value
+
+    def string(self, path, value, *, default=MISSING):
+        if value is MISSING:
+            if default is MISSING:
+                self.error(path, "missing required text")
+                return None
+            return default
+        if not isinstance(value, str):
+            self.error(path, f"expected text, got {_kind(value)}")
+            return None
+        return value
+
+    def reference(self, path, value, valid, what: str):
+        """A name that must be one of ``valid`` (a body, a joint, ...)."""
+        if value is MISSING:
+            self.error(path, f"missing required {what} name")
+            return None
+        if not isinstance(value, str) or value not in valid:
+            self.error(path, f"unknown {what} '{value}'{suggestion(value, valid)}")
+            return None
+        return value
+
+
+def _is_identifier(name) -> bool:
+    return isinstance(name, str) and name[:1].isalpha() and all(c.isalnum() or c == "_" for c in name) \
+        and name.isascii()
+
+
+def _kind(value) -> str:
+    if value is MISSING:
+        return "nothing"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return f"{type(value).__name__} {value!r}"

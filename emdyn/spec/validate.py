@@ -1,0 +1,92 @@
+"""Whole-spec checks run after every field parsed: tree topology and physics.
+
+Kept apart from field parsing so each rule reads on its own. Problems go to the
+:class:`~emdyn.spec.reader.Reader`, so they are reported with everything else.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from emdyn.spec.schema import WORLD
+
+#: Relative slack of the principal-moment triangle inequality (thin rods and plates sit
+#: exactly on it).
+TRIANGLE_SLACK = 1e-9
+
+
+def check_tree(r, bodies, joints) -> None:
+    """Every body is the child of exactly one joint and reaches ``world`` without a cycle.
+
+    (Closed loops are expressed with cut joints, which a later format adds.)
+    """
+    parent_of = {}
+    for j in joints:
+        if j.child == j.parent:
+            r.error(("joints", j.name, "child"), f"joint '{j.name}' connects body '{j.child}' to itself")
+            continue
+        if j.child in parent_of:
+            first = parent_of[j.child]
+            r.error(("joints", j.name, "child"),
+                    f"body '{j.child}' already has parent joint '{first.name}'; a body has one parent "
+                    f"(this would close a kinematic loop {first.name}/{j.name})")
+            continue
+        parent_of[j.child] = j
+    for b in bodies:
+        if b.name not in parent_of:
+            r.error(("bodies", b.name), f"body '{b.name}' is not connected: no joint has child: {b.name} "
+                    "(weld it with a joint of type: fixed)")
+    for b in bodies:
+        seen = [b.name]
+        node = b.name
+        while node in parent_of and parent_of[node].parent != WORLD:
+            node = parent_of[node].parent
+            if node in seen:
+                cycle = " -> ".join(parent_of[n].name for n in seen[seen.index(node):])
+                r.error(("joints", parent_of[b.name].name), f"joints form a cycle that never reaches world: {cycle}")
+                return
+            seen.append(node)
+
+
+def check_physics(r, bodies, joints, motors) -> None:
+    """Mass, inertia (positive definite, triangle inequality) and motor constants."""
+    for b in bodies:
+        p = ("bodies", b.name)
+        inertia = np.array(b.inertia)
+        if b.mass == 0:
+            if np.any(inertia != 0):
+                r.error(p + ("inertia",), "a massless body must have zero inertia")
+            else:
+                r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")
+            continue
+        eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+        thin_rod = b.shape is not None and b.shape.kind == "rod" and "inertia" not in _given(r, p)
+        if thin_rod and eig[0] >= -1e-15 * eig[-1] and eig[1] > 0:
+            # a thin rod has no inertia about its own axis; fine unless a joint spins it there
+            continue
+        if eig[0] <= 0:
+            r.error(p + ("inertia",), f"inertia must be positive definite; principal moments {_fmt(eig)} kg*m^2")
+            continue
+        a, b_, c = eig
+        if a + b_ < c * (1 - TRIANGLE_SLACK):
+            r.error(p + ("inertia",), f"principal moments {_fmt(eig)} kg*m^2 violate the triangle "
+                    "inequality I1 + I2 >= I3: no rigid body has them")
+    for m in motors:
+        if m.Ka != m.Kb:
+            w = m.bus_voltage / m.Ka  # no-load motor speed at bus voltage [rad/s]
+            loss = (m.Ka - m.Kb) * w * m.peak_current
+            r.warn(("motors", m.name, "Ka"),
+                   f"Ka = {m.Ka:g} V*s/rad differs from Kb = {m.Kb:g} N*m/A: the motor does not conserve "
+                   f"energy, (Ka - Kb)*w*i = {m.Ka - m.Kb:+.4g}*w*i W (e.g. {loss:+.4g} W at the no-load speed "
+                   f"{w:.4g} rad/s and peak current {m.peak_current:g} A)")
+
+
+def _given(r, path) -> dict:
+    node = r.doc.data
+    for key in path:
+        node = node.get(key, {}) if isinstance(node, dict) else {}
+    return node if isinstance(node, dict) else {}
+
+
+def _fmt(values) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"

@@ -1,0 +1,109 @@
+"""Safe YAML loading that remembers where every value came from.
+
+PyYAML's safe loader gives plain Python data but forgets line numbers, and silently
+keeps the last of two duplicate keys. Specs need both: every error names file, line and
+field. So the document is composed into nodes with ``yaml.SafeLoader`` (no Python
+object construction, no tags beyond the YAML core schema) and converted here into plain
+data plus a table ``{field path: line}``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from emdyn.errors import SpecError, SpecIssue
+
+Path_ = tuple  # a field path: a tuple of str keys and int indices
+
+
+@dataclass
+class Document:
+    """Plain data of one YAML file and the line of every node in it.
+
+    Attributes
+    ----------
+    file : str
+        The path as given by the user (used verbatim in messages).
+    data : object
+        dict / list / scalars, as ``yaml.safe_load`` would give.
+    lines : dict
+        1-based line of each node, keyed by its field path tuple.
+    """
+
+    file: str
+    data: object
+    lines: dict = field(default_factory=dict)
+
+    def line(self, path: Path_) -> int | None:
+        """Line of ``path``, or of its nearest ancestor that has one."""
+        path = tuple(path)
+        while path:
+            if path in self.lines:
+                return self.lines[path]
+            path = path[:-1]
+        return self.lines.get((), None)
+
+
+def _convert(node, loader, path, lines, issues, file):
+    lines[path] = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        out = {}
+        for key_node, value_node in node.value:
+            key = loader.construct_object(key_node, deep=True)
+            if not isinstance(key, (str, int)) or isinstance(key, bool):
+                issues.append(SpecIssue(file, key_node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
+                                        f"mapping key {key!r} must be a name"))
+                continue
+            key = str(key)
+            if key in out:
+                issues.append(SpecIssue(file, key_node.start_mark.line + 1, ".".join(map(str, path + (key,))),
+                                        f"duplicate key '{key}' (first at line {lines[path + (key,)]})"))
+                continue
+            lines[path + (key,)] = key_node.start_mark.line + 1
+            out[key] = _convert(value_node, loader, path + (key,), lines, issues, file)
+            # a key's own line is the more useful one for a mapping or list value
+            lines[path + (key,)] = key_node.start_mark.line + 1
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_convert(item, loader, path + (i,), lines, issues, file) for i, item in enumerate(node.value)]
+    return loader.construct_object(node, deep=True)
+
+
+def load_document(path: str | Path) -> Document:
+    """Read and safely parse one YAML file.
+
+    Raises
+    ------
+    SpecError
+        The file is missing, is not valid YAML, or repeats a key.
+    """
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError([SpecIssue(file, None, "<file>", f"cannot read: {exc.strerror}")]) from None
+    return parse_document(text, file)
+
+
+def parse_document(text: str, file: str = "<string>") -> Document:
+    """Parse YAML text (see :func:`load_document`)."""
+    loader = yaml.SafeLoader(text)
+    issues: list[SpecIssue] = []
+    try:
+        node = loader.get_single_node()
+        lines: dict = {}
+        data = {} if node is None else _convert(node, loader, (), lines, issues, file)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        raise SpecError([SpecIssue(file, line, "<yaml>", f"invalid YAML: {exc.problem or exc}")]) from None
+    except yaml.YAMLError as exc:
+        raise SpecError([SpecIssue(file, None, "<yaml>", f"invalid YAML: {exc}")]) from None
+    finally:
+        loader.dispose()
+    if issues:
+        raise SpecError(issues)
+    return Document(file, data, lines)

@@ -1,0 +1,48 @@
+"""Plain-text summary of a model, as ``emdyn check`` prints it."""
+
+from __future__ import annotations
+
+
+def describe(model) -> str:
+    """Bodies, joints, DOF, motors, states, inputs, parameters (with units), defaults, warnings."""
+    spec, tree = model.spec, model.tree
+    out = [f"{spec.name} ({spec.file}): {len(spec.bodies)} bodies, {len(spec.joints)} joints, "
+           f"{tree.nv} DOF, {len(spec.motors)} motors, mode {spec.mode}"]
+    out.append("bodies:")
+    for b in spec.bodies:
+        shape = f", {b.shape.kind} {list(b.shape.size)} m" if b.shape else ""
+        marks = f", markers {[m.name for m in b.markers]}" if b.markers else ""
+        out.append(f"  {b.name}: {b.mass:g} kg, com {list(b.com)} m{shape}{marks}")
+    out.append("joints:")
+    for lk in tree.links:
+        j = lk.joint
+        state = "locked" if j.locked else f"{lk.nv} DOF"
+        axis = f" axis {list(round(a, 6) for a in j.axis)}" if j.type in ("revolute", "prismatic") else ""
+        out.append(f"  {j.name}: {j.type} {j.parent} -> {j.child}{axis}, {state}")
+    if spec.force_elements:
+        out.append("force elements:")
+        for f in spec.force_elements:
+            out.append(f"  {f.name}: spring_damper on {f.joint}, k {f.stiffness:g}, c {f.damping:g}")
+    if spec.motors:
+        out.append("motors:")
+        for m in spec.motors:
+            cat = f" ({m.catalog})" if m.catalog else ""
+            out.append(f"  {m.name}{cat}: joint {m.joint}, gear {m.gear:g}, driver {m.driver.type}, "
+                       f"command {m.command}, input {type(m.input).__name__}")
+    out.append(f"states ({len(model.states)}):")
+    out.append("  " + ", ".join(f"{s.name} [{s.unit}]{' (algebraic)' if s.algebraic else ''}"
+                                for s in model.states))
+    if model.inputs:
+        out.append("inputs: " + ", ".join(f"{i.name} [{i.unit}]" for i in model.inputs))
+    out.append(f"parameters ({len(model.parameters)}):")
+    width = max((len(p.name) for p in model.parameters.entries), default=0)
+    for p in model.parameters.entries:
+        out.append(f"  {p.name:<{width}}  {p.value:<14.8g} {p.unit}")
+    out.append(f"outputs ({len(model.output_names)}): " + ", ".join(model.output_names))
+    if spec.defaults:
+        out.append("defaults applied:")
+        out += [f"  {d}" for d in spec.defaults]
+    if spec.warnings:
+        out.append("warnings:")
+        out += [f"  {w}" for w in spec.warnings]
+    return "\n".join(out)
