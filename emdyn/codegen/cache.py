@@ -1,0 +1,289 @@
+"""Content-addressed cache of compiled model libraries.
+
+Layout of one entry (``key`` is a sha256 hex digest)::
+
+    <cache root>/<name>-<key[:16]>/
+        lib<name>.so      the library
+        manifest.json     key, command, compiler id, flags, times, library digest
+        <sources>         the exact C the library was built from, for inspection
+
+The manifest is the commit marker of an entry: it is installed last, and an
+entry counts as valid only when its manifest parses, names the expected key and
+format version, and the library on disk has the digest the manifest records.
+Files are installed by ``os.replace`` from a temporary folder on the same file
+system, so every name in an entry always refers to a complete file. Builders
+of one key hold an advisory lock (``<root>/.<name>-<key[:16]>.lock``) from the
+final validity check to the install, so concurrent builders do not compile
+twice or interleave their files; readers of a valid entry need no lock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import re
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import platformdirs
+
+#: Bumped whenever the key recipe, the layout or the manifest schema changes,
+#: so libraries cached by an older emdyn are rebuilt instead of misread.
+FORMAT_VERSION = 1
+
+#: Environment variable overriding the per-user cache folder.
+CACHE_ENV_VAR = "EMDYN_CACHE"
+
+#: Application name handed to platformdirs for the default cache folder.
+APP_NAME = "emdyn"
+
+#: File name of an entry's manifest.
+MANIFEST_NAME = "manifest.json"
+
+#: Hex digits of the key that name an entry folder: 64 bits keep accidental
+#: collisions out of reach while the folder names stay readable. The full key
+#: is in the manifest and is what validity is checked against.
+KEY_PREFIX_LEN = 16
+
+#: Prefix of temporary build folders inside the cache root. The leading dot
+#: keeps them out of the way of anyone listing entries.
+TEMP_PREFIX = ".tmp-"
+
+#: Allowed library names: they become file names and C-ish identifiers.
+_NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+#: Reason :meth:`CacheEntry.check` gives when the entry folder does not exist.
+NO_ENTRY = "no cache entry"
+
+#: Bytes read at a time when hashing a library.
+_HASH_CHUNK = 1 << 16
+
+
+def validate_name(name: str) -> str:
+    """Return ``name`` if it is usable as a library name, else raise ValueError."""
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise ValueError(
+            f"invalid library name {name!r}: use letters, digits, '_', '.', '-' "
+            "and start with a letter, digit or '_'")
+    return name
+
+
+def validate_source_names(names: Iterable[str]) -> None:
+    """Raise ValueError unless every source name is a plain file name."""
+    for n in names:
+        if not isinstance(n, str) or not n or os.sep in n or "/" in n or n in (".", ".."):
+            raise ValueError(f"invalid source name {n!r}: must be a plain file name such as "
+                             "'model.c' or 'bdf.h', without folders")
+        if n == MANIFEST_NAME:
+            raise ValueError(f"source name {n!r} is reserved for the cache manifest")
+
+
+def resolve_cache_root(cache_dir: Path | str | None) -> Path:
+    """The cache root folder: argument, else ``$EMDYN_CACHE``, else the user cache.
+
+    Parameters
+    ----------
+    cache_dir : path-like or None
+        Explicit folder; wins over everything else.
+
+    Returns
+    -------
+    pathlib.Path
+        Absolute path (not created here).
+    """
+    if cache_dir is not None:
+        return Path(cache_dir).expanduser().absolute()
+    env = os.environ.get(CACHE_ENV_VAR, "").strip()
+    if env:
+        return Path(env).expanduser().absolute()
+    return Path(platformdirs.user_cache_dir(APP_NAME)).absolute()
+
+
+def _feed(hasher, text: str) -> None:
+    """Hash ``text`` length-prefixed, so no two field sequences collide by concatenation."""
+    data = text.encode("utf-8")
+    hasher.update(f"{len(data)}:".encode("ascii"))
+    hasher.update(data)
+
+
+def compute_key(sources: Mapping[str, str], *, compiler_id: str, flags: Sequence[str],
+                emdyn_version: str, extra_headers: Mapping[str, str] | None = None) -> str:
+    """Deterministic sha256 hex digest identifying one build.
+
+    Parameters
+    ----------
+    sources : mapping of str to str
+        File name to text; hashed in name order so dict order does not matter.
+    compiler_id : str
+        Compiler identity (version line and target triple).
+    flags : sequence of str
+        The complete flag list in command order (order can matter to a compiler).
+    emdyn_version : str
+        Version of emdyn, so an upgrade never reuses libraries built for another
+        runtime ABI.
+    extra_headers : mapping of str to str, optional
+        Headers found in include folders (label to text), hashed in label order.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    h = hashlib.sha256()
+    _feed(h, f"emdyn-codegen-cache-format-{FORMAT_VERSION}")
+    _feed(h, emdyn_version)
+    _feed(h, compiler_id)
+    _feed(h, f"flags:{len(flags)}")
+    for flag in flags:
+        _feed(h, flag)
+    _feed(h, f"sources:{len(sources)}")
+    for src_name in sorted(sources):
+        _feed(h, src_name)
+        _feed(h, sources[src_name])
+    headers = extra_headers or {}
+    _feed(h, f"include-headers:{len(headers)}")
+    for label in sorted(headers):
+        _feed(h, label)
+        _feed(h, headers[label])
+    return h.hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(_HASH_CHUNK), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class CacheEntry:
+    """Paths of one cache entry.
+
+    Attributes
+    ----------
+    root : pathlib.Path
+        Cache root folder.
+    name : str
+        Library name.
+    key : str
+        Full build key.
+    """
+
+    root: Path
+    name: str
+    key: str
+
+    @property
+    def folder(self) -> Path:
+        """Entry folder ``<root>/<name>-<key[:16]>``."""
+        return self.root / f"{self.name}-{self.key[:KEY_PREFIX_LEN]}"
+
+    @property
+    def library(self) -> Path:
+        """Path of ``lib<name>.so`` inside the entry."""
+        return self.folder / library_file_name(self.name)
+
+    @property
+    def manifest(self) -> Path:
+        """Path of the entry's manifest."""
+        return self.folder / MANIFEST_NAME
+
+    def check(self) -> tuple[dict | None, str]:
+        """Return ``(manifest, "")`` if the entry is valid, else ``(None, reason)``.
+
+        Valid means: manifest present and parseable, same format version and
+        key, library present with the digest the manifest records. The digest
+        check catches a truncated or foreign ``.so`` that a size or existence
+        check would let through; hashing a model library takes well under a
+        millisecond, negligible next to loading it.
+        """
+        if not self.folder.is_dir():
+            return None, NO_ENTRY
+        try:
+            manifest = json.loads(self.manifest.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None, f"manifest {self.manifest} missing"
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            return None, f"manifest {self.manifest} unreadable ({exc})"
+        if not isinstance(manifest, dict):
+            return None, f"manifest {self.manifest} is not a JSON object"
+        if manifest.get("format_version") != FORMAT_VERSION:
+            return None, (f"manifest format version {manifest.get('format_version')!r} "
+                          f"!= {FORMAT_VERSION}")
+        if manifest.get("key") != self.key:
+            return None, f"manifest key {manifest.get('key')!r} does not match {self.key}"
+        try:
+            digest = file_sha256(self.library)
+        except FileNotFoundError:
+            return None, f"library {self.library} missing"
+        except OSError as exc:
+            return None, f"library {self.library} unreadable ({exc})"
+        if digest != manifest.get("library_sha256"):
+            return None, f"library {self.library} does not match the digest in the manifest"
+        return manifest, ""
+
+
+def library_file_name(name: str) -> str:
+    """File name of the shared library for ``name``."""
+    return f"lib{name}.so"
+
+
+def write_manifest(path: Path, manifest: Mapping) -> None:
+    """Write ``manifest`` as stable, human-readable JSON."""
+    path.write_text(json.dumps(dict(manifest), indent=2, sort_keys=True) + "\n",
+                    encoding="utf-8")
+
+
+def install(build_dir: Path, entry: CacheEntry, file_names: Sequence[str]) -> None:
+    """Move finished files from ``build_dir`` into ``entry``, manifest last.
+
+    Each ``os.replace`` is atomic on POSIX within one file system (the build
+    folder is created inside the cache root for that reason), so a reader sees
+    either the old complete file or the new complete one, never a partial one.
+    Replacing a ``.so`` that another process has loaded is safe: that process
+    keeps its mapping of the old inode (writing into the file in place would
+    crash it). The manifest goes last because it is the validity marker: once
+    it names this key, the library it describes is already in place. Callers
+    hold :func:`entry_lock` so two writers never interleave their files.
+
+    Parameters
+    ----------
+    build_dir : pathlib.Path
+        Folder holding the finished files and ``manifest.json``.
+    entry : CacheEntry
+        Destination entry; its folder is created if missing.
+    file_names : sequence of str
+        Files to install besides the manifest.
+    """
+    entry.folder.mkdir(parents=True, exist_ok=True)
+    for file_name in file_names:
+        os.replace(build_dir / file_name, entry.folder / file_name)
+    os.replace(build_dir / MANIFEST_NAME, entry.manifest)
+
+
+@contextlib.contextmanager
+def entry_lock(entry: CacheEntry) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``entry`` for the ``with`` body.
+
+    Serialises builders of one key across threads and processes, so the second
+    of two concurrent builders waits and then finds the first one's library
+    instead of compiling again and interleaving its files with it. Readers of a
+    valid entry never take the lock; atomic installs make that safe. The lock
+    is released by the kernel if the holder dies. Lock files are tiny and are
+    never deleted: unlinking a lock file while another process waits on it
+    would let a third process lock a different inode under the same name.
+    """
+    entry.root.mkdir(parents=True, exist_ok=True)
+    lock_path = entry.root / f".{entry.folder.name}.lock"
+    with open(lock_path, "a+b") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)

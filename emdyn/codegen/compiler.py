@@ -1,0 +1,408 @@
+"""C compiler driver with a content-addressed cache of shared libraries.
+
+:func:`build_shared_library` turns a set of C sources (CasADi-generated model
+code plus emdyn's C runtime) into ``lib<name>.so``, reusing a cached library
+whenever the sources, compiler, flags and emdyn version are unchanged. See
+:mod:`emdyn.codegen.cache` for the cache layout and its atomicity guarantees.
+Every decision (hit, miss, forced rebuild, invalid entry) is logged on the
+``emdyn.codegen`` logger.
+"""
+
+from __future__ import annotations
+
+import datetime
+import functools
+import logging
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from emdyn.codegen import cache
+from emdyn.errors import CompileError
+
+#: Logger every build decision goes to.
+LOGGER_NAME = "emdyn.codegen"
+
+#: Compiler used when neither ``compiler=`` nor ``$CC`` is given.
+FALLBACK_COMPILER = "cc"
+
+#: Environment variable naming the C compiler, as make and setuptools read it.
+COMPILER_ENV_VAR = "CC"
+
+#: Flags a loadable shared library cannot do without; added to user-supplied
+#: flag lists that lack them.
+REQUIRED_FLAGS = ("-shared", "-fPIC")
+
+#: Default compile flags, chosen by measurement: benchmarks/bench_compile_flags.py,
+#: table in benchmarks/compile_flags.md (gcc 12.2, x86-64; CasADi RNEA inverse
+#: dynamics + Jacobian of 3-, 6- and 10-link chains; medians of 3 builds, calls
+#: timed in C). CasADi emits one huge branch-free basic block whose machine code
+#: (80-220 KiB at 6-10 links) overflows the L1 instruction cache, so a call is
+#: front-end bound and the smallest code tends to run fastest:
+#:   - -Os ran fastest of the portable levels: 0.61x (6 links) and 0.87x
+#:     (10 links) the per-call time of -O2; -O3 was no better than -O2.
+#:   - -Os compiled in 0.72-0.76x the time of -O2 (-O3: 1.13-1.15x). Register
+#:     allocation of the huge block dominates compile time at every level >= -O1.
+#:   - -O1 compiled ~15% faster than -Os but its calls were 1.3-1.8x slower; -O0
+#:     compiled 4-5x faster but calls were 2-4x slower than -Os. A model is
+#:     compiled once and called ~1e5-1e7 times, so runtime outweighs that.
+#:   - At 3 links every level >= -O1 was within noise (0.14-0.15 us/call).
+#:   - -march=native helped -O2 at 10 links (0.69x) but barely helped -Os, and it
+#:     makes the cached library non-portable: a cache folder shared over NFS or
+#:     baked into a container would crash with SIGILL on an older CPU, and the
+#:     key holds flags, not the CPU. Users who want it pass ``flags=``.
+#: No -ffast-math: it changes NaN/Inf semantics the integrator's checks rely on.
+DEFAULT_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os")
+
+#: Libraries linked into every build: CasADi code calls sin, cos, sqrt, ...
+LINK_LIBS = ("-lm",)
+
+#: Accepted values of ``rebuild``.
+REBUILD_MODES = ("auto", "always", "never")
+
+#: Suffixes of sources handed to the compiler; everything else (headers) is
+#: only written beside them.
+C_SUFFIXES = (".c",)
+
+#: Suffix of headers hashed from ``include_dirs``.
+HEADER_SUFFIXES = (".h",)
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    """Outcome of :func:`build_shared_library`.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        Absolute path of ``lib<name>.so``; pass it to ``ctypes.CDLL``.
+    key : str
+        sha256 hex digest of everything the library depends on.
+    cache_hit : bool
+        True if a cached library was used and no compiler ran.
+    compile_seconds : float
+        Wall time of the compile in this call; 0.0 on a cache hit.
+    command : tuple of str
+        Compiler command that produced the library (from the manifest on a hit).
+        It runs inside the build folder, so source and output names are relative.
+    compiler_id : str
+        Compiler identity that entered the key.
+    """
+
+    path: Path
+    key: str
+    cache_hit: bool
+    compile_seconds: float
+    command: tuple[str, ...]
+    compiler_id: str
+
+
+def resolve_compiler(compiler: str | None = None) -> tuple[str, ...]:
+    """Compiler command: ``compiler``, else ``$CC``, else ``cc``.
+
+    The value is split like a shell word list, so ``CC="ccache gcc"`` works.
+    The program is resolved to an absolute path so that the identity probed and
+    the program run are the same file.
+
+    Parameters
+    ----------
+    compiler : str or None
+
+    Returns
+    -------
+    tuple of str
+        Absolute program path followed by any extra words.
+
+    Raises
+    ------
+    CompileError
+        If the program cannot be found.
+    """
+    source = "compiler="
+    text = compiler
+    if text is None:
+        text = os.environ.get(COMPILER_ENV_VAR, "").strip() or None
+        source = f"${COMPILER_ENV_VAR}"
+    if text is None:
+        text = FALLBACK_COMPILER
+        source = "the default"
+    words = shlex.split(text)
+    if not words:
+        raise CompileError(f"empty C compiler command from {source}")
+    program = shutil.which(words[0])
+    if program is None:
+        raise CompileError(
+            f"C compiler {words[0]!r} (from {source}) not found; install a C compiler "
+            f"(gcc or clang), or pass compiler= or set ${COMPILER_ENV_VAR} to one")
+    return (str(Path(program).absolute()), *words[1:])
+
+
+def _run_probe(command: list[str]) -> str:
+    """Run a compiler query and return its stdout, raising CompileError on failure."""
+    try:
+        proc = subprocess.run(command, check=False, capture_output=True, text=True)
+    except OSError as exc:
+        raise CompileError(f"could not run C compiler: {exc}", command) from exc
+    if proc.returncode != 0:
+        raise CompileError(f"C compiler query failed with exit status {proc.returncode}",
+                           command, proc.stderr)
+    return proc.stdout
+
+
+@functools.lru_cache(maxsize=None)
+def compiler_identity(compiler: tuple[str, ...]) -> str:
+    """Identity of a compiler: first line of ``--version`` plus ``-dumpmachine``.
+
+    Cached per compiler command for the life of the process, so a cache hit
+    runs no subprocess at all. A compiler upgraded in place while a process
+    runs is picked up by the next process.
+
+    Parameters
+    ----------
+    compiler : tuple of str
+        As returned by :func:`resolve_compiler`.
+
+    Returns
+    -------
+    str
+        E.g. ``"cc (Debian 12.2.0-14) 12.2.0 | x86_64-linux-gnu"``.
+    """
+    version_lines = _run_probe([*compiler, "--version"]).strip().splitlines()
+    version = version_lines[0].strip() if version_lines else ""
+    machine = _run_probe([*compiler, "-dumpmachine"]).strip()
+    if not version:
+        raise CompileError(f"C compiler {compiler[0]} printed no version", [*compiler, "--version"])
+    return f"{version} | {machine}"
+
+
+def resolve_flags(flags: Sequence[str] | None) -> tuple[str, ...]:
+    """The flag list a build uses: ``DEFAULT_FLAGS`` or ``flags`` plus required ones.
+
+    Parameters
+    ----------
+    flags : sequence of str or None
+        Replaces :data:`DEFAULT_FLAGS` entirely when given (so an optimisation
+        level or ``-std`` can be changed); :data:`REQUIRED_FLAGS` missing from
+        it are appended because without them no loadable library results.
+    """
+    if flags is None:
+        return tuple(DEFAULT_FLAGS)
+    if isinstance(flags, str):
+        raise TypeError("flags must be a sequence of strings such as ['-O2'], not one string")
+    chosen = tuple(flags)
+    return chosen + tuple(f for f in REQUIRED_FLAGS if f not in chosen)
+
+
+def _include_headers(include_dirs: Sequence[Path]) -> dict[str, str]:
+    """Text of every header directly inside ``include_dirs``, for the key.
+
+    Hashing these means editing a runtime header invalidates the cache. The
+    label is the folder's position plus the file name, not the absolute
+    path, so an identical tree in another location (a fresh checkout, a temp
+    folder) still hits.
+    """
+    headers = {}
+    for index, folder in enumerate(include_dirs):
+        if not folder.is_dir():
+            raise CompileError(f"include folder {folder} does not exist")
+        for path in sorted(folder.iterdir()):
+            if path.suffix in HEADER_SUFFIXES and path.is_file():
+                headers[f"{index}/{path.name}"] = path.read_text(encoding="utf-8")
+    return headers
+
+
+def _emdyn_version() -> str:
+    # Imported at call time: emdyn/__init__ may import codegen, and a top-level
+    # import here would then see a half-initialised package.
+    import emdyn
+
+    return emdyn.__version__
+
+
+def build_shared_library(
+    sources: Mapping[str, str],
+    *,
+    name: str,
+    include_dirs: Sequence[str | os.PathLike] = (),
+    flags: Sequence[str] | None = None,
+    cache_dir: Path | str | None = None,
+    rebuild: str = "auto",
+    compiler: str | None = None,
+    logger: logging.Logger | None = None,
+) -> BuildResult:
+    """Compile ``sources`` into ``lib<name>.so``, or reuse the cached library.
+
+    Parameters
+    ----------
+    sources : mapping of str to str
+        File name (``"model.c"``, ``"bdf.h"``, ...) to text. All are written
+        into one folder; files ending in ``.c`` are compiled, the rest (headers)
+        are only there to be included. All of them enter the cache key.
+    name : str
+        Library name; the file is ``lib<name>.so``.
+    include_dirs : sequence of path-like
+        Extra ``-I`` folders. Headers directly inside them enter the key.
+    flags : sequence of str, optional
+        Compile flags replacing :data:`DEFAULT_FLAGS` (``-shared -fPIC`` are
+        added if missing). ``-lm`` is always linked.
+    cache_dir : path-like, optional
+        Cache root; default ``$EMDYN_CACHE``, else the per-user cache folder.
+    rebuild : {"auto", "always", "never"}
+        ``"auto"`` reuses a valid cached library and compiles otherwise;
+        ``"always"`` compiles and atomically replaces any cached one;
+        ``"never"`` only reuses and raises CompileError on a miss.
+    compiler : str, optional
+        C compiler command; default ``$CC``, else ``cc``.
+    logger : logging.Logger, optional
+        Where decisions are logged; default the ``emdyn.codegen`` logger.
+
+    Returns
+    -------
+    BuildResult
+
+    Raises
+    ------
+    ValueError
+        On an invalid ``rebuild``, ``name`` or source name, or no ``.c`` source.
+    CompileError
+        If the compiler is missing or fails (with its full stderr and the
+        command), or ``rebuild="never"`` finds no valid library.
+
+    Notes
+    -----
+    A process that already loaded ``lib<name>.so`` from this path and rebuilds
+    it with ``rebuild="always"`` keeps the old code if it loads the path again:
+    the dynamic loader reuses an already-loaded object of the same path.
+    """
+    log = logger if logger is not None else logging.getLogger(LOGGER_NAME)
+    if rebuild not in REBUILD_MODES:
+        raise ValueError(f"rebuild={rebuild!r} is invalid; valid values are "
+                         + ", ".join(repr(m) for m in REBUILD_MODES))
+    cache.validate_name(name)
+    cache.validate_source_names(sources)
+    c_files = sorted(n for n in sources if n.endswith(C_SUFFIXES))
+    if not c_files:
+        raise ValueError(f"no C source among {sorted(sources)}; at least one name must end "
+                         "in '.c'")
+
+    compiler_cmd = resolve_compiler(compiler)
+    compiler_id = compiler_identity(compiler_cmd)
+    all_flags = resolve_flags(flags)
+    includes = [Path(d).expanduser().absolute() for d in include_dirs]
+    key = cache.compute_key(sources, compiler_id=compiler_id, flags=all_flags,
+                            emdyn_version=_emdyn_version(),
+                            extra_headers=_include_headers(includes))
+    root = cache.resolve_cache_root(cache_dir)
+    entry = cache.CacheEntry(root=root, name=name, key=key)
+
+    if rebuild != "always":
+        # Lock-free fast path: installs are atomic and the manifest lands last,
+        # so a valid manifest means a complete library.
+        manifest, reason = entry.check()
+        if manifest is not None:
+            return _hit(entry, manifest, compiler_id, log, "")
+
+    with cache.entry_lock(entry):
+        if rebuild == "always":
+            log.info("rebuild forced (rebuild='always') for %s (key %s): compiling into %s",
+                     name, key[:16], entry.folder)
+        else:
+            # Re-check under the lock: another process may have finished this
+            # very build while we waited, or been mid-install when we looked.
+            manifest, reason = entry.check()
+            if manifest is not None:
+                return _hit(entry, manifest, compiler_id, log,
+                            " (installed by a concurrent builder)")
+            if rebuild == "never":
+                log.info("cache miss for %s (key %s) with rebuild='never': %s", name,
+                         key[:16], reason)
+                raise CompileError(
+                    f"no valid cached library for {name!r}: looked for {entry.library} "
+                    f"(key {key}) and found {reason}; rebuild='never' forbids compiling. "
+                    "Use rebuild='auto' to build it.")
+            if reason == cache.NO_ENTRY:
+                log.info("cache miss for %s (key %s): compiling into %s", name, key[:16],
+                         entry.folder)
+            else:
+                log.warning("cache entry %s is invalid (%s): rebuilding", entry.folder, reason)
+        return _compile_and_install(entry, sources, c_files, compiler_cmd, compiler_id,
+                                    all_flags, includes, log)
+
+
+def _hit(entry: cache.CacheEntry, manifest: dict, compiler_id: str, log: logging.Logger,
+         note: str) -> BuildResult:
+    """BuildResult of a valid cached entry, logged."""
+    log.info("cache hit for %s (key %s)%s: %s", entry.name, entry.key[:16], note, entry.library)
+    return BuildResult(path=entry.library, key=entry.key, cache_hit=True, compile_seconds=0.0,
+                       command=tuple(manifest.get("command", ())), compiler_id=compiler_id)
+
+
+def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
+                         c_files: list[str], compiler_cmd: tuple[str, ...], compiler_id: str,
+                         flags: tuple[str, ...], includes: list[Path],
+                         log: logging.Logger) -> BuildResult:
+    """Compile in a private temporary folder in the cache root, then install atomically."""
+    entry.root.mkdir(parents=True, exist_ok=True)
+    # Inside the cache root, so the final os.replace never crosses file systems
+    # (a cross-device move would be a copy, and a reader could see it half done).
+    build_dir = Path(tempfile.mkdtemp(prefix=f"{cache.TEMP_PREFIX}{entry.folder.name}-",
+                                      dir=entry.root))
+    try:
+        for src_name, text in sources.items():
+            (build_dir / src_name).write_text(text, encoding="utf-8")
+        lib_name = cache.library_file_name(entry.name)
+        # Relative names with cwd=build_dir: diagnostics read "model.c:3:1: error"
+        # and the recorded command is the same for every build of this key.
+        command = [*compiler_cmd, *flags, *(f"-I{d}" for d in includes), "-o", lib_name,
+                   *c_files, *LINK_LIBS]
+        start = time.perf_counter()
+        try:
+            proc = subprocess.run(command, check=False, capture_output=True, text=True,
+                                  cwd=build_dir)
+        except OSError as exc:
+            raise CompileError(f"could not run C compiler: {exc}", command) from exc
+        seconds = time.perf_counter() - start
+        if proc.returncode != 0:
+            # Logged as a decision only; the raised error carries the diagnostics.
+            log.info("compiling %s failed after %.2f s (exit status %d)", entry.name, seconds,
+                     proc.returncode)
+            raise CompileError(
+                f"C compiler failed with exit status {proc.returncode} building {entry.name!r}",
+                command, proc.stderr)
+        if not (build_dir / lib_name).is_file():
+            raise CompileError(f"C compiler exited 0 but wrote no {lib_name}", command,
+                               proc.stderr)
+        if proc.stderr.strip():
+            log.warning("compiler diagnostics for %s:\n%s", entry.name, proc.stderr.rstrip())
+        cache.write_manifest(build_dir / cache.MANIFEST_NAME, {
+            "format_version": cache.FORMAT_VERSION,
+            "key": entry.key,
+            "name": entry.name,
+            "library": lib_name,
+            "library_sha256": cache.file_sha256(build_dir / lib_name),
+            "command": command,
+            "compiler_id": compiler_id,
+            "flags": list(flags),
+            "sources": sorted(sources),
+            "compile_seconds": round(seconds, 6),
+            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+            "emdyn_version": _emdyn_version(),
+        })
+        # Library before sources: the sources are informational, the library
+        # is what matters once the manifest lands.
+        cache.install(build_dir, entry, [lib_name, *sorted(sources)])
+    finally:
+        # ignore_errors: a cleanup failure must not mask the build's own outcome;
+        # it is reported below instead of passing silently.
+        shutil.rmtree(build_dir, ignore_errors=True)
+        if build_dir.exists():
+            log.warning("could not remove temporary build folder %s", build_dir)
+    log.info("compiled %s in %.2f s: %s", entry.name, seconds, entry.library)
+    return BuildResult(path=entry.library, key=entry.key, cache_hit=False,
+                       compile_seconds=seconds, command=tuple(command), compiler_id=compiler_id)
