@@ -124,10 +124,13 @@ class _SpecBuilder:
         if mode_override is not None:
             mode = r.choice(("mode",), mode_override, MODES)
 
-        bodies = self._bodies(r.named_mappings(("bodies",), data.get("bodies", MISSING)))
-        body_names = [b.name for b in bodies]
-        joints = self._joints(r.named_mappings(("joints",), data.get("joints", MISSING)), body_names)
-        joint_types = {j.name: j.type for j in joints}
+        body_entries = r.named_mappings(("bodies",), data.get("bodies", MISSING))
+        joint_entries = r.named_mappings(("joints",), data.get("joints", MISSING))
+        bodies = self._bodies(body_entries)
+        # references resolve against every declared name, so one broken entry does not
+        # cascade into "unknown ..." errors at each place that names it
+        joints = self._joints(joint_entries, [n for n in body_entries if n != WORLD])
+        joint_types = {n: (e.get("type") if isinstance(e, dict) else None) for n, e in joint_entries.items()}
         forces = self._forces(r.named_mappings(("force_elements",), data.get("force_elements", MISSING)),
                               joint_types)
         motors = self._motors(r.named_mappings(("motors",), data.get("motors", MISSING)), joint_types)
@@ -205,7 +208,7 @@ class _SpecBuilder:
         if r.mapping(p, raw, required=("type",), optional=("type", "center", "size", "radius", "length", "axis"))\
                 is None:
             return None
-        kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(SHAPE_KEYS))
+        kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(SHAPE_KEYS), reported=True)
         if kind is None:
             return None
         for key in raw:
@@ -264,7 +267,7 @@ class _SpecBuilder:
             p = ("joints", name)
             if r.mapping(p, raw, required=("type", "parent", "child"), optional=JOINT_KEYS) is None:
                 continue
-            jtype = r.choice(p + ("type",), raw.get("type", MISSING), JOINT_TYPES)
+            jtype = r.choice(p + ("type",), raw.get("type", MISSING), JOINT_TYPES, reported=True)
             parent = r.reference(p + ("parent",), raw.get("parent", MISSING), valid_parents, "body")
             child = r.reference(p + ("child",), raw.get("child", MISSING), list(body_names), "body")
             if jtype is None:
@@ -359,11 +362,13 @@ class _SpecBuilder:
             if r.mapping(p, raw, required=("type", "joint"),
                          optional=("type", "joint", "stiffness", "damping", "rest", "description")) is None:
                 continue
-            r.choice(p + ("type",), raw.get("type", MISSING), ("spring_damper",))
+            r.choice(p + ("type",), raw.get("type", MISSING), ("spring_damper",), reported=True)
             joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
             if joint is None:
                 continue
             jt = joint_types[joint]
+            if jt not in JOINT_TYPES:
+                continue  # that joint's own entry is already reported
             if jt not in ("revolute", "prismatic"):
                 r.error(p + ("joint",), f"a spring_damper acts on a revolute or prismatic joint; '{joint}' is {jt}")
                 continue
@@ -408,8 +413,9 @@ class _SpecBuilder:
             if r.mapping(p, raw, required=("joint", "driver", "input"), optional=MOTOR_KEYS) is None:
                 continue
             cat_doc = self._catalog(p + ("catalog",), raw["catalog"]) if "catalog" in raw else None
+            catalog_failed = "catalog" in raw and cat_doc is None
             joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
-            if joint is not None:
+            if joint is not None and joint_types[joint] in JOINT_TYPES:
                 if joint_types[joint] not in ("revolute", "prismatic"):
                     r.error(p + ("joint",), f"a motor drives a revolute or prismatic joint; '{joint}' is "
                             f"{joint_types[joint]}")
@@ -431,8 +437,9 @@ class _SpecBuilder:
                 elif key in ("damping", "static_friction", "rotor_inertia"):
                     vals[key] = r.quantity(p + (key,), MISSING, dim, default=0.0)
                 else:
-                    where = f" (not in catalogue entry '{raw['catalog']}')" if cat_doc is not None else ""
-                    r.error(p, f"missing motor field '{key}' [{dim.si}]{where}")
+                    if not catalog_failed:  # else already reported: the catalogue is unknown
+                        where = f" (not in catalogue entry '{raw['catalog']}')" if cat_doc is not None else ""
+                        r.error(p, f"missing motor field '{key}' [{dim.si}]{where}")
                     vals[key] = None
             command = r.choice(p + ("command",), raw.get("command", MISSING), ("voltage", "torque"),
                                default="voltage")
@@ -452,7 +459,7 @@ class _SpecBuilder:
         if r.mapping(p, raw, required=("type",),
                      optional=("type", "gain", "sense_resistance", "saturation_width")) is None:
             return None
-        dtype = r.choice(p + ("type",), raw.get("type", MISSING), DRIVER_TYPES)
+        dtype = r.choice(p + ("type",), raw.get("type", MISSING), DRIVER_TYPES, reported=True)
         if dtype == "voltage":
             for key in ("gain", "sense_resistance", "saturation_width"):
                 if key in raw:
@@ -484,7 +491,7 @@ class _SpecBuilder:
                 return self._expression(p, raw)
         if r.mapping(p, raw, required=("type",), optional=("type",) + sum(INPUT_KEYS.values(), ())) is None:
             return None
-        kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(INPUT_KEYS))
+        kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(INPUT_KEYS), reported=True)
         if kind is None:
             return None
         for key in raw:

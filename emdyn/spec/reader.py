@@ -15,6 +15,8 @@ from emdyn.spec import units
 from emdyn.spec.yaml_source import Document
 
 MISSING = object()
+#: difflib similarity above which a name is suggested (0.5 lets 'j2' suggest 'j1').
+SUGGESTION_CUTOFF = 0.5
 
 
 def field_name(path) -> str:
@@ -31,10 +33,11 @@ def field_name(path) -> str:
 def suggestion(name: str, valid) -> str:
     """`` (did you mean 'x'?)`` for the nearest valid name, and the valid names."""
     valid = sorted(str(v) for v in valid)
-    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=0.6)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
+    close = difflib.get_close_matches(str(name), valid, n=1, cutoff=SUGGESTION_CUTOFF)
     shown = ", ".join(valid[:12]) + (", ..." if len(valid) > 12 else "")
-    return f"{hint} Valid: [{shown}]" if valid else hint
+    if close:
+        return f"; did you mean '{close[0]}'? Valid: [{shown}]"
+    return f"; valid: [{shown}]" if valid else ""
 
 
 class Reader:
@@ -146,8 +149,11 @@ class Reader:
         out = [self.quantity(tuple(path) + (i,), v, dim) for i, v in enumerate(value)]
         return None if any(v is None for v in out) else tuple(out)
 
-    def choice(self, path, value, options, *, default=MISSING):
+    def choice(self, path, value, options, *, default=MISSING, reported=False):
+        """One of ``options``; ``reported``: a missing value was already reported."""
         if value is MISSING:
+            if reported:
+                return None
             if default is MISSING:
                 self.error(path, f"missing required field; one of {list(options)}")
                 return None

@@ -47,8 +47,17 @@ class Document:
         return self.lines.get((), None)
 
 
+_PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
+
+
 def _convert(node, loader, path, lines, issues, file):
     lines[path] = node.start_mark.line + 1
+    expected = _PLAIN_TAGS.get(type(node))
+    if expected is not None and node.tag != expected:
+        # only plain mappings and lists: a tag such as !!python/object is never honoured
+        issues.append(SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
+                                f"unsupported YAML tag '{node.tag}'"))
+        return None
     if isinstance(node, yaml.MappingNode):
         out = {}
         for key_node, value_node in node.value:

@@ -1,0 +1,234 @@
+"""One test per class of spec error: each names file, line and field, and suggests names.
+
+Messages are asserted verbatim where they are the interface (MuJoCo's practice), by
+substring where they carry computed numbers.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import emdyn
+from emdyn.errors import SpecError
+from emdyn.spec.loader import load_spec
+
+GOOD = """
+format: emdyn/1
+gravity: [0, -9.81, 0]
+bodies:
+  arm:
+    mass: 2 kg
+    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}
+joints:
+  j1:
+    type: revolute
+    parent: world
+    child: arm
+    axis: [0, 0, 1]
+motors:
+  m1:
+    catalog: be343j
+    joint: j1
+    gear: 50
+    driver: voltage
+    input: 12 V
+"""
+
+
+def line_of(path, needle):
+    """1-based line of the first line of the file containing ``needle``."""
+    lines = path.read_text().splitlines()
+    return next(i + 1 for i, text in enumerate(lines) if needle in text)
+
+
+def issues_of(path):
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    return info.value.issues
+
+
+def one_issue(path):
+    issues = issues_of(path)
+    assert len(issues) == 1, [str(i) for i in issues]
+    return issues[0]
+
+
+def test_good_spec_loads(write_spec):
+    spec = load_spec(write_spec(GOOD))
+    assert spec.motors[0].gear == 50 and spec.motors[0].Ra == 0.96
+
+
+def test_unknown_key_suggests_nearest(write_spec):
+    path = write_spec(GOOD.replace("    gear: 50", "    gearr: 50"))
+    issues = issues_of(path)
+    issue = issues[0]
+    assert {i.message for i in issues[1:]} == {"missing motor field 'gear' [dimensionless] (not in catalogue entry 'be343j')"}
+    assert issue.line == line_of(path, "gearr") and issue.field == "motors.m1.gearr"
+    assert issue.message.startswith("unknown field 'gearr'; did you mean 'gear'?")
+    assert issue.file.endswith("spec.yaml")
+
+
+def test_misspelled_reference_suggests_nearest(write_spec):
+    path = write_spec(GOOD.replace("child: arm", "child: amr"))
+    issue = one_issue(path)
+    assert (issue.line, issue.field) == (line_of(path, "child: amr"), "joints.j1.child")
+    assert issue.message == "unknown body 'amr'; did you mean 'arm'? Valid: [arm]"
+    path = write_spec(GOOD.replace("joint: j1", "joint: j2"))
+    issue = one_issue(path)
+    assert (issue.line, issue.field) == (line_of(path, "joint: j2"), "motors.m1.joint")
+    assert "did you mean 'j1'?" in issue.message
+
+
+def test_missing_required_field(write_spec):
+    path = write_spec(GOOD.replace("    type: revolute\n", ""))
+    issue = one_issue(path)
+    assert (issue.line, issue.field, issue.message) == (line_of(path, "  j1:"), "joints.j1", "missing required field 'type'")
+
+
+def test_unit_of_wrong_dimension(write_spec):
+    path = write_spec(GOOD.replace("mass: 2 kg", "mass: 2 m"))
+    issue = one_issue(path)
+    assert (issue.line, issue.field) == (line_of(path, "mass: 2 m"), "bodies.arm.mass")
+    assert "expected mass in kg" in issue.message
+
+
+def test_unknown_unit(write_spec):
+    issue = one_issue(write_spec(GOOD.replace("input: 12 V", "input: {type: constant, value: 12 Vlt}")))
+    assert issue.field == "motors.m1.input.value" and "unknown unit 'Vlt'" in issue.message
+
+
+def test_negative_mass(write_spec):
+    path = write_spec(GOOD.replace("mass: 2 kg", "mass: -2 kg"))
+    issue = one_issue(path)
+    assert (issue.line, issue.field, issue.message) == (line_of(path, "mass: -2"), "bodies.arm.mass", "must be >= 0, got '-2 kg'")
+
+
+def test_inertia_not_positive_definite(write_spec):
+    spec = GOOD.replace("    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}",
+                        "    inertia: {xx: 0.1, yy: -0.1, zz: 0.1}")
+    path = write_spec(spec)
+    issue = one_issue(path)
+    assert (issue.line, issue.field) == (line_of(path, "inertia:"), "bodies.arm.inertia")
+    assert "positive definite" in issue.message
+
+
+def test_inertia_triangle_inequality(write_spec):
+    spec = GOOD.replace("    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}",
+                        "    inertia: {xx: 0.1, yy: 0.1, zz: 0.3}")
+    issue = one_issue(write_spec(spec))
+    assert issue.field == "bodies.arm.inertia" and "triangle inequality" in issue.message
+
+
+def test_zero_gear_and_zero_axis(write_spec):
+    path = write_spec(GOOD.replace("gear: 50", "gear: 0").replace("axis: [0, 0, 1]", "axis: [0, 0, 0]"))
+    issues = issues_of(path)
+    got = {(i.line, i.field, i.message) for i in issues}
+    assert (line_of(path, "axis:"), "joints.j1.axis", "axis must be non-zero") in got
+    assert (line_of(path, "gear: 0"), "motors.m1.gear", "must be non-zero") in got
+    assert len(issues) == 2  # every problem at once
+
+
+def test_body_not_connected(write_spec):
+    spec = GOOD.replace("joints:", "  loose:\n    mass: 1\n    inertia: {xx: 1, yy: 1, zz: 1}\njoints:")
+    path = write_spec(spec)
+    issue = one_issue(path)
+    assert issue.field == "bodies.loose" and issue.line == line_of(path, "loose:")
+    assert "not connected" in issue.message
+
+
+def test_body_with_two_parents(write_spec):
+    spec = GOOD.replace("motors:", """  j2:
+    type: revolute
+    parent: world
+    child: arm
+    axis: [1, 0, 0]
+motors:""")
+    path = write_spec(spec)
+    issue = one_issue(path)
+    assert (issue.line, issue.field) == (line_of(path, "  j2:") + 3, "joints.j2.child")
+    assert "already has parent joint 'j1'" in issue.message and "loop" in issue.message
+
+
+def test_cycle_without_world(write_spec):
+    spec = """
+format: emdyn/1
+bodies:
+  a: {mass: 1, inertia: {xx: 1, yy: 1, zz: 1}}
+  b: {mass: 1, inertia: {xx: 1, yy: 1, zz: 1}}
+joints:
+  ja: {type: fixed, parent: b, child: a}
+  jb: {type: fixed, parent: a, child: b}
+"""
+    issues = issues_of(write_spec(spec))
+    assert any("cycle" in i.message and i.field.startswith("joints.") for i in issues)
+
+
+def test_duplicate_key_and_invalid_yaml(write_spec):
+    path = write_spec(GOOD.replace("    gear: 50", "    gear: 50\n    gear: 60"))
+    issue = one_issue(path)
+    first = line_of(path, "gear: 50")
+    assert (issue.line, issue.field) == (first + 1, "motors.m1.gear")
+    assert issue.message == f"duplicate key 'gear' (first at line {first})"
+    issue = one_issue(write_spec("format: emdyn/1\nbodies: [\n"))
+    assert issue.field == "<yaml>" and issue.message.startswith("invalid YAML")
+
+
+def test_unsafe_yaml_tag_is_rejected(write_spec):
+    issue = one_issue(write_spec(GOOD.replace("input: 12 V", "input: !!python/object/apply:os.system ['ls']")))
+    assert issue.message == "unsupported YAML tag 'tag:yaml.org,2002:python/object/apply:os.system'"
+
+
+def test_expression_injection_is_rejected(write_spec):
+    for text, what in [("__import__('os')", "__import__"), ("os.system('ls')", "os"), ("t.real", ".")]:
+        path = write_spec(GOOD.replace("input: 12 V", f'input: "{text}"'))
+        issue = one_issue(path)
+        assert issue.field == "motors.m1.input" and issue.line == line_of(path, "input:")
+        assert issue.message.startswith("invalid input expression") and what in issue.message
+
+
+def test_unknown_catalog_entry(write_spec):
+    issue = one_issue(write_spec(GOOD.replace("catalog: be343j", "catalog: be343k")))
+    assert issue.field == "motors.m1.catalog" and "did you mean 'be343j'?" in issue.message
+
+
+def test_catalog_path_traversal_is_rejected(write_spec):
+    issue = one_issue(write_spec(GOOD.replace("catalog: be343j", "catalog: ../../etc/passwd")))
+    assert issue.field == "motors.m1.catalog" and "plain name" in issue.message
+
+
+def test_names_must_be_identifiers_and_unique(write_spec):
+    issues = issues_of(write_spec(GOOD.replace("  m1:", "  arm:")))
+    assert any(i.field == "motors.arm" and "already used in bodies" in i.message for i in issues)
+    issues = issues_of(write_spec(GOOD.replace("  m1:", '  "m1*/":')))
+    assert any("must start with a letter" in i.message for i in issues)
+
+
+def test_many_problems_reported_together(write_spec):
+    spec = GOOD.replace("gear: 50", "gear: 0").replace("mass: 2 kg", "mass: 2 s").replace("child: arm", "child: x")
+    issues = issues_of(write_spec(spec))
+    assert {i.field for i in issues} >= {"motors.m1.gear", "bodies.arm.mass", "joints.j1.child"}
+    text = str(SpecError(issues))
+    assert text.startswith(f"{len(issues)} problems in spec:")
+
+
+def test_ka_kb_mismatch_warns_with_the_power(write_spec):
+    spec = load_spec(write_spec(GOOD))
+    (warning,) = spec.warnings
+    assert "motors.m1.Ka" in warning and "(Ka - Kb)*w*i = +0.066*w*i W" in warning
+    assert load_spec(write_spec(GOOD.replace("gear: 50", "gear: 50\n    Ka: 0.402"))).warnings == ()
+
+
+def test_cli_check_exit_status(write_spec, capsys):
+    from emdyn.cli import main
+
+    assert main(["check", str(write_spec(GOOD))]) == 0
+    out = capsys.readouterr().out
+    assert "1 DOF" in out and "motors.m1.gear" in out and "defaults applied:" in out
+    assert main(["check", str(write_spec(GOOD.replace("gear: 50", "gear: 0")))]) == 2
+    err = capsys.readouterr().err
+    assert "motors.m1.gear: must be non-zero" in err
+
+
+def test_load_via_package_api(write_spec):
+    model = emdyn.load(write_spec(GOOD), mode="ideal")
+    assert model.spec.mode == "ideal" and model.state_names == ("j1.q", "j1.qd")
