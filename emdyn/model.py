@@ -167,18 +167,29 @@ class Model:
         self.output_units = tuple(unit for _, unit in all_out.values())
         y = ca.vertcat(*[expr for expr, _ in all_out.values()])
 
-        args, names = [t, x, xd, p, u], ["t", "x", "xd", "p", "u"]
-        self.residual = ca.Function("residual", args, [F], names, ["F"])
         J = ca.jacobian(F, x) + cj * ca.jacobian(F, xd)
-        self.newton = ca.Function("newton", args + [cj], [J], names + ["cj"], ["J"])
-        self.outputs = ca.Function("outputs", args, [y], names, ["y"])
+        self._symbolic = {"t": t, "x": x, "xd": xd, "p": p, "u": u, "cj": cj, "F": F, "J": J, "y": y}
+        fns = self.functions_named("")
+        self.residual, self.newton, self.outputs = fns["residual"], fns["newton"], fns["outputs"]
         # mechanics-only helpers (no motors): ID(q, v, a) and its Jacobian in a
         self._id_fn = ca.Function("inverse_dynamics", [q, v, a, p], [tau_id])
         self._mass_fn = ca.Function("mass_matrix", [q, p], [ca.jacobian(tau_id, a)])
         fk = [st.p + st.R @ mk for lk, st in zip(tree.links, states_k)
               for mk in (ca.DM(list(m.position)) for m in lk.body.markers)]
         self._fk_fn = ca.Function("forward_kinematics", [q, p], fk if fk else [ca.SX(0, 1)])
-        self._F_sym = (t, x, xd, p, u, F)
+
+    def functions_named(self, prefix: str) -> dict:
+        """The residual, Newton-matrix and output Functions named ``<prefix><function>``.
+
+        Inputs ``(t, x, xd, p, u)`` (+ ``cj`` for newton): the generated C's signature.
+        """
+        s = self._symbolic
+        args, names = [s["t"], s["x"], s["xd"], s["p"], s["u"]], ["t", "x", "xd", "p", "u"]
+        return {
+            "residual": ca.Function(f"{prefix}residual", args, [s["F"]], names, ["F"]),
+            "newton": ca.Function(f"{prefix}newton", args + [s["cj"]], [s["J"]], names + ["cj"], ["J"]),
+            "outputs": ca.Function(f"{prefix}outputs", args, [s["y"]], names, ["y"]),
+        }
 
     # -- layout helpers ------------------------------------------------------
     @staticmethod
@@ -249,6 +260,27 @@ class Model:
         """The same spec with motors (``"motor"``) or ideal torques (``"ideal"``)."""
         return Model(self.spec.with_mode(mode))
 
+    def compile(self, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None):
+        """Generate C, compile it with the runtime (content-hashed cache) and load it.
+
+        Parameters
+        ----------
+        rebuild : {"auto", "always", "never"}
+            ``auto``: reuse a cached library with the same key; ``never``: fail with
+            CompileError rather than compile.
+        cache_dir : path, optional
+            Default ``$EMDYN_CACHE``, else the platform's user cache folder.
+
+        Returns
+        -------
+        emdyn.simulate.Simulator
+        """
+        from emdyn.codegen.build import build_model
+        from emdyn.simulate import Simulator
+
+        generated, build = build_model(self, rebuild=rebuild, cache_dir=cache_dir, flags=flags, compiler=compiler)
+        return Simulator(self, generated, build)
+
     def parameter_vector(self, overrides=None) -> np.ndarray:
         """Nominal ``p`` with ``overrides`` ({name: SI value}) applied."""
         return self.parameters.vector(overrides)
@@ -259,8 +291,8 @@ class Model:
 
     def breakpoints(self, t_end: float) -> tuple:
         """Sorted input discontinuity times in (0, t_end) the integrator restarts at."""
-        times = sorted({float(b) for i in self.inputs for b in i.signal.breakpoints() if 0 < b < t_end})
-        return tuple(times)
+        times = {float(b) for i in self.inputs for b in i.signal.breakpoints(window=(0.0, t_end))}
+        return tuple(sorted(b for b in times if 0 < b < t_end))
 
     def initial_state(self, params=None, x0=None) -> tuple[np.ndarray, np.ndarray]:
         """Consistent ``(x0, xd0)`` at t = 0 from the spec's q0, qd0 and zero currents.

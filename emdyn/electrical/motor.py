@@ -9,6 +9,11 @@ motor on joint k with gear ratio N, motor speed ``w = N q'_k``::
 The current ``I`` is a differential state; the seed's armature charge (``I = qbar'``) is
 not carried because nothing depends on it, so it can never enter the error test.
 
+Outputs: ``<motor>.torque`` is the generated (electromagnetic) torque referred to the
+joint, ``N Kb I`` -- the seed's "generated torque" (Fig. 3, 6), in ideal mode exactly
+the requested torque; ``<motor>.shaft_torque`` is what reaches the joint after friction
+and the rotor's inertia.
+
 Sign convention: a positive current produces a positive motor torque, which drives the
 joint's coordinate positive for positive N.
 
@@ -115,7 +120,9 @@ class MotorTerms:
     Attributes
     ----------
     joint_force : SX
-        Generalized force on the driven joint [N m or N] (0 when the joint is locked).
+        Generalized force on the driven joint [N m or N] (0 when the joint is locked):
+        the shaft torque, i.e. the generated torque ``N Kb I`` less friction and the
+        rotor's inertial reaction ``N^2 J q''``.
     rows : list of SX
         Circuit residual rows (empty in ideal mode).
     outputs : dict of name -> (SX, unit)
@@ -140,22 +147,25 @@ def motor_terms(motor, s: MotorSymbols, mode: str, qd, qdd, current, current_rat
         v_t = s.Ra * i_cmd + s.Ka * w
         outputs = {
             f"{name}.i": (i_cmd, "A"), f"{name}.v": (v_t, "V"), f"{name}.vin": (vin, "V"),
-            f"{name}.torque": (torque, "N*m"), f"{name}.power": (v_t * i_cmd, "W"),
+            f"{name}.torque": (torque, "N*m"), f"{name}.shaft_torque": (torque, "N*m"),
+            f"{name}.power": (v_t * i_cmd, "W"),
             f"{name}.loss_resistive": (s.Ra * i_cmd**2, "W"), f"{name}.loss_mechanical": (0 * w, "W"),
         }
         return MotorTerms(0 if locked else torque, [], outputs, 0, 0)
     friction = s.b * w + s.tau_c * ca.tanh(w / s.w_s)
-    torque = s.N * (s.Kb * current - friction) - s.N**2 * s.J * qdd
+    generated = s.N * s.Kb * current
+    shaft = generated - s.N * friction - s.N**2 * s.J * qdd
     u, v_t = driver_output(motor, s, vin, current)
     row = s.La * current_rate + s.Ra * current + s.Ka * w - v_t
     outputs = {
         f"{name}.i": (current, "A"), f"{name}.v": (v_t, "V"), f"{name}.vin": (vin, "V"),
-        f"{name}.torque": (torque, "N*m"), f"{name}.power": (v_t * current, "W"),
+        f"{name}.torque": (generated, "N*m"), f"{name}.shaft_torque": (shaft, "N*m"),
+        f"{name}.power": (v_t * current, "W"),
         f"{name}.loss_resistive": (s.Ra * current**2, "W"),
         f"{name}.loss_mechanical": (friction * w, "W"),
         f"{name}.emf_mismatch": ((s.Ka - s.Kb) * w * current, "W"),
     }
     if motor.driver.type == "current_feedback":
         outputs[f"{name}.amplifier"] = (u, "V")
-    return MotorTerms(0 if locked else torque, [row], outputs,
+    return MotorTerms(0 if locked else shaft, [row], outputs,
                       0.5 * s.J * w**2, 0.5 * s.La * current**2)

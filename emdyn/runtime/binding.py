@@ -1,0 +1,132 @@
+"""ctypes mirror of the C runtime's structs and entry points (bdf.h, signals.h, simulate.h).
+
+One call per simulation: :func:`run` fills numpy arrays through ``emdyn_simulate_ex``.
+The structs here must match the C headers field for field; ``tests/test_simulate.py``
+checks them against the compiled library's ``sizeof``.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+from dataclasses import dataclass
+
+import numpy as np
+
+_dp = C.POINTER(C.c_double)
+_ip = C.POINTER(C.c_int)
+
+#: Status codes of bdf_solve (bdf.h), stable values.
+STATUS_NAMES = ("BDF_SUCCESS", "BDF_TOO_MUCH_WORK", "BDF_STEP_TOO_SMALL", "BDF_ERR_TEST_FAILURE",
+                "BDF_CONV_FAILURE", "BDF_SINGULAR", "BDF_CALLBACK_FAILURE", "BDF_INIT_FAILURE",
+                "BDF_BAD_INPUT", "BDF_NO_MEMORY")
+MSG_LEN = 1024
+
+
+class BdfOptions(C.Structure):
+    _fields_ = [("rtol", C.c_double), ("atol", _dp), ("h_init", C.c_double), ("h_max", C.c_double),
+                ("h_min", C.c_double), ("max_order", C.c_int), ("fixed_order", C.c_int),
+                ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", _dp),
+                ("n_tstops", C.c_int), ("skip_init", C.c_int)]
+
+
+class BdfStats(C.Structure):
+    _fields_ = [("steps", C.c_long), ("residual_evals", C.c_long), ("newton_evals", C.c_long),
+                ("factorizations", C.c_long), ("newton_iters", C.c_long), ("error_test_failures", C.c_long),
+                ("newton_failures", C.c_long), ("restarts", C.c_long), ("t_reached", C.c_double),
+                ("h_last", C.c_double), ("order_last", C.c_int)]
+
+
+class Signal(C.Structure):
+    _fields_ = [("kind", C.c_int), ("interpolation", C.c_int), ("n_points", C.c_int), ("times", _dp),
+                ("values", _dp), ("n_ops", C.c_int), ("ops", _ip), ("consts", _dp), ("max_stack", C.c_int)]
+
+
+PROGRESS_FN = C.CFUNCTYPE(None, C.c_void_p, C.c_double)
+
+
+class Hooks(C.Structure):
+    _fields_ = [("measure_time", C.c_int), ("model_seconds", C.c_double), ("total_seconds", C.c_double),
+                ("progress", PROGRESS_FN), ("progress_user", C.c_void_p), ("progress_interval", C.c_double)]
+
+
+def _array(values, ctype):
+    arr = (ctype * max(len(values), 1))(*values)
+    return arr
+
+
+class EncodedSignals:
+    """Signals as C structs, with their data kept alive as long as this object."""
+
+    def __init__(self, signals):
+        self._keep = []
+        self.structs = []
+        for sig in signals:
+            d = sig.encode()
+            times, values = _array(d["times"], C.c_double), _array(d["values"], C.c_double)
+            ops, consts = _array(d["ops"], C.c_int), _array(d["consts"], C.c_double)
+            s = Signal(d["kind"], d["interpolation"], d["n_points"], C.cast(times, _dp), C.cast(values, _dp),
+                       d["n_ops"], C.cast(ops, _ip), C.cast(consts, _dp), d["max_stack"])
+            self._keep += [times, values, ops, consts]
+            self.structs.append(s)
+        self.pointers = (C.POINTER(Signal) * max(len(self.structs), 1))(*[C.pointer(s) for s in self.structs])
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """Raw arrays of one C run."""
+
+    status: int
+    message: str
+    n_done: int
+    x: np.ndarray
+    xd: np.ndarray
+    y: np.ndarray
+    stats: dict
+    model_seconds: float
+    total_seconds: float
+
+
+class Library:
+    """A loaded model library: its descriptor and the simulate entry point."""
+
+    def __init__(self, path, descriptor: str):
+        self.path = str(path)
+        self.lib = C.CDLL(self.path)
+        self.descriptor = C.addressof(C.c_byte.in_dll(self.lib, descriptor))
+        fn = self.lib.emdyn_simulate_ex
+        fn.restype = C.c_int
+        fn.argtypes = [C.c_void_p, _dp, C.c_void_p, C.POINTER(BdfOptions), C.c_double, _dp, _dp,
+                       C.c_int, _dp, _dp, _dp, _dp, C.POINTER(C.c_int), C.POINTER(BdfStats),
+                       C.c_char_p, C.c_int, C.POINTER(Hooks)]
+        self._simulate = fn
+
+    def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
+            max_order=5, max_steps=500000, skip_init=False, ny, measure_time=False, progress=None,
+            progress_interval=0.0) -> RunOutput:
+        """Integrate once in C; see simulate.h for the meaning of every argument."""
+        nx = len(x0)
+        n_out = len(t_out)
+        p = np.ascontiguousarray(p, dtype=float)
+        x = np.array(x0, dtype=float)
+        xd = np.array(xd0, dtype=float)
+        t_out = np.ascontiguousarray(t_out, dtype=float)
+        atol = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, dtype=float), (nx,)))
+        tstops = np.ascontiguousarray(tstops, dtype=float)
+        x_out = np.full((n_out, nx), np.nan)
+        xd_out = np.full((n_out, nx), np.nan)
+        y_out = np.full((n_out, ny), np.nan)
+        enc = EncodedSignals(signals)
+        ptr = lambda a: a.ctypes.data_as(_dp)  # noqa: E731
+        opt = BdfOptions(rtol, ptr(atol), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
+                         ptr(tstops) if len(tstops) else None, len(tstops), int(skip_init))
+        stats = BdfStats()
+        n_done = C.c_int(0)
+        msg = C.create_string_buffer(MSG_LEN)
+        cb = PROGRESS_FN(lambda _user, t: progress(t)) if progress else PROGRESS_FN()
+        hooks = Hooks(int(measure_time), 0.0, 0.0, cb, None, float(progress_interval) if progress else 0.0)
+        status = self._simulate(self.descriptor, ptr(p), C.cast(enc.pointers, C.c_void_p), C.byref(opt), t0,
+                                ptr(x), ptr(xd), n_out, ptr(t_out), ptr(x_out), ptr(xd_out), ptr(y_out),
+                                C.byref(n_done), C.byref(stats), msg, MSG_LEN, C.byref(hooks))
+        st = {name: getattr(stats, name) for name, _ in BdfStats._fields_}
+        return RunOutput(status, msg.value.decode("utf-8", "replace"), n_done.value, x_out, xd_out, y_out, st,
+                         hooks.model_seconds, hooks.total_seconds)

@@ -1,0 +1,58 @@
+/*
+ * emdyn_model.h -- what a generated model exposes to the runtime.
+ *
+ * A generated model is CasADi C code for three functions of (t, x, xd, p, u):
+ *   residual -> F (nx)          the DAE F(t, x, xd, p, u) = 0
+ *   newton   -> J (nx x nx)     dF/dx + cj dF/dxd (extra input cj), CasADi sparse
+ *   outputs  -> y (ny)          named signals
+ * plus a descriptor (emdyn_model) with sizes, names, defaults and the spec's own
+ * input signals, emitted beside it by emdyn.codegen.
+ *
+ * C99. The typedefs below match CasADi's generated interface with
+ * casadi_real = double and casadi_int = long long int.
+ */
+#ifndef EMDYN_MODEL_H
+#define EMDYN_MODEL_H
+
+#include "signals.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef long long int emdyn_int;
+
+typedef int (*emdyn_eval_fn)(const double **arg, double **res, emdyn_int *iw, double *w, int mem);
+typedef int (*emdyn_work_fn)(emdyn_int *sz_arg, emdyn_int *sz_res, emdyn_int *sz_iw, emdyn_int *sz_w);
+typedef const emdyn_int *(*emdyn_sparsity_fn)(emdyn_int i);
+
+/* One CasADi-generated function: evaluation, work sizes, output sparsity. */
+typedef struct {
+    emdyn_eval_fn eval;
+    emdyn_work_fn work;
+    emdyn_sparsity_fn sparsity_out;
+} emdyn_function;
+
+typedef struct {
+    const char *name;          /* spec name */
+    int nx, np, nu, ny;
+    emdyn_function residual, newton, outputs;
+    const char *const *state_names;   /* nx */
+    const char *const *output_names;  /* ny */
+    const char *const *param_names;   /* np */
+    const char *const *input_names;   /* nu */
+    const double *p_default;          /* np nominal parameters */
+    const double *x0;                 /* nx consistent initial state */
+    const double *xd0;                /* nx its derivative */
+    const int *algebraic;             /* nx flags */
+    const int *error_mask;            /* nx flags */
+    const emdyn_signal *const *inputs;/* nu: the spec's input signals */
+    int n_breakpoints;                /* the spec inputs' discontinuity times */
+    const double *breakpoints;
+} emdyn_model;
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* EMDYN_MODEL_H */

@@ -1,0 +1,250 @@
+/*
+ * simulate.c -- a generated model driven by the BDF integrator (see simulate.h).
+ *
+ * Inputs: inside the segment [a, b] the integrator is on (bdf.h's contract), u(t)
+ * is evaluated with side = +1 at t == a and side = -1 for t > a, so the whole closed
+ * segment sees one smooth branch of every input, including its left limit at b.
+ *
+ * Newton matrix: CasADi returns it in compressed-column form; it is scattered into
+ * the integrator's dense column-major matrix (zeros written once per call).
+ */
+/* clock_gettime is POSIX, not C99; embedded builds without it define EMDYN_NO_CLOCK */
+#ifndef EMDYN_NO_CLOCK
+#define _POSIX_C_SOURCE 199309L
+#endif
+#include "simulate.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+/* Largest number of CasADi function arguments used (t, x, xd, p, u, cj). */
+#define N_ARGS 6
+
+typedef struct {
+    const emdyn_model *m;
+    const double *p;
+    const emdyn_signal *const *inputs;
+    double seg_begin;
+    double *u;          /* nu */
+    double *stack;      /* scratch for signal programs */
+    const double **arg; /* CasADi argument pointers */
+    double **res;
+    emdyn_int *iw;
+    double *w;
+    double *jac_nz;     /* nonzeros of the Newton matrix */
+    emdyn_hooks *hooks; /* NULL or instrumentation */
+    double next_report; /* next progress time */
+} sim_ctx;
+
+static double now_seconds(void)
+{
+#ifdef EMDYN_NO_CLOCK
+    return (double)clock() / (double)CLOCKS_PER_SEC;
+#else
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+#endif
+}
+
+static void eval_inputs(sim_ctx *c, double t, int side)
+{
+    int k;
+    for (k = 0; k < c->m->nu; ++k)
+        c->u[k] = emdyn_signal_eval(c->inputs[k], t, side, c->stack);
+}
+
+static int call(sim_ctx *c, const emdyn_function *f, double t, const double *x, const double *xd,
+                const double *cj, double *out)
+{
+    static const double zero = 0.0;
+    int status;
+    double t0 = 0.0;
+    c->arg[0] = &t;
+    c->arg[1] = x;
+    c->arg[2] = xd;
+    c->arg[3] = c->p;
+    c->arg[4] = c->u;
+    c->arg[5] = cj ? cj : &zero;
+    c->res[0] = out;
+    if (c->hooks && c->hooks->measure_time) t0 = now_seconds();
+    status = f->eval(c->arg, c->res, c->iw, c->w, 0);
+    if (c->hooks && c->hooks->measure_time) c->hooks->model_seconds += now_seconds() - t0;
+    return status;
+}
+
+static int input_side(const sim_ctx *c, double t)
+{
+    return t <= c->seg_begin ? 1 : -1;
+}
+
+static int cb_residual(void *user, double t, const double *x, const double *xd, double *F)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    if (c->hooks && c->hooks->progress && t >= c->next_report) {
+        c->hooks->progress(c->hooks->progress_user, t);
+        while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
+    }
+    eval_inputs(c, t, input_side(c, t));
+    return call(c, &c->m->residual, t, x, xd, NULL, F);
+}
+
+static int cb_newton(void *user, double t, const double *x, const double *xd, double cj, double *J)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    const emdyn_int *sp = c->m->newton.sparsity_out(0);
+    emdyn_int n = sp[0], ncol = sp[1];
+    const emdyn_int *colind = sp + 2, *row = sp + 2 + ncol + 1;
+    double *nz = c->jac_nz;
+    emdyn_int j, k;
+    int status;
+    eval_inputs(c, t, input_side(c, t));
+    status = call(c, &c->m->newton, t, x, xd, &cj, nz);
+    if (status) return status;
+    memset(J, 0, sizeof(double) * (size_t)(n * ncol));
+    for (j = 0; j < ncol; ++j)
+        for (k = colind[j]; k < colind[j + 1]; ++k)
+            J[row[k] + j * n] = nz[k];
+    return 0;
+}
+
+static void cb_segment(void *user, double t_begin, double t_end)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    (void)t_end;
+    c->seg_begin = t_begin;
+}
+
+static void work_size(const emdyn_function *f, emdyn_int *sz_arg, emdyn_int *sz_res, emdyn_int *sz_iw,
+                      emdyn_int *sz_w)
+{
+    emdyn_int a = 0, r = 0, i = 0, w = 0;
+    f->work(&a, &r, &i, &w);
+    if (a > *sz_arg) *sz_arg = a;
+    if (r > *sz_res) *sz_res = r;
+    if (i > *sz_iw) *sz_iw = i;
+    if (w > *sz_w) *sz_w = w;
+}
+
+static int max_stack(const emdyn_model *m, const emdyn_signal *const *inputs)
+{
+    int k, s = 1;
+    for (k = 0; k < m->nu; ++k)
+        if (inputs[k]->kind == EMDYN_SIGNAL_PROGRAM && inputs[k]->max_stack > s) s = inputs[k]->max_stack;
+    return s;
+}
+
+/* Allocates the context's buffers; returns 0 or BDF_NO_MEMORY. */
+static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emdyn_signal *const *inputs)
+{
+    emdyn_int sz_arg = N_ARGS, sz_res = 1, sz_iw = 0, sz_w = 0;
+    const emdyn_int *sp = m->newton.sparsity_out(0);
+    emdyn_int nnz = sp[2 + sp[1]];
+    memset(c, 0, sizeof *c);
+    c->m = m;
+    c->p = p ? p : m->p_default;
+    c->inputs = inputs ? inputs : m->inputs;
+    work_size(&m->residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    work_size(&m->newton, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    work_size(&m->outputs, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    c->u = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
+    c->stack = (double *)calloc((size_t)max_stack(m, c->inputs), sizeof(double));
+    c->arg = (const double **)calloc((size_t)sz_arg, sizeof(double *));
+    c->res = (double **)calloc((size_t)sz_res, sizeof(double *));
+    c->iw = (emdyn_int *)calloc((size_t)(sz_iw > 0 ? sz_iw : 1), sizeof(emdyn_int));
+    c->w = (double *)calloc((size_t)(sz_w > 0 ? sz_w : 1), sizeof(double));
+    c->jac_nz = (double *)calloc((size_t)(nnz > 0 ? nnz : 1), sizeof(double));
+    if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz) return BDF_NO_MEMORY;
+    return 0;
+}
+
+static void ctx_free(sim_ctx *c)
+{
+    free(c->jac_nz);
+    free(c->u);
+    free(c->stack);
+    free((void *)c->arg);
+    free(c->res);
+    free(c->iw);
+    free(c->w);
+}
+
+static int outputs_at(sim_ctx *c, double t, int side, const double *x, const double *xd, double *y)
+{
+    eval_inputs(c, t, side);
+    return call(c, &c->m->outputs, t, x, xd, NULL, y);
+}
+
+int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                       double t, int side, const double *x, const double *xd, double *y)
+{
+    sim_ctx c;
+    int status = ctx_init(&c, m, p, inputs);
+    if (status == 0) status = outputs_at(&c, t, side, x, xd, y);
+    ctx_free(&c);
+    return status;
+}
+
+int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                      const bdf_options *opt, double t0, double *x, double *xd,
+                      int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,
+                      int *n_done, bdf_stats *stats, char *msg, int msg_len, emdyn_hooks *hooks)
+{
+    sim_ctx c;
+    bdf_problem prob;
+    double *xd_buf = xd_out;
+    int status, k;
+    double t_start = 0.0;
+    *n_done = 0;
+    status = ctx_init(&c, m, p, inputs);
+    if (status) {
+        ctx_free(&c);
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "out of memory allocating model work space");
+        return status;
+    }
+    c.hooks = hooks;
+    c.seg_begin = t0;
+    if (hooks) {
+        hooks->model_seconds = 0.0;
+        t_start = now_seconds();
+        c.next_report = t0;
+        if (hooks->progress && !(hooks->progress_interval > 0.0)) c.hooks->progress = NULL;
+    }
+    if (!xd_buf && y_out) xd_buf = (double *)calloc((size_t)n_out * (size_t)m->nx, sizeof(double));
+    prob.n = m->nx;
+    prob.residual = cb_residual;
+    prob.newton = cb_newton;
+    prob.segment = cb_segment;
+    prob.user = &c;
+    prob.algebraic = m->algebraic;
+    prob.error_mask = m->error_mask;
+    status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, n_done, stats, msg, msg_len);
+    if (hooks) hooks->total_seconds = now_seconds() - t_start;
+    if (y_out && xd_buf) {
+        /* outputs at interior breakpoints report the left limit, as the states do */
+        for (k = 0; k < *n_done; ++k) {
+            int side = 1, b;
+            for (b = 0; b < opt->n_tstops; ++b)
+                if (opt->tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
+            if (outputs_at(&c, t_out[k], side, x_out + (size_t)k * (size_t)m->nx,
+                           xd_buf + (size_t)k * (size_t)m->nx, y_out + (size_t)k * (size_t)m->ny)) {
+                for (b = 0; b < m->ny; ++b) y_out[(size_t)k * (size_t)m->ny + (size_t)b] = NAN;
+            }
+        }
+    }
+    if (xd_buf != xd_out) free(xd_buf);
+    ctx_free(&c);
+    return status;
+}
+
+int emdyn_simulate(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                   const bdf_options *opt, double t0, double *x, double *xd,
+                   int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,
+                   int *n_done, bdf_stats *stats, char *msg, int msg_len)
+{
+    return emdyn_simulate_ex(m, p, inputs, opt, t0, x, xd, n_out, t_out, x_out, xd_out, y_out,
+                             n_done, stats, msg, msg_len, NULL);
+}

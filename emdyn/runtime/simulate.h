@@ -1,0 +1,62 @@
+/*
+ * simulate.h -- one whole simulation of a generated model, in C.
+ *
+ * Binds a generated emdyn_model to the BDF integrator: evaluates the driver inputs
+ * u(t) from signals on the current segment's smooth branch, calls the CasADi
+ * residual, scatters the sparse Newton matrix into the integrator's dense one, and
+ * after integration evaluates the named outputs at every output time. Python calls
+ * emdyn_simulate once per simulation; so does the standalone main.c.
+ */
+#ifndef EMDYN_SIMULATE_H
+#define EMDYN_SIMULATE_H
+
+#include "bdf.h"
+#include "emdyn_model.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/*
+ * Integrate model m from t0 over the n_out times t_out.
+ *   p        np parameters (NULL: m->p_default)
+ *   inputs   nu signals (NULL: m->inputs)
+ *   opt      integrator options; its tstops should hold the inputs' breakpoints
+ *   x, xd    in: initial state (and derivative guess); out: state reached
+ *   x_out    n_out*nx, xd_out n_out*nx (may be NULL), y_out n_out*ny (may be NULL)
+ *   n_done   outputs written, valid on failure too
+ * Returns a bdf_status; msg names time and reason on failure.
+ */
+int emdyn_simulate(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                   const bdf_options *opt, double t0, double *x, double *xd,
+                   int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,
+                   int *n_done, bdf_stats *stats, char *msg, int msg_len);
+
+/* Evaluate the outputs y (ny) at one point; returns 0 on success. */
+int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                       double t, int side, const double *x, const double *xd, double *y);
+
+/* Optional instrumentation of one run. */
+typedef void (*emdyn_progress_fn)(void *user, double t);
+
+typedef struct {
+    int measure_time;          /* 1: fill model_seconds / total_seconds (two clock reads
+                                  per model call; for benchmarks) */
+    double model_seconds;      /* out: wall time inside generated residual/Newton code */
+    double total_seconds;      /* out: wall time of the whole integration */
+    emdyn_progress_fn progress;/* may be NULL: called as t passes each progress_interval */
+    void *progress_user;
+    double progress_interval;  /* [s] of simulated time */
+} emdyn_hooks;
+
+/* emdyn_simulate with instrumentation (hooks may be NULL). */
+int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                      const bdf_options *opt, double t0, double *x, double *xd,
+                      int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,
+                      int *n_done, bdf_stats *stats, char *msg, int msg_len, emdyn_hooks *hooks);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* EMDYN_SIMULATE_H */

@@ -1,0 +1,177 @@
+"""The compiled simulator of a model: one C call per simulation.
+
+``sim = model.compile()`` generates the model's C, compiles it with the runtime
+(cached by content) and loads it; ``sim.simulate(...)`` integrates in C and returns a
+:class:`~emdyn.result.Result`. Parameters and inputs are runtime data of the compiled
+code: overriding them never recompiles.
+
+Defaults (documented, not hidden): ``rtol = 1e-6``; ``atol = DEFAULT_ATOL`` in each
+state's SI unit; 1001 equally spaced output times when neither ``dt`` nor ``t_eval`` is
+given.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from numbers import Real
+
+import numpy as np
+
+from emdyn.electrical import signals as sig
+from emdyn.errors import SimulationError
+from emdyn.result import Result, SolverInfo
+from emdyn.runtime.binding import STATUS_NAMES, Library
+
+DEFAULT_RTOL = 1e-6
+#: Absolute tolerance [SI unit of each state: rad, m, rad/s, m/s, A].
+DEFAULT_ATOL = 1e-8
+DEFAULT_N_OUT = 1001
+#: A terminal progress line appears only for runs longer than this [s of wall time].
+PROGRESS_AFTER = 1.0
+PROGRESS_STEPS = 100
+
+
+def as_signal(value) -> sig.Signal:
+    """An input override as a signal: a Signal, a number (constant), an expression of
+    ``t`` (text), or ``(times, values)`` (linear table)."""
+    if isinstance(value, sig.Signal):
+        return value
+    if isinstance(value, Real):
+        return sig.constant(float(value))
+    if isinstance(value, str):
+        return sig.ExpressionSignal(value)
+    if isinstance(value, (tuple, list)) and len(value) == 2:
+        return sig.TableSignal(tuple(map(float, value[0])), tuple(map(float, value[1])), "linear")
+    raise TypeError(f"an input is a Signal, a number, an expression string or (times, values); got "
+                    f"{type(value).__name__}")
+
+
+class Simulator:
+    """A model compiled to C, ready to simulate. Read-only; cheap to call repeatedly.
+
+    Attributes
+    ----------
+    model : emdyn.model.Model
+    generated : GeneratedModel
+        The emitted C (file name -> text).
+    build : BuildResult
+        Library path, cache key, whether it was a cache hit, compile time.
+    """
+
+    def __init__(self, model, generated, build):
+        self.model = model
+        self.generated = generated
+        self.build = build
+        self._lib = Library(build.path, generated.descriptor)
+
+    def _signals(self, inputs):
+        names = [i.name for i in self.model.inputs]
+        signals = [i.signal for i in self.model.inputs]
+        for key, value in (inputs or {}).items():
+            name = key if key in names else f"{key}.vin"
+            if name not in names:
+                raise KeyError(f"unknown input '{key}'; inputs are {names}")
+            signals[names.index(name)] = as_signal(value)
+        return signals
+
+    def simulate(self, t_end: float, dt: float | None = None, *, t_eval=None, rtol: float = DEFAULT_RTOL,
+                 atol=DEFAULT_ATOL, x0=None, params=None, inputs=None, max_step: float = 0.0,
+                 min_step: float = 0.0, first_step: float = 0.0, max_order: int = 5, max_steps: int = 500000,
+                 progress: bool | None = None, measure_time: bool = False) -> Result:
+        """Integrate from t = 0 to ``t_end`` [s].
+
+        Parameters
+        ----------
+        t_end : float
+            Final time [s].
+        dt : float, optional
+            Output spacing [s]; or give ``t_eval`` (increasing times in [0, t_end]).
+        rtol : float
+            Relative tolerance of the local error test.
+        atol : float or array
+            Absolute tolerance per state [SI].
+        x0 : array, optional
+            Initial state (default: the spec's q0, qd0, zero currents).
+        params : dict, optional
+            ``{parameter name: SI value}``; short names such as ``m1.gear`` work.
+        inputs : dict, optional
+            ``{"m1": value}`` or ``{"m1.vin": value}``, value as for :func:`as_signal`.
+        max_step, min_step, first_step : float
+            Step limits [s]; 0 = automatic.
+        max_order : int
+            Highest BDF order (1-5).
+        max_steps : int
+            Budget of accepted steps.
+        progress : bool, optional
+            Progress on stderr; default: when stderr is a terminal and the run is long.
+        measure_time : bool
+            Measure the wall time spent inside generated model code (benchmarks).
+
+        Raises
+        ------
+        SimulationError
+            When the integrator fails: says when and why, ``.result`` holds the
+            trajectory up to then.
+        """
+        model = self.model
+        if not t_end > 0:
+            raise ValueError(f"`t_end` must be > 0, got {t_end!r}")
+        if t_eval is not None:
+            t_out = np.asarray(t_eval, dtype=float).ravel()
+        elif dt is not None:
+            if not dt > 0:
+                raise ValueError(f"`dt` must be > 0, got {dt!r}")
+            t_out = np.arange(0.0, t_end + 0.5 * dt, dt)
+            t_out[-1] = min(t_out[-1], t_end)
+        else:
+            t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
+        p = model.parameter_vector(params)
+        signals = self._signals(inputs)
+        x0v = model.default_x0() if x0 is None else np.asarray(x0, dtype=float)
+        if x0v.shape != (len(model.states),):
+            raise ValueError(f"`x0` must have {len(model.states)} entries {model.state_names}, got {x0v.shape}")
+        tstops = sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, float(t_out[-1])))
+                         if 0.0 < b < t_out[-1]})
+        show = sys.stderr.isatty() if progress is None else progress
+        reporter = _Progress(float(t_out[-1])) if show else None
+        run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=np.zeros_like(x0v), t_out=t_out,
+                            rtol=rtol, atol=atol, tstops=tstops, h_init=first_step, h_max=max_step,
+                            h_min=min_step, max_order=max_order, max_steps=max_steps, ny=len(model.output_names),
+                            measure_time=measure_time, progress=reporter,
+                            progress_interval=float(t_out[-1]) / PROGRESS_STEPS)
+        if reporter:
+            reporter.done()
+        n = run.n_done
+        info = SolverInfo(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
+                          run.message, float(rtol), tuple(np.broadcast_to(atol, (len(x0v),)).tolist()),
+                          run.stats, run.model_seconds, run.total_seconds)
+        result = Result(model.name, model.spec.mode, t_out[:n], model.state_names, run.x[:n], run.xd[:n],
+                        model.output_names, model.output_units, run.y[:n], info, complete=run.status == 0)
+        if run.status != 0:
+            t_fail = run.stats["t_reached"]
+            raise SimulationError(f"simulation of '{model.name}' failed: {info.status}: {run.message} "
+                                  f"({n} of {len(t_out)} output times computed; the partial result is "
+                                  f"attached as .result)", t=t_fail, reason=f"{info.status}: {run.message}",
+                                  result=result)
+        return result
+
+
+class _Progress:
+    """``t = 1.20 / 3.00 s (40 %)`` on stderr, only once a run has taken a while."""
+
+    def __init__(self, t_end: float):
+        self.t_end = t_end
+        self.start = time.monotonic()
+        self.shown = False
+
+    def __call__(self, t: float) -> None:
+        if time.monotonic() - self.start < PROGRESS_AFTER:
+            return
+        self.shown = True
+        sys.stderr.write(f"\r  t = {t:.4g} / {self.t_end:.4g} s ({100 * t / self.t_end:3.0f} %)")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
