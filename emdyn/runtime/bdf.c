@@ -1,0 +1,1097 @@
+/*
+ * bdf.c -- variable-order (1..5), variable-step BDF integrator for fully
+ * implicit DAEs F(t, x, xd) = 0 in fixed-leading-coefficient form.
+ *
+ * References (the formulas were re-derived from these texts; no code copied):
+ *   [BCP] K. E. Brenan, S. L. Campbell, L. R. Petzold, "Numerical Solution of
+ *         Initial-Value Problems in Differential-Algebraic Equations",
+ *         SIAM Classics 14, 1996, ch. 5 (the DASSL code).
+ *   [IDA] A. C. Hindmarsh, P. N. Brown, K. E. Grant, S. L. Lee, R. Serban,
+ *         D. E. Shumaker, C. S. Woodward, "SUNDIALS: Suite of nonlinear and
+ *         differential/algebraic equation solvers", ACM TOMS 31 (2005)
+ *         363-396; IDA user guide, "Mathematical considerations".
+ *
+ * Notation (0-based arrays, step n -> n+1 of size h, order k):
+ *   psi[i]   = t_{n+1} - t_{n-i}                      (i = 0..k)
+ *   alpha[i] = h / psi[i]
+ *   beta[i]  = prod_{j<i} psi_new[j] / psi_old[j]
+ *   sigma[i] = i! h^i / (psi[0] ... psi[i-1]) * ...   (recurrence below)
+ *   gamma[i] = gamma[i-1] + alpha[i-1] / h
+ *   phi[j]   modified divided differences of the solution history
+ *            (phi[0] = x_n, phi[j] ~ psi_0..psi_{j-1} [x_n,...,x_{n-j}])
+ * Predictor   x0  = sum_{j=0..k} beta_j phi_j,  xd0 = sum_{j=1..k} gamma_j beta_j phi_j
+ * Corrector   xd  = xd0 + cj (x - x0),  cj = -alpha_s/h,  alpha_s = -sum_{j=1..k} 1/j
+ *             solved by modified Newton with J = F_x + cj F_xd.
+ * Error test  ck * ||x - x0|| <= 1, ck = max(alpha_k, |alpha_k + alpha_s - alpha_0|),
+ *             alpha_0 = -sum_{j<k} alpha_j   [BCP 5.2, IDA].
+ * Order/step selection from the estimates at orders k-2..k+1 [BCP 5.2.?, IDA].
+ *
+ * Code layout follows scipy.integrate._ivp.bdf: named constants at the top,
+ * small static helpers, one driver.
+ */
+#include "bdf.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* ------------------------------------------------------------------ */
+/* Constants                                                           */
+/* ------------------------------------------------------------------ */
+#define MAX_ORDER BDF_MAX_ORDER
+#define UROUND DBL_EPSILON
+
+/* Newton corrector */
+#define NEWTON_MAXITER 4          /* corrector iterations per attempt */
+#define NEWTON_EPS 0.33           /* convergence: ss*|delta| <= NEWTON_EPS */
+#define NEWTON_RATE_MAX 0.9       /* divergence: rate > this fails */
+#define NEWTON_SS_FRESH 20.0      /* ss assumed right after a new matrix */
+#define NEWTON_ROUNDOFF 100.0     /* |delta| <= this*UROUND*|x0| converged */
+/* Refresh the Newton matrix when cj/cj_of_matrix leaves [MIN, MAX]. */
+#define CJ_RATIO_MIN 0.6
+#define CJ_RATIO_MAX (1.0 / 0.6)
+
+/* Failure limits within one step */
+#define MAX_ERR_FAILS 10
+#define MAX_CONV_FAILS 10
+
+/* Step size selection */
+#define ERR_SAFETY 2.0            /* aim at error 1/ERR_SAFETY */
+#define ERR_BIAS 1e-4
+#define H_GROW 2.0                /* after success: r >= H_GROW -> h *= H_GROW */
+#define H_SHRINK_MIN 0.5          /* after success: r <= 1 -> clip to [MIN, MAX] */
+#define H_SHRINK_MAX 0.9
+#define H_ERRFAIL_SAFETY 0.9      /* first error failure: r = 0.9 (..)^(-1/(k+1)) */
+#define H_ERRFAIL_MIN 0.25
+#define H_ERRFAIL_MAX 0.9
+#define H_FAIL_FACTOR 0.25        /* later error failures, all Newton failures */
+#define H_INIT_FRACTION 1e-3      /* h0 = this * segment length ... */
+#define H_INIT_XD_FACTOR 0.5      /* ... and h0 * |xd0|_wrms <= this */
+#define H_MIN_ROUNDOFF 4.0        /* automatic h_min = this*UROUND*max|t| */
+#define H_INIT_FLOOR 100.0        /* automatic h0 >= this * h_min */
+#define STOP_STRETCH 0.1          /* adaptive: stretch by <= 10 % to land */
+#define FIXED_STOP_TOL 1e-8       /* fixed step: land if within this*h */
+
+#define FIXED_RAMP_GROWTH 1.1     /* fixed step: startup growth per step */
+
+/* Consistent initialisation (damped Newton) */
+#define INIT_MAXITER 20
+#define INIT_TOL (0.01 * NEWTON_EPS)   /* on the scaled Newton step */
+#define INIT_LINESEARCH_MAX 12
+#define INIT_ARMIJO 1e-4
+
+/* ------------------------------------------------------------------ */
+/* Status table                                                        */
+/* ------------------------------------------------------------------ */
+static const char *const STATUS_NAMES[BDF_N_STATUS] = {
+    "BDF_SUCCESS", "BDF_TOO_MUCH_WORK", "BDF_STEP_TOO_SMALL",
+    "BDF_ERR_TEST_FAILURE", "BDF_CONV_FAILURE", "BDF_SINGULAR",
+    "BDF_CALLBACK_FAILURE", "BDF_INIT_FAILURE", "BDF_BAD_INPUT",
+    "BDF_NO_MEMORY"};
+
+static const char *const STATUS_MESSAGES[BDF_N_STATUS] = {
+    "success",
+    "too much work: max_steps reached",
+    "step size fell below h_min",
+    "local error test failed repeatedly",
+    "Newton iteration failed to converge repeatedly",
+    "Newton matrix singular",
+    "residual or newton callback failed (nonzero return or non-finite values)",
+    "consistent initialisation failed",
+    "bad input",
+    "out of memory"};
+
+const char *bdf_status_name(int status)
+{
+    if (status < 0 || status >= BDF_N_STATUS) return "BDF_UNKNOWN";
+    return STATUS_NAMES[status];
+}
+
+const char *bdf_status_message(int status)
+{
+    if (status < 0 || status >= BDF_N_STATUS) return "unknown status";
+    return STATUS_MESSAGES[status];
+}
+
+void bdf_default_options(bdf_options *opt)
+{
+    if (!opt) return;
+    memset(opt, 0, sizeof *opt);
+    opt->rtol = 1e-6;
+    opt->atol = NULL;
+    opt->h_init = 0.0;
+    opt->h_max = 0.0;
+    opt->h_min = 0.0;
+    opt->max_order = MAX_ORDER;
+    opt->fixed_order = 0;
+    opt->fixed_step = 0.0;
+    opt->max_steps = 500000;
+    opt->tstops = NULL;
+    opt->n_tstops = 0;
+    opt->skip_init = 0;
+}
+
+/* ------------------------------------------------------------------ */
+/* Work space                                                          */
+/* ------------------------------------------------------------------ */
+
+/* Outcome of one step attempt (or of the Newton solve inside it). */
+typedef enum {
+    TRY_OK = 0,
+    TRY_ERR_FAIL,     /* error test */
+    TRY_CONV_FAIL,    /* Newton did not converge */
+    TRY_RES_FAIL,     /* residual callback failed / non-finite */
+    TRY_JAC_FAIL,     /* newton callback failed / non-finite */
+    TRY_SINGULAR      /* zero pivot */
+} try_result;
+
+typedef struct {
+    double psi[MAX_ORDER + 1], alpha[MAX_ORDER + 1], beta[MAX_ORDER + 1];
+    double sigma[MAX_ORDER + 1], gamma[MAX_ORDER + 1];
+    double cj, ck;
+} bdf_coeffs;
+
+typedef struct {
+    int n;
+    const bdf_problem *prob;
+    const bdf_options *opt;
+    bdf_stats *st;
+
+    int *is_diff;        /* 1: differential (algebraic == 0) */
+    int *in_err;         /* 1: in error test */
+    int n_err;
+    int maxord;          /* effective max order (fixed_order if set) */
+    int fixed_order;     /* 0 or the fixed order */
+    double fixed_step;   /* 0 or H */
+    double hmax;         /* +inf if unlimited */
+
+    /* accepted history */
+    double *phi[MAX_ORDER + 2];
+    double psi[MAX_ORDER + 1];
+    double tn, hused;
+    int kused, ns, phase;
+    double *yn, *ypn;    /* accepted state at tn */
+    double *ewt;
+
+    /* proposal for the next attempt */
+    double h;
+    int k;
+
+    /* attempt */
+    bdf_coeffs c;
+    int ns_try;
+    double *y, *yp, *ypred, *yppred, *ee, *delta, *res, *tmp;
+
+    /* Newton matrix */
+    double *J, *J2;
+    int *piv;
+    double cj_jac, ss;
+    int jac_ok;
+    int singular_col;
+
+    /* error estimates of the last attempt */
+    double err_k, err_km1, terr_k, terr_km1, enorm_k;
+    int knew;
+
+    /* one block for all double arrays, one for ints */
+    double *dblock;
+    int *iblock;
+} bdf_work;
+
+/* ------------------------------------------------------------------ */
+/* Small pure helpers                                                  */
+/* ------------------------------------------------------------------ */
+static double dmin(double a, double b) { return a < b ? a : b; }
+static double dmax(double a, double b) { return a > b ? a : b; }
+
+static void format_msg(char *msg, int msg_len, const char *fmt, ...)
+{
+    va_list ap;
+    if (!msg || msg_len <= 0) return;
+    va_start(ap, fmt);
+    vsnprintf(msg, (size_t)msg_len, fmt, ap);
+    va_end(ap);
+}
+
+static int all_finite(int n, const double *v)
+{
+    int i;
+    for (i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* Weighted RMS norm over the components with mask[i] (mask NULL: all). */
+static double wrms(int n, const double *v, const double *w, const int *mask,
+                   int count)
+{
+    double s = 0.0;
+    int i;
+    if (count <= 0) return 0.0;
+    for (i = 0; i < n; i++) {
+        if (mask && !mask[i]) continue;
+        s += (v[i] * w[i]) * (v[i] * w[i]);
+    }
+    return sqrt(s / count);
+}
+
+static void set_weights(int n, double rtol, const double *atol, const double *y,
+                        double *ewt)
+{
+    int i;
+    for (i = 0; i < n; i++) ewt[i] = 1.0 / (rtol * fabs(y[i]) + atol[i]);
+}
+
+/* Dense LU with partial pivoting, column-major, in place.
+ * Returns 0, or j+1 if the pivot of column j is exactly zero / non-finite. */
+static int lu_factor(int n, double *a, int *piv)
+{
+    int i, j, k, p;
+    for (k = 0; k < n; k++) {
+        double *ck = a + (size_t)k * n, amax = fabs(ck[k]), pivot;
+        p = k;
+        for (i = k + 1; i < n; i++)
+            if (fabs(ck[i]) > amax) { amax = fabs(ck[i]); p = i; }
+        piv[k] = p;
+        if (amax == 0.0 || !isfinite(amax)) return k + 1;
+        if (p != k)
+            for (j = 0; j < n; j++) {
+                double *cj = a + (size_t)j * n, t = cj[k];
+                cj[k] = cj[p];
+                cj[p] = t;
+            }
+        pivot = ck[k];
+        for (i = k + 1; i < n; i++) ck[i] /= pivot;
+        for (j = k + 1; j < n; j++) {
+            double *cj = a + (size_t)j * n, akj = cj[k];
+            if (akj == 0.0) continue;
+            for (i = k + 1; i < n; i++) cj[i] -= ck[i] * akj;
+        }
+    }
+    return 0;
+}
+
+/* Solve A z = b with the factors of lu_factor; b overwritten by z. */
+static void lu_solve(int n, const double *lu, const int *piv, double *b)
+{
+    int i, k;
+    for (k = 0; k < n; k++) {
+        int p = piv[k];
+        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
+    }
+    for (k = 0; k < n; k++) {            /* L y = P b, unit diagonal */
+        const double *ck = lu + (size_t)k * n;
+        double bk = b[k];
+        if (bk == 0.0) continue;
+        for (i = k + 1; i < n; i++) b[i] -= ck[i] * bk;
+    }
+    for (k = n - 1; k >= 0; k--) {       /* U z = y */
+        const double *ck = lu + (size_t)k * n;
+        double bk;
+        b[k] /= ck[k];
+        bk = b[k];
+        if (bk == 0.0) continue;
+        for (i = 0; i < k; i++) b[i] -= ck[i] * bk;
+    }
+}
+
+/*
+ * BDF coefficients for a step of size h at order k, given the psi of the
+ * last accepted step (psi_old[0..k-1] must be valid).  The recurrences of
+ * [BCP 5.2.1]: psi_i(n+1) = psi_{i-1}(n) + h, alpha_i = h/psi_i,
+ * beta_i = beta_{i-1} psi_{i-1}(n+1)/psi_{i-1}(n), sigma_i = i sigma_{i-1} alpha_i,
+ * gamma_i = gamma_{i-1} + alpha_{i-1}/h.
+ */
+static void bdf_set_coeffs(int k, double h, const double *psi_old, bdf_coeffs *c)
+{
+    double next = h, alpha_s = 0.0, alpha_0 = 0.0;
+    int i;
+    c->alpha[0] = 1.0;
+    c->beta[0] = 1.0;
+    c->sigma[0] = 1.0;
+    c->gamma[0] = 0.0;
+    for (i = 1; i <= k; i++) {
+        double prev = psi_old[i - 1];          /* t_n - t_{n-i} ... */
+        c->psi[i - 1] = next;                  /* t_{n+1} - t_{n+1-i} */
+        c->beta[i] = c->beta[i - 1] * c->psi[i - 1] / prev;
+        next = prev + h;
+        c->alpha[i] = h / next;
+        c->sigma[i] = i * c->sigma[i - 1] * c->alpha[i];
+        c->gamma[i] = c->gamma[i - 1] + c->alpha[i - 1] / h;
+    }
+    c->psi[k] = next;
+    for (i = 0; i < k; i++) {
+        alpha_s -= 1.0 / (i + 1);
+        alpha_0 -= c->alpha[i];
+    }
+    c->cj = -alpha_s / h;
+    c->ck = dmax(fabs(c->alpha[k] + alpha_s - alpha_0), c->alpha[k]);
+}
+
+/* Predictor from the (beta-scaled) history. */
+static void bdf_predict(int n, int k, double *const *phi, const bdf_coeffs *c,
+                        double *ypred, double *yppred)
+{
+    int i, j;
+    for (i = 0; i < n; i++) {
+        double y = 0.0, yp = 0.0;
+        for (j = 0; j <= k; j++) {
+            double p = c->beta[j] * phi[j][i];
+            y += p;
+            yp += c->gamma[j] * p;
+        }
+        ypred[i] = y;
+        yppred[i] = yp;
+    }
+}
+
+/* Interpolating polynomial through the last kord+1 solution points. */
+static void bdf_interpolate(int n, int kord, double tn, const double *psi,
+                            double *const *phi, double t, double *yout,
+                            double *ypout)
+{
+    double delt = t - tn, c = 1.0, d = 0.0, gam = delt / psi[0];
+    int i, j;
+    for (i = 0; i < n; i++) {
+        yout[i] = phi[0][i];
+        if (ypout) ypout[i] = 0.0;
+    }
+    for (j = 1; j <= kord; j++) {
+        d = d * gam + c / psi[j - 1];
+        c = c * gam;
+        gam = (delt + psi[j - 1]) / psi[j];
+        for (i = 0; i < n; i++) {
+            yout[i] += c * phi[j][i];
+            if (ypout) ypout[i] += d * phi[j][i];
+        }
+    }
+}
+
+static const char *try_reason(try_result r)
+{
+    switch (r) {
+    case TRY_OK: return "no failure";
+    case TRY_ERR_FAIL: return "the local error test failed";
+    case TRY_CONV_FAIL: return "the Newton iteration did not converge";
+    case TRY_RES_FAIL:
+        return "the residual callback failed (nonzero return or non-finite F)";
+    case TRY_JAC_FAIL:
+        return "the newton callback failed (nonzero return or non-finite J)";
+    case TRY_SINGULAR: return "the Newton matrix was singular";
+    }
+    return "?";
+}
+
+static int status_of(try_result r)
+{
+    switch (r) {
+    case TRY_ERR_FAIL: return BDF_ERR_TEST_FAILURE;
+    case TRY_CONV_FAIL: return BDF_CONV_FAILURE;
+    case TRY_RES_FAIL:
+    case TRY_JAC_FAIL: return BDF_CALLBACK_FAILURE;
+    case TRY_SINGULAR: return BDF_SINGULAR;
+    default: return BDF_SUCCESS;
+    }
+}
+
+/* ------------------------------------------------------------------ */
+/* Callbacks with bookkeeping                                          */
+/* ------------------------------------------------------------------ */
+static int call_residual(bdf_work *w, double t, const double *y,
+                         const double *yp, double *F)
+{
+    int rc;
+    w->st->residual_evals++;
+    rc = w->prob->residual(w->prob->user, t, y, yp, F);
+    if (rc != 0 || !all_finite(w->n, F)) return 1;
+    return 0;
+}
+
+static int call_newton(bdf_work *w, double t, const double *y,
+                       const double *yp, double cj, double *J)
+{
+    int rc;
+    w->st->newton_evals++;
+    rc = w->prob->newton(w->prob->user, t, y, yp, cj, J);
+    if (rc != 0 || !all_finite(w->n * w->n, J)) return 1;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ */
+/* Consistent initialisation (IDA_YA_YDP_INIT)                         */
+/* ------------------------------------------------------------------ */
+
+/* Scaled norm of an init Newton step: x units for algebraic components,
+ * xd * tscale for differential ones. */
+static double init_norm(const bdf_work *w, const double *d, double tscale)
+{
+    double s = 0.0;
+    int i;
+    for (i = 0; i < w->n; i++) {
+        double v = d[i] * w->ewt[i] * (w->is_diff[i] ? tscale : 1.0);
+        s += v * v;
+    }
+    return sqrt(s / w->n);
+}
+
+/* Apply z + lam*d to (x, xd) into (xo, xdo). */
+static void init_apply(const bdf_work *w, const double *x, const double *xd,
+                       const double *d, double lam, double *xo, double *xdo)
+{
+    int i;
+    for (i = 0; i < w->n; i++) {
+        xo[i] = x[i];
+        xdo[i] = xd[i];
+        if (w->is_diff[i]) xdo[i] += lam * d[i];
+        else xo[i] += lam * d[i];
+    }
+}
+
+/* Solve F(t, x, xd) = 0 for xd (differential) and x (algebraic) in place.
+ * Returns BDF_SUCCESS or BDF_INIT_FAILURE with a message. */
+static int consistent_init(bdf_work *w, double t, double seglen, double *x,
+                           double *xd, char *msg, int msg_len)
+{
+    const int n = w->n;
+    double *F = w->res, *d = w->delta, *dt = w->ee, *xt = w->y, *xdt = w->yp;
+    double tscale = seglen > 0.0 ? H_INIT_FRACTION * seglen : H_INIT_FRACTION;
+    double dn = 0.0;
+    int it, i, j;
+
+    for (i = 0; i < n; i++)
+        if (!w->is_diff[i]) xd[i] = 0.0;
+    set_weights(n, w->opt->rtol, w->opt->atol, x, w->ewt);
+
+    if (call_residual(w, t, x, xd, F)) {
+        format_msg(msg, msg_len,
+                   "at t = %.10g s: consistent initialisation failed: the "
+                   "residual callback failed at the initial guess", t);
+        return BDF_INIT_FAILURE;
+    }
+    for (it = 0; it < INIT_MAXITER; it++) {
+        double lam = 1.0;
+        int ls, bad;
+        /* mixed Jacobian: dF/dxd columns (differential), dF/dx (algebraic) */
+        bad = call_newton(w, t, x, xd, 0.0, w->J);
+        if (!bad) bad = call_newton(w, t, x, xd, 1.0, w->J2);
+        if (bad) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: consistent initialisation failed: the "
+                       "newton callback failed (iteration %d)", t, it);
+            return BDF_INIT_FAILURE;
+        }
+        for (j = 0; j < n; j++) {
+            if (!w->is_diff[j]) continue;
+            for (i = 0; i < n; i++) {
+                size_t ij = (size_t)j * n + i;
+                w->J[ij] = w->J2[ij] - w->J[ij];
+            }
+        }
+        w->st->factorizations++;
+        j = lu_factor(n, w->J, w->piv);
+        if (j) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: consistent initialisation failed: the "
+                       "initialisation Jacobian (dF/dxd for differential, dF/dx "
+                       "for algebraic components) is singular at column %d "
+                       "(%s); index > 1 or wrong algebraic flags?",
+                       t, j - 1, w->is_diff[j - 1] ? "differential" : "algebraic");
+            w->jac_ok = 0;
+            return BDF_INIT_FAILURE;
+        }
+        w->st->newton_iters++;
+        for (i = 0; i < n; i++) d[i] = -F[i];
+        lu_solve(n, w->J, w->piv, d);
+        dn = init_norm(w, d, tscale);
+        if (!isfinite(dn)) break;
+        if (dn <= INIT_TOL) {
+            init_apply(w, x, xd, d, 1.0, x, xd);
+            return BDF_SUCCESS;
+        }
+        /* damped step: backtrack on the scaled Newton-step norm */
+        for (ls = 0; ls < INIT_LINESEARCH_MAX; ls++, lam *= 0.5) {
+            double dnt;
+            init_apply(w, x, xd, d, lam, xt, xdt);
+            if (call_residual(w, t, xt, xdt, w->tmp)) continue;
+            for (i = 0; i < n; i++) dt[i] = -w->tmp[i];
+            lu_solve(n, w->J, w->piv, dt);
+            dnt = init_norm(w, dt, tscale);
+            if (dnt <= (1.0 - INIT_ARMIJO * lam) * dn) break;
+        }
+        if (ls == INIT_LINESEARCH_MAX) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: consistent initialisation failed: "
+                       "line search failed in iteration %d (scaled Newton step "
+                       "%.3g)", t, it, dn);
+            return BDF_INIT_FAILURE;
+        }
+        memcpy(x, xt, (size_t)n * sizeof *x);
+        memcpy(xd, xdt, (size_t)n * sizeof *xd);
+        memcpy(F, w->tmp, (size_t)n * sizeof *F);
+    }
+    format_msg(msg, msg_len,
+               "at t = %.10g s: consistent initialisation failed: damped Newton "
+               "did not converge in %d iterations (last scaled step %.3g)",
+               t, INIT_MAXITER, dn);
+    return BDF_INIT_FAILURE;
+}
+
+/* ------------------------------------------------------------------ */
+/* One step attempt                                                    */
+/* ------------------------------------------------------------------ */
+
+/* Fresh Newton matrix at the predicted point. */
+static try_result newton_setup(bdf_work *w, double t)
+{
+    int col;
+    w->jac_ok = 0;
+    if (call_newton(w, t, w->ypred, w->yppred, w->c.cj, w->J)) return TRY_JAC_FAIL;
+    w->st->factorizations++;
+    col = lu_factor(w->n, w->J, w->piv);
+    if (col) {
+        w->singular_col = col - 1;
+        return TRY_SINGULAR;
+    }
+    w->cj_jac = w->c.cj;
+    w->ss = NEWTON_SS_FRESH;
+    w->jac_ok = 1;
+    return TRY_OK;
+}
+
+/* Modified Newton on G(y) = F(t, y, yppred + cj (y - ypred)) with the stored
+ * matrix; convergence-rate test as in [IDA]. */
+static try_result newton_iterate(bdf_work *w, double t)
+{
+    const int n = w->n;
+    const double cj = w->c.cj;
+    const double scale = (cj == w->cj_jac) ? 1.0 : 2.0 / (1.0 + cj / w->cj_jac);
+    double oldnrm = 0.0, pnorm;
+    int m, i;
+
+    memcpy(w->y, w->ypred, (size_t)n * sizeof(double));
+    memcpy(w->yp, w->yppred, (size_t)n * sizeof(double));
+    memset(w->ee, 0, (size_t)n * sizeof(double));
+    pnorm = wrms(n, w->ypred, w->ewt, NULL, n);
+
+    for (m = 0; m < NEWTON_MAXITER; m++) {
+        double delnrm;
+        if (call_residual(w, t, w->y, w->yp, w->res)) return TRY_RES_FAIL;
+        w->st->newton_iters++;
+        for (i = 0; i < n; i++) w->delta[i] = -w->res[i];
+        lu_solve(n, w->J, w->piv, w->delta);
+        for (i = 0; i < n; i++) {
+            double dl = scale * w->delta[i];
+            w->delta[i] = dl;
+            w->y[i] += dl;
+            w->ee[i] += dl;
+            w->yp[i] = w->yppred[i] + cj * w->ee[i];
+        }
+        delnrm = wrms(n, w->delta, w->ewt, NULL, n);
+        if (!isfinite(delnrm)) return TRY_CONV_FAIL;
+        if (delnrm <= NEWTON_ROUNDOFF * UROUND * pnorm) return TRY_OK;
+        if (m == 0) {
+            oldnrm = delnrm;
+        } else {
+            double rate = pow(delnrm / oldnrm, 1.0 / m);
+            if (rate > NEWTON_RATE_MAX) return TRY_CONV_FAIL;
+            w->ss = rate / (1.0 - rate);
+        }
+        if (w->ss * delnrm <= NEWTON_EPS) return TRY_OK;
+    }
+    return TRY_CONV_FAIL;
+}
+
+/* Corrector with the matrix-refresh rule: refresh if no valid matrix or cj
+ * moved outside [CJ_RATIO_MIN, CJ_RATIO_MAX] times the matrix's cj; if the
+ * iteration fails with an old matrix, refresh once and retry. */
+static try_result corrector(bdf_work *w, double t)
+{
+    int fresh = 0;
+    try_result r;
+    if (w->jac_ok) {
+        double ratio = w->c.cj / w->cj_jac;
+        if (ratio < CJ_RATIO_MIN || ratio > CJ_RATIO_MAX) w->jac_ok = 0;
+    }
+    for (;;) {
+        if (!w->jac_ok) {
+            r = newton_setup(w, t);
+            if (r != TRY_OK) return r;
+            fresh = 1;
+        }
+        r = newton_iterate(w, t);
+        if (r == TRY_OK) return r;
+        if (r == TRY_CONV_FAIL && !fresh) {
+            w->jac_ok = 0;
+            continue;
+        }
+        w->jac_ok = 0;
+        return r;
+    }
+}
+
+/* Local error estimates at orders k, k-1, k-2 ([BCP 5.2], [IDA]) and the
+ * order knew the error test suggests.  Returns TRY_ERR_FAIL or TRY_OK. */
+static try_result error_test(bdf_work *w)
+{
+    const int n = w->n, k = w->k;
+    const bdf_coeffs *c = &w->c;
+    int i;
+    w->enorm_k = wrms(n, w->ee, w->ewt, w->in_err, w->n_err);
+    w->err_k = c->sigma[k] * w->enorm_k;
+    w->terr_k = (k + 1) * w->err_k;
+    w->err_km1 = w->err_k;
+    w->terr_km1 = w->terr_k;
+    w->knew = k;
+    if (k > 1 && !w->fixed_order) {
+        double err_km2, terr_km2;
+        for (i = 0; i < n; i++) w->tmp[i] = c->beta[k] * w->phi[k][i] + w->ee[i];
+        w->err_km1 = c->sigma[k - 1] * wrms(n, w->tmp, w->ewt, w->in_err, w->n_err);
+        w->terr_km1 = k * w->err_km1;
+        if (k > 2) {
+            for (i = 0; i < n; i++) w->tmp[i] += c->beta[k - 1] * w->phi[k - 1][i];
+            err_km2 = c->sigma[k - 2] * wrms(n, w->tmp, w->ewt, w->in_err, w->n_err);
+            terr_km2 = (k - 1) * err_km2;
+            if (dmax(w->terr_km1, terr_km2) <= w->terr_k) w->knew = k - 1;
+        } else if (w->terr_km1 <= 0.5 * w->terr_k) {
+            w->knew = k - 1;
+        }
+    }
+    if (c->ck * w->enorm_k > 1.0) return TRY_ERR_FAIL;
+    return TRY_OK;
+}
+
+static try_result attempt_step(bdf_work *w, double t_new, double h)
+{
+    try_result r;
+    bdf_set_coeffs(w->k, h, w->psi, &w->c);
+    w->ns_try = (h == w->hused && w->k == w->kused)
+                    ? (w->ns + 1 < w->kused + 2 ? w->ns + 1 : w->kused + 2)
+                    : 1;
+    bdf_predict(w->n, w->k, w->phi, &w->c, w->ypred, w->yppred);
+    r = corrector(w, t_new);
+    if (r != TRY_OK) return r;
+    if (w->fixed_step > 0.0) return TRY_OK;
+    return error_test(w);
+}
+
+/* Accept the attempt: choose the next order and step ([BCP], [IDA]), then
+ * update the divided differences and the history. */
+static void complete_step(bdf_work *w, double t_new, double h)
+{
+    const int n = w->n, k = w->k;
+    const int kdiff = k - w->kused;
+    int i, j, knext = k;
+    double hnext = h;
+
+    if (w->fixed_step > 0.0) {
+        knext = k < w->maxord ? k + 1 : k;
+        hnext = dmin(FIXED_RAMP_GROWTH * h, w->fixed_step);
+    } else {
+        if (w->knew == k - 1 || k == w->maxord) w->phase = 1;
+        if (w->phase == 0) {
+            knext = k + 1;
+            hnext = H_GROW * h;
+        } else {
+            enum { UNSET, LOWER, MAINTAIN, RAISE } action = UNSET;
+            double err_knew = w->err_k, err_kp1 = 0.0, r;
+            if (w->fixed_order) {
+                action = k < w->maxord ? RAISE : MAINTAIN;
+                err_kp1 = w->err_k;
+            } else if (w->knew == k - 1) {
+                action = LOWER;
+            } else if (k == w->maxord || k + 1 >= w->ns_try || kdiff == 1) {
+                action = MAINTAIN;
+            } else {
+                double terr_kp1;
+                for (i = 0; i < n; i++) w->tmp[i] = w->ee[i] - w->phi[k + 1][i];
+                terr_kp1 = wrms(n, w->tmp, w->ewt, w->in_err, w->n_err);
+                err_kp1 = terr_kp1 / (k + 2);
+                if (k == 1) {
+                    action = terr_kp1 >= 0.5 * w->terr_k ? MAINTAIN : RAISE;
+                } else if (w->terr_km1 <= dmin(w->terr_k, terr_kp1)) {
+                    action = LOWER;
+                } else {
+                    action = terr_kp1 >= w->terr_k ? MAINTAIN : RAISE;
+                }
+            }
+            if (action == RAISE) { knext = k + 1; err_knew = err_kp1; }
+            else if (action == LOWER) { knext = k - 1; err_knew = w->err_km1; }
+            r = pow(ERR_SAFETY * err_knew + ERR_BIAS, -1.0 / (knext + 1));
+            if (r >= H_GROW) hnext = H_GROW * h;
+            else if (r <= 1.0) hnext = h * dmax(H_SHRINK_MIN, dmin(H_SHRINK_MAX, r));
+        }
+    }
+
+    /* divided differences: phi_j <- beta_j phi_j, then add the correction */
+    for (j = 1; j <= k; j++)
+        for (i = 0; i < n; i++) w->phi[j][i] *= w->c.beta[j];
+    memcpy(w->phi[k + 1], w->ee, (size_t)n * sizeof(double));
+    for (i = 0; i < n; i++) w->phi[k][i] += w->ee[i];
+    for (j = k - 1; j >= 0; j--)
+        for (i = 0; i < n; i++) w->phi[j][i] += w->phi[j + 1][i];
+
+    memcpy(w->psi, w->c.psi, sizeof w->psi);
+    w->ns = w->ns_try;
+    w->kused = k;
+    w->hused = h;
+    w->tn = t_new;
+    { double *s = w->yn; w->yn = w->y; w->y = s; }
+    { double *s = w->ypn; w->ypn = w->yp; w->yp = s; }
+    set_weights(n, w->opt->rtol, w->opt->atol, w->yn, w->ewt);
+
+    w->st->steps++;
+    w->st->t_reached = t_new;
+    w->st->h_last = h;
+    w->st->order_last = k;
+
+    w->k = knext;
+    w->h = hnext;
+}
+
+/* Reset the history at the start of a segment: order 1, step h0. */
+static void start_history(bdf_work *w, double t, double seglen, double hmin)
+{
+    const int n = w->n;
+    const bdf_options *opt = w->opt;
+    double h0;
+    int i;
+    set_weights(n, opt->rtol, opt->atol, w->yn, w->ewt);
+    if (w->fixed_step > 0.0) {
+        h0 = opt->h_init > 0.0 ? dmin(opt->h_init, w->fixed_step) : w->fixed_step;
+    } else if (opt->h_init > 0.0) {
+        h0 = opt->h_init;
+    } else {
+        double ypnorm = wrms(n, w->ypn, w->ewt, w->in_err, w->n_err);
+        h0 = H_INIT_FRACTION * seglen;
+        if (ypnorm * h0 > H_INIT_XD_FACTOR) h0 = H_INIT_XD_FACTOR / ypnorm;
+        /* a component through zero with tiny atol can make h0 absurdly small */
+        h0 = dmax(h0, H_INIT_FLOOR * hmin);
+    }
+    h0 = dmin(h0, w->hmax);
+    if (!(h0 > 0.0)) h0 = seglen > 0.0 ? seglen : 1.0;
+
+    for (i = 0; i < n; i++) {
+        w->phi[0][i] = w->yn[i];
+        w->phi[1][i] = h0 * w->ypn[i];
+    }
+    memset(w->psi, 0, sizeof w->psi);
+    w->psi[0] = h0;
+    w->tn = t;
+    w->hused = 0.0;
+    w->kused = 0;
+    w->ns = 0;
+    w->phase = 0;
+    w->k = 1;
+    w->h = h0;
+    w->jac_ok = 0;
+    w->ss = NEWTON_SS_FRESH;
+}
+
+/* ------------------------------------------------------------------ */
+/* Driver                                                              */
+/* ------------------------------------------------------------------ */
+
+static int check_input(const bdf_problem *prob, const bdf_options *opt,
+                       double t0, const double *x, const double *xd, int n_out,
+                       const double *t_out, const double *x_out, char *msg,
+                       int msg_len)
+{
+    int i, n;
+#define BAD(...) do { format_msg(msg, msg_len, "bad input: " __VA_ARGS__); \
+                      return BDF_BAD_INPUT; } while (0)
+    if (!prob) BAD("prob is NULL");
+    if (!opt) BAD("opt is NULL");
+    n = prob->n;
+    if (n <= 0) BAD("n = %d must be > 0", n);
+    if (!prob->residual) BAD("residual callback is NULL");
+    if (!prob->newton) BAD("newton callback is NULL");
+    if (!(opt->rtol > 0.0) || !isfinite(opt->rtol))
+        BAD("rtol = %g must be finite and > 0", opt->rtol);
+    if (!opt->atol) BAD("atol is NULL (n = %d entries required)", n);
+    for (i = 0; i < n; i++)
+        if (!(opt->atol[i] > 0.0) || !isfinite(opt->atol[i]))
+            BAD("atol[%d] = %g must be finite and > 0", i, opt->atol[i]);
+    if (opt->max_order < 1 || opt->max_order > MAX_ORDER)
+        BAD("max_order = %d must be in 1..%d", opt->max_order, MAX_ORDER);
+    if (opt->fixed_order < 0 || opt->fixed_order > opt->max_order)
+        BAD("fixed_order = %d must be 0 or in 1..max_order = %d",
+            opt->fixed_order, opt->max_order);
+    if (!(opt->h_init >= 0.0) || !isfinite(opt->h_init))
+        BAD("h_init = %g must be >= 0", opt->h_init);
+    if (!(opt->h_max >= 0.0) || !isfinite(opt->h_max))
+        BAD("h_max = %g must be >= 0", opt->h_max);
+    if (!(opt->h_min >= 0.0) || !isfinite(opt->h_min))
+        BAD("h_min = %g must be >= 0", opt->h_min);
+    if (opt->h_max > 0.0 && opt->h_min > opt->h_max)
+        BAD("h_min = %g > h_max = %g", opt->h_min, opt->h_max);
+    if (!(opt->fixed_step >= 0.0) || !isfinite(opt->fixed_step))
+        BAD("fixed_step = %g must be >= 0", opt->fixed_step);
+    if (opt->max_steps <= 0) BAD("max_steps = %ld must be > 0", opt->max_steps);
+    if (opt->n_tstops < 0) BAD("n_tstops = %d < 0", opt->n_tstops);
+    if (opt->n_tstops > 0 && !opt->tstops) BAD("tstops is NULL, n_tstops = %d", opt->n_tstops);
+    for (i = 0; i < opt->n_tstops; i++) {
+        if (!isfinite(opt->tstops[i])) BAD("tstops[%d] is not finite", i);
+        if (i > 0 && !(opt->tstops[i] > opt->tstops[i - 1]))
+            BAD("tstops not strictly increasing at index %d (%.17g after %.17g)",
+                i, opt->tstops[i], opt->tstops[i - 1]);
+    }
+    if (!isfinite(t0)) BAD("t0 is not finite");
+    if (!x || !xd) BAD("x or xd is NULL");
+    if (!all_finite(n, x)) BAD("initial x has non-finite entries");
+    if (!all_finite(n, xd)) BAD("initial xd has non-finite entries");
+    if (n_out <= 0) BAD("n_out = %d must be >= 1 (t_out[n_out-1] is the end time)", n_out);
+    if (!t_out || !x_out) BAD("t_out or x_out is NULL");
+    for (i = 0; i < n_out; i++) {
+        if (!isfinite(t_out[i])) BAD("t_out[%d] is not finite", i);
+        if (i == 0 && t_out[0] < t0)
+            BAD("t_out[0] = %.17g < t0 = %.17g (forward integration only)", t_out[0], t0);
+        if (i > 0 && t_out[i] < t_out[i - 1])
+            BAD("t_out not non-decreasing at index %d (%.17g after %.17g)",
+                i, t_out[i], t_out[i - 1]);
+    }
+#undef BAD
+    return BDF_SUCCESS;
+}
+
+static int alloc_work(bdf_work *w, int n)
+{
+    const int nvec = (MAX_ORDER + 2) + 11;   /* phi + vectors */
+    size_t nn = (size_t)n * n;
+    double *p;
+    int j;
+    w->dblock = (double *)calloc((size_t)nvec * n + 2 * nn, sizeof(double));
+    w->iblock = (int *)calloc((size_t)3 * n, sizeof(int));
+    if (!w->dblock || !w->iblock) return 0;
+    p = w->dblock;
+    for (j = 0; j < MAX_ORDER + 2; j++) { w->phi[j] = p; p += n; }
+    w->yn = p; p += n;
+    w->ypn = p; p += n;
+    w->ewt = p; p += n;
+    w->y = p; p += n;
+    w->yp = p; p += n;
+    w->ypred = p; p += n;
+    w->yppred = p; p += n;
+    w->ee = p; p += n;
+    w->delta = p; p += n;
+    w->res = p; p += n;
+    w->tmp = p; p += n;
+    w->J = p; p += nn;
+    w->J2 = p;
+    w->is_diff = w->iblock;
+    w->in_err = w->iblock + n;
+    w->piv = w->iblock + 2 * n;
+    return 1;
+}
+
+/* Write all outputs with t_out[*k_out] <= tn (interpolated inside the last
+ * step; the step-point values at tn itself). */
+static void write_outputs(bdf_work *w, int n_out, const double *t_out,
+                          double *x_out, double *xd_out, int *k_out)
+{
+    const int n = w->n;
+    while (*k_out < n_out && t_out[*k_out] <= w->tn) {
+        double *xo = x_out + (size_t)(*k_out) * n;
+        double *xdo = xd_out ? xd_out + (size_t)(*k_out) * n : NULL;
+        if (t_out[*k_out] == w->tn || w->kused == 0) {
+            memcpy(xo, w->yn, (size_t)n * sizeof(double));
+            if (xdo) memcpy(xdo, w->ypn, (size_t)n * sizeof(double));
+        } else {
+            bdf_interpolate(n, w->kused, w->tn, w->psi, w->phi, t_out[*k_out], xo, xdo);
+        }
+        (*k_out)++;
+    }
+}
+
+/* Integrate one segment [a, b] from the consistent state in yn, ypn. */
+static int integrate_segment(bdf_work *w, double a, double b, int n_out,
+                             const double *t_out, double *x_out, double *xd_out,
+                             int *k_out, char *msg, int msg_len)
+{
+    const bdf_options *opt = w->opt;
+    const int fixed = w->fixed_step > 0.0;
+    int nef = 0, ncf = 0;
+
+    start_history(w, a, b - a,
+                  dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(a), fabs(b))));
+    while (w->tn < b) {
+        double h = dmin(w->h, w->hmax), t_new, hmin;
+        int landing = 0;
+        try_result r;
+
+        if (w->st->steps >= opt->max_steps) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: too much work: max_steps = %ld steps "
+                       "taken before reaching t = %.10g s (|h| = %.3g s, order %d)",
+                       w->tn, opt->max_steps, b, w->hused, w->kused);
+            return BDF_TOO_MUCH_WORK;
+        }
+        hmin = dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(w->tn), fabs(b)));
+        if (fixed ? (w->tn + h * (1.0 + FIXED_STOP_TOL) >= b)
+                  : (w->tn + h * (1.0 + STOP_STRETCH) >= b)) {
+            h = b - w->tn;
+            landing = 1;
+        }
+        if (!landing && h < hmin) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: step size |h| = %.3g s below h_min = "
+                       "%.3g s; last order %d", w->tn, h, hmin, w->k);
+            return BDF_STEP_TOO_SMALL;
+        }
+        t_new = landing ? b : w->tn + h;
+
+        r = attempt_step(w, t_new, h);
+        if (r == TRY_OK) {
+            complete_step(w, t_new, h);
+            write_outputs(w, n_out, t_out, x_out, xd_out, k_out);
+            nef = ncf = 0;
+            continue;
+        }
+
+        /* failure handling */
+        if (fixed) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: fixed-step mode (h = %.3g s, order %d): "
+                       "%s", w->tn, h, w->k, try_reason(r));
+            return status_of(r);
+        }
+        w->phase = 1;
+        if (r == TRY_ERR_FAIL) {
+            double rr;
+            nef++;
+            w->st->error_test_failures++;
+            if (nef >= MAX_ERR_FAILS) {
+                format_msg(msg, msg_len,
+                           "at t = %.10g s: error test failed %d times in one "
+                           "step, last |h| = %.3g s, order %d (weighted error "
+                           "%.3g)", w->tn, nef, h, w->k, w->c.ck * w->enorm_k);
+                return BDF_ERR_TEST_FAILURE;
+            }
+            if (nef == 1) {
+                double err_knew = w->knew == w->k ? w->err_k : w->err_km1;
+                w->k = w->knew;
+                rr = H_ERRFAIL_SAFETY *
+                     pow(ERR_SAFETY * err_knew + ERR_BIAS, -1.0 / (w->k + 1));
+                rr = dmax(H_ERRFAIL_MIN, dmin(H_ERRFAIL_MAX, rr));
+            } else if (nef == 2) {
+                w->k = w->knew;
+                rr = H_FAIL_FACTOR;
+            } else {
+                if (!w->fixed_order) w->k = 1;
+                rr = H_FAIL_FACTOR;
+            }
+            w->h = h * rr;
+        } else {
+            ncf++;
+            w->st->newton_failures++;
+            if (ncf >= MAX_CONV_FAILS) {
+                format_msg(msg, msg_len,
+                           "at t = %.10g s: %d consecutive Newton failures in "
+                           "one step, last because %s%s; last |h| = %.3g s, "
+                           "order %d", w->tn, ncf, try_reason(r),
+                           r == TRY_SINGULAR ? " (zero pivot)" : "", h, w->k);
+                return status_of(r);
+            }
+            w->h = h * H_FAIL_FACTOR;
+        }
+        if (w->h < hmin) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: step size |h| = %.3g s fell below h_min "
+                       "= %.3g s after %s; last order %d", w->tn, w->h, hmin,
+                       try_reason(r), w->k);
+            return BDF_STEP_TOO_SMALL;
+        }
+    }
+    return BDF_SUCCESS;
+}
+
+int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
+              double *x, double *xd, int n_out, const double *t_out,
+              double *x_out, double *xd_out, int *n_done, bdf_stats *stats,
+              char *msg, int msg_len)
+{
+    bdf_work w;
+    bdf_stats local_stats;
+    double t_end, a;
+    int status, n, i, k_out = 0, js = 0, seg = 0;
+
+    if (n_done) *n_done = 0;
+    if (msg && msg_len > 0) msg[0] = '\0';
+    if (!stats) stats = &local_stats;
+    memset(stats, 0, sizeof *stats);
+    stats->t_reached = t0;
+
+    status = check_input(prob, opt, t0, x, xd, n_out, t_out, x_out, msg, msg_len);
+    if (status != BDF_SUCCESS) return status;
+
+    n = prob->n;
+    memset(&w, 0, sizeof w);
+    if (!alloc_work(&w, n)) {
+        free(w.dblock);
+        free(w.iblock);
+        format_msg(msg, msg_len, "at t = %.10g s: out of memory (n = %d)", t0, n);
+        return BDF_NO_MEMORY;
+    }
+    w.n = n;
+    w.prob = prob;
+    w.opt = opt;
+    w.st = stats;
+    w.n_err = 0;
+    for (i = 0; i < n; i++) {
+        w.is_diff[i] = prob->algebraic ? (prob->algebraic[i] == 0) : 1;
+        w.in_err[i] = prob->error_mask ? (prob->error_mask[i] != 0) : w.is_diff[i];
+        w.n_err += w.in_err[i];
+    }
+    w.fixed_order = opt->fixed_order;
+    w.maxord = opt->fixed_order ? opt->fixed_order : opt->max_order;
+    w.fixed_step = opt->fixed_step;
+    w.hmax = opt->h_max > 0.0 ? opt->h_max : HUGE_VAL;
+
+    t_end = t_out[n_out - 1];
+    memcpy(w.yn, x, (size_t)n * sizeof(double));
+    memcpy(w.ypn, xd, (size_t)n * sizeof(double));
+    w.tn = t0;
+    while (js < opt->n_tstops && opt->tstops[js] <= t0) js++;
+
+    a = t0;
+    for (;;) {
+        double b = (js < opt->n_tstops && opt->tstops[js] < t_end) ? opt->tstops[js] : t_end;
+        if (prob->segment) prob->segment(prob->user, a, b);
+        if (seg > 0 || !opt->skip_init) {
+            status = consistent_init(&w, a, b - a, w.yn, w.ypn, msg, msg_len);
+            if (status != BDF_SUCCESS) break;
+        }
+        if (seg == 0) {
+            w.tn = a;
+            w.kused = 0;
+            write_outputs(&w, n_out, t_out, x_out, xd_out, &k_out);
+        }
+        if (b > a) {
+            status = integrate_segment(&w, a, b, n_out, t_out, x_out, xd_out,
+                                       &k_out, msg, msg_len);
+            if (status != BDF_SUCCESS) break;
+        }
+        if (b >= t_end) {
+            status = BDF_SUCCESS;
+            break;
+        }
+        a = b;
+        js++;
+        seg++;
+        stats->restarts++;
+    }
+
+    memcpy(x, w.yn, (size_t)n * sizeof(double));
+    memcpy(xd, w.ypn, (size_t)n * sizeof(double));
+    stats->t_reached = w.tn;
+    if (n_done) *n_done = k_out;
+    if (status == BDF_SUCCESS)
+        format_msg(msg, msg_len,
+                   "success: reached t = %.10g s in %ld steps (%ld restarts)",
+                   w.tn, stats->steps, stats->restarts);
+    free(w.dblock);
+    free(w.iblock);
+    return status;
+}

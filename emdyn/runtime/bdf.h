@@ -1,0 +1,183 @@
+/*
+ * bdf.h -- variable-order, variable-step BDF integrator for fully implicit
+ * DAEs  F(t, x, xd) = 0  (index 0 or 1), fixed-leading-coefficient form.
+ *
+ * Method references (formulas re-derived and implemented from scratch):
+ *   K. E. Brenan, S. L. Campbell, L. R. Petzold, "Numerical Solution of
+ *     Initial-Value Problems in Differential-Algebraic Equations", SIAM 1996,
+ *     chapter 5 (DASSL).
+ *   A. C. Hindmarsh et al., "SUNDIALS: Suite of Nonlinear and
+ *     Differential/Algebraic Equation Solvers", ACM TOMS 31(3), 2005, and the
+ *     IDA user guide, section "Mathematical considerations".
+ *
+ * C99, libc + libm only, no global state, reentrant.
+ *
+ * ---------------------------------------------------------------------------
+ * Segments and discontinuities (contract with the caller)
+ * ---------------------------------------------------------------------------
+ * The integration interval [t0, t_end], t_end = t_out[n_out-1], is cut at the
+ * declared discontinuity times opt->tstops that lie strictly inside (t0, t_end)
+ * into segments [a_0=t0, a_1], [a_1, a_2], ..., [a_m, t_end].  For each
+ * segment, in order:
+ *   1. segment(user, a, b) is called (if not NULL), BEFORE any residual or
+ *      newton call for that segment;
+ *   2. consistent initialisation at t = a (skipped for the first segment when
+ *      opt->skip_init = 1): x of differential components is kept, xd of
+ *      differential components and x of algebraic components are solved for;
+ *   3. steps are taken from a, landing exactly on b (the last step of a
+ *      segment is shortened, or stretched by at most 10 %, so that
+ *      t_n == b bit for bit; no step ever crosses b).
+ * Every residual / newton call made between segment(a, b) and the next
+ * segment call has  a <= t <= b.  Within a segment the solution must be
+ * smooth: the callbacks should evaluate inputs u(t) on the segment's own
+ * smooth branch, i.e. the right limit u(a+) at t == a and the left limit
+ * u(b-) at t == b.
+ * Restart at b: order 1, fresh automatic (or h_init) step, fresh Newton
+ * matrix; counted in stats->restarts.
+ * Outputs at a time t_out[j] equal to an interior tstop b report the state
+ * at the END of the segment that finishes at b (left limit: the values before
+ * the re-initialisation).  Outputs at t0 report the consistent initial values.
+ *
+ * ---------------------------------------------------------------------------
+ * Tolerances, error test
+ * ---------------------------------------------------------------------------
+ * Weights w_i = 1/(rtol |x_i| + atol_i) (atol_i > 0 required), taken from the
+ * accepted state at the start of each step.  The local error test and the
+ * order selection use the weighted RMS norm over the components with
+ * error_mask[i] != 0 only (IDA "suppressalg" semantics); the Newton
+ * convergence test uses all n components.
+ *
+ * ---------------------------------------------------------------------------
+ * Fixed order / fixed step (for convergence studies)
+ * ---------------------------------------------------------------------------
+ * fixed_order = k (1..5, <= max_order): the startup ramp raises the order by
+ * one per step up to k; the order is then kept (never raised or lowered).
+ * fixed_step = H > 0: no error test at all.  Each segment starts at order 1
+ * with step h_init (H if h_init == 0, never more than H); after every step the
+ * order is raised by one up to fixed_order (or max_order) and the step is
+ * doubled, capped at H; from then on every step is H except the step landing
+ * on a segment end, which is shortened.  To measure the convergence order k
+ * cleanly choose h_init ~ H (H/T)^((k-2)/2) for k >= 3, so that the
+ * low-order startup steps contribute only O(H^k) to the global error.
+ * A Newton failure in fixed-step mode is fatal (BDF_CONV_FAILURE etc.).
+ */
+#ifndef EMDYN_BDF_H
+#define EMDYN_BDF_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BDF_MAX_ORDER 5
+
+/* Return codes of bdf_solve.  Values are stable (used from Python). */
+typedef enum {
+    BDF_SUCCESS = 0,
+    BDF_TOO_MUCH_WORK = 1,      /* opt->max_steps steps taken */
+    BDF_STEP_TOO_SMALL = 2,     /* |h| fell below h_min after failures */
+    BDF_ERR_TEST_FAILURE = 3,   /* error test failed repeatedly in one step */
+    BDF_CONV_FAILURE = 4,       /* Newton did not converge repeatedly */
+    BDF_SINGULAR = 5,           /* Newton matrix singular repeatedly */
+    BDF_CALLBACK_FAILURE = 6,   /* residual/newton callback returned nonzero
+                                   or non-finite values repeatedly */
+    BDF_INIT_FAILURE = 7,       /* consistent initialisation failed */
+    BDF_BAD_INPUT = 8,          /* invalid arguments; nothing integrated */
+    BDF_NO_MEMORY = 9
+} bdf_status;
+
+#define BDF_N_STATUS 10
+
+/* Residual F(t, x, xd) -> F (n entries).  Return 0 on success; nonzero means
+ * a recoverable failure (e.g. NaN, domain error): the step is retried with a
+ * smaller h.  Non-finite entries in F are treated like a nonzero return. */
+typedef int (*bdf_residual_fn)(void *user, double t, const double *x,
+                               const double *xd, double *F);
+
+/* Newton matrix J = dF/dx + cj dF/dxd, dense column-major n*n
+ * (J[i + j*n] = dF_i/dx_j + cj dF_i/dxd_j).  Return 0 on success; nonzero is
+ * treated as a recoverable failure.  Called with cj = 0 and cj = 1 during
+ * consistent initialisation, with cj = alpha_s/h (the BDF leading
+ * coefficient) during stepping. */
+typedef int (*bdf_newton_fn)(void *user, double t, const double *x,
+                             const double *xd, double cj, double *J);
+
+/* Called before integrating each segment [t_begin, t_end] (see above).
+ * May be NULL. */
+typedef void (*bdf_segment_fn)(void *user, double t_begin, double t_end);
+
+typedef struct {
+    int n;
+    bdf_residual_fn residual;
+    bdf_newton_fn newton;
+    bdf_segment_fn segment;
+    void *user;
+    const int *algebraic;   /* n flags or NULL (= all differential) */
+    const int *error_mask;  /* n flags, 1 = in error test;
+                               NULL = all components with algebraic == 0 */
+} bdf_problem;
+
+typedef struct {
+    double rtol;            /* > 0 */
+    const double *atol;     /* n entries, each > 0 */
+    double h_init;          /* 0 = automatic (per segment) */
+    double h_max;           /* 0 = unlimited */
+    double h_min;           /* 0 = automatic (roundoff bound 4 eps max|t|) */
+    int max_order;          /* 1..5 */
+    int fixed_order;        /* 0 = variable order; else 1..max_order */
+    double fixed_step;      /* 0 = adaptive; > 0: see "Fixed order" above */
+    long max_steps;         /* total budget of accepted steps, > 0 */
+    const double *tstops; int n_tstops;  /* strictly increasing; those outside
+                                            (t0, t_end) are ignored */
+    int skip_init;          /* 1: x, xd given at t0 are consistent (the
+                               re-initialisations at tstops still happen) */
+} bdf_options;
+
+typedef struct {
+    long steps;               /* accepted steps */
+    long residual_evals;      /* residual callback calls */
+    long newton_evals;        /* newton callback calls (2 per init iteration) */
+    long factorizations;      /* LU factorisations (stepping and init) */
+    long newton_iters;        /* Newton iterations (corrector and init) */
+    long error_test_failures; /* rejected steps: local error test */
+    long newton_failures;     /* rejected steps: Newton/callback/singular */
+    long restarts;            /* restarts at tstops */
+    double t_reached, h_last;
+    int order_last;
+} bdf_stats;
+
+/* rtol 1e-6, atol NULL (caller must set), h_init/h_max/h_min 0, max_order 5,
+ * fixed_order 0, fixed_step 0, max_steps 500000, no tstops, skip_init 0. */
+void bdf_default_options(bdf_options *opt);
+
+/* Identifier of a status code, e.g. "BDF_TOO_MUCH_WORK"; "BDF_UNKNOWN" if out
+ * of range. */
+const char *bdf_status_name(int status);
+
+/* Short human description of a status code. */
+const char *bdf_status_message(int status);
+
+/*
+ * Integrate from t0 to t_out[n_out-1] (forward only).
+ *   x, xd     in: initial state (differential x must be right; algebraic x and
+ *             all xd are initial guesses unless skip_init); out: the state at
+ *             stats->t_reached (the last accepted time; t_end on success).
+ *   t_out     n_out >= 1 non-decreasing times, t_out[0] >= t0.
+ *   x_out     n_out*n, row-major by time (x_out[k*n + i]); xd_out likewise or
+ *             NULL.  Between steps the BDF interpolating polynomial is used
+ *             (x and its derivative); at a step point the corrected values.
+ *   n_done    number of outputs written (valid also on failure).
+ *   stats     may be NULL.  msg (may be NULL) receives a human message that on
+ *             failure names the time and the reason ("at t = ... s: ...").
+ * Returns a bdf_status.
+ */
+int bdf_solve(const bdf_problem *prob, const bdf_options *opt,
+              double t0, double *x, double *xd,
+              int n_out, const double *t_out,
+              double *x_out, double *xd_out,
+              int *n_done, bdf_stats *stats, char *msg, int msg_len);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* EMDYN_BDF_H */
