@@ -17,6 +17,76 @@ def _cmd_check(args) -> int:
     return 0
 
 
+def _parse_sets(items, model):
+    """``--set motors.m1.gear=150`` -> {name: SI value} (values may carry units)."""
+    from emdyn.spec.units import UnitError, to_si, DIMENSIONLESS
+    from emdyn.spec.units import Dimension
+
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"emdyn: --set expects NAME=VALUE, got '{item}'")
+        try:
+            index = model.parameters.index(name.strip())
+        except KeyError as exc:
+            raise SystemExit(f"emdyn: --set {item}: {exc.args[0]}") from None
+        unit = model.parameters.entries[index].unit
+        dim = DIMENSIONLESS if unit in ("1", "SI") else Dimension(unit, unit)
+        try:
+            out[model.parameters.names[index]] = to_si(_number_or_text(value.strip()), dim)
+        except UnitError as exc:
+            raise SystemExit(f"emdyn: --set {item}: {exc}") from None
+    return out
+
+
+def _number_or_text(text):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _cmd_simulate(args) -> int:
+    import emdyn
+
+    model = emdyn.load(args.spec, mode=args.mode)
+    params = _parse_sets(args.set, model)
+    sim = model.compile(rebuild=args.rebuild)
+    try:
+        result = sim.simulate(args.t_end, args.dt, rtol=args.rtol, atol=args.atol, params=params)
+    except emdyn.SimulationError as exc:
+        if args.out and exc.result is not None:
+            exc.result.to_csv(args.out)
+            print(f"emdyn: partial result up to t = {exc.t:g} s written to {args.out}", file=sys.stderr)
+        raise
+    s = result.solver.stats
+    print(f"{model.name} ({model.spec.mode}): t = 0 .. {result.t[-1]:g} s, {s['steps']} steps, "
+          f"{s['residual_evals']} residuals, {s['newton_evals']} Newton matrices, "
+          f"{result.solver.total_seconds * 1e3:.3g} ms in C"
+          f" ({'cache hit' if sim.build.cache_hit else f'compiled in {sim.build.compile_seconds:.2f} s'})")
+    if args.out:
+        result.to_csv(args.out)
+        print(f"wrote {args.out}")
+    if args.plot:
+        result.plot(path=args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _cmd_compile(args) -> int:
+    import emdyn
+    from emdyn.codegen.emit import write
+
+    model = emdyn.load(args.spec, mode=args.mode)
+    sim = model.compile(rebuild=args.rebuild)
+    if args.output:
+        written = write(sim.generated, args.output)
+        print(f"wrote {len(written)} changed file(s) of {len(sim.generated.files)} to {args.output}")
+    print(f"library {sim.build.path} ({'cache hit' if sim.build.cache_hit else 'compiled in %.2f s' % sim.build.compile_seconds})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emdyn", description="Electromechanical simulation of "
                                      "mechanisms driven by DC motors.")
@@ -25,6 +95,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("spec", help="YAML spec file")
     p.add_argument("--mode", choices=("motor", "ideal"), help="override the spec's mode")
     p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("compile", help="generate C for a spec and build its library")
+    p.add_argument("spec")
+    p.add_argument("-o", "--output", help="also write the generated C into this folder")
+    p.add_argument("--mode", choices=("motor", "ideal"))
+    p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
+    p.set_defaults(func=_cmd_compile)
+
+    p = sub.add_parser("simulate", help="simulate a spec with the compiled C integrator")
+    p.add_argument("spec")
+    p.add_argument("--t-end", type=float, default=3.0, help="final time [s] (default 3)")
+    p.add_argument("--dt", type=float, default=None, help="output spacing [s] (default t_end/1000)")
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a parameter, e.g. motors.m1.gear=150 or m1.La='10 mH' (repeatable)")
+    p.add_argument("--mode", choices=("motor", "ideal"), help="motors, or ideal torques (seed's comparison)")
+    p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
+    p.add_argument("--out", help="write the result as CSV")
+    p.add_argument("--plot", help="write a PNG of angles, currents, torques and voltages")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 

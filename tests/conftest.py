@@ -21,3 +21,36 @@ def write_spec(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _emdyn_cache(tmp_path_factory):
+    """A fresh library cache for the whole test run: every model is really compiled
+    once, and the user's own cache is left alone."""
+    import os
+
+    path = tmp_path_factory.mktemp("emdyn-cache")
+    old = os.environ.get("EMDYN_CACHE")
+    os.environ["EMDYN_CACHE"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("EMDYN_CACHE", None)
+    else:
+        os.environ["EMDYN_CACHE"] = old
+
+
+@pytest.fixture(scope="session")
+def compiled():
+    """``compiled("robot3", mode="motor")``: the Simulator of a shipped spec, compiled
+    once per test session."""
+    import emdyn
+
+    sims = {}
+
+    def get(name: str, mode: str = "motor"):
+        key = (name, mode)
+        if key not in sims:
+            sims[key] = emdyn.load(SPECS / f"{name}.yaml", mode=mode).compile()
+        return sims[key]
+
+    return get

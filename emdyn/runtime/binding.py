@@ -99,6 +99,16 @@ class Library:
                        C.c_int, _dp, _dp, _dp, _dp, C.POINTER(C.c_int), C.POINTER(BdfStats),
                        C.c_char_p, C.c_int, C.POINTER(Hooks)]
         self._simulate = fn
+        self._check_abi()
+
+    def _check_abi(self) -> None:
+        """The struct mirrors here must have the C sizes, or every call would be garbage."""
+        sizes = (C.c_int * 4)()
+        self.lib.emdyn_abi_sizes(sizes)
+        mine = (C.sizeof(BdfOptions), C.sizeof(BdfStats), C.sizeof(Signal), C.sizeof(Hooks))
+        if tuple(sizes) != mine:
+            raise RuntimeError(f"emdyn runtime ABI mismatch in {self.path}: C sizes {tuple(sizes)}, "
+                               f"Python mirrors {mine}; rebuild with rebuild='always'")
 
     def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
             max_order=5, max_steps=500000, skip_init=False, ny, measure_time=False, progress=None,

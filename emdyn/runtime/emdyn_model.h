@@ -42,13 +42,15 @@ typedef struct {
     const char *const *param_names;   /* np */
     const char *const *input_names;   /* nu */
     const double *p_default;          /* np nominal parameters */
-    const double *x0;                 /* nx consistent initial state */
-    const double *xd0;                /* nx its derivative */
+    const double *x0;                 /* nx initial state of the spec */
+    const double *xd0;                /* nx initial guess of its derivative (the runtime's
+                                         consistent initialisation solves for it) */
     const int *algebraic;             /* nx flags */
     const int *error_mask;            /* nx flags */
     const emdyn_signal *const *inputs;/* nu: the spec's input signals */
-    int n_breakpoints;                /* the spec inputs' discontinuity times */
-    const double *breakpoints;
+    int n_breakpoints;                /* the spec inputs' discontinuity times in */
+    const double *breakpoints;        /* (0, breakpoint_horizon] */
+    double breakpoint_horizon;        /* [s]; past it periodic jumps are not listed */
 } emdyn_model;
 
 #ifdef __cplusplus

@@ -248,3 +248,11 @@ int emdyn_simulate(const emdyn_model *m, const double *p, const emdyn_signal *co
     return emdyn_simulate_ex(m, p, inputs, opt, t0, x, xd, n_out, t_out, x_out, xd_out, y_out,
                              n_done, stats, msg, msg_len, NULL);
 }
+
+void emdyn_abi_sizes(int *sizes)
+{
+    sizes[0] = (int)sizeof(bdf_options);
+    sizes[1] = (int)sizeof(bdf_stats);
+    sizes[2] = (int)sizeof(emdyn_signal);
+    sizes[3] = (int)sizeof(emdyn_hooks);
+}

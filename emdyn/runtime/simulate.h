@@ -55,6 +55,10 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
                       int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,
                       int *n_done, bdf_stats *stats, char *msg, int msg_len, emdyn_hooks *hooks);
 
+/* sizeof of bdf_options, bdf_stats, emdyn_signal, emdyn_hooks (4 ints): lets the
+ * Python binding check its struct mirrors against this build. */
+void emdyn_abi_sizes(int *sizes);
+
 #ifdef __cplusplus
 }
 #endif

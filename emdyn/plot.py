@@ -1,0 +1,63 @@
+"""matplotlib figures of results (headless-safe: the Agg backend when no display)."""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+if not os.environ.get("DISPLAY") and matplotlib.get_backend().lower() not in ("agg", "pdf", "svg"):
+    matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+PANELS = (
+    ("joint positions", ".q", "rad or m"),
+    ("motor currents", ".i", "A"),
+    ("motor torques (generated, joint side)", ".torque", "N*m"),
+    ("motor voltages (terminal)", ".v", "V"),
+)
+
+
+def default_panels(result):
+    """Joint angles, currents, motor torques and terminal voltages, as present."""
+    motors = {n.rsplit(".", 1)[0] for n in result.output_names if n.endswith(".vin")}
+    panels = []
+    for title, suffix, unit in PANELS:
+        names = [n for n in result.output_names if n.endswith(suffix)
+                 and (suffix == ".q" or n.rsplit(".", 1)[0] in motors)]
+        if suffix == ".torque":
+            names = [n for n in names if n.rsplit(".", 1)[0] in motors]
+        if names:
+            units = {result.unit(n) for n in names}
+            panels.append((title, names, "/".join(sorted(units)) or unit))
+    return panels
+
+
+def plot_result(result, names=None, path=None):
+    """One panel per group of signals; ``names`` (a list) puts them in a single panel.
+
+    Returns the matplotlib Figure; saves it to ``path`` if given.
+    """
+    panels = [("signals", list(names), "/".join(sorted({result.unit(n) for n in names})))] if names \
+        else default_panels(result)
+    cols = 2 if len(panels) > 1 else 1
+    rows = (len(panels) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 3.2 * rows), squeeze=False, sharex=True)
+    for ax, (title, sig_names, unit) in zip(axes.flat, panels):
+        for n in sig_names:
+            ax.plot(result.t, result[n], label=n)
+        ax.set_title(title)
+        ax.set_ylabel(f"[{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{result.model} ({result.mode} mode)")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

@@ -1,0 +1,109 @@
+/*
+ * main.c -- standalone simulator of one generated model, no Python.
+ *
+ * Build (from a source checkout; EMDYN_MODEL names the generated descriptor):
+ *
+ *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
+ *      generated/robot3/*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
+ *      emdyn/runtime/simulate.c emdyn/runtime/main.c -lm -o robot3
+ *
+ *   ./robot3 [t_end=3] [dt=t_end/1000] [rtol=1e-6] [atol=1e-8] > robot3.csv
+ *
+ * Uses the spec's nominal parameters, inputs and initial state, and writes the same
+ * CSV as emdyn's Result.to_csv(): header "t,<outputs>", one row per output time,
+ * %.17g. Exit status 0 on success; on failure the rows computed so far are written,
+ * the integrator's message goes to stderr and the status is 1.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "simulate.h"
+
+#ifndef EMDYN_MODEL
+#error "define EMDYN_MODEL as the generated descriptor, e.g. -DEMDYN_MODEL=emdyn_robot3_model"
+#endif
+
+extern const emdyn_model EMDYN_MODEL;
+
+#define DEFAULT_T_END 3.0
+#define DEFAULT_N_OUT 1000
+#define DEFAULT_RTOL 1e-6
+#define DEFAULT_ATOL 1e-8
+#define MSG_LEN 1024
+
+static double arg_or(int argc, char **argv, int k, double fallback)
+{
+    char *end;
+    double v;
+    if (argc <= k) return fallback;
+    v = strtod(argv[k], &end);
+    if (end == argv[k] || *end != '\0') {
+        fprintf(stderr, "argument %d ('%s') is not a number; usage: %s [t_end] [dt] [rtol] [atol]\n", k, argv[k],
+                argv[0]);
+        exit(2);
+    }
+    return v;
+}
+
+int main(int argc, char **argv)
+{
+    const emdyn_model *m = &EMDYN_MODEL;
+    double t_end = arg_or(argc, argv, 1, DEFAULT_T_END);
+    double dt = arg_or(argc, argv, 2, t_end / DEFAULT_N_OUT);
+    double rtol = arg_or(argc, argv, 3, DEFAULT_RTOL);
+    double atol_value = arg_or(argc, argv, 4, DEFAULT_ATOL);
+    int n_out, k, i, n_done = 0, status;
+    double *t_out, *x_out, *y_out, *x, *xd, *atol;
+    bdf_options opt;
+    bdf_stats stats;
+    char msg[MSG_LEN];
+
+    if (!(t_end > 0.0) || !(dt > 0.0)) {
+        fprintf(stderr, "t_end and dt must be > 0 (got %g, %g)\n", t_end, dt);
+        return 2;
+    }
+    if (t_end > m->breakpoint_horizon)
+        fprintf(stderr, "warning: input breakpoints are listed up to %g s only; restarts past it are missed\n",
+                m->breakpoint_horizon);
+    n_out = (int)(t_end / dt + 0.5) + 1;
+    t_out = (double *)malloc(sizeof(double) * (size_t)n_out);
+    x_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->nx);
+    y_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->ny);
+    x = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    xd = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    atol = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    if (!t_out || !x_out || !y_out || !x || !xd || !atol) {
+        fprintf(stderr, "out of memory\n");
+        return 1;
+    }
+    for (k = 0; k < n_out; ++k) t_out[k] = k * dt < t_end ? k * dt : t_end;
+    t_out[n_out - 1] = t_end;
+    for (i = 0; i < m->nx; ++i) {
+        x[i] = m->x0[i];
+        xd[i] = m->xd0[i];
+        atol[i] = atol_value;
+    }
+    bdf_default_options(&opt);
+    opt.rtol = rtol;
+    opt.atol = atol;
+    opt.tstops = m->breakpoints;
+    opt.n_tstops = m->n_breakpoints;
+    status = emdyn_simulate(m, NULL, NULL, &opt, 0.0, x, xd, n_out, t_out, x_out, NULL, y_out, &n_done, &stats,
+                            msg, MSG_LEN);
+    printf("t");
+    for (i = 0; i < m->ny; ++i) printf(",%s", m->output_names[i]);
+    printf("\n");
+    for (k = 0; k < n_done; ++k) {
+        printf("%.17g", t_out[k]);
+        for (i = 0; i < m->ny; ++i) printf(",%.17g", y_out[(size_t)k * (size_t)m->ny + (size_t)i]);
+        printf("\n");
+    }
+    if (status != BDF_SUCCESS) fprintf(stderr, "%s: %s: %s\n", m->name, bdf_status_name(status), msg);
+    free(t_out);
+    free(x_out);
+    free(y_out);
+    free(x);
+    free(xd);
+    free(atol);
+    return status == BDF_SUCCESS ? 0 : 1;
+}

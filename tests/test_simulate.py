@@ -1,0 +1,200 @@
+"""The compiled C simulator against closed forms, CasADi's IDAS, energy and failures."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import emdyn
+from conftest import SPECS
+from test_model_physics import motor_inertia_closed_form
+
+
+def test_motor_inertia_against_closed_form(compiled):
+    sim = compiled("motor_inertia")
+    t = np.linspace(0, 0.5, 51)
+    ref = np.array([motor_inertia_closed_form(sim.model, tk)[0] for tk in t])
+    errors = {}
+    for rtol in (1e-4, 1e-6, 1e-8):
+        res = sim.simulate(0.5, t_eval=t, rtol=rtol, atol=rtol * 1e-2)
+        x = np.column_stack([res["shaft.q"], res["shaft.qd"], res["m1.i"]])
+        errors[rtol] = np.max(np.abs(x - ref) / np.max(np.abs(ref), axis=0))
+    assert errors[1e-8] < 1e-6, errors
+    # the error falls with the tolerance: at least 10x per 100x in rtol
+    assert errors[1e-6] < errors[1e-4] / 10 and errors[1e-8] < errors[1e-6] / 10, errors
+
+
+def _idas_reference(model, t_grid):
+    """CasADi IDAS on the model's own residual, segment by segment between the input
+    steps (x' = z, 0 = F(t, x, z, p, u)), at tight tolerance; z (accelerations and
+    current rates) is kept out of its error test, as for emdyn."""
+    n = len(model.states)
+    t, x, z = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("z", n)
+    u = ca.SX.sym("u", len(model.inputs))
+    p = model.parameter_vector()
+    F = model.residual(t, x, z, p, u)
+    x0, xd0 = model.initial_state()
+    out = [x0]
+    edges = [0.0, *model.breakpoints(t_grid[-1]), t_grid[-1]]
+    xs, zs = x0, xd0
+    for a, b in zip(edges, edges[1:]):
+        pts = [tk for tk in t_grid if a < tk <= b]
+        uval = model.input_values(0.5 * (a + b))
+        integ = ca.integrator("ref", "idas", {"t": t, "x": x, "z": z, "p": u, "ode": z, "alg": F}, a, pts,
+                              {"abstol": 1e-12, "reltol": 1e-11, "max_num_steps": 200000,
+                               "suppress_algebraic": True})
+        sol = integ(x0=xs, z0=zs, p=uval)
+        xf = np.array(sol["xf"])
+        out += [xf[:, k] for k in range(xf.shape[1])]
+        xs = xf[:, -1]
+        zs = np.array(sol["zf"])[:, -1]
+    return np.array(out)
+
+
+def test_robot3_against_casadi_idas(compiled):
+    sim = compiled("robot3")
+    t = np.linspace(0, 3, 31)
+    ref = _idas_reference(sim.model, t)
+    res = sim.simulate(3.0, t_eval=t, rtol=1e-10, atol=1e-12)
+    scale = np.maximum(np.max(np.abs(ref), axis=0), 1e-3)
+    err = np.max(np.abs(res.x - ref) / scale)
+    assert err < 1e-6, err
+
+
+def test_robot3_is_stiff_and_the_step_budget_shows_it(compiled):
+    """The driver's current loop: La / (Ra + R1 + A R1) = 14.9 us against seconds of motion.
+
+    An explicit Runge-Kutta method is stable only for h |lambda| < ~2.8, i.e. needs
+    > t_end / (2.8 tau) steps; BDF must take at most a tenth of that."""
+    sim = compiled("robot3")
+    m = sim.model.spec.motors[0]
+    tau = m.La / (m.Ra + m.driver.sense_resistance * (1 + m.driver.gain))
+    assert 14e-6 < tau < 16e-6
+    explicit_min_steps = 3.0 / (2.8 * tau)
+    res = sim.simulate(3.0, rtol=1e-6)
+    assert res.solver.stats["steps"] < explicit_min_steps / 10, (res.solver.stats, explicit_min_steps)
+
+
+def _energy_residual(res, model):
+    e = res["energy.kinetic"] + res["energy.potential"] + res["energy.magnetic"]
+    power = sum(res[f"{m.name}.power"] - res[f"{m.name}.loss_resistive"] - res[f"{m.name}.loss_mechanical"]
+                - res[f"{m.name}.emf_mismatch"] for m in model.spec.motors)
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(res.t))])
+    scale = np.trapezoid(np.abs(power), res.t) + np.max(np.abs(e - e[0]))
+    return np.max(np.abs((e - e[0]) - work)) / scale
+
+
+@pytest.mark.parametrize("name, t_end", [("pendulum", 4.0), ("robot3", 3.0)])
+def test_energy_balance_over_a_run(compiled, name, t_end):
+    """Energy change = work of the motors' net power, integrated over the whole run.
+
+    Output times are clustered after each input step (the 15 us current transient) so
+    that the trapezoidal quadrature of the power is far more accurate than rtol."""
+    sim = compiled(name)
+    rtol = 1e-7
+    knots = [0.0, *sim.model.breakpoints(t_end)]
+    t = np.unique(np.concatenate([k + np.geomspace(1e-8, 1e-2, 400) for k in knots]
+                                 + [np.linspace(0.0, t_end, 40001)]))
+    t = t[t <= t_end]
+    res = sim.simulate(t_end, t_eval=t, rtol=rtol, atol=1e-10)
+    assert _energy_residual(res, sim.model) < 100 * rtol
+
+
+def test_parameter_and_input_overrides_never_recompile(compiled, monkeypatch):
+    sim = compiled("robot3")
+    import subprocess
+
+    def no_compiler(*args, **kwargs):
+        raise AssertionError(f"a compiler ran: {args}")
+
+    monkeypatch.setattr(subprocess, "run", no_compiler)
+    base = sim.simulate(1.0, rtol=1e-6)
+    geared = sim.simulate(1.0, rtol=1e-6, params={"m2.gear": 150})
+    driven = sim.simulate(1.0, rtol=1e-6, inputs={"m2": "0.1*sin(2*pi*t)"})
+    assert abs(geared["j2.q"][-1] - base["j2.q"][-1]) > 1e-3
+    assert abs(driven["j2.q"][-1] - base["j2.q"][-1]) > 1e-3
+    np.testing.assert_allclose(driven["m2.vin"], 0.1 * np.sin(2 * np.pi * driven.t), atol=1e-15)
+
+
+def test_cache_hit_runs_no_compiler(compiled, monkeypatch):
+    compiled("pendulum")  # make sure it is in the session cache
+    import subprocess
+
+    calls = []
+    real = subprocess.run
+
+    def spy(cmd, *args, **kwargs):
+        calls.append(cmd)
+        return real(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(subprocess, "run", spy)
+    sim = emdyn.load(SPECS / "pendulum.yaml").compile()
+    assert sim.build.cache_hit
+    # only identity probes of the compiler (--version / -dumpmachine), never a build
+    assert all(any(flag in c for flag in ("--version", "-dumpmachine")) for c in calls), calls
+
+
+def test_newton_failure_reports_time_reason_and_partial_result(write_spec):
+    """V_in = 1/(1 - t): the drive blows up at t = 1 s; the run must stop there and keep
+    what it computed."""
+    spec = (SPECS / "pendulum.yaml").read_text().replace(
+        "input: {type: sine, amplitude: 20 V, frequency: 0.5 Hz}", 'input: "1e4/(1-t)"')
+    sim = emdyn.load(write_spec(spec)).compile()
+    with pytest.raises(emdyn.SimulationError) as info:
+        sim.simulate(2.0, dt=0.01)
+    err = info.value
+    assert 0.9 < err.t <= 1.0 + 1e-9, err.t
+    assert "t = " in str(err) and err.reason.startswith("BDF_")
+    part = err.result
+    assert part is not None and not part.complete and 0.9 <= part.t[-1] <= 1.0 and len(part.t) > 80
+    assert np.all(np.isfinite(part["pivot.q"]))
+
+
+def test_singular_mass_matrix_fails_at_start(write_spec):
+    spec = """
+format: emdyn/1
+bodies:
+  ghost: {mass: 0, inertia: {xx: 0, yy: 0, zz: 0}}
+joints:
+  float: {type: free, parent: world, child: ghost}
+"""
+    sim = emdyn.load(write_spec(spec)).compile()
+    with pytest.raises(emdyn.SimulationError) as info:
+        sim.simulate(1.0)
+    assert info.value.t == 0.0 and info.value.reason.split(":")[0] in ("BDF_INIT_FAILURE", "BDF_SINGULAR")
+    assert len(info.value.result.t) == 0
+
+
+def test_result_contract(compiled, tmp_path):
+    res = compiled("robot3").simulate(0.5, dt=0.05)
+    assert res.t[0] == 0 and res.t[-1] == pytest.approx(0.5) and len(res.t) == 11
+    for name in ("j1.q", "j1.qd", "j1.torque", "m1.i", "m1.v", "m1.vin", "m1.torque", "m1.power",
+                 "tip.x", "tip.y", "tip.z", "energy.kinetic", "energy.potential", "energy.magnetic"):
+        assert res[name].shape == res.t.shape
+    assert res.unit("m1.i") == "A" and res.unit("tip.x") == "m"
+    with pytest.raises(KeyError, match="did you mean"):
+        res["m1.ii"]
+    text = res.to_csv(tmp_path / "r.csv")
+    header = text.splitlines()[0].split(",")
+    assert header[0] == "t" and header[1:] == list(res.output_names)
+    data = np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 0], res.t)
+    res.to_npz(tmp_path / "r.npz")
+    assert np.load(tmp_path / "r.npz")["y"].shape == res.y.shape
+    # the ideal run of the same spec starts from the same state
+    ideal = compiled("robot3", "ideal").simulate(0.5, dt=0.05)
+    np.testing.assert_array_equal(ideal["j1.q"][0], res["j1.q"][0])
+    np.testing.assert_allclose(ideal["m1.torque"][1:], 0.5, rtol=1e-12)
+
+
+def test_bad_arguments_are_clear(compiled):
+    sim = compiled("robot3")
+    with pytest.raises(ValueError, match="`t_end` must be > 0"):
+        sim.simulate(0.0)
+    with pytest.raises(KeyError, match="unknown input 'm9'"):
+        sim.simulate(1.0, inputs={"m9": 1.0})
+    with pytest.raises(KeyError, match="did you mean"):
+        sim.simulate(1.0, params={"motors.m1.gearr": 1.0})
+    with pytest.raises(ValueError, match="`x0` must have 9 entries"):
+        sim.simulate(1.0, x0=[0.0])
