@@ -19,7 +19,8 @@ RUNTIME = ROOT / "emdyn" / "runtime"
 HARNESS = ROOT / "tests" / "c" / "bdf_harness.c"
 
 # problem ids of bdf_harness.c
-P_SCALAR, P_OSC, P_ROBER, P_PR, P_INIT_LIN, P_INIT_NL, P_SWITCH, P_FAIL, P_SINGULAR = range(9)
+P_SCALAR, P_OSC, P_ROBER, P_PR, P_INIT_LIN, P_INIT_NL, P_SWITCH, P_FAIL, P_SINGULAR, \
+    P_LINSYS = range(10)
 DIM = {P_SCALAR: 1, P_OSC: 2, P_ROBER: 3, P_PR: 1, P_INIT_LIN: 2, P_INIT_NL: 2,
        P_SWITCH: 2, P_FAIL: 1, P_SINGULAR: 1}
 
@@ -97,7 +98,7 @@ class Result:
 def solve(lib, problem, x0, t_out, *, par=(), xd0=None, t0=0.0, rtol=1e-6, atol=1e-10,
           tstops=(), **options) -> Result:
     """Run one harness problem; options are bdf_options fields."""
-    n = DIM[problem]
+    n = int(par[0]) if problem == P_LINSYS else DIM[problem]
     opt = Options()
     lib.bdf_default_options(C.byref(opt))
     atol_a = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, float), (n,)))
@@ -109,7 +110,7 @@ def solve(lib, problem, x0, t_out, *, par=(), xd0=None, t0=0.0, rtol=1e-6, atol=
         opt.n_tstops = len(tst)
     for key, val in options.items():
         setattr(opt, key, val)
-    p = np.zeros(8)
+    p = np.zeros(max(8, len(par)))
     p[:len(par)] = par
     x = np.array(x0, dtype=float)
     xd = np.zeros(n) if xd0 is None else np.array(xd0, dtype=float)
@@ -180,7 +181,7 @@ def test_convergence_order_scalar(lib, k):
     Ns = ORDER_N[k]
     errs = [_fixed_error(lib, P_SCALAR, [1.0], [-1.0], np.exp(-T), T, k, N) for N in Ns]
     p = np.polyfit(np.log(T / np.array(Ns)), np.log(errs), 1)[0]
-    assert abs(p - k) < 0.25, (p, errs)
+    assert abs(p - k) < 0.15, (p, errs)   # measured |p - k| <= 0.07
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4, 5])
@@ -190,7 +191,7 @@ def test_convergence_order_oscillator(lib, k):
     errs = [_fixed_error(lib, P_OSC, [1.0, 0.0], [W_OSC], osc_exact(T), T, k, N)
             for N in Ns]
     p = np.polyfit(np.log(T / np.array(Ns)), np.log(errs), 1)[0]
-    assert abs(p - k) < 0.25, (p, errs)
+    assert abs(p - k) < 0.15, (p, errs)   # measured |p - k| <= 0.07
 
 
 # ---------------------------------------------------------------------------
@@ -271,9 +272,28 @@ def _robertson_reference():
     return s.y[:, -1]
 
 
-@pytest.mark.slow
 def test_robertson_reference_values():
     assert np.allclose(_robertson_reference(), ROBER_T40, rtol=1e-8)
+
+
+def test_linear_system_needs_pivoting(lib):
+    """xd = A x, n = 12, A = V D V^-1 non-symmetric with eigenvalues from -1
+    to -1e4: exercises the dense LU with row interchanges."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(7)
+    n = 12
+    V = rng.normal(size=(n, n))
+    A = V @ np.diag(-np.logspace(0, 4, n)) @ np.linalg.inv(V)
+    x0 = rng.normal(size=n)
+    t = np.array([0.0, 0.5, 1.0])
+    par = np.concatenate([[n], A.ravel(order="F")])
+    r = solve(lib, P_LINSYS, x0, t, par=par, rtol=1e-8, atol=1e-10)
+    assert r.status == SUCCESS, r.msg
+    ex = np.array([expm(A * ti) @ x0 for ti in t])
+    assert np.abs(r.x_out - ex).max() < 1e-6 * np.abs(x0).max()
+    # measured 769; scipy's BDF needs 554 steps for the same tolerances
+    assert r.stats.steps < 1000
 
 
 # ---------------------------------------------------------------------------
@@ -310,10 +330,12 @@ def test_skip_init_keeps_given_values(lib):
 
 def test_init_failure_reports_time(lib):
     # exp(x1) = x0 + 2 < 0 has no solution
-    r = solve(lib, P_INIT_NL, [-2.5, 0.0], [0.0, 1.0], t0=0.0)
+    r = solve(lib, P_INIT_NL, [-2.5, 0.0], [0.0, 1.0], xd0=[0.5, 0.25], t0=0.0)
     assert r.status == INIT_FAILURE, r.msg
     assert "t = 0" in r.msg and "initialisation" in r.msg
     assert r.n_done == 0
+    # the state handed back is the one before the failed attempt
+    assert list(r.x) == [-2.5, 0.0] and list(r.xd) == [0.5, 0.25]
     # singular initialisation Jacobian (dF/dxd = 0)
     r = solve(lib, P_SINGULAR, [1.0], [0.0, 1.0])
     assert r.status == INIT_FAILURE and "singular" in r.msg, r.msg
@@ -399,6 +421,15 @@ def test_duplicate_output_times(lib):
 # 7. failure paths
 # ---------------------------------------------------------------------------
 
+def test_newton_callback_failure_after_t1(lib):
+    t = [0.0, 0.5, 1.5]
+    r = solve(lib, P_FAIL, [1.0], t, par=[1.0, 2.0], rtol=1e-6, atol=1e-10)
+    assert r.status in (CALLBACK_FAILURE, STEP_TOO_SMALL), r.msg
+    assert "t = " in r.msg and "newton callback" in r.msg, r.msg
+    # the old matrix is reused past t = 1 until a refresh is needed
+    assert r.n_done == 2 and 0.5 < r.stats.t_reached < 1.5
+
+
 @pytest.mark.parametrize("mode", [0.0, 1.0], ids=["nonzero-return", "nan"])
 def test_residual_failure_after_t1(lib, mode):
     t = [0.0, 0.25, 0.5, 0.75, 1.5, 2.0]
@@ -451,6 +482,39 @@ def test_bad_output_times(lib):
     assert r.status == BAD_INPUT and "t_out" in r.msg
 
 
+def test_end_equals_start(lib):
+    r = solve(lib, P_INIT_LIN, [1.0, 0.0], [0.0, 0.0])
+    assert r.status == SUCCESS and r.n_done == 2 and r.stats.steps == 0
+    np.testing.assert_allclose(r.x_out, [[1.0, 3.0]] * 2, atol=1e-12)
+
+
+def test_h_max_and_max_order(lib):
+    r = solve(lib, P_OSC, [1.0, 0.0], [2.0], par=[W_OSC], rtol=1e-4, atol=1e-7, h_max=0.01)
+    assert r.status == SUCCESS and r.stats.steps >= 200 and r.stats.h_last <= 0.01
+    r = solve(lib, P_OSC, [1.0, 0.0], [2.0], par=[W_OSC], rtol=1e-8, atol=1e-11)
+    assert r.stats.order_last == 5        # smooth problem, tight tolerance
+    r2 = solve(lib, P_OSC, [1.0, 0.0], [2.0], par=[W_OSC], rtol=1e-8, atol=1e-11,
+               max_order=2)
+    assert r2.status == SUCCESS and r2.stats.order_last <= 2
+    assert r2.stats.steps > 3 * r.stats.steps
+    # error per step is controlled, so the global error on this undamped
+    # problem grows like (steps * rtol): BDF2 needs ~10^4 steps here
+    err2 = np.abs(r2.x_out[0] - osc_exact(2.0)) / np.array([1.0, W_OSC])
+    assert err2.max() < r2.stats.steps * 1e-8
+
+
+def test_error_mask_with_algebraic_component(lib):
+    # default: the algebraic x1 is not in the error test; mask all ones adds it
+    t = [0.0, 1.0]
+    r0 = solve(lib, P_INIT_NL, [1.0, 1.0], t, rtol=1e-8, atol=1e-10)
+    r1 = solve(lib, P_INIT_NL, [1.0, 1.0], t, par=[0, 0, 0, 0, 0, 0, 0, 1], rtol=1e-8,
+               atol=1e-10)
+    assert r0.status == SUCCESS and r1.status == SUCCESS
+    assert r0.stats.steps != r1.stats.steps
+    for r in (r0, r1):
+        assert abs(np.exp(r.x_out[1, 1]) - r.x_out[1, 0] - 2.0) < 1e-8
+
+
 def test_status_names(lib):
     assert lib.bdf_status_name(SINGULAR) == b"BDF_SINGULAR"
     assert lib.bdf_status_name(99) == b"BDF_UNKNOWN"
@@ -475,3 +539,12 @@ def test_counters_and_matrix_reuse(lib):
     assert s.residual_evals < 3 * (s.steps + s.error_test_failures + s.newton_failures) + 10
     assert s.restarts == 0 and s.t_reached == 10.0
     assert 1 <= s.order_last <= 5 and s.h_last > 0
+
+
+def test_fixed_order_in_adaptive_mode(lib):
+    t = np.linspace(0.0, 2.0, 5)
+    r = solve(lib, P_OSC, [1.0, 0.0], t, par=[W_OSC], rtol=1e-7, atol=1e-10, fixed_order=3)
+    assert r.status == SUCCESS, r.msg
+    assert r.stats.order_last == 3
+    err = np.abs(r.x_out - osc_exact(t)) / np.array([1.0, W_OSC])
+    assert err.max() < r.stats.steps * 1e-7

@@ -12,19 +12,27 @@
  *         363-396; IDA user guide, "Mathematical considerations".
  *
  * Notation (0-based arrays, step n -> n+1 of size h, order k):
- *   psi[i]   = t_{n+1} - t_{n-i}                      (i = 0..k)
+ *   psi[i]   = t_{n+1} - t_{n-i}                      (i = 0..k; psi[0] = h)
  *   alpha[i] = h / psi[i]
- *   beta[i]  = prod_{j<i} psi_new[j] / psi_old[j]
- *   sigma[i] = i! h^i / (psi[0] ... psi[i-1]) * ...   (recurrence below)
- *   gamma[i] = gamma[i-1] + alpha[i-1] / h
- *   phi[j]   modified divided differences of the solution history
- *            (phi[0] = x_n, phi[j] ~ psi_0..psi_{j-1} [x_n,...,x_{n-j}])
+ *   beta[i]  = prod_{j<i} psi_new[j] / psi_old[j]     (rescales phi to the new h)
+ *   sigma[i] = prod_{j=1..i} j alpha[j] = i! h^i / (psi[1] ... psi[i])
+ *   gamma[i] = sum_{j<i} 1/psi[j]                     (predictor derivative)
+ *   phi[j]   modified divided differences of the solution history,
+ *            phi[j] = psi_old[0] ... psi_old[j-1] [x_n, ..., x_{n-j}],
+ *            phi[k+1] = the last correction x_n - x0_n
  * Predictor   x0  = sum_{j=0..k} beta_j phi_j,  xd0 = sum_{j=1..k} gamma_j beta_j phi_j
  * Corrector   xd  = xd0 + cj (x - x0),  cj = -alpha_s/h,  alpha_s = -sum_{j=1..k} 1/j
- *             solved by modified Newton with J = F_x + cj F_xd.
+ *             (the corrector polynomial interpolates the predictor on the
+ *             uniform grid t_{n+1} - j h, j = 1..k: "fixed leading
+ *             coefficient"), solved by modified Newton, J = F_x + cj F_xd.
  * Error test  ck * ||x - x0|| <= 1, ck = max(alpha_k, |alpha_k + alpha_s - alpha_0|),
  *             alpha_0 = -sum_{j<k} alpha_j   [BCP 5.2, IDA].
- * Order/step selection from the estimates at orders k-2..k+1 [BCP 5.2.?, IDA].
+ * Order/step selection from the estimates of the local error at orders
+ * k-2, k-1, k, k+1 (sigma-scaled norms of phi and of the correction)
+ * [BCP 5.2, IDA]; h changes only by a factor 2 up or [0.5, 0.9] down after a
+ * success, which keeps the fixed-leading-coefficient form stable.
+ * Dense output: the Newton-form interpolating polynomial through
+ * x_n, ..., x_{n-k} (and its derivative).
  *
  * Code layout follows scipy.integrate._ivp.bdf: named constants at the top,
  * small static helpers, one driver.
@@ -174,6 +182,7 @@ typedef struct {
     double tn, hused;
     int kused, ns, phase;
     double *yn, *ypn;    /* accepted state at tn */
+    double *ysave, *ypsave;  /* state before a (re)initialisation */
     double *ewt;
 
     /* proposal for the next attempt */
@@ -858,7 +867,7 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
 
 static int alloc_work(bdf_work *w, int n)
 {
-    const int nvec = (MAX_ORDER + 2) + 11;   /* phi + vectors */
+    const int nvec = (MAX_ORDER + 2) + 13;   /* phi + vectors */
     size_t nn = (size_t)n * n;
     double *p;
     int j;
@@ -869,6 +878,8 @@ static int alloc_work(bdf_work *w, int n)
     for (j = 0; j < MAX_ORDER + 2; j++) { w->phi[j] = p; p += n; }
     w->yn = p; p += n;
     w->ypn = p; p += n;
+    w->ysave = p; p += n;
+    w->ypsave = p; p += n;
     w->ewt = p; p += n;
     w->y = p; p += n;
     w->yp = p; p += n;
@@ -929,8 +940,9 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
             return BDF_TOO_MUCH_WORK;
         }
         hmin = dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(w->tn), fabs(b)));
-        if (fixed ? (w->tn + h * (1.0 + FIXED_STOP_TOL) >= b)
-                  : (w->tn + h * (1.0 + STOP_STRETCH) >= b)) {
+        if (b - w->tn <= w->hmax &&
+            (fixed ? (w->tn + h * (1.0 + FIXED_STOP_TOL) >= b)
+                   : (w->tn + h * (1.0 + STOP_STRETCH) >= b))) {
             h = b - w->tn;
             landing = 1;
         }
@@ -1060,8 +1072,14 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
         double b = (js < opt->n_tstops && opt->tstops[js] < t_end) ? opt->tstops[js] : t_end;
         if (prob->segment) prob->segment(prob->user, a, b);
         if (seg > 0 || !opt->skip_init) {
+            memcpy(w.ysave, w.yn, (size_t)n * sizeof(double));
+            memcpy(w.ypsave, w.ypn, (size_t)n * sizeof(double));
             status = consistent_init(&w, a, b - a, w.yn, w.ypn, msg, msg_len);
-            if (status != BDF_SUCCESS) break;
+            if (status != BDF_SUCCESS) {   /* hand back the state before it */
+                memcpy(w.yn, w.ysave, (size_t)n * sizeof(double));
+                memcpy(w.ypn, w.ypsave, (size_t)n * sizeof(double));
+                break;
+            }
         }
         if (seg == 0) {
             w.tn = a;

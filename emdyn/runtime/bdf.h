@@ -25,8 +25,8 @@
  *      opt->skip_init = 1): x of differential components is kept, xd of
  *      differential components and x of algebraic components are solved for;
  *   3. steps are taken from a, landing exactly on b (the last step of a
- *      segment is shortened, or stretched by at most 10 %, so that
- *      t_n == b bit for bit; no step ever crosses b).
+ *      segment is shortened, or stretched by at most 10 % but never beyond
+ *      h_max, so that t_n == b bit for bit; no step ever crosses b).
  * Every residual / newton call made between segment(a, b) and the next
  * segment call has  a <= t <= b.  Within a segment the solution must be
  * smooth: the callbacks should evaluate inputs u(t) on the segment's own
@@ -46,19 +46,36 @@
  * order selection use the weighted RMS norm over the components with
  * error_mask[i] != 0 only (IDA "suppressalg" semantics); the Newton
  * convergence test uses all n components.
+ * The Newton iteration stops when its estimated remaining error is below
+ * 0.33 in that weighted norm (IDA's choice), so the global error is of the
+ * order of the tolerances, not far below them.
  *
+ * ---------------------------------------------------------------------------
+ * Newton matrix
+ * ---------------------------------------------------------------------------
+ * Modified Newton: the matrix from `newton` is LU-factored and reused across
+ * steps; it is re-evaluated (at the predicted x, xd) only when there is none
+ * yet for the segment, when the current cj differs from the matrix's cj by a
+ * ratio outside [0.6, 1/0.6], or after a failed corrector iteration (then the
+ * step is retried once with the fresh matrix before h is reduced).
  * ---------------------------------------------------------------------------
  * Fixed order / fixed step (for convergence studies)
  * ---------------------------------------------------------------------------
  * fixed_order = k (1..5, <= max_order): the startup ramp raises the order by
- * one per step up to k; the order is then kept (never raised or lowered).
+ * one per step up to k; the order is then kept (never raised or lowered, not
+ * even after repeated error-test failures); the step size stays adaptive
+ * unless fixed_step is set.
  * fixed_step = H > 0: no error test at all.  Each segment starts at order 1
  * with step h_init (H if h_init == 0, never more than H); after every step the
- * order is raised by one up to fixed_order (or max_order) and the step is
- * doubled, capped at H; from then on every step is H except the step landing
- * on a segment end, which is shortened.  To measure the convergence order k
- * cleanly choose h_init ~ H (H/T)^((k-2)/2) for k >= 3, so that the
- * low-order startup steps contribute only O(H^k) to the global error.
+ * order is raised by one up to fixed_order (or max_order) and the step grows
+ * by the factor 1.1, capped at H; from then on every step is H except the
+ * step landing on a segment end, which is shortened.  (The growth is gentle
+ * on purpose: the fixed-leading-coefficient form becomes unstable when h is
+ * doubled step after step at orders >= 3.)  To measure the convergence order
+ * k cleanly choose h_init ~ H (H/T)^((k-1)/2): the order-1 first step then
+ * contributes O(H^(k+1)), less than the O(H^k) under study.  The Newton
+ * iteration still stops at the tolerance implied by rtol/atol, so use tight
+ * tolerances (e.g. 1e-13) for such studies.
  * A Newton failure in fixed-step mode is fatal (BDF_CONV_FAILURE etc.).
  */
 #ifndef EMDYN_BDF_H
@@ -70,7 +87,9 @@ extern "C" {
 
 #define BDF_MAX_ORDER 5
 
-/* Return codes of bdf_solve.  Values are stable (used from Python). */
+/* Return codes of bdf_solve.  Values are stable (used from Python).
+ * NOTE for ctypes users: bdf_problem, bdf_options and bdf_stats are mirrored
+ * field by field on the Python side; never add fields without updating it. */
 typedef enum {
     BDF_SUCCESS = 0,
     BDF_TOO_MUCH_WORK = 1,      /* opt->max_steps steps taken */

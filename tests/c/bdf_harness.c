@@ -20,10 +20,12 @@ enum {
     P_INIT_NL = 5,    /* xd0 = -x0 x1,   0 = exp(x1) - x0 - 2 */
     P_SWITCH = 6,     /* xd0 = z, 0 = z - u(t), u switches branch at par[0]:
                          u = par1 + par2 t before, par3 + par4 t after */
-    P_FAIL = 7,       /* xd + x = 0, residual fails for t > par0;
-                         par1 = 0: returns 1, par1 = 1: returns NaN with 0 */
+    P_FAIL = 7,       /* xd + x = 0, a callback fails for t > par0:
+                         par1 = 0: residual returns 1, par1 = 1: residual
+                         returns NaN with 0, par1 = 2: newton returns 1 */
     P_SINGULAR = 8,   /* xd + x = 0, newton returns the zero matrix */
-    P_COUNT = 9
+    P_LINSYS = 9,     /* xd = A x, par[0] = n (<= 32), par[1..n*n] = A col-major */
+    P_COUNT = 10
 };
 
 #define MAX_SEG 64
@@ -31,6 +33,8 @@ enum {
 typedef struct {
     int problem;
     double par[8];
+    int nlin;
+    const double *A;
     long n_res, n_jac;
     int n_seg;
     double seg[MAX_SEG][4];   /* t_begin, t_end, min t, max t of residual calls */
@@ -112,7 +116,7 @@ static int residual(void *user, double t, const double *x, const double *xd,
         F[1] = x[1] - u_switch(u, t);
         return 0;
     case P_FAIL:
-        if (t > p[0]) {
+        if (t > p[0] && p[1] != 2.0) {
             if (p[1] == 0.0) return 1;
             F[0] = NAN;
             return 0;
@@ -122,6 +126,15 @@ static int residual(void *user, double t, const double *x, const double *xd,
     case P_SINGULAR:
         F[0] = xd[0] + x[0];
         return 0;
+    case P_LINSYS: {
+        int i, j, n = u->nlin;
+        for (i = 0; i < n; i++) {
+            double s = xd[i];
+            for (j = 0; j < n; j++) s -= u->A[i + j * n] * x[j];
+            F[i] = s;
+        }
+        return 0;
+    }
     default:
         return 1;
     }
@@ -132,7 +145,6 @@ static int newton(void *user, double t, const double *x, const double *xd,
 {
     harness_user *u = (harness_user *)user;
     const double *p = u->par;
-    (void)t;
     (void)xd;
     u->n_jac++;
     switch (u->problem) {
@@ -161,12 +173,19 @@ static int newton(void *user, double t, const double *x, const double *xd,
         J[0] = cj;   J[2] = -1.0;
         J[1] = 0.0;  J[3] = 1.0;
         return 0;
-    case P_FAIL:          /* only the residual fails */
+    case P_FAIL:
+        if (t > p[0] && p[1] == 2.0) return 1;
         J[0] = 1.0 + cj;
         return 0;
     case P_SINGULAR:
         J[0] = 0.0;
         return 0;
+    case P_LINSYS: {
+        int i, n = u->nlin;
+        for (i = 0; i < n * n; i++) J[i] = -u->A[i];
+        for (i = 0; i < n; i++) J[i + i * n] += cj;
+        return 0;
+    }
     default:
         return 1;
     }
@@ -186,6 +205,7 @@ static void segment(void *user, double t_begin, double t_end)
 }
 
 /*
+ * par[7] != 0: error_mask = all ones (algebraic components in the error test).
  * seg_log: 4*MAX_SEG doubles (t_begin, t_end, min t, max t of the residual
  * calls of that segment), n_seg: number of segment calls,
  * counts[0..1]: residual and newton calls seen by the callbacks.
@@ -196,6 +216,7 @@ int harness_solve(int problem, const double *par, const bdf_options *opt,
                   int *n_done, bdf_stats *stats, char *msg, int msg_len,
                   double *seg_log, int *n_seg, long *counts)
 {
+    static const int ALL_ONES[3] = {1, 1, 1};
     harness_user u;
     bdf_problem prob;
     int i, status;
@@ -203,12 +224,17 @@ int harness_solve(int problem, const double *par, const bdf_options *opt,
     u.problem = problem;
     for (i = 0; i < 8; i++) u.par[i] = par ? par[i] : 0.0;
     prob.n = harness_dim(problem);
+    if (problem == P_LINSYS) {
+        u.nlin = par ? (int)par[0] : 0;
+        u.A = par ? par + 1 : NULL;
+        prob.n = u.nlin;
+    }
     prob.residual = residual;
     prob.newton = newton;
     prob.segment = segment;
     prob.user = &u;
     prob.algebraic = harness_algebraic(problem);
-    prob.error_mask = NULL;
+    prob.error_mask = u.par[7] != 0.0 ? ALL_ONES : NULL;
     status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out,
                        n_done, stats, msg, msg_len);
     if (seg_log)
@@ -244,7 +270,7 @@ int main(void)
     double x_out[5 * 3], xd_out[5 * 3], atol[3] = {1e-8, 1e-10, 1e-8};
     char msg[512];
     int p, bad = 0;
-    for (p = 0; p < P_COUNT; p++) {
+    for (p = 0; p < P_LINSYS; p++) {
         bdf_options opt;
         bdf_stats st;
         double x[3], xd[3] = {0.0, 0.0, 0.0};
@@ -286,6 +312,51 @@ int main(void)
                                NULL, NULL, NULL);
         printf("bad input: %s  %s\n", bdf_status_name(status), msg);
         if (status != BDF_BAD_INPUT) bad = 1;
+    }
+    {   /* init failure, max_steps, newton failure, many tstops, larger n */
+        static const double nl_par[8] = {0.0}, fail_par[8] = {1.0, 2.0};
+        static const double stops[4] = {0.2, 0.4, 0.6, 0.8};
+        double lin_par[1 + 10 * 10];
+        bdf_options opt;
+        bdf_stats st;
+        double x[10], xd[10], xo[5 * 10], xdo[5 * 10], at[10];
+        int n_done, status, i, j;
+        for (i = 0; i < 10; i++) at[i] = 1e-10;
+        bdf_default_options(&opt);
+        opt.atol = at;
+        x[0] = -2.5; x[1] = 0.0; xd[0] = xd[1] = 0.0;
+        status = harness_solve(P_INIT_NL, nl_par, &opt, 0.0, x, xd, 5, t_out,
+                               xo, xdo, &n_done, &st, msg, (int)sizeof msg,
+                               NULL, NULL, NULL);
+        printf("init failure: %s  %s\n", bdf_status_name(status), msg);
+        if (status != BDF_INIT_FAILURE) bad = 1;
+        x[0] = 1.0; xd[0] = 0.0;
+        opt.max_steps = 7;
+        status = harness_solve(P_SCALAR, PAR[0], &opt, 0.0, x, xd, 5, t_out,
+                               xo, xdo, &n_done, &st, msg, (int)sizeof msg,
+                               NULL, NULL, NULL);
+        printf("max steps: %s  %s\n", bdf_status_name(status), msg);
+        if (status != BDF_TOO_MUCH_WORK) bad = 1;
+        opt.max_steps = 500000;
+        x[0] = 1.0; xd[0] = 0.0;
+        status = harness_solve(P_FAIL, fail_par, &opt, 0.0, x, xd, 5, t_out,
+                               xo, xdo, &n_done, &st, msg, (int)sizeof msg,
+                               NULL, NULL, NULL);
+        printf("newton failure: %s  %s\n", bdf_status_name(status), msg);
+        if (status != BDF_CALLBACK_FAILURE && status != BDF_STEP_TOO_SMALL) bad = 1;
+        opt.tstops = stops;
+        opt.n_tstops = 4;
+        lin_par[0] = 10;
+        for (j = 0; j < 10; j++)
+            for (i = 0; i < 10; i++)
+                lin_par[1 + i + 10 * j] = (i == j ? -2.0 - i : 0.0) + (i == j + 1 ? 1.0 : 0.0)
+                                          + (j == i + 3 ? 0.5 : 0.0);
+        for (i = 0; i < 10; i++) { x[i] = 1.0 + i; xd[i] = 0.0; }
+        status = harness_solve(P_LINSYS, lin_par, &opt, 0.0, x, xd, 5, t_out,
+                               xo, xdo, &n_done, &st, msg, (int)sizeof msg,
+                               NULL, NULL, NULL);
+        printf("linsys n=10 with tstops: %s  %s\n", bdf_status_name(status), msg);
+        if (status != BDF_SUCCESS) bad = 1;
     }
     return bad;
 }
