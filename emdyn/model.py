@@ -278,8 +278,9 @@ class Model:
         from emdyn.codegen.build import build_model
         from emdyn.simulate import Simulator
 
-        generated, build = build_model(self, rebuild=rebuild, cache_dir=cache_dir, flags=flags, compiler=compiler)
-        return Simulator(self, generated, build)
+        generated, runtime, build = build_model(self, rebuild=rebuild, cache_dir=cache_dir, flags=flags,
+                                                compiler=compiler)
+        return Simulator(self, generated, build, runtime)
 
     def parameter_vector(self, overrides=None) -> np.ndarray:
         """Nominal ``p`` with ``overrides`` ({name: SI value}) applied."""

@@ -56,14 +56,17 @@ class Simulator:
     generated : GeneratedModel
         The emitted C (file name -> text).
     build : BuildResult
-        Library path, cache key, whether it was a cache hit, compile time.
+        The model library: path, cache key, whether it was a cache hit, compile time.
+    runtime : BuildResult
+        The C runtime library (shared by all models).
     """
 
-    def __init__(self, model, generated, build):
+    def __init__(self, model, generated, build, runtime):
         self.model = model
         self.generated = generated
         self.build = build
-        self._lib = Library(build.path, generated.descriptor)
+        self.runtime = runtime
+        self._lib = Library(runtime.path, build.path, generated.descriptor)
 
     def _signals(self, inputs):
         names = [i.name for i in self.model.inputs]

@@ -1,4 +1,12 @@
-"""Model -> compiled shared library in the cache (generated C + the C runtime)."""
+"""Model -> two cached shared libraries: the C runtime and the model's own code.
+
+The runtime (``bdf.c``, ``signals.c``, ``simulate.c``) is the same for every model, so it
+is compiled once per emdyn version, compiler and flags into ``libemdyn_runtime.so``; a
+model's library holds only its CasADi functions and descriptor. The runtime receives the
+descriptor's address at run time, so the two are never linked to each other, and a new
+model costs only its own compile (measured on robot3: 0.6 s of a 1.5 s single build was
+the runtime's).
+"""
 
 from __future__ import annotations
 
@@ -9,27 +17,36 @@ from emdyn.codegen.compiler import build_shared_library
 from emdyn.codegen.emit import generate
 
 RUNTIME_DIR = Path(__file__).resolve().parent.parent / "runtime"
-#: The runtime's sources, all compiled into every model library.
+#: Sources of the runtime library.
 RUNTIME_FILES = ("bdf.c", "bdf.h", "signals.c", "signals.h", "simulate.c", "simulate.h", "emdyn_model.h")
+#: Headers a model's generated code includes.
+MODEL_HEADERS = ("emdyn_model.h", "signals.h")
 
 log = logging.getLogger("emdyn.codegen")
 
 
-def runtime_sources() -> dict:
-    """File name -> text of the C runtime shipped with emdyn."""
-    return {name: (RUNTIME_DIR / name).read_text() for name in RUNTIME_FILES}
+def _read(names) -> dict:
+    return {name: (RUNTIME_DIR / name).read_text() for name in names}
+
+
+def build_runtime(*, rebuild="auto", cache_dir=None, flags=None, compiler=None):
+    """Compile (or find in the cache) the C runtime library."""
+    return build_shared_library(_read(RUNTIME_FILES), name="emdyn_runtime", flags=flags, cache_dir=cache_dir,
+                                rebuild=rebuild, compiler=compiler, logger=log)
 
 
 def build_model(model, *, rebuild="auto", cache_dir=None, flags=None, compiler=None):
-    """Generate ``model``'s C and compile it with the runtime (cached by content).
+    """Generate ``model``'s C and compile it (cached by content), with the runtime.
 
     Returns
     -------
     generated : GeneratedModel
-    build : BuildResult
+    runtime, build : BuildResult
+        The runtime's and the model's libraries.
     """
+    runtime = build_runtime(rebuild=rebuild, cache_dir=cache_dir, flags=flags, compiler=compiler)
     generated = generate(model)
-    sources = {**runtime_sources(), **generated.files}
-    result = build_shared_library(sources, name=f"emdyn_{model.name}", flags=flags, cache_dir=cache_dir,
-                                  rebuild=rebuild, compiler=compiler, logger=log)
-    return generated, result
+    sources = {**_read(MODEL_HEADERS), **generated.files}
+    build = build_shared_library(sources, name=f"emdyn_{model.name}", flags=flags, cache_dir=cache_dir,
+                                 rebuild=rebuild, compiler=compiler, logger=log)
+    return generated, runtime, build

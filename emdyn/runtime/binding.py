@@ -87,12 +87,17 @@ class RunOutput:
 
 
 class Library:
-    """A loaded model library: its descriptor and the simulate entry point."""
+    """The runtime library and one model library: the descriptor and simulate entry point.
 
-    def __init__(self, path, descriptor: str):
-        self.path = str(path)
+    The model library exports only the descriptor and its CasADi functions; the runtime
+    calls them through the descriptor's function pointers.
+    """
+
+    def __init__(self, runtime_path, model_path, descriptor: str):
+        self.path = str(runtime_path)
         self.lib = C.CDLL(self.path)
-        self.descriptor = C.addressof(C.c_byte.in_dll(self.lib, descriptor))
+        self.model_lib = C.CDLL(str(model_path))
+        self.descriptor = C.addressof(C.c_byte.in_dll(self.model_lib, descriptor))
         fn = self.lib.emdyn_simulate_ex
         fn.restype = C.c_int
         fn.argtypes = [C.c_void_p, _dp, C.c_void_p, C.POINTER(BdfOptions), C.c_double, _dp, _dp,
