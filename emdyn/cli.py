@@ -87,6 +87,41 @@ def _cmd_compile(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    import emdyn
+    from emdyn.compare import compare, summary_text, write
+
+    model = emdyn.load(args.spec)
+    cmp = compare(model, t_end=args.t_end, dt=args.dt, params=_parse_sets(args.set, model), rtol=args.rtol,
+                  atol=args.atol, rebuild=args.rebuild)
+    out = args.out or f"compare-{model.name}"
+    paths = write(cmp, out)
+    print(summary_text(cmp.summary))
+    print(f"wrote {len(paths)} files to {out}/: " + ", ".join(p.name for p in paths))
+    return 0
+
+
+def _cmd_animate(args) -> int:
+    import emdyn
+    from emdyn.animate import animate, joint_positions_from_result, read_csv
+
+    model = emdyn.load(args.spec)
+    params = _parse_sets(args.set, model)
+    if args.result:
+        table = read_csv(args.result)
+        labels = ("motor", "ideal") if args.run == "both" else ((args.run,) if args.run else ("",))
+        runs = {label: joint_positions_from_result(model, table, run=label) for label in labels}
+    else:
+        modes = ("motor", "ideal") if args.run == "both" else (args.run or model.spec.mode,)
+        runs = {}
+        for mode in modes:
+            res = model.with_mode(mode).compile().simulate(args.t_end, params=params)
+            runs[mode if len(modes) > 1 else ""] = joint_positions_from_result(model.with_mode(mode), res)
+    path = animate(model, runs, args.out, fps=args.fps, frames=args.frames, up=args.up, params=params)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emdyn", description="Electromechanical simulation of "
                                      "mechanisms driven by DC motors.")
@@ -116,6 +151,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="write the result as CSV")
     p.add_argument("--plot", help="write a PNG of angles, currents, torques and voltages")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("compare", help="simulate with motors and with ideal torques; CSV, figures, summary")
+    p.add_argument("spec")
+    p.add_argument("--t-end", type=float, default=3.0, help="final time [s] (default 3)")
+    p.add_argument("--dt", type=float, default=1e-3, help="output spacing [s] (default 1e-3)")
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter in both runs")
+    p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
+    p.add_argument("--out", help="output folder (default compare-<spec name>)")
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("animate", help="draw the bodies' shapes and markers over a run as a GIF (or MP4)")
+    p.add_argument("spec")
+    p.add_argument("--result", help="a CSV of `emdyn simulate --out` or `emdyn compare` (default: simulate)")
+    p.add_argument("--run", choices=("motor", "ideal", "both"),
+                   help="which run (a compare CSV holds both; without --result: which mode to simulate)")
+    p.add_argument("--t-end", type=float, default=3.0, help="final time when simulating [s] (default 3)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
+    p.add_argument("--frames", type=int, default=60)
+    p.add_argument("--fps", type=int, default=20)
+    p.add_argument("--up", choices=("x", "y", "z"), help="world axis drawn vertical (default: against gravity)")
+    p.add_argument("--out", required=True, help="robot.gif (or .mp4)")
+    p.set_defaults(func=_cmd_animate)
     return parser
 
 
