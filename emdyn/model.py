@@ -31,6 +31,8 @@ import numpy as np
 from emdyn.electrical.inputs import input_signal
 from emdyn.electrical.motor import declare_motor_parameters, motor_terms
 from emdyn.mechanics import dynamics as dyn
+from emdyn.mechanics.closure import build_formulation, close_loops
+from emdyn.mechanics.loops import cut_rows
 from emdyn.mechanics.tree import build_tree
 from emdyn.parameters import ParameterBuilder
 from emdyn.spec.schema import Spec
@@ -40,6 +42,15 @@ FREE_V_NAMES = ("wx", "wy", "wz", "vx", "vy", "vz")
 #: Newton iterations for the consistent initial x' (the residual is affine in x', so one
 #: suffices; the second confirms it).
 INIT_NEWTON_ITERS = 2
+
+
+def _declare_spring(f, tree, params):
+    """Stiffness, damping and rest parameters of a spring-damper, in its joint's units."""
+    rot = tree.link_of_joint(f.joint).joint.type == "revolute"
+    pre = f"force_elements.{f.name}"
+    return (params.add(f"{pre}.stiffness", f.stiffness, "N*m/rad" if rot else "N/m"),
+            params.add(f"{pre}.damping", f.damping, "N*m*s/rad" if rot else "N*s/m"),
+            params.add(f"{pre}.rest", f.rest, "rad" if rot else "m"))
 
 
 @dataclass(frozen=True)
@@ -97,43 +108,35 @@ class Model:
     def __init__(self, spec: Spec):
         self.spec = spec
         self.tree = tree = build_tree(spec)
+        nq, nv = tree.nq, tree.nv
         params = ParameterBuilder()
         gravity = params.vec3("gravity", spec.gravity, "m/s^2")
         links = dyn.declare_link_parameters(tree, params)
         motor_syms = [declare_motor_parameters(m, params) for m in spec.motors]
-        spring_syms = [(params.add(f"force_elements.{f.name}.stiffness", f.stiffness, "SI"),
-                        params.add(f"force_elements.{f.name}.damping", f.damping, "SI"),
-                        params.add(f"force_elements.{f.name}.rest", f.rest, "SI")) for f in spec.force_elements]
-        self.parameters, p = params.freeze()
+        spring_syms = [_declare_spring(f, tree, params) for f in spec.force_elements]
 
-        states = self._state_layout(tree, spec)
-        self.states = tuple(states)
-        nx, nq, nv = len(states), tree.nq, tree.nv
-        t = ca.SX.sym("t")
-        x = ca.SX.sym("x", nx)
-        xd = ca.SX.sym("xd", nx)
-        u = ca.SX.sym("u", len(spec.motors))
-        cj = ca.SX.sym("cj")
-        q, v, a = x[0:nq], x[nq:nq + nv], xd[nq:nq + nv]
+        # Symbols. The acceleration ``acc`` is its own symbol while the equations are
+        # built; each loop formulation decides what it is (x' of v, or a state).
+        t, u, cj = ca.SX.sym("t"), ca.SX.sym("u", len(spec.motors)), ca.SX.sym("cj")
+        q, v, acc = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv)
+        qd, vd = ca.SX.sym("qd", nq), ca.SX.sym("vd", nv)
+        n_i = len(spec.motors) if spec.mode == "motor" else 0
+        cur, curd = ca.SX.sym("i", n_i), ca.SX.sym("id", n_i)
         self.inputs = tuple(InputInfo(f"{m.name}.vin", "V", input_signal(m)) for m in spec.motors)
 
-        states_k = dyn.forward_sweep(tree, links, q, v, a, gravity)
-        applied = [0] * nv
+        states_k = dyn.forward_sweep(tree, links, q, v, acc, gravity)
+        cuts = cut_rows(spec, tree, states_k, params)
+        applied = [ca.SX(0)] * nv
         outputs: dict = {}
         circuit_rows = []
         kinetic_extra = magnetic = spring_pe = 0
-        i_index = nq + nv
-        for m, s in zip(spec.motors, motor_syms):
+        for k, (m, s) in enumerate(zip(spec.motors, motor_syms)):
             lk = tree.link_of_joint(m.joint)
             locked = lk.nv == 0
             qd_j = 0 if locked else v[lk.v_index]
-            qdd_j = 0 if locked else a[lk.v_index]
-            if spec.mode == "motor":
-                cur, cur_rate = x[i_index], xd[i_index]
-                i_index += 1
-            else:
-                cur = cur_rate = 0
-            terms = motor_terms(m, s, spec.mode, qd_j, qdd_j, cur, cur_rate, u[spec.motors.index(m)], locked)
+            qdd_j = 0 if locked else acc[lk.v_index]
+            c, cd = (cur[k], curd[k]) if n_i else (0, 0)
+            terms = motor_terms(m, s, spec.mode, qd_j, qdd_j, c, cd, u[k], locked)
             if not locked:
                 applied[lk.v_index] = applied[lk.v_index] + terms.joint_force
             circuit_rows += terms.rows
@@ -150,30 +153,47 @@ class Model:
             spring_pe += 0.5 * k * (qj - rest) ** 2
             outputs[f"{f.name}.force"] = (force, "N*m" if lk.joint.type == "revolute" else "N")
             outputs[f"{f.name}.loss"] = (c * vj**2, "W")
+        self.parameters, p = params.freeze()
 
-        tau_id = dyn.inverse_dynamics(tree, links, q, v, a, gravity)
-        F = ca.vertcat(dyn.kinematic_rows(tree, links, q, v, xd[0:nq]),
-                       tau_id - ca.vertcat(*applied) if nv else ca.SX(0, 1),
-                       *circuit_rows)
-        assert F.shape[0] == nx, (F.shape, nx)
+        tau_id = dyn.inverse_dynamics(tree, links, q, v, acc, gravity)
+        dyn_rows = tau_id - ca.vertcat(*applied) if nv else ca.SX(0, 1)
+        kin = dyn.kinematic_rows(tree, links, q, v, qd)          # qd - G(q) v
+        G = -ca.jacobian(kin, v)                                  # q' = G v
+        prefer_q = tuple(tree.link_of_joint(m.joint).q_index for m in spec.motors
+                         if tree.link_of_joint(m.joint).nq)
+        prefer_v = tuple(tree.link_of_joint(m.joint).v_index for m in spec.motors
+                         if tree.link_of_joint(m.joint).nv)
+        x_guess = self._spec_x0(tree)
+        self.loops = loops = close_loops(cuts, q, v, G, p, q_guess=x_guess[:nq], v_guess=x_guess[nq:nq + nv],
+                                         p_nominal=self.parameters.values, prefer_q=prefer_q, prefer_v=prefer_v)
+
+        form = build_formulation(spec.index_reduction if loops.rows else "none", tree, loops, q, v, acc, qd,
+                                 vd, kin, dyn_rows, cur, curd, circuit_rows)
+        self.states = tuple(self._state_layout(tree, spec) + list(form.extra_states))
+        x, xd = form.x, form.xd
+        assert form.F.shape[0] == x.shape[0] == len(self.states), (form.F.shape, x.shape, len(self.states))
+        sub = lambda e: ca.substitute(e, acc, form.acc) if nv else e  # noqa: E731
 
         joint_out = self._joint_outputs(tree, q, v, applied)
         marker_out = self._marker_outputs(tree, links, states_k)
         ke, pe = dyn.energies(tree, links, states_k, gravity)
         energy = {"energy.kinetic": (ke + kinetic_extra, "J"), "energy.potential": (pe + spring_pe, "J"),
                   "energy.magnetic": (magnetic, "J")}
-        all_out = {**joint_out, **outputs, **marker_out, **energy}
+        all_out = {**joint_out, **outputs, **marker_out, **form.outputs, **energy}
         self.output_names = tuple(all_out)
         self.output_units = tuple(unit for _, unit in all_out.values())
-        y = ca.vertcat(*[expr for expr, _ in all_out.values()])
-
+        y = sub(ca.vertcat(*[expr for expr, _ in all_out.values()]))
+        F, F_init = sub(form.F), sub(form.F_init)
         J = ca.jacobian(F, x) + cj * ca.jacobian(F, xd)
-        self._symbolic = {"t": t, "x": x, "xd": xd, "p": p, "u": u, "cj": cj, "F": F, "J": J, "y": y}
+        J_init = ca.jacobian(F_init, x) + cj * ca.jacobian(F_init, xd)
+        self._symbolic = {"t": t, "x": x, "xd": xd, "p": p, "u": u, "cj": cj, "F": F, "J": J, "y": y,
+                          "F_init": F_init, "J_init": J_init, "monitor": form.monitor}
         fns = self.functions_named("")
         self.residual, self.newton, self.outputs = fns["residual"], fns["newton"], fns["outputs"]
+        self.init_residual, self.init_newton = fns["init_residual"], fns["init_newton"]
         # mechanics-only helpers (no motors): ID(q, v, a) and its Jacobian in a
-        self._id_fn = ca.Function("inverse_dynamics", [q, v, a, p], [tau_id])
-        self._mass_fn = ca.Function("mass_matrix", [q, p], [ca.jacobian(tau_id, a)])
+        self._id_fn = ca.Function("inverse_dynamics", [q, v, acc, p], [tau_id])
+        self._mass_fn = ca.Function("mass_matrix", [q, p], [ca.jacobian(tau_id, acc)])
         fk = [st.p + st.R @ mk for lk, st in zip(tree.links, states_k)
               for mk in (ca.DM(list(m.position)) for m in lk.body.markers)]
         self._fk_fn = ca.Function("forward_kinematics", [q, p], fk if fk else [ca.SX(0, 1)])
@@ -189,7 +209,15 @@ class Model:
             "residual": ca.Function(f"{prefix}residual", args, [s["F"]], names, ["F"]),
             "newton": ca.Function(f"{prefix}newton", args + [s["cj"]], [s["J"]], names + ["cj"], ["J"]),
             "outputs": ca.Function(f"{prefix}outputs", args, [s["y"]], names, ["y"]),
+            "init_residual": ca.Function(f"{prefix}init_residual", args, [s["F_init"]], names, ["F"]),
+            "init_newton": ca.Function(f"{prefix}init_newton", args + [s["cj"]], [s["J_init"]], names + ["cj"],
+                                       ["J"]),
+            "monitor": ca.Function(f"{prefix}monitor", args, [s["monitor"]], names, ["gram"]),
         }
+
+    @property
+    def has_loops(self) -> bool:
+        return bool(self.loops.rows)
 
     # -- layout helpers ------------------------------------------------------
     @staticmethod
@@ -298,27 +326,69 @@ class Model:
     def initial_state(self, params=None, x0=None) -> tuple[np.ndarray, np.ndarray]:
         """Consistent ``(x0, xd0)`` at t = 0 from the spec's q0, qd0 and zero currents.
 
-        ``x0`` may override the start; ``xd0`` then solves ``F(0, x0, xd0) = 0``.
+        ``x0`` may override the start (its positions and velocities must satisfy the loop
+        constraints: see :meth:`assemble`); ``xd0`` and the algebraic entries of ``x0``
+        (multipliers) then solve the initialisation residual (IDA's YA_YDP form).
         """
         p = self.parameter_vector(params)
-        x = self.default_x0() if x0 is None else np.asarray(x0, dtype=float).copy()
+        if x0 is None:
+            x = self.default_x0()
+            if params:
+                nq, nv = self.tree.nq, self.tree.nv
+                x[:nq], x[nq:nq + nv] = self.assemble(params=params)
+        else:
+            x = np.asarray(x0, dtype=float).copy()
         u = self.input_values(0.0)
         xd = np.zeros_like(x)
+        alg = np.array([s.algebraic for s in self.states])
         for _ in range(INIT_NEWTON_ITERS):
-            F = np.array(self.residual(0.0, x, xd, p, u)).ravel()
-            Jxd = np.array(self.newton(0.0, x, xd, p, u, 1.0)) - np.array(self.newton(0.0, x, xd, p, u, 0.0))
-            xd = xd - np.linalg.solve(Jxd, F)
+            F = np.array(self.init_residual(0.0, x, xd, p, u)).ravel()
+            J0 = np.array(self.init_newton(0.0, x, xd, p, u, 0.0))
+            J1 = np.array(self.init_newton(0.0, x, xd, p, u, 1.0))
+            mixed = np.where(alg[None, :], J0, J1 - J0)
+            step = np.linalg.solve(mixed, -F)
+            xd[~alg] += step[~alg]
+            x[alg] += step[alg]
         return x, xd
 
-    def default_x0(self) -> np.ndarray:
-        """x at t = 0 from the spec: joint q0 and qd0, currents zero."""
-        x = np.zeros(len(self.states))
-        nq = self.tree.nq
-        for lk in self.tree.links:
+    @staticmethod
+    def _spec_x0(tree) -> np.ndarray:
+        """[q, v] at t = 0 as the spec writes them (not yet assembled)."""
+        x = np.zeros(tree.nq + tree.nv)
+        for lk in tree.links:
             if lk.nq:
                 x[lk.q_index:lk.q_index + lk.nq] = lk.joint.q0
-                x[nq + lk.v_index:nq + lk.v_index + lk.nv] = lk.joint.qd0
+                x[tree.nq + lk.v_index:tree.nq + lk.v_index + lk.nv] = lk.joint.qd0
         return x
+
+    def default_x0(self) -> np.ndarray:
+        """x at t = 0: the spec's q0, qd0 (assembled onto the loops' constraints, at the
+        nominal parameters), currents and multipliers zero."""
+        x = np.zeros(len(self.states))
+        nq, nv = self.tree.nq, self.tree.nv
+        x[:nq], x[nq:nq + nv] = self.loops.q0, self.loops.v0
+        return x
+
+    def assemble(self, q=None, v=None, params=None):
+        """Consistent loop positions and velocities near ``q``, ``v`` (default: the spec's).
+
+        The motor-driven (independent) coordinates stay as given; the loop's dependent
+        coordinates are solved by Newton on Phi(q) = 0, then the velocities projected on
+        J_c v = 0. Raises AssemblyError naming the loop when impossible.
+        """
+        nq, nv = self.tree.nq, self.tree.nv
+        guess = self._spec_x0(self.tree)
+        q = guess[:nq] if q is None else np.asarray(q, dtype=float)
+        v = guess[nq:] if v is None else np.asarray(v, dtype=float)
+        if not self.has_loops:
+            return q.copy(), v.copy()
+        from emdyn.mechanics.assembly import assemble
+
+        f, pv = self.loops.functions, self.parameter_vector(params)
+        num = lambda fn: (lambda qq: np.array(fn(qq, pv)))  # noqa: E731
+        asm = assemble(lambda qq: num(f["phi"])(qq).ravel(), num(f["phi_q"]), num(f["jc"]), q, v,
+                       (self.loops.dependent_q, self.loops.dependent_v), self.loops.owners)
+        return asm.q, asm.v
 
     def inverse_dynamics(self, q, v, a, params=None) -> np.ndarray:
         """Mechanism joint forces ``ID(q, v, a)`` [N m or N], gravity included, no motors."""

@@ -23,6 +23,10 @@ from emdyn.electrical.signals import to_c
 
 CASADI_OPTIONS = {"with_header": True, "casadi_int": "long long int", "casadi_real": "double"}
 FUNCTIONS = ("residual", "newton", "outputs")
+LOOP_FUNCTIONS = ("init_residual", "init_newton", "monitor")
+#: A loop's singularity ratio det(J J^T)/det(J0 J0^T) below this stops the run: the
+#: constraint Jacobian has lost rank to ~1e-3 of its start (dead or change point).
+MONITOR_THRESHOLD = 1e-6
 #: The descriptor lists the spec inputs' breakpoints up to this time [s] (an expression
 #: such as floor(t) jumps infinitely often); the standalone main warns beyond it.
 BREAKPOINT_HORIZON = 3600.0
@@ -62,7 +66,7 @@ def generate(model) -> GeneratedModel:
     prefix = model_prefix(model.name)
     fns = model.functions_named(prefix)
     cg = ca.CodeGenerator(f"{name}_functions", CASADI_OPTIONS)
-    for fname in FUNCTIONS:
+    for fname in FUNCTIONS + (LOOP_FUNCTIONS if model.has_loops else ()):
         cg.add(fns[fname])
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + "/")
@@ -114,6 +118,7 @@ def _descriptor(model, name: str, prefix: str) -> str:
         c_array("int", "algebraic", [int(s.algebraic) for s in states], str),
         c_array("int", "error_mask", [int(s.error_test) for s in states], str),
         c_array("double", "breakpoints", list(breakpoints), c_double),
+        _names("monitor_names", list(model.loops.cut_names)),
     ]
     for k, inp in enumerate(model.inputs):
         lines.append(to_c(inp.signal, f"input_{k}").rstrip())
@@ -131,7 +136,11 @@ def _descriptor(model, name: str, prefix: str) -> str:
         f"    {fn('outputs')},",
         "    state_names, output_names, param_names, input_names,",
         "    p_default, x0, xd0, algebraic, error_mask, inputs,",
-        f"    {len(breakpoints)}, breakpoints, {c_double(BREAKPOINT_HORIZON)}",
+        f"    {len(breakpoints)}, breakpoints, {c_double(BREAKPOINT_HORIZON)},",
+        f"    {fn('init_residual' if model.has_loops else 'residual')},",
+        f"    {fn('init_newton' if model.has_loops else 'newton')},",
+        f"    {fn('monitor') if model.has_loops else '{0, 0, 0}'},",
+        f"    {len(model.loops.cut_names)}, monitor_names, {c_double(MONITOR_THRESHOLD)}",
         "};",
         "",
     ]

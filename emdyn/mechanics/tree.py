@@ -52,10 +52,10 @@ def build_tree(spec) -> KinematicTree:
     Joints keep spec order among siblings, so coordinates appear in the order a user wrote
     the joints whenever the tree allows it.
     """
-    joint_of = {j.child: j for j in spec.joints}
+    joint_of = {j.child: j for j in spec.tree_joints}
     order: list = []
     placed = {WORLD}
-    pending = [j for j in spec.joints]
+    pending = list(spec.tree_joints)
     while pending:
         progressed = False
         for j in list(pending):

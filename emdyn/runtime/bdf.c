@@ -98,7 +98,7 @@ static const char *const STATUS_NAMES[BDF_N_STATUS] = {
     "BDF_SUCCESS", "BDF_TOO_MUCH_WORK", "BDF_STEP_TOO_SMALL",
     "BDF_ERR_TEST_FAILURE", "BDF_CONV_FAILURE", "BDF_SINGULAR",
     "BDF_CALLBACK_FAILURE", "BDF_INIT_FAILURE", "BDF_BAD_INPUT",
-    "BDF_NO_MEMORY"};
+    "BDF_NO_MEMORY", "BDF_STOPPED"};
 
 static const char *const STATUS_MESSAGES[BDF_N_STATUS] = {
     "success",
@@ -110,7 +110,8 @@ static const char *const STATUS_MESSAGES[BDF_N_STATUS] = {
     "residual or newton callback failed (nonzero return or non-finite values)",
     "consistent initialisation failed",
     "bad input",
-    "out of memory"};
+    "out of memory",
+    "stopped by the monitor callback"};
 
 const char *bdf_status_name(int status)
 {
@@ -183,6 +184,7 @@ typedef struct {
     int kused, ns, phase;
     double *yn, *ypn;    /* accepted state at tn */
     double *ysave, *ypsave;  /* state before a (re)initialisation */
+    int in_init;             /* 1 while consistent_init runs: use init callbacks */
     double *ewt;
 
     /* proposal for the next attempt */
@@ -413,8 +415,10 @@ static int call_residual(bdf_work *w, double t, const double *y,
                          const double *yp, double *F)
 {
     int rc;
+    bdf_residual_fn fn = w->in_init && w->prob->init_residual ? w->prob->init_residual
+                                                              : w->prob->residual;
     w->st->residual_evals++;
-    rc = w->prob->residual(w->prob->user, t, y, yp, F);
+    rc = fn(w->prob->user, t, y, yp, F);
     if (rc != 0 || !all_finite(w->n, F)) return 1;
     return 0;
 }
@@ -423,8 +427,10 @@ static int call_newton(bdf_work *w, double t, const double *y,
                        const double *yp, double cj, double *J)
 {
     int rc;
+    bdf_newton_fn fn = w->in_init && w->prob->init_newton ? w->prob->init_newton
+                                                          : w->prob->newton;
     w->st->newton_evals++;
-    rc = w->prob->newton(w->prob->user, t, y, yp, cj, J);
+    rc = fn(w->prob->user, t, y, yp, cj, J);
     if (rc != 0 || !all_finite(w->n * w->n, J)) return 1;
     return 0;
 }
@@ -461,8 +467,23 @@ static void init_apply(const bdf_work *w, const double *x, const double *xd,
 
 /* Solve F(t, x, xd) = 0 for xd (differential) and x (algebraic) in place.
  * Returns BDF_SUCCESS or BDF_INIT_FAILURE with a message. */
+static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
+                                double *xd, char *msg, int msg_len);
+
 static int consistent_init(bdf_work *w, double t, double seglen, double *x,
                            double *xd, char *msg, int msg_len)
+{
+    int status;
+    w->in_init = 1;
+    status = consistent_init_impl(w, t, seglen, x, xd, msg, msg_len);
+    w->in_init = 0;
+    /* the factorisation held init's mixed Jacobian, not a Newton matrix */
+    w->jac_ok = 0;
+    return status;
+}
+
+static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
+                                double *xd, char *msg, int msg_len)
 {
     const int n = w->n;
     double *F = w->res, *d = w->delta, *dt = w->ee, *xt = w->y, *xdt = w->yp;
@@ -959,6 +980,9 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
             complete_step(w, t_new, h);
             write_outputs(w, n_out, t_out, x_out, xd_out, k_out);
             nef = ncf = 0;
+            if (w->prob->monitor &&
+                w->prob->monitor(w->prob->user, w->tn, w->yn, w->ypn, msg, msg_len))
+                return BDF_STOPPED;
             continue;
         }
 

@@ -101,10 +101,11 @@ typedef enum {
                                    or non-finite values repeatedly */
     BDF_INIT_FAILURE = 7,       /* consistent initialisation failed */
     BDF_BAD_INPUT = 8,          /* invalid arguments; nothing integrated */
-    BDF_NO_MEMORY = 9
+    BDF_NO_MEMORY = 9,
+    BDF_STOPPED = 10            /* the monitor callback stopped the run */
 } bdf_status;
 
-#define BDF_N_STATUS 10
+#define BDF_N_STATUS 11
 
 /* Residual F(t, x, xd) -> F (n entries).  Return 0 on success; nonzero means
  * a recoverable failure (e.g. NaN, domain error): the step is retried with a
@@ -124,6 +125,12 @@ typedef int (*bdf_newton_fn)(void *user, double t, const double *x,
  * May be NULL. */
 typedef void (*bdf_segment_fn)(void *user, double t_begin, double t_end);
 
+/* Called after every accepted step with the accepted state.  Return 0 to go
+ * on; nonzero stops the run with BDF_STOPPED, and the text the callback wrote
+ * into msg (msg_len bytes) becomes the failure message.  May be NULL. */
+typedef int (*bdf_monitor_fn)(void *user, double t, const double *x,
+                              const double *xd, char *msg, int msg_len);
+
 typedef struct {
     int n;
     bdf_residual_fn residual;
@@ -133,6 +140,13 @@ typedef struct {
     const int *algebraic;   /* n flags or NULL (= all differential) */
     const int *error_mask;  /* n flags, 1 = in error test;
                                NULL = all components with algebraic == 0 */
+    /* Optional residual and Newton matrix used only by the consistent
+     * initialisation (NULL: residual and newton).  An index-2 DAE's constraint
+     * rows carry no initialisation unknown; handing in the rows differentiated
+     * once more makes the initialisation Jacobian non-singular. */
+    bdf_residual_fn init_residual;
+    bdf_newton_fn init_newton;
+    bdf_monitor_fn monitor;
 } bdf_problem;
 
 typedef struct {

@@ -18,7 +18,7 @@ _ip = C.POINTER(C.c_int)
 #: Status codes of bdf_solve (bdf.h), stable values.
 STATUS_NAMES = ("BDF_SUCCESS", "BDF_TOO_MUCH_WORK", "BDF_STEP_TOO_SMALL", "BDF_ERR_TEST_FAILURE",
                 "BDF_CONV_FAILURE", "BDF_SINGULAR", "BDF_CALLBACK_FAILURE", "BDF_INIT_FAILURE",
-                "BDF_BAD_INPUT", "BDF_NO_MEMORY")
+                "BDF_BAD_INPUT", "BDF_NO_MEMORY", "BDF_STOPPED")
 MSG_LEN = 1024
 
 

@@ -51,6 +51,12 @@ typedef struct {
     int n_breakpoints;                /* the spec inputs' discontinuity times in */
     const double *breakpoints;        /* (0, breakpoint_horizon] */
     double breakpoint_horizon;        /* [s]; past it periodic jumps are not listed */
+    /* Closed loops (all zero / copies of residual and newton without loops): */
+    emdyn_function init_residual, init_newton;  /* used by the consistent initialisation */
+    emdyn_function monitor;           /* -> n_monitor loop-singularity ratios (eval may be NULL) */
+    int n_monitor;
+    const char *const *monitor_names; /* the cut joint of each ratio */
+    double monitor_threshold;         /* a ratio below it stops the run (dead point) */
 } emdyn_model;
 
 #ifdef __cplusplus

@@ -35,6 +35,7 @@ typedef struct {
     emdyn_int *iw;
     double *w;
     double *jac_nz;     /* nonzeros of the Newton matrix */
+    double *mon;        /* n_monitor loop ratios */
     emdyn_hooks *hooks; /* NULL or instrumentation */
     double next_report; /* next progress time */
 } sim_ctx;
@@ -92,17 +93,60 @@ static int cb_residual(void *user, double t, const double *x, const double *xd, 
     return call(c, &c->m->residual, t, x, xd, NULL, F);
 }
 
+static int newton_into(sim_ctx *c, const emdyn_function *f, double t, const double *x, const double *xd,
+                       double cj, double *J);
+
 static int cb_newton(void *user, double t, const double *x, const double *xd, double cj, double *J)
 {
     sim_ctx *c = (sim_ctx *)user;
-    const emdyn_int *sp = c->m->newton.sparsity_out(0);
+    return newton_into(c, &c->m->newton, t, x, xd, cj, J);
+}
+
+static int cb_init_residual(void *user, double t, const double *x, const double *xd, double *F)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    eval_inputs(c, t, input_side(c, t));
+    return call(c, &c->m->init_residual, t, x, xd, NULL, F);
+}
+
+static int cb_init_newton(void *user, double t, const double *x, const double *xd, double cj, double *J)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    return newton_into(c, &c->m->init_newton, t, x, xd, cj, J);
+}
+
+/* Stop at a loop singularity: the ratio det(J J^T)/det(J0 J0^T) of a cut joint's
+ * constraint Jacobian fell below the descriptor's threshold. */
+static int cb_monitor(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    int k;
+    if (call(c, &c->m->monitor, t, x, xd, NULL, c->mon)) return 0;
+    for (k = 0; k < c->m->n_monitor; ++k) {
+        if (c->mon[k] < c->m->monitor_threshold) {
+            if (msg && msg_len > 0)
+                snprintf(msg, (size_t)msg_len,
+                         "at t = %.10g s: the loop closed by cut joint '%s' is singular: its constraint "
+                         "Jacobian lost rank (det(J J^T) fell to %.3g of its start value, threshold %.3g); "
+                         "a dead point or change point of the mechanism",
+                         t, c->m->monitor_names[k], c->mon[k], c->m->monitor_threshold);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static int newton_into(sim_ctx *c, const emdyn_function *f, double t, const double *x, const double *xd,
+                       double cj, double *J)
+{
+    const emdyn_int *sp = f->sparsity_out(0);
     emdyn_int n = sp[0], ncol = sp[1];
     const emdyn_int *colind = sp + 2, *row = sp + 2 + ncol + 1;
     double *nz = c->jac_nz;
     emdyn_int j, k;
     int status;
     eval_inputs(c, t, input_side(c, t));
-    status = call(c, &c->m->newton, t, x, xd, &cj, nz);
+    status = call(c, f, t, x, xd, &cj, nz);
     if (status) return status;
     memset(J, 0, sizeof(double) * (size_t)(n * ncol));
     for (j = 0; j < ncol; ++j)
@@ -150,6 +194,11 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     work_size(&m->residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
     work_size(&m->newton, &sz_arg, &sz_res, &sz_iw, &sz_w);
     work_size(&m->outputs, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    work_size(&m->init_residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    work_size(&m->init_newton, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (m->n_monitor > 0) work_size(&m->monitor, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (m->init_newton.sparsity_out(0)[2 + m->init_newton.sparsity_out(0)[1]] > nnz)
+        nnz = m->init_newton.sparsity_out(0)[2 + m->init_newton.sparsity_out(0)[1]];
     c->u = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
     c->stack = (double *)calloc((size_t)max_stack(m, c->inputs), sizeof(double));
     c->arg = (const double **)calloc((size_t)sz_arg, sizeof(double *));
@@ -157,13 +206,16 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->iw = (emdyn_int *)calloc((size_t)(sz_iw > 0 ? sz_iw : 1), sizeof(emdyn_int));
     c->w = (double *)calloc((size_t)(sz_w > 0 ? sz_w : 1), sizeof(double));
     c->jac_nz = (double *)calloc((size_t)(nnz > 0 ? nnz : 1), sizeof(double));
-    if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz) return BDF_NO_MEMORY;
+    c->mon = (double *)calloc((size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
+    if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon)
+        return BDF_NO_MEMORY;
     return 0;
 }
 
 static void ctx_free(sim_ctx *c)
 {
     free(c->jac_nz);
+    free(c->mon);
     free(c->u);
     free(c->stack);
     free((void *)c->arg);
@@ -214,7 +266,11 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
         if (hooks->progress && !(hooks->progress_interval > 0.0)) c.hooks->progress = NULL;
     }
     if (!xd_buf && y_out) xd_buf = (double *)calloc((size_t)n_out * (size_t)m->nx, sizeof(double));
+    memset(&prob, 0, sizeof prob);
     prob.n = m->nx;
+    prob.init_residual = cb_init_residual;
+    prob.init_newton = cb_init_newton;
+    prob.monitor = m->n_monitor > 0 ? cb_monitor : NULL;
     prob.residual = cb_residual;
     prob.newton = cb_newton;
     prob.segment = cb_segment;

@@ -33,7 +33,7 @@ from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
 from emdyn.spec.reader import MISSING, Reader
 from emdyn.spec.schema import (
-    DRIVER_TYPES, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
+    DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
     ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
     TableInput,
 )
@@ -47,11 +47,11 @@ DEFAULT_SATURATION_FRACTION = 0.01
 #: Motor-side speed [rad/s] over which Coulomb friction's sign is smoothed (tanh).
 DEFAULT_FRICTION_SMOOTHING = 1.0
 
-TOP_KEYS = ("format", "name", "description", "gravity", "mode", "bodies", "joints",
+TOP_KEYS = ("format", "name", "description", "gravity", "mode", "index_reduction", "bodies", "joints",
             "force_elements", "motors")
 BODY_KEYS = ("mass", "com", "inertia", "shape", "markers", "description")
 JOINT_KEYS = ("type", "parent", "child", "axis", "parent_frame", "child_frame", "q0", "qd0",
-              "locked", "description")
+              "locked", "cut", "description")
 FRAME_KEYS = ("position", "rpy", "quaternion")
 SHAPE_KEYS = {"box": ("size",), "cylinder": ("radius", "length", "axis"),
               "sphere": ("radius",), "rod": ("length", "axis")}
@@ -123,6 +123,8 @@ class _SpecBuilder:
         mode = r.choice(("mode",), data.get("mode", MISSING), MODES, default="motor")
         if mode_override is not None:
             mode = r.choice(("mode",), mode_override, MODES)
+        index_reduction = r.choice(("index_reduction",), data.get("index_reduction", MISSING), INDEX_REDUCTIONS,
+                                   default="stabilized")
 
         body_entries = r.named_mappings(("bodies",), data.get("bodies", MISSING))
         joint_entries = r.named_mappings(("joints",), data.get("joints", MISSING))
@@ -142,6 +144,7 @@ class _SpecBuilder:
             raise SpecError(r.issues)
         return Spec(name=name, file=self.doc.file, format=FORMAT, gravity=gravity, bodies=tuple(bodies),
                     joints=tuple(joints), force_elements=tuple(forces), motors=tuple(motors), mode=mode,
+                    index_reduction=index_reduction,
                     defaults=tuple(r.defaults), warnings=tuple(r.warnings))
 
     def _unique_names(self, data):
@@ -290,13 +293,21 @@ class _SpecBuilder:
             locked = r.boolean(p + ("locked",), raw.get("locked", MISSING))
             if locked and jtype not in ("revolute", "prismatic"):
                 r.error(p + ("locked",), f"only revolute and prismatic joints can be locked, not {jtype}")
+            cut = r.boolean(p + ("cut",), raw.get("cut", MISSING))
+            if cut and jtype == "free":
+                r.error(p + ("cut",), "a free joint constrains nothing and cannot close a loop")
+            if cut and locked:
+                r.error(p + ("locked",), "a cut joint has no coordinate to lock")
+            if cut and ("q0" in raw or "qd0" in raw):
+                r.error(p + ("q0" if "q0" in raw else "qd0",),
+                        "a cut joint has no coordinates of its own: its motion follows from the loop")
             if None in (parent, child, axis, pf, cf, q0, qd0):
                 continue
             if jtype == "free" and cf != Frame():
                 r.error(p + ("child_frame",), "a free joint moves the child's own frame: give only parent_frame")
             if locked and any(qd0):
                 r.error(p + ("qd0",), "a locked joint cannot have an initial velocity")
-            out.append(Joint(name, jtype, parent, child, axis, pf, cf, q0, qd0, locked))
+            out.append(Joint(name, jtype, parent, child, axis, pf, cf, q0, qd0, locked, cut))
         return out
 
     def _joint_initial(self, p, jtype, raw):

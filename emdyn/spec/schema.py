@@ -33,6 +33,9 @@ JOINT_NV = {"revolute": 1, "prismatic": 1, "fixed": 0, "free": 6}
 
 DRIVER_TYPES = ("voltage", "current_feedback")
 MODES = ("motor", "ideal")
+#: Loop-closure formulations: Gear-Gupta-Leimkuhler stabilized index 2 (Phi = 0 and
+#: Phi_q v = 0 with a second multiplier), or the seed's tangent-space form (Eq. 11, 21).
+INDEX_REDUCTIONS = ("stabilized", "tangent_space")
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,10 @@ class Joint:
         Initial position [rad or m; free: x y z qw qx qy qz] and velocity.
     locked : bool
         Held at ``q0``: contributes no coordinate (the seed locks motor 1's joint).
+    cut : bool
+        A cut joint (seed Eq. 5): it closes a kinematic loop between two bodies already
+        in the tree and enters as constraints Phi(q) = 0 with Lagrange multipliers
+        instead of coordinates.
     """
 
     name: str
@@ -123,6 +130,7 @@ class Joint:
     q0: tuple
     qd0: tuple
     locked: bool = False
+    cut: bool = False
 
 
 @dataclass(frozen=True)
@@ -280,6 +288,7 @@ class Spec:
     force_elements: tuple = ()
     motors: tuple = ()
     mode: str = "motor"
+    index_reduction: str = "stabilized"
     defaults: tuple = ()
     warnings: tuple = field(default=(), compare=False)
 
@@ -288,6 +297,21 @@ class Spec:
 
     def joint(self, name: str) -> Joint:
         return next(j for j in self.joints if j.name == name)
+
+    @property
+    def tree_joints(self) -> tuple:
+        """Joints of the kinematic tree (every joint but the cut joints)."""
+        return tuple(j for j in self.joints if not j.cut)
+
+    @property
+    def cut_joints(self) -> tuple:
+        return tuple(j for j in self.joints if j.cut)
+
+    def with_index_reduction(self, method: str) -> "Spec":
+        """The same system with another loop-closure formulation."""
+        if method not in INDEX_REDUCTIONS:
+            raise ValueError(f"index_reduction must be one of {INDEX_REDUCTIONS}, got {method!r}")
+        return replace(self, index_reduction=method)
 
     def with_mode(self, mode: str) -> "Spec":
         """The same system with motors (``"motor"``) or ideal torques (``"ideal"``)."""

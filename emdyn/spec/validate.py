@@ -16,20 +16,23 @@ TRIANGLE_SLACK = 1e-9
 
 
 def check_tree(r, bodies, joints) -> None:
-    """Every body is the child of exactly one joint and reaches ``world`` without a cycle.
-
-    (Closed loops are expressed with cut joints, which a later format adds.)
+    """Every body is the child of exactly one tree joint and reaches ``world`` without a
+    cycle. Closed loops are expressed by ``cut: true`` joints, which are not tree edges.
     """
     parent_of = {}
     for j in joints:
+        if j.cut:
+            if j.child == j.parent:
+                r.error(("joints", j.name, "child"), f"cut joint '{j.name}' connects body '{j.child}' to itself")
+            continue
         if j.child == j.parent:
             r.error(("joints", j.name, "child"), f"joint '{j.name}' connects body '{j.child}' to itself")
             continue
         if j.child in parent_of:
             first = parent_of[j.child]
             r.error(("joints", j.name, "child"),
-                    f"body '{j.child}' already has parent joint '{first.name}'; a body has one parent "
-                    f"(this would close a kinematic loop {first.name}/{j.name})")
+                    f"body '{j.child}' already has parent joint '{first.name}'; a body has one parent: "
+                    f"to close the kinematic loop {first.name}/{j.name}, mark one of them 'cut: true'")
             continue
         parent_of[j.child] = j
     for b in bodies:

@@ -13,6 +13,7 @@ static const double xd0[3] = {0.0, 0.0, 0.0};
 static const int algebraic[3] = {0, 0, 0};
 static const int error_mask[3] = {1, 1, 1};
 static const double breakpoints[1] = {0};
+static const char *const monitor_names[1] = {""};
 static const double input_0_times[2] = {-1.0, 0.0};
 static const double input_0_values[2] = {0.0, 24.0};
 static const emdyn_signal input_0 = {0, 0, 2, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -26,5 +27,9 @@ const emdyn_model emdyn_motor_inertia_model = {
     {emdyn_motor_inertia_outputs, emdyn_motor_inertia_outputs_work, emdyn_motor_inertia_outputs_sparsity_out},
     state_names, output_names, param_names, input_names,
     p_default, x0, xd0, algebraic, error_mask, inputs,
-    0, breakpoints, 3600.0
+    0, breakpoints, 3600.0,
+    {emdyn_motor_inertia_residual, emdyn_motor_inertia_residual_work, emdyn_motor_inertia_residual_sparsity_out},
+    {emdyn_motor_inertia_newton, emdyn_motor_inertia_newton_work, emdyn_motor_inertia_newton_sparsity_out},
+    {0, 0, 0},
+    0, monitor_names, 1e-06
 };

@@ -13,6 +13,7 @@ static const double xd0[3] = {0.0, 0.0, 0.0};
 static const int algebraic[3] = {0, 0, 0};
 static const int error_mask[3] = {1, 1, 1};
 static const double breakpoints[1] = {0};
+static const char *const monitor_names[1] = {""};
 static const int input_0_ops[14] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 8, 4};
 static const double input_0_consts[4] = {20.0, 2.0, 3.141592653589793, 0.5};
 static const emdyn_signal input_0 = {1, 0, 0, 0, 0, 14, input_0_ops, input_0_consts, 6};
@@ -26,5 +27,9 @@ const emdyn_model emdyn_pendulum_model = {
     {emdyn_pendulum_outputs, emdyn_pendulum_outputs_work, emdyn_pendulum_outputs_sparsity_out},
     state_names, output_names, param_names, input_names,
     p_default, x0, xd0, algebraic, error_mask, inputs,
-    0, breakpoints, 3600.0
+    0, breakpoints, 3600.0,
+    {emdyn_pendulum_residual, emdyn_pendulum_residual_work, emdyn_pendulum_residual_sparsity_out},
+    {emdyn_pendulum_newton, emdyn_pendulum_newton_work, emdyn_pendulum_newton_sparsity_out},
+    {0, 0, 0},
+    0, monitor_names, 1e-06
 };

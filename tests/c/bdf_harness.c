@@ -219,6 +219,7 @@ int harness_solve(int problem, const double *par, const bdf_options *opt,
     static const int ALL_ONES[3] = {1, 1, 1};
     harness_user u;
     bdf_problem prob;
+    memset(&prob, 0, sizeof prob);
     int i, status;
     memset(&u, 0, sizeof u);
     u.problem = problem;

@@ -1,0 +1,91 @@
+"""Assembly of closed loops: the nearest consistent configuration and velocity.
+
+Given approximate joint positions (the spec's q0), Newton's method on the closure rows
+``Phi(q) = 0`` moves only the *dependent* coordinates, holding the independent ones (by
+preference the motor-driven joints) at their given values; velocities are then projected
+onto ``J_c v = 0`` the same way. This is generalized coordinate partitioning (Wehage &
+Haug 1982) applied once, at the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from emdyn.errors import EmdynError
+
+#: Converged when max |Phi| falls below this [m or rad].
+ASSEMBLY_TOL = 1e-13
+ASSEMBLY_MAX_ITER = 50
+#: Newton steps longer than this [rad or m] are scaled down (stay on the nearest branch).
+MAX_STEP = 0.5
+
+
+class AssemblyError(EmdynError):
+    """The closure constraints of a loop cannot be satisfied near the given positions.
+
+    Attributes
+    ----------
+    loops : tuple of str
+        Cut joints whose rows remain violated.
+    residual : float
+        max |Phi| reached [m or rad].
+    """
+
+    def __init__(self, message, loops=(), residual=float("nan")):
+        self.loops = tuple(loops)
+        self.residual = residual
+        super().__init__(message)
+
+
+@dataclass(frozen=True)
+class Assembled:
+    q: np.ndarray
+    v: np.ndarray
+    iterations: int
+    residual: float
+
+
+def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSEMBLY_TOL,
+             max_iter=ASSEMBLY_MAX_ITER) -> Assembled:
+    """Consistent (q, v) near (q_guess, v_guess), moving only ``dependent`` coordinates.
+
+    Parameters
+    ----------
+    phi, phi_q : callable q -> ndarray
+        Closure rows and their Jacobian in q (all rows, redundant ones included).
+    jc : callable q -> ndarray
+        Velocity-constraint matrix ``J_c(q)`` (``J_c v = 0``) and its dependent columns
+        are ``dependent_v`` -- passed as ``dependent`` pairs (q columns, v columns).
+    dependent : (tuple of int, tuple of int)
+        Dependent q coordinates and dependent v coordinates.
+    row_owner : sequence of str
+        Cut joint of each row, for messages.
+    """
+    dep_q, dep_v = (list(d) for d in dependent)
+    q = np.array(q_guess, dtype=float)
+    res = np.abs(phi(q)).max(initial=0.0)
+    it = 0
+    while res > tol and it < max_iter:
+        J = phi_q(q)[:, dep_q]
+        step, *_ = np.linalg.lstsq(J, -phi(q), rcond=None)
+        longest = np.abs(step).max(initial=0.0)
+        if longest > MAX_STEP:
+            step *= MAX_STEP / longest
+        q[dep_q] += step
+        res = np.abs(phi(q)).max(initial=0.0)
+        it += 1
+    if not res <= tol:
+        rows = np.abs(phi(q))
+        loops = sorted({row_owner[i] for i in np.flatnonzero(rows > tol)})
+        raise AssemblyError(f"cannot assemble the loop(s) closed by {loops}: closure residual "
+                            f"{res:.3g} (m or rad) after {it} Newton iterations on the dependent coordinates "
+                            f"{dep_q}; check the link lengths and the approximate q0 of the loop's joints",
+                            loops, res)
+    v = np.array(v_guess, dtype=float)
+    J = jc(q)
+    if J.size and dep_v:
+        step, *_ = np.linalg.lstsq(J[:, dep_v], -(J @ v), rcond=None)
+        v[dep_v] += step
+    return Assembled(q, v, it, float(res))

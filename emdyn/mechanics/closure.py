@@ -1,0 +1,215 @@
+"""Loop closure in the DAE: which constraint rows, and how they enter (seed Eq. 5, 10-11, 21).
+
+Two formulations of the closed-loop equations of motion, chosen by the spec's
+``index_reduction``:
+
+``stabilized`` (default; Gear, Gupta & Leimkuhler 1985), x = [q, v, I, lambda, mu]::
+
+    q' - G(q) v - Phi_q^T mu = 0        mu = 0 on the exact solution
+    ID(q, v, v') - Q + J_c^T lambda = 0  J_c = Phi_q G: the seed's Phi_q^T lambda (Eq. 16)
+    Phi(q) = 0,  J_c v = 0               position and velocity level: neither drifts
+
+``tangent_space`` (the seed's Eq. 11 and 21), x = [q, v, I, a, lambda]::
+
+    U0^T (q' - G v) = 0,   Phi(q) = 0
+    U0^T (v' - a) = 0,     J_c v = 0
+    ID(q, v, a) - Q + J_c^T lambda = 0,  J_c a + (J_c v)'|_{q' = G v} = 0
+
+BDF imposes ``x' = cj (x - x_pred) + ...`` on every component, so the projected rows are
+exactly Eq. 11's ``U0^T (q_n + beta_0 v_n + beta_1) = 0`` and ``U0^T (v_n + beta_0 a_n +
+beta_2) = 0``. ``U0`` selects the independent coordinates (generalized coordinate
+partitioning at the assembled start, motor-driven joints preferred), for which
+``[U0, Phi_q^T]`` is non-singular, as Eq. 11 requires.
+
+Both are index 2 in the multipliers, which carry no ``x'``. The consistent
+initialisation therefore uses ``F_init``: the position rows replaced by ``Phi_q q'`` and
+the velocity rows by ``(J_c v)'``, which makes its Jacobian in (x' of differential, x of
+algebraic components) non-singular.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from emdyn.mechanics.assembly import assemble
+from emdyn.mechanics.loops import independent_columns, independent_rows
+
+
+@dataclass(frozen=True)
+class LoopClosure:
+    """The kept closure rows of a model and its assembled start.
+
+    Attributes
+    ----------
+    rows : tuple of (str, str)
+        (cut joint, row name) of each kept row: the order of lambda (and mu).
+    dropped : tuple of (str, str)
+        Rows redundant at the assembled start (e.g. a planar loop's out-of-plane rows).
+    phi_all, phi : SX
+        All rows, kept rows.
+    Jc : SX
+        ``Phi_q G`` of the kept rows (m x nv).
+    q0, v0 : ndarray
+        Assembled consistent start at the nominal parameters.
+    dependent_q, dependent_v : tuple of int
+        Coordinates solved from the loop (the rest are independent).
+    gram0 : tuple of float
+        det(J_l J_l^T) of each loop at the start (normalises the singularity monitor).
+    """
+
+    rows: tuple = ()
+    dropped: tuple = ()
+    phi_all: object = None
+    phi: object = None
+    Jc: object = None
+    q0: np.ndarray = None
+    v0: np.ndarray = None
+    dependent_q: tuple = ()
+    dependent_v: tuple = ()
+    gram0: tuple = ()
+    owners: tuple = ()
+    cut_names: tuple = ()
+    functions: dict = None
+
+    def loop_rows(self, cut: str) -> list:
+        return [k for k, (owner, _) in enumerate(self.rows) if owner == cut]
+
+
+def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, prefer_v) -> LoopClosure:
+    """Assemble the start, select independent rows and coordinates of all cut joints."""
+    if not cuts:
+        return LoopClosure(q0=np.asarray(q_guess, float), v0=np.asarray(v_guess, float))
+    phi_all = ca.vertcat(*[c.phi for c in cuts])
+    owners = tuple(c.joint.name for c in cuts for _ in c.names)
+    names = tuple((c.joint.name, n) for c in cuts for n in c.names)
+    Phi_q_all = ca.jacobian(phi_all, q)
+    f_phi = ca.Function("phi", [q, p], [phi_all])
+    f_phiq = ca.Function("phi_q", [q, p], [Phi_q_all])
+    f_jc = ca.Function("jc", [q, p], [Phi_q_all @ G])
+    num = lambda f: (lambda qq: np.array(f(qq, p_nominal)))  # noqa: E731
+    # rows and coordinates are chosen at the guess, then confirmed at the assembled start
+    kept = independent_rows(num(f_phiq)(q_guess))
+    dep_q, _ = independent_columns(num(f_phiq)(q_guess)[kept], prefer=prefer_q)
+    dep_v, _ = independent_columns(num(f_jc)(q_guess)[kept], prefer=prefer_v)
+    asm = assemble(lambda qq: num(f_phi)(qq).ravel(), num(f_phiq), num(f_jc), q_guess, v_guess, (dep_q, dep_v),
+                   owners)
+    kept = independent_rows(num(f_phiq)(asm.q))
+    redundant_loops = sorted({owners[0] for _ in ()} | {c.joint.name for c in cuts
+                                                        if not any(owners[k] == c.joint.name for k in kept)})
+    if redundant_loops:
+        from emdyn.mechanics.assembly import AssemblyError
+
+        raise AssemblyError(f"cut joint(s) {redundant_loops} add no independent constraint: the loop they "
+                            "close is already rigid or closed by another cut joint (redundant loop)",
+                            redundant_loops, 0.0)
+    dep_q, _ = independent_columns(num(f_phiq)(asm.q)[kept], prefer=prefer_q)
+    dep_v, _ = independent_columns(num(f_jc)(asm.q)[kept], prefer=prefer_v)
+    phi = phi_all[kept]
+    Jc = ca.jacobian(phi, q) @ G
+    jc0 = np.array(ca.Function("jc0", [q, p], [Jc])(asm.q, p_nominal))
+    rows = tuple(names[k] for k in kept)
+    cut_names = tuple(c.joint.name for c in cuts)
+    gram0 = []
+    for cut in cut_names:
+        idx = [k for k, (owner, _) in enumerate(rows) if owner == cut]
+        J = jc0[idx]
+        gram0.append(float(np.linalg.det(J @ J.T)))
+    return LoopClosure(rows=rows, dropped=tuple(names[k] for k in range(len(names)) if k not in kept),
+                       phi_all=phi_all, phi=phi, Jc=Jc, q0=asm.q, v0=asm.v, dependent_q=dep_q, dependent_v=dep_v,
+                       gram0=tuple(gram0), owners=owners, cut_names=cut_names,
+                       functions={"phi": f_phi, "phi_q": f_phiq, "jc": f_jc})
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """The DAE of one loop formulation (see the module docstring)."""
+
+    x: object
+    xd: object
+    F: object
+    F_init: object
+    acc: object
+    extra_states: tuple
+    outputs: dict
+    monitor: object
+
+
+def _row_unit(row: str) -> str:
+    return "N" if row in ("x", "y", "z", "u", "v") else "N*m"
+
+
+def _loop_outputs(loops: LoopClosure, lam, q, v, G):
+    out = {}
+    for k, (cut, row) in enumerate(loops.rows):
+        out[f"{cut}.lambda.{row}"] = (lam[k], _row_unit(row))
+    phi_dot_all = ca.jacobian(loops.phi_all, q) @ (G @ v)
+    for cut in loops.cut_names:
+        idx = [k for k, o in enumerate(loops.owners) if o == cut]
+        out[f"{cut}.violation.position"] = (ca.norm_2(loops.phi_all[idx]), "m|rad")
+        out[f"{cut}.violation.velocity"] = (ca.norm_2(phi_dot_all[idx]), "m/s|rad/s")
+    return out
+
+
+def _gram_monitor(loops: LoopClosure):
+    """det(J_l J_l^T) / its start value per loop: tends to 0 where the loop's constraint
+    Jacobian loses rank (dead points, change points)."""
+    vals = []
+    for cut, g0 in zip(loops.cut_names, loops.gram0):
+        idx = loops.loop_rows(cut)
+        J = loops.Jc[idx, :]
+        vals.append(ca.det(J @ J.T) / g0)
+    return ca.vertcat(*vals)
+
+
+def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, curd, circuit_rows) -> Formulation:
+    """x, x', F, F_init of a model without loops (``none``) or with one of the two loop
+    formulations."""
+    from emdyn.model import StateInfo  # the state record type lives with the model
+
+    circuits = ca.vertcat(*circuit_rows) if circuit_rows else ca.SX(0, 1)
+    G = -ca.jacobian(kin, v)
+    if kind == "none":
+        x, xd = ca.vertcat(q, v, cur), ca.vertcat(qd, vd, curd)
+        F = ca.vertcat(kin, dyn_rows, circuits)
+        return Formulation(x, xd, F, F, vd, (), {}, ca.SX(0, 1))
+    m = len(loops.rows)
+    Phi_q = ca.jacobian(loops.phi, q)
+    Jc = loops.Jc
+    Jcv = Jc @ v
+    lam, lamd = ca.SX.sym("lam", m), ca.SX.sym("lamd", m)
+    lam_states = tuple(StateInfo(f"{cut}.lambda.{row}", _row_unit(row), "lambda", algebraic=True, error_test=False)
+                       for cut, row in loops.rows)
+    vel_rows_init = ca.jtimes(Jcv, q, qd) + Jc @ vd
+    if kind == "stabilized":
+        mu, mud = ca.SX.sym("mu", m), ca.SX.sym("mud", m)
+        x, xd = ca.vertcat(q, v, cur, lam, mu), ca.vertcat(qd, vd, curd, lamd, mud)
+        kin_rows = kin - Phi_q.T @ mu
+        dyn_l = dyn_rows + Jc.T @ lam
+        F = ca.vertcat(kin_rows, dyn_l, circuits, loops.phi, Jcv)
+        F_init = ca.vertcat(kin_rows, dyn_l, circuits, Phi_q @ qd, vel_rows_init)
+        mu_states = tuple(StateInfo(f"{cut}.mu.{row}", "1", "mu", algebraic=True, error_test=False)
+                          for cut, row in loops.rows)
+        return Formulation(x, xd, F, F_init, vd, lam_states + mu_states, _loop_outputs(loops, lam, q, v, G),
+                           _gram_monitor(loops))
+    if kind != "tangent_space":
+        raise ValueError(f"unknown index_reduction {kind!r}")
+    if any(lk.joint.type == "free" and lk.nq for lk in tree.links):
+        from emdyn.errors import EmdynError
+
+        raise EmdynError("index_reduction: tangent_space partitions coordinates and does not handle a free "
+                         "joint's quaternion; use index_reduction: stabilized")
+    a, ad = ca.SX.sym("acc", tree.nv), ca.SX.sym("accd", tree.nv)
+    ind_q = [i for i in range(tree.nq) if i not in loops.dependent_q]
+    ind_v = [i for i in range(tree.nv) if i not in loops.dependent_v]
+    x, xd = ca.vertcat(q, v, cur, a, lam), ca.vertcat(qd, vd, curd, ad, lamd)
+    dyn_l = ca.substitute(dyn_rows, acc, a) + Jc.T @ lam
+    acc_rows = ca.jtimes(Jcv, q, G @ v) + Jc @ a
+    F = ca.vertcat(kin[ind_q], loops.phi, (vd - a)[ind_v], Jcv, dyn_l, acc_rows, circuits)
+    F_init = ca.vertcat(kin[ind_q], Phi_q @ qd, (vd - a)[ind_v], vel_rows_init, dyn_l, acc_rows, circuits)
+    a_states = tuple(StateInfo(f"der({lk.joint.name}.qd)", "SI", "a", algebraic=True, error_test=False)
+                     for lk in tree.links for _ in range(lk.nv))
+    return Formulation(x, xd, F, F_init, a, a_states + lam_states, _loop_outputs(loops, lam, q, v, G),
+                       _gram_monitor(loops))
