@@ -170,6 +170,7 @@ class Model:
         form = build_formulation(spec.index_reduction if loops.rows else "none", tree, loops, q, v, acc, qd,
                                  vd, kin, dyn_rows, cur, curd, circuit_rows)
         self.states = tuple(self._state_layout(tree, spec) + list(form.extra_states))
+        self.constraint_rows = form.constraint_rows
         x, xd = form.x, form.xd
         assert form.F.shape[0] == x.shape[0] == len(self.states), (form.F.shape, x.shape, len(self.states))
         sub = lambda e: ca.substitute(e, acc, form.acc) if nv else e  # noqa: E731
@@ -187,7 +188,8 @@ class Model:
         J = ca.jacobian(F, x) + cj * ca.jacobian(F, xd)
         J_init = ca.jacobian(F_init, x) + cj * ca.jacobian(F_init, xd)
         self._symbolic = {"t": t, "x": x, "xd": xd, "p": p, "u": u, "cj": cj, "F": F, "J": J, "y": y,
-                          "F_init": F_init, "J_init": J_init, "monitor": form.monitor}
+                          "F_init": F_init, "J_init": J_init, "monitor": form.monitor,
+                          "project": self._projection(x, q, v, p)}
         fns = self.functions_named("")
         self.residual, self.newton, self.outputs = fns["residual"], fns["newton"], fns["outputs"]
         self.init_residual, self.init_newton = fns["init_residual"], fns["init_newton"]
@@ -213,7 +215,19 @@ class Model:
             "init_newton": ca.Function(f"{prefix}init_newton", args + [s["cj"]], [s["J_init"]], names + ["cj"],
                                        ["J"]),
             "monitor": ca.Function(f"{prefix}monitor", args, [s["monitor"]], names, ["gram"]),
+            "project": ca.Function(f"{prefix}project", [s["x"], s["p"]], list(s["project"]), ["x", "p"],
+                                   ["phi", "phi_dep", "jcv", "jc_dep"]),
         }
+
+    def _projection(self, x, q, v, p) -> tuple:
+        """Closure rows and their Jacobians in the dependent coordinates (dense), for
+        putting interpolated outputs back on the constraints (runtime/simulate.c)."""
+        lp = self.loops
+        if not self.has_loops:
+            return (ca.SX(0, 1), ca.SX(0, 0), ca.SX(0, 1), ca.SX(0, 0))
+        A = ca.jacobian(lp.phi, q)[:, list(lp.dependent_q)]
+        B = lp.Jc[:, list(lp.dependent_v)]
+        return (ca.densify(lp.phi), ca.densify(A), ca.densify(lp.Jc @ v), ca.densify(B))
 
     @property
     def has_loops(self) -> bool:

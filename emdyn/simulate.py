@@ -27,6 +27,9 @@ DEFAULT_RTOL = 1e-6
 #: Absolute tolerance [SI unit of each state: rad, m, rad/s, m/s, A].
 DEFAULT_ATOL = 1e-8
 DEFAULT_N_OUT = 1001
+#: Closed loops: the corrector iterates until every closure row (Phi = 0 [m, rad],
+#: J_c v = 0 [m/s, rad/s]) is below this, so constraints hold far below rtol.
+DEFAULT_CONSTRAINT_TOL = 1e-11
 #: A terminal progress line appears only for runs longer than this [s of wall time].
 PROGRESS_AFTER = 1.0
 PROGRESS_STEPS = 100
@@ -81,7 +84,8 @@ class Simulator:
     def simulate(self, t_end: float, dt: float | None = None, *, t_eval=None, rtol: float = DEFAULT_RTOL,
                  atol=DEFAULT_ATOL, x0=None, params=None, inputs=None, max_step: float = 0.0,
                  min_step: float = 0.0, first_step: float = 0.0, max_order: int = 5, max_steps: int = 500000,
-                 progress: bool | None = None, measure_time: bool = False) -> Result:
+                 progress: bool | None = None, measure_time: bool = False,
+                 constraint_tol: float = DEFAULT_CONSTRAINT_TOL) -> Result:
         """Integrate from t = 0 to ``t_end`` [s].
 
         Parameters
@@ -110,6 +114,9 @@ class Simulator:
             Progress on stderr; default: when stderr is a terminal and the run is long.
         measure_time : bool
             Measure the wall time spent inside generated model code (benchmarks).
+        constraint_tol : float
+            Closed loops: largest closure-row residual the corrector accepts [m, rad,
+            m/s, rad/s]; 0 leaves it to the Newton tolerance.
 
         Raises
         ------
@@ -131,7 +138,12 @@ class Simulator:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
         p = model.parameter_vector(params)
         signals = self._signals(inputs)
-        x0v = model.default_x0() if x0 is None else np.asarray(x0, dtype=float)
+        if x0 is not None:
+            x0v = np.asarray(x0, dtype=float)
+        elif params and model.has_loops:  # new lengths: assemble the loops again
+            x0v, _ = model.initial_state(params)
+        else:
+            x0v = model.default_x0()
         if x0v.shape != (len(model.states),):
             raise ValueError(f"`x0` must have {len(model.states)} entries {model.state_names}, got {x0v.shape}")
         tstops = sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, float(t_out[-1])))
@@ -140,7 +152,8 @@ class Simulator:
         reporter = _Progress(float(t_out[-1])) if show else None
         run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=np.zeros_like(x0v), t_out=t_out,
                             rtol=rtol, atol=atol, tstops=tstops, h_init=first_step, h_max=max_step,
-                            h_min=min_step, max_order=max_order, max_steps=max_steps, ny=len(model.output_names),
+                            h_min=min_step, max_order=max_order, max_steps=max_steps,
+                            constraint_tol=constraint_tol if model.has_loops else 0.0, ny=len(model.output_names),
                             measure_time=measure_time, progress=reporter,
                             progress_interval=float(t_out[-1]) / PROGRESS_STEPS)
         if reporter:

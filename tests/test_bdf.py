@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from emdyn.runtime.binding import BdfOptions, BdfStats
+
 ROOT = Path(__file__).resolve().parents[1]
 RUNTIME = ROOT / "emdyn" / "runtime"
 HARNESS = ROOT / "tests" / "c" / "bdf_harness.c"
@@ -26,40 +28,12 @@ DIM = {P_SCALAR: 1, P_OSC: 2, P_ROBER: 3, P_PR: 1, P_INIT_LIN: 2, P_INIT_NL: 2,
 
 # bdf_status
 SUCCESS, TOO_MUCH_WORK, STEP_TOO_SMALL, ERR_TEST_FAILURE, CONV_FAILURE, SINGULAR, \
-    CALLBACK_FAILURE, INIT_FAILURE, BAD_INPUT, NO_MEMORY = range(10)
+    CALLBACK_FAILURE, INIT_FAILURE, BAD_INPUT, NO_MEMORY, STOPPED = range(11)
 
 
-class Options(C.Structure):
-    _fields_ = [
-        ("rtol", C.c_double),
-        ("atol", C.POINTER(C.c_double)),
-        ("h_init", C.c_double),
-        ("h_max", C.c_double),
-        ("h_min", C.c_double),
-        ("max_order", C.c_int),
-        ("fixed_order", C.c_int),
-        ("fixed_step", C.c_double),
-        ("max_steps", C.c_long),
-        ("tstops", C.POINTER(C.c_double)),
-        ("n_tstops", C.c_int),
-        ("skip_init", C.c_int),
-    ]
-
-
-class Stats(C.Structure):
-    _fields_ = [
-        ("steps", C.c_long),
-        ("residual_evals", C.c_long),
-        ("newton_evals", C.c_long),
-        ("factorizations", C.c_long),
-        ("newton_iters", C.c_long),
-        ("error_test_failures", C.c_long),
-        ("newton_failures", C.c_long),
-        ("restarts", C.c_long),
-        ("t_reached", C.c_double),
-        ("h_last", C.c_double),
-        ("order_last", C.c_int),
-    ]
+# one mirror of the C structs: the runtime binding's (an ABI check there guards it)
+Options = BdfOptions
+Stats = BdfStats
 
 
 def _dptr(a):

@@ -23,7 +23,7 @@ from emdyn.electrical.signals import to_c
 
 CASADI_OPTIONS = {"with_header": True, "casadi_int": "long long int", "casadi_real": "double"}
 FUNCTIONS = ("residual", "newton", "outputs")
-LOOP_FUNCTIONS = ("init_residual", "init_newton", "monitor")
+LOOP_FUNCTIONS = ("init_residual", "init_newton", "monitor", "project")
 #: A loop's singularity ratio det(J J^T)/det(J0 J0^T) below this stops the run: the
 #: constraint Jacobian has lost rank to ~1e-3 of its start (dead or change point).
 MONITOR_THRESHOLD = 1e-6
@@ -119,6 +119,10 @@ def _descriptor(model, name: str, prefix: str) -> str:
         c_array("int", "error_mask", [int(s.error_test) for s in states], str),
         c_array("double", "breakpoints", list(breakpoints), c_double),
         _names("monitor_names", list(model.loops.cut_names)),
+        c_array("int", "index2", [int(s.kind in ("lambda", "mu")) for s in states], str),
+        c_array("int", "constraint_rows", [int(r) for r in model.constraint_rows], str),
+        c_array("int", "dep_q", list(model.loops.dependent_q), str),
+        c_array("int", "dep_v", [model.tree.nq + i for i in model.loops.dependent_v], str),
     ]
     for k, inp in enumerate(model.inputs):
         lines.append(to_c(inp.signal, f"input_{k}").rstrip())
@@ -140,7 +144,10 @@ def _descriptor(model, name: str, prefix: str) -> str:
         f"    {fn('init_residual' if model.has_loops else 'residual')},",
         f"    {fn('init_newton' if model.has_loops else 'newton')},",
         f"    {fn('monitor') if model.has_loops else '{0, 0, 0}'},",
-        f"    {len(model.loops.cut_names)}, monitor_names, {c_double(MONITOR_THRESHOLD)}",
+        f"    {len(model.loops.cut_names)}, monitor_names, {c_double(MONITOR_THRESHOLD)},",
+        "    index2, constraint_rows,",
+        f"    {fn('project') if model.has_loops else '{0, 0, 0}'},",
+        f"    {len(model.loops.dependent_q)}, dep_q, dep_v",
         "};",
         "",
     ]

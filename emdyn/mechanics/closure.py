@@ -135,6 +135,11 @@ class Formulation:
     extra_states: tuple
     outputs: dict
     monitor: object
+    constraint_rows: tuple = ()   # flags per residual row: Phi = 0 or J_c v = 0
+
+
+def _flags(n_before, n_flagged, n_after):
+    return (0,) * n_before + (1,) * n_flagged + (0,) * n_after
 
 
 def _row_unit(row: str) -> str:
@@ -174,7 +179,7 @@ def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, 
     if kind == "none":
         x, xd = ca.vertcat(q, v, cur), ca.vertcat(qd, vd, curd)
         F = ca.vertcat(kin, dyn_rows, circuits)
-        return Formulation(x, xd, F, F, vd, (), {}, ca.SX(0, 1))
+        return Formulation(x, xd, F, F, vd, (), {}, ca.SX(0, 1), (0,) * F.shape[0])
     m = len(loops.rows)
     Phi_q = ca.jacobian(loops.phi, q)
     Jc = loops.Jc
@@ -192,8 +197,9 @@ def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, 
         F_init = ca.vertcat(kin_rows, dyn_l, circuits, Phi_q @ qd, vel_rows_init)
         mu_states = tuple(StateInfo(f"{cut}.mu.{row}", "1", "mu", algebraic=True, error_test=False)
                           for cut, row in loops.rows)
+        flags = _flags(F.shape[0] - 2 * m, 2 * m, 0)
         return Formulation(x, xd, F, F_init, vd, lam_states + mu_states, _loop_outputs(loops, lam, q, v, G),
-                           _gram_monitor(loops))
+                           _gram_monitor(loops), flags)
     if kind != "tangent_space":
         raise ValueError(f"unknown index_reduction {kind!r}")
     if any(lk.joint.type == "free" and lk.nq for lk in tree.links):
@@ -211,5 +217,7 @@ def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, 
     F_init = ca.vertcat(kin[ind_q], Phi_q @ qd, (vd - a)[ind_v], vel_rows_init, dyn_l, acc_rows, circuits)
     a_states = tuple(StateInfo(f"der({lk.joint.name}.qd)", "SI", "a", algebraic=True, error_test=False)
                      for lk in tree.links for _ in range(lk.nv))
+    nqi, nvi = len(ind_q), len(ind_v)
+    flags = (0,) * nqi + (1,) * m + (0,) * nvi + (1,) * m + (0,) * (F.shape[0] - nqi - nvi - 2 * m)
     return Formulation(x, xd, F, F_init, a, a_states + lam_states, _loop_outputs(loops, lam, q, v, G),
-                       _gram_monitor(loops))
+                       _gram_monitor(loops), flags)

@@ -58,6 +58,8 @@
 #define NEWTON_RATE_MAX 0.9       /* divergence: rate > this fails */
 #define NEWTON_SS_FRESH 20.0      /* ss assumed right after a new matrix */
 #define NEWTON_ROUNDOFF 100.0     /* |delta| <= this*UROUND*|x0| converged */
+#define CONSTRAINT_EXTRA_ITERS 3  /* more corrector iterations allowed to meet
+                                     opt->constraint_tol on constraint rows */
 /* Refresh the Newton matrix when cj/cj_of_matrix leaves [MIN, MAX]. */
 #define CJ_RATIO_MIN 0.6
 #define CJ_RATIO_MAX (1.0 / 0.6)
@@ -141,6 +143,7 @@ void bdf_default_options(bdf_options *opt)
     opt->tstops = NULL;
     opt->n_tstops = 0;
     opt->skip_init = 0;
+    opt->constraint_tol = 0.0;
 }
 
 /* ------------------------------------------------------------------ */
@@ -186,6 +189,8 @@ typedef struct {
     double *ysave, *ypsave;  /* state before a (re)initialisation */
     int in_init;             /* 1 while consistent_init runs: use init callbacks */
     double *ewt;
+    double *nwt;         /* Newton-test weights: ewt, times |h| for index-2 */
+    double h_try;        /* step size of the current attempt */
 
     /* proposal for the next attempt */
     double h;
@@ -236,6 +241,15 @@ static int all_finite(int n, const double *v)
 }
 
 /* Weighted RMS norm over the components with mask[i] (mask NULL: all). */
+static double max_abs_masked(int n, const double *v, const int *mask)
+{
+    double m = 0.0;
+    int i;
+    for (i = 0; i < n; i++)
+        if (mask[i] && fabs(v[i]) > m) m = fabs(v[i]);
+    return m;
+}
+
 static double wrms(int n, const double *v, const double *w, const int *mask,
                    int count)
 {
@@ -601,14 +615,21 @@ static try_result newton_iterate(bdf_work *w, double t)
     double oldnrm = 0.0, pnorm;
     int m, i;
 
+    const int check_c = w->prob->constraint_rows != NULL && w->opt->constraint_tol > 0.0;
+    const int max_iter = NEWTON_MAXITER + (check_c ? CONSTRAINT_EXTRA_ITERS : 0);
+    int have_res = 0, converged = 0;
+
     memcpy(w->y, w->ypred, (size_t)n * sizeof(double));
     memcpy(w->yp, w->yppred, (size_t)n * sizeof(double));
     memset(w->ee, 0, (size_t)n * sizeof(double));
-    pnorm = wrms(n, w->ypred, w->ewt, NULL, n);
+    for (i = 0; i < n; i++)
+        w->nwt[i] = (w->prob->index2 && w->prob->index2[i]) ? w->ewt[i] * fabs(w->h_try) : w->ewt[i];
+    pnorm = wrms(n, w->ypred, w->nwt, NULL, n);
 
-    for (m = 0; m < NEWTON_MAXITER; m++) {
+    for (m = 0; m < max_iter; m++) {
         double delnrm;
-        if (call_residual(w, t, w->y, w->yp, w->res)) return TRY_RES_FAIL;
+        if (!have_res && call_residual(w, t, w->y, w->yp, w->res)) return TRY_RES_FAIL;
+        have_res = 0;
         w->st->newton_iters++;
         for (i = 0; i < n; i++) w->delta[i] = -w->res[i];
         lu_solve(n, w->J, w->piv, w->delta);
@@ -619,17 +640,26 @@ static try_result newton_iterate(bdf_work *w, double t)
             w->ee[i] += dl;
             w->yp[i] = w->yppred[i] + cj * w->ee[i];
         }
-        delnrm = wrms(n, w->delta, w->ewt, NULL, n);
+        delnrm = wrms(n, w->delta, w->nwt, NULL, n);
         if (!isfinite(delnrm)) return TRY_CONV_FAIL;
         if (delnrm <= NEWTON_ROUNDOFF * UROUND * pnorm) return TRY_OK;
         if (m == 0) {
             oldnrm = delnrm;
-        } else {
+        } else if (!converged) {
             double rate = pow(delnrm / oldnrm, 1.0 / m);
             if (rate > NEWTON_RATE_MAX) return TRY_CONV_FAIL;
             w->ss = rate / (1.0 - rate);
         }
-        if (w->ss * delnrm <= NEWTON_EPS) return TRY_OK;
+        if (converged || w->ss * delnrm <= NEWTON_EPS) {
+            if (!check_c) return TRY_OK;
+            /* converged in the weighted norm: now the constraint rows themselves */
+            converged = 1;
+            if (call_residual(w, t, w->y, w->yp, w->res)) return TRY_RES_FAIL;
+            have_res = 1;
+            if (max_abs_masked(n, w->res, w->prob->constraint_rows) <= w->opt->constraint_tol) return TRY_OK;
+        } else if (m + 1 >= NEWTON_MAXITER) {
+            break;
+        }
     }
     return TRY_CONV_FAIL;
 }
@@ -697,6 +727,7 @@ static try_result attempt_step(bdf_work *w, double t_new, double h)
 {
     try_result r;
     bdf_set_coeffs(w->k, h, w->psi, &w->c);
+    w->h_try = h;
     w->ns_try = (h == w->hused && w->k == w->kused)
                     ? (w->ns + 1 < w->kused + 2 ? w->ns + 1 : w->kused + 2)
                     : 1;
@@ -888,7 +919,7 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
 
 static int alloc_work(bdf_work *w, int n)
 {
-    const int nvec = (MAX_ORDER + 2) + 13;   /* phi + vectors */
+    const int nvec = (MAX_ORDER + 2) + 14;   /* phi + vectors */
     size_t nn = (size_t)n * n;
     double *p;
     int j;
@@ -902,6 +933,7 @@ static int alloc_work(bdf_work *w, int n)
     w->ysave = p; p += n;
     w->ypsave = p; p += n;
     w->ewt = p; p += n;
+    w->nwt = p; p += n;
     w->y = p; p += n;
     w->yp = p; p += n;
     w->ypred = p; p += n;
@@ -1137,3 +1169,7 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
     free(w.iblock);
     return status;
 }
+
+int bdf_lu_factor(int n, double *a, int *piv) { return lu_factor(n, a, piv); }
+
+void bdf_lu_solve(int n, const double *lu, const int *piv, double *b) { lu_solve(n, lu, piv, b); }

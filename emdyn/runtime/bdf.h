@@ -147,6 +147,16 @@ typedef struct {
     bdf_residual_fn init_residual;
     bdf_newton_fn init_newton;
     bdf_monitor_fn monitor;
+    /* Optional n flags: index-2 algebraic components (the multipliers of
+     * position and velocity constraints).  Their Newton updates are O(1/h)
+     * larger than the others', so the convergence test weighs them by |h|
+     * (Hairer & Wanner, Solving ODEs II, sec. VII.3).  NULL: none. */
+    const int *index2;
+    /* Optional n flags: residual rows that are hard constraints (Phi = 0,
+     * J v = 0).  With opt->constraint_tol > 0 the corrector also iterates until
+     * |F_i| <= constraint_tol on them, so constraints hold to that tolerance
+     * rather than to the Newton tolerance (~rtol).  NULL: none. */
+    const int *constraint_rows;
 } bdf_problem;
 
 typedef struct {
@@ -163,6 +173,7 @@ typedef struct {
                                             (t0, t_end) are ignored */
     int skip_init;          /* 1: x, xd given at t0 are consistent (the
                                re-initialisations at tstops still happen) */
+    double constraint_tol;  /* see bdf_problem.constraint_rows; 0 = off */
 } bdf_options;
 
 typedef struct {
@@ -179,7 +190,8 @@ typedef struct {
 } bdf_stats;
 
 /* rtol 1e-6, atol NULL (caller must set), h_init/h_max/h_min 0, max_order 5,
- * fixed_order 0, fixed_step 0, max_steps 500000, no tstops, skip_init 0. */
+ * fixed_order 0, fixed_step 0, max_steps 500000, no tstops, skip_init 0,
+ * constraint_tol 0. */
 void bdf_default_options(bdf_options *opt);
 
 /* Identifier of a status code, e.g. "BDF_TOO_MUCH_WORK"; "BDF_UNKNOWN" if out
@@ -208,6 +220,12 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt,
               int n_out, const double *t_out,
               double *x_out, double *xd_out,
               int *n_done, bdf_stats *stats, char *msg, int msg_len);
+
+/* The integrator's dense LU with partial pivoting (column-major n x n a,
+ * overwritten by its factors; piv n ints), for callers' small systems.
+ * bdf_lu_factor returns 0, or j+1 if column j has no non-zero pivot. */
+int bdf_lu_factor(int n, double *a, int *piv);
+void bdf_lu_solve(int n, const double *lu, const int *piv, double *b);
 
 #ifdef __cplusplus
 }

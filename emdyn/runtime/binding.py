@@ -26,7 +26,7 @@ class BdfOptions(C.Structure):
     _fields_ = [("rtol", C.c_double), ("atol", _dp), ("h_init", C.c_double), ("h_max", C.c_double),
                 ("h_min", C.c_double), ("max_order", C.c_int), ("fixed_order", C.c_int),
                 ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", _dp),
-                ("n_tstops", C.c_int), ("skip_init", C.c_int)]
+                ("n_tstops", C.c_int), ("skip_init", C.c_int), ("constraint_tol", C.c_double)]
 
 
 class BdfStats(C.Structure):
@@ -116,8 +116,8 @@ class Library:
                                f"Python mirrors {mine}; rebuild with rebuild='always'")
 
     def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
-            max_order=5, max_steps=500000, skip_init=False, ny, measure_time=False, progress=None,
-            progress_interval=0.0) -> RunOutput:
+            max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, ny, measure_time=False,
+            progress=None, progress_interval=0.0) -> RunOutput:
         """Integrate once in C; see simulate.h for the meaning of every argument."""
         nx = len(x0)
         n_out = len(t_out)
@@ -133,7 +133,7 @@ class Library:
         enc = EncodedSignals(signals)
         ptr = lambda a: a.ctypes.data_as(_dp)  # noqa: E731
         opt = BdfOptions(rtol, ptr(atol), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
-                         ptr(tstops) if len(tstops) else None, len(tstops), int(skip_init))
+                         ptr(tstops) if len(tstops) else None, len(tstops), int(skip_init), float(constraint_tol))
         stats = BdfStats()
         n_done = C.c_int(0)
         msg = C.create_string_buffer(MSG_LEN)

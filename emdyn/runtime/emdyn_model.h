@@ -57,6 +57,15 @@ typedef struct {
     int n_monitor;
     const char *const *monitor_names; /* the cut joint of each ratio */
     double monitor_threshold;         /* a ratio below it stops the run (dead point) */
+    const int *index2;                /* nx flags: loop multipliers (index-2 variables) */
+    const int *constraint_rows;       /* nx flags: residual rows Phi = 0 and J_c v = 0 */
+    /* Output projection: interpolated output states are put back on Phi = 0 and
+     * J_c v = 0 by moving the n_dep dependent coordinates.  project(x, p) ->
+     * (Phi (n_dep), dPhi/dq_dep (n_dep x n_dep), J_c v (n_dep), J_c[:, dep_v]). */
+    emdyn_function project;
+    int n_dep;
+    const int *dep_q;                 /* indices into x */
+    const int *dep_v;                 /* indices into x */
 } emdyn_model;
 
 #ifdef __cplusplus

@@ -36,6 +36,9 @@ typedef struct {
     double *w;
     double *jac_nz;     /* nonzeros of the Newton matrix */
     double *mon;        /* n_monitor loop ratios */
+    double *proj;       /* output projection: phi, A, jcv, B */
+    double *rhs;
+    int *piv;
     emdyn_hooks *hooks; /* NULL or instrumentation */
     double next_report; /* next progress time */
 } sim_ctx;
@@ -96,6 +99,18 @@ static int cb_residual(void *user, double t, const double *x, const double *xd, 
 static int newton_into(sim_ctx *c, const emdyn_function *f, double t, const double *x, const double *xd,
                        double cj, double *J);
 
+/* CasADi writes a dense pattern compressed as {nrow, ncol, 1}: a real compressed-column
+ * pattern starts its column offsets with 0. */
+static int sparsity_is_dense(const emdyn_int *sp)
+{
+    return sp[2] == 1;
+}
+
+static emdyn_int sparsity_nnz(const emdyn_int *sp)
+{
+    return sparsity_is_dense(sp) ? sp[0] * sp[1] : sp[2 + sp[1]];
+}
+
 static int cb_newton(void *user, double t, const double *x, const double *xd, double cj, double *J)
 {
     sim_ctx *c = (sim_ctx *)user;
@@ -146,6 +161,7 @@ static int newton_into(sim_ctx *c, const emdyn_function *f, double t, const doub
     emdyn_int j, k;
     int status;
     eval_inputs(c, t, input_side(c, t));
+    if (sparsity_is_dense(sp)) return call(c, f, t, x, xd, &cj, J); /* column-major already */
     status = call(c, f, t, x, xd, &cj, nz);
     if (status) return status;
     memset(J, 0, sizeof(double) * (size_t)(n * ncol));
@@ -185,8 +201,7 @@ static int max_stack(const emdyn_model *m, const emdyn_signal *const *inputs)
 static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emdyn_signal *const *inputs)
 {
     emdyn_int sz_arg = N_ARGS, sz_res = 1, sz_iw = 0, sz_w = 0;
-    const emdyn_int *sp = m->newton.sparsity_out(0);
-    emdyn_int nnz = sp[2 + sp[1]];
+    emdyn_int nnz = sparsity_nnz(m->newton.sparsity_out(0));
     memset(c, 0, sizeof *c);
     c->m = m;
     c->p = p ? p : m->p_default;
@@ -197,8 +212,11 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     work_size(&m->init_residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
     work_size(&m->init_newton, &sz_arg, &sz_res, &sz_iw, &sz_w);
     if (m->n_monitor > 0) work_size(&m->monitor, &sz_arg, &sz_res, &sz_iw, &sz_w);
-    if (m->init_newton.sparsity_out(0)[2 + m->init_newton.sparsity_out(0)[1]] > nnz)
-        nnz = m->init_newton.sparsity_out(0)[2 + m->init_newton.sparsity_out(0)[1]];
+    if (m->n_dep > 0) {
+        work_size(&m->project, &sz_arg, &sz_res, &sz_iw, &sz_w);
+        if (sz_res < 4) sz_res = 4;
+    }
+    if (sparsity_nnz(m->init_newton.sparsity_out(0)) > nnz) nnz = sparsity_nnz(m->init_newton.sparsity_out(0));
     c->u = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
     c->stack = (double *)calloc((size_t)max_stack(m, c->inputs), sizeof(double));
     c->arg = (const double **)calloc((size_t)sz_arg, sizeof(double *));
@@ -207,7 +225,11 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->w = (double *)calloc((size_t)(sz_w > 0 ? sz_w : 1), sizeof(double));
     c->jac_nz = (double *)calloc((size_t)(nnz > 0 ? nnz : 1), sizeof(double));
     c->mon = (double *)calloc((size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
-    if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon)
+    c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
+    c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
+    c->piv = (int *)calloc((size_t)(m->n_dep + 1), sizeof(int));
+    if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon || !c->proj ||
+        !c->rhs || !c->piv)
         return BDF_NO_MEMORY;
     return 0;
 }
@@ -216,12 +238,52 @@ static void ctx_free(sim_ctx *c)
 {
     free(c->jac_nz);
     free(c->mon);
+    free(c->proj);
+    free(c->rhs);
+    free(c->piv);
     free(c->u);
     free(c->stack);
     free((void *)c->arg);
     free(c->res);
     free(c->iw);
     free(c->w);
+}
+
+/* Put an interpolated output state back on the loop constraints: Newton on the
+ * dependent positions, then the dependent velocities (J_c v is linear in v).
+ * Dense output interpolates the BDF polynomial, which satisfies the constraints only
+ * to the local error; the step points themselves satisfy them to constraint_tol. */
+#define PROJECT_MAX_ITER 8
+#define PROJECT_TOL 1e-14
+
+static int project_state(sim_ctx *c, double *x)
+{
+    const emdyn_model *m = c->m;
+    const int nd = m->n_dep;
+    double *phi = c->proj, *A = c->proj + nd, *jcv = A + nd * nd, *B = jcv + nd;
+    int it, k;
+    for (it = 0; it <= PROJECT_MAX_ITER; ++it) {
+        double worst = 0.0;
+        c->arg[0] = x;
+        c->arg[1] = c->p;
+        c->res[0] = phi;
+        c->res[1] = A;
+        c->res[2] = jcv;
+        c->res[3] = B;
+        if (m->project.eval(c->arg, c->res, c->iw, c->w, 0)) return 1;
+        for (k = 0; k < nd; ++k)
+            if (fabs(phi[k]) > worst) worst = fabs(phi[k]);
+        if (worst <= PROJECT_TOL || it == PROJECT_MAX_ITER) break;
+        if (bdf_lu_factor(nd, A, c->piv)) return 1;
+        for (k = 0; k < nd; ++k) c->rhs[k] = -phi[k];
+        bdf_lu_solve(nd, A, c->piv, c->rhs);
+        for (k = 0; k < nd; ++k) x[m->dep_q[k]] += c->rhs[k];
+    }
+    if (bdf_lu_factor(nd, B, c->piv)) return 1;
+    for (k = 0; k < nd; ++k) c->rhs[k] = -jcv[k];
+    bdf_lu_solve(nd, B, c->piv, c->rhs);
+    for (k = 0; k < nd; ++k) x[m->dep_v[k]] += c->rhs[k];
+    return 0;
 }
 
 static int outputs_at(sim_ctx *c, double t, int side, const double *x, const double *xd, double *y)
@@ -271,6 +333,8 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     prob.init_residual = cb_init_residual;
     prob.init_newton = cb_init_newton;
     prob.monitor = m->n_monitor > 0 ? cb_monitor : NULL;
+    prob.index2 = m->index2;
+    prob.constraint_rows = m->constraint_rows;
     prob.residual = cb_residual;
     prob.newton = cb_newton;
     prob.segment = cb_segment;
@@ -279,6 +343,8 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     prob.error_mask = m->error_mask;
     status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, n_done, stats, msg, msg_len);
     if (hooks) hooks->total_seconds = now_seconds() - t_start;
+    if (m->n_dep > 0)
+        for (k = 0; k < *n_done; ++k) project_state(&c, x_out + (size_t)k * (size_t)m->nx);
     if (y_out && xd_buf) {
         /* outputs at interior breakpoints report the left limit, as the states do */
         for (k = 0; k < *n_done; ++k) {

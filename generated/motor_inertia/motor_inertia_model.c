@@ -14,6 +14,10 @@ static const int algebraic[3] = {0, 0, 0};
 static const int error_mask[3] = {1, 1, 1};
 static const double breakpoints[1] = {0};
 static const char *const monitor_names[1] = {""};
+static const int index2[3] = {0, 0, 0};
+static const int constraint_rows[3] = {0, 0, 0};
+static const int dep_q[1] = {0};
+static const int dep_v[1] = {0};
 static const double input_0_times[2] = {-1.0, 0.0};
 static const double input_0_values[2] = {0.0, 24.0};
 static const emdyn_signal input_0 = {0, 0, 2, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -31,5 +35,8 @@ const emdyn_model emdyn_motor_inertia_model = {
     {emdyn_motor_inertia_residual, emdyn_motor_inertia_residual_work, emdyn_motor_inertia_residual_sparsity_out},
     {emdyn_motor_inertia_newton, emdyn_motor_inertia_newton_work, emdyn_motor_inertia_newton_sparsity_out},
     {0, 0, 0},
-    0, monitor_names, 1e-06
+    0, monitor_names, 1e-06,
+    index2, constraint_rows,
+    {0, 0, 0},
+    0, dep_q, dep_v
 };

@@ -14,6 +14,10 @@ static const int algebraic[3] = {0, 0, 0};
 static const int error_mask[3] = {1, 1, 1};
 static const double breakpoints[1] = {0};
 static const char *const monitor_names[1] = {""};
+static const int index2[3] = {0, 0, 0};
+static const int constraint_rows[3] = {0, 0, 0};
+static const int dep_q[1] = {0};
+static const int dep_v[1] = {0};
 static const int input_0_ops[14] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 8, 4};
 static const double input_0_consts[4] = {20.0, 2.0, 3.141592653589793, 0.5};
 static const emdyn_signal input_0 = {1, 0, 0, 0, 0, 14, input_0_ops, input_0_consts, 6};
@@ -31,5 +35,8 @@ const emdyn_model emdyn_pendulum_model = {
     {emdyn_pendulum_residual, emdyn_pendulum_residual_work, emdyn_pendulum_residual_sparsity_out},
     {emdyn_pendulum_newton, emdyn_pendulum_newton_work, emdyn_pendulum_newton_sparsity_out},
     {0, 0, 0},
-    0, monitor_names, 1e-06
+    0, monitor_names, 1e-06,
+    index2, constraint_rows,
+    {0, 0, 0},
+    0, dep_q, dep_v
 };

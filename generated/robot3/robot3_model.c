@@ -14,6 +14,10 @@ static const int algebraic[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
 static const int error_mask[9] = {1, 1, 1, 1, 1, 1, 1, 1, 1};
 static const double breakpoints[2] = {1.0, 2.0};
 static const char *const monitor_names[1] = {""};
+static const int index2[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+static const int constraint_rows[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+static const int dep_q[1] = {0};
+static const int dep_v[1] = {0};
 static const double input_0_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_0_values[4] = {0.0, 0.06250156253906347, -0.06250156253906347, 0.0};
 static const emdyn_signal input_0 = {0, 0, 4, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -37,5 +41,8 @@ const emdyn_model emdyn_robot3_model = {
     {emdyn_robot3_residual, emdyn_robot3_residual_work, emdyn_robot3_residual_sparsity_out},
     {emdyn_robot3_newton, emdyn_robot3_newton_work, emdyn_robot3_newton_sparsity_out},
     {0, 0, 0},
-    0, monitor_names, 1e-06
+    0, monitor_names, 1e-06,
+    index2, constraint_rows,
+    {0, 0, 0},
+    0, dep_q, dep_v
 };

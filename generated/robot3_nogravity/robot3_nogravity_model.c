@@ -13,6 +13,11 @@ static const double xd0[9] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
 static const int algebraic[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
 static const int error_mask[9] = {1, 1, 1, 1, 1, 1, 1, 1, 1};
 static const double breakpoints[2] = {1.0, 2.0};
+static const char *const monitor_names[1] = {""};
+static const int index2[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+static const int constraint_rows[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+static const int dep_q[1] = {0};
+static const int dep_v[1] = {0};
 static const double input_0_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_0_values[4] = {0.0, 0.06250156253906347, -0.06250156253906347, 0.0};
 static const emdyn_signal input_0 = {0, 0, 4, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -32,5 +37,12 @@ const emdyn_model emdyn_robot3_nogravity_model = {
     {emdyn_robot3_nogravity_outputs, emdyn_robot3_nogravity_outputs_work, emdyn_robot3_nogravity_outputs_sparsity_out},
     state_names, output_names, param_names, input_names,
     p_default, x0, xd0, algebraic, error_mask, inputs,
-    2, breakpoints, 3600.0
+    2, breakpoints, 3600.0,
+    {emdyn_robot3_nogravity_residual, emdyn_robot3_nogravity_residual_work, emdyn_robot3_nogravity_residual_sparsity_out},
+    {emdyn_robot3_nogravity_newton, emdyn_robot3_nogravity_newton_work, emdyn_robot3_nogravity_newton_sparsity_out},
+    {0, 0, 0},
+    0, monitor_names, 1e-06,
+    index2, constraint_rows,
+    {0, 0, 0},
+    0, dep_q, dep_v
 };
