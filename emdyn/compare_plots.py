@@ -29,7 +29,8 @@ LIMIT_DRAW_FACTOR = 5.0
 
 
 def _title(cmp) -> str:
-    extra = f", {cmp.params}" if cmp.params else ""
+    short = {k.removeprefix("motors."): v for k, v in cmp.params.items()}
+    extra = (", " + ", ".join(f"{k} = {v:g}" for k, v in short.items())) if short else ""
     return f"{cmp.model.name}: motor model vs ideal torque{extra}"
 
 
