@@ -181,3 +181,17 @@ def test_compare_cli(tmp_path, capsys):
     assert "robot3: motor vs ideal torque, t = 0 .. 0.4 s" in printed
     assert "m2.bus_voltage" in printed and "limits reached: m2: m2.amplifier" in printed
     assert {p.name for p in out.iterdir()} == set(FILES.values()) | set(FIGURES.values())
+
+
+def test_compare_is_generic_voltage_driver_and_other_marker():
+    """pendulum.yaml: a voltage driver (the bus limits the terminal voltage) and a marker
+    not named tip; the ideal torque is N Kb V_in / Ra (stall current)."""
+    cmp = compare(SPECS / "pendulum.yaml", t_end=0.5)
+    s = cmp.summary
+    assert s["tip"]["marker"] == "bob"
+    lim = s["motors"]["m1"]["limits"]
+    assert lim["voltage_signal"] == "m1.v"
+    assert lim["voltage_peak"] == pytest.approx(np.abs(cmp.motor["m1.vin"]).max(), rel=1e-12)  # V_t = V_in
+    m = cmp.model.spec.motors[0]
+    np.testing.assert_allclose(cmp.ideal["m1.torque"], m.gear * m.Kb * cmp.ideal["m1.vin"] / m.Ra, rtol=1e-12)
+    assert s["motors"]["m1"]["torque"]["segments"] == []  # a sine has no interval of constant command
