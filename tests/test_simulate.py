@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.integrate import cumulative_simpson
 
 import emdyn
 from conftest import SPECS
@@ -80,7 +81,10 @@ def _energy_residual(res, model):
     e = res["energy.kinetic"] + res["energy.potential"] + res["energy.magnetic"]
     power = sum(res[f"{m.name}.power"] - res[f"{m.name}.loss_resistive"] - res[f"{m.name}.loss_mechanical"]
                 - res[f"{m.name}.emf_mismatch"] for m in model.spec.motors)
-    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(res.t))])
+    power = power - sum(res[f"{f.name}.loss"] for f in model.spec.force_elements)
+    # Simpson's rule (4th order on the non-uniform grid): the trapezoid's h^2/(12 tau^2)
+    # error on the 15.7 ms current transient of a voltage-driven BE343J would be 1e-6
+    work = cumulative_simpson(power, x=res.t, initial=0.0)
     scale = np.trapezoid(np.abs(power), res.t) + np.max(np.abs(e - e[0]))
     return np.max(np.abs((e - e[0]) - work)) / scale
 

@@ -36,6 +36,8 @@ typedef struct {
     double *w;
     double *jac_nz;     /* nonzeros of the Newton matrix */
     double *mon;        /* n_monitor loop ratios */
+    double *mon_hist;   /* per loop: t and ratio at the two previous accepted steps */
+    int n_hist;
     double *proj;       /* output projection: phi, A, jcv, B */
     double *rhs;
     int *piv;
@@ -130,24 +132,58 @@ static int cb_init_newton(void *user, double t, const double *x, const double *x
     return newton_into(c, &c->m->init_newton, t, x, xd, cj, J);
 }
 
-/* Stop at a loop singularity: the ratio det(J J^T)/det(J0 J0^T) of a cut joint's
- * constraint Jacobian fell below the descriptor's threshold. */
+/* Vertex (t*, r*) of the parabola through three (t, r) points; 0 if it has no minimum. */
+static int parabola_min(const double *tt, const double *rr, double *t_star, double *r_star)
+{
+    double f01 = (rr[1] - rr[0]) / (tt[1] - tt[0]);
+    double f12 = (rr[2] - rr[1]) / (tt[2] - tt[1]);
+    double f012 = (f12 - f01) / (tt[2] - tt[0]);
+    if (!(f012 > 0.0)) return 0;
+    *t_star = 0.5 * (tt[0] + tt[1]) - f01 / (2.0 * f012);
+    *r_star = rr[0] + f01 * (*t_star - tt[0]) + f012 * (*t_star - tt[0]) * (*t_star - tt[1]);
+    return 1;
+}
+
+/* Stop at a loop singularity. The ratio r = det(J J^T)/det(J0 J0^T) of a cut joint's
+ * constraint Jacobian J goes to zero like (t - t*)^2 where J loses rank. BDF steps
+ * usually straddle t* (a mechanism can pass a change point on the wrong branch without
+ * any Newton trouble), so besides r < threshold at a step, a local minimum of r over
+ * three accepted steps is extrapolated by a parabola: a vertex below the threshold
+ * between them is a crossing. */
 static int cb_monitor(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
 {
     sim_ctx *c = (sim_ctx *)user;
+    const double thr = c->m->monitor_threshold;
     int k;
     if (call(c, &c->m->monitor, t, x, xd, NULL, c->mon)) return 0;
     for (k = 0; k < c->m->n_monitor; ++k) {
-        if (c->mon[k] < c->m->monitor_threshold) {
+        double *h = c->mon_hist + 4 * k; /* t_a, r_a, t_b, r_b */
+        double r = c->mon[k], tt[3], rr[3], t_star, r_star;
+        const char *name = c->m->monitor_names[k];
+        if (r < thr) {
             if (msg && msg_len > 0)
                 snprintf(msg, (size_t)msg_len,
                          "at t = %.10g s: the loop closed by cut joint '%s' is singular: its constraint "
                          "Jacobian lost rank (det(J J^T) fell to %.3g of its start value, threshold %.3g); "
-                         "a dead point or change point of the mechanism",
-                         t, c->m->monitor_names[k], c->mon[k], c->m->monitor_threshold);
+                         "a dead point or change point of the mechanism", t, name, r, thr);
             return 1;
         }
+        if (c->n_hist >= 2) {
+            tt[0] = h[0]; rr[0] = h[1]; tt[1] = h[2]; rr[1] = h[3]; tt[2] = t; rr[2] = r;
+            if (rr[1] <= rr[0] && rr[1] <= rr[2] && parabola_min(tt, rr, &t_star, &r_star) &&
+                t_star >= tt[0] && t_star <= tt[2] && r_star < thr) {
+                if (msg && msg_len > 0)
+                    snprintf(msg, (size_t)msg_len,
+                             "at t = %.10g s: the loop closed by cut joint '%s' passed through a singular "
+                             "configuration at t = %.6g s (det(J J^T) extrapolated to %.3g of its start value "
+                             "between steps, threshold %.3g): a dead point or change point, past which the "
+                             "motion is not unique", t, name, t_star, r_star, thr);
+                return 1;
+            }
+        }
+        h[0] = h[2]; h[1] = h[3]; h[2] = t; h[3] = r;
     }
+    if (c->n_hist < 2) c->n_hist++;
     return 0;
 }
 
@@ -225,11 +261,12 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->w = (double *)calloc((size_t)(sz_w > 0 ? sz_w : 1), sizeof(double));
     c->jac_nz = (double *)calloc((size_t)(nnz > 0 ? nnz : 1), sizeof(double));
     c->mon = (double *)calloc((size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
+    c->mon_hist = (double *)calloc((size_t)(4 * m->n_monitor + 1), sizeof(double));
     c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
     c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
     c->piv = (int *)calloc((size_t)(m->n_dep + 1), sizeof(int));
     if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon || !c->proj ||
-        !c->rhs || !c->piv)
+        !c->rhs || !c->piv || !c->mon_hist)
         return BDF_NO_MEMORY;
     return 0;
 }
@@ -238,6 +275,7 @@ static void ctx_free(sim_ctx *c)
 {
     free(c->jac_nz);
     free(c->mon);
+    free(c->mon_hist);
     free(c->proj);
     free(c->rhs);
     free(c->piv);

@@ -1,0 +1,171 @@
+"""Closed kinematic loops: assembly, drift, the two formulations, an independent
+minimal-coordinate solution, energy, singular configurations and loop errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import emdyn
+from conftest import SPECS
+from emdyn.mechanics.assembly import AssemblyError
+from fourbar_reference import fourbar_solution
+
+LOOP_SPECS = ("fourbar", "slider_crank", "robot3_parallelogram")
+RTOL = 1e-8
+
+
+@pytest.fixture(scope="session")
+def loop_runs():
+    """Each loop spec simulated 2 s in both formulations (compiled once per session)."""
+    runs = {}
+    for name in LOOP_SPECS:
+        base = emdyn.load(SPECS / f"{name}.yaml")
+        for method in ("stabilized", "tangent_space"):
+            model = emdyn.Model(base.spec.with_index_reduction(method))
+            runs[name, method] = model.compile().simulate(2.0, dt=0.005, rtol=RTOL, atol=1e-10)
+    return runs
+
+
+def test_fourbar_assembly_matches_closed_form():
+    model = emdyn.load(SPECS / "fourbar.yaml")
+    assert model.loops.rows == (("j4", "x"), ("j4", "y"))          # planar: 2 of 5 rows
+    assert {r for _, r in model.loops.dropped} == {"z", "tilt1", "tilt2"}
+    A = np.array([0.0, 0.1])
+    O4 = np.array([0.4, 0.0])
+    d = np.linalg.norm(O4 - A)
+    a = (0.35**2 - 0.3**2 + d**2) / (2 * d)
+    h = np.sqrt(0.35**2 - a**2)
+    B = A + a * (O4 - A) / d + h * np.array([-(O4 - A)[1], (O4 - A)[0]]) / d
+    phi2 = np.arctan2(*(B - A)[::-1])
+    phi3 = np.arctan2(*(O4 - B)[::-1])
+    q = model.loops.q0
+    np.testing.assert_allclose(q, [np.pi / 2, phi2 - np.pi / 2, phi3 - phi2], atol=1e-12)
+    # a perturbed start assembles onto the same configuration (same branch)
+    q2, v2 = model.assemble(q=[np.pi / 2, np.radians(-40), np.radians(-120)], v=[0.5, 0.0, 0.0])
+    np.testing.assert_allclose(q2, q, atol=1e-12)
+    jc = np.array(model.loops.functions["jc"](q2, model.parameter_vector()))
+    assert np.abs(jc @ v2).max() < 1e-14 and v2[0] == 0.5  # the motor joint's rate is kept
+
+
+def test_impossible_loop_reports_the_loop_and_residual(write_spec):
+    text = (SPECS / "fourbar.yaml").read_text().replace("position: [0.4, 0, 0]", "position: [0.9, 0, 0]")
+    with pytest.raises(AssemblyError) as info:
+        emdyn.load(write_spec(text))
+    assert info.value.loops == ("j4",) and info.value.residual > 1e-3
+    assert "j4" in str(info.value) and "closure residual" in str(info.value)
+
+
+def test_redundant_loop_is_reported(write_spec):
+    text = (SPECS / "fourbar.yaml").read_text() + """
+  j5:
+    type: revolute
+    cut: true
+    parent: world
+    child: rocker
+    axis: [0, 0, 1]
+    parent_frame: {position: [0.4, 0, 0]}
+    child_frame: {position: [0.3, 0, 0]}
+""".replace("\n  j5", "\n  j5", 1)
+    text = text.replace("\nmotors:", "\n__MOTORS__:").replace("\n  j5:", "\n  j5:", 1)
+    # put j5 among the joints
+    head, tail = text.split("\n__MOTORS__:")
+    motors, j5 = tail.split("\n  j5:")
+    text = head + "\n  j5:" + j5 + "\nmotors:" + motors
+    with pytest.raises(AssemblyError, match="redundant loop") as info:
+        emdyn.load(write_spec(text))
+    assert info.value.loops == ("j5",)
+
+
+@pytest.mark.parametrize("name", LOOP_SPECS)
+@pytest.mark.parametrize("method", ["stabilized", "tangent_space"])
+def test_constraint_violation_stays_below_1e10(loop_runs, name, method):
+    res = loop_runs[name, method]
+    cut = [n for n in res.output_names if n.endswith(".violation.position")][0].split(".")[0]
+    assert np.max(res[f"{cut}.violation.position"]) < 1e-10
+    assert np.max(res[f"{cut}.violation.velocity"]) < 1e-10
+    assert res.t[-1] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("name", LOOP_SPECS)
+def test_formulations_agree(loop_runs, name):
+    a, b = loop_runs[name, "stabilized"], loop_runs[name, "tangent_space"]
+    q_names = [n for n in a.state_names if n.endswith(".q")]
+    diff = max(np.max(np.abs(a[n] - b[n])) for n in q_names)
+    assert diff < 1e-6, diff
+    # The multipliers are algebraic: like IDA, the integrator keeps them out of the local
+    # error test, and index-2 components of BDF converge one order lower than q and v,
+    # so they agree to ~rtol^(1/2) relative here, not to rtol.
+    lam = [n for n in a.output_names if ".lambda." in n]
+    scale = max(np.max(np.abs(a[n])) for n in lam)
+    assert max(np.max(np.abs(a[n] - b[n])) for n in lam) < 1e-3 * scale
+
+
+def test_fourbar_against_minimal_coordinate_solution(loop_runs):
+    res = loop_runs["fourbar", "stabilized"]
+    theta, omega = fourbar_solution(emdyn.load(SPECS / "fourbar.yaml").spec, res.t)
+    assert np.max(np.abs(res["j1.q"] - theta)) < 1e-6
+    assert np.max(np.abs(res["j1.qd"] - omega)) < 1e-5
+    assert res["j1.q"][-1] - res["j1.q"][0] > 2.0  # the crank really turns
+
+
+@pytest.mark.parametrize("name", LOOP_SPECS)
+def test_energy_balance_multipliers_do_no_work(name):
+    """Energy change = net motor power integrated over the run: the constraint forces
+    J_c^T lambda do no work. Output times cluster after each input step (current
+    transients) so the quadrature is far more accurate than rtol."""
+    from test_simulate import _energy_residual
+
+    sim = emdyn.load(SPECS / f"{name}.yaml").compile()
+    t_end = 2.0
+    knots = [0.0, *sim.model.breakpoints(t_end)]
+    t = np.unique(np.concatenate([k + np.geomspace(1e-8, 1e-2, 400) for k in knots]
+                                 + [np.linspace(0.0, t_end, 20001)]))
+    res = sim.simulate(t_end, t_eval=t[t <= t_end], rtol=1e-8, atol=1e-10)
+    assert _energy_residual(res, sim.model) < 100 * 1e-8
+
+
+def test_dead_point_stops_with_the_loop_named(write_spec):
+    """A parallelogram four-bar (crank = rocker = 0.1 m, coupler = ground = 0.4 m) goes
+    flat when the crank reaches 0 or pi: its constraint Jacobian loses rank there."""
+    text = (SPECS / "fourbar.yaml").read_text()
+    text = text.replace("length: 0.35 m, axis: x, center: [0.175, 0, 0]", "length: 0.4 m, axis: x, center: [0.2, 0, 0]")
+    text = text.replace("length: 0.3 m, axis: x, center: [0.15, 0, 0]", "length: 0.1 m, axis: x, center: [0.05, 0, 0]")
+    text = text.replace("position: [0.35, 0, 0]", "position: [0.4, 0, 0]").replace("rocker_tip: [0.3, 0, 0]",
+                                                                                     "rocker_tip: [0.1, 0, 0]")
+    text = text.replace("child_frame: {position: [0.3, 0, 0]}", "child_frame: {position: [0.1, 0, 0]}")
+    text = text.replace("q0: -60 deg", "q0: -90 deg").replace("q0: -100 deg", "q0: -90 deg")
+    model = emdyn.load(write_spec(text))
+    sim = model.compile()
+    with pytest.raises(emdyn.SimulationError) as info:
+        sim.simulate(5.0, dt=0.01)
+    err = info.value
+    assert "cut joint 'j4'" in str(err) and "singular" in str(err) and err.reason.startswith("BDF_STOPPED")
+    import re
+
+    t_star = float(re.search(r"configuration at t = ([0-9.eE+-]+) s", str(err)).group(1))
+    part = err.result
+    crank = np.interp(t_star, part.t, part["j1.q"])
+    # the singular time it names is where the mechanism is flat: the crank at pi (it
+    # starts at pi/2, turning up), and the run stopped right after it
+    assert abs(np.sin(crank)) < 1e-2, crank
+    assert t_star < err.t < t_star + 0.1
+
+
+def test_cut_joint_validation(write_spec):
+    from emdyn.errors import SpecError
+
+    text = (SPECS / "fourbar.yaml").read_text().replace("    cut: true\n", "    cut: true\n    q0: 1\n")
+    with pytest.raises(SpecError, match="a cut joint has no coordinates"):
+        emdyn.load(write_spec(text))
+    text = (SPECS / "fourbar.yaml").read_text().replace("    cut: true\n", "")
+    with pytest.raises(SpecError, match="mark one of them 'cut: true'"):
+        emdyn.load(write_spec(text))
+
+
+def test_loop_outputs_and_parameter_override_reassembles(loop_runs):
+    res = loop_runs["fourbar", "stabilized"]
+    assert {"j4.lambda.x", "j4.lambda.y", "j4.violation.position", "j4.violation.velocity"} <= set(res.output_names)
+    sim = emdyn.load(SPECS / "fourbar.yaml").compile()
+    longer = sim.simulate(0.2, dt=0.01, params={"joints.j4.parent_frame.position.x": 0.41})
+    assert np.max(longer["j4.violation.position"]) < 1e-10
