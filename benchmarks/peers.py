@@ -1,0 +1,272 @@
+"""Peer integrators for ``bench_simulate.py``: the same emdyn model integrated by CasADi's
+SUNDIALS interfaces (IDAS, CVODES) and by scipy's ``solve_ivp`` (BDF, Radau).
+
+Every runner integrates the model segment by segment between the input breakpoints
+(re-initialising at each, as emdyn restarts there), with the driver inputs held at their
+value in the middle of the segment, and returns the states on one common output grid.
+
+Formulations (``x = [q, v, I]``; emdyn's residual ``F(t, x, x', p, u)`` is affine in ``x'``):
+
+- IDAS, semi-explicit index-1 DAE: ``x' = z``, ``0 = F(t, x, z, p, u)``. The algebraic
+  ``z`` (accelerations and current rates) is kept out of the error test
+  (``suppress_algebraic``). CasADi derives the exact Jacobian from the SX graph.
+- CVODES and scipy, explicit ODE: ``x' = -(dF/dx')^-1 F(t, x, 0, p, u)``, the 9x9 solve done
+  symbolically by ``casadi.solve`` on SX, with the exact Jacobian ``d x'/dx`` by AD.
+
+"Interpreted" runs evaluate the SX functions in CasADi's virtual machine; "jit" runs use the
+integrator's own ``jit`` option (CasADi writes C for the functions the integrator needs and
+compiles it with gcc, here with emdyn's own optimisation flags). scipy calls compiled C through
+``casadi.external`` (CasADi codegen + gcc), once per right-hand side or Jacobian evaluation.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+#: Optimisation flags for the peers' generated C: the same as emdyn's model library
+#: (emdyn.codegen.compiler.DEFAULT_FLAGS, chosen in benchmarks/compile_flags.md).
+PEER_C_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os")
+#: Names of the functions in the scipy peers' shared library.
+ODE_NAME, ODE_JAC_NAME = "peer_ode", "peer_ode_jac"
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One input-continuous stretch ``[t0, t1]`` of the run.
+
+    Attributes
+    ----------
+    t0, t1 : float
+        Bounds [s].
+    u : ndarray
+        Driver inputs held on the segment [V]: ``model.input_values`` at the midpoint.
+    rows : ndarray of int
+        Indices into the output grid of the times in ``(t0, t1]``.
+    """
+
+    t0: float
+    t1: float
+    u: np.ndarray
+    rows: np.ndarray
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A simulation task shared by every method: parameters, start, segments, output grid."""
+
+    p: np.ndarray
+    x0: np.ndarray
+    t_grid: np.ndarray
+    segments: tuple
+
+    @property
+    def nx(self) -> int:
+        return len(self.x0)
+
+
+def make_problem(model, t_end: float, n_intervals: int) -> Problem:
+    """The model's nominal run over ``[0, t_end]`` on ``n_intervals + 1`` equally spaced output
+    times; every input breakpoint must be one of them (each segment then ends on the grid)."""
+    t_grid = np.linspace(0.0, t_end, n_intervals + 1)
+    bounds = [0.0, *model.breakpoints(t_end), t_end]
+    segments = []
+    for t0, t1 in zip(bounds[:-1], bounds[1:]):
+        if not np.isclose(t_grid, t1, rtol=0, atol=1e-12).any():
+            raise ValueError(f"breakpoint {t1} s is not on the output grid; choose n_intervals to match")
+        rows = np.flatnonzero((t_grid > t0 + 1e-12) & (t_grid <= t1 + 1e-12))
+        segments.append(Segment(t0, t1, model.input_values(0.5 * (t0 + t1)), rows))
+    return Problem(model.parameter_vector(), model.default_x0(), t_grid, tuple(segments))
+
+
+class CasadiForms:
+    """The model's DAE and explicit ODE as CasADi SX, with ``pu = [p; u; t_shift]``.
+
+    ``t_shift`` is the segment's start time: the integrators run each segment from their
+    local time 0, and the model sees ``t + t_shift`` (so time-dependent models stay right).
+    """
+
+    def __init__(self, model, problem: Problem):
+        nx, npar, nu = problem.nx, len(problem.p), len(problem.segments[0].u)
+        self.t = ca.SX.sym("t")
+        self.x = ca.SX.sym("x", nx)
+        self.z = ca.SX.sym("z", nx)
+        self.pu = ca.SX.sym("pu", npar + nu + 1)
+        p, u, t_shift = self.pu[:npar], self.pu[npar:npar + nu], self.pu[npar + nu]
+        started = time.perf_counter()
+        self.residual = model.residual(self.t + t_shift, self.x, self.z, p, u)
+        mass = ca.jacobian(self.residual, self.z)  # dF/dx': F is affine in x'
+        if ca.depends_on(mass, self.z):
+            raise ValueError("the residual is not affine in x'; the explicit ODE form does not apply")
+        forcing = ca.substitute(self.residual, self.z, ca.DM.zeros(nx))
+        self.ode = -ca.solve(mass, forcing)
+        self.ode_jac = ca.jacobian(self.ode, self.x)
+        #: Wall time to form the explicit ODE and its Jacobian symbolically [s].
+        self.build_seconds = time.perf_counter() - started
+
+    def parameters(self, problem: Problem, seg: Segment) -> np.ndarray:
+        """The ``pu`` vector of one segment."""
+        return np.concatenate([problem.p, seg.u, [seg.t0]])
+
+
+def _relative_grid(problem: Problem, seg: Segment) -> np.ndarray:
+    """Output times of a segment relative to its start, ending exactly at its end."""
+    rel = problem.t_grid[seg.rows] - seg.t0
+    rel[-1] = seg.t1 - seg.t0
+    return rel
+
+
+class SundialsRunner:
+    """CasADi ``integrator`` with IDAS (semi-explicit DAE) or CVODES (explicit ODE).
+
+    Parameters
+    ----------
+    forms : CasadiForms
+    problem : Problem
+    plugin : {"idas", "cvodes"}
+    jit : bool
+        Compile the integrator's functions to C (gcc) instead of the SX virtual machine.
+    """
+
+    def __init__(self, forms: CasadiForms, problem: Problem, plugin: str, jit: bool):
+        self.forms, self.problem, self.plugin, self.jit = forms, problem, plugin, jit
+        self.name = f"{'IDAS' if plugin == 'idas' else 'CVODES'} ({'jit C' if jit else 'SX VM'})"
+        self._integrators = []
+        self._counts = {}
+
+    def _dae(self) -> dict:
+        f = self.forms
+        if self.plugin == "idas":
+            return {"t": f.t, "x": f.x, "z": f.z, "p": f.pu, "ode": f.z, "alg": f.residual}
+        return {"t": f.t, "x": f.x, "p": f.pu, "ode": f.ode}
+
+    def _options(self, rtol: float, atol: float) -> dict:
+        opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 10**6}
+        if self.plugin == "idas":
+            # z = x' holds accelerations and current rates, algebraic in this form
+            opts["suppress_algebraic"] = True
+        if self.jit:
+            opts.update(jit=True, compiler="shell",
+                        jit_options={"compiler": "gcc", "flags": list(PEER_C_FLAGS[3:])})
+        return opts
+
+    def prepare(self, rtol: float, atol: float) -> float:
+        """Build one integrator per distinct segment grid; returns the build (jit compile)
+        wall time [s]. Tolerances are construction options, so this runs per tolerance."""
+        started = time.perf_counter()
+        opts, dae, cache = self._options(rtol, atol), self._dae(), {}
+        self._integrators = []
+        for seg in self.problem.segments:
+            rel = _relative_grid(self.problem, seg)
+            key = tuple(np.round(rel, 12))
+            if key not in cache:
+                cache[key] = ca.integrator(f"{self.plugin}_{len(cache)}", self.plugin, dae, 0.0, rel, opts)
+            self._integrators.append(cache[key])
+        return time.perf_counter() - started
+
+    def run(self, count: bool = False) -> np.ndarray:
+        """States on the output grid (``len(t_grid) x nx``); ``count`` sums the solver
+        statistics over the segments into :meth:`counts` (outside timed runs)."""
+        prob = self.problem
+        out = np.empty((len(prob.t_grid), prob.nx))
+        out[0] = x = prob.x0
+        z0 = np.zeros(prob.nx)  # as emdyn starts from x' = 0 and solves for a consistent x'
+        totals = {"steps": 0, "f_evals": 0, "jac_evals": 0}
+        for seg, integ in zip(prob.segments, self._integrators):
+            args = {"x0": x, "p": self.forms.parameters(prob, seg)}
+            if self.plugin == "idas":
+                args["z0"] = z0
+            xf = np.array(integ(**args)["xf"])
+            out[seg.rows] = xf.T
+            x = xf[:, -1]
+            if count:
+                st = integ.stats()
+                totals["steps"] += st["nsteps"]
+                totals["f_evals"] += st["nfevals"]
+                totals["jac_evals"] += st["n_call_jacF"]
+        if count:
+            self._counts = totals
+        return out
+
+    def counts(self) -> dict:
+        return dict(self._counts)
+
+
+def compile_ode_library(forms: CasadiForms, directory) -> tuple[dict, float]:
+    """CasADi codegen + gcc of the explicit ODE and its Jacobian; loaded by ``casadi.external``.
+
+    Returns
+    -------
+    functions : dict
+        ``{"ode": Function (x, pu) -> x', "jac": Function (x, pu) -> dx'/dx (dense)}``
+    seconds : float
+        Wall time of codegen + compile [s].
+    """
+    started = time.perf_counter()
+    directory = Path(directory)
+    f = forms
+    ode = ca.Function(ODE_NAME, [f.x, f.pu], [f.ode])
+    jac = ca.Function(ODE_JAC_NAME, [f.x, f.pu], [ca.densify(f.ode_jac)])
+    gen = ca.CodeGenerator("peer_ode.c", {"with_header": False})
+    gen.add(ode)
+    gen.add(jac)
+    gen.generate(str(directory) + "/")
+    lib = directory / "libpeer_ode.so"
+    subprocess.run(["gcc", *PEER_C_FLAGS, str(directory / "peer_ode.c"), "-o", str(lib), "-lm"], check=True)
+    functions = {"ode": ca.external(ODE_NAME, str(lib)), "jac": ca.external(ODE_JAC_NAME, str(lib))}
+    return functions, time.perf_counter() - started
+
+
+class ScipyRunner:
+    """``scipy.integrate.solve_ivp`` (BDF or Radau) on the compiled explicit ODE with its
+    exact Jacobian; ``pu`` is converted to a CasADi DM once per segment, not per call."""
+
+    def __init__(self, functions: dict, forms: CasadiForms, problem: Problem, method: str):
+        self.functions, self.forms, self.problem, self.method = functions, forms, problem, method
+        self.name = f"scipy {method} (C via external)"
+        self.rtol = self.atol = None
+        self._counts = {}
+
+    def prepare(self, rtol: float, atol: float) -> float:
+        self.rtol, self.atol = rtol, atol
+        return 0.0
+
+    def run(self, count: bool = False) -> np.ndarray:
+        prob = self.problem
+        ode, jac = self.functions["ode"], self.functions["jac"]
+        out = np.empty((len(prob.t_grid), prob.nx))
+        out[0] = x = prob.x0
+        totals = {"steps": 0, "f_evals": 0, "jac_evals": 0}
+        for seg in prob.segments:
+            pu = ca.DM(self.forms.parameters(prob, seg))
+            t_eval = prob.t_grid[seg.rows].copy()
+            t_eval[-1] = seg.t1
+            sol = solve_ivp(lambda t, y: ode(y, pu).full().ravel(), (0.0, seg.t1 - seg.t0), x,
+                            method=self.method, t_eval=t_eval - seg.t0, rtol=self.rtol, atol=self.atol,
+                            jac=lambda t, y: jac(y, pu).full(), dense_output=count)
+            if sol.status != 0:
+                raise RuntimeError(f"{self.name} failed at rtol {self.rtol}: {sol.message}")
+            out[seg.rows] = sol.y.T
+            x = sol.y[:, -1]
+            if count:
+                totals["steps"] += len(sol.sol.ts) - 1
+                totals["f_evals"] += sol.nfev
+                totals["jac_evals"] += sol.njev
+        if count:
+            self._counts = totals
+        return out
+
+    def counts(self) -> dict:
+        return dict(self._counts)
+
+
+def scratch_dir() -> tempfile.TemporaryDirectory:
+    """A temporary folder for generated peer code."""
+    return tempfile.TemporaryDirectory(prefix="emdyn-bench-peers-")
