@@ -6,8 +6,9 @@ from __future__ import annotations
 def describe(model) -> str:
     """Bodies, joints, DOF, motors, states, inputs, parameters (with units), defaults, warnings."""
     spec, tree = model.spec, model.tree
+    dof = tree.nv - len(model.loops.rows)  # each independent closure row removes one
     out = [f"{spec.name} ({spec.file}): {len(spec.bodies)} bodies, {len(spec.joints)} joints, "
-           f"{tree.nv} DOF, {len(spec.motors)} motors, mode {spec.mode}"]
+           f"{dof} DOF, {len(spec.motors)} motors, mode {spec.mode}"]
     out.append("bodies:")
     for b in spec.bodies:
         shape = f", {b.shape.kind} {list(b.shape.size)} m" if b.shape else ""
@@ -19,6 +20,17 @@ def describe(model) -> str:
         state = "locked" if j.locked else f"{lk.nv} DOF"
         axis = f" axis {list(round(a, 6) for a in j.axis)}" if j.type in ("revolute", "prismatic") else ""
         out.append(f"  {j.name}: {j.type} {j.parent} -> {j.child}{axis}, {state}")
+    if model.has_loops:
+        lp = model.loops
+        names = model.state_names
+        out.append(f"loops ({len(spec.cut_joints)} cut joint(s), index_reduction: {spec.index_reduction}):")
+        for j in spec.cut_joints:
+            kept = [r for c, r in lp.rows if c == j.name]
+            dropped = [r for c, r in lp.dropped if c == j.name]
+            out.append(f"  {j.name}: {j.type} cut {j.parent} -> {j.child}; rows kept {kept}"
+                       + (f", redundant at the start {dropped}" if dropped else ""))
+        out.append(f"  dependent coordinates: {[names[i] for i in lp.dependent_q]} (assembled from the loop; "
+                   f"the others are independent)")
     if spec.force_elements:
         out.append("force elements:")
         for f in spec.force_elements:
