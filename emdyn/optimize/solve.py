@@ -1,0 +1,422 @@
+"""Solve a task with IPOPT and return the :class:`Plan`: optimized inputs and trajectory.
+
+Choices:
+
+- **Exact Hessian** of the Lagrangian (CasADi AD through the mapped per-interval SX
+  function). The NLP is sparse and small-banded, so the exact Hessian costs little more
+  than the Jacobian and gives IPOPT's Newton steps their quadratic convergence; quasi-
+  Newton (``solver: {hessian: limited-memory}``) is available but needs many more
+  iterations on these stiff, strongly coupled constraints.
+- **Warm start** from a simulation of the spec's own inputs with the C integrator, sampled
+  at every collocation point (the issue's requirement: the first iterate satisfies the
+  dynamics, only the boundary conditions and limits are violated). A simulation that
+  fails part way keeps its last state for the rest of the horizon.
+- **Continuation in Coulomb friction** (``solver: {continuation: friction}``, the default
+  when a motor has static friction). The model's friction ``tau_c tanh(N q' / w_s)``
+  changes sign within ~0.005 rad/s of joint speed (w_s = 1 rad/s at the motor, gear 199):
+  a step on the collocation grid. Solved directly, IPOPT wanders between local optima
+  that differ in how the joints pass through that band (robot3 (a): 260-360 iterations,
+  objectives 0.604-1.01 J depending on options). The problem is first solved without
+  static friction (smooth, ~30 iterations), then re-solved with the nominal model from
+  that point. Only the last stage's model is the spec's; the verification uses it.
+- **Grid refinement** (``solver: {refine: 3}`` passes): intervals where a motor's friction
+  switches sign are split and the problem re-solved from the interpolated solution
+  (:func:`~emdyn.optimize.transcription.refine_grid`).
+- IPOPT's own gradient-based scaling; tolerances from the task.
+
+Failures raise :class:`~emdyn.errors.OptimizationError` with attributes ``status``
+(IPOPT's return status), ``report`` (:class:`SolveReport`) and ``iterate`` (the
+:class:`Plan` IPOPT stopped at, its best point in the end).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from emdyn.electrical import signals as sig
+from emdyn.errors import OptimizationError, SimulationError
+from emdyn.optimize.task import Task, load_task
+from emdyn.optimize.transcription import Collocation, interpolate_solution, refine_grid
+
+#: IPOPT statuses accepted as a solution (the second: within IPOPT's acceptable tolerances).
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+INFEASIBLE = ("Infeasible_Problem_Detected",)
+#: A failed solve whose iterate violates constraints by more than this [SI] found no
+#: feasible point at all, which the message says.
+FEASIBLE_VIOLATION = 1e-6
+#: Barrier parameter and bound push of warm re-solves.
+WARM_MU = 1e-4
+WARM_PUSH = 1e-6
+#: Steps of the warm-start simulation per collocation point (accuracy is not critical).
+WARM_START_RTOL = 1e-5
+
+
+@dataclass(frozen=True)
+class SolveReport:
+    """What IPOPT did.
+
+    Attributes
+    ----------
+    status : str
+        IPOPT return status (``Solve_Succeeded``...).
+    success : bool
+    iterations : int
+    objective : float
+        Objective at the returned point (SI: J, V^2 s, s...).
+    constraint_violation : float
+        Largest violation of any constraint or bound at the returned point [SI].
+    build_seconds, warm_start_seconds, solve_seconds : float
+        Wall times: NLP construction, warm-start simulation, IPOPT.
+    n_variables, n_constraints : int
+    stage_iterations : tuple of int
+        Iterations of each IPOPT run: continuation stages, then refined grids.
+    intervals : int
+        Collocation intervals of the final grid.
+    refinements : int
+        Grid refinement passes done (:func:`~emdyn.optimize.transcription.refine_grid`).
+    """
+
+    status: str
+    success: bool
+    iterations: int
+    objective: float
+    constraint_violation: float
+    build_seconds: float
+    warm_start_seconds: float
+    solve_seconds: float
+    n_variables: int
+    n_constraints: int
+    stage_iterations: tuple = ()
+    intervals: int = 0
+    refinements: int = 0
+
+    def __str__(self) -> str:
+        stages = f" ({' + '.join(map(str, self.stage_iterations))})" if len(self.stage_iterations) > 1 else ""
+        return (f"IPOPT {self.status}: {self.iterations} iterations{stages}, objective {self.objective:.6g}, "
+                f"constraint violation {self.constraint_violation:.2e}, solve {self.solve_seconds:.2f} s "
+                f"(build {self.build_seconds:.2f} s, warm start {self.warm_start_seconds:.2f} s; {self.intervals} "
+                f"intervals after {self.refinements} refinements, {self.n_variables} variables, "
+                f"{self.n_constraints} constraints)")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Optimized driver inputs and the optimizer's trajectory.
+
+    Attributes
+    ----------
+    task : Task
+    T : float
+        Horizon [s] (optimized when free).
+    t : ndarray
+        State times [s]: 0 and every collocation point.
+    x : ndarray (len(t), nx)
+        States at ``t``, columns ``state_names``.
+    y : ndarray (len(t) - 1, ny)
+        Model outputs at the collocation points ``t[1:]``, columns ``output_names``.
+    input_times : ndarray
+        Times [s] of the input nodes.
+    inputs : dict motor -> ndarray
+        Optimized V_in [V] at ``input_times`` for each free motor.
+    report : SolveReport
+    """
+
+    task: Task
+    T: float
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    input_times: np.ndarray
+    inputs: dict
+    report: SolveReport
+    collocation: Collocation = field(repr=False, compare=False, default=None)
+
+    @property
+    def model(self):
+        return self.task.model
+
+    @property
+    def state_names(self):
+        return self.model.state_names
+
+    @property
+    def output_names(self):
+        return self.model.output_names
+
+    def __getitem__(self, name):
+        """``plan["m1.i"]``: a state over :attr:`t` or an output over ``t[1:]``."""
+        if name in self.state_names:
+            return self.x[:, self.state_names.index(name)]
+        if name in self.output_names:
+            return self.y[:, self.output_names.index(name)]
+        raise KeyError(f"unknown signal '{name}'")
+
+    def series(self, name):
+        """``(times, values)`` of a state (over :attr:`t`) or output (over ``t[1:]``)."""
+        return (self.t if name in self.state_names else self.t[1:]), self[name]
+
+    @property
+    def interpolation(self) -> str:
+        """Table interpolation of the inputs: ``linear`` or ``hold``."""
+        return "linear" if self.task.parameterization == "piecewise_linear" else "hold"
+
+    def input_signals(self) -> dict:
+        """``{motor: TableSignal}`` of the optimized V_in [V], for ``simulate(inputs=...)``."""
+        return {m: sig.TableSignal(tuple(self.input_times), tuple(v), self.interpolation)
+                for m, v in self.inputs.items()}
+
+    def all_inputs(self, t) -> np.ndarray:
+        """Every motor's V_in [V] at times ``t`` (free: optimized; others: the spec's)."""
+        t = np.asarray(t, dtype=float)
+        free = self.input_signals()
+        cols = []
+        for info, m in zip(self.model.inputs, self.model.spec.motors):
+            s = free.get(m.name, info.signal)
+            cols.append(np.asarray(s.value(t), dtype=float) * np.ones_like(t))
+        return np.column_stack(cols)
+
+    def write_inputs(self, folder) -> dict:
+        """Write each optimized input as ``<motor>_vin.csv`` (t [s], V_in [V]) and a spec
+        snippet ``inputs.yaml`` using them; returns {name: path}."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        written = {}
+        lines = [f"# Optimized driver inputs of task '{self.task.name}' (T = {self.T:.6g} s): paste under",
+                 f"# `motors:` of {self.task.spec_path.name}; V_in is in volts, so `command: voltage`.",
+                 "motors:"]
+        for m, values in self.inputs.items():
+            path = folder / f"{m}_vin.csv"
+            with open(path, "w", newline="", encoding="utf-8") as fh:
+                out = csv.writer(fh)
+                out.writerow(["t", f"{m}.vin"])
+                for t, v in zip(self.input_times, values):
+                    out.writerow([repr(float(t)), repr(float(v))])
+            written[m] = path
+            lines += [f"  {m}:", "    command: voltage",
+                      f"    input: {{type: table, csv: {path.name}, interpolation: {self.interpolation}}}"]
+        snippet = folder / "inputs.yaml"
+        snippet.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        written["snippet"] = snippet
+        return written
+
+    def verify(self, **kwargs):
+        """Re-simulate the optimized inputs with the C BDF integrator and compare
+        (see :func:`emdyn.optimize.verify.verify`)."""
+        from emdyn.optimize.verify import verify
+
+        return verify(self, **kwargs)
+
+    def plot(self, path=None):
+        """Figure of the optimizer's voltages, currents, torques and motion against bounds."""
+        from emdyn.optimize.plot import plot_plan
+
+        return plot_plan(self, None, path)
+
+
+def optimize(task, *, params=None) -> Plan:
+    """Design the driver input voltages of a task.
+
+    Parameters
+    ----------
+    task : str, Path or Task
+        A task file (``format: emdyn-task/1``) or a loaded :class:`Task`.
+    params : dict, optional
+        Parameter overrides ``{name: SI value}`` of the model.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    SpecError
+        The task or its spec is invalid.
+    OptimizationError
+        IPOPT found no solution (``infeasible`` in the message when it proved the
+        constraints inconsistent); ``.iterate`` holds the point it stopped at.
+    """
+    if not isinstance(task, Task):
+        task = load_task(task)
+    model = task.model
+    p = model.parameter_vector(params)
+    build_s = warm_s = solve_s = 0.0
+    iters, fractions, prev = [], None, None
+    for refinement in range(task.solver.refine + 1):
+        t_build = time.perf_counter()
+        col = Collocation(task, p, fractions)
+        lbx, ubx, lbg, ubg = col.bounds()
+        warm = None
+        build_s += time.perf_counter() - t_build
+        if prev is None:
+            t_ws = time.perf_counter()
+            w = warm_start(col, p) if task.solver.warm_start == "simulation" else _zero_start(col, lbx, ubx)
+            warm_s = time.perf_counter() - t_ws
+            stages = continuation_stages(task, model, p)
+            lam = {}
+        else:  # a refined grid starts from the previous solution, with the spec's own model
+            w = interpolate_solution(prev[0], prev[1], col)
+            stages, lam = [p], {}
+        for n, stage_p in enumerate(stages):
+            t_build = time.perf_counter()
+            if prev is None and n == 0:
+                solver = _Solver(col, task.solver, warm=False)
+            else:
+                solver = warm = warm or _Solver(col, task.solver, warm=True)
+            build_s += time.perf_counter() - t_build
+            t_solve = time.perf_counter()
+            sol = solver(x0=w, p=stage_p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **lam)
+            solve_s += time.perf_counter() - t_solve
+            stats = solver.stats()
+            w = np.array(sol["x"]).ravel()
+            lam = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+            iters.append(int(stats.get("iter_count", -1)))
+            status = str(stats.get("return_status", "unknown"))
+            if status not in SUCCESS:
+                break
+        if status not in SUCCESS or refinement == task.solver.refine:
+            break
+        fractions = refine_grid(col, col.unpack(w)[1], p)
+        if fractions is None:
+            break
+        prev = (col, w)
+    report = SolveReport(status=status, success=status in SUCCESS, iterations=sum(iters),
+                         objective=float(sol["f"]), constraint_violation=col.violation(w), build_seconds=build_s,
+                         warm_start_seconds=warm_s, solve_seconds=solve_s, n_variables=col.n_w,
+                         n_constraints=int(lbg.size), stage_iterations=tuple(iters), intervals=col.N,
+                         refinements=refinement)
+    plan = make_plan(col, w, report)
+    if not report.success:
+        raise _failure(task, report, plan)
+    return plan
+
+
+def continuation_stages(task, model, p) -> list:
+    """Parameter vectors to solve with in turn; the last is always ``p`` itself."""
+    names = model.parameters.names
+    idx = [names.index(f"motors.{m.name}.static_friction") for m in model.spec.motors]
+    if task.solver.continuation != "friction" or not any(p[i] > 0 for i in idx):
+        return [p]
+    smooth = np.array(p, dtype=float)
+    smooth[idx] = 0.0
+    return [smooth, p]
+
+
+class _Solver:
+    """The IPOPT nlpsol of a collocation (cold, or warm-started: see solver_options)."""
+
+    def __init__(self, col, options, warm):
+        self.fn = ca.nlpsol("emdyn_" + col.task.name, "ipopt", col.nlp, solver_options(options, warm=warm))
+
+    def __call__(self, **kw):
+        return self.fn(**kw)
+
+    def stats(self):
+        return self.fn.stats()
+
+
+def solver_options(options, warm=False) -> dict:
+    """nlpsol options of IPOPT from the task's solver section.
+
+    ``warm``: a re-solve from a nearby solution (continuation stage, refined grid): start
+    with a small barrier parameter and the given multipliers, so IPOPT stays at the
+    local optimum it was handed instead of re-centring and wandering off to another.
+    """
+    extra = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": WARM_MU,
+             "ipopt.warm_start_bound_push": WARM_PUSH, "ipopt.warm_start_mult_bound_push": WARM_PUSH} \
+        if warm else {}
+    return {**extra,
+        "ipopt.max_iter": options.max_iter,
+        "ipopt.tol": options.tol,
+        "ipopt.print_level": options.print_level,
+        "ipopt.hessian_approximation": options.hessian,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        # The MX graph over the mapped SX interval function: expanding it to one SX graph
+        # evaluates ~1.5x faster but takes 4-8 s to build per grid (robot3, 60-120 intervals)
+        "expand": True,
+    }
+
+
+def warm_start(col: Collocation, p) -> np.ndarray:
+    """Decision vector from a C simulation of the spec's own inputs over the (guessed) T."""
+    model, task = col.model, col.task
+    T = task.horizon.T
+    times = col.unit_times() * T
+    sim = model.compile()
+    try:
+        res = sim.simulate(T, t_eval=times, rtol=WARM_START_RTOL, params=dict(zip(model.parameters.names, p)))
+        X = res.x
+    except SimulationError as exc:
+        part = exc.result.x if exc.result is not None and len(exc.result.t) else model.default_x0()[None, :]
+        X = np.vstack([part, np.repeat(part[-1:], len(times) - len(part), axis=0)])
+    U = np.array([[model.inputs[i].signal.value(t) for t in col.input_unit_times() * T] for i in col.free])
+    return col.pack(X.T, U.reshape(col.nf, col.n_nodes), T)
+
+
+def _zero_start(col, lbx, ubx):
+    """Initial state held over the horizon, zero inputs (``warm_start: none``)."""
+    T = col.task.horizon.T
+    x0 = np.where(np.isfinite(lbx[:col.nx]), lbx[:col.nx], 0.0)
+    X = np.repeat(x0[:, None], col.n_points + 1, axis=1)
+    return col.pack(X, np.zeros((col.nf, col.n_nodes)), T)
+
+
+def make_plan(col: Collocation, w, report) -> Plan:
+    """Plan of a decision vector: times, states, outputs at collocation points, inputs."""
+    model = col.model
+    T, X, Xd, U = col.unpack(w)
+    t = col.unit_times() * T
+    u_times = col.input_unit_times() * T
+    inputs = {col.motor_names[i]: U[k].copy() for k, i in enumerate(col.free)}
+    plan = Plan(col.task, T, t, X.T.copy(), np.zeros((0, len(model.output_names))), u_times, inputs, report, col)
+    u_all = _inputs_at_points(plan, col)
+    p = col.p
+    y = np.array([np.array(model.outputs(tk, X[:, k + 1], Xd[:, k], p, u_all[k])).ravel()
+                  for k, tk in enumerate(t[1:])])
+    object.__setattr__(plan, "y", y)
+    return plan
+
+
+def _inputs_at_points(plan, col):
+    """Inputs at the collocation points exactly as the NLP saw them (left-continuous
+    within each interval for piecewise-constant inputs: a point at an interval's end
+    belongs to that interval)."""
+    c = col.scheme.points
+    N, T, fr = col.N, plan.T, col.fractions
+    out = []
+    fixed = [i.signal for i in col.model.inputs]
+    for k in range(N):
+        for cj in c:
+            t = (fr[k] + cj * (fr[k + 1] - fr[k])) * T
+            u = np.zeros(len(col.motor_names))
+            for q, i in enumerate(col.free):
+                vals = plan.inputs[col.motor_names[i]]
+                u[i] = (1 - cj) * vals[k] + cj * vals[k + 1] if col.linear else vals[k]
+            for i in col.fixed:
+                u[i] = float(fixed[i].value(t))
+            out.append(u)
+    return np.array(out)
+
+
+def _failure(task, report, plan) -> OptimizationError:
+    if report.status in INFEASIBLE:
+        head = (f"task '{task.name}' is infeasible: IPOPT proved that no input satisfies the dynamics, "
+                f"limits and boundary conditions together")
+    elif report.constraint_violation > FEASIBLE_VIOLATION:
+        head = (f"task '{task.name}': no feasible point found (likely infeasible: a horizon too short for "
+                f"the current and voltage limits, or unreachable final conditions)")
+    else:
+        head = f"task '{task.name}': IPOPT did not converge"
+    exc = OptimizationError(f"{head} (IPOPT status {report.status}; after {report.iterations} iterations the "
+                            f"best iterate violates the constraints by {report.constraint_violation:.3g}); "
+                            f"the iterate is attached as .iterate")
+    exc.status = report.status
+    exc.report = report
+    exc.iterate = plan
+    return exc

@@ -1,0 +1,153 @@
+"""Built-in verification: re-simulate a plan's inputs with the C BDF integrator and compare.
+
+The optimized V_in become table inputs (``linear`` for piecewise-linear plans, ``hold``
+for piecewise-constant ones) -- exactly the functions the collocation used -- and the
+spec's model is integrated by ``model.compile().simulate(..., inputs=...)`` at tight
+tolerances, output at every collocation point. The report gives the largest difference
+per state kind (joint positions, rates, currents) and checks every bound on the
+simulated trajectory, sampled far finer than the collocation grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Re-simulation tolerances: well below the differences being measured.
+VERIFY_RTOL = 1e-9
+VERIFY_ATOL = 1e-11
+#: Samples per collocation interval for the bound check of the simulation.
+BOUND_SAMPLES_PER_INTERVAL = 20
+
+
+@dataclass(frozen=True)
+class BoundCheck:
+    """One limit over a trajectory: the largest ``|value|`` found and the limit."""
+
+    name: str
+    limit: float
+    collocation_max: float
+    simulation_max: float
+
+    @property
+    def ok(self) -> bool:
+        return self.simulation_max <= self.limit * (1 + 1e-6) and self.collocation_max <= self.limit * (1 + 1e-6)
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Optimizer vs C simulation of the same inputs.
+
+    Attributes
+    ----------
+    plan : Plan
+    result : emdyn.result.Result
+        The re-simulation at the plan's collocation times.
+    fine : emdyn.result.Result
+        The re-simulation on a fine grid (bound checks, plots).
+    max_error : dict kind -> float
+        Largest |optimizer - simulation| over all collocation points per state kind:
+        ``q`` [rad or m], ``v`` [rad/s or m/s], ``i`` [A].
+    final_error : dict kind -> float
+        The same at T only.
+    bounds : tuple of BoundCheck
+    files : dict
+        Written CSV files and spec snippet (when ``folder`` was given).
+    """
+
+    plan: object
+    result: object
+    fine: object
+    max_error: dict
+    final_error: dict
+    bounds: tuple
+    files: dict = field(default_factory=dict)
+
+    @property
+    def position_error(self) -> float:
+        """Largest joint-position difference [rad or m] (the issue's 1e-3 rad criterion)."""
+        return self.max_error.get("q", 0.0)
+
+    @property
+    def bounds_ok(self) -> bool:
+        return all(b.ok for b in self.bounds)
+
+    def __str__(self) -> str:
+        units = {"q": "rad", "v": "rad/s", "i": "A"}
+        lines = [f"verification of '{self.plan.task.name}' (C BDF, rtol {VERIFY_RTOL:g}):",
+                 "  max |optimizer - simulation| over the collocation points: "
+                 + ", ".join(f"{k} {v:.3g} {units.get(k, '')}" for k, v in self.max_error.items()),
+                 "  at T: " + ", ".join(f"{k} {v:.3g} {units.get(k, '')}" for k, v in self.final_error.items())]
+        for b in self.bounds:
+            lines.append(f"  {b.name:<24} limit {b.limit:9.4g}   optimizer {b.collocation_max:9.4g}   "
+                         f"simulation {b.simulation_max:9.4g}   {'ok' if b.ok else 'VIOLATED'}")
+        return "\n".join(lines)
+
+    def plot(self, path=None):
+        """Optimizer (markers) and re-simulation (lines) against the bounds."""
+        from emdyn.optimize.plot import plot_plan
+
+        return plot_plan(self.plan, self, path)
+
+
+def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verification:
+    """Re-simulate ``plan``'s inputs in C and compare with the optimizer's trajectory.
+
+    Parameters
+    ----------
+    plan : Plan
+    folder : path, optional
+        Also write the inputs as CSV and a spec snippet there (:meth:`Plan.write_inputs`).
+    """
+    model = plan.model
+    sim = model.compile()
+    col = plan.collocation
+    params = dict(zip(model.parameters.names, col.p))
+    inputs = plan.input_signals()
+    kw = dict(rtol=rtol, atol=atol, params=params, inputs=inputs)
+    res = sim.simulate(plan.T, t_eval=plan.t, **kw)
+    n_fine = BOUND_SAMPLES_PER_INTERVAL * plan.task.intervals + 1
+    fine = sim.simulate(plan.T, t_eval=np.linspace(0.0, plan.T, n_fine), **kw)
+    kinds = [s.kind for s in model.states]
+    diff = np.abs(res.x - plan.x)
+    max_error, final_error = {}, {}
+    for kind in ("q", "v", "i"):
+        cols = [k for k, kd in enumerate(kinds) if kd == kind]
+        if cols:
+            max_error[kind] = float(diff[:, cols].max())
+            final_error[kind] = float(diff[-1, cols].max())
+    files = plan.write_inputs(folder) if folder is not None else {}
+    return Verification(plan, res, fine, max_error, final_error, bound_checks(plan, fine), files)
+
+
+def bound_checks(plan, fine) -> tuple:
+    """Every limit of the task on the optimizer's points and on the fine re-simulation."""
+    task, model = plan.task, plan.model
+    checks = []
+
+    def add(name, signal, limit, sim_values=None, lower=None):
+        col_vals = plan[signal]  # a state over all points, or an output over the collocation points
+        sim_vals = fine[signal] if sim_values is None else sim_values
+        if lower is None:
+            checks.append(BoundCheck(name, float(limit), float(np.max(np.abs(col_vals))),
+                                     float(np.max(np.abs(sim_vals)))))
+        else:  # an interval [lower, limit]: report the distance outside, as a limit of 0 excess
+            mid, half = 0.5 * (lower + limit), 0.5 * (limit - lower)
+            checks.append(BoundCheck(name, half, float(np.max(np.abs(col_vals - mid))),
+                                     float(np.max(np.abs(sim_vals - mid)))))
+
+    for m in model.spec.motors:
+        b = task.bounds
+        if m.name in task.free_inputs and b.vin.get(m.name) is not None:
+            checks.append(BoundCheck(f"|{m.name}.vin| [V]", b.vin[m.name],
+                                     float(np.max(np.abs(plan.inputs[m.name]))), float(np.max(np.abs(fine[f"{m.name}.vin"])))))
+        if b.terminal_voltage.get(m.name) is not None:
+            add(f"|{m.name}.v| [V]", f"{m.name}.v", b.terminal_voltage[m.name])
+        if b.current.get(m.name) is not None and f"{m.name}.i" in model.state_names:
+            add(f"|{m.name}.i| [A]", f"{m.name}.i", b.current[m.name])
+        if b.amplifier.get(m.name) is not None:
+            add(f"|{m.name}.amplifier| [V]", f"{m.name}.amplifier", b.amplifier[m.name])
+    for j, (lo, hi) in task.bounds.joints.items():
+        add(f"{j}.q range (half width)", f"{j}.q", hi, lower=lo)
+    return tuple(checks)
