@@ -1,0 +1,927 @@
+/*
+ * rbd.c -- see rbd.h.  Exact rigid-body terms of an emdyn tree from tables.
+ *
+ * Notation.  Spatial motion m = (w, v), force f = (n, f), stored as 6 doubles.
+ * Body-frame quantities refer to the body origin in body axes (dynamics.py);
+ * world-frame quantities are Plücker coordinates at the world origin, in which
+ * composite sums over a subtree are plain additions (no transforms).
+ *
+ * Derivatives (rbd_id_derivatives).  In world coordinates, with s_c the motion
+ * column of velocity coordinate c (attached to its child body: S is constant in
+ * the child frame for every joint type here), v_i, a_i the body velocities and
+ * accelerations, I_i the spatial inertias and f_i = I_i a_i + v_i x* I_i v_i:
+ *     tau_c = s_c . F_i,   F_i = sum of f_k over the subtree of link i.
+ * Changing a position coordinate j of link J (parent P) by dq moves the whole
+ * subtree of J rigidly by a twist t_j dq (t_j = s_j for 1-DOF joints; for a
+ * free joint's 7 stored coordinates see q_twists()).  Seen from the moving
+ * subtree this is a change of the velocity and acceleration flowing in from P:
+ *     dv = -t_j x v_P,   da = -t_j x a_P,
+ * under which, for every k in the subtree (relative velocities are fixed),
+ *     d v_k = dv,   d a_k = da + dv x (v_k - v_P),
+ *     d f_k = I_k (da - dv x v_P) + B_k dv,
+ *     B_k   = [v_k x*] I_k - I_k [v_k x] + H(I_k v_k),  H(h) dv = dv x* h.
+ * Summed over the subtree of link i (composites I^C_i, B^C_i):
+ *     i in subtree(J):   dtau_c/dq_j = s_c^T (I^C_i da' + B^C_i dv),
+ *                        da' = da - dv x v_P      (s_c moves with the subtree,
+ *                                                  the rigid part cancels);
+ *     i strict ancestor: dtau_c/dq_j = s_c . (t_j x* F_J + I^C_J da' + B^C_J dv).
+ * A velocity coordinate j gives, by the same steps (d v_k = s_j and
+ * d a_k = (v_J + v_P) x s_j - v_k x s_j):
+ *     i in subtree(J):   dtau_c/dv_j = s_c^T (I^C_i c_j + B^C_i s_j),
+ *     i strict ancestor: dtau_c/dv_j = s_c . (I^C_J c_j + B^C_J s_j),
+ *                        c_j = (v_J + v_P) x s_j,
+ * and M_cj = s_c^T I^C_i s_j (CRBA).  This is the structure of Carpentier &
+ * Mansard (RSS 2018), derived here for emdyn's conventions; the per-pair work
+ * is a few 6-vector dot products with row vectors s_c^T I^C_i, s_c^T B^C_i
+ * stored per coordinate.
+ */
+#include "rbd.h"
+
+#include <math.h>
+#include <string.h>
+
+/* ---- 3-vector and 3x3 helpers (row-major) ---------------------------------- */
+
+static void cross3(const double *a, const double *b, double *c)
+{
+    double c0 = a[1] * b[2] - a[2] * b[1];
+    double c1 = a[2] * b[0] - a[0] * b[2];
+    double c2 = a[0] * b[1] - a[1] * b[0];
+    c[0] = c0;
+    c[1] = c1;
+    c[2] = c2;
+}
+
+static double dot3(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static double dot6(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
+}
+
+/* y = A x */
+static void mv3(const double *A, const double *x, double *y)
+{
+    double y0 = A[0] * x[0] + A[1] * x[1] + A[2] * x[2];
+    double y1 = A[3] * x[0] + A[4] * x[1] + A[5] * x[2];
+    double y2 = A[6] * x[0] + A[7] * x[1] + A[8] * x[2];
+    y[0] = y0;
+    y[1] = y1;
+    y[2] = y2;
+}
+
+/* y = A^T x */
+static void mtv3(const double *A, const double *x, double *y)
+{
+    double y0 = A[0] * x[0] + A[3] * x[1] + A[6] * x[2];
+    double y1 = A[1] * x[0] + A[4] * x[1] + A[7] * x[2];
+    double y2 = A[2] * x[0] + A[5] * x[1] + A[8] * x[2];
+    y[0] = y0;
+    y[1] = y1;
+    y[2] = y2;
+}
+
+/* C = A B */
+static void mm3(const double *A, const double *B, double *C)
+{
+    int r, c;
+    for (r = 0; r < 3; r++)
+        for (c = 0; c < 3; c++)
+            C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
+}
+
+/* C = A B^T */
+static void mmt3(const double *A, const double *B, double *C)
+{
+    int r, c;
+    for (r = 0; r < 3; r++)
+        for (c = 0; c < 3; c++)
+            C[3 * r + c] = A[3 * r] * B[3 * c] + A[3 * r + 1] * B[3 * c + 1] + A[3 * r + 2] * B[3 * c + 2];
+}
+
+static void eye3(double *A)
+{
+    int k;
+    for (k = 0; k < 9; k++)
+        A[k] = (k % 4 == 0) ? 1.0 : 0.0;
+}
+
+/* ---- spatial helpers on 6-vectors ------------------------------------------ */
+
+/* motion cross: (w, v) x (w2, v2) = (w x w2, w x v2 + v x w2) */
+static void cross_m(const double *m, const double *m2, double *out)
+{
+    double a[3], b[3], c[3];
+    cross3(m, m2, a);
+    cross3(m, m2 + 3, b);
+    cross3(m + 3, m2, c);
+    out[0] = a[0];
+    out[1] = a[1];
+    out[2] = a[2];
+    out[3] = b[0] + c[0];
+    out[4] = b[1] + c[1];
+    out[5] = b[2] + c[2];
+}
+
+/* force cross: (w, v) x* (n, f) = (w x n + v x f, w x f) */
+static void cross_f(const double *m, const double *f, double *out)
+{
+    double a[3], b[3], c[3];
+    cross3(m, f, a);
+    cross3(m + 3, f + 3, b);
+    cross3(m, f + 3, c);
+    out[0] = a[0] + b[0];
+    out[1] = a[1] + b[1];
+    out[2] = a[2] + b[2];
+    out[3] = c[0];
+    out[4] = c[1];
+    out[5] = c[2];
+}
+
+/* y = A x for a 6x6 column-major A */
+static void mv6(const double *A, const double *x, double *y)
+{
+    int r, c;
+    double t[6] = {0, 0, 0, 0, 0, 0};
+    for (c = 0; c < 6; c++)
+        for (r = 0; r < 6; r++)
+            t[r] += A[6 * c + r] * x[c];
+    memcpy(y, t, sizeof t);
+}
+
+/* y = A^T x for a 6x6 column-major A */
+static void mtv6(const double *A, const double *x, double *y)
+{
+    int c;
+    for (c = 0; c < 6; c++)
+        y[c] = dot6(A + 6 * c, x);
+}
+
+/* body-frame motion (origin p, axes R) -> world Plücker at the world origin */
+static void motion_to_world(const double *R, const double *p, const double *mb, double *mw)
+{
+    double w[3], v[3], pxw[3];
+    mv3(R, mb, w);
+    mv3(R, mb + 3, v);
+    cross3(p, w, pxw);
+    mw[0] = w[0];
+    mw[1] = w[1];
+    mw[2] = w[2];
+    mw[3] = v[0] + pxw[0];
+    mw[4] = v[1] + pxw[1];
+    mw[5] = v[2] + pxw[2];
+}
+
+/* ---- tables ------------------------------------------------------------------ */
+
+static int link_nq(const rbd_model *m, int i)
+{
+    if (m->q_index[i] < 0)
+        return 0;
+    return m->type[i] == RBD_FREE ? 7 : 1;
+}
+
+static int link_nv(const rbd_model *m, int i)
+{
+    if (m->v_index[i] < 0)
+        return 0;
+    return m->type[i] == RBD_FREE ? 6 : 1;
+}
+
+static void param3(const rbd_model *m, const double *p, int i, int slot, double *out)
+{
+    const int *ix = m->p_index + RBD_NPAR * i + slot;
+    out[0] = p[ix[0]];
+    out[1] = p[ix[1]];
+    out[2] = p[ix[2]];
+}
+
+typedef struct {
+    double mass, com[3], Ic[9];
+} body_inertia;
+
+static void link_inertia(const rbd_model *m, const double *p, int i, body_inertia *b)
+{
+    const int *ix = m->p_index + RBD_NPAR * i;
+    double xx = p[ix[RBD_P_INERTIA]], yy = p[ix[RBD_P_INERTIA + 1]], zz = p[ix[RBD_P_INERTIA + 2]];
+    double xy = p[ix[RBD_P_INERTIA + 3]], xz = p[ix[RBD_P_INERTIA + 4]], yz = p[ix[RBD_P_INERTIA + 5]];
+    b->mass = p[ix[RBD_P_MASS]];
+    param3(m, p, i, RBD_P_COM, b->com);
+    b->Ic[0] = xx, b->Ic[1] = xy, b->Ic[2] = xz;
+    b->Ic[3] = xy, b->Ic[4] = yy, b->Ic[5] = yz;
+    b->Ic[6] = xz, b->Ic[7] = yz, b->Ic[8] = zz;
+}
+
+/* Rotation of the quaternion (w, x, y, z), normalised inside (spatial.quat_matrix). */
+static void quat_matrix(const double *qt, double *R)
+{
+    double w = qt[0], x = qt[1], y = qt[2], z = qt[3];
+    double s = 2.0 / (w * w + x * x + y * y + z * z);
+    R[0] = 1 - s * (y * y + z * z), R[1] = s * (x * y - w * z), R[2] = s * (x * z + w * y);
+    R[3] = s * (x * y + w * z), R[4] = 1 - s * (x * x + z * z), R[5] = s * (y * z - w * x);
+    R[6] = s * (x * z - w * y), R[7] = s * (y * z + w * x), R[8] = 1 - s * (x * x + y * y);
+}
+
+/* Rodrigues about a constant axis (spatial.axis_angle): I + sin K + (1 - cos) K^2 */
+static void axis_angle(const double *k, double angle, double *R)
+{
+    double K[9] = {0, -k[2], k[1], k[2], 0, -k[0], -k[1], k[0], 0};
+    double K2[9];
+    double s = sin(angle), c1 = 1 - cos(angle);
+    int e;
+    mm3(K, K, K2);
+    for (e = 0; e < 9; e++)
+        R[e] = ((e % 4 == 0) ? 1.0 : 0.0) + s * K[e] + c1 * K2[e];
+}
+
+/* The joint's own motion J -> J': rotation Rm and translation pm (in J). */
+static void joint_motion(const rbd_model *m, int i, const double *q, double *Rm, double *pm)
+{
+    const double *ax = m->axis + 3 * i;
+    int qi = m->q_index[i];
+    double qj = qi >= 0 ? q[qi] : m->q_lock[i];
+    pm[0] = pm[1] = pm[2] = 0.0;
+    switch (m->type[i]) {
+    case RBD_REVOLUTE:
+        axis_angle(ax, qj, Rm);
+        break;
+    case RBD_PRISMATIC:
+        eye3(Rm);
+        pm[0] = ax[0] * qj, pm[1] = ax[1] * qj, pm[2] = ax[2] * qj;
+        break;
+    case RBD_FREE:
+        if (qi >= 0) {
+            quat_matrix(q + qi + 3, Rm);
+            pm[0] = q[qi], pm[1] = q[qi + 1], pm[2] = q[qi + 2];
+        } else {
+            eye3(Rm); /* a locked free joint sits at the identity, as in dynamics.py */
+        }
+        break;
+    default:
+        eye3(Rm);
+        break;
+    }
+}
+
+/* Child pose in the parent: rotation Rpc (child -> parent) and origin r (in P). */
+static void local_transform(const rbd_model *m, const double *p, int i, const double *q,
+                            double *Rpc, double *r)
+{
+    double Rm[9], pm[3], tmp[9], po[3], co[3], t1[3], t2[3];
+    const double *Rpj = m->R_pj + 9 * i, *Rcj = m->R_cj + 9 * i;
+    joint_motion(m, i, q, Rm, pm);
+    mm3(Rpj, Rm, tmp);
+    mmt3(tmp, Rcj, Rpc);
+    param3(m, p, i, RBD_P_PARENT_POS, po);
+    param3(m, p, i, RBD_P_CHILD_POS, co);
+    mtv3(Rcj, co, t1);
+    mv3(Rm, t1, t2);
+    t2[0] = pm[0] - t2[0], t2[1] = pm[1] - t2[1], t2[2] = pm[2] - t2[2];
+    mv3(Rpj, t2, t1);
+    r[0] = po[0] + t1[0], r[1] = po[1] + t1[1], r[2] = po[2] + t1[2];
+}
+
+/* Motion-subspace columns in the child frame (6 doubles each); returns their count. */
+static int body_columns(const rbd_model *m, const double *p, int i, double *S)
+{
+    int nv = link_nv(m, i), c;
+    double ac[3], co[3];
+    if (nv == 0)
+        return 0;
+    memset(S, 0, sizeof(double) * 6 * (size_t)nv);
+    if (m->type[i] == RBD_FREE) {
+        for (c = 0; c < 6; c++)
+            S[6 * c + c] = 1.0;
+        return 6;
+    }
+    mv3(m->R_cj + 9 * i, m->axis + 3 * i, ac); /* axis in child coordinates */
+    if (m->type[i] == RBD_REVOLUTE) {
+        /* the child origin moves on a circle about the joint point child_offset */
+        param3(m, p, i, RBD_P_CHILD_POS, co);
+        S[0] = ac[0], S[1] = ac[1], S[2] = ac[2];
+        cross3(co, ac, S + 3);
+    } else {
+        S[3] = ac[0], S[4] = ac[1], S[5] = ac[2];
+    }
+    return 1;
+}
+
+/* ---- workspace ---------------------------------------------------------------- */
+
+/* Per link: R0 9, p0 3, Rpc 9, r 3, vel 6, acc 6, frc 6, IC 36, BC 36. */
+#define PER_LINK 120
+/* Per velocity coordinate: s, r1, r2, wv, cv (6 each). */
+#define PER_V 30
+/* Per position coordinate: dv, da, wq (6 each). */
+#define PER_Q 18
+
+typedef struct {
+    double *R0, *p0, *Rpc, *r, *vel, *acc, *frc, *IC, *BC;
+    double *s, *r1, *r2, *wv, *cv;
+    double *dv, *da, *wq;
+} workspace;
+
+size_t rbd_work_size(const rbd_model *m)
+{
+    return (size_t)m->n_links * PER_LINK + (size_t)m->nv * PER_V + (size_t)m->nq * PER_Q + 1;
+}
+
+static workspace carve(const rbd_model *m, double *w)
+{
+    workspace ws;
+    size_t L = (size_t)m->n_links, V = (size_t)m->nv, Q = (size_t)m->nq;
+    ws.R0 = w, w += 9 * L;
+    ws.p0 = w, w += 3 * L;
+    ws.Rpc = w, w += 9 * L;
+    ws.r = w, w += 3 * L;
+    ws.vel = w, w += 6 * L;
+    ws.acc = w, w += 6 * L;
+    ws.frc = w, w += 6 * L;
+    ws.IC = w, w += 36 * L;
+    ws.BC = w, w += 36 * L;
+    ws.s = w, w += 6 * V;
+    ws.r1 = w, w += 6 * V;
+    ws.r2 = w, w += 6 * V;
+    ws.wv = w, w += 6 * V;
+    ws.cv = w, w += 6 * V;
+    ws.dv = w, w += 6 * Q;
+    ws.da = w, w += 6 * Q;
+    ws.wq = w;
+    return ws;
+}
+
+int rbd_check(const rbd_model *m, int np)
+{
+    int i, k, qn = 0, vn = 0;
+    if (!m || m->n_links < 0 || m->nq < 0 || m->nv < 0 || m->n_markers < 0)
+        return RBD_BAD_INPUT;
+    for (i = 0; i < m->n_links; i++) {
+        int t = m->type[i], nq, nv;
+        if (m->parent[i] < -1 || m->parent[i] >= i)
+            return RBD_BAD_INPUT;
+        if (t != RBD_FIXED && t != RBD_REVOLUTE && t != RBD_PRISMATIC && t != RBD_FREE)
+            return RBD_BAD_INPUT;
+        if ((m->q_index[i] < 0) != (m->v_index[i] < 0) || (t == RBD_FIXED && m->q_index[i] >= 0))
+            return RBD_BAD_INPUT;
+        nq = link_nq(m, i), nv = link_nv(m, i);
+        if (nq && (m->q_index[i] + nq > m->nq || m->v_index[i] + nv > m->nv))
+            return RBD_BAD_INPUT;
+        qn += nq, vn += nv;
+        for (k = 0; k < RBD_NPAR; k++)
+            if (m->p_index[RBD_NPAR * i + k] < 0 || m->p_index[RBD_NPAR * i + k] >= np)
+                return RBD_BAD_INPUT;
+    }
+    if (qn != m->nq || vn != m->nv)
+        return RBD_BAD_INPUT;
+    for (k = 0; k < 3; k++)
+        if (m->p_gravity[k] < 0 || m->p_gravity[k] >= np)
+            return RBD_BAD_INPUT;
+    for (k = 0; k < m->n_markers; k++)
+        if (m->marker_link[k] < 0 || m->marker_link[k] >= m->n_links)
+            return RBD_BAD_INPUT;
+    return RBD_OK;
+}
+
+/* ---- inverse dynamics (body frame, as dynamics.inverse_dynamics) ---------------- */
+
+/* Body-frame velocities (and accelerations if a != NULL) of every link into
+ * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s. */
+static void body_sweep(const rbd_model *m, const double *p, const double *q, const double *v,
+                       const double *a, const workspace *ws)
+{
+    double g[3];
+    int i, c, k;
+    g[0] = p[m->p_gravity[0]], g[1] = p[m->p_gravity[1]], g[2] = p[m->p_gravity[2]];
+    for (i = 0; i < m->n_links; i++) {
+        double *Rpc = ws->Rpc + 9 * i, *r = ws->r + 3 * i;
+        double *vel = ws->vel + 6 * i, *acc = ws->acc + 6 * i;
+        double pw[6] = {0, 0, 0, 0, 0, 0}, pa[6] = {0, 0, 0, 0, 0, 0};
+        double jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, tmp[3], cx[6];
+        int vi = m->v_index[i], nc;
+        double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
+        local_transform(m, p, i, q, Rpc, r);
+        nc = S ? body_columns(m, p, i, S) : 0;
+        for (c = 0; c < nc; c++)
+            for (k = 0; k < 6; k++) {
+                jv[k] += S[6 * c + k] * v[vi + c];
+                if (a)
+                    ja[k] += S[6 * c + k] * a[vi + c];
+            }
+        if (m->parent[i] >= 0) {
+            memcpy(pw, ws->vel + 6 * m->parent[i], sizeof pw);
+            memcpy(pa, ws->acc + 6 * m->parent[i], sizeof pa);
+        } else {
+            pa[3] = -g[0], pa[4] = -g[1], pa[5] = -g[2];
+        }
+        /* motion_to_child: (E w, E (v + w x r)), E = Rpc^T */
+        mtv3(Rpc, pw, vel);
+        cross3(pw, r, tmp);
+        tmp[0] += pw[3], tmp[1] += pw[4], tmp[2] += pw[5];
+        mtv3(Rpc, tmp, vel + 3);
+        for (k = 0; k < 6; k++)
+            vel[k] += jv[k];
+        if (!a)
+            continue;
+        mtv3(Rpc, pa, acc);
+        cross3(pa, r, tmp);
+        tmp[0] += pa[3], tmp[1] += pa[4], tmp[2] += pa[5];
+        mtv3(Rpc, tmp, acc + 3);
+        cross_m(vel, jv, cx); /* velocity-product term v x S q' */
+        for (k = 0; k < 6; k++)
+            acc[k] += ja[k] + cx[k];
+    }
+}
+
+/* Momentum I (w, v) of a body about its origin (spatial.inertia_times). */
+static void inertia_times(const body_inertia *b, const double *mo, double *out)
+{
+    double t[3], f[3], n[3], cf[3];
+    cross3(mo, b->com, t);
+    f[0] = b->mass * (mo[3] + t[0]);
+    f[1] = b->mass * (mo[4] + t[1]);
+    f[2] = b->mass * (mo[5] + t[2]);
+    mv3(b->Ic, mo, n);
+    cross3(b->com, f, cf);
+    out[0] = n[0] + cf[0], out[1] = n[1] + cf[1], out[2] = n[2] + cf[2];
+    out[3] = f[0], out[4] = f[1], out[5] = f[2];
+}
+
+int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v,
+           const double *a, double *tau, double *work)
+{
+    workspace ws = carve(m, work);
+    int i, c;
+    body_sweep(m, p, q, v, a, &ws);
+    for (i = 0; i < m->n_links; i++) {
+        body_inertia b;
+        double h[6], ia[6], cf[6];
+        int k;
+        link_inertia(m, p, i, &b);
+        inertia_times(&b, ws.vel + 6 * i, h);
+        inertia_times(&b, ws.acc + 6 * i, ia);
+        cross_f(ws.vel + 6 * i, h, cf);
+        for (k = 0; k < 6; k++)
+            ws.frc[6 * i + k] = ia[k] + cf[k];
+    }
+    for (i = m->n_links - 1; i >= 0; i--) {
+        const double *nf = ws.frc + 6 * i, *Rpc = ws.Rpc + 9 * i, *r = ws.r + 3 * i;
+        int vi = m->v_index[i], nv = link_nv(m, i);
+        for (c = 0; c < nv; c++) /* B^T: project on the joint's axes */
+            tau[vi + c] = dot3(ws.s + 6 * (vi + c), nf) + dot3(ws.s + 6 * (vi + c) + 3, nf + 3);
+        if (m->parent[i] >= 0) {
+            double fp[3], np_[3], rxf[3];
+            double *pf = ws.frc + 6 * m->parent[i];
+            mv3(Rpc, nf + 3, fp);
+            mv3(Rpc, nf, np_);
+            cross3(r, fp, rxf);
+            pf[0] += np_[0] + rxf[0], pf[1] += np_[1] + rxf[1], pf[2] += np_[2] + rxf[2];
+            pf[3] += fp[0], pf[4] += fp[1], pf[5] += fp[2];
+        }
+    }
+    return RBD_OK;
+}
+
+/* ---- world-frame sweeps (mass matrix, derivatives) -------------------------------- */
+
+/* Spatial inertia of body b (pose R, p) at the world origin, 6x6 column-major:
+ * [[I_O, [m c]x], [-[m c]x, m 1]], c the world com, I_O = I_c + m (|c|^2 1 - c c^T). */
+static void world_inertia(const body_inertia *b, const double *R, const double *p, double *I6)
+{
+    double c[3], RI[9], Iw[9], h[3], cc;
+    int r, k;
+    mv3(R, b->com, c);
+    c[0] += p[0], c[1] += p[1], c[2] += p[2];
+    mm3(R, b->Ic, RI);
+    mmt3(RI, R, Iw);
+    cc = dot3(c, c);
+    for (r = 0; r < 3; r++)
+        for (k = 0; k < 3; k++)
+            I6[6 * k + r] = Iw[3 * r + k] + b->mass * ((r == k ? cc : 0.0) - c[r] * c[k]);
+    h[0] = b->mass * c[0], h[1] = b->mass * c[1], h[2] = b->mass * c[2];
+    /* upper right [h]x (rows 0-2, cols 3-5), lower left -[h]x, lower right m 1 */
+    {
+        double hx[9] = {0, -h[2], h[1], h[2], 0, -h[0], -h[1], h[0], 0};
+        for (r = 0; r < 3; r++)
+            for (k = 0; k < 3; k++) {
+                I6[6 * (k + 3) + r] = hx[3 * r + k];
+                I6[6 * k + r + 3] = -hx[3 * r + k];
+                I6[6 * (k + 3) + r + 3] = r == k ? b->mass : 0.0;
+            }
+    }
+}
+
+/* B = [v x*] I - I [v x] + H(I v), with A = [v x*] I giving -I [v x] = A^T. */
+static void coriolis_block(const double *I6, const double *vel, const double *h, double *B)
+{
+    int r, c;
+    double A[36];
+    for (c = 0; c < 6; c++)
+        cross_f(vel, I6 + 6 * c, A + 6 * c);
+    for (c = 0; c < 6; c++)
+        for (r = 0; r < 6; r++)
+            B[6 * c + r] = A[6 * c + r] + A[6 * r + c];
+    /* H(h) dv = dv x* h: [[-[n]x, -[f]x], [-[f]x, 0]] */
+    {
+        const double *n = h, *f = h + 3;
+        double nx[9] = {0, -n[2], n[1], n[2], 0, -n[0], -n[1], n[0], 0};
+        double fx[9] = {0, -f[2], f[1], f[2], 0, -f[0], -f[1], f[0], 0};
+        for (r = 0; r < 3; r++)
+            for (c = 0; c < 3; c++) {
+                B[6 * c + r] -= nx[3 * r + c];
+                B[6 * (c + 3) + r] -= fx[3 * r + c];
+                B[6 * c + r + 3] -= fx[3 * r + c];
+            }
+    }
+}
+
+/* World twists of a free joint's 7 stored coordinates: a change dq_k moves the
+ * child (and its subtree) by t_k dq_k.  Position k translates it along column k
+ * of R_0J; quaternion component k rotates it about the J' origin c with
+ * angular velocity R_0J w_k, w_k = (2/|q|^2) vec(e_k (x) q*) (the normalisation
+ * removes the component along q, which vec(q (x) q*) = 0 already ignores). */
+static void free_twists(const rbd_model *m, const double *p, int i, const double *q,
+                        const double *R0p, const double *p0p, double *t)
+{
+    double R0J[9], Rm[9], pm[3], c[3], po[3], tmp[3];
+    const double *qt = q + m->q_index[i] + 3;
+    double w = qt[0], x = qt[1], y = qt[2], z = qt[3];
+    double s = 2.0 / (w * w + x * x + y * y + z * z);
+    double wj[4][3] = {{-x, -y, -z}, {w, z, -y}, {-z, w, x}, {y, -x, w}};
+    int k;
+    mm3(R0p, m->R_pj + 9 * i, R0J);
+    joint_motion(m, i, q, Rm, pm);
+    param3(m, p, i, RBD_P_PARENT_POS, po);
+    mv3(m->R_pj + 9 * i, pm, tmp);
+    tmp[0] += po[0], tmp[1] += po[1], tmp[2] += po[2];
+    mv3(R0p, tmp, c);
+    c[0] += p0p[0], c[1] += p0p[1], c[2] += p0p[2];
+    memset(t, 0, sizeof(double) * 42);
+    for (k = 0; k < 3; k++) {
+        t[6 * k + 3] = R0J[k];
+        t[6 * k + 4] = R0J[3 + k];
+        t[6 * k + 5] = R0J[6 + k];
+    }
+    for (k = 0; k < 4; k++) {
+        double wl[3], *tk = t + 6 * (3 + k);
+        wl[0] = s * wj[k][0], wl[1] = s * wj[k][1], wl[2] = s * wj[k][2];
+        mv3(R0J, wl, tk);
+        cross3(c, tk, tk + 3);
+    }
+}
+
+/* Forward sweep in world coordinates: poses, world columns s, and (with v, a)
+ * velocities, accelerations, each body's own force f, inertia and B block,
+ * and the position-coordinate inputs dv, da' (q twists held in wq). */
+static void world_forward(const rbd_model *m, const double *p, const double *q, const double *v,
+                          const double *a, const workspace *ws)
+{
+    double g[3], Sb[36];
+    int i, c, k;
+    g[0] = p[m->p_gravity[0]], g[1] = p[m->p_gravity[1]], g[2] = p[m->p_gravity[2]];
+    for (i = 0; i < m->n_links; i++) {
+        double *R0 = ws->R0 + 9 * i, *p0 = ws->p0 + 3 * i, *Rpc = ws->Rpc + 9 * i, *r = ws->r + 3 * i;
+        double *IC = ws->IC + 36 * i;
+        double I3[9], z3[3] = {0, 0, 0};
+        const double *R0p = I3, *p0p = z3;
+        double vp[6] = {0, 0, 0, 0, 0, 0}, ap[6] = {0, 0, 0, 0, 0, 0};
+        int vi = m->v_index[i], qi = m->q_index[i], nc, par = m->parent[i];
+        body_inertia b;
+        eye3(I3);
+        if (par >= 0) {
+            R0p = ws->R0 + 9 * par, p0p = ws->p0 + 3 * par;
+            if (v) {
+                memcpy(vp, ws->vel + 6 * par, sizeof vp);
+                memcpy(ap, ws->acc + 6 * par, sizeof ap);
+            }
+        } else {
+            ap[3] = -g[0], ap[4] = -g[1], ap[5] = -g[2];
+        }
+        local_transform(m, p, i, q, Rpc, r);
+        mm3(R0p, Rpc, R0);
+        mv3(R0p, r, p0);
+        p0[0] += p0p[0], p0[1] += p0p[1], p0[2] += p0p[2];
+        nc = vi >= 0 ? body_columns(m, p, i, Sb) : 0;
+        for (c = 0; c < nc; c++)
+            motion_to_world(R0, p0, Sb + 6 * c, ws->s + 6 * (vi + c));
+        link_inertia(m, p, i, &b);
+        world_inertia(&b, R0, p0, IC);
+        if (!v)
+            continue;
+        {
+            double *vel = ws->vel + 6 * i, *acc = ws->acc + 6 * i, *frc = ws->frc + 6 * i;
+            double sq[6] = {0, 0, 0, 0, 0, 0}, sa[6] = {0, 0, 0, 0, 0, 0}, cx[6], h[6], vpv[6];
+            for (c = 0; c < nc; c++)
+                for (k = 0; k < 6; k++) {
+                    sq[k] += ws->s[6 * (vi + c) + k] * v[vi + c];
+                    sa[k] += ws->s[6 * (vi + c) + k] * a[vi + c];
+                }
+            for (k = 0; k < 6; k++)
+                vel[k] = vp[k] + sq[k];
+            cross_m(vel, sq, cx);
+            for (k = 0; k < 6; k++)
+                acc[k] = ap[k] + sa[k] + cx[k];
+            mv6(IC, vel, h);
+            mv6(IC, acc, frc);
+            cross_f(vel, h, cx);
+            for (k = 0; k < 6; k++)
+                frc[k] += cx[k];
+            coriolis_block(IC, vel, h, ws->BC + 36 * i);
+            /* velocity columns: c_j = (v_J + v_P) x s_j */
+            for (k = 0; k < 6; k++)
+                vpv[k] = vel[k] + vp[k];
+            for (c = 0; c < nc; c++)
+                cross_m(vpv, ws->s + 6 * (vi + c), ws->cv + 6 * (vi + c));
+            /* position columns: twists t (kept in wq), dv = -t x v_P, da' = -t x a_P - dv x v_P */
+            if (qi >= 0) {
+                int nq = link_nq(m, i);
+                double *t = ws->wq + 6 * qi;
+                if (m->type[i] == RBD_FREE)
+                    free_twists(m, p, i, q, R0p, p0p, t);
+                else
+                    memcpy(t, ws->s + 6 * vi, sizeof(double) * 6);
+                for (c = 0; c < nq; c++) {
+                    double *dv = ws->dv + 6 * (qi + c), *da = ws->da + 6 * (qi + c), t1[6], t2[6];
+                    cross_m(t + 6 * c, vp, t1);
+                    cross_m(t + 6 * c, ap, t2);
+                    for (k = 0; k < 6; k++)
+                        dv[k] = -t1[k];
+                    cross_m(dv, vp, t1);
+                    for (k = 0; k < 6; k++)
+                        da[k] = -t2[k] - t1[k];
+                }
+            }
+        }
+    }
+}
+
+static void add6x6(double *dst, const double *src)
+{
+    int k;
+    for (k = 0; k < 36; k++)
+        dst[k] += src[k];
+}
+
+static void zero_block(double *A, int rows, int cols, int ld)
+{
+    int c;
+    for (c = 0; c < cols; c++)
+        memset(A + (size_t)c * (size_t)ld, 0, sizeof(double) * (size_t)rows);
+}
+
+int rbd_mass_matrix(const rbd_model *m, const double *p, const double *q, double *M, int ld,
+                    double *work)
+{
+    workspace ws = carve(m, work);
+    int i, d, c, e;
+    world_forward(m, p, q, NULL, NULL, &ws);
+    for (i = m->n_links - 1; i >= 0; i--) {
+        int vi = m->v_index[i], nv = link_nv(m, i);
+        for (c = 0; c < nv; c++)
+            mv6(ws.IC + 36 * i, ws.s + 6 * (vi + c), ws.r1 + 6 * (vi + c));
+        if (m->parent[i] >= 0)
+            add6x6(ws.IC + 36 * m->parent[i], ws.IC + 36 * i);
+    }
+    zero_block(M, m->nv, m->nv, ld);
+    for (d = 0; d < m->n_links; d++) {
+        int vd = m->v_index[d], nd = link_nv(m, d);
+        if (!nd)
+            continue;
+        for (i = d; i >= 0; i = m->parent[i]) {
+            int vi = m->v_index[i], ni = link_nv(m, i);
+            for (c = 0; c < nd; c++)
+                for (e = 0; e < ni; e++) {
+                    double x = dot6(ws.r1 + 6 * (vd + c), ws.s + 6 * (vi + e));
+                    M[(size_t)(vi + e) * (size_t)ld + (size_t)(vd + c)] = x;
+                    M[(size_t)(vd + c) * (size_t)ld + (size_t)(vi + e)] = x;
+                }
+        }
+    }
+    return RBD_OK;
+}
+
+int rbd_id_derivatives(const rbd_model *m, const double *p, const double *q,
+                       const double *v, const double *a, double *tau,
+                       double *dtau_dq, int ldq, double *dtau_dv, int ldv,
+                       double *M, int ldm, double *work)
+{
+    workspace ws = carve(m, work);
+    int i, d, c, e, k;
+    world_forward(m, p, q, v, a, &ws);
+    /* backward: composites, then per-coordinate rows and columns */
+    for (i = m->n_links - 1; i >= 0; i--) {
+        const double *IC = ws.IC + 36 * i, *BC = ws.BC + 36 * i, *F = ws.frc + 6 * i;
+        int vi = m->v_index[i], nv = link_nv(m, i), qi = m->q_index[i], nq = link_nq(m, i);
+        for (c = 0; c < nv; c++) {
+            const double *s = ws.s + 6 * (vi + c);
+            double t1[6], t2[6];
+            if (tau)
+                tau[vi + c] = dot6(s, F);
+            mv6(IC, s, ws.r1 + 6 * (vi + c));        /* (s^T I^C)^T, I^C symmetric */
+            mtv6(BC, s, ws.r2 + 6 * (vi + c));       /* (s^T B^C)^T */
+            mv6(IC, ws.cv + 6 * (vi + c), t1);
+            mv6(BC, s, t2);
+            for (k = 0; k < 6; k++)
+                ws.wv[6 * (vi + c) + k] = t1[k] + t2[k];
+        }
+        for (c = 0; c < nq; c++) {
+            double *wq = ws.wq + 6 * (qi + c), t1[6], t2[6], t3[6];
+            cross_f(wq, F, t1); /* wq holds the twist t until here */
+            mv6(IC, ws.da + 6 * (qi + c), t2);
+            mv6(BC, ws.dv + 6 * (qi + c), t3);
+            for (k = 0; k < 6; k++)
+                wq[k] = t1[k] + t2[k] + t3[k];
+        }
+        if (m->parent[i] >= 0) {
+            int pa = m->parent[i];
+            add6x6(ws.IC + 36 * pa, IC);
+            add6x6(ws.BC + 36 * pa, BC);
+            for (k = 0; k < 6; k++)
+                ws.frc[6 * pa + k] += F[k];
+        }
+    }
+    zero_block(dtau_dq, m->nv, m->nq, ldq);
+    zero_block(dtau_dv, m->nv, m->nv, ldv);
+    if (M)
+        zero_block(M, m->nv, m->nv, ldm);
+    /* every (descendant d, ancestor-or-self i) pair of links, O(1) per coordinate pair */
+    for (d = 0; d < m->n_links; d++) {
+        int vd = m->v_index[d], nvd = link_nv(m, d), qd = m->q_index[d], nqd = link_nq(m, d);
+        if (!nvd)
+            continue;
+        for (i = d; i >= 0; i = m->parent[i]) {
+            int vi = m->v_index[i], nvi = link_nv(m, i), qi = m->q_index[i], nqi = link_nq(m, i);
+            if (!nvi)
+                continue;
+            /* rows of d (in the subtree of i), columns of i */
+            for (c = 0; c < nvd; c++) {
+                const double *r1 = ws.r1 + 6 * (vd + c), *r2 = ws.r2 + 6 * (vd + c);
+                size_t row = (size_t)(vd + c);
+                for (e = 0; e < nqi; e++)
+                    dtau_dq[(size_t)(qi + e) * (size_t)ldq + row] =
+                        dot6(r1, ws.da + 6 * (qi + e)) + dot6(r2, ws.dv + 6 * (qi + e));
+                for (e = 0; e < nvi; e++) {
+                    dtau_dv[(size_t)(vi + e) * (size_t)ldv + row] =
+                        dot6(r1, ws.cv + 6 * (vi + e)) + dot6(r2, ws.s + 6 * (vi + e));
+                    if (M) {
+                        double x = dot6(r1, ws.s + 6 * (vi + e));
+                        M[(size_t)(vi + e) * (size_t)ldm + row] = x;
+                        M[row * (size_t)ldm + (size_t)(vi + e)] = x;
+                    }
+                }
+            }
+            if (i == d)
+                continue;
+            /* rows of the strict ancestor i, columns of d */
+            for (c = 0; c < nvi; c++) {
+                const double *s = ws.s + 6 * (vi + c);
+                size_t row = (size_t)(vi + c);
+                for (e = 0; e < nqd; e++)
+                    dtau_dq[(size_t)(qd + e) * (size_t)ldq + row] = dot6(s, ws.wq + 6 * (qd + e));
+                for (e = 0; e < nvd; e++)
+                    dtau_dv[(size_t)(vd + e) * (size_t)ldv + row] = dot6(s, ws.wv + 6 * (vd + e));
+            }
+        }
+    }
+    return RBD_OK;
+}
+
+/* ---- kinematic rows --------------------------------------------------------------- */
+
+int rbd_kinematics(const rbd_model *m, const double *q, const double *v, const double *qd,
+                   double *res)
+{
+    int i;
+    for (i = 0; i < m->n_links; i++) {
+        int qi = m->q_index[i], vi = m->v_index[i];
+        if (qi < 0)
+            continue;
+        if (m->type[i] == RBD_FREE) {
+            const double *qt = q + qi + 3, *w = v + vi;
+            double R[9], Rv[3];
+            quat_matrix(qt, R);
+            mv3(R, v + vi + 3, Rv);
+            res[qi] = qd[qi] - Rv[0];
+            res[qi + 1] = qd[qi + 1] - Rv[1];
+            res[qi + 2] = qd[qi + 2] - Rv[2];
+            /* spatial.quat_rate: 0.5 quat (x) (0, w) */
+            res[qi + 3] = qd[qi + 3] - 0.5 * (-qt[1] * w[0] - qt[2] * w[1] - qt[3] * w[2]);
+            res[qi + 4] = qd[qi + 4] - 0.5 * (qt[0] * w[0] + qt[2] * w[2] - qt[3] * w[1]);
+            res[qi + 5] = qd[qi + 5] - 0.5 * (qt[0] * w[1] + qt[3] * w[0] - qt[1] * w[2]);
+            res[qi + 6] = qd[qi + 6] - 0.5 * (qt[0] * w[2] + qt[1] * w[1] - qt[2] * w[0]);
+        } else {
+            res[qi] = qd[qi] - v[vi];
+        }
+    }
+    return RBD_OK;
+}
+
+int rbd_kinematics_jacobian(const rbd_model *m, const double *q, const double *v,
+                            double *dq, int ldq, double *dv, int ldv)
+{
+    int i, r, c;
+    zero_block(dq, m->nq, m->nq, ldq);
+    zero_block(dv, m->nq, m->nv, ldv);
+    for (i = 0; i < m->n_links; i++) {
+        int qi = m->q_index[i], vi = m->v_index[i];
+        if (qi < 0)
+            continue;
+        if (m->type[i] == RBD_FREE) {
+            const double *qt = q + qi + 3, *w = v + vi;
+            double qw = qt[0], qx = qt[1], qy = qt[2], qz = qt[3];
+            double R[9], Rv[3];
+            double s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz);
+            /* d(R x)/dq_k = w_k x (R x), w_k as in free_twists (J coordinates) */
+            double wj[4][3] = {{-qx, -qy, -qz}, {qw, qz, -qy}, {-qz, qw, qx}, {qy, -qx, qw}};
+            /* d quat_rate / d quat (rows: rate components, cols: w x y z), times 0.5 */
+            double Wm[4][4] = {{0, -w[0], -w[1], -w[2]}, {w[0], 0, w[2], -w[1]},
+                               {w[1], -w[2], 0, w[0]}, {w[2], w[1], -w[0], 0}};
+            /* d quat_rate / d w, times 0.5 */
+            double Qm[4][3] = {{-qx, -qy, -qz}, {qw, -qz, qy}, {qz, qw, -qx}, {-qy, qx, qw}};
+            quat_matrix(qt, R);
+            mv3(R, v + vi + 3, Rv);
+            for (c = 0; c < 4; c++) {
+                double wl[3], d3[3];
+                wl[0] = s * wj[c][0], wl[1] = s * wj[c][1], wl[2] = s * wj[c][2];
+                cross3(wl, Rv, d3);
+                for (r = 0; r < 3; r++)
+                    dq[(size_t)(qi + 3 + c) * (size_t)ldq + (size_t)(qi + r)] = -d3[r];
+                for (r = 0; r < 4; r++)
+                    dq[(size_t)(qi + 3 + c) * (size_t)ldq + (size_t)(qi + 3 + r)] = -0.5 * Wm[r][c];
+            }
+            for (r = 0; r < 3; r++)
+                for (c = 0; c < 3; c++)
+                    dv[(size_t)(vi + 3 + c) * (size_t)ldv + (size_t)(qi + r)] = -R[3 * r + c];
+            for (r = 0; r < 4; r++)
+                for (c = 0; c < 3; c++)
+                    dv[(size_t)(vi + c) * (size_t)ldv + (size_t)(qi + 3 + r)] = -0.5 * Qm[r][c];
+        } else {
+            dv[(size_t)vi * (size_t)ldv + (size_t)qi] = -1.0;
+        }
+    }
+    return RBD_OK;
+}
+
+/* ---- poses, markers, energy --------------------------------------------------------- */
+
+int rbd_poses(const rbd_model *m, const double *p, const double *q, double *R, double *pos,
+              double *work)
+{
+    int i;
+    (void)work;
+    for (i = 0; i < m->n_links; i++) {
+        double Rpc[9], r[3], I3[9], z3[3] = {0, 0, 0};
+        const double *R0p = I3, *p0p = z3;
+        int par = m->parent[i];
+        eye3(I3);
+        if (par >= 0)
+            R0p = R + 9 * par, p0p = pos + 3 * par;
+        local_transform(m, p, i, q, Rpc, r);
+        mm3(R0p, Rpc, R + 9 * i);
+        mv3(R0p, r, pos + 3 * i);
+        pos[3 * i] += p0p[0], pos[3 * i + 1] += p0p[1], pos[3 * i + 2] += p0p[2];
+    }
+    return RBD_OK;
+}
+
+int rbd_markers(const rbd_model *m, const double *p, const double *q, double *xyz,
+                double *work)
+{
+    workspace ws = carve(m, work);
+    int k;
+    rbd_poses(m, p, q, ws.R0, ws.p0, NULL);
+    for (k = 0; k < m->n_markers; k++) {
+        int l = m->marker_link[k];
+        mv3(ws.R0 + 9 * l, m->marker_pos + 3 * k, xyz + 3 * k);
+        xyz[3 * k] += ws.p0[3 * l];
+        xyz[3 * k + 1] += ws.p0[3 * l + 1];
+        xyz[3 * k + 2] += ws.p0[3 * l + 2];
+    }
+    return RBD_OK;
+}
+
+int rbd_energy(const rbd_model *m, const double *p, const double *q, const double *v,
+               double *kinetic, double *potential, double *work)
+{
+    workspace ws = carve(m, work);
+    double g[3], ke = 0.0, pe = 0.0;
+    int i;
+    g[0] = p[m->p_gravity[0]], g[1] = p[m->p_gravity[1]], g[2] = p[m->p_gravity[2]];
+    body_sweep(m, p, q, v, NULL, &ws);
+    rbd_poses(m, p, q, ws.R0, ws.p0, NULL);
+    for (i = 0; i < m->n_links; i++) {
+        body_inertia b;
+        double h[6], c[3];
+        link_inertia(m, p, i, &b);
+        inertia_times(&b, ws.vel + 6 * i, h);
+        ke += 0.5 * dot6(ws.vel + 6 * i, h);
+        mv3(ws.R0 + 9 * i, b.com, c);
+        c[0] += ws.p0[3 * i], c[1] += ws.p0[3 * i + 1], c[2] += ws.p0[3 * i + 2];
+        pe -= b.mass * dot3(g, c);
+    }
+    *kinetic = ke;
+    *potential = pe;
+    return RBD_OK;
+}
