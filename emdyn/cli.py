@@ -122,6 +122,35 @@ def _cmd_animate(args) -> int:
     return 0
 
 
+def _cmd_modes(args) -> int:
+    import numpy as np
+
+    import emdyn
+    from emdyn.linearize import equilibrium, linearize
+    from emdyn.modes import modes
+
+    model = emdyn.load(args.spec, mode=args.mode)
+    params = _parse_sets(args.set, model)
+    if args.at == "x0":  # the spec's consistent start, inputs at t = 0
+        x_op, u_op = model.initial_state(params=params)[0], None
+        where = "the spec's start (inputs at t = 0)"
+    else:  # static equilibrium with zero driver inputs, Newton from the spec's start
+        u_op = np.zeros(len(model.inputs))
+        x_op = equilibrium(model, model.initial_state(params=params)[0], u_op, params=params)
+        where = "the static equilibrium with zero inputs"
+    lm = linearize(model, x_op, u_op, params=params)
+    modal = modes(lm)
+    print(f"{model.name} ({model.spec.mode}): {lm.n_states} states at {where}; "
+          f"{modal.n_zero_eigenvalues} zero eigenvalue(s), {len(modal.of_kind('rigid-body'))} rigid-body mode(s)")
+    print(modal.table(args.n))
+    if args.plot:
+        from emdyn.mode_plots import plot_mode_shapes
+
+        plot_mode_shapes(modal, model, args.plot, n=args.n_plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emdyn", description="Electromechanical simulation of "
                                      "mechanisms driven by DC motors.")
@@ -175,6 +204,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--up", choices=("x", "y", "z"), help="world axis drawn vertical (default: against gravity)")
     p.add_argument("--out", required=True, help="robot.gif (or .mp4)")
     p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser("modes", help="linearize at a point; natural frequencies, damping, mode kinds and shapes")
+    p.add_argument("spec")
+    p.add_argument("--n", type=int, default=None, help="list only the first N modes (default all)")
+    p.add_argument("--at", choices=("x0", "equilibrium"), default="x0",
+                   help="operating point: the spec's start (default) or the static equilibrium with zero inputs")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
+    p.add_argument("--mode", choices=("motor", "ideal"), help="override the spec's mode")
+    p.add_argument("--plot", help="write a PNG of the first mode shapes")
+    p.add_argument("--n-plot", type=int, default=4, help="mode shapes drawn (default 4)")
+    p.set_defaults(func=_cmd_modes)
     return parser
 
 

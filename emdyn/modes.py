@@ -1,0 +1,214 @@
+"""Modes of a linearized model: frequencies, damping, kind and shape of each eigenvalue of A.
+
+For each eigenvalue ``lambda`` of ``A`` (:mod:`emdyn.linearize`)::
+
+    natural frequency  f = |lambda| / (2 pi)  [Hz]
+    damping ratio      zeta = -Re(lambda) / |lambda|
+
+A complex-conjugate pair is one mode (reported with Im > 0); a real eigenvalue is a
+first-order mode (zeta = 1 when stable: its ``f`` is the corner frequency).
+
+Kind:
+
+- ``rigid-body``: one per vector of A's null space (singular values ``<= NULL_TOL *
+  ||A||_2``): a free base's 6 translations and rotations, a joint without stiffness. A
+  rigid mode is usually a Jordan block of the zero eigenvalue (position and velocity:
+  two zero eigenvalues, one eigenvector), whose computed eigenvalues scatter by about
+  ``sqrt(eps) ||A||``; the null space is the robust count. Eigenvalues with
+  ``|lambda| <= ZERO_TOL * ||A||_2`` are not reported again.
+- ``electromechanical``: the motor currents' share of the mode's participation is at
+  least ``ELECTROMECHANICAL_SHARE``;
+- ``mechanical`` otherwise (structural: joints, springs, flexible elements).
+
+Participation: ``p_k = |w_k* v_k| / sum_j |w_j* v_j|`` with ``v``, ``w`` the right and
+left eigenvectors (Perez-Arriaga, Verghese & Schweppe 1982). Unlike eigenvector
+magnitudes it does not depend on the units of the states (amperes against radians), and
+it needs no mass or inductance matrix: it is the energy-like share of each state in the
+mode, which for a mode exchanging kinetic and magnetic energy (rotor inertia against the
+back-EMF "spring" ``N^2 Ka Kb / La``) is about half the currents'.
+
+Mode shapes are the right eigenvector's position entries (joint coordinates, a free
+joint's small rotations), scaled so that the largest is 1 and real.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+#: |lambda| below this fraction of ||A||_2 is a zero eigenvalue (of a rigid-body mode).
+#: Generous against the sqrt(eps) scatter of a Jordan block's computed eigenvalues.
+ZERO_TOL = 1e-6
+#: Singular values of A below this fraction of ||A||_2 span its null space (the rigid
+#: modes); singular values are perturbed by eps ||A|| only, so this can be tight.
+NULL_TOL = 1e-9
+#: Share of motor-current participation from which a mode is electromechanical.
+ELECTROMECHANICAL_SHARE = 0.1
+#: States listed as a mode's dominant ones: participation at least this fraction of the largest.
+DOMINANT_FRACTION = 0.3
+KINDS = ("rigid-body", "mechanical", "electromechanical")
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode of A.
+
+    Attributes
+    ----------
+    eigenvalue : complex
+        [1/s] (Im >= 0 for a pair).
+    frequency : float
+        ``|lambda| / 2 pi`` [Hz] (0 for rigid-body modes).
+    damping_ratio : float
+        ``-Re(lambda)/|lambda|`` (nan for rigid-body modes).
+    kind : {"rigid-body", "mechanical", "electromechanical"}
+    electrical_share : float
+        Participation of the current states (0..1).
+    participation : ndarray
+        Per state of the linear model (sums to 1).
+    shape : ndarray (complex)
+        Right eigenvector's entries at the position states, largest = 1.
+    vector : ndarray (complex)
+        The whole right eigenvector (same scaling).
+    dominant : tuple of str
+        States with the largest participation.
+    oscillatory : bool
+        A complex pair.
+    """
+
+    eigenvalue: complex
+    frequency: float
+    damping_ratio: float
+    kind: str
+    electrical_share: float
+    participation: np.ndarray
+    shape: np.ndarray
+    vector: np.ndarray
+    dominant: tuple
+    oscillatory: bool
+
+
+@dataclass(frozen=True)
+class ModalResult:
+    """The modes of a :class:`~emdyn.linearize.LinearModel`, rigid-body modes first,
+    then by increasing frequency.
+
+    Attributes
+    ----------
+    modes : tuple of Mode
+    linear_model : LinearModel
+    eigenvalues : ndarray
+        All eigenvalues of A (pairs counted twice).
+    position_names : tuple of str
+        Names of the entries of each mode's ``shape``.
+    zero_tol : float
+        Absolute |lambda| [1/s] under which a mode counted as rigid.
+    """
+
+    modes: tuple
+    linear_model: object
+    eigenvalues: np.ndarray
+    position_names: tuple
+    zero_tol: float
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        return np.array([m.frequency for m in self.modes])
+
+    @property
+    def damping_ratios(self) -> np.ndarray:
+        return np.array([m.damping_ratio for m in self.modes])
+
+    @property
+    def kinds(self) -> tuple:
+        return tuple(m.kind for m in self.modes)
+
+    def of_kind(self, kind: str) -> tuple:
+        return tuple(m for m in self.modes if m.kind == kind)
+
+    @property
+    def n_zero_eigenvalues(self) -> int:
+        return int(np.sum(np.abs(self.eigenvalues) <= self.zero_tol))
+
+    def table(self, n=None) -> str:
+        """A text table: index, frequency [Hz], damping ratio, kind, dominant states."""
+        rows = [f"{'#':>3}  {'f [Hz]':>11}  {'zeta':>8}  {'kind':<17}  dominant states"]
+        shown = self.modes[:n] if n else self.modes
+        for k, m in enumerate(shown, start=1):
+            zeta = "-" if np.isnan(m.damping_ratio) else f"{m.damping_ratio + 0.0:8.4f}"  # no "-0.0000"
+            freq = f"{m.frequency:11.5g}" if m.oscillatory or m.kind == "rigid-body" else f"{m.frequency:10.5g}r"
+            rows.append(f"{k:>3}  {freq:>11}  {zeta:>8}  {m.kind:<17}  {', '.join(m.dominant)}")
+        if any(not m.oscillatory and m.kind != "rigid-body" for m in shown):
+            rows.append("r: a real eigenvalue (first-order mode): f is its corner frequency |lambda|/2pi")
+        return "\n".join(rows)
+
+
+def _normalise(vec, idx):
+    """Scale so that the largest entry among ``idx`` (all entries if none) is 1."""
+    ref = vec[idx] if len(idx) and np.max(np.abs(vec[idx])) > 0 else vec
+    k = int(np.argmax(np.abs(ref)))
+    return vec / ref[k]
+
+
+def _rigid_basis(A, tol):
+    """Null space of A (its rigid-body modes: one per zero eigenvalue's eigenvector, the
+    geometric multiplicity), as columns with a 1 at one state each and 0 at the
+    others' pivots, so that each names the coordinate that moves freely."""
+    _, s, Vh = np.linalg.svd(A)
+    null = Vh[np.sum(s > tol):].T
+    if null.shape[1] == 0:
+        return null
+    _, _, piv = sla.qr(null.T, pivoting=True)
+    rows = piv[:null.shape[1]]
+    basis = null @ np.linalg.inv(null[rows])
+    basis[np.abs(basis) < 1e-12] = 0.0
+    return basis[:, np.argsort(rows)]
+
+
+def _mode(lk, v, part, names, pos, cur, *, rigid):
+    share = float(part[cur].sum())
+    vec = _normalise(v.astype(complex), pos)
+    if rigid:
+        kind, freq, zeta = "rigid-body", 0.0, float("nan")
+    else:
+        kind = "electromechanical" if share >= ELECTROMECHANICAL_SHARE else "mechanical"
+        freq, zeta = abs(lk) / (2 * np.pi), -lk.real / abs(lk)
+    dominant = tuple(names[j] for j in np.argsort(-part) if part[j] >= DOMINANT_FRACTION * part.max())
+    return Mode(complex(lk), float(freq), float(zeta), kind, share, part, vec[pos], vec, dominant,
+                bool(not rigid and lk.imag != 0))
+
+
+def modes(linear_model, *, zero_tol=None) -> ModalResult:
+    """Eigen-decomposition of ``linear_model.A`` into classified modes.
+
+    Parameters
+    ----------
+    linear_model : LinearModel
+    zero_tol : float, optional
+        |lambda| [1/s] at or below which a mode is rigid-body; default
+        ``ZERO_TOL * ||A||_2``.
+
+    Returns
+    -------
+    ModalResult
+    """
+    lm = linear_model
+    A = lm.A
+    names = lm.state_names
+    pos = list(lm.position_indices)
+    cur = np.array([k == "i" for k in lm.state_kinds], dtype=bool)
+    scale = max(np.linalg.norm(A, 2), 1.0)
+    tol = ZERO_TOL * scale if zero_tol is None else float(zero_tol)
+    lam, W, V = sla.eig(A, left=True, right=True)
+    out = [_mode(0.0, v, np.abs(v) / np.abs(v).sum(), names, pos, cur, rigid=True)
+           for v in _rigid_basis(A, NULL_TOL * scale).T]
+    for k, lk in enumerate(lam):
+        if abs(lk) <= tol or lk.imag < 0:
+            continue  # rigid (above), or the conjugate of a pair: reported once
+        v, w = V[:, k], W[:, k]
+        part = np.abs(np.conj(w) * v)
+        out.append(_mode(complex(lk), v, part / part.sum(), names, pos, cur, rigid=False))
+    out.sort(key=lambda m: (m.kind != "rigid-body", m.frequency, -m.eigenvalue.real))
+    return ModalResult(tuple(out), lm, lam, tuple(names[j] for j in pos), tol)
