@@ -122,6 +122,22 @@ def _cmd_animate(args) -> int:
     return 0
 
 
+def _cmd_optimize(args) -> int:
+    from emdyn.optimize import optimize
+
+    plan = optimize(args.task)
+    print(f"{plan.task.name}: T = {plan.T:.6g} s; {plan.report}")
+    ver = plan.verify(folder=args.out)
+    print(ver)
+    if args.out:
+        print(f"wrote the optimized inputs (CSV) and a spec snippet to {args.out}/: "
+              + ", ".join(p.name for p in ver.files.values()))
+    if args.plot:
+        ver.plot(path=args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def _cmd_modes(args) -> int:
     import numpy as np
 
@@ -204,6 +220,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--up", choices=("x", "y", "z"), help="world axis drawn vertical (default: against gravity)")
     p.add_argument("--out", required=True, help="robot.gif (or .mp4)")
     p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser("optimize", help="design driver input voltages for a task (IPOPT), verify them in C")
+    p.add_argument("task", help="task file (format: emdyn-task/1) naming a spec")
+    p.add_argument("--out", help="folder for the optimized inputs as CSV tables and a spec snippet")
+    p.add_argument("--plot", help="write a PNG of voltages, currents, torques and motion against bounds")
+    p.set_defaults(func=_cmd_optimize)
 
     p = sub.add_parser("modes", help="linearize at a point; natural frequencies, damping, mode kinds and shapes")
     p.add_argument("spec")

@@ -13,7 +13,10 @@ from conftest import ROOT, SPECS
 from emdyn.codegen.c_text import c_identifier, c_string
 from emdyn.codegen.emit import generate
 
-SHIPPED = sorted(p.stem for p in SPECS.glob("*.yaml"))
+# Model specs only: optimization task files (`format: emdyn-task/1`, e.g.
+# specs/robot3_rest_to_rest.yaml) name a spec and have no generated C of their own.
+SHIPPED = sorted(p.stem for p in SPECS.glob("*.yaml")
+                 if "format: emdyn-task/1" not in (line.strip() for line in p.read_text(encoding="utf-8").splitlines()))
 REGENERATE = "regenerate with: emdyn compile specs/{0}.yaml -o generated/{0}"
 
 

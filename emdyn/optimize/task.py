@@ -295,9 +295,10 @@ class _TaskBuilder:
             for name, motor in self.motors.items():
                 out[name] = self._limit(path + (name,), raw.get(name, MISSING), dim, motor, default_fn, keyword)
             return out
-        for name, motor in self.motors.items():
-            out[name] = self._limit(path, raw, dim, motor, default_fn, keyword)
-        return out
+        if raw is MISSING or raw is None or raw == "none" or (keyword and raw == keyword[0]):
+            return {name: self._limit(path, raw, dim, motor, default_fn, keyword) for name, motor in self.motors.items()}
+        value = self.r.quantity(path, raw, dim, positive=True)  # one value for every motor: checked once
+        return {name: value for name in self.motors}
 
     def _limit(self, path, raw, dim, motor, default_fn, keyword):
         if raw is MISSING:

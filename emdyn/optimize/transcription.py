@@ -297,7 +297,7 @@ class Collocation:
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
         # x(0) from the spec, except algebraic currents (La = 0), which follow their equation
-        x0, _ = model.initial_state(dict(zip(model.parameters.names, self.p)))
+        x0 = model.default_x0()  # the spec's q0, qd0 and zero currents
         for i, s in enumerate(model.states):
             if not s.algebraic:
                 lbx[i] = ubx[i] = x0[i]

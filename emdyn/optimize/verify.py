@@ -111,6 +111,8 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
     fine = sim.simulate(plan.T, t_eval=np.linspace(0.0, plan.T, n_fine), **kw)
     kinds = [s.kind for s in model.states]
     diff = np.abs(res.x - plan.x)
+    # an algebraic current (La = 0) at t = 0 is the simulator's given x0, not a solution value
+    diff[0, [k for k, s in enumerate(model.states) if s.algebraic]] = 0.0
     max_error, final_error = {}, {}
     for kind in ("q", "v", "i"):
         cols = [k for k, kd in enumerate(kinds) if kd == kind]

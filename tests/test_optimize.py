@@ -1,0 +1,242 @@
+"""Optimal input design (emdyn.optimize): the collocation scheme, a closed-form optimum,
+infeasibility, task errors, verification by C re-simulation, and the shipped robot3 tasks."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.integrate import quad_vec
+from scipy.linalg import expm
+
+import emdyn
+from conftest import ROOT, SPECS
+from emdyn.errors import OptimizationError, SpecError
+from emdyn.optimize import is_task_file, load_task, optimize
+from emdyn.optimize.transcription import radau_scheme, vibration_energy
+
+DATA = ROOT / "tests" / "data" / "optimize"
+
+
+# -- the scheme ---------------------------------------------------------------------------
+@pytest.mark.parametrize("degree", [1, 2, 3, 5])
+def test_radau_quadrature_and_differentiation_are_exact(degree):
+    sch = radau_scheme(degree)
+    assert sch.points[-1] == pytest.approx(1.0, abs=1e-14)
+    # quadrature exact up to degree 2d - 2 (Radau), not beyond
+    for k in range(2 * degree - 1):
+        assert sch.weights @ sch.points**k == pytest.approx(1.0 / (k + 1), abs=1e-13)
+    if degree > 1:
+        k = 2 * degree - 1
+        assert abs(sch.weights @ sch.points**k - 1.0 / (k + 1)) > 1e-8
+    # the differentiation matrix is exact for polynomials of degree <= d
+    nodes = np.concatenate([[0.0], sch.points])
+    for k in range(degree + 1):
+        np.testing.assert_allclose(nodes**k @ sch.derivative, k * sch.points ** max(k - 1, 0) * (k > 0),
+                                   atol=1e-11)
+
+
+# -- closed form: minimum-effort rest-to-rest of a linear motor ----------------------------
+def linear_motor_matrices(model):
+    """``x' = A x + B V`` of tests/data/optimize/linear_motor.yaml with x = [q, w]: with
+    La = 0 the current is I = (V - Ka w) / Ra (numbers from the spec, independently)."""
+    m = model.spec.motors[0]
+    J = 1.0 + m.gear**2 * m.rotor_inertia
+    a = m.gear**2 * (m.Ka * m.Kb / m.Ra + m.damping) / J
+    beta = m.gear * m.Kb / (m.Ra * J)
+    return np.array([[0.0, 1.0], [0.0, -a]]), np.array([[0.0], [beta]])
+
+
+def min_energy_optimum(A, B, T, xf):
+    """Minimum of int_0^T V^2 dt steering x(0) = 0 to x(T) = xf (controllability Gramian):
+    V*(t) = B' e^{A'(T-t)} W(T)^{-1} xf, x*(t) = W(t) e^{A'(T-t)} W(T)^{-1} xf."""
+    def gramian(t):
+        return quad_vec(lambda s: expm(A * s) @ B @ B.T @ expm(A.T * s), 0.0, t, epsabs=1e-14, epsrel=1e-13)[0]
+
+    lam = np.linalg.solve(gramian(T), xf)
+    V = lambda t: float((B.T @ expm(A.T * (T - t)) @ lam)[0])  # noqa: E731
+    x = lambda t: gramian(t) @ expm(A.T * (T - t)) @ lam  # noqa: E731
+    return V, x, float(xf @ lam)
+
+
+@pytest.fixture(scope="module")
+def min_effort_plan():
+    return optimize(DATA / "min_effort.yaml")
+
+
+def test_min_effort_matches_the_gramian_closed_form(min_effort_plan):
+    plan = min_effort_plan
+    A, B = linear_motor_matrices(plan.model)
+    V, x, J = min_energy_optimum(A, B, plan.T, np.array([1.0, 0.0]))
+    assert plan.report.success and plan.report.constraint_violation < 1e-9
+    assert plan.report.objective == pytest.approx(J, rel=1e-4)
+    v_star = np.array([V(t) for t in plan.input_times])
+    assert np.max(np.abs(plan.inputs["m1"] - v_star)) < 1e-4 * np.max(np.abs(v_star))
+    x_star = np.array([x(t) for t in plan.t[::7]])
+    assert np.max(np.abs(plan["shaft.q"][::7] - x_star[:, 0])) < 1e-4
+    assert np.max(np.abs(plan["shaft.qd"][::7] - x_star[:, 1])) < 1e-4
+
+
+def test_verification_resimulates_the_table_inputs(min_effort_plan, tmp_path):
+    ver = min_effort_plan.verify(folder=tmp_path)
+    assert ver.position_error < 1e-6 and ver.bounds_ok
+    # the written CSV + snippet, pasted into the spec, reproduce the re-simulation
+    spec = (DATA / "linear_motor.yaml").read_text().replace(
+        "    input: 0 V", "    input: {type: table, csv: m1_vin.csv, interpolation: linear}")
+    (tmp_path / "spec.yaml").write_text(spec)
+    assert "csv: m1_vin.csv" in ver.files["snippet"].read_text()
+    res = emdyn.load(tmp_path / "spec.yaml").compile().simulate(
+        min_effort_plan.T, t_eval=min_effort_plan.t, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(res["shaft.q"], ver.result["shaft.q"], atol=1e-9)
+
+
+def test_piecewise_constant_inputs_are_verified_as_hold_tables():
+    task = load_task(DATA / "min_effort.yaml")
+    plan = optimize(dataclasses.replace(task, parameterization="piecewise_constant"))
+    assert plan.interpolation == "hold" and len(plan.input_times) == task.intervals
+    assert plan.verify().position_error < 1e-6
+    # the optimum of the coarser parameterization costs a little more than the continuous one
+    A, B = linear_motor_matrices(plan.model)
+    J = min_energy_optimum(A, B, plan.T, np.array([1.0, 0.0]))[2]
+    assert J < plan.report.objective < 1.01 * J
+
+
+def test_tracking_a_reachable_reference_recovers_its_input(min_effort_plan, tmp_path):
+    """Tracking the closed-form optimal trajectory (a table) with no other term must give
+    back the closed-form input: zero tracking error is reachable, and only by V*."""
+    plan = min_effort_plan
+    A, B = linear_motor_matrices(plan.model)
+    V, x, _ = min_energy_optimum(A, B, plan.T, np.array([1.0, 0.0]))
+    times = np.linspace(0.0, plan.T, 81)
+    q_ref = [float(x(t)[0]) for t in times]
+    task = (DATA / "min_effort.yaml").read_text().replace(
+        "    input_effort: 1", "    tracking: {weight: 1e4, signals: {shaft.q: {times: %s, values: %s}}}"
+        % ([float(t) for t in times], q_ref)).replace("spec: linear_motor.yaml", f"spec: {DATA / 'linear_motor.yaml'}")
+    path = tmp_path / "track.yaml"
+    path.write_text(task)
+    tracked = optimize(path)
+    # the only residual is the reference table's own linear interpolation error,
+    # |q* - table| <= h^2/8 max|q*''|, so the cost is at most weight * T * that^2
+    qdd = np.gradient(np.gradient(q_ref, times), times)
+    bound = 1e4 * plan.T * ((times[1] - times[0]) ** 2 / 8 * np.max(np.abs(qdd))) ** 2
+    assert tracked.report.objective < bound
+    # V reaches q only through two integrations, so the last and first nodes are weakly
+    # determined (0.08 V off at T); the middle half is pinned by the trajectory
+    v_star = np.array([V(t) for t in tracked.input_times])
+    middle = (tracked.input_times > 0.25 * plan.T) & (tracked.input_times < 0.75 * plan.T)
+    assert np.max(np.abs(tracked.inputs["m1"] - v_star)[middle]) < 1e-3 * np.max(np.abs(v_star))
+
+
+# -- failure -----------------------------------------------------------------------------------
+def test_too_short_a_horizon_is_reported_infeasible():
+    with pytest.raises(OptimizationError) as info:
+        optimize(DATA / "too_short.yaml")
+    exc = info.value
+    assert "infeasible" in str(exc) and exc.status == "Infeasible_Problem_Detected"
+    assert exc.report.constraint_violation > 0.1
+    # the best iterate is there to inspect: it respects the 1 A limit it was given
+    assert np.max(np.abs(exc.iterate["m1.i"][1:])) <= 1.0 + 1e-6
+
+
+def test_task_errors_are_located_with_suggestions(write_spec):
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 1.5 s
+          free_inputs: [m1, m4]
+          bounds: {{current: 3 V, joints: {{j9: [0, 1]}}}}
+          final: {{q: {{j1: 60 deg}}, qd: rest}}
+          objective: {{resistive_energy: 1, final_time: 1, tracking: {{signals: {{tip.q: 0}}}}}}
+          solvr: {{}}
+        """, "task.yaml")
+    with pytest.raises(SpecError) as info:
+        load_task(path)
+    text = str(info.value)
+    for needle in ("task.yaml:5: optimize.free_inputs[1]: unknown motor 'm4'; did you mean 'm3'?",
+                   "task.yaml:6: optimize.bounds.current: '3 V' has dimension", "unknown joint 'j9'",
+                   "task.yaml:8: optimize.objective.final_time: final_time needs a free horizon",
+                   "unknown signal 'tip.q'; did you mean 'tip.z'?",
+                   "task.yaml:9: optimize.solvr: unknown field 'solvr'; did you mean 'solver'?"):
+        assert needle in text, (needle, text)
+    assert text.count("'3 V' has dimension") == 1  # a scalar bound is checked once, not per motor
+
+
+def test_task_files_are_told_apart_from_specs():
+    assert is_task_file(SPECS / "robot3_rest_to_rest.yaml") and is_task_file(SPECS / "robot3_min_time.yaml")
+    assert not is_task_file(SPECS / "robot3.yaml")
+
+
+# -- residual vibration term -------------------------------------------------------------
+def test_vibration_energy_is_elastic_plus_own_kinetic(write_spec):
+    path = write_spec("""
+        format: emdyn/1
+        bodies:
+          hub: {mass: 1 kg, inertia: {xx: 0.1, yy: 0.1, zz: 0.1}}
+          panel: {mass: 2 kg, shape: {type: box, size: [1, 0.1, 0.01], center: [0.5, 0, 0]}}
+        joints:
+          j1: {type: revolute, parent: world, child: hub, axis: [0, 0, 1]}
+          flex: {type: revolute, parent: hub, child: panel, axis: [0, 0, 1], parent_frame: {position: [0.2, 0, 0]}}
+        force_elements:
+          spring: {type: spring_damper, joint: flex, stiffness: 40, damping: 0.1, rest: 0.05}
+        motors:
+          m1: {catalog: be343j, joint: j1, gear: 10, driver: voltage, input: 0}
+        """)
+    model = emdyn.load(path)
+    x = np.array([0.3, 0.2, 0.5, -1.5, 0.0])  # q1, q_flex, v1, v_flex, I
+    p = model.parameter_vector()
+    E = float(vibration_energy(model, x, p, ("spring",)))
+    M = model.mass_matrix(x[:2])
+    assert E == pytest.approx(0.5 * 40 * (0.2 - 0.05) ** 2 + 0.5 * M[1, 1] * 1.5**2, rel=1e-12)
+
+
+# -- command line -------------------------------------------------------------------------------
+def test_cli_optimize_writes_inputs_and_plot(tmp_path):
+    fig = tmp_path / "fig.png"
+    out = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "min_effort.yaml"),
+                          "--out", str(tmp_path / "out"), "--plot", str(fig)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "Solve_Succeeded" in out.stdout and "max |optimizer - simulation|" in out.stdout
+    assert (tmp_path / "out" / "m1_vin.csv").is_file() and (tmp_path / "out" / "inputs.yaml").is_file()
+    assert fig.stat().st_size > 10000
+    bad = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "too_short.yaml")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 1 and "infeasible" in bad.stderr
+
+
+# -- the shipped robot3 problems -------------------------------------------------------------------
+def _check_bounds(plan, ver):
+    """Bounds hold at every collocation point (to IPOPT's tolerance) and in the fine C
+    re-simulation to 0.2 % -- between collocation points a limit is not imposed, and an
+    active amplifier limit is overshot by the current loop's lag (measured 0.1 % on (b))."""
+    for b in ver.bounds:
+        assert b.collocation_max <= b.limit * (1 + 1e-6) + 1e-7, b
+        assert b.simulation_max <= b.limit * (1 + 2e-3), b
+
+
+@pytest.mark.slow
+def test_robot3_rest_to_rest_is_verified_below_a_milliradian():
+    plan = optimize(SPECS / "robot3_rest_to_rest.yaml")
+    assert plan.report.success and plan.report.constraint_violation < 1e-6
+    ver = plan.verify()
+    assert ver.position_error < 1e-3
+    np.testing.assert_allclose(plan.x[-1, :3], np.radians([60, -30, 45]), atol=1e-9)
+    np.testing.assert_allclose(ver.result.x[-1, :3], np.radians([60, -30, 45]), atol=1e-3)
+    _check_bounds(plan, ver)
+    # minimum resistive energy: the objective is the integral of sum Ra I^2 of the re-simulation
+    loss = sum(ver.fine[f"m{k}.loss_resistive"] for k in (1, 2, 3))
+    assert np.trapezoid(loss, ver.fine.t) == pytest.approx(plan.report.objective, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_robot3_min_time_is_faster_and_verified():
+    plan = optimize(SPECS / "robot3_min_time.yaml")
+    ver = plan.verify()
+    assert plan.report.success and 0.1 < plan.T < 1.5
+    assert ver.position_error < 1e-3
+    _check_bounds(plan, ver)
+    # minimum time rides a limit: some motor's current or amplifier is at its bound
+    assert any(b.collocation_max > 0.99 * b.limit for b in ver.bounds if "amplifier" in b.name or ".i|" in b.name)
