@@ -358,7 +358,7 @@ def linearize(model, x_op=None, u_op=None, *, t=0.0, params=None) -> LinearModel
     x = normalise_quaternions(model, x)
     fn = _jacobian_function(model)
     if model.has_loops:
-        viol = _loop_violation(model, fn, t, x, p, u)
+        viol = _loop_violation(model, t, x, p, u)
         if viol > LOOP_TOL:
             raise EmdynError(f"x_op violates the loop constraints by {viol:.3g}: assemble it first "
                              "(model.assemble(q, v)) so the dependent coordinates follow the independent ones")
@@ -398,7 +398,7 @@ def linearize(model, x_op=None, u_op=None, *, t=0.0, params=None) -> LinearModel
     )
 
 
-def _loop_violation(model, fn, t, x, p, u) -> float:
+def _loop_violation(model, t, x, p, u) -> float:
     flags = np.array(model.constraint_rows, dtype=bool)
     R = np.array(model.residual(t, x, np.zeros_like(x), p, u)).ravel()
     return float(np.linalg.norm(R[flags]))

@@ -22,6 +22,8 @@ DISPLAY_FRACTION = 0.15
 #: Step [rad or m per unit shape] used to measure the markers' sensitivity to a shape.
 PROBE_STEP = 1e-6
 DEFAULT_COUNT = 4
+#: Position coordinates named on the bar axis at most (the largest ones beyond that).
+MAX_LABELS = 12
 
 
 def _markers_at(model, lm, dz):
@@ -62,8 +64,10 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         shape = np.real(mode.shape)
         ax = axes[0, c]
         ax.bar(range(len(pos)), shape, color="tab:blue")
-        ax.set_xticks(range(len(pos)))
-        ax.set_xticklabels(modal.position_names, rotation=60, fontsize=7, ha="right")
+        # many coordinates (a flexible body): label only the largest entries
+        ticks = range(len(pos)) if len(pos) <= MAX_LABELS else np.sort(np.argsort(-np.abs(shape))[:MAX_LABELS])
+        ax.set_xticks(list(ticks))
+        ax.set_xticklabels([modal.position_names[k] for k in ticks], rotation=60, fontsize=7, ha="right")
         ax.axhline(0, color="k", lw=0.5)
         label = f"{mode.frequency:.4g} Hz, zeta {mode.damping_ratio:.3g}" if mode.kind != "rigid-body" else "0 Hz"
         ax.set_title(f"mode {modal.modes.index(mode) + 1}: {label}\n{mode.kind}", fontsize=9)

@@ -13,9 +13,12 @@ Kind:
 - ``rigid-body``: one per vector of A's null space (singular values ``<= NULL_TOL *
   ||A||_2``): a free base's 6 translations and rotations, a joint without stiffness. A
   rigid mode is usually a Jordan block of the zero eigenvalue (position and velocity:
-  two zero eigenvalues, one eigenvector), whose computed eigenvalues scatter by about
-  ``sqrt(eps) ||A||``; the null space is the robust count. Eigenvalues with
-  ``|lambda| <= ZERO_TOL * ||A||_2`` are not reported again.
+  two zero eigenvalues, one eigenvector), whose computed eigenvalues scatter by up to
+  ``sqrt(eps) ||A||`` -- in a stiff model (a flexible antenna: ||A|| ~ 1e8 /s) that is
+  more than its slowest structural modes, so no threshold on |lambda| can tell them
+  apart. The generalized null space ``ker A^k`` (grown by projections, each step an SVD
+  with the same tolerance) gives the algebraic multiplicity ``n0`` of the zero
+  eigenvalue instead, and the ``n0`` eigenvalues nearest 0 are the rigid modes' ones.
 - ``electromechanical``: the motor currents' share of the mode's participation is at
   least ``ELECTROMECHANICAL_SHARE``;
 - ``mechanical`` otherwise (structural: joints, springs, flexible elements).
@@ -38,9 +41,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-#: |lambda| below this fraction of ||A||_2 is a zero eigenvalue (of a rigid-body mode).
-#: Generous against the sqrt(eps) scatter of a Jordan block's computed eigenvalues.
-ZERO_TOL = 1e-6
 #: Singular values of A below this fraction of ||A||_2 span its null space (the rigid
 #: modes); singular values are perturbed by eps ||A|| only, so this can be tight.
 NULL_TOL = 1e-9
@@ -48,6 +48,8 @@ NULL_TOL = 1e-9
 ELECTROMECHANICAL_SHARE = 0.1
 #: States listed as a mode's dominant ones: participation at least this fraction of the largest.
 DOMINANT_FRACTION = 0.3
+#: At most this many dominant states are listed.
+MAX_DOMINANT = 4
 KINDS = ("rigid-body", "mechanical", "electromechanical")
 
 
@@ -103,15 +105,16 @@ class ModalResult:
         All eigenvalues of A (pairs counted twice).
     position_names : tuple of str
         Names of the entries of each mode's ``shape``.
-    zero_tol : float
-        Absolute |lambda| [1/s] under which a mode counted as rigid.
+    n_zero_eigenvalues : int
+        Algebraic multiplicity of the zero eigenvalue (dimension of the generalized null
+        space of A).
     """
 
     modes: tuple
     linear_model: object
     eigenvalues: np.ndarray
     position_names: tuple
-    zero_tol: float
+    n_zero_eigenvalues: int
 
     @property
     def frequencies(self) -> np.ndarray:
@@ -127,10 +130,6 @@ class ModalResult:
 
     def of_kind(self, kind: str) -> tuple:
         return tuple(m for m in self.modes if m.kind == kind)
-
-    @property
-    def n_zero_eigenvalues(self) -> int:
-        return int(np.sum(np.abs(self.eigenvalues) <= self.zero_tol))
 
     def table(self, n=None) -> str:
         """A text table: index, frequency [Hz], damping ratio, kind, dominant states."""
@@ -152,12 +151,28 @@ def _normalise(vec, idx):
     return vec / ref[k]
 
 
+def _null(M, tol):
+    """Orthonormal basis (columns) of the null space of M: singular values <= tol."""
+    _, s, Vh = np.linalg.svd(M)
+    return Vh[np.sum(s > tol):].conj().T
+
+
+def _generalized_null_dimension(A, tol) -> int:
+    """dim ker A^n, grown as K_{j+1} = {x : A x in K_j} without forming powers of A."""
+    Q = _null(A, tol)
+    while Q.shape[1] and Q.shape[1] < A.shape[0]:
+        Q_next = _null(A - Q @ (Q.conj().T @ A), tol)
+        if Q_next.shape[1] <= Q.shape[1]:
+            break
+        Q = Q_next
+    return Q.shape[1]
+
+
 def _rigid_basis(A, tol):
     """Null space of A (its rigid-body modes: one per zero eigenvalue's eigenvector, the
     geometric multiplicity), as columns with a 1 at one state each and 0 at the
     others' pivots, so that each names the coordinate that moves freely."""
-    _, s, Vh = np.linalg.svd(A)
-    null = Vh[np.sum(s > tol):].T
+    null = _null(A, tol).real
     if null.shape[1] == 0:
         return null
     _, _, piv = sla.qr(null.T, pivoting=True)
@@ -175,20 +190,18 @@ def _mode(lk, v, part, names, pos, cur, *, rigid):
     else:
         kind = "electromechanical" if share >= ELECTROMECHANICAL_SHARE else "mechanical"
         freq, zeta = abs(lk) / (2 * np.pi), -lk.real / abs(lk)
-    dominant = tuple(names[j] for j in np.argsort(-part) if part[j] >= DOMINANT_FRACTION * part.max())
+    dominant = tuple(names[j] for j in np.argsort(-part)[:MAX_DOMINANT]
+                     if part[j] >= DOMINANT_FRACTION * part.max())
     return Mode(complex(lk), float(freq), float(zeta), kind, share, part, vec[pos], vec, dominant,
                 bool(not rigid and lk.imag != 0))
 
 
-def modes(linear_model, *, zero_tol=None) -> ModalResult:
+def modes(linear_model) -> ModalResult:
     """Eigen-decomposition of ``linear_model.A`` into classified modes.
 
     Parameters
     ----------
     linear_model : LinearModel
-    zero_tol : float, optional
-        |lambda| [1/s] at or below which a mode is rigid-body; default
-        ``ZERO_TOL * ||A||_2``.
 
     Returns
     -------
@@ -199,16 +212,17 @@ def modes(linear_model, *, zero_tol=None) -> ModalResult:
     names = lm.state_names
     pos = list(lm.position_indices)
     cur = np.array([k == "i" for k in lm.state_kinds], dtype=bool)
-    scale = max(np.linalg.norm(A, 2), 1.0)
-    tol = ZERO_TOL * scale if zero_tol is None else float(zero_tol)
+    tol = NULL_TOL * max(np.linalg.norm(A, 2), 1.0)
     lam, W, V = sla.eig(A, left=True, right=True)
+    n_zero = _generalized_null_dimension(A, tol) if A.size else 0
+    zero = set(np.argsort(np.abs(lam), kind="stable")[:n_zero].tolist())
     out = [_mode(0.0, v, np.abs(v) / np.abs(v).sum(), names, pos, cur, rigid=True)
-           for v in _rigid_basis(A, NULL_TOL * scale).T]
+           for v in _rigid_basis(A, tol).T]
     for k, lk in enumerate(lam):
-        if abs(lk) <= tol or lk.imag < 0:
+        if k in zero or lk.imag < 0:
             continue  # rigid (above), or the conjugate of a pair: reported once
         v, w = V[:, k], W[:, k]
         part = np.abs(np.conj(w) * v)
         out.append(_mode(complex(lk), v, part / part.sum(), names, pos, cur, rigid=False))
     out.sort(key=lambda m: (m.kind != "rigid-body", m.frequency, -m.eigenvalue.real))
-    return ModalResult(tuple(out), lm, lam, tuple(names[j] for j in pos), tol)
+    return ModalResult(tuple(out), lm, lam, tuple(names[j] for j in pos), n_zero)
