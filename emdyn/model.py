@@ -180,6 +180,12 @@ class Model:
         ke, pe = dyn.energies(tree, links, states_k, gravity)
         energy = {"energy.kinetic": (ke + kinetic_extra, "J"), "energy.potential": (pe + spring_pe, "J"),
                   "energy.magnetic": (magnetic, "J")}
+        if any(lk.joint.type == "free" and lk.nq for lk in tree.links):  # a floating base: momenta
+            lin, ang = dyn.momentum(tree, links, states_k)
+            for k, c in enumerate("xyz"):
+                energy[f"momentum.linear.{c}"] = (lin[k], "kg*m/s")
+            for k, c in enumerate("xyz"):
+                energy[f"momentum.angular.{c}"] = (ang[k], "kg*m^2/s")
         all_out = {**joint_out, **outputs, **marker_out, **form.outputs, **energy}
         self.output_names = tuple(all_out)
         self.output_units = tuple(unit for _, unit in all_out.values())
@@ -403,6 +409,12 @@ class Model:
         asm = assemble(lambda qq: num(f["phi"])(qq).ravel(), num(f["phi_q"]), num(f["jc"]), q, v,
                        (self.loops.dependent_q, self.loops.dependent_v), self.loops.owners)
         return asm.q, asm.v
+
+    def linearize(self, x_op=None, u_op=None, *, t=0.0, params=None):
+        """Exact A, B, C, D about (x_op, u_op) in minimal coordinates: :func:`emdyn.linearize.linearize`."""
+        from emdyn.linearize import linearize
+
+        return linearize(self, x_op, u_op, t=t, params=params)
 
     def inverse_dynamics(self, q, v, a, params=None) -> np.ndarray:
         """Mechanism joint forces ``ID(q, v, a)`` [N m or N], gravity included, no motors."""

@@ -14,6 +14,14 @@ def describe(model) -> str:
         shape = f", {b.shape.kind} {list(b.shape.size)} m" if b.shape else ""
         marks = f", markers {[m.name for m in b.markers]}" if b.markers else ""
         out.append(f"  {b.name}: {b.mass:g} kg, com {list(b.com)} m{shape}{marks}")
+    for e in spec.flexible:
+        b = e.beam
+        how = f"calibrated to {b.first_frequency:g} Hz" if b.first_frequency else "stiffness given"
+        out.append(f"  {b.name}: flexible {b.length:g} x {b.width:g} x {b.thickness:g} m, {b.mass:g} kg, "
+                   f"{b.elements} elements -> {len(e.node_bodies)} lumped masses "
+                   f"({', '.join(e.node_bodies[:3])}, ...), {len(e.joints)} hinge joints, "
+                   f"EI_y {e.stiffness[0]:.5g}, EI_z {e.stiffness[1]:.5g}, GJ {e.stiffness[2]:.5g} N*m^2 ({how}); "
+                   f"clamped frequencies {', '.join(f'{f:.4g}' for f in e.frequencies[:4])} Hz")
     out.append("joints:")
     for lk in tree.links:
         j = lk.joint

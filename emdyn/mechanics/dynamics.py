@@ -204,3 +204,22 @@ def energies(tree: KinematicTree, links, states, gravity):
         ke += 0.5 * (ca.dot(st.w, hn) + ca.dot(st.v, hf))
         pe -= ls.mass * ca.dot(gravity, st.p + st.R @ ls.com)
     return ke, pe
+
+
+def momentum(tree: KinematicTree, links, states):
+    """Total linear momentum [kg m/s] and angular momentum about the world origin
+    [kg m^2/s] of the bodies, in world coordinates.
+
+    Rotor inertia enters the model through the joint coordinate's relative rate only, so
+    it carries no momentum conjugate to a global translation or rotation: with internal
+    forces only, these two vectors are exactly conserved (Noether), the test of a
+    floating base.
+    """
+    lin = ca.DM.zeros(3, 1)
+    ang = ca.DM.zeros(3, 1)
+    for ls, st in zip(links, states):
+        hn, hf = sp.inertia_times(ls.mass, ls.com, ls.inertia, st.w, st.v)
+        f_w = st.R @ hf
+        lin = lin + f_w
+        ang = ang + st.R @ hn + sp.cross(st.p, f_w)
+    return lin, ang

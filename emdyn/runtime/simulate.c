@@ -381,6 +381,9 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     prob.error_mask = m->error_mask;
     status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, n_done, stats, msg, msg_len);
     if (hooks) hooks->total_seconds = now_seconds() - t_start;
+    /* the output pass is not integration: keep it out of model_seconds, whose share of
+     * total_seconds is the figure of merit */
+    c.hooks = NULL;
     if (m->n_dep > 0)
         for (k = 0; k < *n_done; ++k) project_state(&c, x_out + (size_t)k * (size_t)m->nx);
     if (y_out && xd_buf) {

@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from emdyn.errors import ExpressionError, SpecError
+from emdyn.spec import flexible
 from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
 from emdyn.spec.reader import MISSING, Reader
@@ -128,24 +130,51 @@ class _SpecBuilder:
 
         body_entries = r.named_mappings(("bodies",), data.get("bodies", MISSING))
         joint_entries = r.named_mappings(("joints",), data.get("joints", MISSING))
+        self.flexible = {}
         bodies = self._bodies(body_entries)
         # references resolve against every declared name, so one broken entry does not
         # cascade into "unknown ..." errors at each place that names it
-        joints = self._joints(joint_entries, [n for n in body_entries if n != WORLD])
+        joints = [self._attach_to_flexible(j) for j in
+                  self._joints(joint_entries, [n for n in body_entries if n != WORLD])]
         joint_types = {n: (e.get("type") if isinstance(e, dict) else None) for n, e in joint_entries.items()}
         forces = self._forces(r.named_mappings(("force_elements",), data.get("force_elements", MISSING)),
                               joint_types)
+        for exp in self.flexible.values():  # the elements a flexible body expanded into
+            bodies += list(exp.bodies[1:])
+            joints += list(exp.joints)
+            forces += list(exp.springs)
+        self._check_generated_names(data)
         motors = self._motors(r.named_mappings(("motors",), data.get("motors", MISSING)), joint_types)
         self._unique_names(data)
         if not r.issues:
             check_tree(r, bodies, joints)
-            check_physics(r, bodies, joints, motors)
+            generated = {b.name for e in self.flexible.values() for b in e.bodies[1:]}
+            check_physics(r, bodies, joints, motors, generated=generated)
         if r.issues:
             raise SpecError(r.issues)
         return Spec(name=name, file=self.doc.file, format=FORMAT, gravity=gravity, bodies=tuple(bodies),
                     joints=tuple(joints), force_elements=tuple(forces), motors=tuple(motors), mode=mode,
-                    index_reduction=index_reduction,
+                    index_reduction=index_reduction, flexible=tuple(self.flexible.values()),
                     defaults=tuple(r.defaults), warnings=tuple(r.warnings))
+
+    def _check_generated_names(self, data):
+        declared = {n for sec in ("bodies", "joints", "force_elements", "motors")
+                    for n in (data.get(sec) or {} if isinstance(data.get(sec), dict) else {})}
+        for exp in self.flexible.values():
+            made = [b.name for b in exp.bodies[1:]] + [j.name for j in exp.joints] + [f.name for f in exp.springs]
+            for name in made:
+                if name in declared:
+                    self.r.error(("bodies", exp.beam.name), f"flexible body '{exp.beam.name}' generates the name "
+                                 f"'{name}', which the spec already uses; rename one of them")
+
+    def _attach_to_flexible(self, joint):
+        """A joint whose parent is a flexible body attaches to the element holding its
+        parent_frame position (given in the undeformed beam frame)."""
+        exp = self.flexible.get(joint.parent)
+        if exp is None:
+            return joint
+        body, pos = exp.locate(joint.parent_frame.position)
+        return replace(joint, parent=body, parent_frame=Frame(pos, joint.parent_frame.rotation))
 
     def _unique_names(self, data):
         """Element names share one namespace: they become signal-name prefixes."""
@@ -178,6 +207,11 @@ class _SpecBuilder:
             if name == WORLD:
                 r.error(p, f"'{WORLD}' is the fixed root and cannot be declared as a body")
                 continue
+            if isinstance(raw, dict) and "flexible" in raw:
+                body = self._flexible(p, raw)
+                if body is not None:
+                    out.append(body)
+                continue
             if r.mapping(p, raw, required=("mass",), optional=BODY_KEYS) is None:
                 continue
             mass = r.quantity(p + ("mass",), raw["mass"] if "mass" in raw else MISSING, U.MASS, nonnegative=True)
@@ -205,6 +239,58 @@ class _SpecBuilder:
             if mass is not None and inertia is not None and com is not None:
                 out.append(Body(name, mass, com, inertia, shape, tuple(markers)))
         return out
+
+    def _flexible(self, p, raw):
+        """A flexible beam body: expand it (emdyn.spec.flexible) and return its root body;
+        the other generated bodies, joints and springs join the spec afterwards."""
+        r = self.r
+        if r.mapping(p, raw, required=("flexible",), optional=("flexible", "markers", "description")) is None:
+            return None
+        fp = p + ("flexible",)
+        f = r.mapping(fp, raw["flexible"], required=("length", "width", "thickness", "mass"),
+                      optional=("length", "width", "thickness", "mass", "elements", "stiffness", "first_frequency",
+                                "damping_ratio", "poisson"))
+        if f is None:
+            return None
+        g = lambda key: f.get(key, MISSING)  # noqa: E731
+        length = r.quantity(fp + ("length",), g("length"), U.LENGTH, positive=True)
+        width = r.quantity(fp + ("width",), g("width"), U.LENGTH, positive=True)
+        thick = r.quantity(fp + ("thickness",), g("thickness"), U.LENGTH, positive=True)
+        mass = r.quantity(fp + ("mass",), g("mass"), U.MASS, positive=True)
+        n = f.get("elements", flexible.DEFAULT_ELEMENTS)
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            r.error(fp + ("elements",), f"elements must be a whole number >= 1, got {n!r}")
+            n = None
+        zeta = r.quantity(fp + ("damping_ratio",), g("damping_ratio"), U.DIMENSIONLESS, default=0.0,
+                          nonnegative=True)
+        nu = r.quantity(fp + ("poisson",), g("poisson"), U.DIMENSIONLESS, default=flexible.DEFAULT_POISSON)
+        stiffness = freq = None
+        if ("stiffness" in f) == ("first_frequency" in f):
+            r.error(fp, "give either 'stiffness' {EI_y, EI_z, GJ} or 'first_frequency', not both or neither")
+        elif "stiffness" in f:
+            sp = fp + ("stiffness",)
+            if r.mapping(sp, f["stiffness"], required=("EI_y", "EI_z", "GJ")) is not None:
+                vals = [r.quantity(sp + (k,), f["stiffness"].get(k, MISSING), U.BENDING_STIFFNESS, positive=True)
+                        for k in ("EI_y", "EI_z", "GJ")]
+                stiffness = None if None in vals else tuple(vals)
+        else:
+            freq = r.quantity(fp + ("first_frequency",), g("first_frequency"), U.FREQUENCY, positive=True)
+        if None in (length, width, thick, mass, n, zeta, nu) or (stiffness is None and freq is None):
+            return None
+        exp = flexible.expand(flexible.FlexibleBeam(p[-1], length, width, thick, mass, n, stiffness, freq, zeta, nu))
+        markers = raw.get("markers") or {}
+        if not isinstance(markers, dict):
+            r.error(p + ("markers",), "expected a mapping of marker name -> [x, y, z]")
+            markers = {}
+        by_body: dict = {}
+        for mname, mpos in markers.items():
+            pos = r.vector(p + ("markers", mname), mpos, U.LENGTH)
+            if pos is not None:
+                body, local = exp.locate(pos)
+                by_body.setdefault(body, []).append(Marker(mname, body, local))
+        bodies = tuple(replace(b, markers=tuple(by_body.get(b.name, ()))) for b in exp.bodies)
+        self.flexible[p[-1]] = replace(exp, bodies=bodies)
+        return bodies[0]
 
     def _shape(self, p, raw):
         r = self.r

@@ -289,6 +289,7 @@ class Spec:
     motors: tuple = ()
     mode: str = "motor"
     index_reduction: str = "stabilized"
+    flexible: tuple = ()      # emdyn.spec.flexible.Expansion of each flexible body
     defaults: tuple = ()
     warnings: tuple = field(default=(), compare=False)
 

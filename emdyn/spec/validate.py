@@ -51,9 +51,14 @@ def check_tree(r, bodies, joints) -> None:
             seen.append(node)
 
 
-def check_physics(r, bodies, joints, motors) -> None:
-    """Mass, inertia (positive definite, triangle inequality) and motor constants."""
+def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
+    """Mass, inertia (positive definite, triangle inequality) and motor constants.
+
+    ``generated``: bodies a flexible body expanded into (their massless hinge bodies are
+    by construction, not worth a warning)."""
     for b in bodies:
+        if b.name in generated:
+            continue
         p = ("bodies", b.name)
         inertia = np.array(b.inertia)
         if b.mass == 0:
