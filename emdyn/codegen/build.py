@@ -22,6 +22,11 @@ RUNTIME_FILES = ("bdf.c", "bdf.h", "signals.c", "signals.h", "simulate.c", "simu
 #: Headers a model's generated code includes.
 MODEL_HEADERS = ("emdyn_model.h", "signals.h")
 
+#: The runtime is loop code, not CasADi's straight-line blocks: -O2 beats the model's -Os
+#: there. Measured on robot3 (3 s, rtol 1e-6, median of 40 C integrations): -Os 0.719 ms,
+#: -O2 0.639 ms, -O3 0.636 ms, -O2 -march=native 0.648 ms.
+RUNTIME_FLAGS = ("-std=c99", "-fPIC", "-shared", "-O2")
+
 log = logging.getLogger("emdyn.codegen")
 
 
@@ -30,8 +35,10 @@ def _read(names) -> dict:
 
 
 def build_runtime(*, rebuild="auto", cache_dir=None, flags=None, compiler=None):
-    """Compile (or find in the cache) the C runtime library."""
-    return build_shared_library(_read(RUNTIME_FILES), name="emdyn_runtime", flags=flags, cache_dir=cache_dir,
+    """Compile (or find in the cache) the C runtime library (``flags`` default:
+    :data:`RUNTIME_FLAGS`)."""
+    return build_shared_library(_read(RUNTIME_FILES), name="emdyn_runtime", flags=flags or RUNTIME_FLAGS,
+                                cache_dir=cache_dir,
                                 rebuild=rebuild, compiler=compiler, logger=log)
 
 
