@@ -240,3 +240,10 @@ def test_robot3_min_time_is_faster_and_verified():
     _check_bounds(plan, ver)
     # minimum time rides a limit: some motor's current or amplifier is at its bound
     assert any(b.collocation_max > 0.99 * b.limit for b in ver.bounds if "amplifier" in b.name or ".i|" in b.name)
+
+
+def test_emdyn_optimize_is_callable_as_a_function(min_effort_plan):
+    import emdyn.optimize
+
+    plan = emdyn.optimize(DATA / "min_effort.yaml")
+    assert plan.report.objective == pytest.approx(min_effort_plan.report.objective, rel=1e-12)

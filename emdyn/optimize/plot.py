@@ -10,6 +10,8 @@ import numpy as np
 
 from emdyn.plot import plt  # headless-safe backend choice lives there
 
+#: A limit more than this many times the signals' largest value is named, not drawn.
+OFF_SCALE = 4.0
 #: (title, signal suffix, unit, bound kind) of each panel.
 PANELS = (
     ("driver input V_in", ".vin", "V", "vin"),
@@ -78,9 +80,13 @@ def _draw_bound(ax, task, bound, owner, color, T):
         if lim is None or (bound == "vin" and owner not in task.free_inputs):
             return
         lines = (-lim, lim)
+    lo, hi = ax.dataLim.y0, ax.dataLim.y1
+    span = max(abs(lo), abs(hi)) if np.isfinite(lo) and np.isfinite(hi) else 0.0
+    if span and max(abs(v) for v in lines) > OFF_SCALE * span:
+        # a limit far outside the signals would flatten them: name it instead of drawing it
+        text = f"{owner} limit [{lines[0]:.4g}, {lines[1]:.4g}]"
+        ax.text(0.99, 0.97 - 0.07 * len(ax.texts), text, transform=ax.transAxes, ha="right", va="top",
+                fontsize="x-small", color=color)
+        return
     for v in lines:
         ax.plot([0, T], [v, v], "--", lw=0.8, color=color, alpha=0.7)
-    # keep the signals readable when a limit is far outside them
-    lo, hi = ax.dataLim.y0, ax.dataLim.y1
-    if np.isfinite(lo) and np.isfinite(hi):
-        ax.set_ylim(min(lo, min(lines)) - 0.05 * (hi - lo + 1e-12), max(hi, max(lines)) + 0.05 * (hi - lo + 1e-12))
