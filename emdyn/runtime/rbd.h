@@ -37,7 +37,10 @@
  *
  * C99, libm only, no global state, no allocation: every evaluation function
  * takes a caller-owned workspace of rbd_work_size(model) doubles.
- * All functions return 0 on success, RBD_BAD_INPUT for a malformed model.
+ * The evaluation functions return RBD_OK and do not validate the tables:
+ * call rbd_check once per model (it returns RBD_BAD_INPUT for malformed ones).
+ * Compile with -O2: at -Os the derivative pass ran up to ~2x slower on small
+ * trees (benchmarks/bench_rbd.py).
  */
 #ifndef EMDYN_RBD_H
 #define EMDYN_RBD_H
