@@ -39,6 +39,13 @@ from emdyn.spec.schema import Spec
 
 FREE_Q_NAMES = ("px", "py", "pz", "qw", "qx", "qy", "qz")
 FREE_V_NAMES = ("wx", "wy", "wz", "vx", "vy", "vz")
+#: Code-generation backends: CasADi C for everything (``symbolic``), or the C kernel
+#: runtime/rbd.c for the mechanism plus CasADi C for the rest (``kernel``). ``auto``
+#: picks the kernel for loop-free trees of at least KERNEL_MIN_DOF joint velocities, where
+#: the expanded symbolic Newton matrix grows too large to compile (the 61-DOF antenna:
+#: 28 MB of C that gcc did not finish in 10 minutes).
+BACKENDS = ("auto", "symbolic", "kernel")
+KERNEL_MIN_DOF = 12
 #: Newton iterations for the consistent initial x' (the residual is affine in x', so one
 #: suffices; the second confirms it).
 INIT_NEWTON_ITERS = 2
@@ -105,8 +112,9 @@ class Model:
         ``(t, x, xd, p, u) -> y``
     """
 
-    def __init__(self, spec: Spec):
+    def __init__(self, spec: Spec, backend: str = "auto"):
         self.spec = spec
+        self._backend_request = backend
         self.tree = tree = build_tree(spec)
         nq, nv = tree.nq, tree.nv
         params = ParameterBuilder()
@@ -191,14 +199,19 @@ class Model:
         self.output_units = tuple(unit for _, unit in all_out.values())
         y = sub(ca.vertcat(*[expr for expr, _ in all_out.values()]))
         F, F_init = sub(form.F), sub(form.F_init)
-        J = ca.jacobian(F, x) + cj * ca.jacobian(F, xd)
-        J_init = ca.jacobian(F_init, x) + cj * ca.jacobian(F_init, xd)
-        self._symbolic = {"t": t, "x": x, "xd": xd, "p": p, "u": u, "cj": cj, "F": F, "J": J, "y": y,
-                          "F_init": F_init, "J_init": J_init, "monitor": form.monitor,
+        self.backend = self._choose_backend(backend, tree, loops)
+        # the kernel backend (runtime/rbd.c) evaluates ID(q, v, a) and its exact derivatives
+        # from tables; CasADi then emits only the rest of F, small and sparse
+        # (built from the parts: SX does not simplify (ID - Q) - ID back to -Q, and the
+        # jacobian of the unsimplified form is the very expression the kernel avoids)
+        F_rest = F
+        if self.backend == "kernel":
+            F_rest = sub(ca.vertcat(kin, -ca.vertcat(*applied) if nv else ca.SX(0, 1), *circuit_rows))
+            assert F_rest.shape == F.shape
+        self._symbolic = {"t": t, "x": x, "xd": xd, "p": p, "u": u, "cj": cj, "F": F, "y": y,
+                          "F_init": F_init, "monitor": form.monitor, "F_rest": F_rest,
                           "project": self._projection(x, q, v, p)}
-        fns = self.functions_named("")
-        self.residual, self.newton, self.outputs = fns["residual"], fns["newton"], fns["outputs"]
-        self.init_residual, self.init_newton = fns["init_residual"], fns["init_newton"]
+        self._functions: dict = {}  # memo of built CasADi Functions (jacobians are costly)
         # mechanics-only helpers (no motors): ID(q, v, a) and its Jacobian in a
         self._id_fn = ca.Function("inverse_dynamics", [q, v, acc, p], [tau_id])
         self._mass_fn = ca.Function("mass_matrix", [q, p], [ca.jacobian(tau_id, acc)])
@@ -206,24 +219,77 @@ class Model:
               for mk in (ca.DM(list(m.position)) for m in lk.body.markers)]
         self._fk_fn = ca.Function("forward_kinematics", [q, p], fk if fk else [ca.SX(0, 1)])
 
-    def functions_named(self, prefix: str) -> dict:
-        """The residual, Newton-matrix and output Functions named ``<prefix><function>``.
+    @staticmethod
+    def _choose_backend(requested, tree, loops) -> str:
+        if requested not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {requested!r}")
+        if requested == "kernel" and loops.rows:
+            from emdyn.errors import EmdynError
 
-        Inputs ``(t, x, xd, p, u)`` (+ ``cj`` for newton): the generated C's signature.
+            raise EmdynError("backend='kernel' does not handle closed loops yet; use backend='symbolic'")
+        if requested == "auto":
+            return "kernel" if not loops.rows and tree.nv >= KERNEL_MIN_DOF else "symbolic"
+        return requested
+
+    def _newton_expr(self, key: str):
+        s = self._symbolic
+        return ca.jacobian(s[key], s["x"]) + s["cj"] * ca.jacobian(s[key], s["xd"])
+
+    def functions_named(self, prefix: str, which=None) -> dict:
+        """CasADi Functions named ``<prefix><function>``, for ``which`` of: residual,
+        newton, outputs, init_residual, init_newton, monitor, project, residual_rest,
+        newton_rest (default: the first five).
+
+        Inputs ``(t, x, xd, p, u)`` (+ ``cj`` for the Newton matrices): the generated C's
+        signature. ``*_rest`` leave out the mechanism's ID(q, v, a), which the kernel
+        backend adds in C.
         """
         s = self._symbolic
         args, names = [s["t"], s["x"], s["xd"], s["p"], s["u"]], ["t", "x", "xd", "p", "u"]
-        return {
-            "residual": ca.Function(f"{prefix}residual", args, [s["F"]], names, ["F"]),
-            "newton": ca.Function(f"{prefix}newton", args + [s["cj"]], [s["J"]], names + ["cj"], ["J"]),
-            "outputs": ca.Function(f"{prefix}outputs", args, [s["y"]], names, ["y"]),
-            "init_residual": ca.Function(f"{prefix}init_residual", args, [s["F_init"]], names, ["F"]),
-            "init_newton": ca.Function(f"{prefix}init_newton", args + [s["cj"]], [s["J_init"]], names + ["cj"],
-                                       ["J"]),
-            "monitor": ca.Function(f"{prefix}monitor", args, [s["monitor"]], names, ["gram"]),
-            "project": ca.Function(f"{prefix}project", [s["x"], s["p"]], list(s["project"]), ["x", "p"],
-                                   ["phi", "phi_dep", "jcv", "jc_dep"]),
+        build = {
+            "residual": lambda n: ca.Function(n, args, [s["F"]], names, ["F"]),
+            "newton": lambda n: ca.Function(n, args + [s["cj"]], [self._newton_expr("F")], names + ["cj"], ["J"]),
+            "outputs": lambda n: ca.Function(n, args, [s["y"]], names, ["y"]),
+            "init_residual": lambda n: ca.Function(n, args, [s["F_init"]], names, ["F"]),
+            "init_newton": lambda n: ca.Function(n, args + [s["cj"]], [self._newton_expr("F_init")], names + ["cj"],
+                                                 ["J"]),
+            "monitor": lambda n: ca.Function(n, args, [s["monitor"]], names, ["gram"]),
+            "project": lambda n: ca.Function(n, [s["x"], s["p"]], list(s["project"]), ["x", "p"],
+                                             ["phi", "phi_dep", "jcv", "jc_dep"]),
+            "residual_rest": lambda n: ca.Function(n, args, [s["F_rest"]], names, ["F"]),
+            "newton_rest": lambda n: ca.Function(n, args + [s["cj"]], [self._newton_expr("F_rest")],
+                                                 names + ["cj"], ["J"]),
         }
+        which = which or ("residual", "newton", "outputs", "init_residual", "init_newton")
+        return {k: build[k](f"{prefix}{k}") for k in which}
+
+    def _function(self, name: str):
+        if name not in self._functions:
+            self._functions[name] = self.functions_named("", (name,))[name]
+        return self._functions[name]
+
+    @property
+    def residual(self):
+        """CasADi Function ``(t, x, xd, p, u) -> F``: the DAE residual."""
+        return self._function("residual")
+
+    @property
+    def newton(self):
+        """CasADi Function ``(t, x, xd, p, u, cj) -> dF/dx + cj dF/dxd`` (built on first use)."""
+        return self._function("newton")
+
+    @property
+    def outputs(self):
+        """CasADi Function ``(t, x, xd, p, u) -> y``: the named outputs."""
+        return self._function("outputs")
+
+    @property
+    def init_residual(self):
+        return self._function("init_residual")
+
+    @property
+    def init_newton(self):
+        return self._function("init_newton")
 
     def _projection(self, x, q, v, p) -> tuple:
         """Closure rows and their Jacobians in the dependent coordinates (dense), for
@@ -306,7 +372,7 @@ class Model:
 
     def with_mode(self, mode: str) -> "Model":
         """The same spec with motors (``"motor"``) or ideal torques (``"ideal"``)."""
-        return Model(self.spec.with_mode(mode))
+        return Model(self.spec.with_mode(mode), backend=self._backend_request)
 
     def compile(self, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None):
         """Generate C, compile it with the runtime (content-hashed cache) and load it.

@@ -64,7 +64,7 @@ def test_standalone_c_matches_the_python_path(tmp_path, compiled):
     exe = tmp_path / "robot3"
     cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_robot3_model",
            *sorted(str(p) for p in (ROOT / "generated" / "robot3").glob("*.c")),
-           *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "main.c")), "-lm", "-o", str(exe)]
+           *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
     out = subprocess.run([str(exe), "3", "0.01", "1e-6", "1e-8"], check=True, capture_output=True, text=True)
     lines = out.stdout.splitlines()

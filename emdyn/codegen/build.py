@@ -18,9 +18,10 @@ from emdyn.codegen.emit import generate
 
 RUNTIME_DIR = Path(__file__).resolve().parent.parent / "runtime"
 #: Sources of the runtime library.
-RUNTIME_FILES = ("bdf.c", "bdf.h", "signals.c", "signals.h", "simulate.c", "simulate.h", "emdyn_model.h")
+RUNTIME_FILES = ("bdf.c", "bdf.h", "signals.c", "signals.h", "simulate.c", "simulate.h", "emdyn_model.h",
+                 "rbd.c", "rbd.h")
 #: Headers a model's generated code includes.
-MODEL_HEADERS = ("emdyn_model.h", "signals.h")
+MODEL_HEADERS = ("emdyn_model.h", "signals.h", "rbd.h")
 
 #: The runtime is loop code, not CasADi's straight-line blocks: -O2 beats the model's -Os
 #: there. Measured on robot3 (3 s, rtol 1e-6, median of 40 C integrations): -Os 0.719 ms,

@@ -13,6 +13,7 @@ numbers are printed with ``repr``, which round-trips).
 
 from __future__ import annotations
 
+import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,9 +65,11 @@ def generate(model) -> GeneratedModel:
     """Emit the C of ``model`` (an :class:`emdyn.model.Model`)."""
     name = c_identifier(model.name)
     prefix = model_prefix(model.name)
-    fns = model.functions_named(prefix)
+    which = (("residual_rest", "newton_rest", "outputs") if model.backend == "kernel" else FUNCTIONS) \
+        + (LOOP_FUNCTIONS if model.has_loops else ())
+    fns = model.functions_named(prefix, which)
     cg = ca.CodeGenerator(f"{name}_functions", CASADI_OPTIONS)
-    for fname in FUNCTIONS + (LOOP_FUNCTIONS if model.has_loops else ()):
+    for fname in which:
         cg.add(fns[fname])
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + "/")
@@ -87,6 +90,7 @@ def write(generated: GeneratedModel, directory) -> list:
             continue
         with tempfile.NamedTemporaryFile("w", dir=directory, prefix=f".{fname}.", delete=False) as fh:
             fh.write(text)
+        os.chmod(fh.name, 0o644)  # NamedTemporaryFile makes it private (0600)
         Path(fh.name).replace(target)
         written.append(target)
     return written
@@ -126,6 +130,11 @@ def _descriptor(model, name: str, prefix: str) -> str:
     ]
     for k, inp in enumerate(model.inputs):
         lines.append(to_c(inp.signal, f"input_{k}").rstrip())
+    kernel = model.backend == "kernel"
+    if kernel:
+        from emdyn.runtime.rbd_tables import tables_from_model, to_c as rbd_to_c
+
+        lines.append(rbd_to_c(tables_from_model(model), "tree_").rstrip())
     refs = [f"&input_{k}" for k in range(len(model.inputs))]
     lines.append(f"static const emdyn_signal *const inputs[{max(len(refs), 1)}] = "
                  f"{{{', '.join(refs) if refs else '0'}}};")
@@ -135,19 +144,20 @@ def _descriptor(model, name: str, prefix: str) -> str:
         f"const emdyn_model {prefix}model = {{",
         f"    {c_string(model.name)},",
         f"    {len(states)}, {len(model.parameters)}, {len(model.inputs)}, {len(model.output_names)},",
-        f"    {fn('residual')},",
-        f"    {fn('newton')},",
+        f"    {fn('residual_rest' if kernel else 'residual')},",
+        f"    {fn('newton_rest' if kernel else 'newton')},",
         f"    {fn('outputs')},",
         "    state_names, output_names, param_names, input_names,",
         "    p_default, x0, xd0, algebraic, error_mask, inputs,",
         f"    {len(breakpoints)}, breakpoints, {c_double(BREAKPOINT_HORIZON)},",
-        f"    {fn('init_residual' if model.has_loops else 'residual')},",
-        f"    {fn('init_newton' if model.has_loops else 'newton')},",
+        f"    {fn('init_residual' if model.has_loops else ('residual_rest' if kernel else 'residual'))},",
+        f"    {fn('init_newton' if model.has_loops else ('newton_rest' if kernel else 'newton'))},",
         f"    {fn('monitor') if model.has_loops else '{0, 0, 0}'},",
         f"    {len(model.loops.cut_names)}, monitor_names, {c_double(MONITOR_THRESHOLD)},",
         "    index2, constraint_rows,",
         f"    {fn('project') if model.has_loops else '{0, 0, 0}'},",
-        f"    {len(model.loops.dependent_q)}, dep_q, dep_v",
+        f"    {len(model.loops.dependent_q)}, dep_q, dep_v,",
+        f"    {'&tree_rbd_model' if kernel else '0'}",
         "};",
         "",
     ]

@@ -14,6 +14,7 @@
 #ifndef EMDYN_MODEL_H
 #define EMDYN_MODEL_H
 
+#include "rbd.h"
 #include "signals.h"
 
 #ifdef __cplusplus
@@ -66,6 +67,10 @@ typedef struct {
     int n_dep;
     const int *dep_q;                 /* indices into x */
     const int *dep_v;                 /* indices into x */
+    /* Kernel backend (NULL: everything is in the CasADi functions).  residual and newton
+     * then leave out the mechanism's ID(q, v, a) = rows nq..nq+nv-1 with a = xd[nq..],
+     * which the runtime adds from rbd.c, with dID/dq, dID/dv + cj M in the Newton matrix. */
+    const rbd_model *rbd;
 } emdyn_model;
 
 #ifdef __cplusplus

@@ -5,7 +5,7 @@
  *
  *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
  *      generated/robot3/*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
- *      emdyn/runtime/simulate.c emdyn/runtime/main.c -lm -o robot3
+ *      emdyn/runtime/simulate.c emdyn/runtime/rbd.c emdyn/runtime/main.c -lm -o robot3
  *
  *   ./robot3 [t_end=3] [dt=t_end/1000] [rtol=1e-6] [atol=1e-8] > robot3.csv
  *

@@ -37,6 +37,8 @@ typedef struct {
     double *jac_nz;     /* nonzeros of the Newton matrix */
     double *mon;        /* n_monitor loop ratios */
     double *mon_hist;   /* per loop: t and ratio at the two previous accepted steps */
+    double *rbd_work;   /* kernel backend: rbd.c workspace, tau, dID/dq, dID/dv, M */
+    double *rbd_tau, *rbd_dq, *rbd_dv, *rbd_M;
     int n_hist;
     double *proj;       /* output projection: phi, A, jcv, B */
     double *rhs;
@@ -87,6 +89,41 @@ static int input_side(const sim_ctx *c, double t)
     return t <= c->seg_begin ? 1 : -1;
 }
 
+/* Kernel backend: add the mechanism's ID(q, v, a) to the dynamic rows. */
+static int add_kernel_residual(sim_ctx *c, const double *x, const double *xd, double *F)
+{
+    const emdyn_model *m = c->m;
+    const int nq = m->rbd->nq, nv = m->rbd->nv;
+    int i;
+    double t0 = 0.0;
+    if (c->hooks && c->hooks->measure_time) t0 = now_seconds();
+    if (rbd_id(m->rbd, c->p, x, x + nq, xd + nq, c->rbd_tau, c->rbd_work)) return 1;
+    for (i = 0; i < nv; ++i) F[nq + i] += c->rbd_tau[i];
+    if (c->hooks && c->hooks->measure_time) c->hooks->model_seconds += now_seconds() - t0;
+    return 0;
+}
+
+/* Kernel backend: dID/dq, dID/dv + cj M into the dynamic rows of the Newton matrix. */
+static int add_kernel_newton(sim_ctx *c, const double *x, const double *xd, double cj, double *J)
+{
+    const emdyn_model *m = c->m;
+    const int n = m->nx, nq = m->rbd->nq, nv = m->rbd->nv;
+    int r, col;
+    double t0 = 0.0;
+    if (c->hooks && c->hooks->measure_time) t0 = now_seconds();
+    if (rbd_id_derivatives(m->rbd, c->p, x, x + nq, xd + nq, NULL, c->rbd_dq, nv, c->rbd_dv, nv, c->rbd_M, nv,
+                           c->rbd_work))
+        return 1;
+    for (col = 0; col < nq; ++col)
+        for (r = 0; r < nv; ++r) J[(size_t)(nq + r) + (size_t)col * (size_t)n] += c->rbd_dq[r + col * nv];
+    for (col = 0; col < nv; ++col)
+        for (r = 0; r < nv; ++r)
+            J[(size_t)(nq + r) + (size_t)(nq + col) * (size_t)n] +=
+                c->rbd_dv[r + col * nv] + cj * c->rbd_M[r + col * nv];
+    if (c->hooks && c->hooks->measure_time) c->hooks->model_seconds += now_seconds() - t0;
+    return 0;
+}
+
 static int cb_residual(void *user, double t, const double *x, const double *xd, double *F)
 {
     sim_ctx *c = (sim_ctx *)user;
@@ -95,7 +132,8 @@ static int cb_residual(void *user, double t, const double *x, const double *xd, 
         while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
     }
     eval_inputs(c, t, input_side(c, t));
-    return call(c, &c->m->residual, t, x, xd, NULL, F);
+    if (call(c, &c->m->residual, t, x, xd, NULL, F)) return 1;
+    return c->m->rbd ? add_kernel_residual(c, x, xd, F) : 0;
 }
 
 static int newton_into(sim_ctx *c, const emdyn_function *f, double t, const double *x, const double *xd,
@@ -116,20 +154,23 @@ static emdyn_int sparsity_nnz(const emdyn_int *sp)
 static int cb_newton(void *user, double t, const double *x, const double *xd, double cj, double *J)
 {
     sim_ctx *c = (sim_ctx *)user;
-    return newton_into(c, &c->m->newton, t, x, xd, cj, J);
+    if (newton_into(c, &c->m->newton, t, x, xd, cj, J)) return 1;
+    return c->m->rbd ? add_kernel_newton(c, x, xd, cj, J) : 0;
 }
 
 static int cb_init_residual(void *user, double t, const double *x, const double *xd, double *F)
 {
     sim_ctx *c = (sim_ctx *)user;
     eval_inputs(c, t, input_side(c, t));
-    return call(c, &c->m->init_residual, t, x, xd, NULL, F);
+    if (call(c, &c->m->init_residual, t, x, xd, NULL, F)) return 1;
+    return c->m->rbd ? add_kernel_residual(c, x, xd, F) : 0;
 }
 
 static int cb_init_newton(void *user, double t, const double *x, const double *xd, double cj, double *J)
 {
     sim_ctx *c = (sim_ctx *)user;
-    return newton_into(c, &c->m->init_newton, t, x, xd, cj, J);
+    if (newton_into(c, &c->m->init_newton, t, x, xd, cj, J)) return 1;
+    return c->m->rbd ? add_kernel_newton(c, x, xd, cj, J) : 0;
 }
 
 /* Vertex (t*, r*) of the parabola through three (t, r) points; 0 if it has no minimum. */
@@ -261,6 +302,15 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->w = (double *)calloc((size_t)(sz_w > 0 ? sz_w : 1), sizeof(double));
     c->jac_nz = (double *)calloc((size_t)(nnz > 0 ? nnz : 1), sizeof(double));
     c->mon = (double *)calloc((size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
+    if (m->rbd) {
+        size_t nv = (size_t)m->rbd->nv, nq = (size_t)m->rbd->nq;
+        c->rbd_work = (double *)calloc(rbd_work_size(m->rbd) + nv * (1 + nq + 2 * nv) + 1, sizeof(double));
+        if (!c->rbd_work) return BDF_NO_MEMORY;
+        c->rbd_tau = c->rbd_work + rbd_work_size(m->rbd);
+        c->rbd_dq = c->rbd_tau + nv;
+        c->rbd_dv = c->rbd_dq + nv * nq;
+        c->rbd_M = c->rbd_dv + nv * nv;
+    }
     c->mon_hist = (double *)calloc((size_t)(4 * m->n_monitor + 1), sizeof(double));
     c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
     c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
@@ -276,6 +326,7 @@ static void ctx_free(sim_ctx *c)
     free(c->jac_nz);
     free(c->mon);
     free(c->mon_hist);
+    free(c->rbd_work);
     free(c->proj);
     free(c->rhs);
     free(c->piv);

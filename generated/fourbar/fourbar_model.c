@@ -38,5 +38,6 @@ const emdyn_model emdyn_fourbar_model = {
     1, monitor_names, 1e-06,
     index2, constraint_rows,
     {emdyn_fourbar_project, emdyn_fourbar_project_work, emdyn_fourbar_project_sparsity_out},
-    2, dep_q, dep_v
+    2, dep_q, dep_v,
+    0
 };

@@ -44,5 +44,6 @@ const emdyn_model emdyn_robot3_nogravity_model = {
     0, monitor_names, 1e-06,
     index2, constraint_rows,
     {0, 0, 0},
-    0, dep_q, dep_v
+    0, dep_q, dep_v,
+    0
 };

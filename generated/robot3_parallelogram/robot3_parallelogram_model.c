@@ -44,5 +44,6 @@ const emdyn_model emdyn_robot3_parallelogram_model = {
     1, monitor_names, 1e-06,
     index2, constraint_rows,
     {emdyn_robot3_parallelogram_project, emdyn_robot3_parallelogram_project_work, emdyn_robot3_parallelogram_project_sparsity_out},
-    2, dep_q, dep_v
+    2, dep_q, dep_v,
+    0
 };
