@@ -15,11 +15,11 @@ from emdyn.errors import (
 
 __version__ = "0.1.0"
 
-__all__ = ["load", "Model", "EmdynError", "SpecError", "SpecIssue", "ExpressionError", "CompileError",
+__all__ = ["load", "Model", "optimize", "linearize", "EmdynError", "SpecError", "SpecIssue", "ExpressionError", "CompileError",
            "SimulationError", "OptimizationError", "__version__"]
 
 
-def load(path, *, mode=None):
+def load(path, *, mode=None, backend="auto"):
     """Load a spec file and build its symbolic model.
 
     Parameters
@@ -28,6 +28,10 @@ def load(path, *, mode=None):
         YAML spec (``format: emdyn/1``).
     mode : {"motor", "ideal"}, optional
         Override the spec's mode: ``ideal`` replaces motors by their commanded torque.
+    backend : {"auto", "symbolic", "kernel"}
+        Code generation: all CasADi C (``symbolic``), or the mechanism evaluated by the C
+        rigid-body kernel and the rest by CasADi (``kernel``); ``auto`` takes the kernel
+        for loop-free trees of 12 or more DOF.
 
     Returns
     -------
@@ -41,12 +45,21 @@ def load(path, *, mode=None):
     from emdyn.model import Model
     from emdyn.spec.loader import load_spec
 
-    return Model(load_spec(path, mode=mode))
+    return Model(load_spec(path, mode=mode), backend=backend)
 
 
 def __getattr__(name):
+    # lazy: importing emdyn must not pull in CasADi until a model is built
     if name == "Model":
         from emdyn.model import Model
 
         return Model
+    if name == "optimize":
+        import emdyn.optimize as optimize_package  # the package is callable: emdyn.optimize(task) -> Plan
+
+        return optimize_package
+    if name == "linearize":
+        from emdyn.linearize import linearize
+
+        return linearize
     raise AttributeError(f"module 'emdyn' has no attribute {name!r}")
