@@ -11,6 +11,10 @@ if not os.environ.get("DISPLAY") and matplotlib.get_backend().lower() not in ("a
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+#: Beyond this many joints (a flexible body's hinges), the position panel shows only the
+#: motor-driven joints: a legend of 56 hinges hides the plot.
+MAX_JOINT_CURVES = 8
+
 PANELS = (
     ("joint positions", ".q", "rad or m"),
     ("motor currents", ".i", "A"),
@@ -19,13 +23,16 @@ PANELS = (
 )
 
 
-def default_panels(result):
+def default_panels(result, driven_joints=()):
     """Joint angles, currents, motor torques and terminal voltages, as present."""
     motors = {n.rsplit(".", 1)[0] for n in result.output_names if n.endswith(".vin")}
     panels = []
     for title, suffix, unit in PANELS:
         names = [n for n in result.output_names if n.endswith(suffix)
                  and (suffix == ".q" or n.rsplit(".", 1)[0] in motors)]
+        if suffix == ".q" and len(names) > MAX_JOINT_CURVES and driven_joints:
+            names = [n for n in names if n.rsplit(".", 1)[0] in driven_joints]
+            title = "motor-driven joint positions"
         if suffix == ".torque":
             names = [n for n in names if n.rsplit(".", 1)[0] in motors]
         if names:
@@ -34,13 +41,14 @@ def default_panels(result):
     return panels
 
 
-def plot_result(result, names=None, path=None):
+def plot_result(result, names=None, path=None, driven_joints=()):
     """One panel per group of signals; ``names`` (a list) puts them in a single panel.
 
-    Returns the matplotlib Figure; saves it to ``path`` if given.
+    ``driven_joints``: names of motor-driven joints, shown alone when there are too many
+    joints to plot. Returns the matplotlib Figure; saves it to ``path`` if given.
     """
     panels = [("signals", list(names), "/".join(sorted({result.unit(n) for n in names})))] if names \
-        else default_panels(result)
+        else default_panels(result, driven_joints)
     cols = 2 if len(panels) > 1 else 1
     rows = (len(panels) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 3.2 * rows), squeeze=False, sharex=True)

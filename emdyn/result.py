@@ -55,6 +55,7 @@ class Result:
     y: np.ndarray
     solver: SolverInfo
     complete: bool = True
+    driven_joints: tuple = ()
     _index: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
@@ -111,4 +112,4 @@ class Result:
         """Figure of the given signals (default: joint angles, currents, torques, voltages)."""
         from emdyn.plot import plot_result
 
-        return plot_result(self, names=names, path=path)
+        return plot_result(self, names=names, path=path, driven_joints=self.driven_joints)

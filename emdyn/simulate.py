@@ -163,7 +163,8 @@ class Simulator:
                           run.message, float(rtol), tuple(np.broadcast_to(atol, (len(x0v),)).tolist()),
                           run.stats, run.model_seconds, run.total_seconds)
         result = Result(model.name, model.spec.mode, t_out[:n], model.state_names, run.x[:n], run.xd[:n],
-                        model.output_names, model.output_units, run.y[:n], info, complete=run.status == 0)
+                        model.output_names, model.output_units, run.y[:n], info, complete=run.status == 0,
+                        driven_joints=tuple(m.joint for m in model.spec.motors))
         if run.status != 0:
             t_fail = run.stats["t_reached"]
             raise SimulationError(f"simulation of '{model.name}' failed: {info.status}: {run.message} "
