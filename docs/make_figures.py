@@ -9,8 +9,10 @@ Each study is one ``emdyn compare`` run (:func:`emdyn.compare.compare`); its fig
 recomputes them and checks both that file and the document's text, so the document
 cannot drift from the code.
 
-The antenna study (issue 5) joins by adding its spec to :data:`STUDIES` and its numbers
-to :func:`quoted_numbers`.
+The antenna study (seed §5, Fig. 5-7) runs 10 s (five periods of its 15 cos(pi t) V
+input) with a 5 ms output spacing (50 samples per period of the panels' 4 Hz mode; the
+CSV of ``emdyn compare`` stays near 30 MB) and adds :func:`antenna_numbers`, with a
+fine-grid run of the first 0.3 ms (:func:`startup`) for the driver's start transient.
 """
 
 from __future__ import annotations
@@ -20,12 +22,15 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 FIGURES = DOCS / "figures"
 NUMBERS = DOCS / "seed_studies.json"
 DOC = DOCS / "seed_studies.md"
 GIF = FIGURES / "robot3.gif"
+ANTENNA_GIF = FIGURES / "antenna.gif"
 GIF_FRAMES = 40
 GIF_DPI = 70
 DOC_DPI = 90
@@ -33,11 +38,23 @@ DOC_DPI = 90
 #: reaches it while gravity back-drives the motor (it peaks at ~265 V on the 340 V bus).
 LOW_BUS = 150.0
 
-#: study key -> (spec, parameter overrides for both runs)
+#: The antenna study's horizon [s] and output spacing [s] (see the module docstring).
+ANTENNA_T_END = 10.0
+ANTENNA_DT = 5e-3
+#: Fine grid of the antenna's start transient: span [s] and samples.
+STARTUP_SPAN = 3e-4
+STARTUP_SAMPLES = 601
+#: "Settled" for the start transient: the current within this fraction of its value at
+#: the end of the fine grid.
+SETTLED = 0.01
+STARTUP_FIGURE = "startup.png"
+
+#: study key -> (spec, parameter overrides for both runs, other arguments of compare)
 STUDIES = {
-    "robot3_nogravity": ("specs/robot3_nogravity.yaml", {}),
-    "robot3": ("specs/robot3.yaml", {}),
-    "robot3_bus150": ("specs/robot3.yaml", {f"motors.m{k}.bus_voltage": LOW_BUS for k in (1, 2, 3)}),
+    "robot3_nogravity": ("specs/robot3_nogravity.yaml", {}, {}),
+    "robot3": ("specs/robot3.yaml", {}, {}),
+    "robot3_bus150": ("specs/robot3.yaml", {f"motors.m{k}.bus_voltage": LOW_BUS for k in (1, 2, 3)}, {}),
+    "antenna": ("specs/antenna.yaml", {}, {"t_end": ANTENNA_T_END, "dt": ANTENNA_DT}),
 }
 
 
@@ -45,7 +62,7 @@ def run_studies(keys=None) -> dict:
     """``{study: Comparison}`` for the studies of :data:`STUDIES`."""
     from emdyn.compare import compare
 
-    return {k: compare(ROOT / STUDIES[k][0], params=STUDIES[k][1]) for k in (keys or STUDIES)}
+    return {k: compare(ROOT / STUDIES[k][0], params=STUDIES[k][1], **STUDIES[k][2]) for k in (keys or STUDIES)}
 
 
 def _sig(x: float, digits: int = 3) -> str:
@@ -94,6 +111,136 @@ def analytic_numbers(model) -> dict:
         "emf_constant": m.Ka * m.gear,
         "static_gain_deficit": 1.0 - d.gain * d.sense_resistance / r_total,
     }
+
+
+def startup(cmp, motor: str = "m2"):
+    """The motor run's first :data:`STARTUP_SPAN` on a fine grid (the library is cached).
+
+    Returns ``(t, amplifier, current)`` [s, V, A] of ``motor``.
+    """
+    t = np.linspace(0.0, STARTUP_SPAN, STARTUP_SAMPLES)
+    res = cmp.model.compile().simulate(STARTUP_SPAN, t_eval=t, rtol=1e-8, atol=1e-10, params=cmp.params)
+    return res.t, res[f"{motor}.amplifier"], res[f"{motor}.i"]
+
+
+def startup_closed_form(model, motor: str = "m2") -> dict:
+    """The current-feedback driver's start from I = 0 against a command above the bus.
+
+    While ``A V_in > V_bus + A R1 I`` the amplifier sits at the bus and the circuit is
+    ``La I' = V_bus - (Ra + R1) I`` (back-EMF still zero), so
+    ``I = I_sat (1 - exp(-t / tau_s))`` with ``I_sat = V_bus / (Ra + R1)`` and
+    ``tau_s = La / (Ra + R1)``; it leaves saturation at ``I_exit = (A V_in - V_bus) / (A R1)``,
+    after ``t_sat = -tau_s ln(1 - I_exit / I_sat)``.
+    """
+    k = [x.name for x in model.spec.motors].index(motor)
+    m = model.spec.motors[k]
+    d = m.driver
+    vin = float(model.input_values(0.0)[k])
+    tau_s = m.La / (m.Ra + d.sense_resistance)
+    i_sat = m.bus_voltage / (m.Ra + d.sense_resistance)
+    i_exit = (d.gain * vin - m.bus_voltage) / (d.gain * d.sense_resistance)
+    return {"amplifier_demand": d.gain * vin, "tau_s": tau_s, "i_sat": i_sat, "i_exit": i_exit,
+            "t_sat": -tau_s * np.log(1.0 - i_exit / i_sat)}
+
+
+def startup_figure(cmp, path, motor: str = "m2") -> Path:
+    """The antenna's start on the fine grid: amplifier output against the bus, and the
+    generated torque ``N Kb I`` against the commanded ``N Kb V_in / R1``."""
+    from emdyn.plot import plt
+
+    t, amp, cur = startup(cmp, motor)
+    m = cmp.model.spec.motors[[x.name for x in cmp.model.spec.motors].index(motor)]
+    closed = startup_closed_form(cmp.model, motor)
+    command = float(cmp.ideal[f"{motor}.torque"][0])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
+    a1.plot(t * 1e6, amp, color="C2", label=f"{motor}.amplifier (motor model)")
+    a1.axhline(m.bus_voltage, color="0.35", lw=0.9, ls=":", label=f"bus {m.bus_voltage:g} V")
+    a1.axvline(closed["t_sat"] * 1e6, color="0.5", lw=0.8, ls="--", label="closed-form end of saturation")
+    a1.set_ylabel("[V]")
+    a2.plot(t * 1e6, m.gear * m.Kb * cur, color="C0", lw=1.6, label="generated N Kb I (motor model)")
+    a2.axhline(command, color="C3", lw=1.4, ls="--", label="requested (ideal torque)")
+    a2.set_ylabel("joint torque [N m]")
+    a2.set_xlabel("t [us]")
+    for ax in (a1, a2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small", loc="lower right")
+    fig.suptitle(f"{cmp.model.name}: {motor}'s driver at the start (A V_in = {closed['amplifier_demand']:g} V)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DOC_DPI)
+    plt.close(fig)
+    return Path(path)
+
+
+def _window_peak(t, x, t0, t1):
+    """Largest |x| on t0 < t <= t1 (the sample at t0 excluded) and where it is."""
+    idx = np.flatnonzero((t > t0) & (t <= t1 + 1e-12))
+    k = idx[int(np.argmax(np.abs(x[idx])))]
+    return float(abs(x[k])), float(t[k])
+
+
+def antenna_numbers(cmp) -> dict:
+    """The antenna study's measured numbers (SI), seed Fig. 6-7.
+
+    - torque: the command's peak; |generated - commanded| on the first period (t > 0:
+      the t = 0 sample, where the current is still zero, is the start transient below)
+      against the later periods and the last one;
+    - the start transient on a fine grid: when the amplifier leaves the bus (as
+      :data:`emdyn.compare.SATURATION_WIDTHS` defines it) and when the current is within
+      :data:`SETTLED` of its value, against :func:`startup_closed_form`;
+    - panel 2's absolute angular velocity about the hinge axis (``panel2.w_axis``): peaks
+      on the whole run and the last period, RMS ratio and correlation motor/ideal; the
+      relative rate ``hinge2.qd`` for comparison; the final hinge angles and tip distance,
+      and when |hinge2.q| first reaches pi (panel 2 folded flat onto panel 1);
+    - closed forms at hinge 2: back-EMF torque per hinge rate ``N^2 Kb Ka / (Ra + (1+A) R1)``,
+      reflected rotor inertia ``N^2 J`` and panel 2's inertia about the hinge (mass matrix
+      at q0).
+    """
+    from emdyn.compare import SATURATION_WIDTHS
+
+    t, s = cmp.motor.t, cmp.summary
+    period = 2.0  # of 15 cos(pi t)
+    t_end = float(t[-1])
+    diff = cmp.motor["m2.torque"] - cmp.ideal["m2.torque"]
+    out = {"command_peak": s["motors"]["m2"]["torque"]["command_peak"]}
+    out["diff_first"], out["diff_first_at"] = _window_peak(t, diff, 0.0, period)
+    out["diff_later"], out["diff_later_at"] = _window_peak(t, diff, period, t_end)
+    out["diff_last"], _ = _window_peak(t, diff, t_end - period, t_end)
+    out["diff_first_percent"] = out["diff_first"] / out["command_peak"]
+
+    ts, amp, cur = startup(cmp)
+    p = cmp.model.parameter_vector(cmp.params)
+    width = float(p[cmp.model.parameters.index("motors.m2.driver.saturation_width")])
+    bus = float(p[cmp.model.parameters.index("motors.m2.bus_voltage")])
+    out["start_saturated"] = float(ts[np.argmax(amp < bus - SATURATION_WIDTHS * width)])
+    out["start_settled"] = float(ts[np.argmax(np.abs(cur - cur[-1]) < SETTLED * abs(cur[-1]))])
+    closed = startup_closed_form(cmp.model)
+    out["start_saturated_closed"] = closed["t_sat"]
+    out["amplifier_demand"] = closed["amplifier_demand"]
+    out["bus_voltage"] = bus
+
+    b = s["bodies"]["panel2.w_axis"]
+    w_m, w_i = cmp.signal("motor", "panel2.w_axis"), cmp.signal("ideal", "panel2.w_axis")
+    out.update({"w_peak_motor": b["rate_peak_motor"], "w_peak_ideal": b["rate_peak_ideal"],
+                "w_rms_ratio": b["rms_ratio"], "w_correlation": b["correlation"]})
+    out["w_last_motor"], _ = _window_peak(t, w_m, t_end - period, t_end)
+    out["w_last_ideal"], _ = _window_peak(t, w_i, t_end - period, t_end)
+    h = s["joints"]["hinge2"]
+    out.update({"hinge_peak_motor": h["rate_peak_motor"], "hinge_rms_ratio": h["rms_ratio"],
+                "hinge_final_motor": h["q_final_motor"], "hinge_final_ideal": h["q_final_ideal"],
+                "tip_final": s["tip"]["difference_final"]})
+    out["bus_rate_peak"] = float(np.max(np.abs(cmp.motor["float.wy"])))
+    for run in ("motor", "ideal"):  # panel 2 folded flat onto panel 1 (no contact is modelled)
+        q = getattr(cmp, run)["hinge2.q"]
+        out[f"fold_at_{run}"] = float(t[np.argmax(np.abs(q) >= np.pi)]) if np.any(np.abs(q) >= np.pi) else None
+
+    m = cmp.model.spec.motors[[x.name for x in cmp.model.spec.motors].index("m2")]
+    d = m.driver
+    out["emf_gain"] = m.gear**2 * m.Kb * m.Ka / (m.Ra + (1 + d.gain) * d.sense_resistance)
+    out["reflected_inertia"] = m.gear**2 * m.rotor_inertia
+    q0 = cmp.model.default_x0()[:cmp.model.tree.nq]
+    k = next(lk.v_index for lk in cmp.model.tree.links if lk.joint.name == "hinge2")
+    out["panel2_inertia"] = float(cmp.model.mass_matrix(q0)[k, k])
+    return out
 
 
 def quoted_numbers(cmps: dict) -> dict:
@@ -158,6 +305,35 @@ def quoted_numbers(cmps: dict) -> dict:
     put("bus150.m2.torque_peak", b["torque"]["generated_peak"], "N*m")
     put("bus150.m2.current_peak", b["limits"]["current_peak"], "A")
     out["bus150.m2.saturated"] = {"value": float(b["limits"]["bus_voltage_reached"]), "text": "saturated", "unit": ""}
+
+    an = antenna_numbers(cmps["antenna"])
+    put("antenna.m2.command_peak", an["command_peak"], "N*m")
+    put("antenna.m2.diff_first", an["diff_first"], "N*m")
+    put("antenna.m2.diff_first_at", an["diff_first_at"], "s", digits=2)
+    put("antenna.m2.diff_first_percent", an["diff_first_percent"], "%", 100, 2)
+    put("antenna.m2.diff_later", an["diff_later"], "N*m")
+    put("antenna.m2.diff_last", an["diff_last"], "N*m")
+    put("antenna.m2.amplifier_demand", an["amplifier_demand"], "V", digits=4)
+    put("antenna.m2.start_saturated_us", an["start_saturated"], "us", 1e6, 2)
+    put("antenna.m2.start_saturated_closed_us", an["start_saturated_closed"], "us", 1e6)
+    put("antenna.m2.start_settled_us", an["start_settled"], "us", 1e6, 2)
+    put("antenna.panel2.w_peak_motor", an["w_peak_motor"], "rad/s")
+    put("antenna.panel2.w_peak_ideal", an["w_peak_ideal"], "rad/s")
+    put("antenna.panel2.w_last_motor", an["w_last_motor"], "rad/s")
+    put("antenna.panel2.w_last_ideal", an["w_last_ideal"], "rad/s")
+    put("antenna.panel2.w_rms_ratio", an["w_rms_ratio"], "")
+    put("antenna.panel2.w_correlation", an["w_correlation"], "")
+    put("antenna.hinge2.rate_peak_motor", an["hinge_peak_motor"], "rad/s")
+    put("antenna.hinge2.rms_ratio", an["hinge_rms_ratio"], "")
+    put("antenna.hinge2.q_final_motor", an["hinge_final_motor"], "rad")
+    put("antenna.hinge2.q_final_ideal", an["hinge_final_ideal"], "rad")
+    put("antenna.hinge2.fold_at_motor", an["fold_at_motor"], "s")
+    put("antenna.hinge2.fold_at_ideal", an["fold_at_ideal"], "s")
+    put("antenna.tip.final_mm", an["tip_final"], "mm", 1e3, 4)
+    put("antenna.bus.rate_peak", an["bus_rate_peak"], "rad/s")
+    put("antenna.emf_gain", an["emf_gain"], "N*m*s/rad")
+    put("antenna.reflected_inertia", an["reflected_inertia"], "kg*m^2", digits=2)
+    put("antenna.panel2_inertia", an["panel2_inertia"], "kg*m^2")
     return out
 
 
@@ -168,23 +344,26 @@ def write_all(gif: bool = True) -> list[Path]:
     cmps = run_studies()
     paths = []
     for key, cmp in cmps.items():
-        paths += write(cmp, FIGURES / key, figures=True, dpi=DOC_DPI)
-    # the CSV and JSON of each run are reproducible output, not documentation: drop them
-    for p in [p for p in paths if p.suffix in (".csv", ".json", ".txt")]:
+        paths += write(cmp, FIGURES / key, figures=True, dpi=DOC_DPI, csv=False)
+    # the summaries of each run are reproducible output, not documentation: drop them
+    for p in [p for p in paths if p.suffix in (".json", ".txt")]:
         p.unlink()
     paths = [p for p in paths if p.exists()]
+    if "antenna" in cmps:
+        paths.append(startup_figure(cmps["antenna"], FIGURES / "antenna" / STARTUP_FIGURE))
     numbers = {"numbers": quoted_numbers(cmps), "studies": {k: STUDIES[k][0] for k in cmps},
-               "overrides": {k: STUDIES[k][1] for k in cmps}}
+               "overrides": {k: STUDIES[k][1] for k in cmps}, "options": {k: STUDIES[k][2] for k in cmps}}
     NUMBERS.write_text(json.dumps(numbers, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     paths.append(NUMBERS)
     if gif:
         from emdyn.animate import animate
 
-        cmp = cmps["robot3"]
-        nq = cmp.model.tree.nq
-        paths.append(animate(cmp.model, {"motor": (cmp.motor.t, cmp.motor.x[:, :nq]),
-                                         "ideal": (cmp.ideal.t, cmp.ideal.x[:, :nq])},
-                             GIF, frames=GIF_FRAMES, dpi=GIF_DPI, title="robot3: motor (solid) vs ideal"))
+        for key, path in (("robot3", GIF), ("antenna", ANTENNA_GIF)):
+            cmp = cmps[key]
+            nq = cmp.model.tree.nq
+            paths.append(animate(cmp.model, {"motor": (cmp.motor.t, cmp.motor.x[:, :nq]),
+                                             "ideal": (cmp.ideal.t, cmp.ideal.x[:, :nq])},
+                                 path, frames=GIF_FRAMES, dpi=GIF_DPI, title=f"{key}: motor (solid) vs ideal"))
     return paths
 
 

@@ -18,6 +18,14 @@ JSON, and the figures of :mod:`emdyn.compare_plots`.
 
 Nothing here knows a particular mechanism: the end-effector is the marker named ``tip``
 if there is one, else the last marker of the last body that has one.
+
+Joint rates are relative rates. On a floating base, or below a flexible body, a joint's
+rate is not the motion of its body in space (the base recoils, the parent bends), and the
+seed plots the latter for its antenna ("the angular velocity of Flexible Body 2", Fig. 7).
+For such models the comparison adds, per motor-driven joint, the absolute angular
+velocity of the joint's child body about the joint axis, ``<body>.w_axis`` [rad/s]
+(:func:`body_rates`): computed from each run's ``q`` and ``v`` by the model's own forward
+sweep (seed Eq. 1), not an output of the model.
 """
 
 from __future__ import annotations
@@ -43,6 +51,8 @@ SATURATION_WIDTHS = 2.0
 #: fraction of its magnitude.
 CONSTANT_TOLERANCE = 1e-9
 FILES = {"csv": "compare.csv", "text": "summary.txt", "json": "summary.json"}
+#: Suffix of the derived absolute body rate signals (see :func:`body_rates`).
+BODY_RATE = "w_axis"
 
 
 @dataclass(frozen=True)
@@ -59,6 +69,10 @@ class Comparison:
         JSON-ready numbers, see :func:`summarize`.
     params : dict
         Parameter overrides both runs used ({name: SI value}).
+    body_rates : dict
+        ``{"motor": {signal: array}, "ideal": {...}}``: the derived ``<body>.w_axis``
+        signals of :func:`body_rates` [rad/s] on the runs' output times; empty for a
+        fixed-base rigid model.
     """
 
     model: object
@@ -66,6 +80,12 @@ class Comparison:
     ideal: object
     summary: dict
     params: dict
+    body_rates: dict = None
+
+    def signal(self, run: str, name: str) -> np.ndarray:
+        """Output ``name`` of run ``"motor"`` or ``"ideal"``, derived body rates included."""
+        derived = (self.body_rates or {}).get(run, {})
+        return derived[name] if name in derived else getattr(self, run)[name]
 
 
 def end_effector(model) -> str | None:
@@ -82,6 +102,71 @@ def ideal_start(motor_model, ideal_model, x0_motor) -> np.ndarray:
     n = len(ideal_model.states)
     assert motor_model.state_names[:n] == ideal_model.state_names, "q, v layouts differ"
     return np.asarray(x0_motor, dtype=float)[:n].copy()
+
+
+def declared_joints(model) -> list[str]:
+    """One-DOF joints of the spec as written (not those a flexible body expands into)."""
+    generated = {j.name for e in model.spec.flexible for j in e.joints}
+    return [lk.joint.name for lk in model.tree.links if lk.nq == 1 and lk.joint.name not in generated]
+
+
+def rate_bodies(model) -> list[tuple[str, str]]:
+    """``(joint, child body)`` of every motor-driven, unlocked joint whose rate is not its
+    body's rate in space: all of them when the tree has a free joint (floating base) or a
+    flexible body, none otherwise."""
+    floating = any(lk.joint.type == "free" for lk in model.tree.links) or bool(model.spec.flexible)
+    if not floating:
+        return []
+    driven = {m.joint for m in model.spec.motors}
+    return [(lk.joint.name, lk.body.name) for lk in model.tree.links
+            if lk.nq == 1 and lk.joint.name in driven and lk.joint.type == "revolute"]
+
+
+def body_rate_function(model, pairs):
+    """CasADi Function ``(q, v, p_links) -> [w_1, ...]`` and the names of ``p_links``.
+
+    ``w_k`` is the absolute angular velocity [rad/s] of the child body of ``pairs[k] =
+    (joint, body)``, in that body's coordinates, projected on the joint axis (the forward
+    sweep's ``w``, seed Eq. 1: base motion, every parent joint and, for a revolute joint
+    about a fixed child axis, ``q'`` of the joint itself).
+    """
+    import casadi as ca
+
+    from emdyn.mechanics import dynamics as dyn
+    from emdyn.parameters import ParameterBuilder
+
+    tree = model.tree
+    params = ParameterBuilder()
+    links = dyn.declare_link_parameters(tree, params)
+    table, p = params.freeze()
+    q, v = ca.SX.sym("q", tree.nq), ca.SX.sym("v", tree.nv)
+    zero = ca.SX.zeros(tree.nv)
+    states = dyn.forward_sweep(tree, links, q, v, zero, ca.DM.zeros(3, 1))
+    index = {lk.joint.name: k for k, lk in enumerate(tree.links)}
+    outs = []
+    for joint, _ in pairs:
+        lk = tree.links[index[joint]]
+        axis = ca.DM(np.array(lk.joint.child_frame.rotation)) @ ca.DM(np.array(lk.joint.axis, dtype=float))
+        outs.append(ca.dot(states[index[joint]].w, axis))
+    return ca.Function("body_rates", [q, v, p], outs), table.names
+
+
+def body_rates(model, result, params=None) -> dict:
+    """``{"<body>.w_axis": array}``: the absolute angular velocity [rad/s] of the child body
+    of each joint of :func:`rate_bodies` about the joint axis, from ``result``'s ``q`` and
+    ``v`` (a motor or an ideal run; both start x with ``[q, v]``)."""
+    pairs = rate_bodies(model)
+    if not pairs:
+        return {}
+    fn, names = body_rate_function(model, pairs)
+    full = model.parameter_vector(params)
+    p = np.array([full[model.parameters.index(n)] for n in names])
+    nq, nv = model.tree.nq, model.tree.nv
+    x = np.asarray(result.x)
+    mapped = fn.map(x.shape[0])
+    res = mapped(x[:, :nq].T, x[:, nq:nq + nv].T, np.tile(p[:, None], (1, x.shape[0])))
+    res = res if isinstance(res, (list, tuple)) else [res]
+    return {f"{body}.{BODY_RATE}": np.array(r).ravel() for (_, body), r in zip(pairs, res)}
 
 
 def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, params=None,
@@ -113,8 +198,9 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
     motor = motor_model.compile(rebuild=rebuild).simulate(t_end, dt, rtol=rtol, atol=atol, x0=x0, params=params)
     ideal = ideal_model.compile(rebuild=rebuild).simulate(
         t_end, dt, rtol=rtol, atol=atol, x0=ideal_start(motor_model, ideal_model, x0), params=params)
-    summary = summarize(motor_model, motor, ideal, params)
-    return Comparison(motor_model, motor, ideal, summary, params)
+    rates = {"motor": body_rates(motor_model, motor, params), "ideal": body_rates(ideal_model, ideal, params)}
+    summary = summarize(motor_model, motor, ideal, params, rates)
+    return Comparison(motor_model, motor, ideal, summary, params, rates)
 
 
 def _segments(model, t, t_end):
@@ -206,13 +292,30 @@ def tip_summary(model, motor, ideal) -> dict | None:
             "difference_final": float(d[-1]), "travel_motor": travel(pm), "travel_ideal": travel(pi)}
 
 
-def summarize(model, motor, ideal, params=None) -> dict:
+def rate_summary(motor_rate, ideal_rate) -> dict:
+    """Peak and RMS of one rate in both runs, and how alike their shapes are.
+
+    ``correlation`` is the Pearson coefficient of the two time series (1: the same shape
+    up to scale and offset, whatever the amplitudes); ``rms_ratio`` is motor over ideal.
+    """
+    a, b = np.asarray(motor_rate, dtype=float), np.asarray(ideal_rate, dtype=float)
+    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    spread = float(np.std(a) * np.std(b))
+    return {"rate_peak_motor": float(np.max(np.abs(a))), "rate_peak_ideal": float(np.max(np.abs(b))),
+            "rate_rms_motor": rms(a), "rate_rms_ideal": rms(b),
+            "rms_ratio": rms(a) / rms(b) if rms(b) else None,
+            "correlation": float(np.mean((a - a.mean()) * (b - b.mean())) / spread) if spread else None}
+
+
+def summarize(model, motor, ideal, params=None, body_rates=None) -> dict:
     """JSON-ready summary of a motor/ideal pair (SI units: m, s, N m, A, V, rad/s).
 
     Keys: ``spec``, ``t_end``, ``tip`` (see :func:`tip_summary`), ``motors`` (per motor:
     ``torque`` from :func:`torque_summary` and ``limits`` from :func:`limit_summary`),
-    ``joints`` (peak rates and final positions of both runs) and ``limits_reached``
-    (readable list, empty when no limit was reached).
+    ``joints`` (per one-DOF joint of the spec as written, see :func:`declared_joints`:
+    :func:`rate_summary` of its rate and the final positions of both runs), ``bodies``
+    (:func:`rate_summary` of each derived ``<body>.w_axis`` of ``body_rates``) and
+    ``limits_reached`` (readable list, empty when no limit was reached).
     """
     if not np.array_equal(motor.t, ideal.t):
         raise ValueError("the two runs must share their output times")
@@ -226,18 +329,18 @@ def summarize(model, motor, ideal, params=None) -> dict:
             reached.append(f"{m.name}: {lim['voltage_signal']} {lim['voltage_peak']:.4g} V reached the "
                            f"{lim['bus_voltage']:.4g} V bus")
     joints = {}
-    for lk in model.tree.links:
-        j = lk.joint.name
-        if lk.nq == 1 and f"{j}.qd" in motor:
-            joints[j] = {"rate_peak_motor": float(np.max(np.abs(motor[f"{j}.qd"]))),
-                         "rate_peak_ideal": float(np.max(np.abs(ideal[f"{j}.qd"]))),
+    for j in declared_joints(model):
+        if f"{j}.qd" in motor:
+            joints[j] = {**rate_summary(motor[f"{j}.qd"], ideal[f"{j}.qd"]),
                          "q_final_motor": float(motor[f"{j}.q"][-1]), "q_final_ideal": float(ideal[f"{j}.q"][-1])}
+    rates = body_rates or {}
+    bodies = {n: rate_summary(rates["motor"][n], rates["ideal"][n]) for n in rates.get("motor", {})}
     ideal_beyond = [f"{n}: the ideal torque needs {d['limits']['ideal_voltage_needed_peak']:.4g} V "
                     f"(bus {d['limits']['bus_voltage']:.4g} V)" for n, d in motors.items()
                     if d["limits"]["ideal_voltage_above_bus"]]
     return {"spec": model.name, "t_end": float(motor.t[-1]), "dt": float(motor.t[1] - motor.t[0]),
             "params": {k: float(v) for k, v in (params or {}).items()},
-            "tip": tip_summary(model, motor, ideal), "motors": motors, "joints": joints,
+            "tip": tip_summary(model, motor, ideal), "motors": motors, "joints": joints, "bodies": bodies,
             "limits_reached": reached, "ideal_beyond_limits": ideal_beyond}
 
 
@@ -260,6 +363,10 @@ def summary_text(summary: dict) -> str:
         for s in tq["segments"]:
             out.append(f"      {s['t0']:g}..{s['t1']:g} s: command {s['command']:.4g}, generated "
                        f"{s['start']:.4g} -> {s['end']:.4g} N*m (peak {s['peak']:.4g} at {s['peak_at']:.3g} s)")
+    for name, r in summary.get("bodies", {}).items():
+        out.append(f"  {name} (absolute, about the joint axis): peak motor {r['rate_peak_motor']:.4g} rad/s, "
+                   f"ideal {r['rate_peak_ideal']:.4g} rad/s; RMS ratio motor/ideal {r['rms_ratio']:.3g}, "
+                   f"correlation {r['correlation']:.3g}")
     out.append("  limits reached: " + ("; ".join(summary["limits_reached"]) or "none"))
     if summary["ideal_beyond_limits"]:
         out.append("  ideal run beyond the motors: " + "; ".join(summary["ideal_beyond_limits"]))
@@ -267,21 +374,29 @@ def summary_text(summary: dict) -> str:
 
 
 def both_to_csv(cmp: Comparison, path) -> None:
-    """CSV ``t, motor.<outputs...>, ideal.<outputs...>`` of the two runs."""
-    header = ["t", *(f"motor.{n}" for n in cmp.motor.output_names), *(f"ideal.{n}" for n in cmp.ideal.output_names)]
-    data = np.column_stack([cmp.motor.t, cmp.motor.y, cmp.ideal.y])
+    """CSV ``t, motor.<outputs...>, ideal.<outputs...>`` of the two runs, each run's
+    derived ``<body>.w_axis`` rates after its outputs."""
+    header, columns = ["t"], [cmp.motor.t[:, None]]
+    for run in PREFIXES:
+        res, derived = getattr(cmp, run), (cmp.body_rates or {}).get(run, {})
+        header += [f"{run}.{n}" for n in (*res.output_names, *derived)]
+        columns += [res.y, *(v[:, None] for v in derived.values())]
+    data = np.column_stack(columns)
     np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(header), comments="")
 
 
-def write(cmp: Comparison, out_dir, *, figures: bool = True, dpi: int | None = None) -> list[Path]:
-    """Write the CSV, ``summary.txt``, ``summary.json`` and (optionally) the figures into
-    ``out_dir`` (created). Returns the paths written."""
+def write(cmp: Comparison, out_dir, *, figures: bool = True, dpi: int | None = None,
+          csv: bool = True) -> list[Path]:
+    """Write the CSV (unless ``csv`` is False), ``summary.txt``, ``summary.json`` and
+    (optionally) the figures into ``out_dir`` (created). Returns the paths written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / FILES["csv"], out / FILES["text"], out / FILES["json"]]
-    both_to_csv(cmp, paths[0])
-    paths[1].write_text(summary_text(cmp.summary) + "\n", encoding="utf-8")
-    paths[2].write_text(json.dumps(cmp.summary, indent=1) + "\n", encoding="utf-8")
+    paths = [out / FILES["text"], out / FILES["json"]]
+    if csv:
+        paths.insert(0, out / FILES["csv"])
+        both_to_csv(cmp, paths[0])
+    paths[-2].write_text(summary_text(cmp.summary) + "\n", encoding="utf-8")
+    paths[-1].write_text(json.dumps(cmp.summary, indent=1) + "\n", encoding="utf-8")
     if figures:
         from emdyn.compare_plots import write_figures
 

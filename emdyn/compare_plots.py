@@ -3,7 +3,9 @@
 - ``torque.png``: commanded (ideal run) against generated (motor run) joint torque per
   motor, ``N Kb I`` (seed Fig. 3 and 6);
 - ``tip_path.png``: the end-effector path of both runs in 3-D and per axis (Fig. 4);
-- ``joint_rates.png``: joint rates of both runs (Fig. 7);
+- ``joint_rates.png``: joint rates of both runs and, on a floating base or below a
+  flexible body, the absolute angular velocity of each driven joint's child body about
+  the joint axis (``<body>.w_axis``, :func:`emdyn.compare.body_rates`) (Fig. 7);
 - ``limits.png``: motor currents and voltages of both runs against the peak current and
   the bus voltage.
 
@@ -108,14 +110,21 @@ def tip_figure(cmp, path, dpi=DEFAULT_DPI):
 
 
 def rates_figure(cmp, path, dpi=DEFAULT_DPI):
-    """Joint rates of both runs, one panel per one-DOF joint (seed Fig. 7)."""
+    """Joint rates of both runs, one panel per one-DOF joint of the spec as written, then
+    one per derived absolute body rate (seed Fig. 7)."""
     joints = list(cmp.summary["joints"])
-    fig, axes = _grid(max(len(joints), 1))
+    bodies = list(cmp.summary.get("bodies", {}))
+    fig, axes = _grid(max(len(joints) + len(bodies), 1))
     for ax, j in zip(axes, joints):
         ax.plot(cmp.motor.t, cmp.motor[f"{j}.qd"], **MOTOR_STYLE)
         ax.plot(cmp.ideal.t, cmp.ideal[f"{j}.qd"], **IDEAL_STYLE)
-        ax.set_title(j)
+        ax.set_title(f"{j} (relative)" if bodies else j)
         ax.set_ylabel(f"{j}.qd [{cmp.motor.unit(f'{j}.qd')}]")
+    for ax, b in zip(axes[len(joints):], bodies):
+        ax.plot(cmp.motor.t, cmp.signal("motor", b), **MOTOR_STYLE)
+        ax.plot(cmp.ideal.t, cmp.signal("ideal", b), **IDEAL_STYLE)
+        ax.set_title(f"{b.split('.')[0]}: absolute, about the joint axis")
+        ax.set_ylabel(f"{b} [rad/s]")
     return _finish(fig, axes, _title(cmp), path, dpi)
 
 

@@ -16,10 +16,17 @@ import pytest
 
 import emdyn
 from conftest import ROOT, SPECS
-from emdyn.compare import FILES, compare, end_effector, write
+from emdyn.compare import FILES, compare, end_effector, rate_bodies, write
 from emdyn.compare_plots import FIGURES
 
 DOCS = ROOT / "docs"
+#: How closely a fresh run must reproduce a stored value, per study (key prefix). The
+#: runs are integrated to rtol = 1e-6; the robot's numbers come out the same to ~1e-7
+#: across builds, the antenna's (10 s of lightly damped 4 Hz panels, sampled peaks)
+#: move by up to ~1e-5 with the build (a runtime edit, a compiler), so they are held to
+#: 1e-4. The texts the document quotes must match exactly in every case.
+VALUE_RTOL = {"antenna": 1e-4}
+DEFAULT_VALUE_RTOL = 1e-6
 
 
 def _make_figures():
@@ -29,10 +36,26 @@ def _make_figures():
     return module
 
 
-@pytest.fixture(scope="module")
+class _Studies(dict):
+    """The document's studies, each run on first use (so a robot-only selection does not
+    compile the antenna) and then kept."""
+
+    def __missing__(self, key):
+        self[key] = _make_figures().run_studies([key])[key]
+        return self[key]
+
+
+@pytest.fixture(scope="session")
 def studies():
-    """The document's studies, computed once for this file."""
-    return _make_figures().run_studies()
+    """The document's studies, computed once per session (the antenna's two modes are
+    compiled once)."""
+    return _Studies()
+
+
+@pytest.fixture(scope="session")
+def antenna_numbers(studies):
+    """The antenna's measured numbers (one fine-grid start-up run on the cached library)."""
+    return _make_figures().antenna_numbers(studies["antenna"])
 
 
 def test_compare_writes_every_file_with_the_signal_names(studies, tmp_path):
@@ -58,7 +81,7 @@ def test_compare_writes_every_file_with_the_signal_names(studies, tmp_path):
     assert "m2.amplifier peak 264.7 V of 340 V" in (tmp_path / "out" / FILES["text"]).read_text()
 
 
-@pytest.mark.parametrize("key", ["robot3", "robot3_nogravity"])
+@pytest.mark.parametrize("key", ["robot3", "robot3_nogravity", "antenna"])
 def test_runs_share_start_and_grid(studies, key):
     cmp = studies[key]
     nq_nv = len(cmp.ideal.state_names)
@@ -112,12 +135,13 @@ def test_generated_torque_follows_the_driver_closed_form(studies):
 
 def test_doc_numbers_match_a_fresh_computation(studies):
     mf = _make_figures()
-    fresh = mf.quoted_numbers(studies)
+    fresh = mf.quoted_numbers(studies)  # includes the antenna's fine-grid start-up run
     stored = json.loads(mf.NUMBERS.read_text())["numbers"]
     assert set(fresh) == set(stored), "regenerate with: python docs/make_figures.py"
     for key, entry in fresh.items():
         assert entry["text"] == stored[key]["text"], (key, "regenerate with: python docs/make_figures.py")
-        assert entry["value"] == pytest.approx(stored[key]["value"], rel=1e-6, abs=1e-12), key
+        rel = VALUE_RTOL.get(key.split(".")[0], DEFAULT_VALUE_RTOL)
+        assert entry["value"] == pytest.approx(stored[key]["value"], rel=rel, abs=1e-12), key
     assert fresh["bus150.m2.saturated"]["value"] == 1.0
 
 
@@ -131,6 +155,10 @@ def test_doc_quotes_every_number():
         for fig in FIGURES.values():
             assert f"figures/{key}/{fig}" in text
             assert (DOCS / "figures" / key / fig).is_file()
+    assert f"figures/antenna/{mf.STARTUP_FIGURE}" in text and (DOCS / "figures" / "antenna" / mf.STARTUP_FIGURE).is_file()
+    for gif in (mf.GIF, mf.ANTENNA_GIF):
+        assert f"figures/{gif.name}" in text and gif.is_file()
+    assert "Pending" not in text
 
 
 def test_body_poses_match_the_model_kinematics():
@@ -195,3 +223,143 @@ def test_compare_is_generic_voltage_driver_and_other_marker():
     m = cmp.model.spec.motors[0]
     np.testing.assert_allclose(cmp.ideal["m1.torque"], m.gear * m.Kb * cmp.ideal["m1.vin"] / m.Ra, rtol=1e-12)
     assert s["motors"]["m1"]["torque"]["segments"] == []  # a sine has no interval of constant command
+
+
+def test_antenna_torque_is_the_command_less_back_emf(studies, antenna_numbers):
+    """After the start, the current-feedback driver's circuit (as in Study 1) explains the
+    whole generated-minus-requested torque of motor 2:
+    ``N Kb (A / R - 1 / R1) V_in - N^2 Kb Ka q' / R - N Kb La I' / R``, R = Ra + (1+A) R1
+    (the last term is the inductive lag, ~15 us times the torque's rate: a few mN m).
+    The output I' is the integrator's, and the circuit holds to ~1e-5 of its largest term
+    (A V_in = 1500 V) at rtol = 1e-6: that sets the tolerance."""
+    cmp = studies["antenna"]
+    m = cmp.model.spec.motors[1]
+    d = m.driver
+    r_total = m.Ra + (1 + d.gain) * d.sense_resistance
+    t, vin, qd = cmp.motor.t, cmp.motor["m2.vin"], cmp.motor["hinge2.qd"]
+    np.testing.assert_allclose(vin, 15 * np.cos(np.pi * t), atol=1e-9)
+    np.testing.assert_allclose(cmp.ideal["m2.torque"], m.gear * m.Kb * 15 * np.cos(np.pi * t) / d.sense_resistance,
+                               rtol=0, atol=1e-9)  # Eq. 24: 60.3 N m peak
+    lag = m.gear * m.Kb * m.La * cmp.motor["der(m2.i)"] / r_total
+    closed = m.gear * m.Kb * (d.gain / r_total - 1 / d.sense_resistance) * vin - antenna_numbers["emf_gain"] * qd
+    diff = cmp.motor["m2.torque"] - cmp.ideal["m2.torque"]
+    after = t > 1e-3
+    assert 1e-3 < np.max(np.abs(lag[after])) < 1e-2
+    circuit_tol = m.gear * m.Kb * 1e-5 * d.gain * 15 / r_total  # 6e-4 N m
+    np.testing.assert_allclose(diff[after], (closed - lag)[after], rtol=0, atol=circuit_tol)
+    assert antenna_numbers["emf_gain"] == pytest.approx(100**2 * 0.402 * 0.468 / 1010.96, rel=1e-12)
+    assert antenna_numbers["command_peak"] == pytest.approx(100 * 0.402 * 1.5, rel=1e-12)
+    # the first period differs most; 'similar': within 6 % of the peak after the start
+    assert antenna_numbers["diff_first"] > antenna_numbers["diff_later"] > antenna_numbers["diff_last"]
+    assert antenna_numbers["diff_first_percent"] < 0.06
+    # the bus is reached at the start only, and the current stays far from its limit
+    lim = cmp.summary["motors"]["m2"]["limits"]
+    assert lim["bus_voltage_reached"] and not lim["current_limit_reached"]
+    assert np.max(np.abs(cmp.motor["m2.amplifier"][t > 1e-3])) < 0.5 * lim["bus_voltage"]
+
+
+def test_antenna_start_saturation_matches_the_closed_form(studies, antenna_numbers):
+    """Saturated start from I = 0: I = I_sat (1 - exp(-t / tau_s)) until I reaches
+    (A V_in - V_bus) / (A R1); the fine-grid run (0.5 us spacing) leaves the bus there."""
+    mf = _make_figures()
+    closed = mf.startup_closed_form(studies["antenna"].model)
+    assert closed["amplifier_demand"] == pytest.approx(1500.0)
+    assert closed["i_exit"] == pytest.approx((1500 - 340) / 1000)
+    assert antenna_numbers["start_saturated_closed"] == closed["t_sat"]
+    step = mf.STARTUP_SPAN / (mf.STARTUP_SAMPLES - 1)
+    assert abs(antenna_numbers["start_saturated"] - closed["t_sat"]) < 2 * step
+    t, amp, cur = mf.startup(studies["antenna"])
+    sat = t < closed["t_sat"] - 2 * step
+    np.testing.assert_allclose(cur[sat], closed["i_sat"] * (1 - np.exp(-t[sat] / closed["tau_s"])), rtol=1e-4, atol=1e-7)
+    assert antenna_numbers["start_saturated"] < antenna_numbers["start_settled"] < 1e-4
+
+
+def test_antenna_panel_rate_is_the_sum_of_the_planar_chain(studies):
+    """The motion stays in the x-z plane (every hinge and bending axis is y), so panel 2's
+    absolute rate about y is the bus's body rate about y plus the relative rates of panel
+    1's bending hinges and of hinge2; torsion and out-of-plane bending stay zero."""
+    cmp = studies["antenna"]
+    model = cmp.model
+    assert rate_bodies(model) == [("hinge2", "panel2")]
+    bending = [lk.joint.name for lk in model.tree.links if lk.joint.name.startswith("panel1_e")]
+    for run in ("motor", "ideal"):
+        res = getattr(cmp, run)
+        off_plane = [res[f"{j}.qd"] for j in bending if not j.endswith("_by")] + [res["float.wx"], res["float.wz"]]
+        assert np.max(np.abs(off_plane)) < 1e-9
+        chain = res["float.wy"] + res["hinge2.qd"] + sum(res[f"{j}.qd"] for j in bending if j.endswith("_by"))
+        np.testing.assert_allclose(cmp.signal(run, "panel2.w_axis"), chain, rtol=0, atol=1e-12)
+    b = cmp.summary["bodies"]["panel2.w_axis"]
+    w_m, w_i = cmp.signal("motor", "panel2.w_axis"), cmp.signal("ideal", "panel2.w_axis")
+    assert b["correlation"] == pytest.approx(np.corrcoef(w_m, w_i)[0, 1], rel=1e-12)
+    assert b["rms_ratio"] == pytest.approx(np.sqrt(np.mean(w_m**2) / np.mean(w_i**2)), rel=1e-12)
+    assert studies["robot3"].body_rates == {"motor": {}, "ideal": {}}  # fixed base, rigid: joint rates suffice
+    assert list(cmp.summary["joints"]) == ["hinge2"]  # the panels' element joints are not listed
+
+
+def test_body_rate_matches_differentiated_poses(studies):
+    """panel2.w_axis against the animation's poses (an independent path through the
+    kinematics) differentiated along the integrator's q': vee(R^T dR/dt) about y."""
+    from emdyn.animate import PoseEvaluator
+
+    cmp = studies["antenna"]
+    model = cmp.model
+    poses = PoseEvaluator(model)
+    k_body = next(k for k, lk in enumerate(model.tree.links) if lk.body.name == "panel2")
+    nq, h = model.tree.nq, 1e-6
+    w = cmp.signal("motor", "panel2.w_axis")
+    for k in (1, 77, 400, 1333, 2000):
+        q, qd = cmp.motor.x[k, :nq], cmp.motor.xd[k, :nq]
+        R0 = poses(q)[k_body][0]
+        dR = (poses(q + h * qd)[k_body][0] - poses(q - h * qd)[k_body][0]) / (2 * h)
+        skew = R0.T @ dR
+        assert skew[0, 2] == pytest.approx(w[k], abs=1e-6 * max(1.0, abs(w[k])))
+
+
+def test_antenna_animation_poses_and_shapes():
+    from emdyn.animate import PoseEvaluator, shape_faces
+
+    model = emdyn.load(SPECS / "antenna.yaml")
+    poses = PoseEvaluator(model)
+    rng = np.random.default_rng(3)
+    q = model.default_x0()[:model.tree.nq] + rng.normal(scale=0.05, size=model.tree.nq)
+    q[3:7] /= np.linalg.norm(q[3:7])
+    ps = poses(q)
+    fk = model.forward_kinematics(q)
+    links = model.tree.links
+    for marker in ("tip", "p1_tip"):
+        k = next(i for i, lk in enumerate(links) if marker in [m.name for m in lk.body.markers])
+        pos = next(m.position for m in links[k].body.markers if m.name == marker)
+        R, o = ps[k]
+        np.testing.assert_allclose(R @ np.asarray(pos) + o, fk[marker], atol=1e-12)
+    shaped = [k for k, lk in enumerate(links) if lk.body.shape is not None]
+    assert len(shaped) == 1 + 2 * 10  # the bus and every lumped mass of both panels
+    assert all(len(shape_faces(links[k].body.shape)) == 6 for k in shaped)
+    # undeformed, the boxes of each panel span its 1840 x 640 x 100 mm from its hinge
+    ps = poses(model.default_x0()[:model.tree.nq])
+    for name, x0 in (("panel1", 0.6), ("panel2", 0.6 + 1.84)):
+        pts = np.hstack([ps[k][0] @ f.T + ps[k][1][:, None] for k in shaped if links[k].body.name.startswith(name)
+                         for f in shape_faces(links[k].body.shape)])
+        np.testing.assert_allclose(pts.min(axis=1), [x0, -0.32, -0.05], atol=1e-12)
+        np.testing.assert_allclose(pts.max(axis=1), [x0 + 1.84, 0.32, 0.05], atol=1e-12)
+
+
+def test_compare_cli_antenna(studies, tmp_path, capsys):
+    """`emdyn compare specs/antenna.yaml` from the command line (libraries cached by the
+    session's studies): files, the derived body rate in the CSV and the summary."""
+    from emdyn.cli import main
+
+    out = tmp_path / "ant"
+    assert main(["compare", str(SPECS / "antenna.yaml"), "--t-end", "0.2", "--dt", "0.01", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "antenna: motor vs ideal torque, t = 0 .. 0.2 s" in printed
+    assert "panel2.w_axis (absolute, about the joint axis)" in printed
+    assert "limits reached: m2: m2.amplifier 340 V reached the 340 V bus" in printed
+    assert {p.name for p in out.iterdir()} == set(FILES.values()) | set(FIGURES.values())
+    header = (out / FILES["csv"]).read_text().splitlines()[0].split(",")
+    assert "motor.panel2.w_axis" in header and "ideal.panel2.w_axis" in header
+    data = np.loadtxt(out / FILES["csv"], delimiter=",", skiprows=1)
+    full = studies["antenna"]
+    k = 20  # t = 0.1 s on both grids
+    assert data[10, 0] == pytest.approx(full.motor.t[k])
+    assert data[10, header.index("motor.panel2.w_axis")] == pytest.approx(full.signal("motor", "panel2.w_axis")[k],
+                                                                           rel=1e-5, abs=1e-8)
