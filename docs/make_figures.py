@@ -11,7 +11,7 @@ cannot drift from the code.
 
 The antenna study (seed §5, Fig. 5-7) runs 10 s (five periods of its 15 cos(pi t) V
 input) with a 5 ms output spacing (50 samples per period of the panels' 4 Hz mode; the
-CSV of ``emdyn compare`` stays near 30 MB) and adds :func:`antenna_numbers`, with a
+CSV of ``emdyn compare`` is about 12 MB) and adds :func:`antenna_numbers`, with a
 fine-grid run of the first 0.3 ms (:func:`startup`) for the driver's start transient.
 """
 
@@ -41,6 +41,8 @@ LOW_BUS = 150.0
 #: The antenna study's horizon [s] and output spacing [s] (see the module docstring).
 ANTENNA_T_END = 10.0
 ANTENNA_DT = 5e-3
+#: Period [s] of the antenna's input 15 cos(pi t) V.
+ANTENNA_PERIOD = 2.0
 #: Fine grid of the antenna's start transient: span [s] and samples.
 STARTUP_SPAN = 3e-4
 STARTUP_SAMPLES = 601
@@ -198,7 +200,7 @@ def antenna_numbers(cmp) -> dict:
     from emdyn.compare import SATURATION_WIDTHS
 
     t, s = cmp.motor.t, cmp.summary
-    period = 2.0  # of 15 cos(pi t)
+    period = ANTENNA_PERIOD
     t_end = float(t[-1])
     diff = cmp.motor["m2.torque"] - cmp.ideal["m2.torque"]
     out = {"command_peak": s["motors"]["m2"]["torque"]["command_peak"]}
