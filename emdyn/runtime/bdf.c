@@ -594,7 +594,10 @@ static try_result newton_setup(bdf_work *w, double t)
     w->jac_ok = 0;
     if (call_newton(w, t, w->ypred, w->yppred, w->c.cj, w->J)) return TRY_JAC_FAIL;
     w->st->factorizations++;
-    col = lu_factor(w->n, w->J, w->piv);
+    if (w->prob->lsetup)
+        col = w->prob->lsetup(w->prob->user, w->J) ? 1 : 0;
+    else
+        col = lu_factor(w->n, w->J, w->piv);
     if (col) {
         w->singular_col = col - 1;
         return TRY_SINGULAR;
@@ -632,7 +635,10 @@ static try_result newton_iterate(bdf_work *w, double t)
         have_res = 0;
         w->st->newton_iters++;
         for (i = 0; i < n; i++) w->delta[i] = -w->res[i];
-        lu_solve(n, w->J, w->piv, w->delta);
+        if (w->prob->lsolve)
+            w->prob->lsolve(w->prob->user, w->delta);
+        else
+            lu_solve(n, w->J, w->piv, w->delta);
         for (i = 0; i < n; i++) {
             double dl = scale * w->delta[i];
             w->delta[i] = dl;

@@ -157,6 +157,13 @@ typedef struct {
      * |F_i| <= constraint_tol on them, so constraints hold to that tolerance
      * rather than to the Newton tolerance (~rtol).  NULL: none. */
     const int *constraint_rows;
+    /* Optional structured linear solver for the Newton matrix, replacing the dense
+     * LU (both NULL: dense LU with partial pivoting).  lsetup factors the n x n
+     * column-major J, which it may overwrite (nonzero return: singular); lsolve
+     * overwrites b with J^-1 b.  The consistent initialisation always uses the
+     * dense LU on its own matrix. */
+    int (*lsetup)(void *user, double *J);
+    void (*lsolve)(void *user, double *b);
 } bdf_problem;
 
 typedef struct {

@@ -71,6 +71,13 @@ typedef struct {
      * then leave out the mechanism's ID(q, v, a) = rows nq..nq+nv-1 with a = xd[nq..],
      * which the runtime adds from rbd.c, with dID/dq, dID/dv + cj M in the Newton matrix. */
     const rbd_model *rbd;
+    /* Structured Newton solve (n_qblocks = 0: dense LU).  Rows 0..nq-1 of F are the
+     * kinematic rows q' - G(q) v; each joint's block couples only its own q and v:
+     * qblock[4k..4k+3] = q start, q size, v start, v size of joint k (indices into x).
+     * The runtime eliminates q block by block and factors the (nx - nq) Schur
+     * complement: for the antenna 63 instead of 125 unknowns, ~8x less LU work. */
+    int nq, n_qblocks;
+    const int *qblock;
 } emdyn_model;
 
 #ifdef __cplusplus

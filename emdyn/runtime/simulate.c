@@ -20,6 +20,10 @@
 #include <string.h>
 #include <time.h>
 
+/* Models with at least this many position coordinates use the structured Newton solve
+ * (below it the dense LU is as fast and simpler). */
+#define STRUCTURED_MIN_NQ 1
+
 /* Largest number of CasADi function arguments used (t, x, xd, p, u, cj). */
 #define N_ARGS 6
 
@@ -39,6 +43,10 @@ typedef struct {
     double *mon_hist;   /* per loop: t and ratio at the two previous accepted steps */
     double *rbd_work;   /* kernel backend: rbd.c workspace, tau, dID/dq, dID/dv, M */
     double *rbd_tau, *rbd_dq, *rbd_dv, *rbd_M;
+    /* structured Newton solve: per q block the LU of J_qq and Z = J_qq^-1 J_qv; the
+     * rows of the rest against q, J_rq (nr x nq); the Schur complement S (nr x nr) */
+    double *ls_block, *ls_Z, *ls_Jrq, *ls_S, *ls_y;
+    int *ls_piv, *ls_bpiv;
     int n_hist;
     double *proj;       /* output projection: phi, A, jcv, B */
     double *rhs;
@@ -248,6 +256,116 @@ static int newton_into(sim_ctx *c, const emdyn_function *f, double t, const doub
     return 0;
 }
 
+/* ---- structured Newton solve (emdyn_model.qblock) ---------------------------------- */
+#define QBLOCK_MAX 7 /* a free joint's q */
+
+/* Column-major n x n matrix entry. */
+#define AT(A, n, i, j) ((A)[(size_t)(i) + (size_t)(j) * (size_t)(n)])
+
+static int ls_setup(void *user, double *J)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    const emdyn_model *m = c->m;
+    const int n = m->nx, nq = m->nq, nr = n - nq;
+    int b, i, j, k;
+    double *blk = c->ls_block, *Z = c->ls_Z;
+    /* the kinematic rows must couple a joint's q only with its own q and v */
+    for (b = 0; b < m->n_qblocks; ++b) {
+        const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
+        const int v0 = m->qblock[4 * b + 2], nvb = m->qblock[4 * b + 3];
+        for (i = q0; i < q0 + nqb; ++i)
+            for (j = 0; j < n; ++j) {
+                int inside = (j >= q0 && j < q0 + nqb) || (j >= v0 && j < v0 + nvb);
+                if (!inside && AT(J, n, i, j) != 0.0) return 1; /* not the expected structure */
+            }
+    }
+    /* per block: factor J_qq, Z_b = J_qq^-1 J_qv (nqb x nvb), kept block after block */
+    for (b = 0, k = 0; b < m->n_qblocks; ++b) {
+        const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
+        const int v0 = m->qblock[4 * b + 2], nvb = m->qblock[4 * b + 3];
+        double *A = blk + QBLOCK_MAX * QBLOCK_MAX * b, *Zb = Z + k;
+        for (j = 0; j < nqb; ++j)
+            for (i = 0; i < nqb; ++i) A[i + j * nqb] = AT(J, n, q0 + i, q0 + j);
+        if (bdf_lu_factor(nqb, A, c->ls_bpiv + QBLOCK_MAX * b)) return 1;
+        for (j = 0; j < nvb; ++j) {
+            for (i = 0; i < nqb; ++i) Zb[i + j * nqb] = AT(J, n, q0 + i, v0 + j);
+            bdf_lu_solve(nqb, A, c->ls_bpiv + QBLOCK_MAX * b, Zb + j * nqb);
+        }
+        k += nqb * nvb;
+    }
+    /* S = J_rr - J_rq Z, rows and columns of the rest (x[nq..]) */
+    for (j = 0; j < nr; ++j)
+        for (i = 0; i < nr; ++i) AT(c->ls_S, nr, i, j) = AT(J, n, nq + i, nq + j);
+    for (j = 0; j < nq; ++j)
+        for (i = 0; i < nr; ++i) AT(c->ls_Jrq, nr, i, j) = AT(J, n, nq + i, j);
+    for (b = 0, k = 0; b < m->n_qblocks; ++b) {
+        const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
+        const int v0 = m->qblock[4 * b + 2], nvb = m->qblock[4 * b + 3];
+        const double *Zb = Z + k;
+        int a, r;
+        for (j = 0; j < nvb; ++j)
+            for (a = 0; a < nqb; ++a) {
+                double z = Zb[a + j * nqb];
+                const double *col = c->ls_Jrq + (size_t)(q0 + a) * (size_t)nr;
+                double *s = c->ls_S + (size_t)(v0 + j - nq) * (size_t)nr;
+                if (z == 0.0) continue;
+                for (r = 0; r < nr; ++r) s[r] -= col[r] * z;
+            }
+        k += nqb * nvb;
+    }
+    return bdf_lu_factor(nr, c->ls_S, c->ls_piv) ? 1 : 0;
+}
+
+static void ls_solve(void *user, double *x)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    const emdyn_model *m = c->m;
+    const int n = m->nx, nq = m->nq, nr = n - nq;
+    double *y = c->ls_y, *xr = x + nq;
+    int b, i, j, k;
+    /* y = J_qq^-1 b_q block by block */
+    for (b = 0; b < m->n_qblocks; ++b) {
+        const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
+        for (i = 0; i < nqb; ++i) y[q0 + i] = x[q0 + i];
+        bdf_lu_solve(nqb, c->ls_block + QBLOCK_MAX * QBLOCK_MAX * b, c->ls_bpiv + QBLOCK_MAX * b, y + q0);
+    }
+    /* S x_r = b_r - J_rq y */
+    for (j = 0; j < nq; ++j) {
+        const double yj = y[j], *col = c->ls_Jrq + (size_t)j * (size_t)nr;
+        if (yj == 0.0) continue;
+        for (i = 0; i < nr; ++i) xr[i] -= col[i] * yj;
+    }
+    bdf_lu_solve(nr, c->ls_S, c->ls_piv, xr);
+    /* x_q = y - Z x_v */
+    for (b = 0, k = 0; b < m->n_qblocks; ++b) {
+        const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
+        const int v0 = m->qblock[4 * b + 2], nvb = m->qblock[4 * b + 3];
+        const double *Zb = c->ls_Z + k;
+        for (i = 0; i < nqb; ++i) {
+            double s = y[q0 + i];
+            for (j = 0; j < nvb; ++j) s -= Zb[i + j * nqb] * x[v0 + j];
+            x[q0 + i] = s;
+        }
+        k += nqb * nvb;
+    }
+}
+
+static int ls_alloc(sim_ctx *c)
+{
+    const emdyn_model *m = c->m;
+    const size_t n = (size_t)m->nx, nq = (size_t)m->nq, nr = n - nq, nb = (size_t)m->n_qblocks;
+    size_t nz = 0, b;
+    for (b = 0; b < nb; ++b) nz += (size_t)(m->qblock[4 * b + 1] * m->qblock[4 * b + 3]);
+    c->ls_block = (double *)calloc(nb * QBLOCK_MAX * QBLOCK_MAX + 1, sizeof(double));
+    c->ls_Z = (double *)calloc(nz + 1, sizeof(double));
+    c->ls_Jrq = (double *)calloc(nr * nq + 1, sizeof(double));
+    c->ls_S = (double *)calloc(nr * nr + 1, sizeof(double));
+    c->ls_y = (double *)calloc(nq + 1, sizeof(double));
+    c->ls_piv = (int *)calloc(nr + 1, sizeof(int));
+    c->ls_bpiv = (int *)calloc(nb * QBLOCK_MAX + 1, sizeof(int));
+    return c->ls_block && c->ls_Z && c->ls_Jrq && c->ls_S && c->ls_y && c->ls_piv && c->ls_bpiv ? 0 : 1;
+}
+
 static void cb_segment(void *user, double t_begin, double t_end)
 {
     sim_ctx *c = (sim_ctx *)user;
@@ -311,6 +429,7 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
         c->rbd_dv = c->rbd_dq + nv * nq;
         c->rbd_M = c->rbd_dv + nv * nv;
     }
+    if (m->n_qblocks > 0 && ls_alloc(c)) return BDF_NO_MEMORY;
     c->mon_hist = (double *)calloc((size_t)(4 * m->n_monitor + 1), sizeof(double));
     c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
     c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
@@ -327,6 +446,13 @@ static void ctx_free(sim_ctx *c)
     free(c->mon);
     free(c->mon_hist);
     free(c->rbd_work);
+    free(c->ls_block);
+    free(c->ls_Z);
+    free(c->ls_Jrq);
+    free(c->ls_S);
+    free(c->ls_y);
+    free(c->ls_piv);
+    free(c->ls_bpiv);
     free(c->proj);
     free(c->rhs);
     free(c->piv);
@@ -423,6 +549,11 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     prob.init_newton = cb_init_newton;
     prob.monitor = m->n_monitor > 0 ? cb_monitor : NULL;
     prob.index2 = m->index2;
+    /* the structured solve pays off once the q block is a real share of the matrix */
+    if (m->n_qblocks > 0 && m->nq >= STRUCTURED_MIN_NQ) {
+        prob.lsetup = ls_setup;
+        prob.lsolve = ls_solve;
+    }
     prob.constraint_rows = m->constraint_rows;
     prob.residual = cb_residual;
     prob.newton = cb_newton;

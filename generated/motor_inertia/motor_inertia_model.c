@@ -18,6 +18,7 @@ static const int index2[3] = {0, 0, 0};
 static const int constraint_rows[3] = {0, 0, 0};
 static const int dep_q[1] = {0};
 static const int dep_v[1] = {0};
+static const int qblock[4] = {0, 1, 1, 1};
 static const double input_0_times[2] = {-1.0, 0.0};
 static const double input_0_values[2] = {0.0, 24.0};
 static const emdyn_signal input_0 = {0, 0, 2, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -39,5 +40,6 @@ const emdyn_model emdyn_motor_inertia_model = {
     index2, constraint_rows,
     {0, 0, 0},
     0, dep_q, dep_v,
-    0
+    0,
+    1, 1, qblock
 };

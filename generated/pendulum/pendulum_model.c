@@ -18,6 +18,7 @@ static const int index2[3] = {0, 0, 0};
 static const int constraint_rows[3] = {0, 0, 0};
 static const int dep_q[1] = {0};
 static const int dep_v[1] = {0};
+static const int qblock[4] = {0, 1, 1, 1};
 static const int input_0_ops[14] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 8, 4};
 static const double input_0_consts[4] = {20.0, 2.0, 3.141592653589793, 0.5};
 static const emdyn_signal input_0 = {1, 0, 0, 0, 0, 14, input_0_ops, input_0_consts, 6};
@@ -39,5 +40,6 @@ const emdyn_model emdyn_pendulum_model = {
     index2, constraint_rows,
     {0, 0, 0},
     0, dep_q, dep_v,
-    0
+    0,
+    1, 1, qblock
 };

@@ -18,6 +18,7 @@ static const int index2[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
 static const int constraint_rows[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
 static const int dep_q[1] = {0};
 static const int dep_v[1] = {0};
+static const int qblock[12] = {0, 1, 3, 1, 1, 1, 4, 1, 2, 1, 5, 1};
 static const double input_0_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_0_values[4] = {0.0, 0.06250156253906347, -0.06250156253906347, 0.0};
 static const emdyn_signal input_0 = {0, 0, 4, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -45,5 +46,6 @@ const emdyn_model emdyn_robot3_nogravity_model = {
     index2, constraint_rows,
     {0, 0, 0},
     0, dep_q, dep_v,
-    0
+    0,
+    3, 3, qblock
 };

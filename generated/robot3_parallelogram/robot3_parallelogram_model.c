@@ -18,6 +18,7 @@ static const int index2[17] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1
 static const int constraint_rows[17] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1};
 static const int dep_q[2] = {2, 4};
 static const int dep_v[2] = {7, 9};
+static const int qblock[1] = {0};
 static const double input_0_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_0_values[4] = {0.0, 0.06250156253906347, -0.06250156253906347, 0.0};
 static const emdyn_signal input_0 = {0, 0, 4, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -45,5 +46,6 @@ const emdyn_model emdyn_robot3_parallelogram_model = {
     index2, constraint_rows,
     {emdyn_robot3_parallelogram_project, emdyn_robot3_parallelogram_project_work, emdyn_robot3_parallelogram_project_sparsity_out},
     2, dep_q, dep_v,
-    0
+    0,
+    5, 0, qblock
 };

@@ -18,6 +18,7 @@ static const int index2[11] = {0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1};
 static const int constraint_rows[11] = {0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1};
 static const int dep_q[2] = {1, 2};
 static const int dep_v[2] = {4, 5};
+static const int qblock[1] = {0};
 static const double input_0_times[2] = {-1.0, 0.0};
 static const double input_0_values[2] = {0.0, 12.0};
 static const emdyn_signal input_0 = {0, 0, 2, input_0_times, input_0_values, 0, 0, 0, 0};
@@ -39,5 +40,6 @@ const emdyn_model emdyn_slider_crank_model = {
     index2, constraint_rows,
     {emdyn_slider_crank_project, emdyn_slider_crank_project_work, emdyn_slider_crank_project_sparsity_out},
     2, dep_q, dep_v,
-    0
+    0,
+    3, 0, qblock
 };
