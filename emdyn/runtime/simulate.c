@@ -47,6 +47,8 @@ typedef struct {
      * rows of the rest against q, J_rq (nr x nq); the Schur complement S (nr x nr) */
     double *ls_block, *ls_Z, *ls_Jrq, *ls_S, *ls_y;
     int *ls_piv, *ls_bpiv;
+    int ls_dense;       /* 1: this factorisation fell back to the dense LU (J kept in place) */
+    double *ls_J;       /* the dense factors then */
     int n_hist;
     double *proj;       /* output projection: phi, A, jcv, B */
     double *rhs;
@@ -269,15 +271,24 @@ static int ls_setup(void *user, double *J)
     const int n = m->nx, nq = m->nq, nr = n - nq;
     int b, i, j, k;
     double *blk = c->ls_block, *Z = c->ls_Z;
-    /* the kinematic rows must couple a joint's q only with its own q and v */
-    for (b = 0; b < m->n_qblocks; ++b) {
+    /* the kinematic rows must couple a joint's q only with its own q and v; if they do
+     * not (they always should), fall back to the dense LU rather than fail */
+    c->ls_dense = 0;
+    for (b = 0; b < m->n_qblocks && !c->ls_dense; ++b) {
         const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
         const int v0 = m->qblock[4 * b + 2], nvb = m->qblock[4 * b + 3];
-        for (i = q0; i < q0 + nqb; ++i)
+        for (i = q0; i < q0 + nqb && !c->ls_dense; ++i)
             for (j = 0; j < n; ++j) {
                 int inside = (j >= q0 && j < q0 + nqb) || (j >= v0 && j < v0 + nvb);
-                if (!inside && AT(J, n, i, j) != 0.0) return 1; /* not the expected structure */
+                if (!inside && AT(J, n, i, j) != 0.0) {
+                    c->ls_dense = 1;
+                    break;
+                }
             }
+    }
+    if (c->ls_dense) {
+        c->ls_J = J;
+        return bdf_lu_factor(n, J, c->ls_piv) ? 1 : 0;
     }
     /* per block: factor J_qq, Z_b = J_qq^-1 J_qv (nqb x nvb), kept block after block */
     for (b = 0, k = 0; b < m->n_qblocks; ++b) {
@@ -323,6 +334,10 @@ static void ls_solve(void *user, double *x)
     const int n = m->nx, nq = m->nq, nr = n - nq;
     double *y = c->ls_y, *xr = x + nq;
     int b, i, j, k;
+    if (c->ls_dense) {
+        bdf_lu_solve(n, c->ls_J, c->ls_piv, x);
+        return;
+    }
     /* y = J_qq^-1 b_q block by block */
     for (b = 0; b < m->n_qblocks; ++b) {
         const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
@@ -361,7 +376,7 @@ static int ls_alloc(sim_ctx *c)
     c->ls_Jrq = (double *)calloc(nr * nq + 1, sizeof(double));
     c->ls_S = (double *)calloc(nr * nr + 1, sizeof(double));
     c->ls_y = (double *)calloc(nq + 1, sizeof(double));
-    c->ls_piv = (int *)calloc(nr + 1, sizeof(int));
+    c->ls_piv = (int *)calloc(n + 1, sizeof(int)); /* n: the dense fallback uses it too */
     c->ls_bpiv = (int *)calloc(nb * QBLOCK_MAX + 1, sizeof(int));
     return c->ls_block && c->ls_Z && c->ls_Jrq && c->ls_S && c->ls_y && c->ls_piv && c->ls_bpiv ? 0 : 1;
 }
