@@ -360,6 +360,8 @@ def render(args, meta, forms, ref_diff, head, points, compile_s, reps, head_reps
           + "; ".join(f"{n}: {head[n].counts.get('reported_position', float('nan')):.1e} m, "
                       f"{head[n].counts.get('reported_velocity', float('nan')):.1e} m/s"
                       for n in (emdyn_name(f) for f in FORMS) if head[n].error is not None) + ".", ""]
+    per_step = [f"{n} {pt.counts['f_evals'] / pt.counts['steps']:.1f}" for n, pt in head.items() if pt.error is not None]
+    L += [f"Residual evaluations per step at rtol {RTOL_HEADLINE:g}: " + ", ".join(per_step) + ".", ""]
     # equal accuracy, from the sweep
     target = next((p.error for p in points[BASE] if p.rtol == RTOL_HEADLINE), None)
     if target is not None:

@@ -151,7 +151,7 @@ def worker(args) -> int:
     files = {k: len(v.encode()) for k, v in gen.files.items()}
     _emit({"phase": "generated", "gen_s": gen_s, "files": files})
     if model.backend == "kernel":
-        _emit({"phase": "per_function", "bytes": per_function_bytes(model)})
+        _emit({"phase": "per_function", **per_function_bytes(model)})
     # The runtime library is built first on its own, so that the CPU time of each gcc run
     # (getrusage of the children) can be told apart; compile() then finds it in the cache.
     # CPU seconds barely move with the machine's load, wall seconds do.
@@ -193,17 +193,23 @@ def worker(args) -> int:
 
 
 def per_function_bytes(model) -> dict:
-    """Bytes of CasADi C of each generated function alone (kernel backend's three)."""
+    """Bytes of CasADi C of each generated function alone (the kernel backend's three), and
+    the CPU seconds of gcc compiling each alone with the model's flags."""
     import casadi as ca
+    from emdyn.codegen.compiler import DEFAULT_FLAGS
 
-    out = {}
+    sizes, cpu = {}, {}
     for name, fn in model.functions_named("bench_", ("residual_rest", "newton_rest", "outputs")).items():
         with tempfile.TemporaryDirectory() as d:
             cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long int"})
             cg.add(fn)
             cg.generate(d + os.sep)
-            out[name] = (Path(d) / f"{name}.c").stat().st_size
-    return out
+            src = Path(d) / f"{name}.c"
+            sizes[name] = src.stat().st_size
+            before = _children_cpu()
+            subprocess.run(["cc", *DEFAULT_FLAGS, str(src), "-lm", "-o", str(Path(d) / f"lib{name}.so")], check=True)
+            cpu[name] = _children_cpu() - before
+    return {"bytes": sizes, "gcc_cpu": cpu}
 
 
 def newton_cost(model, sim, t_end, t_eval, tmp: Path) -> dict:
@@ -371,10 +377,19 @@ def render(args, meta, recs: list, skipped: dict) -> str:
                  f"{_median(b['cold_s']):.2f} |")
     for (name, be), why in skipped.items():
         L.append(f"| {name} | {be} | — | — | — | not attempted: {why} | — | — | — |")
-    L += ["", "Generated C: the model's `.c` files (CasADi functions + descriptor). Kernel backend, bytes per "
-          "function (each generated alone): " + "; ".join(
-              f"{r['case_label']}: " + ", ".join(f"{k} {_kb(v)} kB" for k, v in r["per_function"]["bytes"].items())
-              for r in recs if "per_function" in r) + ".", ""]
+    L += ["", "Generated C: the model's `.c` files (CasADi functions + descriptor).", ""]
+    per = [r for r in recs if "per_function" in r]
+    if per:
+        L += ["With the kernel backend most of the generated C, and most of gcc's time, is the `outputs` function "
+              "(named signals, energies, marker positions; evaluated only at output times, not during the "
+              "integration). Each function generated and compiled alone (model flags):", "",
+              "| case | " + " | ".join(f"{k} [kB / gcc CPU s]" for k in per[0]["per_function"]["bytes"]) + " |",
+              "|---|" + "---:|" * len(per[0]["per_function"]["bytes"])]
+        for r in per:
+            pf = r["per_function"]
+            L.append(f"| {r['case_label']} | " + " | ".join(f"{_kb(pf['bytes'][k])} / {pf['gcc_cpu'][k]:.2f}"
+                                                          for k in pf["bytes"]) + " |")
+        L.append("")
     # simulate
     L += ["### Simulate", "", "| case | backend | rtol / atol | wall median / min [ms] | C integration [ms] | "
           "real-time factor (median / best) | steps | residual evals | Newton evals | factorizations | "
