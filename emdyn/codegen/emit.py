@@ -23,7 +23,6 @@ from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string
 from emdyn.electrical.signals import to_c
 
 CASADI_OPTIONS = {"with_header": True, "casadi_int": "long long int", "casadi_real": "double"}
-FUNCTIONS = ("residual", "newton", "outputs")
 LOOP_FUNCTIONS = ("init_residual", "init_newton", "monitor", "project")
 #: A loop's singularity ratio det(J J^T)/det(J0 J0^T) below this stops the run: the
 #: constraint Jacobian has lost rank to ~1e-3 of its start (dead or change point).
@@ -65,17 +64,40 @@ def generate(model) -> GeneratedModel:
     """Emit the C of ``model`` (an :class:`emdyn.model.Model`)."""
     name = c_identifier(model.name)
     prefix = model_prefix(model.name)
-    which = (("residual_rest", "newton_rest", "outputs") if model.backend == "kernel" else FUNCTIONS) \
+    which = (("residual_rest", "newton_rest") if model.backend == "kernel" else ("residual", "newton")) \
         + (LOOP_FUNCTIONS if model.has_loops else ())
-    fns = model.functions_named(prefix, which)
-    cg = ca.CodeGenerator(f"{name}_functions", CASADI_OPTIONS)
-    for fname in which:
-        cg.add(fns[fname])
-    with tempfile.TemporaryDirectory() as tmp:
-        cg.generate(tmp + "/")
-        files = {p.name: p.read_text() for p in sorted(Path(tmp).iterdir())}
+    fns = model.functions_named(prefix, which + ("outputs",))
+    files = _casadi_files(f"{name}_functions", [fns[f] for f in which])
+    # The named outputs are evaluated once per output time, not per step, yet they are
+    # most of the C of a large model (the antenna: 412 of 538 kB; at n = 100 links 7.8 s
+    # of gcc): their own file, compiled without optimisation (antenna: 1.4 s against
+    # 9.6 s at -Os).
+    out_files = _casadi_files(f"{name}_outputs", [fns["outputs"]])
+    out_c = f"{name}_outputs.c"
+    out_files[out_c] = UNOPTIMIZED_PRAGMA + out_files[out_c]
+    files.update(out_files)
     files[f"{name}_model.c"] = _descriptor(model, name, prefix)
     return GeneratedModel(model.name, prefix, files)
+
+
+def _casadi_files(basename: str, functions) -> dict:
+    """CasADi C and header of ``functions`` as {file name: text}."""
+    cg = ca.CodeGenerator(basename, CASADI_OPTIONS)
+    for f in functions:
+        cg.add(f)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg.generate(tmp + "/")
+        return {p.name: p.read_text() for p in sorted(Path(tmp).iterdir())}
+
+
+#: Compile the file it heads without optimisation, whatever the command line says.
+UNOPTIMIZED_PRAGMA = """/* emdyn: outputs are evaluated at output times only; compile them unoptimised */
+#if defined(__clang__)
+#pragma clang optimize off
+#elif defined(__GNUC__)
+#pragma GCC optimize ("O0")
+#endif
+"""
 
 
 def write(generated: GeneratedModel, directory) -> list:
@@ -115,6 +137,7 @@ def _descriptor(model, name: str, prefix: str) -> str:
         "#include <math.h>",
         '#include "emdyn_model.h"',
         f'#include "{name}_functions.h"',
+        f'#include "{name}_outputs.h"',
         "",
         _names("state_names", model.state_names),
         _names("output_names", model.output_names),

@@ -35,14 +35,12 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
-#define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
-#define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -85,9 +83,8 @@ static const casadi_int casadi_s3[77] =
   10, 2, 3, 4, 5, 9, 10, 3,
   6, 3, 4, 5, 3, 4, 5, 0,
   1, 2, 0, 1, 2};
-static const casadi_int casadi_s4[3] = {28, 1, 1};
-static const casadi_int casadi_s5[3] = {2, 1, 1};
-static const casadi_int casadi_s6[3] = {2, 2, 1};
+static const casadi_int casadi_s4[3] = {2, 1, 1};
+static const casadi_int casadi_s5[3] = {2, 2, 1};
 
 /* emdyn_fourbar_residual:(t,x[11],xd[11],p[68],u)->(F[11]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -3408,616 +3405,8 @@ CASADI_SYMBOL_EXPORT int emdyn_fourbar_newton_work_bytes(casadi_int *sz_arg, cas
   return 0;
 }
 
-/* emdyn_fourbar_outputs:(t,x[11],xd[11],p[68],u)->(y[28]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58;
-  a00=arg[1]? arg[1][0] : 0;
-  if (res[0]!=0) res[0][0]=a00;
-  a01=arg[1]? arg[1][3] : 0;
-  if (res[0]!=0) res[0][1]=a01;
-  a02=arg[3]? arg[3][59] : 0;
-  a03=arg[3]? arg[3][52] : 0;
-  a04=(a02*a03);
-  a05=arg[1]? arg[1][6] : 0;
-  a04=(a04*a05);
-  a06=arg[3]? arg[3][56] : 0;
-  a07=(a02*a01);
-  a06=(a06*a07);
-  a08=arg[3]? arg[3][57] : 0;
-  a09=arg[3]? arg[3][58] : 0;
-  a09=(a07/a09);
-  a09=tanh(a09);
-  a08=(a08*a09);
-  a06=(a06+a08);
-  a08=(a02*a06);
-  a08=(a04-a08);
-  a02=casadi_sq(a02);
-  a09=arg[3]? arg[3][55] : 0;
-  a02=(a02*a09);
-  a10=arg[2]? arg[2][3] : 0;
-  a02=(a02*a10);
-  a08=(a08-a02);
-  if (res[0]!=0) res[0][2]=a08;
-  a02=arg[1]? arg[1][1] : 0;
-  if (res[0]!=0) res[0][3]=a02;
-  a10=arg[1]? arg[1][4] : 0;
-  if (res[0]!=0) res[0][4]=a10;
-  a11=0.;
-  if (res[0]!=0) res[0][5]=a11;
-  a12=arg[1]? arg[1][2] : 0;
-  if (res[0]!=0) res[0][6]=a12;
-  a13=arg[1]? arg[1][5] : 0;
-  if (res[0]!=0) res[0][7]=a13;
-  if (res[0]!=0) res[0][8]=a11;
-  if (res[0]!=0) res[0][9]=a05;
-  a11=arg[4]? arg[4][0] : 0;
-  if (res[0]!=0) res[0][10]=a11;
-  if (res[0]!=0) res[0][11]=a11;
-  if (res[0]!=0) res[0][12]=a04;
-  if (res[0]!=0) res[0][13]=a08;
-  a11=(a11*a05);
-  if (res[0]!=0) res[0][14]=a11;
-  a11=arg[3]? arg[3][53] : 0;
-  a08=casadi_sq(a05);
-  a11=(a11*a08);
-  if (res[0]!=0) res[0][15]=a11;
-  a06=(a06*a07);
-  if (res[0]!=0) res[0][16]=a06;
-  a06=arg[3]? arg[3][51] : 0;
-  a06=(a06-a03);
-  a06=(a06*a07);
-  a06=(a06*a05);
-  if (res[0]!=0) res[0][17]=a06;
-  a06=arg[3]? arg[3][13] : 0;
-  a03=1.;
-  a11=cos(a00);
-  a11=(a03-a11);
-  a08=(a03-a11);
-  a04=arg[3]? arg[3][16] : 0;
-  a14=(a08*a04);
-  a15=sin(a00);
-  a16=arg[3]? arg[3][17] : 0;
-  a17=(a15*a16);
-  a14=(a14-a17);
-  a06=(a06-a14);
-  a14=arg[3]? arg[3][29] : 0;
-  a17=cos(a02);
-  a17=(a03-a17);
-  a18=(a03-a17);
-  a19=arg[3]? arg[3][32] : 0;
-  a20=(a18*a19);
-  a21=sin(a02);
-  a22=arg[3]? arg[3][33] : 0;
-  a23=(a21*a22);
-  a20=(a20-a23);
-  a14=(a14-a20);
-  a20=(a08*a14);
-  a23=arg[3]? arg[3][30] : 0;
-  a24=(a21*a19);
-  a17=(a03-a17);
-  a25=(a17*a22);
-  a24=(a24+a25);
-  a23=(a23-a24);
-  a24=(a15*a23);
-  a20=(a20-a24);
-  a20=(a06+a20);
-  a24=(a08*a18);
-  a25=(a15*a21);
-  a24=(a24-a25);
-  a25=arg[3]? arg[3][45] : 0;
-  a26=cos(a12);
-  a26=(a03-a26);
-  a27=(a03-a26);
-  a28=arg[3]? arg[3][48] : 0;
-  a29=(a27*a28);
-  a30=sin(a12);
-  a31=arg[3]? arg[3][49] : 0;
-  a32=(a30*a31);
-  a29=(a29-a32);
-  a25=(a25-a29);
-  a29=(a24*a25);
-  a32=(a08*a21);
-  a33=(a15*a17);
-  a32=(a32+a33);
-  a33=arg[3]? arg[3][46] : 0;
-  a34=(a30*a28);
-  a26=(a03-a26);
-  a35=(a26*a31);
-  a34=(a34+a35);
-  a33=(a33-a34);
-  a34=(a32*a33);
-  a29=(a29-a34);
-  a29=(a20+a29);
-  a34=2.9999999999999999e-01;
-  a35=(a24*a27);
-  a36=(a32*a30);
-  a35=(a35-a36);
-  a36=(a34*a35);
-  a36=(a29+a36);
-  if (res[0]!=0) res[0][18]=a36;
-  a36=arg[3]? arg[3][14] : 0;
-  a37=(a15*a04);
-  a03=(a03-a11);
-  a11=(a03*a16);
-  a37=(a37+a11);
-  a36=(a36-a37);
-  a37=(a15*a14);
-  a11=(a03*a23);
-  a37=(a37+a11);
-  a37=(a36+a37);
-  a11=(a15*a18);
-  a38=(a03*a21);
-  a11=(a11+a38);
-  a38=(a11*a25);
-  a39=(a03*a17);
-  a40=(a15*a21);
-  a39=(a39-a40);
-  a40=(a39*a33);
-  a38=(a38+a40);
-  a38=(a37+a38);
-  a40=(a11*a27);
-  a41=(a39*a30);
-  a40=(a40+a41);
-  a34=(a34*a40);
-  a34=(a38+a34);
-  if (res[0]!=0) res[0][19]=a34;
-  a34=arg[3]? arg[3][15] : 0;
-  a41=arg[3]? arg[3][18] : 0;
-  a34=(a34-a41);
-  a41=arg[3]? arg[3][31] : 0;
-  a42=arg[3]? arg[3][34] : 0;
-  a41=(a41-a42);
-  a41=(a34+a41);
-  a42=arg[3]? arg[3][47] : 0;
-  a43=arg[3]? arg[3][50] : 0;
-  a42=(a42-a43);
-  a42=(a41+a42);
-  if (res[0]!=0) res[0][20]=a42;
-  a43=arg[1]? arg[1][7] : 0;
-  if (res[0]!=0) res[0][21]=a43;
-  a43=arg[1]? arg[1][8] : 0;
-  if (res[0]!=0) res[0][22]=a43;
-  a43=arg[3]? arg[3][65] : 0;
-  a44=(a35*a43);
-  a45=(a24*a30);
-  a46=(a32*a26);
-  a45=(a45+a46);
-  a46=arg[3]? arg[3][66] : 0;
-  a47=(a45*a46);
-  a44=(a44-a47);
-  a44=(a29+a44);
-  a47=arg[3]? arg[3][62] : 0;
-  a44=(a44-a47);
-  a44=casadi_sq(a44);
-  a47=(a40*a43);
-  a48=(a39*a26);
-  a49=(a11*a30);
-  a48=(a48-a49);
-  a49=(a48*a46);
-  a47=(a47+a49);
-  a47=(a38+a47);
-  a49=arg[3]? arg[3][63] : 0;
-  a47=(a47-a49);
-  a47=casadi_sq(a47);
-  a44=(a44+a47);
-  a47=arg[3]? arg[3][67] : 0;
-  a47=(a42+a47);
-  a49=arg[3]? arg[3][64] : 0;
-  a47=(a47-a49);
-  a47=casadi_sq(a47);
-  a44=(a44+a47);
-  a44=sqrt(a44);
-  if (res[0]!=0) res[0][23]=a44;
-  a44=sin(a00);
-  a47=(a04*a44);
-  a00=cos(a00);
-  a49=(a16*a00);
-  a47=(a47+a49);
-  a49=(a14*a44);
-  a50=(a23*a00);
-  a49=(a49+a50);
-  a47=(a47-a49);
-  a49=(a18*a44);
-  a50=(a21*a00);
-  a49=(a49+a50);
-  a50=(a25*a49);
-  a51=(a17*a00);
-  a52=(a21*a44);
-  a51=(a51-a52);
-  a52=(a33*a51);
-  a50=(a50+a52);
-  a47=(a47-a50);
-  a50=(a27*a49);
-  a52=(a30*a51);
-  a50=(a50+a52);
-  a50=(a43*a50);
-  a51=(a26*a51);
-  a49=(a30*a49);
-  a51=(a51-a49);
-  a51=(a46*a51);
-  a50=(a50+a51);
-  a47=(a47-a50);
-  a47=(a47*a01);
-  a50=sin(a02);
-  a51=(a19*a50);
-  a02=cos(a02);
-  a49=(a22*a02);
-  a51=(a51+a49);
-  a49=(a08*a51);
-  a52=(a19*a02);
-  a53=(a22*a50);
-  a52=(a52-a53);
-  a53=(a15*a52);
-  a49=(a49+a53);
-  a53=(a08*a50);
-  a54=(a15*a02);
-  a53=(a53+a54);
-  a54=(a25*a53);
-  a55=(a08*a02);
-  a56=(a15*a50);
-  a55=(a55-a56);
-  a56=(a33*a55);
-  a54=(a54+a56);
-  a49=(a49-a54);
-  a54=(a27*a53);
-  a56=(a30*a55);
-  a54=(a54+a56);
-  a54=(a43*a54);
-  a55=(a26*a55);
-  a53=(a30*a53);
-  a55=(a55-a53);
-  a55=(a46*a55);
-  a54=(a54+a55);
-  a49=(a49-a54);
-  a49=(a49*a10);
-  a47=(a47+a49);
-  a49=sin(a12);
-  a54=(a28*a49);
-  a12=cos(a12);
-  a55=(a31*a12);
-  a54=(a54+a55);
-  a55=(a24*a54);
-  a53=(a28*a12);
-  a56=(a31*a49);
-  a53=(a53-a56);
-  a56=(a32*a53);
-  a55=(a55+a56);
-  a56=(a24*a49);
-  a57=(a32*a12);
-  a56=(a56+a57);
-  a56=(a43*a56);
-  a57=(a24*a12);
-  a58=(a32*a49);
-  a57=(a57-a58);
-  a57=(a46*a57);
-  a56=(a56+a57);
-  a55=(a55-a56);
-  a55=(a55*a13);
-  a47=(a47+a55);
-  a47=casadi_sq(a47);
-  a55=(a14*a00);
-  a56=(a23*a44);
-  a55=(a55-a56);
-  a56=(a04*a00);
-  a57=(a16*a44);
-  a56=(a56-a57);
-  a55=(a55-a56);
-  a56=(a18*a00);
-  a57=(a21*a44);
-  a56=(a56-a57);
-  a57=(a25*a56);
-  a44=(a17*a44);
-  a00=(a21*a00);
-  a44=(a44+a00);
-  a00=(a33*a44);
-  a57=(a57-a00);
-  a55=(a55+a57);
-  a57=(a27*a56);
-  a00=(a30*a44);
-  a57=(a57-a00);
-  a57=(a43*a57);
-  a44=(a26*a44);
-  a56=(a30*a56);
-  a44=(a44+a56);
-  a44=(a46*a44);
-  a57=(a57-a44);
-  a55=(a55+a57);
-  a55=(a55*a01);
-  a51=(a15*a51);
-  a52=(a03*a52);
-  a51=(a51-a52);
-  a52=(a03*a02);
-  a57=(a15*a50);
-  a52=(a52-a57);
-  a57=(a25*a52);
-  a50=(a03*a50);
-  a02=(a15*a02);
-  a50=(a50+a02);
-  a02=(a33*a50);
-  a57=(a57-a02);
-  a51=(a51+a57);
-  a57=(a27*a52);
-  a02=(a30*a50);
-  a57=(a57-a02);
-  a57=(a43*a57);
-  a50=(a26*a50);
-  a52=(a30*a52);
-  a50=(a50+a52);
-  a50=(a46*a50);
-  a57=(a57-a50);
-  a51=(a51+a57);
-  a51=(a51*a10);
-  a55=(a55+a51);
-  a54=(a11*a54);
-  a53=(a39*a53);
-  a54=(a54-a53);
-  a53=(a39*a12);
-  a51=(a11*a49);
-  a53=(a53-a51);
-  a43=(a43*a53);
-  a49=(a39*a49);
-  a12=(a11*a12);
-  a49=(a49+a12);
-  a46=(a46*a49);
-  a43=(a43-a46);
-  a54=(a54+a43);
-  a54=(a54*a13);
-  a55=(a55+a54);
-  a55=casadi_sq(a55);
-  a47=(a47+a55);
-  a47=sqrt(a47);
-  if (res[0]!=0) res[0][24]=a47;
-  a47=5.0000000000000000e-01;
-  a55=arg[3]? arg[3][9] : 0;
-  a55=(a55*a01);
-  a54=arg[3]? arg[3][4] : 0;
-  a43=arg[3]? arg[3][3] : 0;
-  a46=(a01*a54);
-  a04=(a04*a01);
-  a46=(a46-a04);
-  a46=(a43*a46);
-  a49=(a54*a46);
-  a12=arg[3]? arg[3][5] : 0;
-  a16=(a16*a01);
-  a53=(a01*a12);
-  a53=(a16-a53);
-  a53=(a43*a53);
-  a51=(a12*a53);
-  a49=(a49-a51);
-  a55=(a55+a49);
-  a55=(a01*a55);
-  a53=(a16*a53);
-  a46=(a04*a46);
-  a53=(a53-a46);
-  a55=(a55+a53);
-  a55=(a47*a55);
-  a53=(a01+a10);
-  a46=arg[3]? arg[3][25] : 0;
-  a46=(a46*a53);
-  a49=arg[3]? arg[3][20] : 0;
-  a51=arg[3]? arg[3][19] : 0;
-  a14=(a01*a14);
-  a14=(a14-a04);
-  a17=(a17*a14);
-  a01=(a01*a23);
-  a16=(a16-a01);
-  a01=(a21*a16);
-  a17=(a17-a01);
-  a19=(a19*a10);
-  a17=(a17-a19);
-  a19=(a53*a49);
-  a19=(a17+a19);
-  a19=(a51*a19);
-  a01=(a49*a19);
-  a23=arg[3]? arg[3][21] : 0;
-  a18=(a18*a16);
-  a21=(a21*a14);
-  a18=(a18+a21);
-  a22=(a22*a10);
-  a18=(a18+a22);
-  a22=(a53*a23);
-  a22=(a18-a22);
-  a22=(a51*a22);
-  a10=(a23*a22);
-  a01=(a01-a10);
-  a46=(a46+a01);
-  a46=(a53*a46);
-  a22=(a18*a22);
-  a19=(a17*a19);
-  a22=(a22+a19);
-  a46=(a46+a22);
-  a46=(a47*a46);
-  a55=(a55+a46);
-  a46=(a53+a13);
-  a22=arg[3]? arg[3][41] : 0;
-  a22=(a22*a46);
-  a19=arg[3]? arg[3][36] : 0;
-  a01=arg[3]? arg[3][35] : 0;
-  a25=(a53*a25);
-  a17=(a17+a25);
-  a26=(a26*a17);
-  a53=(a53*a33);
-  a18=(a18-a53);
-  a53=(a30*a18);
-  a26=(a26-a53);
-  a28=(a28*a13);
-  a26=(a26-a28);
-  a28=(a46*a19);
-  a28=(a26+a28);
-  a28=(a01*a28);
-  a53=(a19*a28);
-  a33=arg[3]? arg[3][37] : 0;
-  a27=(a27*a18);
-  a30=(a30*a17);
-  a27=(a27+a30);
-  a31=(a31*a13);
-  a27=(a27+a31);
-  a31=(a46*a33);
-  a31=(a27-a31);
-  a31=(a01*a31);
-  a13=(a33*a31);
-  a53=(a53-a13);
-  a22=(a22+a53);
-  a46=(a46*a22);
-  a27=(a27*a31);
-  a26=(a26*a28);
-  a27=(a27+a26);
-  a46=(a46+a27);
-  a46=(a47*a46);
-  a55=(a55+a46);
-  a09=(a47*a09);
-  a07=casadi_sq(a07);
-  a09=(a09*a07);
-  a55=(a55+a09);
-  if (res[0]!=0) res[0][25]=a55;
-  a55=arg[3]? arg[3][0] : 0;
-  a08=(a08*a54);
-  a09=(a15*a12);
-  a08=(a08-a09);
-  a06=(a06+a08);
-  a06=(a55*a06);
-  a08=arg[3]? arg[3][1] : 0;
-  a15=(a15*a54);
-  a03=(a03*a12);
-  a15=(a15+a03);
-  a36=(a36+a15);
-  a36=(a08*a36);
-  a06=(a06+a36);
-  a36=arg[3]? arg[3][2] : 0;
-  a15=arg[3]? arg[3][6] : 0;
-  a34=(a34+a15);
-  a34=(a36*a34);
-  a06=(a06+a34);
-  a43=(a43*a06);
-  a24=(a24*a49);
-  a32=(a32*a23);
-  a24=(a24-a32);
-  a20=(a20+a24);
-  a20=(a55*a20);
-  a11=(a11*a49);
-  a39=(a39*a23);
-  a11=(a11+a39);
-  a37=(a37+a11);
-  a37=(a08*a37);
-  a20=(a20+a37);
-  a37=arg[3]? arg[3][22] : 0;
-  a41=(a41+a37);
-  a41=(a36*a41);
-  a20=(a20+a41);
-  a51=(a51*a20);
-  a43=(a43+a51);
-  a35=(a35*a19);
-  a45=(a45*a33);
-  a35=(a35-a45);
-  a29=(a29+a35);
-  a55=(a55*a29);
-  a40=(a40*a19);
-  a48=(a48*a33);
-  a40=(a40+a48);
-  a38=(a38+a40);
-  a08=(a08*a38);
-  a55=(a55+a08);
-  a08=arg[3]? arg[3][38] : 0;
-  a42=(a42+a08);
-  a36=(a36*a42);
-  a55=(a55+a36);
-  a01=(a01*a55);
-  a43=(a43+a01);
-  a43=(-a43);
-  if (res[0]!=0) res[0][26]=a43;
-  a43=arg[3]? arg[3][54] : 0;
-  a47=(a47*a43);
-  a05=casadi_sq(a05);
-  a47=(a47*a05);
-  if (res[0]!=0) res[0][27]=a47;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_fourbar_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_fourbar_outputs_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_fourbar_outputs_release(int mem) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_fourbar_outputs_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_fourbar_outputs_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_fourbar_outputs_n_in(void) { return 5;}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_fourbar_outputs_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real emdyn_fourbar_outputs_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_fourbar_outputs_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "t";
-    case 1: return "x";
-    case 2: return "xd";
-    case 3: return "p";
-    case 4: return "u";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_fourbar_outputs_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "y";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_fourbar_outputs_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    case 3: return casadi_s2;
-    case 4: return casadi_s0;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_fourbar_outputs_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_fourbar_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_fourbar_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* emdyn_fourbar_init_residual:(t,x[11],xd[11],p[68],u)->(F[11]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5060,7 +4449,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_init_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f2(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_init_residual_checkout(void) {
@@ -5139,7 +4528,7 @@ CASADI_SYMBOL_EXPORT int emdyn_fourbar_init_residual_work_bytes(casadi_int *sz_a
 }
 
 /* emdyn_fourbar_init_newton:(t,x[11],xd[11],p[68],u,cj)->(J[11x11,63nz]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -9017,7 +8406,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_init_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_init_newton_checkout(void) {
@@ -9098,7 +8487,7 @@ CASADI_SYMBOL_EXPORT int emdyn_fourbar_init_newton_work_bytes(casadi_int *sz_arg
 }
 
 /* emdyn_fourbar_monitor:(t,x[11],xd[11],p[68],u)->(gram) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
@@ -9335,7 +8724,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_monitor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_monitor_checkout(void) {
@@ -9414,7 +8803,7 @@ CASADI_SYMBOL_EXPORT int emdyn_fourbar_monitor_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* emdyn_fourbar_project:(x[11],p[68])->(phi[2],phi_dep[2x2],jcv[2],jc_dep[2x2]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9789,7 +9178,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_project(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_fourbar_project_checkout(void) {
@@ -9843,10 +9232,10 @@ CASADI_SYMBOL_EXPORT const casadi_int* emdyn_fourbar_project_sparsity_in(casadi_
 
 CASADI_SYMBOL_EXPORT const casadi_int* emdyn_fourbar_project_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
-    case 2: return casadi_s5;
-    case 3: return casadi_s6;
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s4;
+    case 3: return casadi_s5;
     default: return 0;
   }
 }

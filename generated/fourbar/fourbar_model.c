@@ -2,6 +2,7 @@
 #include <math.h>
 #include "emdyn_model.h"
 #include "fourbar_functions.h"
+#include "fourbar_outputs.h"
 
 static const char *const state_names[11] = {"j1.q", "j2.q", "j3.q", "j1.qd", "j2.qd", "j3.qd", "m1.i", "j4.lambda.x", "j4.lambda.y", "j4.mu.x", "j4.mu.y"};
 static const char *const output_names[28] = {"j1.q", "j1.qd", "j1.torque", "j2.q", "j2.qd", "j2.torque", "j3.q", "j3.qd", "j3.torque", "m1.i", "m1.v", "m1.vin", "m1.torque", "m1.shaft_torque", "m1.power", "m1.loss_resistive", "m1.loss_mechanical", "m1.emf_mismatch", "rocker_tip.x", "rocker_tip.y", "rocker_tip.z", "j4.lambda.x", "j4.lambda.y", "j4.violation.position", "j4.violation.velocity", "energy.kinetic", "energy.potential", "energy.magnetic"};

@@ -2,6 +2,7 @@
 #include <math.h>
 #include "emdyn_model.h"
 #include "motor_inertia_functions.h"
+#include "motor_inertia_outputs.h"
 
 static const char *const state_names[3] = {"shaft.q", "shaft.qd", "m1.i"};
 static const char *const output_names[15] = {"shaft.q", "shaft.qd", "shaft.torque", "m1.i", "m1.v", "m1.vin", "m1.torque", "m1.shaft_torque", "m1.power", "m1.loss_resistive", "m1.loss_mechanical", "m1.emf_mismatch", "energy.kinetic", "energy.potential", "energy.magnetic"};

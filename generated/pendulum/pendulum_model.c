@@ -2,6 +2,7 @@
 #include <math.h>
 #include "emdyn_model.h"
 #include "pendulum_functions.h"
+#include "pendulum_outputs.h"
 
 static const char *const state_names[3] = {"pivot.q", "pivot.qd", "m1.i"};
 static const char *const output_names[18] = {"pivot.q", "pivot.qd", "pivot.torque", "m1.i", "m1.v", "m1.vin", "m1.torque", "m1.shaft_torque", "m1.power", "m1.loss_resistive", "m1.loss_mechanical", "m1.emf_mismatch", "bob.x", "bob.y", "bob.z", "energy.kinetic", "energy.potential", "energy.magnetic"};

@@ -2,6 +2,7 @@
 #include <math.h>
 #include "emdyn_model.h"
 #include "robot3_nogravity_functions.h"
+#include "robot3_nogravity_outputs.h"
 
 static const char *const state_names[9] = {"j1.q", "j2.q", "j3.q", "j1.qd", "j2.qd", "j3.qd", "m1.i", "m2.i", "m3.i"};
 static const char *const output_names[45] = {"j1.q", "j1.qd", "j1.torque", "j2.q", "j2.qd", "j2.torque", "j3.q", "j3.qd", "j3.torque", "m1.i", "m1.v", "m1.vin", "m1.torque", "m1.shaft_torque", "m1.power", "m1.loss_resistive", "m1.loss_mechanical", "m1.emf_mismatch", "m1.amplifier", "m2.i", "m2.v", "m2.vin", "m2.torque", "m2.shaft_torque", "m2.power", "m2.loss_resistive", "m2.loss_mechanical", "m2.emf_mismatch", "m2.amplifier", "m3.i", "m3.v", "m3.vin", "m3.torque", "m3.shaft_torque", "m3.power", "m3.loss_resistive", "m3.loss_mechanical", "m3.emf_mismatch", "m3.amplifier", "tip.x", "tip.y", "tip.z", "energy.kinetic", "energy.potential", "energy.magnetic"};

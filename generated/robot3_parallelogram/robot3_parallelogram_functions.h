@@ -53,24 +53,6 @@ int emdyn_robot3_parallelogram_newton_work_bytes(casadi_int *sz_arg, casadi_int*
 #define emdyn_robot3_parallelogram_newton_SZ_RES 1
 #define emdyn_robot3_parallelogram_newton_SZ_IW 0
 #define emdyn_robot3_parallelogram_newton_SZ_W 0
-int emdyn_robot3_parallelogram_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_robot3_parallelogram_outputs_checkout(void);
-void emdyn_robot3_parallelogram_outputs_release(int mem);
-void emdyn_robot3_parallelogram_outputs_incref(void);
-void emdyn_robot3_parallelogram_outputs_decref(void);
-casadi_int emdyn_robot3_parallelogram_outputs_n_in(void);
-casadi_int emdyn_robot3_parallelogram_outputs_n_out(void);
-casadi_real emdyn_robot3_parallelogram_outputs_default_in(casadi_int i);
-const char* emdyn_robot3_parallelogram_outputs_name_in(casadi_int i);
-const char* emdyn_robot3_parallelogram_outputs_name_out(casadi_int i);
-const casadi_int* emdyn_robot3_parallelogram_outputs_sparsity_in(casadi_int i);
-const casadi_int* emdyn_robot3_parallelogram_outputs_sparsity_out(casadi_int i);
-int emdyn_robot3_parallelogram_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_robot3_parallelogram_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_robot3_parallelogram_outputs_SZ_ARG 5
-#define emdyn_robot3_parallelogram_outputs_SZ_RES 1
-#define emdyn_robot3_parallelogram_outputs_SZ_IW 0
-#define emdyn_robot3_parallelogram_outputs_SZ_W 0
 int emdyn_robot3_parallelogram_init_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int emdyn_robot3_parallelogram_init_residual_checkout(void);
 void emdyn_robot3_parallelogram_init_residual_release(int mem);

@@ -35,14 +35,12 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
-#define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
-#define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -83,9 +81,8 @@ static const casadi_int casadi_s3[59] =
   3, 4, 9, 10, 2, 5, 9, 3,
   6, 3, 4, 5, 3, 4, 0, 1,
   2, 0, 1};
-static const casadi_int casadi_s4[3] = {30, 1, 1};
-static const casadi_int casadi_s5[3] = {2, 1, 1};
-static const casadi_int casadi_s6[3] = {2, 2, 1};
+static const casadi_int casadi_s4[3] = {2, 1, 1};
+static const casadi_int casadi_s5[3] = {2, 2, 1};
 
 /* emdyn_slider_crank_residual:(t,x[11],xd[11],p[71],u)->(F[11]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1798,485 +1795,8 @@ CASADI_SYMBOL_EXPORT int emdyn_slider_crank_newton_work_bytes(casadi_int *sz_arg
   return 0;
 }
 
-/* emdyn_slider_crank_outputs:(t,x[11],xd[11],p[71],u)->(y[30]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46;
-  a00=arg[1]? arg[1][0] : 0;
-  if (res[0]!=0) res[0][0]=a00;
-  a01=arg[1]? arg[1][3] : 0;
-  if (res[0]!=0) res[0][1]=a01;
-  a02=arg[3]? arg[3][59] : 0;
-  a03=arg[3]? arg[3][52] : 0;
-  a04=(a02*a03);
-  a05=arg[1]? arg[1][6] : 0;
-  a04=(a04*a05);
-  a06=arg[3]? arg[3][56] : 0;
-  a07=(a02*a01);
-  a06=(a06*a07);
-  a08=arg[3]? arg[3][57] : 0;
-  a09=arg[3]? arg[3][58] : 0;
-  a09=(a07/a09);
-  a09=tanh(a09);
-  a08=(a08*a09);
-  a06=(a06+a08);
-  a08=(a02*a06);
-  a08=(a04-a08);
-  a02=casadi_sq(a02);
-  a09=arg[3]? arg[3][55] : 0;
-  a02=(a02*a09);
-  a10=arg[2]? arg[2][3] : 0;
-  a02=(a02*a10);
-  a08=(a08-a02);
-  if (res[0]!=0) res[0][2]=a08;
-  a02=arg[1]? arg[1][1] : 0;
-  if (res[0]!=0) res[0][3]=a02;
-  a10=arg[1]? arg[1][4] : 0;
-  if (res[0]!=0) res[0][4]=a10;
-  a11=0.;
-  if (res[0]!=0) res[0][5]=a11;
-  a11=arg[1]? arg[1][2] : 0;
-  if (res[0]!=0) res[0][6]=a11;
-  a12=arg[1]? arg[1][5] : 0;
-  if (res[0]!=0) res[0][7]=a12;
-  a13=arg[3]? arg[3][62] : 0;
-  a14=arg[3]? arg[3][64] : 0;
-  a15=(a11-a14);
-  a15=(a13*a15);
-  a16=arg[3]? arg[3][63] : 0;
-  a17=(a16*a12);
-  a15=(a15+a17);
-  a15=(-a15);
-  if (res[0]!=0) res[0][8]=a15;
-  if (res[0]!=0) res[0][9]=a05;
-  a17=arg[4]? arg[4][0] : 0;
-  if (res[0]!=0) res[0][10]=a17;
-  if (res[0]!=0) res[0][11]=a17;
-  if (res[0]!=0) res[0][12]=a04;
-  if (res[0]!=0) res[0][13]=a08;
-  a17=(a17*a05);
-  if (res[0]!=0) res[0][14]=a17;
-  a17=arg[3]? arg[3][53] : 0;
-  a08=casadi_sq(a05);
-  a17=(a17*a08);
-  if (res[0]!=0) res[0][15]=a17;
-  a06=(a06*a07);
-  if (res[0]!=0) res[0][16]=a06;
-  a06=arg[3]? arg[3][51] : 0;
-  a06=(a06-a03);
-  a06=(a06*a07);
-  a06=(a06*a05);
-  if (res[0]!=0) res[0][17]=a06;
-  if (res[0]!=0) res[0][18]=a15;
-  a15=casadi_sq(a12);
-  a16=(a16*a15);
-  if (res[0]!=0) res[0][19]=a16;
-  a16=arg[3]? arg[3][45] : 0;
-  a15=arg[3]? arg[3][48] : 0;
-  a15=(a11-a15);
-  a16=(a16+a15);
-  if (res[0]!=0) res[0][20]=a16;
-  a15=arg[3]? arg[3][46] : 0;
-  a06=arg[3]? arg[3][49] : 0;
-  a15=(a15-a06);
-  if (res[0]!=0) res[0][21]=a15;
-  a06=arg[3]? arg[3][47] : 0;
-  a03=arg[3]? arg[3][50] : 0;
-  a06=(a06-a03);
-  if (res[0]!=0) res[0][22]=a06;
-  a03=arg[1]? arg[1][7] : 0;
-  if (res[0]!=0) res[0][23]=a03;
-  a03=arg[1]? arg[1][8] : 0;
-  if (res[0]!=0) res[0][24]=a03;
-  a03=arg[3]? arg[3][13] : 0;
-  a17=1.;
-  a08=cos(a00);
-  a08=(a17-a08);
-  a04=(a17-a08);
-  a18=arg[3]? arg[3][16] : 0;
-  a19=(a04*a18);
-  a20=sin(a00);
-  a21=arg[3]? arg[3][17] : 0;
-  a22=(a20*a21);
-  a19=(a19-a22);
-  a03=(a03-a19);
-  a19=arg[3]? arg[3][29] : 0;
-  a22=cos(a02);
-  a22=(a17-a22);
-  a23=(a17-a22);
-  a24=arg[3]? arg[3][32] : 0;
-  a25=(a23*a24);
-  a26=sin(a02);
-  a27=arg[3]? arg[3][33] : 0;
-  a28=(a26*a27);
-  a25=(a25-a28);
-  a19=(a19-a25);
-  a25=(a04*a19);
-  a28=arg[3]? arg[3][30] : 0;
-  a29=(a26*a24);
-  a22=(a17-a22);
-  a30=(a22*a27);
-  a29=(a29+a30);
-  a28=(a28-a29);
-  a29=(a20*a28);
-  a25=(a25-a29);
-  a25=(a03+a25);
-  a29=(a04*a23);
-  a30=(a20*a26);
-  a29=(a29-a30);
-  a30=arg[3]? arg[3][68] : 0;
-  a31=(a29*a30);
-  a32=(a04*a26);
-  a33=(a20*a22);
-  a32=(a32+a33);
-  a33=arg[3]? arg[3][69] : 0;
-  a34=(a32*a33);
-  a31=(a31-a34);
-  a31=(a25+a31);
-  a34=arg[3]? arg[3][65] : 0;
-  a34=(a16+a34);
-  a31=(a31-a34);
-  a31=casadi_sq(a31);
-  a34=arg[3]? arg[3][14] : 0;
-  a35=(a20*a18);
-  a17=(a17-a08);
-  a08=(a17*a21);
-  a35=(a35+a08);
-  a34=(a34-a35);
-  a35=(a20*a19);
-  a08=(a17*a28);
-  a35=(a35+a08);
-  a35=(a34+a35);
-  a08=(a20*a23);
-  a36=(a17*a26);
-  a08=(a08+a36);
-  a36=(a08*a30);
-  a37=(a17*a22);
-  a38=(a20*a26);
-  a37=(a37-a38);
-  a38=(a37*a33);
-  a36=(a36+a38);
-  a36=(a35+a36);
-  a38=arg[3]? arg[3][66] : 0;
-  a38=(a15+a38);
-  a36=(a36-a38);
-  a36=casadi_sq(a36);
-  a31=(a31+a36);
-  a36=arg[3]? arg[3][15] : 0;
-  a38=arg[3]? arg[3][18] : 0;
-  a36=(a36-a38);
-  a38=arg[3]? arg[3][31] : 0;
-  a39=arg[3]? arg[3][34] : 0;
-  a38=(a38-a39);
-  a38=(a36+a38);
-  a39=arg[3]? arg[3][70] : 0;
-  a39=(a38+a39);
-  a40=arg[3]? arg[3][67] : 0;
-  a40=(a06+a40);
-  a39=(a39-a40);
-  a39=casadi_sq(a39);
-  a31=(a31+a39);
-  a31=sqrt(a31);
-  if (res[0]!=0) res[0][25]=a31;
-  a31=sin(a00);
-  a39=(a18*a31);
-  a00=cos(a00);
-  a40=(a21*a00);
-  a39=(a39+a40);
-  a40=(a19*a31);
-  a41=(a28*a00);
-  a40=(a40+a41);
-  a39=(a39-a40);
-  a40=(a23*a31);
-  a41=(a26*a00);
-  a40=(a40+a41);
-  a40=(a30*a40);
-  a41=(a22*a00);
-  a42=(a26*a31);
-  a41=(a41-a42);
-  a41=(a33*a41);
-  a40=(a40+a41);
-  a39=(a39-a40);
-  a39=(a39*a01);
-  a40=sin(a02);
-  a41=(a24*a40);
-  a02=cos(a02);
-  a42=(a27*a02);
-  a41=(a41+a42);
-  a42=(a04*a41);
-  a43=(a24*a02);
-  a44=(a27*a40);
-  a43=(a43-a44);
-  a44=(a20*a43);
-  a42=(a42+a44);
-  a44=(a04*a40);
-  a45=(a20*a02);
-  a44=(a44+a45);
-  a44=(a30*a44);
-  a45=(a04*a02);
-  a46=(a20*a40);
-  a45=(a45-a46);
-  a45=(a33*a45);
-  a44=(a44+a45);
-  a42=(a42-a44);
-  a42=(a42*a10);
-  a39=(a39+a42);
-  a39=(a39-a12);
-  a39=casadi_sq(a39);
-  a42=(a19*a00);
-  a44=(a28*a31);
-  a42=(a42-a44);
-  a44=(a18*a00);
-  a45=(a21*a31);
-  a44=(a44-a45);
-  a42=(a42-a44);
-  a44=(a23*a00);
-  a45=(a26*a31);
-  a44=(a44-a45);
-  a44=(a30*a44);
-  a31=(a22*a31);
-  a00=(a26*a00);
-  a31=(a31+a00);
-  a31=(a33*a31);
-  a44=(a44-a31);
-  a42=(a42+a44);
-  a42=(a42*a01);
-  a41=(a20*a41);
-  a43=(a17*a43);
-  a41=(a41-a43);
-  a43=(a17*a02);
-  a44=(a20*a40);
-  a43=(a43-a44);
-  a30=(a30*a43);
-  a40=(a17*a40);
-  a02=(a20*a02);
-  a40=(a40+a02);
-  a33=(a33*a40);
-  a30=(a30-a33);
-  a41=(a41+a30);
-  a41=(a41*a10);
-  a42=(a42+a41);
-  a42=casadi_sq(a42);
-  a39=(a39+a42);
-  a39=sqrt(a39);
-  if (res[0]!=0) res[0][26]=a39;
-  a39=5.0000000000000000e-01;
-  a42=arg[3]? arg[3][9] : 0;
-  a42=(a42*a01);
-  a41=arg[3]? arg[3][4] : 0;
-  a30=arg[3]? arg[3][3] : 0;
-  a33=(a01*a41);
-  a18=(a18*a01);
-  a33=(a33-a18);
-  a33=(a30*a33);
-  a40=(a41*a33);
-  a02=arg[3]? arg[3][5] : 0;
-  a21=(a21*a01);
-  a43=(a01*a02);
-  a43=(a21-a43);
-  a43=(a30*a43);
-  a44=(a02*a43);
-  a40=(a40-a44);
-  a42=(a42+a40);
-  a42=(a01*a42);
-  a43=(a21*a43);
-  a33=(a18*a33);
-  a43=(a43-a33);
-  a42=(a42+a43);
-  a42=(a39*a42);
-  a43=(a01+a10);
-  a33=arg[3]? arg[3][25] : 0;
-  a33=(a33*a43);
-  a40=arg[3]? arg[3][20] : 0;
-  a44=arg[3]? arg[3][19] : 0;
-  a19=(a01*a19);
-  a19=(a19-a18);
-  a22=(a22*a19);
-  a01=(a01*a28);
-  a21=(a21-a01);
-  a01=(a26*a21);
-  a22=(a22-a01);
-  a24=(a24*a10);
-  a22=(a22-a24);
-  a24=(a43*a40);
-  a24=(a22+a24);
-  a24=(a44*a24);
-  a01=(a40*a24);
-  a28=arg[3]? arg[3][21] : 0;
-  a23=(a23*a21);
-  a26=(a26*a19);
-  a23=(a23+a26);
-  a27=(a27*a10);
-  a23=(a23+a27);
-  a27=(a43*a28);
-  a27=(a23-a27);
-  a27=(a44*a27);
-  a10=(a28*a27);
-  a01=(a01-a10);
-  a33=(a33+a01);
-  a43=(a43*a33);
-  a23=(a23*a27);
-  a22=(a22*a24);
-  a23=(a23+a22);
-  a43=(a43+a23);
-  a43=(a39*a43);
-  a42=(a42+a43);
-  a43=arg[3]? arg[3][35] : 0;
-  a23=(a43*a12);
-  a12=(a12*a23);
-  a12=(a39*a12);
-  a42=(a42+a12);
-  a09=(a39*a09);
-  a07=casadi_sq(a07);
-  a09=(a09*a07);
-  a42=(a42+a09);
-  if (res[0]!=0) res[0][27]=a42;
-  a13=(a39*a13);
-  a11=(a11-a14);
-  a11=casadi_sq(a11);
-  a13=(a13*a11);
-  a11=arg[3]? arg[3][0] : 0;
-  a04=(a04*a41);
-  a14=(a20*a02);
-  a04=(a04-a14);
-  a03=(a03+a04);
-  a03=(a11*a03);
-  a04=arg[3]? arg[3][1] : 0;
-  a20=(a20*a41);
-  a17=(a17*a02);
-  a20=(a20+a17);
-  a34=(a34+a20);
-  a34=(a04*a34);
-  a03=(a03+a34);
-  a34=arg[3]? arg[3][2] : 0;
-  a20=arg[3]? arg[3][6] : 0;
-  a36=(a36+a20);
-  a36=(a34*a36);
-  a03=(a03+a36);
-  a30=(a30*a03);
-  a29=(a29*a40);
-  a32=(a32*a28);
-  a29=(a29-a32);
-  a25=(a25+a29);
-  a25=(a11*a25);
-  a08=(a08*a40);
-  a37=(a37*a28);
-  a08=(a08+a37);
-  a35=(a35+a08);
-  a35=(a04*a35);
-  a25=(a25+a35);
-  a35=arg[3]? arg[3][22] : 0;
-  a38=(a38+a35);
-  a38=(a34*a38);
-  a25=(a25+a38);
-  a44=(a44*a25);
-  a30=(a30+a44);
-  a44=arg[3]? arg[3][36] : 0;
-  a16=(a16+a44);
-  a11=(a11*a16);
-  a16=arg[3]? arg[3][37] : 0;
-  a15=(a15+a16);
-  a04=(a04*a15);
-  a11=(a11+a04);
-  a04=arg[3]? arg[3][38] : 0;
-  a06=(a06+a04);
-  a34=(a34*a06);
-  a11=(a11+a34);
-  a43=(a43*a11);
-  a30=(a30+a43);
-  a13=(a13-a30);
-  if (res[0]!=0) res[0][28]=a13;
-  a13=arg[3]? arg[3][54] : 0;
-  a39=(a39*a13);
-  a05=casadi_sq(a05);
-  a39=(a39*a05);
-  if (res[0]!=0) res[0][29]=a39;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_slider_crank_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_slider_crank_outputs_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_slider_crank_outputs_release(int mem) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_slider_crank_outputs_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_slider_crank_outputs_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_slider_crank_outputs_n_in(void) { return 5;}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_slider_crank_outputs_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real emdyn_slider_crank_outputs_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_slider_crank_outputs_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "t";
-    case 1: return "x";
-    case 2: return "xd";
-    case 3: return "p";
-    case 4: return "u";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_slider_crank_outputs_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "y";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_slider_crank_outputs_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    case 3: return casadi_s2;
-    case 4: return casadi_s0;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_slider_crank_outputs_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_slider_crank_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_slider_crank_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* emdyn_slider_crank_init_residual:(t,x[11],xd[11],p[71],u)->(F[11]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2852,7 +2372,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_init_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f2(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_init_residual_checkout(void) {
@@ -2931,7 +2451,7 @@ CASADI_SYMBOL_EXPORT int emdyn_slider_crank_init_residual_work_bytes(casadi_int 
 }
 
 /* emdyn_slider_crank_init_newton:(t,x[11],xd[11],p[71],u,cj)->(J[11x11,45nz]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4513,7 +4033,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_init_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_init_newton_checkout(void) {
@@ -4594,7 +4114,7 @@ CASADI_SYMBOL_EXPORT int emdyn_slider_crank_init_newton_work_bytes(casadi_int *s
 }
 
 /* emdyn_slider_crank_monitor:(t,x[11],xd[11],p[71],u)->(gram) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   a00=arg[3]? arg[3][16] : 0;
@@ -4719,7 +4239,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_monitor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_monitor_checkout(void) {
@@ -4798,7 +4318,7 @@ CASADI_SYMBOL_EXPORT int emdyn_slider_crank_monitor_work_bytes(casadi_int *sz_ar
 }
 
 /* emdyn_slider_crank_project:(x[11],p[71])->(phi[2],phi_dep[2x2],jcv[2],jc_dep[2x2]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24;
@@ -5015,7 +4535,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_project(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_slider_crank_project_checkout(void) {
@@ -5069,10 +4589,10 @@ CASADI_SYMBOL_EXPORT const casadi_int* emdyn_slider_crank_project_sparsity_in(ca
 
 CASADI_SYMBOL_EXPORT const casadi_int* emdyn_slider_crank_project_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s6;
-    case 2: return casadi_s5;
-    case 3: return casadi_s6;
+    case 0: return casadi_s4;
+    case 1: return casadi_s5;
+    case 2: return casadi_s4;
+    case 3: return casadi_s5;
     default: return 0;
   }
 }

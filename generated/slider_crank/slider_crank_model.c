@@ -2,6 +2,7 @@
 #include <math.h>
 #include "emdyn_model.h"
 #include "slider_crank_functions.h"
+#include "slider_crank_outputs.h"
 
 static const char *const state_names[11] = {"j1.q", "j2.q", "slide.q", "j1.qd", "j2.qd", "slide.qd", "m1.i", "pin.lambda.x", "pin.lambda.y", "pin.mu.x", "pin.mu.y"};
 static const char *const output_names[30] = {"j1.q", "j1.qd", "j1.torque", "j2.q", "j2.qd", "j2.torque", "slide.q", "slide.qd", "slide.torque", "m1.i", "m1.v", "m1.vin", "m1.torque", "m1.shaft_torque", "m1.power", "m1.loss_resistive", "m1.loss_mechanical", "m1.emf_mismatch", "guide.force", "guide.loss", "piston.x", "piston.y", "piston.z", "pin.lambda.x", "pin.lambda.y", "pin.violation.position", "pin.violation.velocity", "energy.kinetic", "energy.potential", "energy.magnetic"};
