@@ -1,6 +1,8 @@
 """Benchmark of optimal input design: emdyn's Radau collocation vs CasADi-integrator multiple shooting.
 
-For the shipped tasks (a) specs/robot3_rest_to_rest.yaml and (b) specs/robot3_min_time.yaml:
+For the shipped tasks (a) specs/robot3_rest_to_rest.yaml and (b) specs/robot3_min_time.yaml
+(and, emdyn only, (c) specs/antenna_slew_task.yaml: its input re-simulated on the full antenna
+against the plain cosine input, residual vibration energy by emdyn.optimize.vibration):
 
 - **emdyn**: ``emdyn.optimize`` (Radau IIA collocation on the model residual, exact Hessian,
   friction continuation, grid refinement), then ``plan.verify()`` (C BDF re-simulation).
@@ -29,14 +31,19 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+import emdyn
 from emdyn.electrical import signals as sig
 from emdyn.optimize import load_task, optimize
+from emdyn.optimize.vibration import residual_vibration
 from emdyn.optimize.verify import VERIFY_ATOL, VERIFY_RTOL
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "benchmarks" / "README.md"
 START, END = "<!-- bench_optimize:start -->", "<!-- bench_optimize:end -->"
 TASKS = ("robot3_rest_to_rest", "robot3_min_time")
+#: (c): solved on the in-plane antenna, judged on the full one over SETTLE s after T.
+ANTENNA_TASK, ANTENNA_FULL = "antenna_slew_task", "antenna"
+SETTLE = 2.0
 #: Wall-time budget [s] of each multiple-shooting solve (it needs ~3 s per iteration here).
 WALL_LIMIT = 240.0
 
@@ -175,6 +182,33 @@ def emdyn_row(task):
             "error": ver.position_error, "total": total}, plan, ver
 
 
+def antenna_vibration(plan) -> list:
+    """Full-antenna re-simulation of (c)'s optimized input and of the cosine baseline (the
+    reduced spec's own input), V_in = 0 after T: rows of residual vibration figures."""
+    full = emdyn.load(ROOT / "specs" / f"{ANTENNA_FULL}.yaml")
+    sim = full.compile()
+    te = np.linspace(0.0, plan.T + SETTLE, 2001)
+    k = int(np.searchsorted(te, plan.T))
+    out = []
+    for name, signal in (("optimized (emdyn)", plan.input_signals()["m2"]),
+                         ("plain cosine 1.187 cos(pi t / 3 s) V", plan.model.inputs[1].signal)):
+        res = sim.simulate(plan.T + SETTLE, t_eval=te, inputs={"m2": signal}, rtol=1e-10, atol=1e-12)
+        E = residual_vibration(full, res, t_from=plan.T)[1]
+        out.append({"input": name, "q": np.degrees(res["hinge2.q"][k]), "drift": np.degrees(np.ptp(res["hinge2.q"][k:])),
+                    "E_T": E[0], "E_mean": E.mean(), "vmax": float(np.max(np.abs(res["m2.vin"])))})
+    return out
+
+
+def vibration_table(rows) -> str:
+    out = ["| input on the full antenna (61 DOF) | hinge2 at T [deg] | hinge2 drift after T [deg] | "
+           f"E_vib(T) [J] | mean E_vib over {SETTLE:g} s after T [J] | max |V_in| [V] |",
+           "|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        out.append(f"| {r['input']} | {r['q']:.4f} | {r['drift']:.3g} | {r['E_T']:.3g} | {r['E_mean']:.3g} | "
+                   f"{r['vmax']:.3g} |")
+    return "\n".join(out)
+
+
 def table(rows) -> str:
     out = ["| task | method | IPOPT status | iterations | objective | T [s] | build [s] | solve [s] | "
            "re-simulation error [rad] |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
@@ -214,8 +248,15 @@ def main(argv=None):
         ms = multiple_shooting(task, args.shooting_intervals, args.shooting_max_iter)
         rows.append((name, ms))
         print(f"  {ms}", flush=True)
+    task = load_task(ROOT / "specs" / f"{ANTENNA_TASK}.yaml")
+    print(f"{task.name}: emdyn collocation ...", flush=True)
+    row, plan, ver = emdyn_row(task)
+    rows.append((task.name, row))
+    print(f"  {plan.report}\n  verification error {ver.position_error:.3g} rad", flush=True)
+    vib = antenna_vibration(plan)
     text = table(rows)
     print(text)
+    print(vibration_table(vib))
     import casadi
 
     header = (f"## Optimal input design (`python benchmarks/bench_optimize.py`)\n\n"
@@ -226,9 +267,14 @@ def main(argv=None):
               f"- emdyn's solve time sums all IPOPT runs (friction continuation + refined grids); build is "
               f"CasADi's NLP construction (SX expansion of the Hessian). Multiple shooting imposes limits only "
               f"at its {args.shooting_intervals + 1} nodes and stops at {args.shooting_max_iter} iterations or "
-              f"{WALL_LIMIT:g} s.\n")
+              f"{WALL_LIMIT:g} s.\n"
+              f"- antenna_slew (c) is solved on specs/antenna_slew.yaml, the exact in-plane part of the antenna "
+              f"(46 states), without multiple shooting (which already exceeds {WALL_LIMIT:g} s on robot3's 9 "
+              f"states); its re-simulation error is against that model. Below, its input and the plain cosine are "
+              f"re-simulated on the full specs/antenna.yaml (125 states) with V_in = 0 after T; E_vib is the "
+              f"vibration energy apart from rigid motion (emdyn/optimize/vibration.py).\n")
     if not args.no_readme:
-        write_section(header + "\n" + text)
+        write_section(header + "\n" + text + "\n\n" + vibration_table(vib))
         print(f"wrote {README}")
 
 

@@ -247,3 +247,145 @@ def test_emdyn_optimize_is_callable_as_a_function(min_effort_plan):
 
     plan = emdyn.optimize(DATA / "min_effort.yaml")
     assert plan.report.objective == pytest.approx(min_effort_plan.report.objective, rel=1e-12)
+
+
+# -- final input value -----------------------------------------------------------------------
+def test_final_vin_pins_the_last_input_node():
+    """``final: {vin: {m1: 0 V}}`` holds V_in(T) at 0; in continuous time that costs
+    nothing (the Gramian optimum ends at V*(T) != 0, but a vanishing sliver of input can
+    undo it), so the pinned optimum lies above J* by a margin that shrinks with the grid."""
+    task = load_task(DATA / "min_effort.yaml")
+    A, B = linear_motor_matrices(task.model)
+    V, _, J = min_energy_optimum(A, B, task.horizon.T, np.array([1.0, 0.0]))
+    assert abs(V(task.horizon.T)) > 0.1 * abs(V(0.0))  # the constraint is active
+    gaps = []
+    for n in (20, 40):
+        plan = optimize(dataclasses.replace(task, intervals=n, final_vin={"m1": 0.0}))
+        assert plan.report.success and plan.inputs["m1"][-1] == 0.0
+        assert plan.verify().position_error < 1e-6
+        gaps.append(plan.report.objective / J - 1)
+    assert 0 < gaps[1] < 0.6 * gaps[0] and gaps[0] < 0.1
+
+
+def test_final_vin_must_name_a_free_input(write_spec):
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 1 s
+          free_inputs: [m1, m2]
+          final: {{vin: {{m3: 0 V, m1: 2 A}}}}
+          objective: {{resistive_energy: 1}}
+        """, "task.yaml")
+    with pytest.raises(SpecError) as info:
+        load_task(path)
+    text = str(info.value)
+    assert "optimize.final.vin.m3: unknown free input 'm3'" in text and "optimize.final.vin.m1: '2 A'" in text
+
+
+# -- residual vibration, measured apart from rigid motion -----------------------------------------
+def test_rigid_relative_vibration_energy_closed_form(write_spec):
+    """Hub (rigid, motor-driven) + sprung panel: E_vib = 1/2 k (q2 - rest)^2
+    + 1/2 (M11 - M01^2 / M00) v2^2 -- the hub's speed does not enter."""
+    from emdyn.optimize.vibration import rigid_velocity_columns, vibration_energy_function
+
+    path = write_spec("""
+        format: emdyn/1
+        bodies:
+          hub: {mass: 1 kg, inertia: {xx: 0.1, yy: 0.1, zz: 0.1}}
+          panel: {mass: 2 kg, shape: {type: box, size: [1, 0.1, 0.01], center: [0.5, 0, 0]}}
+        joints:
+          j1: {type: revolute, parent: world, child: hub, axis: [0, 0, 1]}
+          flex: {type: revolute, parent: hub, child: panel, axis: [0, 0, 1], parent_frame: {position: [0.2, 0, 0]}}
+        force_elements:
+          spring: {type: spring_damper, joint: flex, stiffness: 40, damping: 0.1, rest: 0.05}
+        motors:
+          m1: {catalog: be343j, joint: j1, gear: 10, driver: voltage, input: 0}
+        """)
+    model = emdyn.load(path)
+    assert rigid_velocity_columns(model) == [0]
+    p = model.parameter_vector()
+    fn = vibration_energy_function(model)
+    m = model.spec.motors[0]
+    for x in ([0.3, 0.2, 0.5, -1.5, 0.7], [0.0, 0.05, 3.0, 0.0, 0.0], [1.0, -0.4, 0.0, 2.0, 0.0]):
+        x = np.array(x)
+        M = model.mass_matrix(x[:2]).copy()
+        M[0, 0] += m.gear**2 * m.rotor_inertia  # the rotor, reflected through the gear
+        expected = 0.5 * 40 * (x[1] - 0.05) ** 2 + 0.5 * (M[1, 1] - M[0, 1] ** 2 / M[0, 0]) * x[3] ** 2
+        assert float(fn(x, p)) == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+# -- (c) the antenna slew ----------------------------------------------------------------------------
+ANTENNA_T = 3.0
+#: Free vibration watched after T [s]: ~7 periods of the first mode (3.68 Hz).
+ANTENNA_SETTLE = 2.0
+
+
+def test_antenna_slew_spec_is_the_exact_in_plane_antenna(compiled):
+    """specs/antenna_slew.yaml is antenna.yaml's in-plane part: its numbers are the
+    flexible expansion's, and driven by its (cosine) input both models move identically."""
+    from emdyn.optimize.vibration import residual_vibration
+    from emdyn.spec.loader import load_spec
+
+    full_spec, red = load_spec(SPECS / "antenna.yaml"), emdyn.load(SPECS / "antenna_slew.yaml")
+    bodies = {b.name: b for b in red.spec.bodies}
+    springs = {f.name: f for f in red.spec.force_elements}
+    for exp in full_spec.flexible:
+        for b in exp.bodies:
+            if b.mass > 0:
+                assert bodies[b.name].mass == b.mass and bodies[b.name].com == b.com
+                np.testing.assert_array_equal(bodies[b.name].inertia, b.inertia)
+        for s in exp.springs:
+            if s.name.endswith("_by_k"):
+                assert (springs[s.name].stiffness, springs[s.name].damping) == (s.stiffness, s.damping)
+    assert len(springs) == 18 and red.tree.nv == 22 and len(red.states) == 46
+    full = emdyn.load(SPECS / "antenna.yaml")
+    cosine = red.inputs[1].signal
+    te = np.linspace(0.0, ANTENNA_T + ANTENNA_SETTLE, 501)
+    kw = dict(t_eval=te, rtol=1e-10, atol=1e-12)
+    rf = compiled("antenna").simulate(ANTENNA_T + ANTENNA_SETTLE, inputs={"m2": cosine}, **kw)
+    rr = compiled("antenna_slew").simulate(ANTENNA_T + ANTENNA_SETTLE, **kw)
+    for name in ("hinge2.q", "tip.x", "tip.z", "energy.kinetic", "energy.potential"):
+        assert np.max(np.abs(rf[name] - rr[name])) < 1e-8, name
+    # the out-of-plane coordinates of the full model stay at zero
+    out_of_plane = [k for k, n in enumerate(full.state_names) if n.endswith(("_tx.q", "_bz.q", "float.py"))]
+    assert np.max(np.abs(rf.x[:, out_of_plane])) < 1e-12
+    Ef = residual_vibration(full, rf, t_from=ANTENNA_T)[1]
+    Er = residual_vibration(red, rr, t_from=ANTENNA_T)[1]
+    np.testing.assert_allclose(Ef, Er, rtol=1e-6)
+    # the baseline is calibrated: the plain cosine brings hinge2 to 30 deg at T
+    k = np.searchsorted(te, ANTENNA_T)
+    assert rf["hinge2.q"][k] == pytest.approx(np.radians(30.0), abs=1e-8)
+
+
+@pytest.mark.slow
+def test_antenna_slew_leaves_far_less_vibration_than_a_cosine(compiled):
+    """(c): solved on the in-plane antenna, re-simulated on the full 3-D antenna (61 DOF)
+    with V_in = 0 after T. The measure is the vibration energy apart from rigid motion
+    (emdyn.optimize.vibration), at T and averaged over the free vibration after it."""
+    from emdyn.optimize.vibration import residual_vibration
+
+    plan = optimize(SPECS / "antenna_slew_task.yaml")
+    assert plan.report.success and plan.report.constraint_violation < 1e-4
+    assert plan["hinge2.q"][-1] == pytest.approx(np.radians(30.0), abs=1e-9) and plan["hinge2.qd"][-1] == 0.0
+    assert plan.inputs["m2"][0] == pytest.approx(0.0, abs=1e-6) and plan.inputs["m2"][-1] == 0.0
+    ver = plan.verify()
+    assert ver.position_error < 1e-3
+    _check_bounds(plan, ver)
+    full = emdyn.load(SPECS / "antenna.yaml")
+    te = np.linspace(0.0, ANTENNA_T + ANTENNA_SETTLE, 1001)
+    k = np.searchsorted(te, ANTENNA_T)
+    runs = {}
+    for name, signal in (("optimized", plan.input_signals()["m2"]), ("cosine", plan.model.inputs[1].signal)):
+        res = compiled("antenna").simulate(ANTENNA_T + ANTENNA_SETTLE, t_eval=te, inputs={"m2": signal},
+                                           rtol=1e-10, atol=1e-12)
+        runs[name] = (res, residual_vibration(full, res, t_from=ANTENNA_T)[1])
+    res, E = runs["optimized"]
+    cos_res, E_cos = runs["cosine"]
+    # the slew: 30 deg at T and at rest -- hinge2 holds still while the cosine's drifts
+    assert np.degrees(res["hinge2.q"][k]) == pytest.approx(30.0, abs=0.01)
+    assert np.degrees(np.ptp(res["hinge2.q"][k:])) < 0.02 < 1.0 < np.degrees(np.ptp(cos_res["hinge2.q"][k:]))
+    # bounds on the full model too
+    assert np.max(np.abs(res["m2.i"])) < 32.2 and np.max(np.abs(res["m2.v"])) < 340
+    # vibration: measured 3700x less at T and 2e4x less over the 2 s after it
+    assert E[0] < E_cos[0] / 1000 and E.mean() < E_cos.mean() / 5000

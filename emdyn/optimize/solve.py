@@ -338,8 +338,9 @@ def solver_options(options, warm=False) -> dict:
         "ipopt.sb": "yes",
         "print_time": False,
         # The MX graph over the mapped SX interval function: expanding it to one SX graph
-        # evaluates ~1.5x faster but takes 4-8 s to build per grid (robot3, 60-120 intervals)
-        "expand": True,
+        # evaluates ~1.5x faster but takes 4-8 s to build per grid (robot3, 60-120 intervals);
+        # for the 22-DOF antenna slew, 0.7 s and ~45 MB per interval (solver: {expand: false})
+        "expand": options.expand,
     }
 
 

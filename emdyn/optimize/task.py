@@ -23,6 +23,8 @@ A task names a model spec and says what its motors should do::
       final:                           # boundary conditions at T (initial state: the spec's)
         q: {j1: 60 deg}
         qd: rest                       # all joint rates zero, or {j1: 0, ...}
+        vin: {m1: 0 V}                 # free inputs' last node, e.g. 0 V: the input
+                                       # returns to zero at T without a jump after it
       objective:                       # weighted sum of named terms, each SI-valued
         resistive_energy: 1            # integral of sum_m Ra I_m^2 dt [J], all motors
         input_effort: 1e-6             # integral of sum_free V_in^2 dt [V^2 s]
@@ -30,7 +32,10 @@ A task names a model spec and says what its motors should do::
         final_time: 1                  # T [s] (free horizon)
         residual_vibration: {weight: 1, elements: [spring1]}
       solver: {max_iter: 3000, tol: 1e-6, hessian: exact, print_level: 0,
-               warm_start: simulation, continuation: friction, refine: 3}
+               warm_start: simulation, continuation: friction, refine: 3, expand: true}
+                                       # expand: one SX graph of the whole NLP (faster
+                                       # iterations; false for large models, whose
+                                       # expanded Hessian is slow to build and big)
 
 Scalar bounds apply to every motor; a mapping ``{m1: 100 V, m2: 50 V}`` sets them per motor.
 Every problem is collected with file, line and field, names get nearest-name suggestions,
@@ -54,7 +59,7 @@ OPTIMIZE_KEYS = ("horizon", "intervals", "degree", "free_inputs", "parameterizat
                  "objective", "solver")
 BOUND_KEYS = ("vin", "terminal_voltage", "current", "amplifier", "joints")
 HORIZON_KEYS = ("free", "guess", "min", "max")
-SOLVER_KEYS = ("max_iter", "tol", "hessian", "print_level", "warm_start", "continuation", "refine")
+SOLVER_KEYS = ("max_iter", "tol", "hessian", "print_level", "warm_start", "continuation", "refine", "expand")
 #: Grid refinement passes at friction sign changes (see transcription.refine_grid).
 DEFAULT_REFINE = 3
 CONTINUATIONS = ("friction", "none")
@@ -131,6 +136,7 @@ class SolverOptions:
     warm_start: str = "simulation"
     continuation: str = "friction"
     refine: int = DEFAULT_REFINE
+    expand: bool = True
 
 
 @dataclass(frozen=True)
@@ -152,6 +158,9 @@ class Task:
     bounds : Bounds
     final_q, final_qd : dict joint -> float
         Final joint positions [rad or m] and rates [rad/s or m/s].
+    final_vin : dict motor -> float
+        V_in [V] of free motors at their last input node (T for piecewise-linear inputs,
+        the last interval for piecewise-constant ones).
     objective : tuple of Term
     solver : SolverOptions
     """
@@ -168,6 +177,7 @@ class Task:
     bounds: Bounds = None
     final_q: dict = field(default_factory=dict)
     final_qd: dict = field(default_factory=dict)
+    final_vin: dict = field(default_factory=dict)
     objective: tuple = ()
     solver: SolverOptions = SolverOptions()
 
@@ -230,7 +240,7 @@ class _TaskBuilder:
         param = r.choice(p + ("parameterization",), g("parameterization"), PARAMETERIZATIONS,
                          default="piecewise_linear")
         bounds = self._bounds(p + ("bounds",), g("bounds"))
-        final_q, final_qd = self._final(p + ("final",), g("final"))
+        final_q, final_qd, final_vin = self._final(p + ("final",), g("final"), free)
         objective = self._objective(p + ("objective",), g("objective"), horizon)
         solver = self._solver(p + ("solver",), g("solver"))
         if not model.spec.motors:
@@ -240,7 +250,8 @@ class _TaskBuilder:
         name = data.get("name") if isinstance(data.get("name"), str) else Path(self.doc.file).stem
         return Task(file=self.doc.file, name=name, spec_path=spec_path, model=model, horizon=horizon,
                     intervals=intervals, degree=degree, free_inputs=free, parameterization=param,
-                    bounds=bounds, final_q=final_q, final_qd=final_qd, objective=objective, solver=solver)
+                    bounds=bounds, final_q=final_q, final_qd=final_qd, final_vin=final_vin, objective=objective,
+                    solver=solver)
 
     # -- fields ----------------------------------------------------------------
     def _integer(self, path, value, default, lo, hi):
@@ -342,12 +353,12 @@ class _TaskBuilder:
                         joints[name] = vals
         return Bounds(vin, vt, cur, amp, joints)
 
-    def _final(self, path, raw):
+    def _final(self, path, raw, free):
         r = self.r
         if raw is MISSING:
-            return {}, {}
-        if r.mapping(path, raw, optional=("q", "qd")) is None:
-            return {}, {}
+            return {}, {}, {}
+        if r.mapping(path, raw, optional=("q", "qd", "vin")) is None:
+            return {}, {}, {}
         out = []
         for key in ("q", "qd"):
             val = raw.get(key, MISSING)
@@ -370,7 +381,25 @@ class _TaskBuilder:
             else:
                 r.error(path + (key,), "expected a mapping {joint: value}" + (" or 'rest'" if key == "qd" else ""))
                 out.append({})
-        return out[0], out[1]
+        return out[0], out[1], self._final_vin(path + ("vin",), raw.get("vin", MISSING), free)
+
+    def _final_vin(self, path, raw, free):
+        """``{motor: V_in at the last input node}`` [V] of free motors."""
+        r = self.r
+        if raw is MISSING:
+            return {}
+        if not isinstance(raw, dict):
+            r.error(path, "expected a mapping {motor: voltage}")
+            return {}
+        out = {}
+        for name, v in raw.items():
+            fp = path + (name,)
+            if r.reference(fp, name, list(free), "free input") is None:
+                continue
+            x = r.quantity(fp, v, U.VOLTAGE)
+            if x is not None:
+                out[name] = x
+        return out
 
     def _objective(self, path, raw, horizon):
         r = self.r
@@ -479,6 +508,7 @@ class _TaskBuilder:
             continuation=r.choice(path + ("continuation",), g("continuation"), CONTINUATIONS, default="friction")
             or "friction",
             refine=self._integer(path + ("refine",), g("refine"), DEFAULT_REFINE, 0, 10),
+            expand=r.boolean(path + ("expand",), g("expand"), default=True) is not False,
         )
 
 

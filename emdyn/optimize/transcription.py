@@ -325,6 +325,11 @@ class Collocation:
         vin = np.array([task.bounds.vin[self.motor_names[i]] or np.inf for i in self.free])
         lbx[sl["u"]] = np.tile(-vin, self.n_nodes)
         ubx[sl["u"]] = np.tile(vin, self.n_nodes)
+        last_u = sl["u"].stop - self.nf  # the last node's inputs (column-major layout)
+        for k, i in enumerate(self.free):
+            val = task.final_vin.get(self.motor_names[i])
+            if val is not None:
+                lbx[last_u + k] = ubx[last_u + k] = val
         if self.free_T:
             lbx[sl["T"]] = task.horizon.lower
             ubx[sl["T"]] = task.horizon.upper
