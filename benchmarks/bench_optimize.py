@@ -201,7 +201,7 @@ def antenna_vibration(plan) -> list:
 
 def vibration_table(rows) -> str:
     out = ["| input on the full antenna (61 DOF) | hinge2 at T [deg] | hinge2 drift after T [deg] | "
-           f"E_vib(T) [J] | mean E_vib over {SETTLE:g} s after T [J] | max |V_in| [V] |",
+           f"E_vib(T) [J] | mean E_vib over {SETTLE:g} s after T [J] | max \\|V_in\\| [V] |",
            "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         out.append(f"| {r['input']} | {r['q']:.4f} | {r['drift']:.3g} | {r['E_T']:.3g} | {r['E_mean']:.3g} | "
@@ -269,8 +269,8 @@ def main(argv=None):
               f"at its {args.shooting_intervals + 1} nodes and stops at {args.shooting_max_iter} iterations or "
               f"{WALL_LIMIT:g} s.\n"
               f"- antenna_slew (c) is solved on specs/antenna_slew.yaml, the exact in-plane part of the antenna "
-              f"(46 states), without multiple shooting (which already exceeds {WALL_LIMIT:g} s on robot3's 9 "
-              f"states); its re-simulation error is against that model. Below, its input and the plain cosine are "
+              f"(46 states), with an unexpanded NLP (`solver: {{expand: false}}`) and without multiple shooting "
+              f"(L-BFGS, minutes on robot3's 9 states; not attempted); its re-simulation error is against that model. Below, its input and the plain cosine are "
               f"re-simulated on the full specs/antenna.yaml (125 states) with V_in = 0 after T; E_vib is the "
               f"vibration energy apart from rigid motion (emdyn/optimize/vibration.py).\n")
     if not args.no_readme:
