@@ -70,11 +70,13 @@ def generate(model) -> GeneratedModel:
     files = _casadi_files(f"{name}_functions", [fns[f] for f in which])
     # The named outputs are evaluated once per output time, not per step, yet they are
     # most of the C of a large model (the antenna: 412 of 538 kB; at n = 100 links 7.8 s
-    # of gcc): their own file, compiled without optimisation (antenna: 1.4 s against
-    # 9.6 s at -Os).
+    # of gcc): their own file, compiled without optimisation once it is large (antenna:
+    # 1.4 s against 9.6 s at -Os). Small ones keep the flags: robot3's 19 kB at -O0 made
+    # 1201 outputs cost 0.63 ms instead of ~0.3 ms, with nothing to gain at compile time.
     out_files = _casadi_files(f"{name}_outputs", [fns["outputs"]])
     out_c = f"{name}_outputs.c"
-    out_files[out_c] = UNOPTIMIZED_PRAGMA + out_files[out_c]
+    if len(out_files[out_c]) > UNOPTIMIZED_OUTPUTS_BYTES:
+        out_files[out_c] = UNOPTIMIZED_PRAGMA + out_files[out_c]
     files.update(out_files)
     files[f"{name}_model.c"] = _descriptor(model, name, prefix)
     return GeneratedModel(model.name, prefix, files)
@@ -90,6 +92,8 @@ def _casadi_files(basename: str, functions) -> dict:
         return {p.name: p.read_text() for p in sorted(Path(tmp).iterdir())}
 
 
+#: Outputs C larger than this is compiled unoptimised (see generate).
+UNOPTIMIZED_OUTPUTS_BYTES = 150_000
 #: Compile the file it heads without optimisation, whatever the command line says.
 UNOPTIMIZED_PRAGMA = """/* emdyn: outputs are evaluated at output times only; compile them unoptimised */
 #if defined(__clang__)
