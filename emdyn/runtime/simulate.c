@@ -20,9 +20,10 @@
 #include <string.h>
 #include <time.h>
 
-/* Models with at least this many position coordinates use the structured Newton solve
- * (below it the dense LU is as fast and simpler). */
-#define STRUCTURED_MIN_NQ 1
+/* Models with at least this many states use the structured Newton solve; below it the
+ * dense LU is cheaper (robot3, 9 states: 1068 instructions per structured solve against
+ * ~400 dense, callgrind). */
+#define STRUCTURED_MIN_NX 24
 
 /* Largest number of CasADi function arguments used (t, x, xd, p, u, cj). */
 #define N_ARGS 6
@@ -33,6 +34,9 @@ typedef struct {
     const emdyn_signal *const *inputs;
     double seg_begin;
     double *u;          /* nu */
+    double u_t;         /* u holds the inputs at (u_t, u_side): the Newton iterations of a
+                           step evaluate the residual at one t, the signals once */
+    int u_side;
     double *stack;      /* scratch for signal programs */
     const double **arg; /* CasADi argument pointers */
     double **res;
@@ -41,6 +45,8 @@ typedef struct {
     double *jac_nz;     /* nonzeros of the Newton matrix */
     double *mon;        /* n_monitor loop ratios */
     double *mon_hist;   /* per loop: t and ratio at the two previous accepted steps */
+    double *mon_x;      /* states x, xd at those two steps (4 nx), then scratch (2 nx) */
+    double *mon_i;      /* n_monitor ratios at an interpolated state */
     double *rbd_work;   /* kernel backend: rbd.c workspace, tau, dID/dq, dID/dv, M */
     double *rbd_tau, *rbd_dq, *rbd_dv, *rbd_M;
     /* structured Newton solve: per q block the LU of J_qq and Z = J_qq^-1 J_qv; the
@@ -71,6 +77,9 @@ static double now_seconds(void)
 static void eval_inputs(sim_ctx *c, double t, int side)
 {
     int k;
+    if (t == c->u_t && side == c->u_side) return;
+    c->u_t = t;
+    c->u_side = side;
     for (k = 0; k < c->m->nu; ++k)
         c->u[k] = emdyn_signal_eval(c->inputs[k], t, side, c->stack);
 }
@@ -195,16 +204,55 @@ static int parabola_min(const double *tt, const double *rr, double *t_star, doub
     return 1;
 }
 
+/* Successive parabolic steps on the interpolated ratio after a local minimum. */
+#define MONITOR_REFINE_ITERS 4
+
+/* Cubic Hermite interpolation of (x, xd) between two accepted steps (O(h^4) in x,
+ * enough to evaluate a loop ratio at a time between them). */
+static void hermite(int n, double ta, const double *xa, const double *xda, double tb, const double *xb,
+                    const double *xdb, double t, double *x, double *xd)
+{
+    const double h = tb - ta, s = (t - ta) / h;
+    const double h00 = (1.0 + 2.0 * s) * (1.0 - s) * (1.0 - s), h10 = s * (1.0 - s) * (1.0 - s);
+    const double h01 = s * s * (3.0 - 2.0 * s), h11 = s * s * (s - 1.0);
+    const double d00 = 6.0 * s * (s - 1.0) / h, d10 = (1.0 - s) * (1.0 - 3.0 * s);
+    const double d01 = -d00, d11 = s * (3.0 * s - 2.0);
+    int i;
+    for (i = 0; i < n; ++i) {
+        x[i] = h00 * xa[i] + h10 * h * xda[i] + h01 * xb[i] + h11 * h * xdb[i];
+        xd[i] = d00 * xa[i] + d10 * xda[i] + d01 * xb[i] + d11 * xdb[i];
+    }
+}
+
+/* The ratio of loop k at time ts in [tt[0], tt[2]], from the states of the three
+ * accepted steps tt (the last one is x, xd). Returns 0 and sets *r, or 1. */
+static int ratio_between(sim_ctx *c, int k, const double *tt, const double *x, const double *xd, double ts,
+                         double *r)
+{
+    const int n = c->m->nx;
+    const double *x0 = c->mon_x, *xd0 = x0 + n, *x1 = x0 + 2 * n, *xd1 = x0 + 3 * n;
+    double *xi = c->mon_x + 4 * n, *xdi = xi + n;
+    if (ts <= tt[1]) hermite(n, tt[0], x0, xd0, tt[1], x1, xd1, ts, xi, xdi);
+    else hermite(n, tt[1], x1, xd1, tt[2], x, xd, ts, xi, xdi);
+    if (call(c, &c->m->monitor, ts, xi, xdi, NULL, c->mon_i)) return 1;
+    *r = c->mon_i[k];
+    return 0;
+}
+
 /* Stop at a loop singularity. The ratio r = det(J J^T)/det(J0 J0^T) of a cut joint's
  * constraint Jacobian J goes to zero like (t - t*)^2 where J loses rank. BDF steps
  * usually straddle t* (a mechanism can pass a change point on the wrong branch without
  * any Newton trouble), so besides r < threshold at a step, a local minimum of r over
- * three accepted steps is extrapolated by a parabola: a vertex below the threshold
- * between them is a crossing. */
+ * three accepted steps is located by successive parabolas through the ratio at states
+ * interpolated between the steps: a value below the threshold there is a crossing.
+ * (The vertex of the first parabola alone is not enough: r is a parabola only to
+ * O((t - t*)^3); on a parallelogram four-bar with steps of 0.06 s it read 1.7e-6 where
+ * the interpolated ratio is 4e-9.) */
 static int cb_monitor(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
 {
     sim_ctx *c = (sim_ctx *)user;
     const double thr = c->m->monitor_threshold;
+    const int n = c->m->nx;
     int k;
     if (call(c, &c->m->monitor, t, x, xd, NULL, c->mon)) return 0;
     for (k = 0; k < c->m->n_monitor; ++k) {
@@ -221,19 +269,38 @@ static int cb_monitor(void *user, double t, const double *x, const double *xd, c
         }
         if (c->n_hist >= 2) {
             tt[0] = h[0]; rr[0] = h[1]; tt[1] = h[2]; rr[1] = h[3]; tt[2] = t; rr[2] = r;
-            if (rr[1] <= rr[0] && rr[1] <= rr[2] && parabola_min(tt, rr, &t_star, &r_star) &&
-                t_star >= tt[0] && t_star <= tt[2] && r_star < thr) {
-                if (msg && msg_len > 0)
-                    snprintf(msg, (size_t)msg_len,
-                             "at t = %.10g s: the loop closed by cut joint '%s' passed through a singular "
-                             "configuration at t = %.6g s (det(J J^T) extrapolated to %.3g of its start value "
-                             "between steps, threshold %.3g): a dead point or change point, past which the "
-                             "motion is not unique", t, name, t_star, r_star, thr);
-                return 1;
+            if (rr[1] <= rr[0] && rr[1] <= rr[2]) {
+                double pt[3] = {tt[0], tt[1], tt[2]}, pr[3] = {rr[0], rr[1], rr[2]};
+                int it;
+                for (it = 0; it < MONITOR_REFINE_ITERS; ++it) {
+                    double r_i;
+                    if (!parabola_min(pt, pr, &t_star, &r_star) || !(t_star > pt[0] && t_star < pt[2])) break;
+                    if (ratio_between(c, k, tt, x, xd, t_star, &r_i)) break;
+                    if (r_i < thr) {
+                        if (msg && msg_len > 0)
+                            snprintf(msg, (size_t)msg_len,
+                                     "at t = %.10g s: the loop closed by cut joint '%s' passed through a "
+                                     "singular configuration at t = %.6g s (det(J J^T) at the interpolated "
+                                     "state there %.3g of its start value, threshold %.3g): a dead point or "
+                                     "change point, past which the motion is not unique",
+                                     t, name, t_star, r_i, thr);
+                        return 1;
+                    }
+                    if (!(r_i < pr[1])) break; /* no deeper valley between the steps */
+                    /* keep the new lowest point and its two neighbours */
+                    if (t_star < pt[1]) { pt[2] = pt[1]; pr[2] = pr[1]; }
+                    else { pt[0] = pt[1]; pr[0] = pr[1]; }
+                    pt[1] = t_star;
+                    pr[1] = r_i;
+                }
             }
         }
         h[0] = h[2]; h[1] = h[3]; h[2] = t; h[3] = r;
     }
+    /* the states of the last two steps, for ratio_between */
+    memcpy(c->mon_x, c->mon_x + 2 * n, sizeof(double) * (size_t)(2 * n));
+    memcpy(c->mon_x + 2 * n, x, sizeof(double) * (size_t)n);
+    memcpy(c->mon_x + 3 * n, xd, sizeof(double) * (size_t)n);
     if (c->n_hist < 2) c->n_hist++;
     return 0;
 }
@@ -414,6 +481,7 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     emdyn_int nnz = sparsity_nnz(m->newton.sparsity_out(0));
     memset(c, 0, sizeof *c);
     c->m = m;
+    c->u_t = NAN; /* no inputs evaluated yet */
     c->p = p ? p : m->p_default;
     c->inputs = inputs ? inputs : m->inputs;
     work_size(&m->residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -446,11 +514,13 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     }
     if (m->n_qblocks > 0 && ls_alloc(c)) return BDF_NO_MEMORY;
     c->mon_hist = (double *)calloc((size_t)(4 * m->n_monitor + 1), sizeof(double));
+    c->mon_x = (double *)calloc(m->n_monitor > 0 ? (size_t)(6 * m->nx) : 1, sizeof(double));
+    c->mon_i = (double *)calloc((size_t)(m->n_monitor + 1), sizeof(double));
     c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
     c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
     c->piv = (int *)calloc((size_t)(m->n_dep + 1), sizeof(int));
     if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon || !c->proj ||
-        !c->rhs || !c->piv || !c->mon_hist)
+        !c->rhs || !c->piv || !c->mon_hist || !c->mon_x || !c->mon_i)
         return BDF_NO_MEMORY;
     return 0;
 }
@@ -460,6 +530,8 @@ static void ctx_free(sim_ctx *c)
     free(c->jac_nz);
     free(c->mon);
     free(c->mon_hist);
+    free(c->mon_x);
+    free(c->mon_i);
     free(c->rbd_work);
     free(c->ls_block);
     free(c->ls_Z);
@@ -532,6 +604,40 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
     return status;
 }
 
+/* Outputs at n_out points (t_out, x_out, xd_out) into y_out; NaN rows where the output
+ * function fails. At an interior breakpoint (t_out in tstops, t_out > t0) the inputs
+ * take their left limit, as the states there do (the integrator lands on the
+ * breakpoint from the left before it restarts). Returns the number of failed rows. */
+static int outputs_pass(sim_ctx *c, double t0, int n_tstops, const double *tstops, int n_out,
+                        const double *t_out, const double *x_out, const double *xd_out, double *y_out)
+{
+    const emdyn_model *m = c->m;
+    int k, b, failed = 0;
+    for (k = 0; k < n_out; ++k) {
+        int side = 1;
+        for (b = 0; b < n_tstops; ++b)
+            if (tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
+        if (outputs_at(c, t_out[k], side, x_out + (size_t)k * (size_t)m->nx, xd_out + (size_t)k * (size_t)m->nx,
+                       y_out + (size_t)k * (size_t)m->ny)) {
+            for (b = 0; b < m->ny; ++b) y_out[(size_t)k * (size_t)m->ny + (size_t)b] = NAN;
+            failed++;
+        }
+    }
+    return failed;
+}
+
+int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs, double t0,
+                  int n_tstops, const double *tstops, int n_out, const double *t_out, const double *x_out,
+                  const double *xd_out, double *y_out)
+{
+    sim_ctx c;
+    int status = ctx_init(&c, m, p, inputs);
+    if (status == 0) status = outputs_pass(&c, t0, n_tstops, tstops, n_out, t_out, x_out, xd_out, y_out);
+    else status = -1;
+    ctx_free(&c);
+    return status;
+}
+
 int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
                       const bdf_options *opt, double t0, double *x, double *xd,
                       int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,
@@ -563,9 +669,10 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     prob.init_residual = cb_init_residual;
     prob.init_newton = cb_init_newton;
     prob.monitor = m->n_monitor > 0 ? cb_monitor : NULL;
-    prob.index2 = m->index2;
-    /* the structured solve pays off once the q block is a real share of the matrix */
-    if (m->n_qblocks > 0 && m->nq >= STRUCTURED_MIN_NQ) {
+    /* index-2 weighting only where there are index-2 variables (loop multipliers) */
+    for (k = 0; m->index2 && k < m->nx && !prob.index2; ++k)
+        if (m->index2[k]) prob.index2 = m->index2;
+    if (m->n_qblocks > 0 && m->nx >= STRUCTURED_MIN_NX) {
         prob.lsetup = ls_setup;
         prob.lsolve = ls_solve;
     }
@@ -583,18 +690,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     c.hooks = NULL;
     if (m->n_dep > 0)
         for (k = 0; k < *n_done; ++k) project_state(&c, x_out + (size_t)k * (size_t)m->nx);
-    if (y_out && xd_buf) {
-        /* outputs at interior breakpoints report the left limit, as the states do */
-        for (k = 0; k < *n_done; ++k) {
-            int side = 1, b;
-            for (b = 0; b < opt->n_tstops; ++b)
-                if (opt->tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
-            if (outputs_at(&c, t_out[k], side, x_out + (size_t)k * (size_t)m->nx,
-                           xd_buf + (size_t)k * (size_t)m->nx, y_out + (size_t)k * (size_t)m->ny)) {
-                for (b = 0; b < m->ny; ++b) y_out[(size_t)k * (size_t)m->ny + (size_t)b] = NAN;
-            }
-        }
-    }
+    if (y_out && xd_buf) outputs_pass(&c, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_buf, y_out);
     if (xd_buf != xd_out) free(xd_buf);
     ctx_free(&c);
     return status;
