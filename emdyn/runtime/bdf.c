@@ -188,9 +188,13 @@ typedef struct {
     double *yn, *ypn;    /* accepted state at tn */
     double *ysave, *ypsave;  /* state before a (re)initialisation */
     int in_init;             /* 1 while consistent_init runs: use init callbacks */
-    double *ewt;
-    double *nwt;         /* Newton-test weights: ewt, times |h| for index-2 */
+    double *ewt;         /* 1/(rtol |y| + atol): Newton convergence norm */
+    double *eewt;        /* ewt on the error-test components, 0 elsewhere, so the
+                            error norms need no mask test per component */
+    double *nwt;         /* Newton-test weights: ewt, times |h| for index-2 rows */
+    const double *nw;    /* the weights in use: nwt, or ewt without index-2 rows */
     double h_try;        /* step size of the current attempt */
+    double pnorm;        /* wrms norm of the prediction in the weights nw */
 
     /* proposal for the next attempt */
     double h;
@@ -232,15 +236,17 @@ static void format_msg(char *msg, int msg_len, const char *fmt, ...)
     va_end(ap);
 }
 
+/* 1 if every v[i] is finite: 0 * inf and 0 * nan are nan, so one branch-free sum
+ * (which the compiler vectorises) tells. */
 static int all_finite(int n, const double *v)
 {
+    double s = 0.0;
     int i;
-    for (i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
+    for (i = 0; i < n; i++) s += 0.0 * v[i];
+    return s == 0.0;
 }
 
-/* Weighted RMS norm over the components with mask[i] (mask NULL: all). */
+/* Largest |v[i]| over the components with mask[i]. */
 static double max_abs_masked(int n, const double *v, const int *mask)
 {
     double m = 0.0;
@@ -250,24 +256,26 @@ static double max_abs_masked(int n, const double *v, const int *mask)
     return m;
 }
 
-static double wrms(int n, const double *v, const double *w, const int *mask,
-                   int count)
+/* Weighted RMS norm sqrt(sum (v_i w_i)^2 / count); components left out of a
+ * norm carry w_i = 0 (eewt), so count is the number of the others. */
+static double wrms(int n, const double *v, const double *w, int count)
 {
     double s = 0.0;
     int i;
     if (count <= 0) return 0.0;
-    for (i = 0; i < n; i++) {
-        if (mask && !mask[i]) continue;
-        s += (v[i] * w[i]) * (v[i] * w[i]);
-    }
+    for (i = 0; i < n; i++) s += (v[i] * w[i]) * (v[i] * w[i]);
     return sqrt(s / count);
 }
 
+/* ewt = 1/(rtol |y| + atol); eewt = ewt where in_err, else 0. */
 static void set_weights(int n, double rtol, const double *atol, const double *y,
-                        double *ewt)
+                        const int *in_err, double *ewt, double *eewt)
 {
     int i;
-    for (i = 0; i < n; i++) ewt[i] = 1.0 / (rtol * fabs(y[i]) + atol[i]);
+    for (i = 0; i < n; i++) {
+        ewt[i] = 1.0 / (rtol * fabs(y[i]) + atol[i]);
+        eewt[i] = in_err[i] ? ewt[i] : 0.0;
+    }
 }
 
 /* Dense LU with partial pivoting, column-major, in place.
@@ -356,21 +364,26 @@ static void bdf_set_coeffs(int k, double h, const double *psi_old, bdf_coeffs *c
     c->ck = dmax(fabs(c->alpha[k] + alpha_s - alpha_0), c->alpha[k]);
 }
 
-/* Predictor from the (beta-scaled) history. */
-static void bdf_predict(int n, int k, double *const *phi, const bdf_coeffs *c,
-                        double *ypred, double *yppred)
+/* Predictor from the (beta-scaled) history; returns the wrms norm of ypred in
+ * the weights w (the Newton iteration's round-off floor), computed in the same
+ * pass because at small n the loop overhead is the cost. */
+static double bdf_predict(int n, int k, double *const *phi, const bdf_coeffs *c,
+                          const double *w, double *ypred, double *yppred)
 {
+    double bg[MAX_ORDER + 1], s = 0.0;
     int i, j;
+    for (j = 0; j <= k; j++) bg[j] = c->gamma[j] * c->beta[j];
     for (i = 0; i < n; i++) {
         double y = 0.0, yp = 0.0;
         for (j = 0; j <= k; j++) {
-            double p = c->beta[j] * phi[j][i];
-            y += p;
-            yp += c->gamma[j] * p;
+            y += c->beta[j] * phi[j][i];
+            yp += bg[j] * phi[j][i];
         }
         ypred[i] = y;
         yppred[i] = yp;
+        s += (y * w[i]) * (y * w[i]);
     }
+    return sqrt(s / n);
 }
 
 /* Interpolating polynomial through the last kord+1 solution points. */
@@ -507,7 +520,7 @@ static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
 
     for (i = 0; i < n; i++)
         if (!w->is_diff[i]) xd[i] = 0.0;
-    set_weights(n, w->opt->rtol, w->opt->atol, x, w->ewt);
+    set_weights(n, w->opt->rtol, w->opt->atol, x, w->in_err, w->ewt, w->eewt);
 
     if (call_residual(w, t, x, xd, F)) {
         format_msg(msg, msg_len,
@@ -615,7 +628,8 @@ static try_result newton_iterate(bdf_work *w, double t)
     const int n = w->n;
     const double cj = w->c.cj;
     const double scale = (cj == w->cj_jac) ? 1.0 : 2.0 / (1.0 + cj / w->cj_jac);
-    double oldnrm = 0.0, pnorm;
+    const double *nw = w->nw;
+    double oldnrm = 0.0;
     int m, i;
 
     const int check_c = w->prob->constraint_rows != NULL && w->opt->constraint_tol > 0.0;
@@ -625,9 +639,6 @@ static try_result newton_iterate(bdf_work *w, double t)
     memcpy(w->y, w->ypred, (size_t)n * sizeof(double));
     memcpy(w->yp, w->yppred, (size_t)n * sizeof(double));
     memset(w->ee, 0, (size_t)n * sizeof(double));
-    for (i = 0; i < n; i++)
-        w->nwt[i] = (w->prob->index2 && w->prob->index2[i]) ? w->ewt[i] * fabs(w->h_try) : w->ewt[i];
-    pnorm = wrms(n, w->ypred, w->nwt, NULL, n);
 
     for (m = 0; m < max_iter; m++) {
         double delnrm;
@@ -639,20 +650,22 @@ static try_result newton_iterate(bdf_work *w, double t)
             w->prob->lsolve(w->prob->user, w->delta);
         else
             lu_solve(n, w->J, w->piv, w->delta);
+        delnrm = 0.0;
         for (i = 0; i < n; i++) {
             double dl = scale * w->delta[i];
-            w->delta[i] = dl;
             w->y[i] += dl;
             w->ee[i] += dl;
             w->yp[i] = w->yppred[i] + cj * w->ee[i];
+            delnrm += (dl * nw[i]) * (dl * nw[i]);
         }
-        delnrm = wrms(n, w->delta, w->nwt, NULL, n);
+        delnrm = sqrt(delnrm / n);
         if (!isfinite(delnrm)) return TRY_CONV_FAIL;
-        if (delnrm <= NEWTON_ROUNDOFF * UROUND * pnorm) return TRY_OK;
+        if (delnrm <= NEWTON_ROUNDOFF * UROUND * w->pnorm) return TRY_OK;
         if (m == 0) {
             oldnrm = delnrm;
         } else if (!converged) {
-            double rate = pow(delnrm / oldnrm, 1.0 / m);
+            double q = delnrm / oldnrm;
+            double rate = m == 1 ? q : m == 2 ? sqrt(q) : pow(q, 1.0 / m);
             if (rate > NEWTON_RATE_MAX) return TRY_CONV_FAIL;
             w->ss = rate / (1.0 - rate);
         }
@@ -704,26 +717,41 @@ static try_result error_test(bdf_work *w)
 {
     const int n = w->n, k = w->k;
     const bdf_coeffs *c = &w->c;
+    const double *ew = w->eewt;
     int i;
-    w->enorm_k = wrms(n, w->ee, w->ewt, w->in_err, w->n_err);
-    w->err_k = c->sigma[k] * w->enorm_k;
-    w->terr_k = (k + 1) * w->err_k;
-    w->err_km1 = w->err_k;
-    w->terr_km1 = w->terr_k;
     w->knew = k;
     if (k > 1 && !w->fixed_order) {
-        double err_km2, terr_km2;
-        for (i = 0; i < n; i++) w->tmp[i] = c->beta[k] * w->phi[k][i] + w->ee[i];
-        w->err_km1 = c->sigma[k - 1] * wrms(n, w->tmp, w->ewt, w->in_err, w->n_err);
+        /* the norms of ee, ee + beta_k phi_k and ee + beta_k phi_k + beta_{k-1}
+         * phi_{k-1} in one pass */
+        const double *pk = w->phi[k], *pk1 = w->phi[k - 1];
+        const double bk = c->beta[k], bk1 = c->beta[k - 1];
+        double s0 = 0.0, s1 = 0.0, s2 = 0.0, err_km2, terr_km2;
+        for (i = 0; i < n; i++) {
+            double e0 = w->ee[i] * ew[i];
+            double e1 = (bk * pk[i] + w->ee[i]) * ew[i];
+            double e2 = e1 + bk1 * pk1[i] * ew[i];
+            s0 += e0 * e0;
+            s1 += e1 * e1;
+            s2 += e2 * e2;
+        }
+        w->enorm_k = w->n_err > 0 ? sqrt(s0 / w->n_err) : 0.0;
+        w->err_k = c->sigma[k] * w->enorm_k;
+        w->terr_k = (k + 1) * w->err_k;
+        w->err_km1 = c->sigma[k - 1] * (w->n_err > 0 ? sqrt(s1 / w->n_err) : 0.0);
         w->terr_km1 = k * w->err_km1;
         if (k > 2) {
-            for (i = 0; i < n; i++) w->tmp[i] += c->beta[k - 1] * w->phi[k - 1][i];
-            err_km2 = c->sigma[k - 2] * wrms(n, w->tmp, w->ewt, w->in_err, w->n_err);
+            err_km2 = c->sigma[k - 2] * (w->n_err > 0 ? sqrt(s2 / w->n_err) : 0.0);
             terr_km2 = (k - 1) * err_km2;
             if (dmax(w->terr_km1, terr_km2) <= w->terr_k) w->knew = k - 1;
         } else if (w->terr_km1 <= 0.5 * w->terr_k) {
             w->knew = k - 1;
         }
+    } else {
+        w->enorm_k = wrms(n, w->ee, ew, w->n_err);
+        w->err_k = c->sigma[k] * w->enorm_k;
+        w->terr_k = (k + 1) * w->err_k;
+        w->err_km1 = w->err_k;
+        w->terr_km1 = w->terr_k;
     }
     if (c->ck * w->enorm_k > 1.0) return TRY_ERR_FAIL;
     return TRY_OK;
@@ -737,7 +765,16 @@ static try_result attempt_step(bdf_work *w, double t_new, double h)
     w->ns_try = (h == w->hused && w->k == w->kused)
                     ? (w->ns + 1 < w->kused + 2 ? w->ns + 1 : w->kused + 2)
                     : 1;
-    bdf_predict(w->n, w->k, w->phi, &w->c, w->ypred, w->yppred);
+    if (w->prob->index2) {
+        /* index-2 rows: Newton updates of size ~h are what the local error allows */
+        const int *ix2 = w->prob->index2;
+        int i;
+        for (i = 0; i < w->n; i++) w->nwt[i] = ix2[i] ? w->ewt[i] * fabs(h) : w->ewt[i];
+        w->nw = w->nwt;
+    } else {
+        w->nw = w->ewt;
+    }
+    w->pnorm = bdf_predict(w->n, w->k, w->phi, &w->c, w->nw, w->ypred, w->yppred);
     r = corrector(w, t_new);
     if (r != TRY_OK) return r;
     if (w->fixed_step > 0.0) return TRY_OK;
@@ -773,8 +810,12 @@ static void complete_step(bdf_work *w, double t_new, double h)
                 action = MAINTAIN;
             } else {
                 double terr_kp1;
-                for (i = 0; i < n; i++) w->tmp[i] = w->ee[i] - w->phi[k + 1][i];
-                terr_kp1 = wrms(n, w->tmp, w->ewt, w->in_err, w->n_err);
+                double s = 0.0;
+                for (i = 0; i < n; i++) {
+                    double d = (w->ee[i] - w->phi[k + 1][i]) * w->eewt[i];
+                    s += d * d;
+                }
+                terr_kp1 = w->n_err > 0 ? sqrt(s / w->n_err) : 0.0;
                 err_kp1 = terr_kp1 / (k + 2);
                 if (k == 1) {
                     action = terr_kp1 >= 0.5 * w->terr_k ? MAINTAIN : RAISE;
@@ -792,13 +833,21 @@ static void complete_step(bdf_work *w, double t_new, double h)
         }
     }
 
-    /* divided differences: phi_j <- beta_j phi_j, then add the correction */
-    for (j = 1; j <= k; j++)
-        for (i = 0; i < n; i++) w->phi[j][i] *= w->c.beta[j];
-    memcpy(w->phi[k + 1], w->ee, (size_t)n * sizeof(double));
-    for (i = 0; i < n; i++) w->phi[k][i] += w->ee[i];
-    for (j = k - 1; j >= 0; j--)
-        for (i = 0; i < n; i++) w->phi[j][i] += w->phi[j + 1][i];
+    /* divided differences: phi_j <- beta_j phi_j, then add the correction
+     * (phi_{k+1} = ee, phi_j += phi_{j+1} downwards), one pass per component */
+    {
+        double *const *phi = w->phi;
+        const double *beta = w->c.beta;
+        for (i = 0; i < n; i++) {
+            double acc = w->ee[i];
+            phi[k + 1][i] = acc;
+            for (j = k; j >= 1; j--) {
+                acc += beta[j] * phi[j][i];
+                phi[j][i] = acc;
+            }
+            phi[0][i] += acc;
+        }
+    }
 
     memcpy(w->psi, w->c.psi, sizeof w->psi);
     w->ns = w->ns_try;
@@ -807,7 +856,7 @@ static void complete_step(bdf_work *w, double t_new, double h)
     w->tn = t_new;
     { double *s = w->yn; w->yn = w->y; w->y = s; }
     { double *s = w->ypn; w->ypn = w->yp; w->yp = s; }
-    set_weights(n, w->opt->rtol, w->opt->atol, w->yn, w->ewt);
+    set_weights(n, w->opt->rtol, w->opt->atol, w->yn, w->in_err, w->ewt, w->eewt);
 
     w->st->steps++;
     w->st->t_reached = t_new;
@@ -825,13 +874,13 @@ static void start_history(bdf_work *w, double t, double seglen, double hmin)
     const bdf_options *opt = w->opt;
     double h0;
     int i;
-    set_weights(n, opt->rtol, opt->atol, w->yn, w->ewt);
+    set_weights(n, opt->rtol, opt->atol, w->yn, w->in_err, w->ewt, w->eewt);
     if (w->fixed_step > 0.0) {
         h0 = opt->h_init > 0.0 ? dmin(opt->h_init, w->fixed_step) : w->fixed_step;
     } else if (opt->h_init > 0.0) {
         h0 = opt->h_init;
     } else {
-        double ypnorm = wrms(n, w->ypn, w->ewt, w->in_err, w->n_err);
+        double ypnorm = wrms(n, w->ypn, w->eewt, w->n_err);
         h0 = H_INIT_FRACTION * seglen;
         if (ypnorm * h0 > H_INIT_XD_FACTOR) h0 = H_INIT_XD_FACTOR / ypnorm;
         /* a component through zero with tiny atol can make h0 absurdly small */
@@ -925,7 +974,7 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
 
 static int alloc_work(bdf_work *w, int n)
 {
-    const int nvec = (MAX_ORDER + 2) + 14;   /* phi + vectors */
+    const int nvec = (MAX_ORDER + 2) + 15;   /* phi + vectors */
     size_t nn = (size_t)n * n;
     double *p;
     int j;
@@ -939,6 +988,7 @@ static int alloc_work(bdf_work *w, int n)
     w->ysave = p; p += n;
     w->ypsave = p; p += n;
     w->ewt = p; p += n;
+    w->eewt = p; p += n;
     w->nwt = p; p += n;
     w->y = p; p += n;
     w->yp = p; p += n;
