@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import difflib
 import io
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,12 +23,16 @@ class SolverInfo:
     total_seconds: float = float("nan")
 
 
-@dataclass(frozen=True)
 class Result:
-    """Time histories of a model's states and outputs.
+    """Time histories of a model's states and outputs. Read-only.
 
     Signals are named ``<element>.<quantity>`` (``j1.q``, ``m1.i``, ``tip.x``,
     ``energy.kinetic``...). ``result["m1.i"]`` is an array over ``result.t``.
+
+    The outputs ``y`` may be given as a function that computes them from the states:
+    it runs once, when an output is first read (a simulation then costs only the
+    integration, as for an integrator that returns states; on robot3 the 45 outputs
+    at 1201 times cost about as much as a third of the integration).
 
     Attributes
     ----------
@@ -44,26 +49,46 @@ class Result:
         False for the partial result of a failed run.
     """
 
-    model: str
-    mode: str
-    t: np.ndarray
-    state_names: tuple
-    x: np.ndarray
-    xd: np.ndarray
-    output_names: tuple
-    output_units: tuple
-    y: np.ndarray
-    solver: SolverInfo
-    complete: bool = True
-    driven_joints: tuple = ()
-    _index: dict = field(default_factory=dict, repr=False, compare=False)
+    __slots__ = ("model", "mode", "t", "state_names", "x", "xd", "output_names", "output_units", "_y",
+                 "_y_source", "solver", "complete", "driven_joints", "_index")
 
-    def __post_init__(self):
-        index = {n: ("y", i) for i, n in enumerate(self.output_names)}
-        for i, n in enumerate(self.state_names):
+    def __init__(self, model: str, mode: str, t, state_names, x, xd, output_names, output_units,
+                 y: np.ndarray | Callable[[], np.ndarray], solver: SolverInfo, complete: bool = True,
+                 driven_joints: tuple = ()):
+        values = dict(model=model, mode=mode, t=t, state_names=tuple(state_names), x=x, xd=xd,
+                      output_names=tuple(output_names), output_units=tuple(output_units), solver=solver,
+                      complete=complete, driven_joints=tuple(driven_joints))
+        if callable(y):
+            values.update(_y=None, _y_source=y)
+        else:
+            values.update(_y=y, _y_source=None)
+        index = {n: ("y", i) for i, n in enumerate(values["output_names"])}
+        for i, n in enumerate(values["state_names"]):
             index.setdefault(n, ("x", i))
             index[f"der({n})"] = ("xd", i)
-        object.__setattr__(self, "_index", index)
+        values["_index"] = index
+        for key, value in values.items():
+            object.__setattr__(self, key, value)
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Result is read-only (tried to set '{name}')")
+
+    def __repr__(self) -> str:
+        return (f"Result(model={self.model!r}, mode={self.mode!r}, {len(self.t)} times "
+                f"{self.t[0] if len(self.t) else 0:g}..{self.t[-1] if len(self.t) else 0:g} s, "
+                f"{len(self.state_names)} states, {len(self.output_names)} outputs, complete={self.complete})")
+
+    @property
+    def y(self) -> np.ndarray:
+        """Outputs, shape (len(t), ny), columns ``output_names`` (computed on first use)."""
+        if self._y is None:
+            y = np.asarray(self._y_source(), dtype=float)
+            if y.shape != (len(self.t), len(self.output_names)):
+                raise ValueError(f"the outputs of '{self.model}' came back with shape {y.shape}, expected "
+                                 f"{(len(self.t), len(self.output_names))}")
+            object.__setattr__(self, "_y", y)
+            object.__setattr__(self, "_y_source", None)
+        return self._y
 
     @property
     def names(self) -> tuple:

@@ -154,7 +154,7 @@ class Simulator:
                             rtol=rtol, atol=atol, tstops=tstops, h_init=first_step, h_max=max_step,
                             h_min=min_step, max_order=max_order, max_steps=max_steps,
                             constraint_tol=constraint_tol if model.has_loops else 0.0, ny=len(model.output_names),
-                            measure_time=measure_time, progress=reporter,
+                            outputs=False, measure_time=measure_time, progress=reporter,
                             progress_interval=float(t_out[-1]) / PROGRESS_STEPS)
         if reporter:
             reporter.done()
@@ -162,8 +162,14 @@ class Simulator:
         info = SolverInfo(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
                           run.message, float(rtol), tuple(np.broadcast_to(atol, (len(x0v),)).tolist()),
                           run.stats, run.model_seconds, run.total_seconds)
-        result = Result(model.name, model.spec.mode, t_out[:n], model.state_names, run.x[:n], run.xd[:n],
-                        model.output_names, model.output_units, run.y[:n], info, complete=run.status == 0,
+        t_done, x_done, xd_done = t_out[:n], run.x[:n], run.xd[:n]
+        lib, ny = self._lib, len(model.output_names)
+
+        def outputs():  # on the first read of an output (Result.y)
+            return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny)
+
+        result = Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done,
+                        model.output_names, model.output_units, outputs, info, complete=run.status == 0,
                         driven_joints=tuple(m.joint for m in model.spec.motors))
         if run.status != 0:
             t_fail = run.stats["t_reached"]

@@ -1,6 +1,8 @@
 """ctypes mirror of the C runtime's structs and entry points (bdf.h, signals.h, simulate.h).
 
-One call per simulation: :func:`run` fills numpy arrays through ``emdyn_simulate_ex``.
+One call per simulation: :meth:`Library.run` fills numpy arrays through
+``emdyn_simulate_ex``; :meth:`Library.outputs` evaluates the named outputs at the states
+of a run afterwards (``emdyn_outputs``), so a caller pays for them only when it reads them.
 The structs here must match the C headers field for field; ``tests/test_simulate.py``
 checks them against the compiled library's ``sizeof``.
 """
@@ -80,7 +82,7 @@ class RunOutput:
     n_done: int
     x: np.ndarray
     xd: np.ndarray
-    y: np.ndarray
+    y: np.ndarray | None  # None when the run was asked for no outputs
     stats: dict
     model_seconds: float
     total_seconds: float
@@ -104,7 +106,38 @@ class Library:
                        C.c_int, _dp, _dp, _dp, _dp, C.POINTER(C.c_int), C.POINTER(BdfStats),
                        C.c_char_p, C.c_int, C.POINTER(Hooks)]
         self._simulate = fn
+        fn = self.lib.emdyn_outputs
+        fn.restype = C.c_int
+        fn.argtypes = [C.c_void_p, _dp, C.c_void_p, C.c_double, C.c_int, _dp, C.c_int, _dp, _dp, _dp, _dp]
+        self._outputs = fn
+        self._encoded = ((), None)  # the last signals encoded, and their C structs
         self._check_abi()
+
+    def encode(self, signals) -> EncodedSignals:
+        """The C structs of ``signals``; the last encoding is reused while the same signal
+        objects come again (signals are immutable), which saves ~20 us per run."""
+        last, enc = self._encoded
+        if enc is None or len(last) != len(signals) or any(a is not b for a, b in zip(last, signals)):
+            enc = EncodedSignals(signals)
+            self._encoded = (tuple(signals), enc)
+        return enc
+
+    def outputs(self, *, p, signals, t0, tstops, t, x, xd, ny) -> np.ndarray:
+        """The outputs (len(t), ny) at the states ``x``, ``xd`` of a run started at ``t0``
+        with the breakpoints ``tstops``; rows where the output function fails are NaN."""
+        p = np.ascontiguousarray(p, dtype=float)
+        t = np.ascontiguousarray(t, dtype=float)
+        x = np.ascontiguousarray(x, dtype=float)
+        xd = np.ascontiguousarray(xd, dtype=float)
+        tstops = np.ascontiguousarray(tstops, dtype=float)
+        y = np.empty((len(t), ny))
+        enc = self.encode(signals)
+        ptr = lambda a: a.ctypes.data_as(_dp)  # noqa: E731
+        failed = self._outputs(self.descriptor, ptr(p), C.cast(enc.pointers, C.c_void_p), float(t0), len(tstops),
+                               ptr(tstops) if len(tstops) else None, len(t), ptr(t), ptr(x), ptr(xd), ptr(y))
+        if failed < 0:
+            raise MemoryError("emdyn_outputs: out of memory allocating the model work space")
+        return y
 
     def _check_abi(self) -> None:
         """The struct mirrors here must have the C sizes, or every call would be garbage."""
@@ -116,9 +149,10 @@ class Library:
                                f"Python mirrors {mine}; rebuild with rebuild='always'")
 
     def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
-            max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, ny, measure_time=False,
-            progress=None, progress_interval=0.0) -> RunOutput:
-        """Integrate once in C; see simulate.h for the meaning of every argument."""
+            max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, ny, outputs=True,
+            measure_time=False, progress=None, progress_interval=0.0) -> RunOutput:
+        """Integrate once in C; see simulate.h for the meaning of every argument.
+        ``outputs=False`` skips the output functions (``RunOutput.y`` is None)."""
         nx = len(x0)
         n_out = len(t_out)
         p = np.ascontiguousarray(p, dtype=float)
@@ -129,8 +163,8 @@ class Library:
         tstops = np.ascontiguousarray(tstops, dtype=float)
         x_out = np.full((n_out, nx), np.nan)
         xd_out = np.full((n_out, nx), np.nan)
-        y_out = np.full((n_out, ny), np.nan)
-        enc = EncodedSignals(signals)
+        y_out = np.full((n_out, ny), np.nan) if outputs else None
+        enc = self.encode(signals)
         ptr = lambda a: a.ctypes.data_as(_dp)  # noqa: E731
         opt = BdfOptions(rtol, ptr(atol), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
                          ptr(tstops) if len(tstops) else None, len(tstops), int(skip_init), float(constraint_tol))
@@ -140,7 +174,8 @@ class Library:
         cb = PROGRESS_FN(lambda _user, t: progress(t)) if progress else PROGRESS_FN()
         hooks = Hooks(int(measure_time), 0.0, 0.0, cb, None, float(progress_interval) if progress else 0.0)
         status = self._simulate(self.descriptor, ptr(p), C.cast(enc.pointers, C.c_void_p), C.byref(opt), t0,
-                                ptr(x), ptr(xd), n_out, ptr(t_out), ptr(x_out), ptr(xd_out), ptr(y_out),
+                                ptr(x), ptr(xd), n_out, ptr(t_out), ptr(x_out), ptr(xd_out),
+                                ptr(y_out) if outputs else None,
                                 C.byref(n_done), C.byref(stats), msg, MSG_LEN, C.byref(hooks))
         st = {name: getattr(stats, name) for name, _ in BdfStats._fields_}
         return RunOutput(status, msg.value.decode("utf-8", "replace"), n_done.value, x_out, xd_out, y_out, st,
