@@ -109,6 +109,65 @@ static void eye3(double *A)
         A[k] = (k % 4 == 0) ? 1.0 : 0.0;
 }
 
+/* Rotations that leave a coordinate axis fixed (a revolute joint about x, y or z
+ * with axis-aligned frames; the identity counts as ROT_X).  Products with them
+ * skip the entries that are exactly 0 or 1: the same numbers as mv3 / mtv3,
+ * from 4 multiplications instead of 9.  The kind is read off the matrix itself. */
+enum { ROT_GENERAL = 0, ROT_X = 1, ROT_Y = 2, ROT_Z = 3 };
+
+static int rot_kind(const double *R)
+{
+    if (R[0] == 1.0 && R[1] == 0.0 && R[2] == 0.0 && R[3] == 0.0 && R[6] == 0.0)
+        return ROT_X;
+    if (R[4] == 1.0 && R[1] == 0.0 && R[3] == 0.0 && R[5] == 0.0 && R[7] == 0.0)
+        return ROT_Y;
+    if (R[8] == 1.0 && R[2] == 0.0 && R[5] == 0.0 && R[6] == 0.0 && R[7] == 0.0)
+        return ROT_Z;
+    return ROT_GENERAL;
+}
+
+/* y = R x, R of the given kind */
+static void rot_mv(const double *R, int kind, const double *x, double *y)
+{
+    double y0, y1, y2;
+    switch (kind) {
+    case ROT_X:
+        y0 = x[0], y1 = R[4] * x[1] + R[5] * x[2], y2 = R[7] * x[1] + R[8] * x[2];
+        break;
+    case ROT_Y:
+        y0 = R[0] * x[0] + R[2] * x[2], y1 = x[1], y2 = R[6] * x[0] + R[8] * x[2];
+        break;
+    case ROT_Z:
+        y0 = R[0] * x[0] + R[1] * x[1], y1 = R[3] * x[0] + R[4] * x[1], y2 = x[2];
+        break;
+    default:
+        mv3(R, x, y);
+        return;
+    }
+    y[0] = y0, y[1] = y1, y[2] = y2;
+}
+
+/* y = R^T x, R of the given kind */
+static void rot_mtv(const double *R, int kind, const double *x, double *y)
+{
+    double y0, y1, y2;
+    switch (kind) {
+    case ROT_X:
+        y0 = x[0], y1 = R[4] * x[1] + R[7] * x[2], y2 = R[5] * x[1] + R[8] * x[2];
+        break;
+    case ROT_Y:
+        y0 = R[0] * x[0] + R[6] * x[2], y1 = x[1], y2 = R[2] * x[0] + R[8] * x[2];
+        break;
+    case ROT_Z:
+        y0 = R[0] * x[0] + R[3] * x[1], y1 = R[1] * x[0] + R[4] * x[1], y2 = x[2];
+        break;
+    default:
+        mtv3(R, x, y);
+        return;
+    }
+    y[0] = y0, y[1] = y1, y[2] = y2;
+}
+
 /* ---- spatial helpers on 6-vectors ------------------------------------------ */
 
 /* motion cross: (w, v) x (w2, v2) = (w x w2, w x v2 + v x w2) */
@@ -225,16 +284,22 @@ static void quat_matrix(const double *qt, double *R)
     R[6] = s * (x * z - w * y), R[7] = s * (y * z + w * x), R[8] = 1 - s * (x * x + y * y);
 }
 
-/* Rodrigues about a constant axis (spatial.axis_angle): I + sin K + (1 - cos) K^2 */
+/* Rodrigues about a constant axis (spatial.axis_angle): I + sin K + (1 - cos) K^2,
+ * K = [k]x.  K^2 is written out entry by entry (the products mm3(K, K) forms,
+ * without its multiplications by the zeros of K): one sincos and 18 products. */
 static void axis_angle(const double *k, double angle, double *R)
 {
-    double K[9] = {0, -k[2], k[1], k[2], 0, -k[0], -k[1], k[0], 0};
-    double K2[9];
     double s = sin(angle), c1 = 1 - cos(angle);
-    int e;
-    mm3(K, K, K2);
-    for (e = 0; e < 9; e++)
-        R[e] = ((e % 4 == 0) ? 1.0 : 0.0) + s * K[e] + c1 * K2[e];
+    double x = k[0], y = k[1], z = k[2];
+    R[0] = 1.0 + c1 * (-(z * z) - y * y);
+    R[1] = -(s * z) + c1 * (y * x);
+    R[2] = s * y + c1 * (z * x);
+    R[3] = s * z + c1 * (x * y);
+    R[4] = 1.0 + c1 * (-(z * z) - x * x);
+    R[5] = -(s * x) + c1 * (z * y);
+    R[6] = -(s * y) + c1 * (x * z);
+    R[7] = s * x + c1 * (y * z);
+    R[8] = 1.0 + c1 * (-(y * y) - x * x);
 }
 
 /* The joint's own motion J -> J': rotation Rm and translation pm (in J). */
@@ -266,47 +331,135 @@ static void joint_motion(const rbd_model *m, int i, const double *q, double *Rm,
     }
 }
 
-/* Child pose in the parent: rotation Rpc (child -> parent) and origin r (in P). */
-static void local_transform(const rbd_model *m, const double *p, int i, const double *q,
-                            double *Rpc, double *r)
+/* Joint frames are mostly the identity and child offsets mostly zero; testing
+ * for that costs a few compares and saves the 3x3 products, which would only
+ * multiply by ones and add zeros (the results are the same numbers). */
+static int is_identity3(const double *A)
 {
-    double Rm[9], pm[3], tmp[9], po[3], co[3], t1[3], t2[3];
+    return A[0] == 1.0 && A[4] == 1.0 && A[8] == 1.0 && A[1] == 0.0 && A[2] == 0.0 &&
+           A[3] == 0.0 && A[5] == 0.0 && A[6] == 0.0 && A[7] == 0.0;
+}
+
+static int is_zero3(const double *x)
+{
+    return x[0] == 0.0 && x[1] == 0.0 && x[2] == 0.0;
+}
+
+/* Child pose in the parent: rotation Rpc (child -> parent) and origin r (in P):
+ * Rpc = R_pj Rm R_cj^T, r = p_pj + R_pj (pm - Rm R_cj^T p_cj).  pj_id, cj_id:
+ * whether R_pj, R_cj are the identity; co = p_cj. */
+static void pose_in_parent(const rbd_model *m, int i, const double *q, int pj_id, int cj_id,
+                           const double *po, const double *co, double *Rpc, double *r)
+{
+    double Rm[9], pm[3], tmp[9], t1[3], t2[3];
     const double *Rpj = m->R_pj + 9 * i, *Rcj = m->R_cj + 9 * i;
     joint_motion(m, i, q, Rm, pm);
-    mm3(Rpj, Rm, tmp);
-    mmt3(tmp, Rcj, Rpc);
-    param3(m, p, i, RBD_P_PARENT_POS, po);
-    param3(m, p, i, RBD_P_CHILD_POS, co);
-    mtv3(Rcj, co, t1);
-    mv3(Rm, t1, t2);
-    t2[0] = pm[0] - t2[0], t2[1] = pm[1] - t2[1], t2[2] = pm[2] - t2[2];
-    mv3(Rpj, t2, t1);
+    if (pj_id && cj_id) {
+        memcpy(Rpc, Rm, sizeof Rm);
+    } else if (pj_id) {
+        mmt3(Rm, Rcj, Rpc);
+    } else if (cj_id) {
+        mm3(Rpj, Rm, Rpc);
+    } else {
+        mm3(Rpj, Rm, tmp);
+        mmt3(tmp, Rcj, Rpc);
+    }
+    if (is_zero3(co)) {
+        t2[0] = pm[0], t2[1] = pm[1], t2[2] = pm[2];
+    } else {
+        if (cj_id)
+            t1[0] = co[0], t1[1] = co[1], t1[2] = co[2];
+        else
+            mtv3(Rcj, co, t1);
+        mv3(Rm, t1, t2);
+        t2[0] = pm[0] - t2[0], t2[1] = pm[1] - t2[1], t2[2] = pm[2] - t2[2];
+    }
+    if (pj_id)
+        t1[0] = t2[0], t1[1] = t2[1], t1[2] = t2[2];
+    else
+        mv3(Rpj, t2, t1);
     r[0] = po[0] + t1[0], r[1] = po[1] + t1[1], r[2] = po[2] + t1[2];
 }
 
-/* Motion-subspace columns in the child frame (6 doubles each); returns their count. */
-static int body_columns(const rbd_model *m, const double *p, int i, double *S)
+/* Motion-subspace columns in the child frame (6 doubles each); returns their
+ * count.  cj_id: whether R_cj is the identity; co = p_cj. */
+static int columns_in_child(const rbd_model *m, int i, int cj_id, const double *co, double *S)
 {
     int nv = link_nv(m, i), c;
-    double ac[3], co[3];
+    const double *Rcj = m->R_cj + 9 * i, *ax = m->axis + 3 * i;
     if (nv == 0)
         return 0;
-    memset(S, 0, sizeof(double) * 6 * (size_t)nv);
     if (m->type[i] == RBD_FREE) {
+        memset(S, 0, sizeof(double) * 36);
         for (c = 0; c < 6; c++)
             S[6 * c + c] = 1.0;
         return 6;
     }
-    mv3(m->R_cj + 9 * i, m->axis + 3 * i, ac); /* axis in child coordinates */
     if (m->type[i] == RBD_REVOLUTE) {
         /* the child origin moves on a circle about the joint point child_offset */
-        param3(m, p, i, RBD_P_CHILD_POS, co);
-        S[0] = ac[0], S[1] = ac[1], S[2] = ac[2];
-        cross3(co, ac, S + 3);
+        if (cj_id)
+            S[0] = ax[0], S[1] = ax[1], S[2] = ax[2];
+        else
+            mv3(Rcj, ax, S); /* axis in child coordinates */
+        if (is_zero3(co))
+            S[3] = S[4] = S[5] = 0.0;
+        else
+            cross3(co, S, S + 3);
     } else {
-        S[3] = ac[0], S[4] = ac[1], S[5] = ac[2];
+        S[0] = S[1] = S[2] = 0.0;
+        if (cj_id)
+            S[3] = ax[0], S[4] = ax[1], S[5] = ax[2];
+        else
+            mv3(Rcj, ax, S + 3);
     }
     return 1;
+}
+
+/* Both of the above from one look at the joint's frames and offsets (S may be
+ * NULL: no columns, 0 returned). */
+static int link_geometry(const rbd_model *m, const double *p, int i, const double *q,
+                         double *Rpc, double *r, double *S)
+{
+    double po[3], co[3];
+    const double *ax = m->axis + 3 * i;
+    int cj_id = is_identity3(m->R_cj + 9 * i), pj_id = is_identity3(m->R_pj + 9 * i);
+    param3(m, p, i, RBD_P_PARENT_POS, po);
+    param3(m, p, i, RBD_P_CHILD_POS, co);
+    if (m->type[i] == RBD_REVOLUTE && pj_id && cj_id && is_zero3(co)) {
+        /* a hinge about a coordinate axis at the child origin, frames the identity:
+         * Rpc is the plain rotation (the entries axis_angle forms for this axis,
+         * 1 - (1 - cos) included), r = p_pj, S = (axis, 0). */
+        int a0 = ax[0] == 1.0 ? 0 : ax[1] == 1.0 ? 1 : ax[2] == 1.0 ? 2 : -1;
+        if (a0 >= 0 && ax[(a0 + 1) % 3] == 0.0 && ax[(a0 + 2) % 3] == 0.0) {
+            int a1 = (a0 + 1) % 3, a2 = (a0 + 2) % 3, qi = m->q_index[i];
+            double qj = qi >= 0 ? q[qi] : m->q_lock[i];
+            double s = sin(qj), cm = 1.0 - (1 - cos(qj));
+            int e;
+            for (e = 0; e < 9; e++)
+                Rpc[e] = 0.0;
+            Rpc[4 * a0] = 1.0;
+            Rpc[4 * a1] = Rpc[4 * a2] = cm;
+            Rpc[3 * a2 + a1] = s;
+            Rpc[3 * a1 + a2] = -s;
+            r[0] = po[0], r[1] = po[1], r[2] = po[2];
+            if (!S)
+                return 0;
+            if (m->v_index[i] < 0)
+                return 0;
+            S[0] = ax[0], S[1] = ax[1], S[2] = ax[2];
+            S[3] = S[4] = S[5] = 0.0;
+            return 1;
+        }
+    }
+    pose_in_parent(m, i, q, pj_id, cj_id, po, co, Rpc, r);
+    return S ? columns_in_child(m, i, cj_id, co, S) : 0;
+}
+
+/* Child pose in the parent alone. */
+static void local_transform(const rbd_model *m, const double *p, int i, const double *q,
+                            double *Rpc, double *r)
+{
+    link_geometry(m, p, i, q, Rpc, r, NULL);
 }
 
 /* ---- workspace ---------------------------------------------------------------- */
@@ -387,54 +540,6 @@ int rbd_check(const rbd_model *m, int np)
 
 /* ---- inverse dynamics (body frame, as dynamics.inverse_dynamics) ---------------- */
 
-/* Body-frame velocities (and accelerations if a != NULL) of every link into
- * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s. */
-static void body_sweep(const rbd_model *m, const double *p, const double *q, const double *v,
-                       const double *a, const workspace *ws)
-{
-    double g[3];
-    int i, c, k;
-    g[0] = p[m->p_gravity[0]], g[1] = p[m->p_gravity[1]], g[2] = p[m->p_gravity[2]];
-    for (i = 0; i < m->n_links; i++) {
-        double *Rpc = ws->Rpc + 9 * i, *r = ws->r + 3 * i;
-        double *vel = ws->vel + 6 * i, *acc = ws->acc + 6 * i;
-        double pw[6] = {0, 0, 0, 0, 0, 0}, pa[6] = {0, 0, 0, 0, 0, 0};
-        double jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, tmp[3], cx[6];
-        int vi = m->v_index[i], nc;
-        double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
-        local_transform(m, p, i, q, Rpc, r);
-        nc = S ? body_columns(m, p, i, S) : 0;
-        for (c = 0; c < nc; c++)
-            for (k = 0; k < 6; k++) {
-                jv[k] += S[6 * c + k] * v[vi + c];
-                if (a)
-                    ja[k] += S[6 * c + k] * a[vi + c];
-            }
-        if (m->parent[i] >= 0) {
-            memcpy(pw, ws->vel + 6 * m->parent[i], sizeof pw);
-            memcpy(pa, ws->acc + 6 * m->parent[i], sizeof pa);
-        } else {
-            pa[3] = -g[0], pa[4] = -g[1], pa[5] = -g[2];
-        }
-        /* motion_to_child: (E w, E (v + w x r)), E = Rpc^T */
-        mtv3(Rpc, pw, vel);
-        cross3(pw, r, tmp);
-        tmp[0] += pw[3], tmp[1] += pw[4], tmp[2] += pw[5];
-        mtv3(Rpc, tmp, vel + 3);
-        for (k = 0; k < 6; k++)
-            vel[k] += jv[k];
-        if (!a)
-            continue;
-        mtv3(Rpc, pa, acc);
-        cross3(pa, r, tmp);
-        tmp[0] += pa[3], tmp[1] += pa[4], tmp[2] += pa[5];
-        mtv3(Rpc, tmp, acc + 3);
-        cross_m(vel, jv, cx); /* velocity-product term v x S q' */
-        for (k = 0; k < 6; k++)
-            acc[k] += ja[k] + cx[k];
-    }
-}
-
 /* Momentum I (w, v) of a body about its origin (spatial.inertia_times). */
 static void inertia_times(const body_inertia *b, const double *mo, double *out)
 {
@@ -449,23 +554,118 @@ static void inertia_times(const body_inertia *b, const double *mo, double *out)
     out[3] = f[0], out[4] = f[1], out[5] = f[2];
 }
 
+/* Mass and inertia all exactly zero: a massless frame (an intermediate body
+ * of joints in series), whose own force I a + v x* I v is exactly zero. */
+static int massless(const rbd_model *m, const double *p, int i)
+{
+    const int *ix = m->p_index + RBD_NPAR * i;
+    int k;
+    if (p[ix[RBD_P_MASS]] != 0.0)
+        return 0;
+    for (k = 0; k < 6; k++)
+        if (p[ix[RBD_P_INERTIA + k]] != 0.0)
+            return 0;
+    return 1;
+}
+
+/* The body's own force f = I a + v x* I v (body frame). */
+static void body_force(const rbd_model *m, const double *p, int i, const double *vel,
+                       const double *acc, double *f)
+{
+    body_inertia b;
+    double h[6], ia[6], cf[6];
+    int k;
+    if (massless(m, p, i)) {
+        for (k = 0; k < 6; k++)
+            f[k] = 0.0;
+        return;
+    }
+    link_inertia(m, p, i, &b);
+    inertia_times(&b, vel, h);
+    inertia_times(&b, acc, ia);
+    cross_f(vel, h, cf);
+    for (k = 0; k < 6; k++)
+        f[k] = ia[k] + cf[k];
+}
+
+/* Body-frame velocities (and accelerations if a != NULL) of every link into
+ * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s; with
+ * a != NULL also each body's own force I a + v x* I v into ws.frc, formed as
+ * soon as the body's motion is known (it is still in cache). */
+static void body_sweep(const rbd_model *m, const double *p, const double *q, const double *v,
+                       const double *a, const workspace *ws)
+{
+    double base[6] = {0, 0, 0, 0, 0, 0}, base_acc[6] = {0, 0, 0, 0, 0, 0};
+    int i, c, k;
+    base_acc[3] = -p[m->p_gravity[0]], base_acc[4] = -p[m->p_gravity[1]];
+    base_acc[5] = -p[m->p_gravity[2]];
+    for (i = 0; i < m->n_links; i++) {
+        double *Rpc = ws->Rpc + 9 * i, *r = ws->r + 3 * i;
+        double *vel = ws->vel + 6 * i, *acc = ws->acc + 6 * i;
+        const double *pw = base, *pa = base_acc;
+        double jv[6], ja[6], tmp[3], cx[6];
+        int vi = m->v_index[i], nc, kind, r0;
+        double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
+        nc = link_geometry(m, p, i, q, Rpc, r, S);
+        kind = rot_kind(Rpc);
+        r0 = is_zero3(r);
+        if (m->parent[i] >= 0)
+            pw = ws->vel + 6 * m->parent[i], pa = ws->acc + 6 * m->parent[i];
+        /* motion_to_child: (E w, E (v + w x r)), E = Rpc^T */
+        rot_mtv(Rpc, kind, pw, vel);
+        if (r0) {
+            rot_mtv(Rpc, kind, pw + 3, vel + 3);
+        } else {
+            cross3(pw, r, tmp);
+            tmp[0] += pw[3], tmp[1] += pw[4], tmp[2] += pw[5];
+            rot_mtv(Rpc, kind, tmp, vel + 3);
+        }
+        /* the joint's own velocity S q' (and acceleration S q'') */
+        if (nc == 1) {
+            for (k = 0; k < 6; k++)
+                jv[k] = S[k] * v[vi];
+        } else {
+            for (k = 0; k < 6; k++)
+                jv[k] = 0.0;
+            for (c = 0; c < nc; c++)
+                for (k = 0; k < 6; k++)
+                    jv[k] += S[6 * c + k] * v[vi + c];
+        }
+        for (k = 0; k < 6; k++)
+            vel[k] += jv[k];
+        if (!a)
+            continue;
+        if (nc == 1) {
+            for (k = 0; k < 6; k++)
+                ja[k] = S[k] * a[vi];
+        } else {
+            for (k = 0; k < 6; k++)
+                ja[k] = 0.0;
+            for (c = 0; c < nc; c++)
+                for (k = 0; k < 6; k++)
+                    ja[k] += S[6 * c + k] * a[vi + c];
+        }
+        rot_mtv(Rpc, kind, pa, acc);
+        if (r0) {
+            rot_mtv(Rpc, kind, pa + 3, acc + 3);
+        } else {
+            cross3(pa, r, tmp);
+            tmp[0] += pa[3], tmp[1] += pa[4], tmp[2] += pa[5];
+            rot_mtv(Rpc, kind, tmp, acc + 3);
+        }
+        cross_m(vel, jv, cx); /* velocity-product term v x S q' */
+        for (k = 0; k < 6; k++)
+            acc[k] += ja[k] + cx[k];
+        body_force(m, p, i, vel, acc, ws->frc + 6 * i);
+    }
+}
+
 int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v,
            const double *a, double *tau, double *work)
 {
     workspace ws = carve(m, work);
     int i, c;
     body_sweep(m, p, q, v, a, &ws);
-    for (i = 0; i < m->n_links; i++) {
-        body_inertia b;
-        double h[6], ia[6], cf[6];
-        int k;
-        link_inertia(m, p, i, &b);
-        inertia_times(&b, ws.vel + 6 * i, h);
-        inertia_times(&b, ws.acc + 6 * i, ia);
-        cross_f(ws.vel + 6 * i, h, cf);
-        for (k = 0; k < 6; k++)
-            ws.frc[6 * i + k] = ia[k] + cf[k];
-    }
     for (i = m->n_links - 1; i >= 0; i--) {
         const double *nf = ws.frc + 6 * i, *Rpc = ws.Rpc + 9 * i, *r = ws.r + 3 * i;
         int vi = m->v_index[i], nv = link_nv(m, i);
@@ -474,10 +674,15 @@ int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v
         if (m->parent[i] >= 0) {
             double fp[3], np_[3], rxf[3];
             double *pf = ws.frc + 6 * m->parent[i];
-            mv3(Rpc, nf + 3, fp);
-            mv3(Rpc, nf, np_);
-            cross3(r, fp, rxf);
-            pf[0] += np_[0] + rxf[0], pf[1] += np_[1] + rxf[1], pf[2] += np_[2] + rxf[2];
+            int kind = rot_kind(Rpc);
+            rot_mv(Rpc, kind, nf + 3, fp);
+            rot_mv(Rpc, kind, nf, np_);
+            if (is_zero3(r)) {
+                pf[0] += np_[0], pf[1] += np_[1], pf[2] += np_[2];
+            } else {
+                cross3(r, fp, rxf);
+                pf[0] += np_[0] + rxf[0], pf[1] += np_[1] + rxf[1], pf[2] += np_[2] + rxf[2];
+            }
             pf[3] += fp[0], pf[4] += fp[1], pf[5] += fp[2];
         }
     }
@@ -599,11 +804,10 @@ static void world_forward(const rbd_model *m, const double *p, const double *q, 
         } else {
             ap[3] = -g[0], ap[4] = -g[1], ap[5] = -g[2];
         }
-        local_transform(m, p, i, q, Rpc, r);
+        nc = link_geometry(m, p, i, q, Rpc, r, vi >= 0 ? Sb : NULL);
         mm3(R0p, Rpc, R0);
         mv3(R0p, r, p0);
         p0[0] += p0p[0], p0[1] += p0p[1], p0[2] += p0p[2];
-        nc = vi >= 0 ? body_columns(m, p, i, Sb) : 0;
         for (c = 0; c < nc; c++)
             motion_to_world(R0, p0, Sb + 6 * c, ws->s + 6 * (vi + c));
         link_inertia(m, p, i, &b);
