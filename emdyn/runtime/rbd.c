@@ -42,7 +42,7 @@
 
 /* ---- 3-vector and 3x3 helpers (row-major) ---------------------------------- */
 
-static void cross3(const double *a, const double *b, double *c)
+static inline void cross3(const double *a, const double *b, double *c)
 {
     double c0 = a[1] * b[2] - a[2] * b[1];
     double c1 = a[2] * b[0] - a[0] * b[2];
@@ -52,7 +52,7 @@ static void cross3(const double *a, const double *b, double *c)
     c[2] = c2;
 }
 
-static double dot3(const double *a, const double *b)
+static inline double dot3(const double *a, const double *b)
 {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
@@ -63,7 +63,7 @@ static double dot6(const double *a, const double *b)
 }
 
 /* y = A x */
-static void mv3(const double *A, const double *x, double *y)
+static inline void mv3(const double *A, const double *x, double *y)
 {
     double y0 = A[0] * x[0] + A[1] * x[1] + A[2] * x[2];
     double y1 = A[3] * x[0] + A[4] * x[1] + A[5] * x[2];
@@ -74,7 +74,7 @@ static void mv3(const double *A, const double *x, double *y)
 }
 
 /* y = A^T x */
-static void mtv3(const double *A, const double *x, double *y)
+static inline void mtv3(const double *A, const double *x, double *y)
 {
     double y0 = A[0] * x[0] + A[3] * x[1] + A[6] * x[2];
     double y1 = A[1] * x[0] + A[4] * x[1] + A[7] * x[2];
@@ -115,7 +115,7 @@ static void eye3(double *A)
  * from 4 multiplications instead of 9.  The kind is read off the matrix itself. */
 enum { ROT_GENERAL = 0, ROT_X = 1, ROT_Y = 2, ROT_Z = 3 };
 
-static int rot_kind(const double *R)
+static inline int rot_kind(const double *R)
 {
     if (R[0] == 1.0 && R[1] == 0.0 && R[2] == 0.0 && R[3] == 0.0 && R[6] == 0.0)
         return ROT_X;
@@ -127,7 +127,7 @@ static int rot_kind(const double *R)
 }
 
 /* y = R x, R of the given kind */
-static void rot_mv(const double *R, int kind, const double *x, double *y)
+static inline void rot_mv(const double *R, int kind, const double *x, double *y)
 {
     double y0, y1, y2;
     switch (kind) {
@@ -148,7 +148,7 @@ static void rot_mv(const double *R, int kind, const double *x, double *y)
 }
 
 /* y = R^T x, R of the given kind */
-static void rot_mtv(const double *R, int kind, const double *x, double *y)
+static inline void rot_mtv(const double *R, int kind, const double *x, double *y)
 {
     double y0, y1, y2;
     switch (kind) {
@@ -171,7 +171,7 @@ static void rot_mtv(const double *R, int kind, const double *x, double *y)
 /* ---- spatial helpers on 6-vectors ------------------------------------------ */
 
 /* motion cross: (w, v) x (w2, v2) = (w x w2, w x v2 + v x w2) */
-static void cross_m(const double *m, const double *m2, double *out)
+static inline void cross_m(const double *m, const double *m2, double *out)
 {
     double a[3], b[3], c[3];
     cross3(m, m2, a);
@@ -186,7 +186,7 @@ static void cross_m(const double *m, const double *m2, double *out)
 }
 
 /* force cross: (w, v) x* (n, f) = (w x n + v x f, w x f) */
-static void cross_f(const double *m, const double *f, double *out)
+static inline void cross_f(const double *m, const double *f, double *out)
 {
     double a[3], b[3], c[3];
     cross3(m, f, a);
@@ -250,7 +250,7 @@ static int link_nv(const rbd_model *m, int i)
     return m->type[i] == RBD_FREE ? 6 : 1;
 }
 
-static void param3(const rbd_model *m, const double *p, int i, int slot, double *out)
+static inline void param3(const rbd_model *m, const double *p, int i, int slot, double *out)
 {
     const int *ix = m->p_index + RBD_NPAR * i + slot;
     out[0] = p[ix[0]];
@@ -262,7 +262,7 @@ typedef struct {
     double mass, com[3], Ic[9];
 } body_inertia;
 
-static void link_inertia(const rbd_model *m, const double *p, int i, body_inertia *b)
+static inline void link_inertia(const rbd_model *m, const double *p, int i, body_inertia *b)
 {
     const int *ix = m->p_index + RBD_NPAR * i;
     double xx = p[ix[RBD_P_INERTIA]], yy = p[ix[RBD_P_INERTIA + 1]], zz = p[ix[RBD_P_INERTIA + 2]];
@@ -334,13 +334,13 @@ static void joint_motion(const rbd_model *m, int i, const double *q, double *Rm,
 /* Joint frames are mostly the identity and child offsets mostly zero; testing
  * for that costs a few compares and saves the 3x3 products, which would only
  * multiply by ones and add zeros (the results are the same numbers). */
-static int is_identity3(const double *A)
+static inline int is_identity3(const double *A)
 {
     return A[0] == 1.0 && A[4] == 1.0 && A[8] == 1.0 && A[1] == 0.0 && A[2] == 0.0 &&
            A[3] == 0.0 && A[5] == 0.0 && A[6] == 0.0 && A[7] == 0.0;
 }
 
-static int is_zero3(const double *x)
+static inline int is_zero3(const double *x)
 {
     return x[0] == 0.0 && x[1] == 0.0 && x[2] == 0.0;
 }
@@ -422,35 +422,34 @@ static int link_geometry(const rbd_model *m, const double *p, int i, const doubl
 {
     double po[3], co[3];
     const double *ax = m->axis + 3 * i;
-    int cj_id = is_identity3(m->R_cj + 9 * i), pj_id = is_identity3(m->R_pj + 9 * i);
+    int cj_id, pj_id;
     param3(m, p, i, RBD_P_PARENT_POS, po);
     param3(m, p, i, RBD_P_CHILD_POS, co);
-    if (m->type[i] == RBD_REVOLUTE && pj_id && cj_id && is_zero3(co)) {
+    if (m->type[i] == RBD_REVOLUTE && is_zero3(co)) {
         /* a hinge about a coordinate axis at the child origin, frames the identity:
          * Rpc is the plain rotation (the entries axis_angle forms for this axis,
          * 1 - (1 - cos) included), r = p_pj, S = (axis, 0). */
         int a0 = ax[0] == 1.0 ? 0 : ax[1] == 1.0 ? 1 : ax[2] == 1.0 ? 2 : -1;
-        if (a0 >= 0 && ax[(a0 + 1) % 3] == 0.0 && ax[(a0 + 2) % 3] == 0.0) {
-            int a1 = (a0 + 1) % 3, a2 = (a0 + 2) % 3, qi = m->q_index[i];
+        int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1;
+        if (a0 >= 0 && ax[a1] == 0.0 && ax[a2] == 0.0 && is_identity3(m->R_pj + 9 * i) &&
+            is_identity3(m->R_cj + 9 * i)) {
+            int qi = m->q_index[i];
             double qj = qi >= 0 ? q[qi] : m->q_lock[i];
             double s = sin(qj), cm = 1.0 - (1 - cos(qj));
-            int e;
-            for (e = 0; e < 9; e++)
-                Rpc[e] = 0.0;
             Rpc[4 * a0] = 1.0;
             Rpc[4 * a1] = Rpc[4 * a2] = cm;
             Rpc[3 * a2 + a1] = s;
             Rpc[3 * a1 + a2] = -s;
+            Rpc[3 * a0 + a1] = Rpc[3 * a0 + a2] = Rpc[3 * a1 + a0] = Rpc[3 * a2 + a0] = 0.0;
             r[0] = po[0], r[1] = po[1], r[2] = po[2];
-            if (!S)
-                return 0;
-            if (m->v_index[i] < 0)
+            if (!S || m->v_index[i] < 0)
                 return 0;
             S[0] = ax[0], S[1] = ax[1], S[2] = ax[2];
             S[3] = S[4] = S[5] = 0.0;
             return 1;
         }
     }
+    cj_id = is_identity3(m->R_cj + 9 * i), pj_id = is_identity3(m->R_pj + 9 * i);
     pose_in_parent(m, i, q, pj_id, cj_id, po, co, Rpc, r);
     return S ? columns_in_child(m, i, cj_id, co, S) : 0;
 }
@@ -473,6 +472,7 @@ static void local_transform(const rbd_model *m, const double *p, int i, const do
 
 typedef struct {
     double *R0, *p0, *Rpc, *r, *vel, *acc, *frc, *IC, *BC;
+    double *kind; /* body-frame sweeps: rotation kind of each Rpc (in IC's space) */
     double *s, *r1, *r2, *wv, *cv;
     double *dv, *da, *wq;
 } workspace;
@@ -494,6 +494,7 @@ static workspace carve(const rbd_model *m, double *w)
     ws.acc = w, w += 6 * L;
     ws.frc = w, w += 6 * L;
     ws.IC = w, w += 36 * L;
+    ws.kind = ws.IC;
     ws.BC = w, w += 36 * L;
     ws.s = w, w += 6 * V;
     ws.r1 = w, w += 6 * V;
@@ -541,7 +542,7 @@ int rbd_check(const rbd_model *m, int np)
 /* ---- inverse dynamics (body frame, as dynamics.inverse_dynamics) ---------------- */
 
 /* Momentum I (w, v) of a body about its origin (spatial.inertia_times). */
-static void inertia_times(const body_inertia *b, const double *mo, double *out)
+static inline void inertia_times(const body_inertia *b, const double *mo, double *out)
 {
     double t[3], f[3], n[3], cf[3];
     cross3(mo, b->com, t);
@@ -556,7 +557,7 @@ static void inertia_times(const body_inertia *b, const double *mo, double *out)
 
 /* Mass and inertia all exactly zero: a massless frame (an intermediate body
  * of joints in series), whose own force I a + v x* I v is exactly zero. */
-static int massless(const rbd_model *m, const double *p, int i)
+static inline int massless(const rbd_model *m, const double *p, int i)
 {
     const int *ix = m->p_index + RBD_NPAR * i;
     int k;
@@ -569,7 +570,7 @@ static int massless(const rbd_model *m, const double *p, int i)
 }
 
 /* The body's own force f = I a + v x* I v (body frame). */
-static void body_force(const rbd_model *m, const double *p, int i, const double *vel,
+static inline void body_force(const rbd_model *m, const double *p, int i, const double *vel,
                        const double *acc, double *f)
 {
     body_inertia b;
@@ -592,70 +593,72 @@ static void body_force(const rbd_model *m, const double *p, int i, const double 
  * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s; with
  * a != NULL also each body's own force I a + v x* I v into ws.frc, formed as
  * soon as the body's motion is known (it is still in cache). */
+/* Motion mp of the parent in child coordinates: (E w, E (v + w x r)), E = Rpc^T. */
+static inline void motion_to_child(const double *Rpc, int kind, const double *r, const double *mp,
+                            double *mc)
+{
+    double t[3];
+    rot_mtv(Rpc, kind, mp, mc);
+    if (is_zero3(r)) {
+        rot_mtv(Rpc, kind, mp + 3, mc + 3);
+    } else {
+        cross3(mp, r, t);
+        t[0] += mp[3], t[1] += mp[4], t[2] += mp[5];
+        rot_mtv(Rpc, kind, t, mc + 3);
+    }
+}
+
+/* The joint's own motion S x (nc columns, 6 doubles each). */
+static inline void joint_column_sum(const double *S, int nc, const double *x, double *out)
+{
+    int c, k;
+    if (nc == 1) {
+        for (k = 0; k < 6; k++)
+            out[k] = S[k] * x[0];
+        return;
+    }
+    for (k = 0; k < 6; k++)
+        out[k] = 0.0;
+    for (c = 0; c < nc; c++)
+        for (k = 0; k < 6; k++)
+            out[k] += S[6 * c + k] * x[c];
+}
+
 static void body_sweep(const rbd_model *m, const double *p, const double *q, const double *v,
                        const double *a, const workspace *ws)
 {
     double base[6] = {0, 0, 0, 0, 0, 0}, base_acc[6] = {0, 0, 0, 0, 0, 0};
-    int i, c, k;
+    int i, k;
     base_acc[3] = -p[m->p_gravity[0]], base_acc[4] = -p[m->p_gravity[1]];
     base_acc[5] = -p[m->p_gravity[2]];
     for (i = 0; i < m->n_links; i++) {
         double *Rpc = ws->Rpc + 9 * i, *r = ws->r + 3 * i;
-        double *vel = ws->vel + 6 * i, *acc = ws->acc + 6 * i;
         const double *pw = base, *pa = base_acc;
-        double jv[6], ja[6], tmp[3], cx[6];
-        int vi = m->v_index[i], nc, kind, r0;
+        /* local copies: stores into the workspace could alias the tables (all
+         * doubles), which would make the compiler reload them after each one */
+        double vel[6], acc[6], jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, cx[6];
+        int vi = m->v_index[i], nc, kind;
         double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
         nc = link_geometry(m, p, i, q, Rpc, r, S);
         kind = rot_kind(Rpc);
-        r0 = is_zero3(r);
+        ws->kind[i] = (double)kind;
         if (m->parent[i] >= 0)
             pw = ws->vel + 6 * m->parent[i], pa = ws->acc + 6 * m->parent[i];
-        /* motion_to_child: (E w, E (v + w x r)), E = Rpc^T */
-        rot_mtv(Rpc, kind, pw, vel);
-        if (r0) {
-            rot_mtv(Rpc, kind, pw + 3, vel + 3);
-        } else {
-            cross3(pw, r, tmp);
-            tmp[0] += pw[3], tmp[1] += pw[4], tmp[2] += pw[5];
-            rot_mtv(Rpc, kind, tmp, vel + 3);
-        }
-        /* the joint's own velocity S q' (and acceleration S q'') */
-        if (nc == 1) {
-            for (k = 0; k < 6; k++)
-                jv[k] = S[k] * v[vi];
-        } else {
-            for (k = 0; k < 6; k++)
-                jv[k] = 0.0;
-            for (c = 0; c < nc; c++)
-                for (k = 0; k < 6; k++)
-                    jv[k] += S[6 * c + k] * v[vi + c];
-        }
+        motion_to_child(Rpc, kind, r, pw, vel);
+        if (nc)
+            joint_column_sum(S, nc, v + vi, jv);
         for (k = 0; k < 6; k++)
             vel[k] += jv[k];
+        memcpy(ws->vel + 6 * i, vel, sizeof vel);
         if (!a)
             continue;
-        if (nc == 1) {
-            for (k = 0; k < 6; k++)
-                ja[k] = S[k] * a[vi];
-        } else {
-            for (k = 0; k < 6; k++)
-                ja[k] = 0.0;
-            for (c = 0; c < nc; c++)
-                for (k = 0; k < 6; k++)
-                    ja[k] += S[6 * c + k] * a[vi + c];
-        }
-        rot_mtv(Rpc, kind, pa, acc);
-        if (r0) {
-            rot_mtv(Rpc, kind, pa + 3, acc + 3);
-        } else {
-            cross3(pa, r, tmp);
-            tmp[0] += pa[3], tmp[1] += pa[4], tmp[2] += pa[5];
-            rot_mtv(Rpc, kind, tmp, acc + 3);
-        }
+        if (nc)
+            joint_column_sum(S, nc, a + vi, ja);
+        motion_to_child(Rpc, kind, r, pa, acc);
         cross_m(vel, jv, cx); /* velocity-product term v x S q' */
         for (k = 0; k < 6; k++)
             acc[k] += ja[k] + cx[k];
+        memcpy(ws->acc + 6 * i, acc, sizeof acc);
         body_force(m, p, i, vel, acc, ws->frc + 6 * i);
     }
 }
@@ -674,7 +677,7 @@ int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v
         if (m->parent[i] >= 0) {
             double fp[3], np_[3], rxf[3];
             double *pf = ws.frc + 6 * m->parent[i];
-            int kind = rot_kind(Rpc);
+            int kind = (int)ws.kind[i];
             rot_mv(Rpc, kind, nf + 3, fp);
             rot_mv(Rpc, kind, nf, np_);
             if (is_zero3(r)) {
@@ -792,7 +795,7 @@ static void world_forward(const rbd_model *m, const double *p, const double *q, 
         double I3[9], z3[3] = {0, 0, 0};
         const double *R0p = I3, *p0p = z3;
         double vp[6] = {0, 0, 0, 0, 0, 0}, ap[6] = {0, 0, 0, 0, 0, 0};
-        int vi = m->v_index[i], qi = m->q_index[i], nc, par = m->parent[i];
+        int vi = m->v_index[i], qi = m->q_index[i], nc, par = m->parent[i], mless;
         body_inertia b;
         eye3(I3);
         if (par >= 0) {
@@ -810,8 +813,14 @@ static void world_forward(const rbd_model *m, const double *p, const double *q, 
         p0[0] += p0p[0], p0[1] += p0p[1], p0[2] += p0p[2];
         for (c = 0; c < nc; c++)
             motion_to_world(R0, p0, Sb + 6 * c, ws->s + 6 * (vi + c));
-        link_inertia(m, p, i, &b);
-        world_inertia(&b, R0, p0, IC);
+        /* a massless frame adds nothing to the composites: zero I, B and f */
+        mless = massless(m, p, i);
+        if (mless) {
+            memset(IC, 0, sizeof(double) * 36);
+        } else {
+            link_inertia(m, p, i, &b);
+            world_inertia(&b, R0, p0, IC);
+        }
         if (!v)
             continue;
         {
@@ -827,12 +836,17 @@ static void world_forward(const rbd_model *m, const double *p, const double *q, 
             cross_m(vel, sq, cx);
             for (k = 0; k < 6; k++)
                 acc[k] = ap[k] + sa[k] + cx[k];
-            mv6(IC, vel, h);
-            mv6(IC, acc, frc);
-            cross_f(vel, h, cx);
-            for (k = 0; k < 6; k++)
-                frc[k] += cx[k];
-            coriolis_block(IC, vel, h, ws->BC + 36 * i);
+            if (mless) {
+                memset(frc, 0, sizeof(double) * 6);
+                memset(ws->BC + 36 * i, 0, sizeof(double) * 36);
+            } else {
+                mv6(IC, vel, h);
+                mv6(IC, acc, frc);
+                cross_f(vel, h, cx);
+                for (k = 0; k < 6; k++)
+                    frc[k] += cx[k];
+                coriolis_block(IC, vel, h, ws->BC + 36 * i);
+            }
             /* velocity columns: c_j = (v_J + v_P) x s_j */
             for (k = 0; k < 6; k++)
                 vpv[k] = vel[k] + vp[k];
@@ -959,6 +973,23 @@ int rbd_id_derivatives(const rbd_model *m, const double *p, const double *q,
             int vi = m->v_index[i], nvi = link_nv(m, i), qi = m->q_index[i], nqi = link_nq(m, i);
             if (!nvi)
                 continue;
+            if (nvd == 1 && nvi == 1 && nqd == 1 && nqi == 1) {
+                /* the common pair of two 1-DOF joints, without the loops */
+                const double *r1 = ws.r1 + 6 * vd, *r2 = ws.r2 + 6 * vd, *s = ws.s + 6 * vi;
+                dtau_dq[(size_t)qi * (size_t)ldq + (size_t)vd] =
+                    dot6(r1, ws.da + 6 * qi) + dot6(r2, ws.dv + 6 * qi);
+                dtau_dv[(size_t)vi * (size_t)ldv + (size_t)vd] = dot6(r1, ws.cv + 6 * vi) + dot6(r2, s);
+                if (M) {
+                    double x = dot6(r1, s);
+                    M[(size_t)vi * (size_t)ldm + (size_t)vd] = x;
+                    M[(size_t)vd * (size_t)ldm + (size_t)vi] = x;
+                }
+                if (i != d) {
+                    dtau_dq[(size_t)qd * (size_t)ldq + (size_t)vi] = dot6(s, ws.wq + 6 * qd);
+                    dtau_dv[(size_t)vd * (size_t)ldv + (size_t)vi] = dot6(s, ws.wv + 6 * vd);
+                }
+                continue;
+            }
             /* rows of d (in the subtree of i), columns of i */
             for (c = 0; c < nvd; c++) {
                 const double *r1 = ws.r1 + 6 * (vd + c), *r2 = ws.r2 + 6 * (vd + c);
