@@ -827,9 +827,19 @@ static void complete_step(bdf_work *w, double t_new, double h)
             }
             if (action == RAISE) { knext = k + 1; err_knew = err_kp1; }
             else if (action == LOWER) { knext = k - 1; err_knew = w->err_km1; }
-            r = pow(ERR_SAFETY * err_knew + ERR_BIAS, -1.0 / (knext + 1));
-            if (r >= H_GROW) hnext = H_GROW * h;
-            else if (r <= 1.0) hnext = h * dmax(H_SHRINK_MIN, dmin(H_SHRINK_MAX, r));
+            /* r = base^(-1/(knext+1)); r >= H_GROW <=> base <= H_GROW^-(knext+1), and
+             * 1 < r < H_GROW keeps h: pow() only for a shrink */
+            {
+                const double base = ERR_SAFETY * err_knew + ERR_BIAS;
+                double grow_below = 1.0;
+                for (i = 0; i <= knext; i++) grow_below /= H_GROW;
+                if (base <= grow_below) {
+                    hnext = H_GROW * h;
+                } else if (base >= 1.0) {
+                    r = pow(base, -1.0 / (knext + 1));
+                    hnext = h * dmax(H_SHRINK_MIN, dmin(H_SHRINK_MAX, r));
+                }
+            }
         }
     }
 
