@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import functools
 import io
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,6 +22,16 @@ class SolverInfo:
     stats: dict
     model_seconds: float = float("nan")
     total_seconds: float = float("nan")
+
+
+@functools.lru_cache(maxsize=64)
+def _signal_index(output_names: tuple, state_names: tuple) -> dict:
+    """name -> (array, column) of a result; shared by all results of one model (read only)."""
+    index = {n: ("y", i) for i, n in enumerate(output_names)}
+    for i, n in enumerate(state_names):
+        index.setdefault(n, ("x", i))
+        index[f"der({n})"] = ("xd", i)
+    return index
 
 
 class Result:
@@ -62,11 +73,7 @@ class Result:
             values.update(_y=None, _y_source=y)
         else:
             values.update(_y=y, _y_source=None)
-        index = {n: ("y", i) for i, n in enumerate(values["output_names"])}
-        for i, n in enumerate(values["state_names"]):
-            index.setdefault(n, ("x", i))
-            index[f"der({n})"] = ("xd", i)
-        values["_index"] = index
+        values["_index"] = _signal_index(values["output_names"], values["state_names"])
         for key, value in values.items():
             object.__setattr__(self, key, value)
 

@@ -70,6 +70,21 @@ class Simulator:
         self.build = build
         self.runtime = runtime
         self._lib = Library(runtime.path, build.path, generated.descriptor)
+        # per-call constants of the nominal case (read-only arrays, never handed out)
+        self._p_nominal = model.parameter_vector(None)
+        self._x0_nominal = model.default_x0()
+        self._tstops_last = (None, None, ())  # (signals, end time, breakpoints)
+
+    def _breakpoints(self, signals, t_end: float) -> tuple:
+        """Sorted input breakpoints in (0, t_end): the integrator restarts there."""
+        last_signals, last_end, last = self._tstops_last
+        if last_end == t_end and last_signals is not None and len(last_signals) == len(signals) and all(
+                a is b for a, b in zip(last_signals, signals)):
+            return last
+        tstops = tuple(sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, t_end))
+                               if 0.0 < b < t_end}))
+        self._tstops_last = (tuple(signals), t_end, tstops)
+        return tstops
 
     def _signals(self, inputs):
         names = [i.name for i in self.model.inputs]
@@ -136,18 +151,17 @@ class Simulator:
             t_out[-1] = min(t_out[-1], t_end)
         else:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
-        p = model.parameter_vector(params)
+        p = model.parameter_vector(params) if params else self._p_nominal
         signals = self._signals(inputs)
         if x0 is not None:
             x0v = np.asarray(x0, dtype=float)
         elif params and model.has_loops:  # new lengths: assemble the loops again
             x0v, _ = model.initial_state(params)
         else:
-            x0v = model.default_x0()
+            x0v = self._x0_nominal
         if x0v.shape != (len(model.states),):
             raise ValueError(f"`x0` must have {len(model.states)} entries {model.state_names}, got {x0v.shape}")
-        tstops = sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, float(t_out[-1])))
-                         if 0.0 < b < t_out[-1]})
+        tstops = self._breakpoints(signals, float(t_out[-1]))
         show = sys.stderr.isatty() if progress is None else progress
         reporter = _Progress(float(t_out[-1])) if show else None
         run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=np.zeros_like(x0v), t_out=t_out,
@@ -160,7 +174,8 @@ class Simulator:
             reporter.done()
         n = run.n_done
         info = SolverInfo(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
-                          run.message, float(rtol), tuple(np.broadcast_to(atol, (len(x0v),)).tolist()),
+                          run.message, float(rtol),
+                          (float(atol),) * len(x0v) if np.ndim(atol) == 0 else tuple(np.asarray(atol, float).tolist()),
                           run.stats, run.model_seconds, run.total_seconds)
         t_done, x_done, xd_done = t_out[:n], run.x[:n], run.xd[:n]
         lib, ny = self._lib, len(model.output_names)

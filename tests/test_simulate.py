@@ -192,6 +192,32 @@ def test_result_contract(compiled, tmp_path):
     np.testing.assert_allclose(ideal["m1.torque"][1:], 0.5, rtol=1e-12)
 
 
+
+def test_lazy_outputs_equal_the_outputs_computed_during_the_run(compiled):
+    """simulate() returns states only; Result.y runs emdyn_outputs on first read. It must
+    give the same numbers as outputs evaluated inside the C run, including the left
+    limit of the inputs at an interior breakpoint (robot3's voltage steps at 1 s and 2 s)."""
+    sim = compiled("robot3")
+    t_eval = np.array([0.0, 0.3, 1.0, 1.5, 2.0, 2.7, 3.0])
+    res = sim.simulate(3.0, t_eval=t_eval)
+    assert res._y is None  # nothing evaluated yet
+    model = sim.model
+    signals = sim._signals(None)
+    tstops = sorted({b for s in signals for b in s.breakpoints(window=(0.0, 3.0)) if 0.0 < b < 3.0})
+    assert 1.0 in tstops and 2.0 in tstops
+    eager = sim._lib.run(p=model.parameter_vector(None), signals=signals, t0=0.0, x0=model.default_x0(),
+                         xd0=np.zeros(len(model.states)), t_out=t_eval, rtol=1e-6, atol=1e-8, tstops=tstops,
+                         ny=len(model.output_names), outputs=True)
+    np.testing.assert_array_equal(res.x, eager.x)
+    np.testing.assert_array_equal(res.y, eager.y)
+    # at the breakpoint the driver input is the value before the step
+    vin = res["m1.vin"]
+    i1 = list(t_eval).index(1.0)
+    assert model.inputs[0].name == "m1.vin"
+    assert vin[i1] == signals[0].value(1.0, -1) != signals[0].value(1.0, 1)
+    with pytest.raises(AttributeError, match="read-only"):
+        res.t = None
+
 def test_bad_arguments_are_clear(compiled):
     sim = compiled("robot3")
     with pytest.raises(ValueError, match="`t_end` must be > 0"):

@@ -71,6 +71,7 @@ class EncodedSignals:
             self._keep += [times, values, ops, consts]
             self.structs.append(s)
         self.pointers = (C.POINTER(Signal) * max(len(self.structs), 1))(*[C.pointer(s) for s in self.structs])
+        self.address = C.addressof(self.pointers)
 
 
 @dataclass(frozen=True)
@@ -100,11 +101,13 @@ class Library:
         self.lib = C.CDLL(self.path)
         self.model_lib = C.CDLL(str(model_path))
         self.descriptor = C.addressof(C.c_byte.in_dll(self.model_lib, descriptor))
+        # arrays travel as raw addresses (c_void_p): data_as(POINTER(c_double)) costs
+        # ~3 us per array, a tenth of a whole small simulation's Python side
         fn = self.lib.emdyn_simulate_ex
         fn.restype = C.c_int
-        fn.argtypes = [C.c_void_p, _dp, C.c_void_p, C.POINTER(BdfOptions), C.c_double, _dp, _dp,
-                       C.c_int, _dp, _dp, _dp, _dp, C.POINTER(C.c_int), C.POINTER(BdfStats),
-                       C.c_char_p, C.c_int, C.POINTER(Hooks)]
+        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_void_p,
+                       C.c_void_p, C.c_int, C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(C.c_int),
+                       C.POINTER(BdfStats), C.c_char_p, C.c_int, C.POINTER(Hooks)]
         self._simulate = fn
         fn = self.lib.emdyn_outputs
         fn.restype = C.c_int
@@ -159,24 +162,24 @@ class Library:
         x = np.array(x0, dtype=float)
         xd = np.array(xd0, dtype=float)
         t_out = np.ascontiguousarray(t_out, dtype=float)
-        atol = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, dtype=float), (nx,)))
+        atol = np.full(nx, atol, dtype=float) if np.ndim(atol) == 0 else np.array(atol, dtype=float).reshape(nx)
         tstops = np.ascontiguousarray(tstops, dtype=float)
         x_out = np.full((n_out, nx), np.nan)
         xd_out = np.full((n_out, nx), np.nan)
         y_out = np.full((n_out, ny), np.nan) if outputs else None
         enc = self.encode(signals)
-        ptr = lambda a: a.ctypes.data_as(_dp)  # noqa: E731
-        opt = BdfOptions(rtol, ptr(atol), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
-                         ptr(tstops) if len(tstops) else None, len(tstops), int(skip_init), float(constraint_tol))
+        opt = BdfOptions(rtol, atol.ctypes.data_as(_dp), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
+                         tstops.ctypes.data_as(_dp) if len(tstops) else None, len(tstops), int(skip_init),
+                         float(constraint_tol))
         stats = BdfStats()
         n_done = C.c_int(0)
         msg = C.create_string_buffer(MSG_LEN)
         cb = PROGRESS_FN(lambda _user, t: progress(t)) if progress else PROGRESS_FN()
         hooks = Hooks(int(measure_time), 0.0, 0.0, cb, None, float(progress_interval) if progress else 0.0)
-        status = self._simulate(self.descriptor, ptr(p), C.cast(enc.pointers, C.c_void_p), C.byref(opt), t0,
-                                ptr(x), ptr(xd), n_out, ptr(t_out), ptr(x_out), ptr(xd_out),
-                                ptr(y_out) if outputs else None,
-                                C.byref(n_done), C.byref(stats), msg, MSG_LEN, C.byref(hooks))
+        status = self._simulate(self.descriptor, p.ctypes.data, enc.address, C.byref(opt), t0, x.ctypes.data,
+                                xd.ctypes.data, n_out, t_out.ctypes.data, x_out.ctypes.data, xd_out.ctypes.data,
+                                y_out.ctypes.data if outputs else None, C.byref(n_done), C.byref(stats), msg,
+                                MSG_LEN, C.byref(hooks))
         st = {name: getattr(stats, name) for name, _ in BdfStats._fields_}
         return RunOutput(status, msg.value.decode("utf-8", "replace"), n_done.value, x_out, xd_out, y_out, st,
                          hooks.model_seconds, hooks.total_seconds)
