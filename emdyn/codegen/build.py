@@ -23,10 +23,13 @@ RUNTIME_FILES = ("bdf.c", "bdf.h", "signals.c", "signals.h", "simulate.c", "simu
 #: Headers a model's generated code includes.
 MODEL_HEADERS = ("emdyn_model.h", "signals.h", "rbd.h")
 
-#: The runtime is loop code, not CasADi's straight-line blocks: -O2 beats the model's -Os
+#: The runtime is loop code, not CasADi's straight-line blocks: -O2/-O3 beat the model's -Os
 #: there. Measured on robot3 (3 s, rtol 1e-6, median of 40 C integrations): -Os 0.719 ms,
-#: -O2 0.639 ms, -O3 0.636 ms, -O2 -march=native 0.648 ms.
-RUNTIME_FLAGS = ("-std=c99", "-fPIC", "-shared", "-O2")
+#: -O2 0.639 ms, -O3 0.636 ms, -O2 -march=native 0.648 ms. On the antenna (125 states,
+#: 10 s, best of 5, same machine load) -O3 took 84.7 ms against 97.9 ms at -O2: its
+#: vectoriser handles the Schur-complement and rigid-body loops (no FP reassociation, so
+#: the same steps and the same numbers); the library compiles in the same ~2.3 s.
+RUNTIME_FLAGS = ("-std=c99", "-fPIC", "-shared", "-O3")
 
 log = logging.getLogger("emdyn.codegen")
 
