@@ -217,9 +217,8 @@ def model_share(sim, problem, reps) -> dict:
     full output grid and with only the two end times as output. emdyn does not step to output
     times, so all four integrate alike (checked by the step count). ``measure_time`` adds two
     clock reads per model call, which inflates the total and (a little) the model share.
-    ``res.solver.model_seconds`` also counts the output-function calls made at every output
-    time after the integration, which ``total_seconds`` excludes; only the two-output run
-    gives the share of the integration itself.
+    ``simulate()`` returns states; the named outputs are evaluated on the first read of
+    ``res.y``, timed here separately ("outputs_<grid>").
     """
     tol = {"rtol": RTOL_HEADLINE, "atol": ATOL_PER_RTOL * RTOL_HEADLINE}
     grids = {"grid": problem.t_grid, "ends": np.array([0.0, T_END])}
@@ -235,6 +234,10 @@ def model_share(sim, problem, reps) -> dict:
                 key = f"{grid_name}_{'measured' if measured else 'plain'}"
                 samples.setdefault(f"wall_{key}", []).append(wall)
                 samples.setdefault(f"total_{key}", []).append(res.solver.total_seconds)
+                if not measured:
+                    started = time.perf_counter()
+                    res.y  # noqa: B018 -- the first read evaluates the outputs
+                    samples.setdefault(f"outputs_{grid_name}", []).append(time.perf_counter() - started)
                 if measured:
                     samples.setdefault(f"share_{grid_name}", []).append(
                         res.solver.model_seconds / res.solver.total_seconds)
@@ -347,8 +350,9 @@ def render(args, points, chosen, prepare, ref_diff, comp, share, overhead, peer_
            f"the integrator's `jit` option (gcc `{' '.join(peers.PEER_C_FLAGS[3:])}`, emdyn's flags, see "
            "[compile_flags.md](compile_flags.md)); scipy calls the compiled ODE and Jacobian through "
            "`casadi.external`",
-           "- times are wall times of the Python call, the same for every method (emdyn's includes "
-           f"evaluating its {n_outputs} named outputs at every grid time)", "",
+           "- times are wall times of the Python call, the same for every method; each returns the states "
+           f"at the grid times (emdyn evaluates its {n_outputs} named outputs when they are first read: "
+           "timed separately below, not in these times)", "",
            f"### Headline: equal accuracy (error ≤ emdyn's at rtol {RTOL_HEADLINE:g}: {target:.2e} rad)", "",
            "Each peer at the loosest swept rtol that reaches emdyn's error, all methods re-timed together "
            f"({headline_reps} interleaved rounds, after the sweep).", "",
@@ -395,9 +399,9 @@ def render_targets(points, chosen, comp, share) -> list:
     else:
         out.append("| ≥ 100x faster than scipy BDF | scipy BDF never reached the error | - |")
     out.append(row(f"≥ {TARGET_MODEL_SHARE:.0%} of run time inside generated code",
-                   f"{share['share_ends']:.0%} of the C integration (the literal `model_seconds / total_seconds` "
-                   f"on the {N_INTERVALS + 1}-point grid reads {share['share_grid']:.0%}: it counts the output "
-                   "evaluations after the integration, see below)", share["share_ends"] >= TARGET_MODEL_SHARE))
+                   f"{share['share_grid']:.0%} of the C integration on the {N_INTERVALS + 1}-point grid "
+                   f"(`model_seconds / total_seconds`, dense output included); {share['share_ends']:.0%} with only "
+                   "the two end times as output", share["share_grid"] >= TARGET_MODEL_SHARE))
     out.append(row(f"robot3 compile < {TARGET_COMPILE_SECONDS:g} s",
                    f"{comp['model']:.2f} s model library (+ {comp['runtime']:.2f} s runtime library, once "
                    f"per emdyn version; {comp['cold']:.2f} s cold `compile()` in all)",
@@ -420,16 +424,17 @@ def render_emdyn_details(comp, share, emdyn_pt, overhead, prepare, peer_build) -
            f"| `simulate()` wall time (alone, not interleaved), rtol {RTOL_HEADLINE:g}, {N_INTERVALS + 1} output times, no `measure_time` | "
            f"{_ms(share['wall_grid_plain'])} ms |",
            f"| C integration (`res.solver.total_seconds`), no `measure_time` | {_ms(share['total_grid_plain'])} ms |",
-           f"| rest of the wall time (outputs at {N_INTERVALS + 1} times, Python, ctypes, Result) | "
+           f"| rest of the wall time (Python, ctypes, Result) | "
            f"{_ms(share['wall_grid_plain'] - share['total_grid_plain'])} ms |",
+           f"| first read of the {N_INTERVALS + 1} x 45 named outputs (`res.y`, one C call) | "
+           f"{_ms(share['outputs_grid'])} ms |",
            f"| the same run with only t = 0 and {T_END:g} s as output times: wall / C integration | "
            f"{_ms(share['wall_ends_plain'])} / {_ms(share['total_ends_plain'])} ms |",
            f"| C integration with `measure_time=True` ({N_INTERVALS + 1} / 2 output times) | "
            f"{_ms(share['total_grid_measured'])} / {_ms(share['total_ends_measured'])} ms |",
            f"| **share inside generated model code during the integration** (2 output times) | "
            f"**{share['share_ends']:.0%}** |",
-           f"| `model_seconds / total_seconds` with {N_INTERVALS + 1} output times (inflated: counts the "
-           f"output evaluations after the integration) | {share['share_grid']:.0%} |"]
+           f"| `model_seconds / total_seconds` with {N_INTERVALS + 1} output times | {share['share_grid']:.0%} |"]
     if c_median is not None:
         out.append(f"| C integration during the headline timings | {_ms(c_median)} ms |")
     out += [f"| Python call of a CasADi Function: scalar identity (SX VM) | {overhead['identity'] * 1e6:.1f} µs |",

@@ -236,14 +236,14 @@ static void format_msg(char *msg, int msg_len, const char *fmt, ...)
     va_end(ap);
 }
 
-/* 1 if every v[i] is finite: 0 * inf and 0 * nan are nan, so one branch-free sum
- * (which the compiler vectorises) tells. */
+/* 1 if every v[i] is finite: v - v is 0 for a finite v and nan for inf or nan. An
+ * integer OR of the comparisons has no floating-point dependency chain (a running
+ * sum would), so the loop runs at the throughput of the subtractions. */
 static int all_finite(int n, const double *v)
 {
-    double s = 0.0;
-    int i;
-    for (i = 0; i < n; i++) s += 0.0 * v[i];
-    return s == 0.0;
+    int bad = 0, i;
+    for (i = 0; i < n; i++) bad |= !(v[i] - v[i] == 0.0);
+    return !bad;
 }
 
 /* Largest |v[i]| over the components with mask[i]. */
@@ -365,24 +365,31 @@ static void bdf_set_coeffs(int k, double h, const double *psi_old, bdf_coeffs *c
 }
 
 /* Predictor from the (beta-scaled) history; returns the wrms norm of ypred in
- * the weights w (the Newton iteration's round-off floor), computed in the same
- * pass because at small n the loop overhead is the cost. */
+ * the weights w (the Newton iteration's round-off floor). One contiguous pass per
+ * history column (which the compiler vectorises), not a gather over the columns
+ * per component. */
 static double bdf_predict(int n, int k, double *const *phi, const bdf_coeffs *c,
-                          const double *w, double *ypred, double *yppred)
+                          const double *w, double *restrict ypred, double *restrict yppred)
 {
-    double bg[MAX_ORDER + 1], s = 0.0;
+    double s = 0.0;
     int i, j;
-    for (j = 0; j <= k; j++) bg[j] = c->gamma[j] * c->beta[j];
-    for (i = 0; i < n; i++) {
-        double y = 0.0, yp = 0.0;
-        for (j = 0; j <= k; j++) {
-            y += c->beta[j] * phi[j][i];
-            yp += bg[j] * phi[j][i];
+    {
+        const double *restrict p0 = phi[0], *restrict p1 = phi[1];
+        const double b1 = c->beta[1], g1 = c->gamma[1] * c->beta[1];
+        for (i = 0; i < n; i++) {
+            ypred[i] = p0[i] + b1 * p1[i];
+            yppred[i] = g1 * p1[i];
         }
-        ypred[i] = y;
-        yppred[i] = yp;
-        s += (y * w[i]) * (y * w[i]);
     }
+    for (j = 2; j <= k; j++) {
+        const double *restrict pj = phi[j];
+        const double bj = c->beta[j], gj = c->gamma[j] * c->beta[j];
+        for (i = 0; i < n; i++) {
+            ypred[i] += bj * pj[i];
+            yppred[i] += gj * pj[i];
+        }
+    }
+    for (i = 0; i < n; i++) s += (ypred[i] * w[i]) * (ypred[i] * w[i]);
     return sqrt(s / n);
 }
 
@@ -645,14 +652,14 @@ static try_result newton_iterate(bdf_work *w, double t)
         if (!have_res && call_residual(w, t, w->y, w->yp, w->res)) return TRY_RES_FAIL;
         have_res = 0;
         w->st->newton_iters++;
-        for (i = 0; i < n; i++) w->delta[i] = -w->res[i];
+        /* J d = F in place (res is not needed after this); the update is -d */
         if (w->prob->lsolve)
-            w->prob->lsolve(w->prob->user, w->delta);
+            w->prob->lsolve(w->prob->user, w->res);
         else
-            lu_solve(n, w->J, w->piv, w->delta);
+            lu_solve(n, w->J, w->piv, w->res);
         delnrm = 0.0;
         for (i = 0; i < n; i++) {
-            double dl = scale * w->delta[i];
+            double dl = -scale * w->res[i];
             w->y[i] += dl;
             w->ee[i] += dl;
             w->yp[i] = w->yppred[i] + cj * w->ee[i];
@@ -844,19 +851,13 @@ static void complete_step(bdf_work *w, double t_new, double h)
     }
 
     /* divided differences: phi_j <- beta_j phi_j, then add the correction
-     * (phi_{k+1} = ee, phi_j += phi_{j+1} downwards), one pass per component */
-    {
-        double *const *phi = w->phi;
-        const double *beta = w->c.beta;
-        for (i = 0; i < n; i++) {
-            double acc = w->ee[i];
-            phi[k + 1][i] = acc;
-            for (j = k; j >= 1; j--) {
-                acc += beta[j] * phi[j][i];
-                phi[j][i] = acc;
-            }
-            phi[0][i] += acc;
-        }
+     * (phi_{k+1} = ee, phi_j = beta_j phi_j + phi_{j+1} downwards) */
+    memcpy(w->phi[k + 1], w->ee, (size_t)n * sizeof(double));
+    for (j = k; j >= 0; j--) {
+        double *restrict pj = w->phi[j];
+        const double *restrict pnext = w->phi[j + 1];
+        const double bj = w->c.beta[j];   /* beta_0 = 1 */
+        for (i = 0; i < n; i++) pj[i] = bj * pj[i] + pnext[i];
     }
 
     memcpy(w->psi, w->c.psi, sizeof w->psi);
