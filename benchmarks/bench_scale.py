@@ -179,6 +179,7 @@ def worker(args) -> int:
         for _ in range(args.sim_reps):
             t0 = time.perf_counter()
             r = sim.simulate(t_end, t_eval=t_eval, rtol=rtol, atol=atol)
+            r.y  # noqa: B018 -- the named outputs (read lazily) count as part of the run here
             walls.append(time.perf_counter() - t0)
             c_s.append(r.solver.total_seconds)
         measured = sim.simulate(t_end, t_eval=t_eval, rtol=rtol, atol=atol, measure_time=True)
@@ -352,7 +353,8 @@ def render(args, meta, recs: list, skipped: dict) -> str:
          f"- every (case, backend) in its own process; build limit {BUILD_LIMIT:.0f} s (code generation + model "
          f"library gcc); compile into an empty cache: the runtime library (`build_runtime`), then `model.compile()`; "
          f"{args.compile_reps} repetitions (kernel) / 1 (symbolic); simulate: {N_OUTPUT} output times, "
-         f"{args.sim_reps} wall times of `simulate()` after a warm-up; real-time factor = simulated time / wall time",
+         f"{args.sim_reps} wall times of `simulate()` plus the first read of its outputs after a warm-up; "
+         "real-time factor = simulated time / wall time",
          "- the 2 CPUs were shared with other jobs: 1-minute load average " + ", ".join(
              f"{r['case_label']} ({r['backend_requested']}) {r['built']['load']:.1f}" for r in recs if "built" in r) +
          ". Wall times under load overstate the cost; gcc's CPU seconds (user + system, `getrusage` of the "
