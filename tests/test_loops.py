@@ -125,9 +125,11 @@ def test_energy_balance_multipliers_do_no_work(name):
     assert _energy_residual(res, sim.model) < 100 * 1e-8
 
 
-def test_dead_point_stops_with_the_loop_named(write_spec):
+@pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
+def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
     """A parallelogram four-bar (crank = rocker = 0.1 m, coupler = ground = 0.4 m) goes
-    flat when the crank reaches 0 or pi: its constraint Jacobian loses rank there."""
+    flat when the crank reaches 0 or pi: its constraint Jacobian loses rank there. Found
+    whatever the step pattern: steps land near the singular time or straddle it."""
     text = (SPECS / "fourbar.yaml").read_text()
     text = text.replace("length: 0.35 m, axis: x, center: [0.175, 0, 0]", "length: 0.4 m, axis: x, center: [0.2, 0, 0]")
     text = text.replace("length: 0.3 m, axis: x, center: [0.15, 0, 0]", "length: 0.1 m, axis: x, center: [0.05, 0, 0]")
@@ -138,18 +140,19 @@ def test_dead_point_stops_with_the_loop_named(write_spec):
     model = emdyn.load(write_spec(text))
     sim = model.compile()
     with pytest.raises(emdyn.SimulationError) as info:
-        sim.simulate(5.0, dt=0.01)
+        sim.simulate(5.0, dt=0.01, rtol=rtol, atol=1e-2 * rtol)
     err = info.value
     assert "cut joint 'j4'" in str(err) and "singular" in str(err) and err.reason.startswith("BDF_STOPPED")
     import re
 
-    t_star = float(re.search(r"configuration at t = ([0-9.eE+-]+) s", str(err)).group(1))
+    found = re.search(r"configuration at t = ([0-9.eE+-]+) s", str(err))
+    t_star = float(found.group(1)) if found else err.t  # a step landed on it: "is singular" at err.t
     part = err.result
     crank = np.interp(t_star, part.t, part["j1.q"])
     # the singular time it names is where the mechanism is flat: the crank at pi (it
     # starts at pi/2, turning up), and the run stopped right after it
     assert abs(np.sin(crank)) < 1e-2, crank
-    assert t_star < err.t < t_star + 0.1
+    assert t_star <= err.t < t_star + 0.1
 
 
 def test_cut_joint_validation(write_spec):
