@@ -148,7 +148,10 @@ def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
     found = re.search(r"configuration at t = ([0-9.eE+-]+) s", str(err))
     t_star = float(found.group(1)) if found else err.t  # a step landed on it: "is singular" at err.t
     part = err.result
-    crank = np.interp(t_star, part.t, part["j1.q"])
+    if t_star <= part.t[-1]:
+        crank = np.interp(t_star, part.t, part["j1.q"])
+    else:  # past the last output time: first-order extrapolation from it
+        crank = part["j1.q"][-1] + part["j1.qd"][-1] * (t_star - part.t[-1])
     # the singular time it names is where the mechanism is flat: the crank at pi (it
     # starts at pi/2, turning up), and the run stopped right after it
     assert abs(np.sin(crank)) < 1e-2, crank
