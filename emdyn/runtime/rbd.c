@@ -38,6 +38,7 @@
 #include "rbd.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
 
 /* ---- 3-vector and 3x3 helpers (row-major) ---------------------------------- */
@@ -345,6 +346,31 @@ static inline int is_zero3(const double *x)
     return x[0] == 0.0 && x[1] == 0.0 && x[2] == 0.0;
 }
 
+/* The same tests on the bit patterns, without a branch per entry: x == 0.0
+ * exactly when the bits other than the sign are zero, x == 1.0 when the bits
+ * are those of 1.0 (NaNs compare unequal either way). */
+#define RBD_NOSIGN UINT64_C(0x7fffffffffffffff)
+#define RBD_ONE UINT64_C(0x3ff0000000000000)
+
+static inline uint64_t dbits(double x)
+{
+    uint64_t u;
+    memcpy(&u, &x, sizeof u);
+    return u;
+}
+
+static inline int is_identity3_bits(const double *A)
+{
+    uint64_t z = dbits(A[1]) | dbits(A[2]) | dbits(A[3]) | dbits(A[5]) | dbits(A[6]) | dbits(A[7]);
+    uint64_t o = (dbits(A[0]) ^ RBD_ONE) | (dbits(A[4]) ^ RBD_ONE) | (dbits(A[8]) ^ RBD_ONE);
+    return ((z & RBD_NOSIGN) | o) == 0;
+}
+
+static inline int is_zero3_bits(const double *x)
+{
+    return ((dbits(x[0]) | dbits(x[1]) | dbits(x[2])) & RBD_NOSIGN) == 0;
+}
+
 /* Child pose in the parent: rotation Rpc (child -> parent) and origin r (in P):
  * Rpc = R_pj Rm R_cj^T, r = p_pj + R_pj (pm - Rm R_cj^T p_cj).  pj_id, cj_id:
  * whether R_pj, R_cj are the identity; co = p_cj. */
@@ -415,39 +441,65 @@ static int columns_in_child(const rbd_model *m, int i, int cj_id, const double *
     return 1;
 }
 
+/* The hinge fast path's test: a revolute joint about coordinate axis a0 (the
+ * axis exactly e_a0) at the child origin (co = p_cj zero), frames the
+ * identity.  Returns a0, or -1 for any other joint. */
+static inline int axis_hinge(const rbd_model *m, int i, const double *co)
+{
+    const double *ax = m->axis + 3 * i;
+    uint64_t b0, b1, b2;
+    int a0;
+    if (m->type[i] != RBD_REVOLUTE || !is_zero3_bits(co))
+        return -1;
+    b0 = dbits(ax[0]), b1 = dbits(ax[1]) & RBD_NOSIGN, b2 = dbits(ax[2]) & RBD_NOSIGN;
+    if (b0 == RBD_ONE && (b1 | b2) == 0)
+        a0 = 0;
+    else if (dbits(ax[1]) == RBD_ONE && ((b0 & RBD_NOSIGN) | b2) == 0)
+        a0 = 1;
+    else if (dbits(ax[2]) == RBD_ONE && ((b0 & RBD_NOSIGN) | b1) == 0)
+        a0 = 2;
+    else
+        return -1;
+    if (!is_identity3_bits(m->R_pj + 9 * i) || !is_identity3_bits(m->R_cj + 9 * i))
+        return -1;
+    return a0;
+}
+
+/* Pose of such a hinge: Rpc is the plain rotation about e_a0 (the entries
+ * axis_angle forms for this axis, 1 - (1 - cos) included), r = p_pj. */
+static inline void hinge_pose(int a0, double qj, const double *po, double *Rpc, double *r)
+{
+    int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1;
+    double s = sin(qj), cm = 1.0 - (1 - cos(qj));
+    Rpc[4 * a0] = 1.0;
+    Rpc[4 * a1] = Rpc[4 * a2] = cm;
+    Rpc[3 * a2 + a1] = s;
+    Rpc[3 * a1 + a2] = -s;
+    Rpc[3 * a0 + a1] = Rpc[3 * a0 + a2] = Rpc[3 * a1 + a0] = Rpc[3 * a2 + a0] = 0.0;
+    r[0] = po[0], r[1] = po[1], r[2] = po[2];
+}
+
 /* Both of the above from one look at the joint's frames and offsets (S may be
- * NULL: no columns, 0 returned). */
-static int link_geometry(const rbd_model *m, const double *p, int i, const double *q,
-                         double *Rpc, double *r, double *S)
+ * NULL: no columns, 0 returned).  *hinge (if not NULL) gets axis_hinge(). */
+static inline int link_geometry(const rbd_model *m, const double *p, int i, const double *q,
+                         double *Rpc, double *r, double *S, int *hinge)
 {
     double po[3], co[3];
     const double *ax = m->axis + 3 * i;
-    int cj_id, pj_id;
+    int cj_id, pj_id, a0;
     param3(m, p, i, RBD_P_PARENT_POS, po);
     param3(m, p, i, RBD_P_CHILD_POS, co);
-    if (m->type[i] == RBD_REVOLUTE && is_zero3(co)) {
-        /* a hinge about a coordinate axis at the child origin, frames the identity:
-         * Rpc is the plain rotation (the entries axis_angle forms for this axis,
-         * 1 - (1 - cos) included), r = p_pj, S = (axis, 0). */
-        int a0 = ax[0] == 1.0 ? 0 : ax[1] == 1.0 ? 1 : ax[2] == 1.0 ? 2 : -1;
-        int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1;
-        if (a0 >= 0 && ax[a1] == 0.0 && ax[a2] == 0.0 && is_identity3(m->R_pj + 9 * i) &&
-            is_identity3(m->R_cj + 9 * i)) {
-            int qi = m->q_index[i];
-            double qj = qi >= 0 ? q[qi] : m->q_lock[i];
-            double s = sin(qj), cm = 1.0 - (1 - cos(qj));
-            Rpc[4 * a0] = 1.0;
-            Rpc[4 * a1] = Rpc[4 * a2] = cm;
-            Rpc[3 * a2 + a1] = s;
-            Rpc[3 * a1 + a2] = -s;
-            Rpc[3 * a0 + a1] = Rpc[3 * a0 + a2] = Rpc[3 * a1 + a0] = Rpc[3 * a2 + a0] = 0.0;
-            r[0] = po[0], r[1] = po[1], r[2] = po[2];
-            if (!S || m->v_index[i] < 0)
-                return 0;
-            S[0] = ax[0], S[1] = ax[1], S[2] = ax[2];
-            S[3] = S[4] = S[5] = 0.0;
-            return 1;
-        }
+    a0 = axis_hinge(m, i, co);
+    if (hinge)
+        *hinge = a0;
+    if (a0 >= 0) {
+        int qi = m->q_index[i];
+        hinge_pose(a0, qi >= 0 ? q[qi] : m->q_lock[i], po, Rpc, r);
+        if (!S || m->v_index[i] < 0)
+            return 0;
+        S[0] = ax[0], S[1] = ax[1], S[2] = ax[2];
+        S[3] = S[4] = S[5] = 0.0;
+        return 1;
     }
     cj_id = is_identity3(m->R_cj + 9 * i), pj_id = is_identity3(m->R_pj + 9 * i);
     pose_in_parent(m, i, q, pj_id, cj_id, po, co, Rpc, r);
@@ -458,7 +510,7 @@ static int link_geometry(const rbd_model *m, const double *p, int i, const doubl
 static void local_transform(const rbd_model *m, const double *p, int i, const double *q,
                             double *Rpc, double *r)
 {
-    link_geometry(m, p, i, q, Rpc, r, NULL);
+    link_geometry(m, p, i, q, Rpc, r, NULL, NULL);
 }
 
 /* ---- workspace ---------------------------------------------------------------- */
@@ -473,6 +525,7 @@ static void local_transform(const rbd_model *m, const double *p, int i, const do
 typedef struct {
     double *R0, *p0, *Rpc, *r, *vel, *acc, *frc, *IC, *BC;
     double *kind; /* body-frame sweeps: rotation kind of each Rpc (in IC's space) */
+    double *hax;  /* ... and the axis of a coordinate-axis hinge with a velocity, else -1 */
     double *s, *r1, *r2, *wv, *cv;
     double *dv, *da, *wq;
 } workspace;
@@ -495,6 +548,7 @@ static workspace carve(const rbd_model *m, double *w)
     ws.frc = w, w += 6 * L;
     ws.IC = w, w += 36 * L;
     ws.kind = ws.IC;
+    ws.hax = ws.IC + L;
     ws.BC = w, w += 36 * L;
     ws.s = w, w += 6 * V;
     ws.r1 = w, w += 6 * V;
@@ -560,13 +614,11 @@ static inline void inertia_times(const body_inertia *b, const double *mo, double
 static inline int massless(const rbd_model *m, const double *p, int i)
 {
     const int *ix = m->p_index + RBD_NPAR * i;
+    uint64_t u = dbits(p[ix[RBD_P_MASS]]);
     int k;
-    if (p[ix[RBD_P_MASS]] != 0.0)
-        return 0;
     for (k = 0; k < 6; k++)
-        if (p[ix[RBD_P_INERTIA + k]] != 0.0)
-            return 0;
-    return 1;
+        u |= dbits(p[ix[RBD_P_INERTIA + k]]);
+    return (u & RBD_NOSIGN) == 0;
 }
 
 /* The body's own force f = I a + v x* I v (body frame). */
@@ -636,28 +688,55 @@ static void body_sweep(const rbd_model *m, const double *p, const double *q, con
         const double *pw = base, *pa = base_acc;
         /* local copies: stores into the workspace could alias the tables (all
          * doubles), which would make the compiler reload them after each one */
-        double vel[6], acc[6], jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, cx[6];
-        int vi = m->v_index[i], nc, kind;
+        double vel[6], acc[6];
+        int vi = m->v_index[i], par = m->parent[i], nc, kind, a0;
         double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
-        nc = link_geometry(m, p, i, q, Rpc, r, S);
-        kind = rot_kind(Rpc);
-        ws->kind[i] = (double)kind;
-        if (m->parent[i] >= 0)
-            pw = ws->vel + 6 * m->parent[i], pa = ws->acc + 6 * m->parent[i];
-        motion_to_child(Rpc, kind, r, pw, vel);
-        if (nc)
-            joint_column_sum(S, nc, v + vi, jv);
-        for (k = 0; k < 6; k++)
-            vel[k] += jv[k];
-        memcpy(ws->vel + 6 * i, vel, sizeof vel);
-        if (!a)
-            continue;
-        if (nc)
-            joint_column_sum(S, nc, a + vi, ja);
-        motion_to_child(Rpc, kind, r, pa, acc);
-        cross_m(vel, jv, cx); /* velocity-product term v x S q' */
-        for (k = 0; k < 6; k++)
-            acc[k] += ja[k] + cx[k];
+        nc = link_geometry(m, p, i, q, Rpc, r, S, &a0);
+        if (par >= 0)
+            pw = ws->vel + 6 * par, pa = ws->acc + 6 * par;
+        if (a0 >= 0) {
+            /* coordinate-axis hinge: S = (e_a0, 0), so S q' has the one entry a0
+             * and v x S q' the entries below (the same numbers the general
+             * products give: theirs only add exact zeros) */
+            int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1;
+            kind = ROT_X + a0;
+            ws->kind[i] = (double)kind;
+            ws->hax[i] = nc ? (double)a0 : -1.0;
+            motion_to_child(Rpc, kind, r, pw, vel);
+            if (nc)
+                vel[a0] += v[vi];
+            memcpy(ws->vel + 6 * i, vel, sizeof vel);
+            if (!a)
+                continue;
+            motion_to_child(Rpc, kind, r, pa, acc);
+            if (nc) {
+                double x = v[vi];
+                acc[a0] += a[vi];
+                acc[a1] += vel[a2] * x;
+                acc[a2] -= vel[a1] * x;
+                acc[3 + a1] += vel[3 + a2] * x;
+                acc[3 + a2] -= vel[3 + a1] * x;
+            }
+        } else {
+            double jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, cx[6];
+            kind = rot_kind(Rpc);
+            ws->kind[i] = (double)kind;
+            ws->hax[i] = -1.0;
+            motion_to_child(Rpc, kind, r, pw, vel);
+            if (nc)
+                joint_column_sum(S, nc, v + vi, jv);
+            for (k = 0; k < 6; k++)
+                vel[k] += jv[k];
+            memcpy(ws->vel + 6 * i, vel, sizeof vel);
+            if (!a)
+                continue;
+            if (nc)
+                joint_column_sum(S, nc, a + vi, ja);
+            motion_to_child(Rpc, kind, r, pa, acc);
+            cross_m(vel, jv, cx); /* velocity-product term v x S q' */
+            for (k = 0; k < 6; k++)
+                acc[k] += ja[k] + cx[k];
+        }
         memcpy(ws->acc + 6 * i, acc, sizeof acc);
         body_force(m, p, i, vel, acc, ws->frc + 6 * i);
     }
@@ -671,12 +750,17 @@ int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v
     body_sweep(m, p, q, v, a, &ws);
     for (i = m->n_links - 1; i >= 0; i--) {
         const double *nf = ws.frc + 6 * i, *Rpc = ws.Rpc + 9 * i, *r = ws.r + 3 * i;
-        int vi = m->v_index[i], nv = link_nv(m, i);
-        for (c = 0; c < nv; c++) /* B^T: project on the joint's axes */
-            tau[vi + c] = dot3(ws.s + 6 * (vi + c), nf) + dot3(ws.s + 6 * (vi + c) + 3, nf + 3);
-        if (m->parent[i] >= 0) {
+        int vi = m->v_index[i], par = m->parent[i], a0 = (int)ws.hax[i];
+        if (a0 >= 0) {
+            tau[vi] = nf[a0]; /* s = (e_a0, 0) */
+        } else {
+            int nv = link_nv(m, i);
+            for (c = 0; c < nv; c++) /* B^T: project on the joint's axes */
+                tau[vi + c] = dot3(ws.s + 6 * (vi + c), nf) + dot3(ws.s + 6 * (vi + c) + 3, nf + 3);
+        }
+        if (par >= 0) {
             double fp[3], np_[3], rxf[3];
-            double *pf = ws.frc + 6 * m->parent[i];
+            double *pf = ws.frc + 6 * par;
             int kind = (int)ws.kind[i];
             rot_mv(Rpc, kind, nf + 3, fp);
             rot_mv(Rpc, kind, nf, np_);
@@ -807,7 +891,7 @@ static void world_forward(const rbd_model *m, const double *p, const double *q, 
         } else {
             ap[3] = -g[0], ap[4] = -g[1], ap[5] = -g[2];
         }
-        nc = link_geometry(m, p, i, q, Rpc, r, vi >= 0 ? Sb : NULL);
+        nc = link_geometry(m, p, i, q, Rpc, r, vi >= 0 ? Sb : NULL, NULL);
         mm3(R0p, Rpc, R0);
         mv3(R0p, r, p0);
         p0[0] += p0p[0], p0[1] += p0p[1], p0[2] += p0p[2];
