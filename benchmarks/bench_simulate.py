@@ -146,12 +146,13 @@ def angle_error(x: np.ndarray, x_ref: np.ndarray, q_rows) -> float:
 def time_interleaved(runners, points: dict, reps: int) -> None:
     """``reps`` timed rounds of every runner, in rotating order so that slow drifts of a shared
     machine hit all methods alike; wall times go to ``points[name].seconds``. As in
-    :mod:`timeit`, Python's garbage collector is collected before and paused during each
-    timed call, for every method: otherwise whichever call happens to trigger a collection of
-    the objects the others left (CasADi's, mostly) pays for it."""
+    :mod:`timeit`, Python's garbage collector is paused during each timed call, for every
+    method: otherwise whichever call happens to trigger a collection of the objects the
+    others left (CasADi's, mostly) pays for it. (Not collected before each call either: a
+    collection frees memory that the allocator returns to the system, and the next call's
+    output arrays then pay page faults, ~57 us for two 1201 x 9 arrays here.)"""
     for k in range(reps):
         for r in runners[k % len(runners):] + runners[:k % len(runners)]:
-            gc.collect()
             gc.disable()
             try:
                 started = time.perf_counter()
@@ -349,8 +350,8 @@ def render(args, points, chosen, prepare, ref_diff, comp, share, overhead, peer_
            f"- Python {m['python']}, casadi {m['casadi']}, scipy {m['scipy']}, numpy {m['numpy']}",
            f"- task: `specs/robot3.yaml`, 0-{T_END:g} s, {N_INTERVALS + 1} output times; "
            f"atol = {ATOL_PER_RTOL:g}·rtol for every method; medians of {reps} repetitions, methods "
-           "interleaved, the garbage collector collected before and paused during each timed call (as `timeit` "
-           "does); the machine is shared, so read ratios, and the spread (max/min - 1) as noise",
+           "interleaved, the garbage collector paused during each timed call (as `timeit` does); the machine is "
+           "shared, so read ratios, and the spread (max/min - 1) as noise",
            f"- error: max |q - q_ref| [rad] over the 3 joint angles and the grid; q_ref = emdyn at rtol "
            f"{RTOL_REF:g}, which differs from IDAS at rtol {RTOL_REF:g} by **{ref_diff:.2e} rad**",
            "- peers integrate [0,1], [1,2], [2,3] s separately (re-initialised at each, as emdyn restarts "

@@ -181,7 +181,8 @@ class Simulator:
         lib, ny = self._lib, len(model.output_names)
 
         def outputs():  # on the first read of an output (Result.y)
-            return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny)
+            return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny,
+                               rtol=rtol, atol=atol)
 
         result = Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done,
                         model.output_names, model.output_units, outputs, info, complete=run.status == 0,

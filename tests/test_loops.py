@@ -94,11 +94,13 @@ def test_formulations_agree(loop_runs, name):
     diff = max(np.max(np.abs(a[n] - b[n])) for n in q_names)
     assert diff < 1e-6, diff
     # The multipliers are algebraic: like IDA, the integrator keeps them out of the local
-    # error test, and index-2 components of BDF converge one order lower than q and v,
-    # so they agree to ~rtol^(1/2) relative here, not to rtol.
+    # error test, and BDF's index-2 values carry O(1) errors for some steps after a
+    # step-size change (the stabilized form, up to 1 % right after the restart at 1 s).
+    # The outputs re-solve them from q, v (simulate.c, outputs_pass), so both forms give
+    # the multipliers of the same state: measured 1.2e-7, 1.3e-7, 2.8e-8 relative.
     lam = [n for n in a.output_names if ".lambda." in n]
     scale = max(np.max(np.abs(a[n])) for n in lam)
-    assert max(np.max(np.abs(a[n] - b[n])) for n in lam) < 1e-3 * scale
+    assert max(np.max(np.abs(a[n] - b[n])) for n in lam) < 1e-6 * scale
 
 
 def test_fourbar_against_minimal_coordinate_solution(loop_runs):

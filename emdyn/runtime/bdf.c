@@ -296,8 +296,9 @@ static int lu_factor(int n, double *a, int *piv)
                 cj[k] = cj[p];
                 cj[p] = t;
             }
-        pivot = ck[k];
-        for (i = k + 1; i < n; i++) ck[i] /= pivot;
+        pivot = 1.0 / ck[k];
+        ck[k] = pivot;
+        for (i = k + 1; i < n; i++) ck[i] *= pivot;
         for (j = k + 1; j < n; j++) {
             double *cj = a + (size_t)j * n, akj = cj[k];
             if (akj == 0.0) continue;
@@ -324,7 +325,7 @@ static void lu_solve(int n, const double *lu, const int *piv, double *b)
     for (k = n - 1; k >= 0; k--) {       /* U z = y */
         const double *ck = lu + (size_t)k * n;
         double bk;
-        b[k] /= ck[k];
+        b[k] *= ck[k];
         bk = b[k];
         if (bk == 0.0) continue;
         for (i = 0; i < k; i++) b[i] -= ck[i] * bk;
@@ -522,7 +523,7 @@ static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
     const int n = w->n;
     double *F = w->res, *d = w->delta, *dt = w->ee, *xt = w->y, *xdt = w->yp;
     double tscale = seglen > 0.0 ? H_INIT_FRACTION * seglen : H_INIT_FRACTION;
-    double dn = 0.0;
+    double dn = 0.0, dnt = HUGE_VAL;
     int it, i, j;
 
     for (i = 0; i < n; i++)
@@ -577,13 +578,20 @@ static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
         }
         /* damped step: backtrack on the scaled Newton-step norm */
         for (ls = 0; ls < INIT_LINESEARCH_MAX; ls++, lam *= 0.5) {
-            double dnt;
             init_apply(w, x, xd, d, lam, xt, xdt);
             if (call_residual(w, t, xt, xdt, w->tmp)) continue;
             for (i = 0; i < n; i++) dt[i] = -w->tmp[i];
             lu_solve(n, w->J, w->piv, dt);
             dnt = init_norm(w, dt, tscale);
             if (dnt <= (1.0 - INIT_ARMIJO * lam) * dn) break;
+        }
+        if (ls < INIT_LINESEARCH_MAX && lam == 1.0 && dnt <= INIT_TOL) {
+            /* the full step was taken and the next (simplified-Newton) step, already
+             * solved with this factorisation, is below tolerance: apply it and stop,
+             * without a new Jacobian (the initialisation equations are linear in the
+             * unknowns for emdyn's models: one iteration and this check suffice) */
+            init_apply(w, xt, xdt, dt, 1.0, x, xd);
+            return BDF_SUCCESS;
         }
         if (ls == INIT_LINESEARCH_MAX) {
             format_msg(msg, msg_len,
@@ -1235,6 +1243,47 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
     free(w.dblock);
     free(w.iblock);
     return status;
+}
+
+int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
+                          int n_pts, const double *t, double *x, double *xd)
+{
+    bdf_work w;
+    bdf_stats stats;
+    char msg[8];
+    int n, i, k, failed = 0;
+    if (!prob || !opt || !opt->atol || n_pts <= 0) return 0;
+    n = prob->n;
+    memset(&w, 0, sizeof w);
+    memset(&stats, 0, sizeof stats);
+    if (!alloc_work(&w, n)) {
+        free(w.dblock);
+        free(w.iblock);
+        return -1;
+    }
+    w.n = n;
+    w.prob = prob;
+    w.opt = opt;
+    w.st = &stats;
+    for (i = 0; i < n; i++) {
+        w.is_diff[i] = prob->algebraic ? (prob->algebraic[i] == 0) : 1;
+        w.in_err[i] = prob->error_mask ? (prob->error_mask[i] != 0) : w.is_diff[i];
+        w.n_err += w.in_err[i];
+    }
+    for (k = 0; k < n_pts; k++) {
+        double *xk = x + (size_t)k * n, *xdk = xd + (size_t)k * n;
+        memcpy(w.ysave, xk, (size_t)n * sizeof(double));
+        memcpy(w.ypsave, xdk, (size_t)n * sizeof(double));
+        if (consistent_init(&w, t[k], 0.0, w.ysave, w.ypsave, msg, (int)sizeof msg) == BDF_SUCCESS) {
+            memcpy(xk, w.ysave, (size_t)n * sizeof(double));
+            memcpy(xdk, w.ypsave, (size_t)n * sizeof(double));
+        } else {
+            failed++;
+        }
+    }
+    free(w.dblock);
+    free(w.iblock);
+    return failed;
 }
 
 int bdf_lu_factor(int n, double *a, int *piv) { return lu_factor(n, a, piv); }

@@ -228,6 +228,20 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt,
               double *x_out, double *xd_out,
               int *n_done, bdf_stats *stats, char *msg, int msg_len);
 
+/*
+ * Make n_pts given points consistent: for each time t[k], solve the problem's
+ * initialisation equations (init_residual if set, else residual) for xd of the
+ * differential components and x of the algebraic ones, holding the differential
+ * x fixed -- the consistent initialisation bdf_solve does at a restart, started
+ * from the point's own values.  x, xd are n_pts*n row-major, overwritten; a
+ * point whose solve fails is left as it was.  For index-2 variables (loop
+ * multipliers), whose BDF values carry O(1) errors for some steps after a
+ * step-size change, this gives the values the state determines.
+ * Returns the number of points that failed, or -1 when out of memory.
+ */
+int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
+                          int n_pts, const double *t, double *x, double *xd);
+
 /* The integrator's dense LU with partial pivoting (column-major n x n a,
  * overwritten by its factors; piv n ints), for callers' small systems.
  * bdf_lu_factor returns 0, or j+1 if column j has no non-zero pivot. */

@@ -111,7 +111,8 @@ class Library:
         self._simulate = fn
         fn = self.lib.emdyn_outputs
         fn.restype = C.c_int
-        fn.argtypes = [C.c_void_p, _dp, C.c_void_p, C.c_double, C.c_int, _dp, C.c_int, _dp, _dp, _dp, _dp]
+        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_int, C.c_void_p,
+                       C.c_void_p, C.c_void_p, C.c_void_p]
         self._outputs = fn
         self._encoded = ((), None)  # the last signals encoded, and their C structs
         self._check_abi()
@@ -125,19 +126,23 @@ class Library:
             self._encoded = (tuple(signals), enc)
         return enc
 
-    def outputs(self, *, p, signals, t0, tstops, t, x, xd, ny) -> np.ndarray:
+    def outputs(self, *, p, signals, t0, tstops, t, x, xd, ny, rtol, atol) -> np.ndarray:
         """The outputs (len(t), ny) at the states ``x``, ``xd`` of a run started at ``t0``
-        with the breakpoints ``tstops``; rows where the output function fails are NaN."""
+        with the breakpoints ``tstops`` and tolerances ``rtol``, ``atol`` (used to re-solve
+        loop multipliers, see simulate.c); rows where the output function fails are NaN."""
         p = np.ascontiguousarray(p, dtype=float)
         t = np.ascontiguousarray(t, dtype=float)
         x = np.ascontiguousarray(x, dtype=float)
         xd = np.ascontiguousarray(xd, dtype=float)
         tstops = np.ascontiguousarray(tstops, dtype=float)
+        nx = x.shape[1] if x.ndim == 2 else 0
+        atol = np.full(nx, atol, dtype=float) if np.ndim(atol) == 0 else np.array(atol, dtype=float).reshape(nx)
+        opt = BdfOptions(float(rtol), atol.ctypes.data_as(_dp), 0.0, 0.0, 0.0, 5, 0, 0.0, 1,
+                         tstops.ctypes.data_as(_dp) if len(tstops) else None, len(tstops), 0, 0.0)
         y = np.empty((len(t), ny))
         enc = self.encode(signals)
-        ptr = lambda a: a.ctypes.data_as(_dp)  # noqa: E731
-        failed = self._outputs(self.descriptor, ptr(p), C.cast(enc.pointers, C.c_void_p), float(t0), len(tstops),
-                               ptr(tstops) if len(tstops) else None, len(t), ptr(t), ptr(x), ptr(xd), ptr(y))
+        failed = self._outputs(self.descriptor, p.ctypes.data, enc.address, C.byref(opt), float(t0), len(t),
+                               t.ctypes.data, x.ctypes.data, xd.ctypes.data, y.ctypes.data)
         if failed < 0:
             raise MemoryError("emdyn_outputs: out of memory allocating the model work space")
         return y

@@ -37,6 +37,8 @@ typedef struct {
     double u_t;         /* u holds the inputs at (u_t, u_side): the Newton iterations of a
                            step evaluate the residual at one t, the signals once */
     int u_side;
+    int *u_fixed;       /* nu flags, during a segment: input k is constant on it ... */
+    double *u_seg;      /* ... with this value (a hold table without a step inside) */
     double *stack;      /* scratch for signal programs */
     const double **arg; /* CasADi argument pointers */
     double **res;
@@ -81,7 +83,28 @@ static void eval_inputs(sim_ctx *c, double t, int side)
     c->u_t = t;
     c->u_side = side;
     for (k = 0; k < c->m->nu; ++k)
-        c->u[k] = emdyn_signal_eval(c->inputs[k], t, side, c->stack);
+        c->u[k] = c->u_fixed[k] ? c->u_seg[k] : emdyn_signal_eval(c->inputs[k], t, side, c->stack);
+}
+
+/* 1 if signal s is a hold table with no step strictly inside (a, b): then it is constant
+ * on the closed segment as the integrator sees it (right limit at a, left limits
+ * after, see the top of this file). Steps (piecewise-constant voltages or torques) are
+ * the commonest inputs, and a table lookup per residual costs ~80 instructions. */
+static int constant_on(const emdyn_signal *s, double a, double b)
+{
+    int i;
+    if (s->kind != EMDYN_SIGNAL_TABLE || s->interpolation != EMDYN_INTERP_HOLD || s->n_points < 1) return 0;
+    for (i = 0; i < s->n_points; ++i)
+        if (s->times[i] > a && s->times[i] < b) return 0;
+    return 1;
+}
+
+/* Forget the per-segment constants (outside bdf_solve, inputs are evaluated as asked). */
+static void clear_fixed_inputs(sim_ctx *c)
+{
+    int k;
+    for (k = 0; k < c->m->nu; ++k) c->u_fixed[k] = 0;
+    c->u_t = NAN;
 }
 
 static int call(sim_ctx *c, const emdyn_function *f, double t, const double *x, const double *xd,
@@ -451,8 +474,14 @@ static int ls_alloc(sim_ctx *c)
 static void cb_segment(void *user, double t_begin, double t_end)
 {
     sim_ctx *c = (sim_ctx *)user;
-    (void)t_end;
+    int k;
     c->seg_begin = t_begin;
+    clear_fixed_inputs(c);
+    for (k = 0; k < c->m->nu; ++k)
+        if (constant_on(c->inputs[k], t_begin, t_end)) {
+            c->u_seg[k] = emdyn_signal_eval(c->inputs[k], t_begin, 1, c->stack);
+            c->u_fixed[k] = 1;
+        }
 }
 
 static void work_size(const emdyn_function *f, emdyn_int *sz_arg, emdyn_int *sz_res, emdyn_int *sz_iw,
@@ -496,6 +525,8 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     }
     if (sparsity_nnz(m->init_newton.sparsity_out(0)) > nnz) nnz = sparsity_nnz(m->init_newton.sparsity_out(0));
     c->u = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
+    c->u_seg = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
+    c->u_fixed = (int *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(int));
     c->stack = (double *)calloc((size_t)max_stack(m, c->inputs), sizeof(double));
     c->arg = (const double **)calloc((size_t)sz_arg, sizeof(double *));
     c->res = (double **)calloc((size_t)sz_res, sizeof(double *));
@@ -519,7 +550,8 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
     c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
     c->piv = (int *)calloc((size_t)(m->n_dep + 1), sizeof(int));
-    if (!c->u || !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon || !c->proj ||
+    if (!c->u || !c->u_seg || !c->u_fixed ||
+        !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon || !c->proj ||
         !c->rhs || !c->piv || !c->mon_hist || !c->mon_x || !c->mon_i)
         return BDF_NO_MEMORY;
     return 0;
@@ -544,6 +576,8 @@ static void ctx_free(sim_ctx *c)
     free(c->rhs);
     free(c->piv);
     free(c->u);
+    free(c->u_seg);
+    free(c->u_fixed);
     free(c->stack);
     free((void *)c->arg);
     free(c->res);
@@ -604,15 +638,68 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
     return status;
 }
 
+/* The integrator's view of the model (callbacks on c). */
+static void fill_problem(sim_ctx *c, bdf_problem *prob)
+{
+    const emdyn_model *m = c->m;
+    int k;
+    memset(prob, 0, sizeof *prob);
+    prob->n = m->nx;
+    prob->init_residual = cb_init_residual;
+    prob->init_newton = cb_init_newton;
+    prob->monitor = m->n_monitor > 0 ? cb_monitor : NULL;
+    /* index-2 weighting only where there are index-2 variables (loop multipliers) */
+    for (k = 0; m->index2 && k < m->nx && !prob->index2; ++k)
+        if (m->index2[k]) prob->index2 = m->index2;
+    if (m->n_qblocks > 0 && m->nx >= STRUCTURED_MIN_NX) {
+        prob->lsetup = ls_setup;
+        prob->lsolve = ls_solve;
+    }
+    prob->constraint_rows = m->constraint_rows;
+    prob->residual = cb_residual;
+    prob->newton = cb_newton;
+    prob->segment = cb_segment;
+    prob->user = c;
+    prob->algebraic = m->algebraic;
+    prob->error_mask = m->error_mask;
+}
+
 /* Outputs at n_out points (t_out, x_out, xd_out) into y_out; NaN rows where the output
  * function fails. At an interior breakpoint (t_out in tstops, t_out > t0) the inputs
  * take their left limit, as the states there do (the integrator lands on the
- * breakpoint from the left before it restarts). Returns the number of failed rows. */
-static int outputs_pass(sim_ctx *c, double t0, int n_tstops, const double *tstops, int n_out,
-                        const double *t_out, const double *x_out, const double *xd_out, double *y_out)
+ * breakpoint from the left before it restarts).
+ *
+ * Loop multipliers: BDF's values of index-2 variables carry O(1) errors for some steps
+ * after a step-size change (robot3_parallelogram, stabilized, rtol 1e-8: |d lambda| up
+ * to 3 N for 0.1 s after the restart at 1 s, against 2e-3 N elsewhere). For models with
+ * index-2 variables the outputs are therefore evaluated at a copy of each point whose
+ * algebraic variables and xd are solved again from its q, v by the initialisation
+ * equations (bdf_consistent_points, tolerances opt): the multipliers the state
+ * determines (then 6e-6 N from a tight reference). The states themselves stay as the
+ * integrator left them: the solve costs about twice a run's integration on
+ * robot3_parallelogram, paid only when outputs are read.
+ * Returns the number of failed rows, or -1 when out of memory. */
+static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tstops, const double *tstops,
+                        int n_out, const double *t_out, const double *x_out, const double *xd_out,
+                        double *y_out)
 {
     const emdyn_model *m = c->m;
+    const size_t nxo = (size_t)n_out * (size_t)m->nx;
+    bdf_problem prob;
+    double *xs = NULL;
     int k, b, failed = 0;
+    fill_problem(c, &prob);
+    if (prob.index2 && opt && n_out > 0) {
+        xs = (double *)malloc(2 * nxo * sizeof(double));
+        if (!xs) return -1;
+        memcpy(xs, x_out, nxo * sizeof(double));
+        memcpy(xs + nxo, xd_out, nxo * sizeof(double));
+        clear_fixed_inputs(c);
+        c->seg_begin = t0;
+        bdf_consistent_points(&prob, opt, n_out, t_out, xs, xs + nxo);
+        x_out = xs;
+        xd_out = xs + nxo;
+    }
     for (k = 0; k < n_out; ++k) {
         int side = 1;
         for (b = 0; b < n_tstops; ++b)
@@ -623,16 +710,17 @@ static int outputs_pass(sim_ctx *c, double t0, int n_tstops, const double *tstop
             failed++;
         }
     }
+    free(xs);
     return failed;
 }
 
-int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs, double t0,
-                  int n_tstops, const double *tstops, int n_out, const double *t_out, const double *x_out,
+int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                  const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
                   const double *xd_out, double *y_out)
 {
     sim_ctx c;
     int status = ctx_init(&c, m, p, inputs);
-    if (status == 0) status = outputs_pass(&c, t0, n_tstops, tstops, n_out, t_out, x_out, xd_out, y_out);
+    if (status == 0) status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out);
     else status = -1;
     ctx_free(&c);
     return status;
@@ -664,33 +752,17 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
         if (hooks->progress && !(hooks->progress_interval > 0.0)) c.hooks->progress = NULL;
     }
     if (!xd_buf && y_out) xd_buf = (double *)calloc((size_t)n_out * (size_t)m->nx, sizeof(double));
-    memset(&prob, 0, sizeof prob);
-    prob.n = m->nx;
-    prob.init_residual = cb_init_residual;
-    prob.init_newton = cb_init_newton;
-    prob.monitor = m->n_monitor > 0 ? cb_monitor : NULL;
-    /* index-2 weighting only where there are index-2 variables (loop multipliers) */
-    for (k = 0; m->index2 && k < m->nx && !prob.index2; ++k)
-        if (m->index2[k]) prob.index2 = m->index2;
-    if (m->n_qblocks > 0 && m->nx >= STRUCTURED_MIN_NX) {
-        prob.lsetup = ls_setup;
-        prob.lsolve = ls_solve;
-    }
-    prob.constraint_rows = m->constraint_rows;
-    prob.residual = cb_residual;
-    prob.newton = cb_newton;
-    prob.segment = cb_segment;
-    prob.user = &c;
-    prob.algebraic = m->algebraic;
-    prob.error_mask = m->error_mask;
+    fill_problem(&c, &prob);
     status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, n_done, stats, msg, msg_len);
+    clear_fixed_inputs(&c);
     if (hooks) hooks->total_seconds = now_seconds() - t_start;
     /* the output pass is not integration: keep it out of model_seconds, whose share of
      * total_seconds is the figure of merit */
     c.hooks = NULL;
     if (m->n_dep > 0)
         for (k = 0; k < *n_done; ++k) project_state(&c, x_out + (size_t)k * (size_t)m->nx);
-    if (y_out && xd_buf) outputs_pass(&c, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_buf, y_out);
+    if (y_out && xd_buf)
+        outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_buf, y_out);
     if (xd_buf != xd_out) free(xd_buf);
     ctx_free(&c);
     return status;

@@ -37,13 +37,15 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
                        double t, int side, const double *x, const double *xd, double *y);
 
 /* The outputs y (n_out*ny) at n_out states of a run (t_out, x_out, xd_out as
- * emdyn_simulate wrote them; t0 and tstops as given to it, so that outputs at an
- * interior breakpoint see the inputs' left limit, like the states). Lets a caller
- * integrate with y_out = NULL and evaluate the outputs later, or only some of them.
+ * emdyn_simulate wrote them; t0 and opt as given to it: opt's tstops make outputs at
+ * an interior breakpoint see the inputs' left limit, like the states, and its
+ * tolerances drive the re-solve of loop multipliers described in simulate.c). Lets a
+ * caller integrate with y_out = NULL and evaluate the outputs later, or only some.
+ * y_out from emdyn_simulate and from this function are the same numbers.
  * Returns the number of rows whose output function failed (set to NaN), or -1 when
  * the work space could not be allocated. */
-int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs, double t0,
-                  int n_tstops, const double *tstops, int n_out, const double *t_out, const double *x_out,
+int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                  const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
                   const double *xd_out, double *y_out);
 
 /* Optional instrumentation of one run. */
