@@ -42,6 +42,7 @@
 #include <float.h>
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -236,14 +237,20 @@ static void format_msg(char *msg, int msg_len, const char *fmt, ...)
     va_end(ap);
 }
 
-/* 1 if every v[i] is finite: v - v is 0 for a finite v and nan for inf or nan. An
- * integer OR of the comparisons has no floating-point dependency chain (a running
- * sum would), so the loop runs at the throughput of the subtractions. */
+/* 1 if every v[i] is finite. Integer work on the IEEE-754 bits: the 11-bit exponent
+ * plus one reaches 0x800 only for inf and nan, and an OR over the elements keeps that
+ * bit; the loop vectorises (a floating-point test per element would not, and the
+ * Newton matrix of the antenna has 15 625 entries). */
 static int all_finite(int n, const double *v)
 {
-    int bad = 0, i;
-    for (i = 0; i < n; i++) bad |= !(v[i] - v[i] == 0.0);
-    return !bad;
+    uint64_t acc = 0;
+    int i;
+    for (i = 0; i < n; i++) {
+        uint64_t bits;
+        memcpy(&bits, v + i, sizeof bits);
+        acc |= ((bits >> 52) & 0x7ffu) + 1u;
+    }
+    return (acc & 0x800u) == 0;
 }
 
 /* Largest |v[i]| over the components with mask[i]. */
