@@ -719,7 +719,9 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
                   const double *xd_out, double *y_out)
 {
     sim_ctx c;
-    int status = ctx_init(&c, m, p, inputs);
+    int status;
+    if (!opt) return -1;
+    status = ctx_init(&c, m, p, inputs);
     if (status == 0) status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out);
     else status = -1;
     ctx_free(&c);
