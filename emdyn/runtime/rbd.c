@@ -621,26 +621,6 @@ static inline int massless(const rbd_model *m, const double *p, int i)
     return (u & RBD_NOSIGN) == 0;
 }
 
-/* The body's own force f = I a + v x* I v (body frame). */
-static inline void body_force(const rbd_model *m, const double *p, int i, const double *vel,
-                       const double *acc, double *f)
-{
-    body_inertia b;
-    double h[6], ia[6], cf[6];
-    int k;
-    if (massless(m, p, i)) {
-        for (k = 0; k < 6; k++)
-            f[k] = 0.0;
-        return;
-    }
-    link_inertia(m, p, i, &b);
-    inertia_times(&b, vel, h);
-    inertia_times(&b, acc, ia);
-    cross_f(vel, h, cf);
-    for (k = 0; k < 6; k++)
-        f[k] = ia[k] + cf[k];
-}
-
 /* Body-frame velocities (and accelerations if a != NULL) of every link into
  * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s; with
  * a != NULL also each body's own force I a + v x* I v into ws.frc, formed as
@@ -676,39 +656,120 @@ static inline void joint_column_sum(const double *S, int nc, const double *x, do
             out[k] += S[6 * c + k] * x[c];
 }
 
+/* Rotation of a coordinate-axis hinge (hinge_pose) by its two values cm, s:
+ * y = R^T x and y = R x, the numbers rot_mtv / rot_mv form from the matrix
+ * (the same products and sums, only without loading the entries). */
+static inline void hinge_mtv(int a0, int a1, int a2, double cm, double s, const double *x, double *y)
+{
+    double x1 = x[a1], x2 = x[a2];
+    y[a0] = x[a0];
+    y[a1] = cm * x1 + s * x2;
+    y[a2] = cm * x2 - s * x1;
+}
+
+static inline void hinge_mv(int a0, int a1, int a2, double cm, double s, const double *x, double *y)
+{
+    double x1 = x[a1], x2 = x[a2];
+    y[a0] = x[a0];
+    y[a1] = cm * x1 - s * x2;
+    y[a2] = s * x1 + cm * x2;
+}
+
+/* Motion mp of the parent in the child of such a hinge (motion_to_child). */
+static inline void hinge_to_child(int a0, int a1, int a2, double cm, double s, const double *r,
+                                  int rzero, const double *mp, double *mc)
+{
+    double t[3];
+    hinge_mtv(a0, a1, a2, cm, s, mp, mc);
+    if (rzero) {
+        hinge_mtv(a0, a1, a2, cm, s, mp + 3, mc + 3);
+    } else {
+        cross3(mp, r, t);
+        t[0] += mp[3], t[1] += mp[4], t[2] += mp[5];
+        hinge_mtv(a0, a1, a2, cm, s, t, mc + 3);
+    }
+}
+
+/* The body's own force f = I a + v x* I v (body frame), from the parameters
+ * loaded once through its row ix of p_index (massless() included). */
+static inline void body_force_row(const int *ix, const double *p, const double *vel,
+                                  const double *acc, double *f)
+{
+    body_inertia b;
+    double h[6], ia[6], cf[6];
+    double ms = p[ix[RBD_P_MASS]];
+    double xx = p[ix[RBD_P_INERTIA]], yy = p[ix[RBD_P_INERTIA + 1]], zz = p[ix[RBD_P_INERTIA + 2]];
+    double xy = p[ix[RBD_P_INERTIA + 3]], xz = p[ix[RBD_P_INERTIA + 4]], yz = p[ix[RBD_P_INERTIA + 5]];
+    int k;
+    if (((dbits(ms) | dbits(xx) | dbits(yy) | dbits(zz) | dbits(xy) | dbits(xz) | dbits(yz)) &
+         RBD_NOSIGN) == 0) {
+        for (k = 0; k < 6; k++)
+            f[k] = 0.0;
+        return;
+    }
+    b.mass = ms;
+    b.com[0] = p[ix[RBD_P_COM]], b.com[1] = p[ix[RBD_P_COM + 1]], b.com[2] = p[ix[RBD_P_COM + 2]];
+    b.Ic[0] = xx, b.Ic[1] = xy, b.Ic[2] = xz;
+    b.Ic[3] = xy, b.Ic[4] = yy, b.Ic[5] = yz;
+    b.Ic[6] = xz, b.Ic[7] = yz, b.Ic[8] = zz;
+    inertia_times(&b, vel, h);
+    inertia_times(&b, acc, ia);
+    cross_f(vel, h, cf);
+    for (k = 0; k < 6; k++)
+        f[k] = ia[k] + cf[k];
+}
+
+/* Per link, body_sweep leaves in the IC space (unused by rbd_id / rbd_energy):
+ * kind[i] = a0 (0..2) for a coordinate-axis hinge, whose Rpc then holds only
+ * cm, s (Rpc[0], Rpc[1]), else 3 + rot_kind(Rpc) with the full Rpc;
+ * hax[i] = a0 for such a hinge with a velocity, else -1; rz[i] = 1 if the
+ * child origin r is exactly zero, else 0.  Hinge columns are not stored in
+ * ws.s (no reader: rbd_id projects on e_a0 directly). */
 static void body_sweep(const rbd_model *m, const double *p, const double *q, const double *v,
                        const double *a, const workspace *ws)
 {
     double base[6] = {0, 0, 0, 0, 0, 0}, base_acc[6] = {0, 0, 0, 0, 0, 0};
+    double *rz = ws->hax + m->n_links;
     int i, k;
     base_acc[3] = -p[m->p_gravity[0]], base_acc[4] = -p[m->p_gravity[1]];
     base_acc[5] = -p[m->p_gravity[2]];
     for (i = 0; i < m->n_links; i++) {
         double *Rpc = ws->Rpc + 9 * i, *r = ws->r + 3 * i;
         const double *pw = base, *pa = base_acc;
+        const int *ix = m->p_index + RBD_NPAR * i;
         /* local copies: stores into the workspace could alias the tables (all
          * doubles), which would make the compiler reload them after each one */
-        double vel[6], acc[6];
+        double vel[6], acc[6], co[3];
         int vi = m->v_index[i], par = m->parent[i], nc, kind, a0;
-        double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
-        nc = link_geometry(m, p, i, q, Rpc, r, S, &a0);
         if (par >= 0)
             pw = ws->vel + 6 * par, pa = ws->acc + 6 * par;
+        co[0] = p[ix[RBD_P_CHILD_POS]], co[1] = p[ix[RBD_P_CHILD_POS + 1]];
+        co[2] = p[ix[RBD_P_CHILD_POS + 2]];
+        a0 = axis_hinge(m, i, co);
         if (a0 >= 0) {
-            /* coordinate-axis hinge: S = (e_a0, 0), so S q' has the one entry a0
-             * and v x S q' the entries below (the same numbers the general
-             * products give: theirs only add exact zeros) */
-            int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1;
-            kind = ROT_X + a0;
-            ws->kind[i] = (double)kind;
+            /* coordinate-axis hinge (link_geometry's fast path, inline): the
+             * rotation by its values cm, s; S = (e_a0, 0), so S q' has the one
+             * entry a0 and v x S q' the entries below (the same numbers the
+             * general products give: theirs only add exact zeros) */
+            int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1, qi = m->q_index[i], r0;
+            double qj = qi >= 0 ? q[qi] : m->q_lock[i], s = sin(qj), cm = 1.0 - (1 - cos(qj));
+            double po[3];
+            po[0] = p[ix[RBD_P_PARENT_POS]], po[1] = p[ix[RBD_P_PARENT_POS + 1]];
+            po[2] = p[ix[RBD_P_PARENT_POS + 2]];
+            r[0] = po[0], r[1] = po[1], r[2] = po[2];
+            Rpc[0] = cm, Rpc[1] = s;
+            r0 = is_zero3(po);
+            nc = vi >= 0;
+            ws->kind[i] = (double)a0;
             ws->hax[i] = nc ? (double)a0 : -1.0;
-            motion_to_child(Rpc, kind, r, pw, vel);
+            rz[i] = (double)r0;
+            hinge_to_child(a0, a1, a2, cm, s, po, r0, pw, vel);
             if (nc)
                 vel[a0] += v[vi];
             memcpy(ws->vel + 6 * i, vel, sizeof vel);
             if (!a)
                 continue;
-            motion_to_child(Rpc, kind, r, pa, acc);
+            hinge_to_child(a0, a1, a2, cm, s, po, r0, pa, acc);
             if (nc) {
                 double x = v[vi];
                 acc[a0] += a[vi];
@@ -719,9 +780,12 @@ static void body_sweep(const rbd_model *m, const double *p, const double *q, con
             }
         } else {
             double jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, cx[6];
+            double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
+            nc = link_geometry(m, p, i, q, Rpc, r, S, NULL);
             kind = rot_kind(Rpc);
-            ws->kind[i] = (double)kind;
+            ws->kind[i] = (double)(3 + kind);
             ws->hax[i] = -1.0;
+            rz[i] = (double)is_zero3(r);
             motion_to_child(Rpc, kind, r, pw, vel);
             if (nc)
                 joint_column_sum(S, nc, v + vi, jv);
@@ -738,7 +802,7 @@ static void body_sweep(const rbd_model *m, const double *p, const double *q, con
                 acc[k] += ja[k] + cx[k];
         }
         memcpy(ws->acc + 6 * i, acc, sizeof acc);
-        body_force(m, p, i, vel, acc, ws->frc + 6 * i);
+        body_force_row(ix, p, vel, acc, ws->frc + 6 * i);
     }
 }
 
@@ -746,6 +810,7 @@ int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v
            const double *a, double *tau, double *work)
 {
     workspace ws = carve(m, work);
+    const double *rz = ws.hax + m->n_links;
     int i, c;
     body_sweep(m, p, q, v, a, &ws);
     for (i = m->n_links - 1; i >= 0; i--) {
@@ -761,10 +826,16 @@ int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v
         if (par >= 0) {
             double fp[3], np_[3], rxf[3];
             double *pf = ws.frc + 6 * par;
-            int kind = (int)ws.kind[i];
-            rot_mv(Rpc, kind, nf + 3, fp);
-            rot_mv(Rpc, kind, nf, np_);
-            if (is_zero3(r)) {
+            int g = (int)ws.kind[i];
+            if (g < 3) {
+                int h1 = g == 2 ? 0 : g + 1, h2 = g == 0 ? 2 : g - 1;
+                hinge_mv(g, h1, h2, Rpc[0], Rpc[1], nf + 3, fp);
+                hinge_mv(g, h1, h2, Rpc[0], Rpc[1], nf, np_);
+            } else {
+                rot_mv(Rpc, g - 3, nf + 3, fp);
+                rot_mv(Rpc, g - 3, nf, np_);
+            }
+            if (rz[i] != 0.0) {
                 pf[0] += np_[0], pf[1] += np_[1], pf[2] += np_[2];
             } else {
                 cross3(r, fp, rxf);
