@@ -751,7 +751,7 @@ static void body_sweep(const rbd_model *m, const double *p, const double *q, con
              * rotation by its values cm, s; S = (e_a0, 0), so S q' has the one
              * entry a0 and v x S q' the entries below (the same numbers the
              * general products give: theirs only add exact zeros) */
-            int a1 = a0 == 2 ? 0 : a0 + 1, a2 = a0 == 0 ? 2 : a0 - 1, qi = m->q_index[i], r0;
+            int qi = m->q_index[i], r0;
             double qj = qi >= 0 ? q[qi] : m->q_lock[i], s = sin(qj), cm = 1.0 - (1 - cos(qj));
             double po[3];
             po[0] = p[ix[RBD_P_PARENT_POS]], po[1] = p[ix[RBD_P_PARENT_POS + 1]];
@@ -763,21 +763,34 @@ static void body_sweep(const rbd_model *m, const double *p, const double *q, con
             ws->kind[i] = (double)a0;
             ws->hax[i] = nc ? (double)a0 : -1.0;
             rz[i] = (double)r0;
-            hinge_to_child(a0, a1, a2, cm, s, po, r0, pw, vel);
-            if (nc)
-                vel[a0] += v[vi];
+            /* the motions for each axis by constant indices (kept in registers) */
+#define RBD_HINGE_MOTION(A0, A1, A2)                                                       \
+    do {                                                                                   \
+        hinge_to_child(A0, A1, A2, cm, s, po, r0, pw, vel);                                \
+        if (nc)                                                                            \
+            vel[A0] += v[vi];                                                              \
+        if (a) {                                                                           \
+            hinge_to_child(A0, A1, A2, cm, s, po, r0, pa, acc);                            \
+            if (nc) {                                                                      \
+                double x = v[vi];                                                          \
+                acc[A0] += a[vi];                                                          \
+                acc[A1] += vel[A2] * x;                                                    \
+                acc[A2] -= vel[A1] * x;                                                    \
+                acc[3 + A1] += vel[3 + A2] * x;                                            \
+                acc[3 + A2] -= vel[3 + A1] * x;                                            \
+            }                                                                              \
+        }                                                                                  \
+    } while (0)
+            if (a0 == 0)
+                RBD_HINGE_MOTION(0, 1, 2);
+            else if (a0 == 1)
+                RBD_HINGE_MOTION(1, 2, 0);
+            else
+                RBD_HINGE_MOTION(2, 0, 1);
+#undef RBD_HINGE_MOTION
             memcpy(ws->vel + 6 * i, vel, sizeof vel);
             if (!a)
                 continue;
-            hinge_to_child(a0, a1, a2, cm, s, po, r0, pa, acc);
-            if (nc) {
-                double x = v[vi];
-                acc[a0] += a[vi];
-                acc[a1] += vel[a2] * x;
-                acc[a2] -= vel[a1] * x;
-                acc[3 + a1] += vel[3 + a2] * x;
-                acc[3 + a2] -= vel[3 + a1] * x;
-            }
         } else {
             double jv[6] = {0, 0, 0, 0, 0, 0}, ja[6] = {0, 0, 0, 0, 0, 0}, cx[6];
             double *S = vi >= 0 ? ws->s + 6 * vi : NULL;
@@ -827,10 +840,15 @@ int rbd_id(const rbd_model *m, const double *p, const double *q, const double *v
             double fp[3], np_[3], rxf[3];
             double *pf = ws.frc + 6 * par;
             int g = (int)ws.kind[i];
-            if (g < 3) {
-                int h1 = g == 2 ? 0 : g + 1, h2 = g == 0 ? 2 : g - 1;
-                hinge_mv(g, h1, h2, Rpc[0], Rpc[1], nf + 3, fp);
-                hinge_mv(g, h1, h2, Rpc[0], Rpc[1], nf, np_);
+            if (g == 0) { /* hinges: constant indices, as in body_sweep */
+                hinge_mv(0, 1, 2, Rpc[0], Rpc[1], nf + 3, fp);
+                hinge_mv(0, 1, 2, Rpc[0], Rpc[1], nf, np_);
+            } else if (g == 1) {
+                hinge_mv(1, 2, 0, Rpc[0], Rpc[1], nf + 3, fp);
+                hinge_mv(1, 2, 0, Rpc[0], Rpc[1], nf, np_);
+            } else if (g == 2) {
+                hinge_mv(2, 0, 1, Rpc[0], Rpc[1], nf + 3, fp);
+                hinge_mv(2, 0, 1, Rpc[0], Rpc[1], nf, np_);
             } else {
                 rot_mv(Rpc, g - 3, nf + 3, fp);
                 rot_mv(Rpc, g - 3, nf, np_);
