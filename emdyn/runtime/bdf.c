@@ -274,6 +274,12 @@ static double wrms(int n, const double *v, const double *w, int count)
     return sqrt(s / count);
 }
 
+/* sqrt(sum / count), 0 for no components: the wrms norm from a sum of squares. */
+static double rms_of(double sum, int count)
+{
+    return count > 0 ? sqrt(sum / count) : 0.0;
+}
+
 /* ewt = 1/(rtol |y| + atol); eewt = ewt where in_err, else 0. */
 static void set_weights(int n, double rtol, const double *atol, const double *y,
                         const int *in_err, double *ewt, double *eewt)
@@ -756,13 +762,13 @@ static try_result error_test(bdf_work *w)
             s1 += e1 * e1;
             s2 += e2 * e2;
         }
-        w->enorm_k = w->n_err > 0 ? sqrt(s0 / w->n_err) : 0.0;
+        w->enorm_k = rms_of(s0, w->n_err);
         w->err_k = c->sigma[k] * w->enorm_k;
         w->terr_k = (k + 1) * w->err_k;
-        w->err_km1 = c->sigma[k - 1] * (w->n_err > 0 ? sqrt(s1 / w->n_err) : 0.0);
+        w->err_km1 = c->sigma[k - 1] * rms_of(s1, w->n_err);
         w->terr_km1 = k * w->err_km1;
         if (k > 2) {
-            err_km2 = c->sigma[k - 2] * (w->n_err > 0 ? sqrt(s2 / w->n_err) : 0.0);
+            err_km2 = c->sigma[k - 2] * rms_of(s2, w->n_err);
             terr_km2 = (k - 1) * err_km2;
             if (dmax(w->terr_km1, terr_km2) <= w->terr_k) w->knew = k - 1;
         } else if (w->terr_km1 <= 0.5 * w->terr_k) {
@@ -837,7 +843,7 @@ static void complete_step(bdf_work *w, double t_new, double h)
                     double d = (w->ee[i] - w->phi[k + 1][i]) * w->eewt[i];
                     s += d * d;
                 }
-                terr_kp1 = w->n_err > 0 ? sqrt(s / w->n_err) : 0.0;
+                terr_kp1 = rms_of(s, w->n_err);
                 err_kp1 = terr_kp1 / (k + 2);
                 if (k == 1) {
                     action = terr_kp1 >= 0.5 * w->terr_k ? MAINTAIN : RAISE;
@@ -1032,6 +1038,23 @@ static int alloc_work(bdf_work *w, int n)
     return 1;
 }
 
+/* The problem and options into a fresh work space, with the component flags:
+ * differential (algebraic == 0) and in the error test (error_mask, else differential). */
+static void attach_problem(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, bdf_stats *st)
+{
+    int i;
+    w->n = prob->n;
+    w->prob = prob;
+    w->opt = opt;
+    w->st = st;
+    w->n_err = 0;
+    for (i = 0; i < prob->n; i++) {
+        w->is_diff[i] = prob->algebraic ? (prob->algebraic[i] == 0) : 1;
+        w->in_err[i] = prob->error_mask ? (prob->error_mask[i] != 0) : w->is_diff[i];
+        w->n_err += w->in_err[i];
+    }
+}
+
 /* Write all outputs with t_out[*k_out] <= tn (interpolated inside the last
  * step; the step-point values at tn itself). */
 static void write_outputs(bdf_work *w, int n_out, const double *t_out,
@@ -1165,7 +1188,7 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
     bdf_work w;
     bdf_stats local_stats;
     double t_end, a;
-    int status, n, i, k_out = 0, js = 0, seg = 0;
+    int status, n, k_out = 0, js = 0, seg = 0;
 
     if (n_done) *n_done = 0;
     if (msg && msg_len > 0) msg[0] = '\0';
@@ -1184,16 +1207,7 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
         format_msg(msg, msg_len, "at t = %.10g s: out of memory (n = %d)", t0, n);
         return BDF_NO_MEMORY;
     }
-    w.n = n;
-    w.prob = prob;
-    w.opt = opt;
-    w.st = stats;
-    w.n_err = 0;
-    for (i = 0; i < n; i++) {
-        w.is_diff[i] = prob->algebraic ? (prob->algebraic[i] == 0) : 1;
-        w.in_err[i] = prob->error_mask ? (prob->error_mask[i] != 0) : w.is_diff[i];
-        w.n_err += w.in_err[i];
-    }
+    attach_problem(&w, prob, opt, stats);
     w.fixed_order = opt->fixed_order;
     w.maxord = opt->fixed_order ? opt->fixed_order : opt->max_order;
     w.fixed_step = opt->fixed_step;
@@ -1258,7 +1272,7 @@ int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
     bdf_work w;
     bdf_stats stats;
     char msg[8];
-    int n, i, k, failed = 0;
+    int n, k, failed = 0;
     if (!prob || !opt || !opt->atol || n_pts <= 0) return 0;
     n = prob->n;
     memset(&w, 0, sizeof w);
@@ -1268,15 +1282,7 @@ int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
         free(w.iblock);
         return -1;
     }
-    w.n = n;
-    w.prob = prob;
-    w.opt = opt;
-    w.st = &stats;
-    for (i = 0; i < n; i++) {
-        w.is_diff[i] = prob->algebraic ? (prob->algebraic[i] == 0) : 1;
-        w.in_err[i] = prob->error_mask ? (prob->error_mask[i] != 0) : w.is_diff[i];
-        w.n_err += w.in_err[i];
-    }
+    attach_problem(&w, prob, opt, &stats);
     for (k = 0; k < n_pts; k++) {
         double *xk = x + (size_t)k * n, *xdk = xd + (size_t)k * n;
         memcpy(w.ysave, xk, (size_t)n * sizeof(double));
