@@ -22,7 +22,7 @@
 
 /* Models with at least this many states use the structured Newton solve; below it the
  * dense LU is cheaper (robot3, 9 states: 1068 instructions per structured solve against
- * ~400 dense, callgrind). */
+ * ~870 dense, callgrind). */
 #define STRUCTURED_MIN_NX 24
 
 /* Largest number of CasADi function arguments used (t, x, xd, p, u, cj). */
