@@ -169,9 +169,10 @@ class Library:
         t_out = np.ascontiguousarray(t_out, dtype=float)
         atol = np.full(nx, atol, dtype=float) if np.ndim(atol) == 0 else np.array(atol, dtype=float).reshape(nx)
         tstops = np.ascontiguousarray(tstops, dtype=float)
-        x_out = np.full((n_out, nx), np.nan)
-        xd_out = np.full((n_out, nx), np.nan)
-        y_out = np.full((n_out, ny), np.nan) if outputs else None
+        # not pre-filled: the C writes every row up to n_done, and only those are used
+        x_out = np.empty((n_out, nx))
+        xd_out = np.empty((n_out, nx))
+        y_out = np.empty((n_out, ny)) if outputs else None
         enc = self.encode(signals)
         opt = BdfOptions(rtol, atol.ctypes.data_as(_dp), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
                          tstops.ctypes.data_as(_dp) if len(tstops) else None, len(tstops), int(skip_init),
