@@ -218,6 +218,30 @@ def test_lazy_outputs_equal_the_outputs_computed_during_the_run(compiled):
     with pytest.raises(AttributeError, match="read-only"):
         res.t = None
 
+
+def test_lazy_and_eager_outputs_agree_on_a_loop_model(compiled):
+    """With index-2 variables (a four-bar's multipliers) both output paths re-solve the
+    multipliers from q, v before evaluating the outputs (simulate.c, outputs_pass): the
+    same numbers either way, and close to the integrator's own values away from restarts."""
+    sim = compiled("fourbar")
+    model = sim.model
+    t_eval = np.linspace(0.0, 1.0, 51)
+    res = sim.simulate(1.0, t_eval=t_eval, rtol=1e-8, atol=1e-10)
+    signals = sim._signals(None)
+    tstops = sorted({b for s in signals for b in s.breakpoints(window=(0.0, 1.0)) if 0.0 < b < 1.0})
+    eager = sim._lib.run(p=model.parameter_vector(None), signals=signals, t0=0.0, x0=model.default_x0(),
+                         xd0=np.zeros(len(model.states)), t_out=t_eval, rtol=1e-8, atol=1e-10, tstops=tstops,
+                         constraint_tol=1e-11, ny=len(model.output_names), outputs=True)
+    np.testing.assert_array_equal(res.x, eager.x)
+    np.testing.assert_array_equal(res.y, eager.y)
+    lam = [n for n in model.output_names if ".lambda." in n]
+    assert lam
+    for name in lam:
+        column = model.state_names.index(name)
+        scale = np.max(np.abs(res[name]))
+        assert np.max(np.abs(res[name] - res.x[:, column])) < 1e-3 * scale
+
+
 def test_bad_arguments_are_clear(compiled):
     sim = compiled("robot3")
     with pytest.raises(ValueError, match="`t_end` must be > 0"):
