@@ -21,7 +21,7 @@ import numpy as np
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
 from emdyn.result import Result, SolverInfo
-from emdyn.runtime.binding import STATUS_NAMES, Library
+from emdyn.runtime.binding import STATUS_NAMES, Library, per_state
 
 DEFAULT_RTOL = 1e-6
 #: Absolute tolerance [SI unit of each state: rad, m, rad/s, m/s, A].
@@ -175,7 +175,7 @@ class Simulator:
         n = run.n_done
         info = SolverInfo(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
                           run.message, float(rtol),
-                          (float(atol),) * len(x0v) if np.ndim(atol) == 0 else tuple(np.asarray(atol, float).tolist()),
+                          tuple(per_state(atol, len(x0v)).tolist()),
                           run.stats, run.model_seconds, run.total_seconds)
         t_done, x_done, xd_done = t_out[:n], run.x[:n], run.xd[:n]
         lib, ny = self._lib, len(model.output_names)

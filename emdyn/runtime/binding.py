@@ -51,6 +51,13 @@ class Hooks(C.Structure):
                 ("progress", PROGRESS_FN), ("progress_user", C.c_void_p), ("progress_interval", C.c_double)]
 
 
+def per_state(atol, nx: int) -> np.ndarray:
+    """A scalar or per-state tolerance as a fresh array of ``nx`` doubles (the C reads it)."""
+    if np.ndim(atol) == 0:
+        return np.full(nx, atol, dtype=float)
+    return np.array(atol, dtype=float).reshape(nx)
+
+
 def _array(values, ctype):
     arr = (ctype * max(len(values), 1))(*values)
     return arr
@@ -136,7 +143,7 @@ class Library:
         xd = np.ascontiguousarray(xd, dtype=float)
         tstops = np.ascontiguousarray(tstops, dtype=float)
         nx = x.shape[1] if x.ndim == 2 else 0
-        atol = np.full(nx, atol, dtype=float) if np.ndim(atol) == 0 else np.array(atol, dtype=float).reshape(nx)
+        atol = per_state(atol, nx)
         opt = BdfOptions(float(rtol), atol.ctypes.data_as(_dp), 0.0, 0.0, 0.0, 5, 0, 0.0, 1,
                          tstops.ctypes.data_as(_dp) if len(tstops) else None, len(tstops), 0, 0.0)
         y = np.empty((len(t), ny))
@@ -167,7 +174,7 @@ class Library:
         x = np.array(x0, dtype=float)
         xd = np.array(xd0, dtype=float)
         t_out = np.ascontiguousarray(t_out, dtype=float)
-        atol = np.full(nx, atol, dtype=float) if np.ndim(atol) == 0 else np.array(atol, dtype=float).reshape(nx)
+        atol = per_state(atol, nx)
         tstops = np.ascontiguousarray(tstops, dtype=float)
         # not pre-filled: the C writes every row up to n_done, and only those are used
         x_out = np.empty((n_out, nx))
