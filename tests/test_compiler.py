@@ -249,6 +249,40 @@ def test_syntax_error_raises_with_diagnostics(tmp_path, caplog):
     assert any("failed" in r.message for r in caplog.records)
 
 
+#: Two sources calling each other: the library links only if both objects are in it.
+TWO_SOURCES = {
+    "a.h": "double a_twice(double x);\ndouble b_plus_one(double x);\n",
+    "a.c": '#include "a.h"\ndouble a_twice(double x) { return 2.0 * b_plus_one(x) - 2.0; }\n',
+    "b.c": '#include "a.h"\ndouble b_plus_one(double x) { return x + 1.0; }\n',
+}
+
+
+def test_several_sources_compile_one_object_each_then_link(tmp_path, counting_cc):
+    cc, log = counting_cc
+    res = build_shared_library(TWO_SOURCES, name="two", cache_dir=tmp_path, compiler=cc)
+    lines = _compile_lines(log)
+    assert sorted(line.split(" -c ")[1].split()[0] for line in lines if " -c " in line) == ["a.c", "b.c"]
+    assert [c[c.index("-c") + 1] for c in res.compile_commands] == ["a.c", "b.c"]
+    assert res.command[-3:] == ("a.o", "b.o", "-lm") and "-c" not in res.command
+    lib = ctypes.CDLL(str(res.path))
+    lib.a_twice.restype, lib.a_twice.argtypes = ctypes.c_double, [ctypes.c_double]
+    assert lib.a_twice(3.0) == 6.0
+    manifest = json.loads((res.path.parent / "manifest.json").read_text())
+    assert manifest["compile_commands"] == [list(c) for c in res.compile_commands]
+    hit = build_shared_library(TWO_SOURCES, name="two", cache_dir=tmp_path, compiler=cc)
+    assert hit.cache_hit and hit.compile_commands == res.compile_commands
+
+
+def test_error_in_one_of_several_sources_names_that_file(tmp_path):
+    bad = {**TWO_SOURCES, "b.c": "double b_plus_one(double x) { return x +; }\n"}
+    with pytest.raises(CompileError) as info:
+        build_shared_library(bad, name="two", cache_dir=tmp_path)
+    err = info.value
+    assert "b.c:1" in err.stderr and "a.c" not in err.stderr
+    assert err.command[err.command.index("-c") + 1] == "b.c"
+    assert _temp_dirs(tmp_path) == [] and not any(p.is_dir() for p in tmp_path.iterdir())
+
+
 def test_missing_compiler(tmp_path):
     with pytest.raises(CompileError, match="not found"):
         build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path,

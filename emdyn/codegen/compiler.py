@@ -10,6 +10,7 @@ Every decision (hit, miss, forced rebuild, invalid entry) is logged on the
 
 from __future__ import annotations
 
+import concurrent.futures
 import datetime
 import functools
 import logging
@@ -93,6 +94,9 @@ class BuildResult:
         It runs inside the build folder, so source and output names are relative.
     compiler_id : str
         Compiler identity that entered the key.
+    compile_commands : tuple of tuple of str
+        With several ``.c`` sources: the per-file ``-c`` commands that ran (in parallel)
+        before ``command`` linked their objects; empty for a single source.
     """
 
     path: Path
@@ -101,6 +105,7 @@ class BuildResult:
     compile_seconds: float
     command: tuple[str, ...]
     compiler_id: str
+    compile_commands: tuple[tuple[str, ...], ...] = ()
 
 
 def resolve_compiler(compiler: str | None = None) -> tuple[str, ...]:
@@ -340,7 +345,8 @@ def _hit(entry: cache.CacheEntry, manifest: dict, compiler_id: str, log: logging
     """BuildResult of a valid cached entry, logged."""
     log.info("cache hit for %s (key %s)%s: %s", entry.name, entry.key[:16], note, entry.library)
     return BuildResult(path=entry.library, key=entry.key, cache_hit=True, compile_seconds=0.0,
-                       command=tuple(manifest.get("command", ())), compiler_id=compiler_id)
+                       command=tuple(manifest.get("command", ())), compiler_id=compiler_id,
+                       compile_commands=tuple(tuple(c) for c in manifest.get("compile_commands", ())))
 
 
 def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
@@ -358,28 +364,43 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
             (build_dir / src_name).write_text(text, encoding="utf-8")
         lib_name = cache.library_file_name(entry.name)
         # Relative names with cwd=build_dir: diagnostics read "model.c:3:1: error"
-        # and the recorded command is the same for every build of this key.
-        command = [*compiler_cmd, *flags, *(f"-I{d}" for d in includes), "-o", lib_name,
-                   *c_files, *LINK_LIBS]
+        # and the recorded commands are the same for every build of this key.
+        include_flags = [f"-I{d}" for d in includes]
+        if len(c_files) == 1:
+            compile_commands = []
+            command = [*compiler_cmd, *flags, *include_flags, "-o", lib_name, *c_files, *LINK_LIBS]
+        else:
+            # One object per file, compiled side by side, then one link (gcc compiles the
+            # files of one command one after another). robot3's model library: 0.32-0.47 s
+            # wall on 2 cores in three cold builds, against 0.78-1.03 s in one command; the
+            # runtime library 1.2-1.4 s against ~3 s.
+            objects = [_object_name(f) for f in c_files]
+            compile_commands = [[*compiler_cmd, *flags, *include_flags, "-c", f, "-o", o]
+                                for f, o in zip(c_files, objects)]
+            command = [*compiler_cmd, *flags, "-o", lib_name, *objects, *LINK_LIBS]
         start = time.perf_counter()
-        try:
-            proc = subprocess.run(command, check=False, capture_output=True, text=True,
-                                  cwd=build_dir)
-        except OSError as exc:
-            raise CompileError(f"could not run C compiler: {exc}", command) from exc
+        diagnostics = []
+
+        def check(cmd, proc):
+            if proc.returncode != 0:
+                # Logged as a decision only; the raised error carries the diagnostics.
+                log.info("compiling %s failed after %.2f s (exit status %d)", entry.name,
+                         time.perf_counter() - start, proc.returncode)
+                raise CompileError(
+                    f"C compiler failed with exit status {proc.returncode} building {entry.name!r}",
+                    cmd, proc.stderr)
+            if proc.stderr.strip():
+                diagnostics.append(proc.stderr.rstrip())
+
+        for cmd, proc in zip(compile_commands, _run_parallel(compile_commands, build_dir)):
+            check(cmd, proc)
+        check(command, _run_one(command, build_dir))
         seconds = time.perf_counter() - start
-        if proc.returncode != 0:
-            # Logged as a decision only; the raised error carries the diagnostics.
-            log.info("compiling %s failed after %.2f s (exit status %d)", entry.name, seconds,
-                     proc.returncode)
-            raise CompileError(
-                f"C compiler failed with exit status {proc.returncode} building {entry.name!r}",
-                command, proc.stderr)
         if not (build_dir / lib_name).is_file():
             raise CompileError(f"C compiler exited 0 but wrote no {lib_name}", command,
-                               proc.stderr)
-        if proc.stderr.strip():
-            log.warning("compiler diagnostics for %s:\n%s", entry.name, proc.stderr.rstrip())
+                               "\n".join(diagnostics))
+        if diagnostics:
+            log.warning("compiler diagnostics for %s:\n%s", entry.name, "\n".join(diagnostics))
         cache.write_manifest(build_dir / cache.MANIFEST_NAME, {
             "format_version": cache.FORMAT_VERSION,
             "key": entry.key,
@@ -387,6 +408,7 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
             "library": lib_name,
             "library_sha256": cache.file_sha256(build_dir / lib_name),
             "command": command,
+            "compile_commands": compile_commands,
             "compiler_id": compiler_id,
             "flags": list(flags),
             "sources": sorted(sources),
@@ -405,4 +427,36 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
             log.warning("could not remove temporary build folder %s", build_dir)
     log.info("compiled %s in %.2f s: %s", entry.name, seconds, entry.library)
     return BuildResult(path=entry.library, key=entry.key, cache_hit=False,
-                       compile_seconds=seconds, command=tuple(command), compiler_id=compiler_id)
+                       compile_seconds=seconds, command=tuple(command), compiler_id=compiler_id,
+                       compile_commands=tuple(tuple(c) for c in compile_commands))
+
+
+def _object_name(c_file: str) -> str:
+    """``model.c`` -> ``model.o`` (source names are plain file names, see cache)."""
+    return c_file[: -len(".c")] + ".o"
+
+
+def parallel_jobs() -> int:
+    """Compilers run at once: the CPUs this process may run on (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _run_one(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    try:
+        return subprocess.run(command, check=False, capture_output=True, text=True, cwd=cwd)
+    except OSError as exc:
+        raise CompileError(f"could not run C compiler: {exc}", command) from exc
+
+
+def _run_parallel(commands: list[list[str]], cwd: Path) -> list[subprocess.CompletedProcess]:
+    """Run ``commands`` at most :func:`parallel_jobs` at a time; results in their order.
+
+    Every command runs to its end even after one fails, so the error reported is that of
+    the first failing file in source order, the same whatever the scheduling."""
+    if len(commands) <= 1 or parallel_jobs() == 1:
+        return [_run_one(c, cwd) for c in commands]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=parallel_jobs()) as pool:
+        return list(pool.map(lambda c: _run_one(c, cwd), commands))

@@ -35,27 +35,9 @@ int emdyn_pendulum_residual_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define emdyn_pendulum_residual_SZ_RES 1
 #define emdyn_pendulum_residual_SZ_IW 0
 #define emdyn_pendulum_residual_SZ_W 0
-int emdyn_pendulum_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_pendulum_newton_checkout(void);
-void emdyn_pendulum_newton_release(int mem);
-void emdyn_pendulum_newton_incref(void);
-void emdyn_pendulum_newton_decref(void);
-casadi_int emdyn_pendulum_newton_n_in(void);
-casadi_int emdyn_pendulum_newton_n_out(void);
-casadi_real emdyn_pendulum_newton_default_in(casadi_int i);
-const char* emdyn_pendulum_newton_name_in(casadi_int i);
-const char* emdyn_pendulum_newton_name_out(casadi_int i);
-const casadi_int* emdyn_pendulum_newton_sparsity_in(casadi_int i);
-const casadi_int* emdyn_pendulum_newton_sparsity_out(casadi_int i);
-int emdyn_pendulum_newton_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_pendulum_newton_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_pendulum_newton_SZ_ARG 6
-#define emdyn_pendulum_newton_SZ_RES 1
-#define emdyn_pendulum_newton_SZ_IW 0
-#define emdyn_pendulum_newton_SZ_W 0
-void pendulum_functions_casadi_version(int* major, int* minor, int* patch);
-int pendulum_functions_casadi_int_size(void);
-int pendulum_functions_casadi_real_size(void);
+void pendulum_residual_casadi_version(int* major, int* minor, int* patch);
+int pendulum_residual_casadi_int_size(void);
+int pendulum_residual_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

@@ -17,24 +17,6 @@ extern "C" {
 #define casadi_int long long int
 #endif
 
-int emdyn_robot3_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_robot3_residual_checkout(void);
-void emdyn_robot3_residual_release(int mem);
-void emdyn_robot3_residual_incref(void);
-void emdyn_robot3_residual_decref(void);
-casadi_int emdyn_robot3_residual_n_in(void);
-casadi_int emdyn_robot3_residual_n_out(void);
-casadi_real emdyn_robot3_residual_default_in(casadi_int i);
-const char* emdyn_robot3_residual_name_in(casadi_int i);
-const char* emdyn_robot3_residual_name_out(casadi_int i);
-const casadi_int* emdyn_robot3_residual_sparsity_in(casadi_int i);
-const casadi_int* emdyn_robot3_residual_sparsity_out(casadi_int i);
-int emdyn_robot3_residual_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_robot3_residual_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_robot3_residual_SZ_ARG 5
-#define emdyn_robot3_residual_SZ_RES 1
-#define emdyn_robot3_residual_SZ_IW 0
-#define emdyn_robot3_residual_SZ_W 0
 int emdyn_robot3_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int emdyn_robot3_newton_checkout(void);
 void emdyn_robot3_newton_release(int mem);
@@ -53,9 +35,9 @@ int emdyn_robot3_newton_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define emdyn_robot3_newton_SZ_RES 1
 #define emdyn_robot3_newton_SZ_IW 0
 #define emdyn_robot3_newton_SZ_W 0
-void robot3_functions_casadi_version(int* major, int* minor, int* patch);
-int robot3_functions_casadi_int_size(void);
-int robot3_functions_casadi_real_size(void);
+void robot3_newton_casadi_version(int* major, int* minor, int* patch);
+int robot3_newton_casadi_int_size(void);
+int robot3_newton_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

@@ -15,7 +15,7 @@ extern "C" {
   #define _CASADI_NAMESPACE_CONCAT(NS, ID) NS ## ID
   #define CASADI_PREFIX(ID) CASADI_NAMESPACE_CONCAT(CODEGEN_PREFIX, ID)
 #else
-  #define CASADI_PREFIX(ID) pendulum_functions_ ## ID
+  #define CASADI_PREFIX(ID) pendulum_newton_ ## ID
 #endif
 
 #include <math.h>
@@ -30,7 +30,6 @@ extern "C" {
 
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
-#define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -55,13 +54,13 @@ extern "C" {
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
-CASADI_SYMBOL_EXPORT void pendulum_functions_casadi_version(int* major, int* minor, int* patch) {
+CASADI_SYMBOL_EXPORT void pendulum_newton_casadi_version(int* major, int* minor, int* patch) {
   *major = 3;
   *minor = 8;
   *patch = 2;
 }
-CASADI_SYMBOL_EXPORT int pendulum_functions_casadi_int_size(void) { return (int) sizeof(casadi_int); }
-CASADI_SYMBOL_EXPORT int pendulum_functions_casadi_real_size(void) { return (int) sizeof(casadi_real); }
+CASADI_SYMBOL_EXPORT int pendulum_newton_casadi_int_size(void) { return (int) sizeof(casadi_int); }
+CASADI_SYMBOL_EXPORT int pendulum_newton_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {1, 1, 1};
 static const casadi_int casadi_s1[3] = {3, 1, 1};
@@ -70,190 +69,8 @@ static const casadi_int casadi_s3[13] =
   {3, 3, 0, 2, 5, 7, 0, 1,
   0, 1, 2, 1, 2};
 
-/* emdyn_pendulum_residual:(t,x[3],xd[3],p[30],u)->(F[3]) */
-static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15;
-  a00=arg[2]? arg[2][0] : 0;
-  a01=arg[1]? arg[1][1] : 0;
-  a00=(a00-a01);
-  if (res[0]!=0) res[0][0]=a00;
-  a00=arg[3]? arg[3][9] : 0;
-  a02=arg[2]? arg[2][1] : 0;
-  a00=(a00*a02);
-  a03=arg[3]? arg[3][4] : 0;
-  a04=arg[3]? arg[3][3] : 0;
-  a05=arg[1]? arg[1][0] : 0;
-  a06=sin(a05);
-  a07=arg[3]? arg[3][0] : 0;
-  a08=(a06*a07);
-  a09=1.;
-  a05=cos(a05);
-  a05=(a09-a05);
-  a10=(a09-a05);
-  a11=arg[3]? arg[3][1] : 0;
-  a10=(a10*a11);
-  a08=(a08-a10);
-  a10=arg[3]? arg[3][16] : 0;
-  a12=(a10*a02);
-  a08=(a08-a12);
-  a12=(a02*a03);
-  a08=(a08+a12);
-  a08=(a04*a08);
-  a12=(a03*a08);
-  a13=arg[3]? arg[3][5] : 0;
-  a14=arg[3]? arg[3][17] : 0;
-  a15=(a14*a02);
-  a09=(a09-a05);
-  a09=(a09*a07);
-  a06=(a06*a11);
-  a09=(a09+a06);
-  a15=(a15-a09);
-  a09=(a02*a13);
-  a15=(a15-a09);
-  a15=(a04*a15);
-  a09=(a13*a15);
-  a12=(a12-a09);
-  a00=(a00+a12);
-  a12=(a14*a01);
-  a03=(a01*a03);
-  a09=(a10*a01);
-  a03=(a03-a09);
-  a03=(a04*a03);
-  a06=(a12*a03);
-  a13=(a01*a13);
-  a12=(a12-a13);
-  a04=(a04*a12);
-  a09=(a09*a04);
-  a06=(a06+a09);
-  a00=(a00+a06);
-  a03=(a01*a03);
-  a15=(a15-a03);
-  a14=(a14*a15);
-  a04=(a01*a04);
-  a08=(a08+a04);
-  a10=(a10*a08);
-  a14=(a14-a10);
-  a00=(a00+a14);
-  a14=arg[3]? arg[3][27] : 0;
-  a10=arg[3]? arg[3][20] : 0;
-  a10=(a14*a10);
-  a08=arg[1]? arg[1][2] : 0;
-  a10=(a10*a08);
-  a04=arg[3]? arg[3][24] : 0;
-  a01=(a14*a01);
-  a04=(a04*a01);
-  a15=arg[3]? arg[3][25] : 0;
-  a03=arg[3]? arg[3][26] : 0;
-  a03=(a01/a03);
-  a03=tanh(a03);
-  a15=(a15*a03);
-  a04=(a04+a15);
-  a04=(a14*a04);
-  a10=(a10-a04);
-  a14=casadi_sq(a14);
-  a04=arg[3]? arg[3][23] : 0;
-  a14=(a14*a04);
-  a14=(a14*a02);
-  a10=(a10-a14);
-  a00=(a00-a10);
-  if (res[0]!=0) res[0][1]=a00;
-  a00=arg[3]? arg[3][22] : 0;
-  a10=arg[2]? arg[2][2] : 0;
-  a00=(a00*a10);
-  a10=arg[3]? arg[3][21] : 0;
-  a10=(a10*a08);
-  a00=(a00+a10);
-  a10=arg[3]? arg[3][19] : 0;
-  a10=(a10*a01);
-  a00=(a00+a10);
-  a10=arg[4]? arg[4][0] : 0;
-  a00=(a00-a10);
-  if (res[0]!=0) res[0][2]=a00;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f0(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_residual_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_pendulum_residual_release(int mem) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_pendulum_residual_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_pendulum_residual_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_residual_n_in(void) { return 5;}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_residual_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real emdyn_pendulum_residual_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_residual_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "t";
-    case 1: return "x";
-    case 2: return "xd";
-    case 3: return "p";
-    case 4: return "u";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_residual_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "F";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_residual_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    case 3: return casadi_s2;
-    case 4: return casadi_s0;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_residual_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_residual_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_residual_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* emdyn_pendulum_newton:(t,x[3],xd[3],p[30],u,cj)->(J[3x3,7nz]) */
-static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[5]? arg[5][0] : 0;
@@ -367,7 +184,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_pendulum_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
+  return casadi_f0(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int emdyn_pendulum_newton_checkout(void) {

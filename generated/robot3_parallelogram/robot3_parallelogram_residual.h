@@ -35,24 +35,6 @@ int emdyn_robot3_parallelogram_residual_work_bytes(casadi_int *sz_arg, casadi_in
 #define emdyn_robot3_parallelogram_residual_SZ_RES 1
 #define emdyn_robot3_parallelogram_residual_SZ_IW 0
 #define emdyn_robot3_parallelogram_residual_SZ_W 0
-int emdyn_robot3_parallelogram_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_robot3_parallelogram_newton_checkout(void);
-void emdyn_robot3_parallelogram_newton_release(int mem);
-void emdyn_robot3_parallelogram_newton_incref(void);
-void emdyn_robot3_parallelogram_newton_decref(void);
-casadi_int emdyn_robot3_parallelogram_newton_n_in(void);
-casadi_int emdyn_robot3_parallelogram_newton_n_out(void);
-casadi_real emdyn_robot3_parallelogram_newton_default_in(casadi_int i);
-const char* emdyn_robot3_parallelogram_newton_name_in(casadi_int i);
-const char* emdyn_robot3_parallelogram_newton_name_out(casadi_int i);
-const casadi_int* emdyn_robot3_parallelogram_newton_sparsity_in(casadi_int i);
-const casadi_int* emdyn_robot3_parallelogram_newton_sparsity_out(casadi_int i);
-int emdyn_robot3_parallelogram_newton_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_robot3_parallelogram_newton_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_robot3_parallelogram_newton_SZ_ARG 6
-#define emdyn_robot3_parallelogram_newton_SZ_RES 1
-#define emdyn_robot3_parallelogram_newton_SZ_IW 0
-#define emdyn_robot3_parallelogram_newton_SZ_W 0
 int emdyn_robot3_parallelogram_init_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int emdyn_robot3_parallelogram_init_residual_checkout(void);
 void emdyn_robot3_parallelogram_init_residual_release(int mem);
@@ -71,24 +53,6 @@ int emdyn_robot3_parallelogram_init_residual_work_bytes(casadi_int *sz_arg, casa
 #define emdyn_robot3_parallelogram_init_residual_SZ_RES 1
 #define emdyn_robot3_parallelogram_init_residual_SZ_IW 0
 #define emdyn_robot3_parallelogram_init_residual_SZ_W 0
-int emdyn_robot3_parallelogram_init_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_robot3_parallelogram_init_newton_checkout(void);
-void emdyn_robot3_parallelogram_init_newton_release(int mem);
-void emdyn_robot3_parallelogram_init_newton_incref(void);
-void emdyn_robot3_parallelogram_init_newton_decref(void);
-casadi_int emdyn_robot3_parallelogram_init_newton_n_in(void);
-casadi_int emdyn_robot3_parallelogram_init_newton_n_out(void);
-casadi_real emdyn_robot3_parallelogram_init_newton_default_in(casadi_int i);
-const char* emdyn_robot3_parallelogram_init_newton_name_in(casadi_int i);
-const char* emdyn_robot3_parallelogram_init_newton_name_out(casadi_int i);
-const casadi_int* emdyn_robot3_parallelogram_init_newton_sparsity_in(casadi_int i);
-const casadi_int* emdyn_robot3_parallelogram_init_newton_sparsity_out(casadi_int i);
-int emdyn_robot3_parallelogram_init_newton_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_robot3_parallelogram_init_newton_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_robot3_parallelogram_init_newton_SZ_ARG 6
-#define emdyn_robot3_parallelogram_init_newton_SZ_RES 1
-#define emdyn_robot3_parallelogram_init_newton_SZ_IW 0
-#define emdyn_robot3_parallelogram_init_newton_SZ_W 0
 int emdyn_robot3_parallelogram_monitor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int emdyn_robot3_parallelogram_monitor_checkout(void);
 void emdyn_robot3_parallelogram_monitor_release(int mem);
@@ -125,9 +89,9 @@ int emdyn_robot3_parallelogram_project_work_bytes(casadi_int *sz_arg, casadi_int
 #define emdyn_robot3_parallelogram_project_SZ_RES 4
 #define emdyn_robot3_parallelogram_project_SZ_IW 0
 #define emdyn_robot3_parallelogram_project_SZ_W 0
-void robot3_parallelogram_functions_casadi_version(int* major, int* minor, int* patch);
-int robot3_parallelogram_functions_casadi_int_size(void);
-int robot3_parallelogram_functions_casadi_real_size(void);
+void robot3_parallelogram_residual_casadi_version(int* major, int* minor, int* patch);
+int robot3_parallelogram_residual_casadi_int_size(void);
+int robot3_parallelogram_residual_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

@@ -15,7 +15,7 @@ extern "C" {
   #define _CASADI_NAMESPACE_CONCAT(NS, ID) NS ## ID
   #define CASADI_PREFIX(ID) CASADI_NAMESPACE_CONCAT(CODEGEN_PREFIX, ID)
 #else
-  #define CASADI_PREFIX(ID) antenna_slew_functions_ ## ID
+  #define CASADI_PREFIX(ID) antenna_slew_residual_ ## ID
 #endif
 
 #include <math.h>
@@ -30,7 +30,6 @@ extern "C" {
 
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
-#define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_log1p CASADI_PREFIX(log1p)
@@ -38,8 +37,6 @@ extern "C" {
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
-#define casadi_s4 CASADI_PREFIX(s4)
-#define casadi_sign CASADI_PREFIX(sign)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -86,39 +83,19 @@ casadi_real casadi_log1p(casadi_real x) {
 #endif
 }
 
-casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
-
 /* Configuration this file was compiled with */
-CASADI_SYMBOL_EXPORT void antenna_slew_functions_casadi_version(int* major, int* minor, int* patch) {
+CASADI_SYMBOL_EXPORT void antenna_slew_residual_casadi_version(int* major, int* minor, int* patch) {
   *major = 3;
   *minor = 8;
   *patch = 2;
 }
-CASADI_SYMBOL_EXPORT int antenna_slew_functions_casadi_int_size(void) { return (int) sizeof(casadi_int); }
-CASADI_SYMBOL_EXPORT int antenna_slew_functions_casadi_real_size(void) { return (int) sizeof(casadi_real); }
+CASADI_SYMBOL_EXPORT int antenna_slew_residual_casadi_int_size(void) { return (int) sizeof(casadi_int); }
+CASADI_SYMBOL_EXPORT int antenna_slew_residual_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {1, 1, 1};
 static const casadi_int casadi_s1[3] = {46, 1, 1};
 static const casadi_int casadi_s2[3] = {453, 1, 1};
 static const casadi_int casadi_s3[3] = {2, 1, 1};
-static const casadi_int casadi_s4[134] = 
-  {46, 46, 0, 1, 2, 3, 5, 7,
-  9, 11, 13, 15, 17, 19, 21, 22,
-  24, 26, 28, 30, 32, 34, 36, 38,
-  40, 41, 42, 43, 45, 47, 49, 51,
-  53, 55, 57, 59, 61, 64, 66, 68,
-  70, 72, 74, 76, 78, 80, 82, 83,
-  85, 0, 1, 2, 3, 25, 4, 26,
-  5, 27, 6, 28, 7, 29, 8, 30,
-  9, 31, 10, 32, 11, 33, 12, 13,
-  35, 14, 36, 15, 37, 16, 38, 17,
-  39, 18, 40, 19, 41, 20, 42, 21,
-  43, 0, 1, 2, 3, 25, 4, 26,
-  5, 27, 6, 28, 7, 29, 8, 30,
-  9, 31, 10, 32, 11, 33, 12, 34,
-  45, 13, 35, 14, 36, 15, 37, 16,
-  38, 17, 39, 18, 40, 19, 41, 20,
-  42, 21, 43, 44, 34, 45};
 
 /* emdyn_antenna_slew_residual_rest:(t,x[46],xd[46],p[453],u[2])->(F[46]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -560,355 +537,6 @@ CASADI_SYMBOL_EXPORT int emdyn_antenna_slew_residual_rest_work(casadi_int *sz_ar
 
 CASADI_SYMBOL_EXPORT int emdyn_antenna_slew_residual_rest_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-/* emdyn_antenna_slew_newton_rest:(t,x[46],xd[46],p[453],u[2],cj)->(J[46x46,85nz]) */
-static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12;
-  a00=arg[5]? arg[5][0] : 0;
-  if (res[0]!=0) res[0][0]=a00;
-  if (res[0]!=0) res[0][1]=a00;
-  if (res[0]!=0) res[0][2]=a00;
-  if (res[0]!=0) res[0][3]=a00;
-  a01=arg[3]? arg[3][399] : 0;
-  if (res[0]!=0) res[0][4]=a01;
-  if (res[0]!=0) res[0][5]=a00;
-  a01=arg[3]? arg[3][402] : 0;
-  if (res[0]!=0) res[0][6]=a01;
-  if (res[0]!=0) res[0][7]=a00;
-  a01=arg[3]? arg[3][405] : 0;
-  if (res[0]!=0) res[0][8]=a01;
-  if (res[0]!=0) res[0][9]=a00;
-  a01=arg[3]? arg[3][408] : 0;
-  if (res[0]!=0) res[0][10]=a01;
-  if (res[0]!=0) res[0][11]=a00;
-  a01=arg[3]? arg[3][411] : 0;
-  if (res[0]!=0) res[0][12]=a01;
-  if (res[0]!=0) res[0][13]=a00;
-  a01=arg[3]? arg[3][414] : 0;
-  if (res[0]!=0) res[0][14]=a01;
-  if (res[0]!=0) res[0][15]=a00;
-  a01=arg[3]? arg[3][417] : 0;
-  if (res[0]!=0) res[0][16]=a01;
-  if (res[0]!=0) res[0][17]=a00;
-  a01=arg[3]? arg[3][420] : 0;
-  if (res[0]!=0) res[0][18]=a01;
-  if (res[0]!=0) res[0][19]=a00;
-  a01=arg[3]? arg[3][423] : 0;
-  if (res[0]!=0) res[0][20]=a01;
-  if (res[0]!=0) res[0][21]=a00;
-  if (res[0]!=0) res[0][22]=a00;
-  a01=arg[3]? arg[3][426] : 0;
-  if (res[0]!=0) res[0][23]=a01;
-  if (res[0]!=0) res[0][24]=a00;
-  a01=arg[3]? arg[3][429] : 0;
-  if (res[0]!=0) res[0][25]=a01;
-  if (res[0]!=0) res[0][26]=a00;
-  a01=arg[3]? arg[3][432] : 0;
-  if (res[0]!=0) res[0][27]=a01;
-  if (res[0]!=0) res[0][28]=a00;
-  a01=arg[3]? arg[3][435] : 0;
-  if (res[0]!=0) res[0][29]=a01;
-  if (res[0]!=0) res[0][30]=a00;
-  a01=arg[3]? arg[3][438] : 0;
-  if (res[0]!=0) res[0][31]=a01;
-  if (res[0]!=0) res[0][32]=a00;
-  a01=arg[3]? arg[3][441] : 0;
-  if (res[0]!=0) res[0][33]=a01;
-  if (res[0]!=0) res[0][34]=a00;
-  a01=arg[3]? arg[3][444] : 0;
-  if (res[0]!=0) res[0][35]=a01;
-  if (res[0]!=0) res[0][36]=a00;
-  a01=arg[3]? arg[3][447] : 0;
-  if (res[0]!=0) res[0][37]=a01;
-  if (res[0]!=0) res[0][38]=a00;
-  a01=arg[3]? arg[3][450] : 0;
-  if (res[0]!=0) res[0][39]=a01;
-  a01=-1.;
-  if (res[0]!=0) res[0][40]=a01;
-  if (res[0]!=0) res[0][41]=a01;
-  if (res[0]!=0) res[0][42]=a01;
-  if (res[0]!=0) res[0][43]=a01;
-  a02=arg[3]? arg[3][400] : 0;
-  if (res[0]!=0) res[0][44]=a02;
-  if (res[0]!=0) res[0][45]=a01;
-  a02=arg[3]? arg[3][403] : 0;
-  if (res[0]!=0) res[0][46]=a02;
-  if (res[0]!=0) res[0][47]=a01;
-  a02=arg[3]? arg[3][406] : 0;
-  if (res[0]!=0) res[0][48]=a02;
-  if (res[0]!=0) res[0][49]=a01;
-  a02=arg[3]? arg[3][409] : 0;
-  if (res[0]!=0) res[0][50]=a02;
-  if (res[0]!=0) res[0][51]=a01;
-  a02=arg[3]? arg[3][412] : 0;
-  if (res[0]!=0) res[0][52]=a02;
-  if (res[0]!=0) res[0][53]=a01;
-  a02=arg[3]? arg[3][415] : 0;
-  if (res[0]!=0) res[0][54]=a02;
-  if (res[0]!=0) res[0][55]=a01;
-  a02=arg[3]? arg[3][418] : 0;
-  if (res[0]!=0) res[0][56]=a02;
-  if (res[0]!=0) res[0][57]=a01;
-  a02=arg[3]? arg[3][421] : 0;
-  if (res[0]!=0) res[0][58]=a02;
-  if (res[0]!=0) res[0][59]=a01;
-  a02=arg[3]? arg[3][424] : 0;
-  if (res[0]!=0) res[0][60]=a02;
-  if (res[0]!=0) res[0][61]=a01;
-  a02=arg[3]? arg[3][393] : 0;
-  a03=arg[3]? arg[3][390] : 0;
-  a03=(a03*a02);
-  a04=arg[3]? arg[3][391] : 0;
-  a05=1.;
-  a06=arg[1]? arg[1][34] : 0;
-  a06=(a02*a06);
-  a07=arg[3]? arg[3][392] : 0;
-  a06=(a06/a07);
-  a06=tanh(a06);
-  a06=casadi_sq(a06);
-  a06=(a05-a06);
-  a07=(a02/a07);
-  a06=(a06*a07);
-  a04=(a04*a06);
-  a03=(a03+a04);
-  a03=(a02*a03);
-  a04=casadi_sq(a02);
-  a06=arg[3]? arg[3][389] : 0;
-  a04=(a04*a06);
-  a04=(a00*a04);
-  a03=(a03+a04);
-  if (res[0]!=0) res[0][62]=a03;
-  a03=arg[3]? arg[3][385] : 0;
-  a03=(a03*a02);
-  if (res[0]!=0) res[0][63]=a03;
-  if (res[0]!=0) res[0][64]=a01;
-  a03=arg[3]? arg[3][427] : 0;
-  if (res[0]!=0) res[0][65]=a03;
-  if (res[0]!=0) res[0][66]=a01;
-  a03=arg[3]? arg[3][430] : 0;
-  if (res[0]!=0) res[0][67]=a03;
-  if (res[0]!=0) res[0][68]=a01;
-  a03=arg[3]? arg[3][433] : 0;
-  if (res[0]!=0) res[0][69]=a03;
-  if (res[0]!=0) res[0][70]=a01;
-  a03=arg[3]? arg[3][436] : 0;
-  if (res[0]!=0) res[0][71]=a03;
-  if (res[0]!=0) res[0][72]=a01;
-  a03=arg[3]? arg[3][439] : 0;
-  if (res[0]!=0) res[0][73]=a03;
-  if (res[0]!=0) res[0][74]=a01;
-  a03=arg[3]? arg[3][442] : 0;
-  if (res[0]!=0) res[0][75]=a03;
-  if (res[0]!=0) res[0][76]=a01;
-  a03=arg[3]? arg[3][445] : 0;
-  if (res[0]!=0) res[0][77]=a03;
-  if (res[0]!=0) res[0][78]=a01;
-  a03=arg[3]? arg[3][448] : 0;
-  if (res[0]!=0) res[0][79]=a03;
-  if (res[0]!=0) res[0][80]=a01;
-  a01=arg[3]? arg[3][451] : 0;
-  if (res[0]!=0) res[0][81]=a01;
-  a01=arg[3]? arg[3][373] : 0;
-  a03=0.;
-  a04=arg[3]? arg[3][382] : 0;
-  a06=arg[4]? arg[4][0] : 0;
-  a07=arg[3]? arg[3][383] : 0;
-  a08=arg[1]? arg[1][44] : 0;
-  a08=(a07*a08);
-  a06=(a06-a08);
-  a06=(a04*a06);
-  a08=arg[3]? arg[3][380] : 0;
-  a09=(a06+a08);
-  a10=(-a09);
-  a11=(a03<=a10);
-  a10=(a10<=a03);
-  a10=(a11+a10);
-  a11=(a11/a10);
-  a04=(a04*a07);
-  a11=(a11*a04);
-  a10=arg[3]? arg[3][384] : 0;
-  a12=casadi_fabs(a09);
-  a12=(a12/a10);
-  a12=(-a12);
-  a12=exp(a12);
-  a09=casadi_sign(a09);
-  a09=(a09*a04);
-  a09=(a09/a10);
-  a09=(a12*a09);
-  a12=(a05+a12);
-  a09=(a09/a12);
-  a09=(a10*a09);
-  a11=(a11+a09);
-  a06=(a06-a08);
-  a08=casadi_fabs(a06);
-  a08=(a08/a10);
-  a08=(-a08);
-  a08=exp(a08);
-  a09=casadi_sign(a06);
-  a09=(a09*a04);
-  a09=(a09/a10);
-  a09=(a08*a09);
-  a08=(a05+a08);
-  a09=(a09/a08);
-  a10=(a10*a09);
-  a09=(a03<=a06);
-  a06=(a06<=a03);
-  a06=(a09+a06);
-  a09=(a09/a06);
-  a09=(a09*a04);
-  a10=(a10-a09);
-  a04=(a04+a10);
-  a11=(a11-a04);
-  a11=(a11-a07);
-  a01=(a01-a11);
-  a11=arg[3]? arg[3][374] : 0;
-  a11=(a00*a11);
-  a01=(a01+a11);
-  if (res[0]!=0) res[0][82]=a01;
-  a01=arg[3]? arg[3][386] : 0;
-  a02=(a02*a01);
-  a02=(-a02);
-  if (res[0]!=0) res[0][83]=a02;
-  a02=arg[3]? arg[3][387] : 0;
-  a01=arg[3]? arg[3][396] : 0;
-  a11=arg[4]? arg[4][1] : 0;
-  a07=arg[3]? arg[3][397] : 0;
-  a04=arg[1]? arg[1][45] : 0;
-  a04=(a07*a04);
-  a11=(a11-a04);
-  a11=(a01*a11);
-  a04=arg[3]? arg[3][394] : 0;
-  a10=(a11+a04);
-  a09=(-a10);
-  a06=(a03<=a09);
-  a09=(a09<=a03);
-  a09=(a06+a09);
-  a06=(a06/a09);
-  a01=(a01*a07);
-  a06=(a06*a01);
-  a09=arg[3]? arg[3][398] : 0;
-  a08=casadi_fabs(a10);
-  a08=(a08/a09);
-  a08=(-a08);
-  a08=exp(a08);
-  a10=casadi_sign(a10);
-  a10=(a10*a01);
-  a10=(a10/a09);
-  a10=(a08*a10);
-  a08=(a05+a08);
-  a10=(a10/a08);
-  a10=(a09*a10);
-  a06=(a06+a10);
-  a11=(a11-a04);
-  a04=casadi_fabs(a11);
-  a04=(a04/a09);
-  a04=(-a04);
-  a04=exp(a04);
-  a10=casadi_sign(a11);
-  a10=(a10*a01);
-  a10=(a10/a09);
-  a10=(a04*a10);
-  a05=(a05+a04);
-  a10=(a10/a05);
-  a09=(a09*a10);
-  a10=(a03<=a11);
-  a11=(a11<=a03);
-  a11=(a10+a11);
-  a10=(a10/a11);
-  a10=(a10*a01);
-  a09=(a09-a10);
-  a01=(a01+a09);
-  a06=(a06-a01);
-  a06=(a06-a07);
-  a02=(a02-a06);
-  a06=arg[3]? arg[3][388] : 0;
-  a00=(a00*a06);
-  a02=(a02+a00);
-  if (res[0]!=0) res[0][84]=a02;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_antenna_slew_newton_rest(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_antenna_slew_newton_rest_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_antenna_slew_newton_rest_release(int mem) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_antenna_slew_newton_rest_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void emdyn_antenna_slew_newton_rest_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_antenna_slew_newton_rest_n_in(void) { return 6;}
-
-CASADI_SYMBOL_EXPORT casadi_int emdyn_antenna_slew_newton_rest_n_out(void) { return 1;}
-
-CASADI_SYMBOL_EXPORT casadi_real emdyn_antenna_slew_newton_rest_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_antenna_slew_newton_rest_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "t";
-    case 1: return "x";
-    case 2: return "xd";
-    case 3: return "p";
-    case 4: return "u";
-    case 5: return "cj";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* emdyn_antenna_slew_newton_rest_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "J";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_antenna_slew_newton_rest_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
-    case 3: return casadi_s2;
-    case 4: return casadi_s3;
-    case 5: return casadi_s0;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_antenna_slew_newton_rest_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s4;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_antenna_slew_newton_rest_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 6;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int emdyn_antenna_slew_newton_rest_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
