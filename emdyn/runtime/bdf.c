@@ -329,20 +329,29 @@ static void lu_solve(int n, const double *lu, const int *piv, double *b)
         int p = piv[k];
         if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
     }
-    for (k = 0; k < n; k++) {            /* L y = P b, unit diagonal */
-        const double *ck = lu + (size_t)k * n;
-        double bk = b[k];
-        if (bk == 0.0) continue;
-        for (i = k + 1; i < n; i++) b[i] -= ck[i] * bk;
+    /* L y = P b, unit diagonal, two columns a pass. One column a pass would start its
+     * update one element later each time, so every vector load of b would straddle two
+     * stores of the pass before and wait for them (store forwarding fails): lu_solve was
+     * 16 % of robot3's cycles (perf), most of it there. Pairs keep the loop's start even.
+     * Same operations in the same order as column by column, so the same numbers. */
+    for (k = 0; k + 1 < n; k += 2) {
+        const double *c0 = lu + (size_t)k * n, *c1 = c0 + n;
+        const double b0 = b[k], b1 = b[k + 1] - c0[k + 1] * b0;
+        b[k + 1] = b1;
+        if (b0 == 0.0 && b1 == 0.0) continue;
+        for (i = k + 2; i < n; i++) b[i] = (b[i] - c0[i] * b0) - c1[i] * b1;
     }
-    for (k = n - 1; k >= 0; k--) {       /* U z = y */
-        const double *ck = lu + (size_t)k * n;
-        double bk;
-        b[k] *= ck[k];
-        bk = b[k];
-        if (bk == 0.0) continue;
-        for (i = 0; i < k; i++) b[i] -= ck[i] * bk;
+    /* U z = y (the diagonal holds 1/u_kk), also two columns a pass: half the passes
+     * over b, each a chain of loads and stores the next one waits for. */
+    for (k = n - 1; k >= 1; k -= 2) {
+        const double *c0 = lu + (size_t)k * n, *c1 = c0 - n;
+        const double b0 = b[k] * c0[k], b1 = (b[k - 1] - c0[k - 1] * b0) * c1[k - 1];
+        b[k] = b0;
+        b[k - 1] = b1;
+        if (b0 == 0.0 && b1 == 0.0) continue;
+        for (i = 0; i < k - 1; i++) b[i] = (b[i] - c0[i] * b0) - c1[i] * b1;
     }
+    if (k == 0) b[0] *= lu[0];
 }
 
 /*
