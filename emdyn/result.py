@@ -66,16 +66,23 @@ class Result:
     def __init__(self, model: str, mode: str, t, state_names, x, xd, output_names, output_units,
                  y: np.ndarray | Callable[[], np.ndarray], solver: SolverInfo, complete: bool = True,
                  driven_joints: tuple = ()):
-        values = dict(model=model, mode=mode, t=t, state_names=tuple(state_names), x=x, xd=xd,
-                      output_names=tuple(output_names), output_units=tuple(output_units), solver=solver,
-                      complete=complete, driven_joints=tuple(driven_joints))
-        if callable(y):
-            values.update(_y=None, _y_source=y)
-        else:
-            values.update(_y=y, _y_source=None)
-        values["_index"] = _signal_index(values["output_names"], values["state_names"])
-        for key, value in values.items():
-            object.__setattr__(self, key, value)
+        put = object.__setattr__  # the class is read-only; __init__ alone writes
+        state_names, output_names = tuple(state_names), tuple(output_names)
+        put(self, "model", model)
+        put(self, "mode", mode)
+        put(self, "t", t)
+        put(self, "state_names", state_names)
+        put(self, "x", x)
+        put(self, "xd", xd)
+        put(self, "output_names", output_names)
+        put(self, "output_units", tuple(output_units))
+        put(self, "solver", solver)
+        put(self, "complete", complete)
+        put(self, "driven_joints", tuple(driven_joints))
+        lazy = callable(y)
+        put(self, "_y", None if lazy else y)
+        put(self, "_y_source", y if lazy else None)
+        put(self, "_index", _signal_index(output_names, state_names))
 
     def __setattr__(self, name, value):
         raise AttributeError(f"Result is read-only (tried to set '{name}')")

@@ -70,10 +70,16 @@ class Simulator:
         self.build = build
         self.runtime = runtime
         self._lib = Library(runtime.path, build.path, generated.descriptor)
-        # per-call constants of the nominal case (read-only arrays, never handed out)
+        # per-call constants of the nominal case (read-only arrays, never handed out) and of
+        # the model: each line of Python costs ~3 us once another method has evicted the caches
         self._p_nominal = model.parameter_vector(None)
         self._x0_nominal = model.default_x0()
+        self._xd0_guess = np.zeros_like(self._x0_nominal)
         self._tstops_last = (None, None, ())  # (signals, end time, breakpoints)
+        self._input_names = tuple(i.name for i in model.inputs)
+        self._nominal_signals = tuple(i.signal for i in model.inputs)
+        self._names = (model.state_names, model.output_names, model.output_units,
+                       tuple(m.joint for m in model.spec.motors))
 
     def _breakpoints(self, signals, t_end: float) -> tuple:
         """Sorted input breakpoints in (0, t_end): the integrator restarts there."""
@@ -87,9 +93,11 @@ class Simulator:
         return tstops
 
     def _signals(self, inputs):
-        names = [i.name for i in self.model.inputs]
-        signals = [i.signal for i in self.model.inputs]
-        for key, value in (inputs or {}).items():
+        if not inputs:
+            return self._nominal_signals
+        names = list(self._input_names)
+        signals = list(self._nominal_signals)
+        for key, value in inputs.items():
             name = key if key in names else f"{key}.vin"
             if name not in names:
                 raise KeyError(f"unknown input '{key}'; inputs are {names}")
@@ -159,34 +167,37 @@ class Simulator:
             x0v, _ = model.initial_state(params)
         else:
             x0v = self._x0_nominal
-        if x0v.shape != (len(model.states),):
-            raise ValueError(f"`x0` must have {len(model.states)} entries {model.state_names}, got {x0v.shape}")
-        tstops = self._breakpoints(signals, float(t_out[-1]))
+        state_names, output_names, output_units, driven_joints = self._names
+        if x0v.shape != self._x0_nominal.shape:
+            raise ValueError(f"`x0` must have {len(state_names)} entries {state_names}, got {x0v.shape}")
+        atol_v = per_state(atol, len(x0v))
+        t_last = float(t_out[-1])
+        tstops = self._breakpoints(signals, t_last)
         show = sys.stderr.isatty() if progress is None else progress
-        reporter = _Progress(float(t_out[-1])) if show else None
-        run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=np.zeros_like(x0v), t_out=t_out,
-                            rtol=rtol, atol=atol, tstops=tstops, h_init=first_step, h_max=max_step,
+        reporter = _Progress(t_last) if show else None
+        ny = len(output_names)
+        run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
+                            rtol=rtol, atol=atol_v, tstops=tstops, h_init=first_step, h_max=max_step,
                             h_min=min_step, max_order=max_order, max_steps=max_steps,
-                            constraint_tol=constraint_tol if model.has_loops else 0.0, ny=len(model.output_names),
+                            constraint_tol=constraint_tol if model.has_loops else 0.0, ny=ny,
                             outputs=False, measure_time=measure_time, progress=reporter,
-                            progress_interval=float(t_out[-1]) / PROGRESS_STEPS)
+                            progress_interval=t_last / PROGRESS_STEPS)
         if reporter:
             reporter.done()
         n = run.n_done
         info = SolverInfo(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
-                          run.message, float(rtol),
-                          tuple(per_state(atol, len(x0v)).tolist()),
+                          run.message, float(rtol), tuple(atol_v.tolist()),
                           run.stats, run.model_seconds, run.total_seconds)
         t_done, x_done, xd_done = t_out[:n], run.x[:n], run.xd[:n]
-        lib, ny = self._lib, len(model.output_names)
+        lib = self._lib
 
         def outputs():  # on the first read of an output (Result.y)
             return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny,
-                               rtol=rtol, atol=atol)
+                               rtol=rtol, atol=atol_v)
 
-        result = Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done,
-                        model.output_names, model.output_units, outputs, info, complete=run.status == 0,
-                        driven_joints=tuple(m.joint for m in model.spec.motors))
+        result = Result(model.name, model.spec.mode, t_done, state_names, x_done, xd_done,
+                        output_names, output_units, outputs, info, complete=run.status == 0,
+                        driven_joints=driven_joints)
         if run.status != 0:
             t_fail = run.stats["t_reached"]
             raise SimulationError(f"simulation of '{model.name}' failed: {info.status}: {run.message} "

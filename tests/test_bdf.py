@@ -77,10 +77,10 @@ def solve(lib, problem, x0, t_out, *, par=(), xd0=None, t0=0.0, rtol=1e-6, atol=
     lib.bdf_default_options(C.byref(opt))
     atol_a = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, float), (n,)))
     opt.rtol = rtol
-    opt.atol = _dptr(atol_a)
+    opt.atol = atol_a.ctypes.data
     tst = np.ascontiguousarray(tstops, dtype=float)
     if len(tst):
-        opt.tstops = _dptr(tst)
+        opt.tstops = tst.ctypes.data
         opt.n_tstops = len(tst)
     for key, val in options.items():
         setattr(opt, key, val)

@@ -10,7 +10,8 @@ checks them against the compiled library's ``sizeof``.
 from __future__ import annotations
 
 import ctypes as C
-from dataclasses import dataclass
+import threading
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,9 +26,10 @@ MSG_LEN = 1024
 
 
 class BdfOptions(C.Structure):
-    _fields_ = [("rtol", C.c_double), ("atol", _dp), ("h_init", C.c_double), ("h_max", C.c_double),
+    # the pointers as c_void_p: they are set from raw numpy addresses (ndarray.ctypes.data)
+    _fields_ = [("rtol", C.c_double), ("atol", C.c_void_p), ("h_init", C.c_double), ("h_max", C.c_double),
                 ("h_min", C.c_double), ("max_order", C.c_int), ("fixed_order", C.c_int),
-                ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", _dp),
+                ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", C.c_void_p),
                 ("n_tstops", C.c_int), ("skip_init", C.c_int), ("constraint_tol", C.c_double)]
 
 
@@ -81,8 +83,31 @@ class EncodedSignals:
         self.address = C.addressof(self.pointers)
 
 
-@dataclass(frozen=True)
-class RunOutput:
+#: Field names of BdfStats, the keys of ``RunOutput.stats``.
+STAT_NAMES = tuple(name for name, _ in BdfStats._fields_)
+
+
+class _CallFrame:
+    """The ctypes objects of one :meth:`Library.run`, made once per thread and refilled.
+
+    Measured on robot3 right after a scipy BDF run had evicted the caches: creating the
+    option, statistics and hook structs took ~90 us of the ~250 us Python side of a
+    0.6 ms simulation (~10 us warm); refilling them takes ~45 us (~5 us warm).
+    """
+
+    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "no_progress", "busy")
+
+    def __init__(self):
+        self.opt = BdfOptions()
+        self.stats = BdfStats()
+        self.n_done = C.c_int(0)
+        self.msg = C.create_string_buffer(MSG_LEN)
+        self.no_progress = PROGRESS_FN()  # a NULL function pointer
+        self.hooks = Hooks(0, 0.0, 0.0, self.no_progress, None, 0.0)
+        self.busy = False  # a progress callback that simulates again gets a frame of its own
+
+
+class RunOutput(NamedTuple):
     """Raw arrays of one C run."""
 
     status: int
@@ -112,10 +137,12 @@ class Library:
         # ~3 us per array, a tenth of a whole small simulation's Python side
         fn = self.lib.emdyn_simulate_ex
         fn.restype = C.c_int
-        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_void_p,
-                       C.c_void_p, C.c_int, C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(C.c_int),
-                       C.POINTER(BdfStats), C.c_char_p, C.c_int, C.POINTER(Hooks)]
+        # the structs too, by address (see _CallFrame)
+        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.c_double, C.c_void_p,
+                       C.c_void_p, C.c_int, C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p,
+                       C.c_void_p, C.c_void_p, C.c_int, C.c_void_p]
         self._simulate = fn
+        self._frames = threading.local()
         fn = self.lib.emdyn_outputs
         fn.restype = C.c_int
         fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_int, C.c_void_p,
@@ -144,8 +171,8 @@ class Library:
         tstops = np.ascontiguousarray(tstops, dtype=float)
         nx = x.shape[1] if x.ndim == 2 else 0
         atol = per_state(atol, nx)
-        opt = BdfOptions(float(rtol), atol.ctypes.data_as(_dp), 0.0, 0.0, 0.0, 5, 0, 0.0, 1,
-                         tstops.ctypes.data_as(_dp) if len(tstops) else None, len(tstops), 0, 0.0)
+        opt = BdfOptions(float(rtol), atol.ctypes.data, 0.0, 0.0, 0.0, 5, 0, 0.0, 1,
+                         tstops.ctypes.data if len(tstops) else None, len(tstops), 0, 0.0)
         y = np.empty((len(t), ny))
         enc = self.encode(signals)
         failed = self._outputs(self.descriptor, p.ctypes.data, enc.address, C.byref(opt), float(t0), len(t),
@@ -171,28 +198,41 @@ class Library:
         nx = len(x0)
         n_out = len(t_out)
         p = np.ascontiguousarray(p, dtype=float)
-        x = np.array(x0, dtype=float)
-        xd = np.array(xd0, dtype=float)
         t_out = np.ascontiguousarray(t_out, dtype=float)
-        atol = per_state(atol, nx)
         tstops = np.ascontiguousarray(tstops, dtype=float)
-        # not pre-filled: the C writes every row up to n_done, and only those are used
-        x_out = np.empty((n_out, nx))
-        xd_out = np.empty((n_out, nx))
+        # x, xd (in: initial values, out: the state reached) and atol in one array, the
+        # states and derivatives at t_out in another: each numpy address costs ~1 us (3-4
+        # once the caches are cold), so two instead of five. Outputs not pre-filled: the C
+        # writes every row up to n_done, and only those are used.
+        state = np.empty((3, nx))
+        state[0], state[1], state[2] = x0, xd0, atol if np.ndim(atol) == 0 else per_state(atol, nx)
+        trajectory = np.empty((2, n_out, nx))
         y_out = np.empty((n_out, ny)) if outputs else None
+        s_addr, tr_addr = state.ctypes.data, trajectory.ctypes.data
+        row, block = 8 * nx, 8 * nx * n_out  # bytes (C doubles)
         enc = self.encode(signals)
-        opt = BdfOptions(rtol, atol.ctypes.data_as(_dp), h_init, h_max, h_min, max_order, 0, 0.0, max_steps,
-                         tstops.ctypes.data_as(_dp) if len(tstops) else None, len(tstops), int(skip_init),
-                         float(constraint_tol))
-        stats = BdfStats()
-        n_done = C.c_int(0)
-        msg = C.create_string_buffer(MSG_LEN)
-        cb = PROGRESS_FN(lambda _user, t: progress(t)) if progress else PROGRESS_FN()
-        hooks = Hooks(int(measure_time), 0.0, 0.0, cb, None, float(progress_interval) if progress else 0.0)
-        status = self._simulate(self.descriptor, p.ctypes.data, enc.address, C.byref(opt), t0, x.ctypes.data,
-                                xd.ctypes.data, n_out, t_out.ctypes.data, x_out.ctypes.data, xd_out.ctypes.data,
-                                y_out.ctypes.data if outputs else None, C.byref(n_done), C.byref(stats), msg,
-                                MSG_LEN, C.byref(hooks))
-        st = {name: getattr(stats, name) for name, _ in BdfStats._fields_}
-        return RunOutput(status, msg.value.decode("utf-8", "replace"), n_done.value, x_out, xd_out, y_out, st,
-                         hooks.model_seconds, hooks.total_seconds)
+        frame = getattr(self._frames, "frame", None)
+        if frame is None or frame.busy:
+            frame = _CallFrame()
+            self._frames.frame = frame
+        opt, hooks = frame.opt, frame.hooks
+        opt.rtol, opt.atol, opt.h_init, opt.h_max, opt.h_min = rtol, s_addr + 2 * row, h_init, h_max, h_min
+        opt.max_order, opt.max_steps, opt.skip_init, opt.constraint_tol = max_order, max_steps, int(skip_init), \
+            float(constraint_tol)
+        opt.tstops, opt.n_tstops = (tstops.ctypes.data if len(tstops) else None), len(tstops)
+        cb = PROGRESS_FN(lambda _user, t: progress(t)) if progress else frame.no_progress
+        hooks.measure_time, hooks.progress = int(measure_time), cb
+        hooks.progress_interval = float(progress_interval) if progress else 0.0
+        frame.busy = True
+        try:
+            status = self._simulate(self.descriptor, p.ctypes.data, enc.address, C.addressof(opt), t0,
+                                    s_addr, s_addr + row, n_out, t_out.ctypes.data, tr_addr, tr_addr + block,
+                                    y_out.ctypes.data if outputs else None,
+                                    C.addressof(frame.n_done), C.addressof(frame.stats), C.addressof(frame.msg),
+                                    MSG_LEN, C.addressof(hooks))
+        finally:
+            frame.busy = False
+        stats = frame.stats
+        st = {name: getattr(stats, name) for name in STAT_NAMES}
+        return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory[0],
+                         trajectory[1], y_out, st, hooks.model_seconds, hooks.total_seconds)
