@@ -69,6 +69,10 @@ SWEEP_QUICK = (1e-4, 1e-6, 1e-8, 1e-10)
 REPS_FULL, REPS_QUICK = 7, 3
 #: Repetitions of the headline timing (every method at its equal-accuracy tolerance).
 HEADLINE_REPS_FULL, HEADLINE_REPS_QUICK = 15, 3
+#: Back-to-back headline timing: rounds, and calls per method per round (the first of each
+#: block is a warm-up and not recorded).
+B2B_ROUNDS_FULL, B2B_ROUNDS_QUICK = 5, 2
+B2B_CALLS = 6
 COMPILE_REPS_FULL, COMPILE_REPS_QUICK = 3, 1
 CACHE_HIT_REPS = 20
 #: Calls per timing loop of the Python -> CasADi Function overhead measurement.
@@ -162,6 +166,27 @@ def time_interleaved(runners, points: dict, reps: int) -> None:
                 gc.enable()
     for r in runners:
         points[r.name].c_seconds = list(getattr(r, "c_seconds", []))
+
+
+def time_back_to_back(runners, points: dict, rounds: int, calls: int) -> None:
+    """Each method ``calls`` times in a row, as :mod:`timeit` repeats one statement, the
+    methods' blocks in rotating order over ``rounds`` rounds; the first call of a block
+    finds the caches the method before it left and is not recorded. This is a loop of
+    simulations (a sweep, an optimisation) as a user runs it; :func:`time_interleaved` is a
+    single call after other work, which costs a fast method relatively more (robot3: ~0.2 ms
+    of Python and ~0.1 ms of C more right after a scipy run)."""
+    for k in range(rounds):
+        for r in runners[k % len(runners):] + runners[:k % len(runners)]:
+            for c in range(calls):
+                gc.disable()
+                try:
+                    started = time.perf_counter()
+                    r.run()
+                    elapsed = time.perf_counter() - started
+                finally:
+                    gc.enable()
+                if c:
+                    points[r.name].seconds.append(elapsed)
 
 
 def sweep(runners, rtols, reps, x_ref, q_rows, log) -> tuple[dict, dict]:
@@ -289,17 +314,20 @@ def headline(points) -> tuple[float, dict]:
     return target, chosen
 
 
-def time_headline(runners, chosen: dict, reps: int) -> dict:
+def time_headline(runners, chosen: dict, reps: int, b2b_rounds: int) -> tuple[dict, dict]:
     """Re-time every method at its headline tolerance, all in the same interleaved rounds, so
-    the headline ratios do not mix timings taken minutes apart on a noisy machine."""
+    the headline ratios do not mix timings taken minutes apart on a noisy machine; then
+    again back to back (:func:`time_back_to_back`). Returns both {name: Point}."""
     live = [r for r in runners if chosen[r.name] is not None]
-    fresh = {}
+    fresh, b2b = {}, {}
     for r in live:
         pt = chosen[r.name]
         r.prepare(pt.rtol, ATOL_PER_RTOL * pt.rtol)
         fresh[r.name] = Point(pt.rtol, pt.error, counts=pt.counts)
+        b2b[r.name] = Point(pt.rtol, pt.error, counts=pt.counts)
     time_interleaved(live, fresh, reps)
-    return {name: fresh.get(name) for name in chosen}
+    time_back_to_back(live, b2b, b2b_rounds, B2B_CALLS)
+    return {name: fresh.get(name) for name in chosen}, {name: b2b.get(name) for name in chosen}
 
 
 # -- report -------------------------------------------------------------------------------
@@ -337,8 +365,8 @@ def machine() -> dict:
             "numpy": np.__version__, "emdyn": emdyn_source()}
 
 
-def render(args, points, chosen, prepare, ref_diff, comp, share, overhead, peer_build, reps, headline_reps,
-           n_outputs) -> str:
+def render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead, peer_build, reps, headline_reps,
+           b2b_rounds, n_outputs) -> str:
     target, _ = headline(points)
     emdyn_pt = chosen[EMDYN]
     m = machine()
@@ -366,47 +394,60 @@ def render(args, points, chosen, prepare, ref_diff, comp, share, overhead, peer_
            "timed separately below, not in these times)", "",
            f"### Headline: equal accuracy (error ≤ emdyn's at rtol {RTOL_HEADLINE:g}: {target:.2e} rad)", "",
            "Each peer at the loosest swept rtol that reaches emdyn's error, all methods re-timed together "
-           f"({headline_reps} interleaved rounds, after the sweep).", "",
-           "| method | rtol | error [rad] | time [ms] | time / emdyn | spread | steps | f evals | Jacobian evals |",
-           "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+           f"after the sweep, twice: **interleaved**, {headline_reps} rounds of one call per method (each call "
+           "finds the caches the method before it left), and **back to back**, "
+           f"{b2b_rounds} rounds of {B2B_CALLS} calls in a row per method, the first of each block not "
+           "recorded (as `timeit` repeats a statement, and as a sweep or an optimisation calls a simulator).", "",
+           "| method | rtol | error [rad] | interleaved [ms] | / emdyn | spread | back to back [ms] | / emdyn "
+           "| spread | steps | f evals | Jacobian evals |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    emdyn_b2b = b2b[EMDYN]
     for name, pt in chosen.items():
         if pt is None:
-            out.append(f"| {name} | never reached in the sweep | | | | | | | |")
+            out.append(f"| {name} | never reached in the sweep | | | | | | | | | | |")
             continue
-        c = pt.counts
+        c, pb = pt.counts, b2b[name]
         out.append(f"| {name} | {pt.rtol:.3g} | {pt.error:.2e} | {_ms(pt.median)} | "
-                   f"{pt.median / emdyn_pt.median:.1f}x | {pt.spread:.0%} | {c['steps']} | {c['f_evals']} | "
+                   f"{pt.median / emdyn_pt.median:.1f}x | {pt.spread:.0%} | {_ms(pb.median)} | "
+                   f"{pb.median / emdyn_b2b.median:.1f}x | {pb.spread:.0%} | {c['steps']} | {c['f_evals']} | "
                    f"{c['jac_evals']} |")
     out += ["", "f evals: residual (emdyn, IDAS) or right-hand side (CVODES, scipy) evaluations; Jacobian evals: "
             "emdyn's Newton-matrix evaluations, SUNDIALS' Jacobian calls, scipy's `njev`. Steps of the peers are "
             "summed over the three segments.", ""]
-    out += render_targets(points, chosen, comp, share)
+    out += render_targets(points, chosen, b2b, comp, share)
     out += render_emdyn_details(comp, share, emdyn_pt, overhead, prepare, peer_build)
     out += render_sweep(points)
     out.append(SECTION_END)
     return "\n".join(out) + "\n"
 
 
-def render_targets(points, chosen, comp, share) -> list:
+def render_targets(points, chosen, b2b, comp, share) -> list:
     emdyn_t = chosen[EMDYN].median
     sundials = {n: p for n, p in chosen.items() if n.startswith(("IDAS", "CVODES")) and p is not None}
     fastest = min(sundials, key=lambda n: sundials[n].median) if sundials else None
     bdf = chosen.get(SCIPY_BDF)
+    emdyn_b2b = b2b[EMDYN].median
 
     def row(what, measured, met):
         return f"| {what} | {measured} | {'yes' if met else '**no**'} |"
 
     out = ["### Targets of the issue", "", "| target | measured | met |", "|---|---|---|"]
     if fastest:
+        # met only if met both ways; the fastest peer of each timing
         ratio = sundials[fastest].median / emdyn_t
+        fastest_b2b = min(sundials, key=lambda n: b2b[n].median)
+        ratio_b2b = b2b[fastest_b2b].median / emdyn_b2b
         out.append(row(f"≥ {TARGET_SUNDIALS_SPEEDUP:g}x faster than the fastest SUNDIALS variant",
-                       f"{ratio:.1f}x ({fastest})", ratio >= TARGET_SUNDIALS_SPEEDUP))
+                       f"{ratio:.1f}x interleaved ({fastest}); {ratio_b2b:.1f}x back to back ({fastest_b2b})",
+                       min(ratio, ratio_b2b) >= TARGET_SUNDIALS_SPEEDUP))
     else:
         out.append("| ≥ 5x faster than the fastest SUNDIALS variant | no SUNDIALS variant reached the error | - |")
     if bdf is not None:
         ratio = bdf.median / emdyn_t
-        out.append(row(f"≥ {TARGET_SCIPY_BDF_SPEEDUP:g}x faster than scipy BDF", f"{ratio:.0f}x",
-                       ratio >= TARGET_SCIPY_BDF_SPEEDUP))
+        ratio_b2b = b2b[SCIPY_BDF].median / emdyn_b2b
+        out.append(row(f"≥ {TARGET_SCIPY_BDF_SPEEDUP:g}x faster than scipy BDF",
+                       f"{ratio:.0f}x interleaved; {ratio_b2b:.0f}x back to back",
+                       min(ratio, ratio_b2b) >= TARGET_SCIPY_BDF_SPEEDUP))
     else:
         out.append("| ≥ 100x faster than scipy BDF | scipy BDF never reached the error | - |")
     out.append(row(f"≥ {TARGET_MODEL_SHARE:.0%} of run time inside generated code",
@@ -522,12 +563,13 @@ def main(argv=None) -> int:
         points, prepare = sweep(runners, rtols, reps, x_ref, q_rows, log)
         log("headline ...")
         headline_reps = HEADLINE_REPS_QUICK if args.quick else HEADLINE_REPS_FULL
-        chosen = time_headline(runners, headline(points)[1], headline_reps)
+        b2b_rounds = B2B_ROUNDS_QUICK if args.quick else B2B_ROUNDS_FULL
+        chosen, b2b = time_headline(runners, headline(points)[1], headline_reps, b2b_rounds)
         log("model share, call overhead ...")
         share = model_share(sim, problem, max(reps, 5))
         overhead = call_overhead(functions, forms, problem)
-    section = render(args, points, chosen, prepare, ref_diff, comp, share, overhead,
-                     {"forms": forms.build_seconds, "scipy_lib": lib_seconds}, reps, headline_reps,
+    section = render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead,
+                     {"forms": forms.build_seconds, "scipy_lib": lib_seconds}, reps, headline_reps, b2b_rounds,
                      len(model.output_names))
     if args.no_write:
         print(section)
