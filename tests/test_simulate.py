@@ -242,6 +242,50 @@ def test_lazy_and_eager_outputs_agree_on_a_loop_model(compiled):
         assert np.max(np.abs(res[name] - res.x[:, column])) < 1e-3 * scale
 
 
+def test_reused_call_structs_survive_threads_and_reentry(compiled):
+    """The binding refills one set of ctypes structs per thread (binding._CallFrame).
+    Runs in other threads, and a run started from inside another run's progress
+    callback, must leave every run's options alone: the same numbers as alone."""
+    import threading
+
+    sim = compiled("robot3")
+    tight = sim.simulate(1.0, dt=0.05, rtol=1e-9, atol=1e-11)
+    loose = sim.simulate(1.0, dt=0.05, rtol=1e-4, atol=1e-6)
+    assert tight.solver.stats["steps"] > loose.solver.stats["steps"]
+
+    got = {}
+
+    def worker(key, rtol, atol):
+        for _ in range(5):
+            got[key] = sim.simulate(1.0, dt=0.05, rtol=rtol, atol=atol)
+
+    threads = [threading.Thread(target=worker, args=(k, r, a))
+               for k, r, a in (("tight", 1e-9, 1e-11), ("loose", 1e-4, 1e-6))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    np.testing.assert_array_equal(got["tight"].x, tight.x)
+    np.testing.assert_array_equal(got["loose"].x, loose.x)
+    assert got["tight"].solver.stats == tight.solver.stats
+
+    model, inner = sim.model, []
+
+    def progress(t):  # a loose run inside the tight run, on the same thread
+        if not inner:
+            inner.append(sim.simulate(1.0, dt=0.05, rtol=1e-4, atol=1e-6, max_steps=5000))
+
+    outer = sim._lib.run(p=model.parameter_vector(None), signals=sim._signals(None), t0=0.0,
+                         x0=model.default_x0(), xd0=np.zeros(len(model.states)), t_out=tight.t, rtol=1e-9,
+                         atol=1e-11, tstops=[], ny=len(model.output_names), outputs=False,
+                         progress=progress, progress_interval=0.1,
+                         max_steps=4 * tight.solver.stats["steps"])  # fails, not hangs, if options are lost
+    assert inner and outer.status == 0
+    np.testing.assert_array_equal(outer.x, tight.x)
+    assert outer.stats == tight.solver.stats
+    np.testing.assert_array_equal(inner[0].x, loose.x)
+
+
 def test_bad_arguments_are_clear(compiled):
     sim = compiled("robot3")
     with pytest.raises(ValueError, match="`t_end` must be > 0"):
