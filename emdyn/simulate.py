@@ -76,21 +76,50 @@ class Simulator:
         self._x0_nominal = model.default_x0()
         self._xd0_guess = np.zeros_like(self._x0_nominal)
         self._tstops_last = (None, None, ())  # (signals, end time, breakpoints)
+        self._stderr_last = (None, False)  # (sys.stderr, its isatty())
+        self._t_eval_last = (None, None)  # (t_eval, its flat view)
         self._input_names = tuple(i.name for i in model.inputs)
         self._nominal_signals = tuple(i.signal for i in model.inputs)
         self._names = (model.state_names, model.output_names, model.output_units,
                        tuple(m.joint for m in model.spec.motors))
 
     def _breakpoints(self, signals, t_end: float) -> tuple:
-        """Sorted input breakpoints in (0, t_end): the integrator restarts there."""
+        """Sorted input breakpoints in (0, t_end) [s], a read-only array: the integrator
+        restarts there."""
         last_signals, last_end, last = self._tstops_last
-        if last_end == t_end and last_signals is not None and len(last_signals) == len(signals) and all(
-                a is b for a, b in zip(last_signals, signals)):
+        if last_end == t_end and (last_signals is signals or (
+                last_signals is not None and len(last_signals) == len(signals) and all(
+                    a is b for a, b in zip(last_signals, signals)))):
             return last
-        tstops = tuple(sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, t_end))
-                               if 0.0 < b < t_end}))
+        tstops = np.array(sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, t_end))
+                                  if 0.0 < b < t_end}), dtype=float)
+        tstops.flags.writeable = False  # shared by the runs with these signals
         self._tstops_last = (tuple(signals), t_end, tstops)
         return tstops
+
+    def _output_times(self, t_eval) -> np.ndarray:
+        """``t_eval`` as a flat array of doubles [s]; a flat float array is used as it is and
+        remembered (its values are read by the C on every call, so changes made in place
+        still count). Anything else (a list, another dtype or shape) is converted afresh."""
+        last_in, last_out = self._t_eval_last
+        if t_eval is last_in:
+            return last_out
+        t_out = np.asarray(t_eval, dtype=float)
+        if t_out.ndim != 1:
+            t_out = t_out.ravel()
+        if t_out is t_eval:  # no copy: cannot go stale
+            self._t_eval_last = (t_eval, t_out)
+        return t_out
+
+    def _stderr_is_terminal(self) -> bool:
+        """Whether ``sys.stderr`` is a terminal, asked once per stream object (a system call,
+        ~18 us once the caches are cold)."""
+        stream, answer = self._stderr_last
+        if stream is not sys.stderr:
+            stream = sys.stderr
+            answer = bool(stream.isatty())
+            self._stderr_last = (stream, answer)
+        return answer
 
     def _signals(self, inputs):
         if not inputs:
@@ -151,7 +180,7 @@ class Simulator:
         if not t_end > 0:
             raise ValueError(f"`t_end` must be > 0, got {t_end!r}")
         if t_eval is not None:
-            t_out = np.asarray(t_eval, dtype=float).ravel()
+            t_out = self._output_times(t_eval)
         elif dt is not None:
             if not dt > 0:
                 raise ValueError(f"`dt` must be > 0, got {dt!r}")
@@ -170,10 +199,15 @@ class Simulator:
         state_names, output_names, output_units, driven_joints = self._names
         if x0v.shape != self._x0_nominal.shape:
             raise ValueError(f"`x0` must have {len(state_names)} entries {state_names}, got {x0v.shape}")
-        atol_v = per_state(atol, len(x0v))
+        nx = len(x0v)
+        if isinstance(atol, (float, int)):  # the usual case, kept a number (the C block takes it)
+            atol_v, atol_info = float(atol), (float(atol),) * nx
+        else:
+            atol_v = per_state(atol, nx)
+            atol_info = tuple(atol_v.tolist())
         t_last = float(t_out[-1])
         tstops = self._breakpoints(signals, t_last)
-        show = sys.stderr.isatty() if progress is None else progress
+        show = self._stderr_is_terminal() if progress is None else progress
         reporter = _Progress(t_last) if show else None
         ny = len(output_names)
         run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
@@ -185,10 +219,11 @@ class Simulator:
         if reporter:
             reporter.done()
         n = run.n_done
-        info = SolverInfo(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
-                          run.message, float(rtol), tuple(atol_v.tolist()),
-                          run.stats, run.model_seconds, run.total_seconds)
-        t_done, x_done, xd_done = t_out[:n], run.x[:n], run.xd[:n]
+        info = SolverInfo.of_run(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
+                                 run.message, float(rtol), atol_info, run.stats, run.model_seconds,
+                                 run.total_seconds)
+        trajectory = run.trajectory
+        t_done, x_done, xd_done = t_out[:n], trajectory[0, :n], trajectory[1, :n]
         lib = self._lib
 
         def outputs():  # on the first read of an output (Result.y)

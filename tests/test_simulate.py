@@ -296,3 +296,76 @@ def test_bad_arguments_are_clear(compiled):
         sim.simulate(1.0, params={"motors.m1.gearr": 1.0})
     with pytest.raises(ValueError, match="`x0` must have 9 entries"):
         sim.simulate(1.0, x0=[0.0])
+
+
+def test_packed_struct_layouts_match_the_ctypes_mirrors():
+    """The binding fills BdfOptions and Hooks with one struct.pack_into each and reads
+    BdfStats with one unpack (binding._OPTIONS_LAYOUT...): a field out of order would hand
+    the C wrong options without any error, so every field is written one way and read
+    back the other."""
+    import ctypes as C
+
+    from emdyn.runtime import binding as B
+
+    for layout, mirror in ((B._OPTIONS_LAYOUT, B.BdfOptions), (B._STATS_LAYOUT, B.BdfStats),
+                           (B._HOOKS_LAYOUT, B.Hooks)):
+        assert layout.size == C.sizeof(mirror), mirror.__name__
+        # distinct values per field, of the field's type (pointers as addresses)
+        values = []
+        for k, (_, ctype) in enumerate(mirror._fields_):
+            is_float = ctype is C.c_double
+            values.append(1.5 + k if is_float else 1000 + k)
+        struct_ = mirror()
+        layout.pack_into(struct_, 0, *values)
+        for (name, ctype), value in zip(mirror._fields_, values):
+            got = getattr(struct_, name)
+            if ctype is B.PROGRESS_FN:  # a function pointer reads back as a callable
+                got = C.cast(got, C.c_void_p).value
+            assert got == value, (mirror.__name__, name, got, value)
+        assert layout.unpack_from(struct_) == tuple(values), mirror.__name__
+
+
+def test_arrays_changed_in_place_between_runs_are_read_again(compiled):
+    """The binding keeps the address of a t_eval (and of the nominal parameters) while the
+    same array object comes again; the values must still be read on every run."""
+    sim = compiled("robot3")
+    t = np.linspace(0.0, 1.0, 11)
+    first = sim.simulate(1.0, t_eval=t)
+    t[:] = np.linspace(0.0, 0.5, 11)  # the same object, other times
+    again = sim.simulate(1.0, t_eval=t)
+    fresh = sim.simulate(1.0, t_eval=t.copy())
+    np.testing.assert_array_equal(again.t, fresh.t)
+    np.testing.assert_array_equal(again.x, fresh.x)
+    assert not np.array_equal(again.x, first.x)
+    # a list is converted each time, never remembered
+    listed = sim.simulate(1.0, t_eval=list(t))
+    np.testing.assert_array_equal(listed.x, fresh.x)
+
+
+def test_solver_info_of_run_is_the_constructed_object():
+    from dataclasses import FrozenInstanceError
+
+    from emdyn.result import SolverInfo
+
+    args = ("BDF_SUCCESS", "", 1e-6, (1e-8, 1e-8), {"steps": 3}, 0.25, 0.5)
+    fast, made = SolverInfo.of_run(*args), SolverInfo(*args)
+    assert fast == made and repr(fast) == repr(made)
+    with pytest.raises(FrozenInstanceError):
+        fast.rtol = 1.0
+
+
+def test_step_options_reach_the_integrator(compiled):
+    """Each option of simulate() lands in its own field of the C options (packed in one
+    call by the binding): its effect shows in the counters."""
+    sim = compiled("robot3")
+    free = sim.simulate(1.0, dt=0.1)
+    capped = sim.simulate(1.0, dt=0.1, max_step=1e-3)
+    assert capped.solver.stats["h_last"] <= 1e-3 < free.solver.stats["h_last"]
+    assert capped.solver.stats["steps"] >= 1000 > free.solver.stats["steps"]
+    assert free.solver.stats["order_last"] > 2
+    assert sim.simulate(1.0, dt=0.1, max_order=2).solver.stats["order_last"] <= 2
+    with pytest.raises(emdyn.SimulationError, match="BDF_TOO_MUCH_WORK") as failed:
+        sim.simulate(1.0, dt=0.1, max_steps=25)
+    assert failed.value.result.solver.stats["steps"] == 25
+    with pytest.raises(emdyn.SimulationError, match="BDF_STEP_TOO_SMALL|BDF_ERR_TEST_FAILURE"):
+        sim.simulate(1.0, dt=0.1, min_step=0.05, first_step=0.05)

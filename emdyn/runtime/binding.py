@@ -10,6 +10,7 @@ checks them against the compiled library's ``sizeof``.
 from __future__ import annotations
 
 import ctypes as C
+import struct
 import threading
 from typing import NamedTuple
 
@@ -87,24 +88,51 @@ class EncodedSignals:
 STAT_NAMES = tuple(name for name, _ in BdfStats._fields_)
 
 
-class _CallFrame:
-    """The ctypes objects of one :meth:`Library.run`, made once per thread and refilled.
+#: The byte layouts of BdfOptions, BdfStats and Hooks for :mod:`struct` (native alignment;
+#: ``0l`` pads BdfStats to its C size). One ``pack_into`` fills a struct with a single C call:
+#: measured on robot3 right after a scipy BDF run had evicted the caches, setting the 13
+#: option and 3 hook fields one by one took ~35 us, the two packs ~10 us.
+_OPTIONS_LAYOUT = struct.Struct("@dPdddiidlPiid")
+_STATS_LAYOUT = struct.Struct("@llllllllddi0l")
+_HOOKS_LAYOUT = struct.Struct("@iddPPd")
 
-    Measured on robot3 right after a scipy BDF run had evicted the caches: creating the
-    option, statistics and hook structs took ~90 us of the ~250 us Python side of a
-    0.6 ms simulation (~10 us warm); refilling them takes ~45 us (~5 us warm).
+
+def address(arr: np.ndarray) -> int:
+    """The data address of a C-contiguous array (0 for an empty one).
+
+    Through the buffer protocol when the array is writable: ``ndarray.ctypes.data`` costs
+    ~37 us and ``__array_interface__`` ~27 us once other work has evicted the caches,
+    ``ctypes.c_char.from_buffer`` about a third of that.
+    """
+    try:
+        return C.addressof(C.c_char.from_buffer(arr))
+    except TypeError:  # read-only
+        return arr.__array_interface__["data"][0]
+    except ValueError:  # empty: no data to point at
+        return 0
+
+
+class _CallFrame:
+    """The C structs of one :meth:`Library.run`, made once per thread and refilled.
+
+    Holds the option, statistics and hook structs, the (3, nx) block of initial state,
+    derivative guess and absolute tolerances, and their addresses. A progress callback that
+    simulates again gets a frame of its own (``busy``).
     """
 
-    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "no_progress", "busy")
+    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "busy", "state", "addr", "progress")
 
-    def __init__(self):
+    def __init__(self, nx: int):
         self.opt = BdfOptions()
         self.stats = BdfStats()
         self.n_done = C.c_int(0)
         self.msg = C.create_string_buffer(MSG_LEN)
-        self.no_progress = PROGRESS_FN()  # a NULL function pointer
-        self.hooks = Hooks(0, 0.0, 0.0, self.no_progress, None, 0.0)
-        self.busy = False  # a progress callback that simulates again gets a frame of its own
+        self.hooks = Hooks()
+        self.busy = False
+        self.state = np.zeros((3, nx))  # x0 (the C writes the state reached), xd0, atol
+        self.progress = None  # the running C callback, kept alive during the call
+        self.addr = tuple(C.addressof(o) for o in (self.opt, self.stats, self.n_done, self.msg, self.hooks)) + (
+            address(self.state),)
 
 
 class RunOutput(NamedTuple):
@@ -113,12 +141,21 @@ class RunOutput(NamedTuple):
     status: int
     message: str
     n_done: int
-    x: np.ndarray
-    xd: np.ndarray
+    trajectory: np.ndarray  # (2, n_out, nx): the states, then their derivatives, at t_out
     y: np.ndarray | None  # None when the run was asked for no outputs
     stats: dict
     model_seconds: float
     total_seconds: float
+
+    @property
+    def x(self) -> np.ndarray:
+        """The states at t_out, (n_out, nx); rows past ``n_done`` are not written."""
+        return self.trajectory[0]
+
+    @property
+    def xd(self) -> np.ndarray:
+        """Their time derivatives, (n_out, nx)."""
+        return self.trajectory[1]
 
 
 class Library:
@@ -143,6 +180,7 @@ class Library:
                        C.c_void_p, C.c_void_p, C.c_int, C.c_void_p]
         self._simulate = fn
         self._frames = threading.local()
+        self._known = {}  # see _contiguous
         fn = self.lib.emdyn_outputs
         fn.restype = C.c_int
         fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_int, C.c_void_p,
@@ -190,49 +228,73 @@ class Library:
             raise RuntimeError(f"emdyn runtime ABI mismatch in {self.path}: C sizes {tuple(sizes)}, "
                                f"Python mirrors {mine}; rebuild with rebuild='always'")
 
+    def _contiguous(self, key: str, values) -> tuple:
+        """``values`` as contiguous doubles and the data address: ``(array, address)``.
+
+        The answer for ``key`` is kept while the same array object comes again (the nominal
+        parameters, a ``t_eval`` reused over a sweep), which skips numpy altogether; the C
+        reads the data on every call, so changes made in place still count. Anything that
+        needs a copy (a list, another dtype) is converted afresh each call.
+        """
+        last = self._known.get(key)
+        if last is not None and last[0] is values:
+            return last
+        arr = np.ascontiguousarray(values, dtype=float)
+        known = (arr, address(arr))
+        if arr is values:
+            self._known[key] = known
+        return known
+
+    def _frame(self, nx: int) -> _CallFrame:
+        """This thread's call frame, or a new one inside a progress callback of a run."""
+        frame = getattr(self._frames, "frame", None)
+        if frame is None or frame.busy or frame.state.shape[1] != nx:
+            frame = _CallFrame(nx)
+            self._frames.frame = frame
+        return frame
+
     def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
             max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, ny, outputs=True,
             measure_time=False, progress=None, progress_interval=0.0) -> RunOutput:
         """Integrate once in C; see simulate.h for the meaning of every argument.
-        ``outputs=False`` skips the output functions (``RunOutput.y`` is None)."""
-        nx = len(x0)
-        n_out = len(t_out)
-        p = np.ascontiguousarray(p, dtype=float)
-        t_out = np.ascontiguousarray(t_out, dtype=float)
-        tstops = np.ascontiguousarray(tstops, dtype=float)
-        # x, xd (in: initial values, out: the state reached) and atol in one array, the
-        # states and derivatives at t_out in another: each numpy address costs ~1 us (3-4
-        # once the caches are cold), so two instead of five. Outputs not pre-filled: the C
-        # writes every row up to n_done, and only those are used.
-        state = np.empty((3, nx))
-        state[0], state[1], state[2] = x0, xd0, atol if np.ndim(atol) == 0 else per_state(atol, nx)
+        ``outputs=False`` skips the output functions (``RunOutput.y`` is None).
+
+        Every line here runs once per simulation, and once the caches are cold (another
+        method ran in between) each numpy or ctypes call in it costs microseconds: so the
+        structs are packed in one call each and addresses are taken as few times as
+        possible (see ``_CallFrame``, ``address``, ``_contiguous``).
+        """
+        nx, n_out = len(x0), len(t_out)
+        p, p_addr = self._contiguous("p", p)
+        t_out, t_addr = self._contiguous("t_out", t_out)
+        tstops, ts_addr = self._contiguous("tstops", tstops)
+        frame = self._frame(nx)
+        state = frame.state  # x, xd (in: initial values, out: the state reached), atol
+        state[0], state[1], state[2] = x0, xd0, atol
+        # the states and derivatives at t_out, in one block; not pre-filled: the C writes
+        # every row up to n_done, and only those are used
         trajectory = np.empty((2, n_out, nx))
+        tr_addr = address(trajectory)
         y_out = np.empty((n_out, ny)) if outputs else None
-        s_addr, tr_addr = state.ctypes.data, trajectory.ctypes.data
-        row, block = 8 * nx, 8 * nx * n_out  # bytes (C doubles)
+        opt_addr, stats_addr, nd_addr, msg_addr, hooks_addr, s_addr = frame.addr
+        row = 8 * nx  # bytes (C doubles)
+        _OPTIONS_LAYOUT.pack_into(frame.opt, 0, rtol, s_addr + 2 * row, h_init, h_max, h_min, max_order, 0, 0.0,
+                                  max_steps, ts_addr, len(tstops), int(skip_init), constraint_tol)
+        if progress:
+            frame.progress = PROGRESS_FN(lambda _user, t: progress(t))
+            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0,
+                                    C.cast(frame.progress, C.c_void_p).value, 0, progress_interval)
+        else:
+            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0)
         enc = self.encode(signals)
-        frame = getattr(self._frames, "frame", None)
-        if frame is None or frame.busy:
-            frame = _CallFrame()
-            self._frames.frame = frame
-        opt, hooks = frame.opt, frame.hooks
-        opt.rtol, opt.atol, opt.h_init, opt.h_max, opt.h_min = rtol, s_addr + 2 * row, h_init, h_max, h_min
-        opt.max_order, opt.max_steps, opt.skip_init, opt.constraint_tol = max_order, max_steps, int(skip_init), \
-            float(constraint_tol)
-        opt.tstops, opt.n_tstops = (tstops.ctypes.data if len(tstops) else None), len(tstops)
-        cb = PROGRESS_FN(lambda _user, t: progress(t)) if progress else frame.no_progress
-        hooks.measure_time, hooks.progress = int(measure_time), cb
-        hooks.progress_interval = float(progress_interval) if progress else 0.0
         frame.busy = True
         try:
-            status = self._simulate(self.descriptor, p.ctypes.data, enc.address, C.addressof(opt), t0,
-                                    s_addr, s_addr + row, n_out, t_out.ctypes.data, tr_addr, tr_addr + block,
-                                    y_out.ctypes.data if outputs else None,
-                                    C.addressof(frame.n_done), C.addressof(frame.stats), C.addressof(frame.msg),
-                                    MSG_LEN, C.addressof(hooks))
+            status = self._simulate(self.descriptor, p_addr, enc.address, opt_addr, t0, s_addr, s_addr + row, n_out,
+                                    t_addr, tr_addr, tr_addr + n_out * row, address(y_out) if outputs else None,
+                                    nd_addr, stats_addr, msg_addr, MSG_LEN, hooks_addr)
         finally:
             frame.busy = False
-        stats = frame.stats
-        st = {name: getattr(stats, name) for name in STAT_NAMES}
-        return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory[0],
-                         trajectory[1], y_out, st, hooks.model_seconds, hooks.total_seconds)
+            frame.progress = None
+        _, model_seconds, total_seconds, _, _, _ = _HOOKS_LAYOUT.unpack_from(frame.hooks)
+        return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory, y_out,
+                         dict(zip(STAT_NAMES, _STATS_LAYOUT.unpack_from(frame.stats))), model_seconds, total_seconds)
