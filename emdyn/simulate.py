@@ -21,7 +21,7 @@ import numpy as np
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
 from emdyn.result import Result, SolverInfo
-from emdyn.runtime.binding import STATUS_NAMES, Library, per_state
+from emdyn.runtime.binding import STATUS_NAMES, Library, PinnedArray, per_state, pinned
 
 DEFAULT_RTOL = 1e-6
 #: Absolute tolerance [SI unit of each state: rad, m, rad/s, m/s, A].
@@ -33,6 +33,9 @@ DEFAULT_CONSTRAINT_TOL = 1e-11
 #: A terminal progress line appears only for runs longer than this [s of wall time].
 PROGRESS_AFTER = 1.0
 PROGRESS_STEPS = 100
+#: Output times may pass t_end by this much relative (round-off of times computed as
+#: sums, e.g. an optimiser's grid): the run then ends at the last output time.
+T_EVAL_SLACK = 1e-12
 
 
 def as_signal(value) -> sig.Signal:
@@ -70,50 +73,42 @@ class Simulator:
         self.build = build
         self.runtime = runtime
         self._lib = Library(runtime.path, build.path, generated.descriptor)
-        # per-call constants of the nominal case (read-only arrays, never handed out) and of
+        # per-call constants of the nominal case (private arrays, never handed out) and of
         # the model: each line of Python costs ~3 us once another method has evicted the caches
-        self._p_nominal = model.parameter_vector(None)
+        self._p_nominal = pinned(model.parameter_vector(None))
         self._x0_nominal = model.default_x0()
         self._xd0_guess = np.zeros_like(self._x0_nominal)
         self._tstops_last = (None, None, ())  # (signals, end time, breakpoints)
         self._stderr_last = (None, False)  # (sys.stderr, its isatty())
-        self._t_eval_last = (None, None)  # (t_eval, its flat view)
         self._input_names = tuple(i.name for i in model.inputs)
         self._nominal_signals = tuple(i.signal for i in model.inputs)
         self._names = (model.state_names, model.output_names, model.output_units,
                        tuple(m.joint for m in model.spec.motors))
 
-    def _breakpoints(self, signals, t_end: float) -> tuple:
-        """Sorted input breakpoints in (0, t_end) [s], a read-only array: the integrator
-        restarts there."""
+    def _breakpoints(self, signals, t_end: float) -> PinnedArray:
+        """Sorted input breakpoints in (0, t_end) [s]: the integrator restarts there."""
         last_signals, last_end, last = self._tstops_last
         if last_end == t_end and (last_signals is signals or (
                 last_signals is not None and len(last_signals) == len(signals) and all(
                     a is b for a, b in zip(last_signals, signals)))):
             return last
-        tstops = np.array(sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, t_end))
-                                  if 0.0 < b < t_end}), dtype=float)
-        tstops.flags.writeable = False  # shared by the runs with these signals
+        tstops = pinned(sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, t_end))
+                                if 0.0 < b < t_end}))  # shared by the runs with these signals
         self._tstops_last = (tuple(signals), t_end, tstops)
         return tstops
 
-    def _output_times(self, t_eval) -> np.ndarray:
-        """``t_eval`` as a flat array of doubles [s]; a flat float array is used as it is and
-        remembered (its values are read by the C on every call, so changes made in place
-        still count). Anything else (a list, another dtype or shape) is converted afresh."""
-        last_in, last_out = self._t_eval_last
-        if t_eval is last_in:
-            return last_out
-        t_out = np.asarray(t_eval, dtype=float)
-        if t_out.ndim != 1:
-            t_out = t_out.ravel()
-        if t_out is t_eval:  # no copy: cannot go stale
-            self._t_eval_last = (t_eval, t_out)
-        return t_out
+    @staticmethod
+    def _output_times(t_eval) -> np.ndarray:
+        """``t_eval`` as a flat array of doubles [s], always a copy: ``Result.t`` must not
+        change when the caller reuses the array."""
+        t_out = np.array(t_eval, dtype=float)
+        return t_out if t_out.ndim == 1 else t_out.ravel()
 
     def _stderr_is_terminal(self) -> bool:
         """Whether ``sys.stderr`` is a terminal, asked once per stream object (a system call,
-        ~18 us once the caches are cold)."""
+        ~18 us once the caches are cold). A file descriptor redirected under the same stream
+        object (``os.dup2``) keeps the first answer: at worst a progress line goes to a file,
+        and only for runs longer than PROGRESS_AFTER."""
         stream, answer = self._stderr_last
         if stream is not sys.stderr:
             stream = sys.stderr
@@ -205,7 +200,12 @@ class Simulator:
         else:
             atol_v = per_state(atol, nx)
             atol_info = tuple(atol_v.tolist())
+        if not len(t_out):
+            raise ValueError("`t_eval` is empty; give at least one output time in [0, t_end]")
         t_last = float(t_out[-1])
+        if t_last > t_end + T_EVAL_SLACK * max(1.0, abs(t_end)):  # else the C would run on past t_end
+            raise ValueError(f"`t_eval` runs to {t_last!r} s, past `t_end` = {t_end!r} s; output times must "
+                             f"lie in [0, t_end]")
         tstops = self._breakpoints(signals, t_last)
         show = self._stderr_is_terminal() if progress is None else progress
         reporter = _Progress(t_last) if show else None

@@ -296,6 +296,10 @@ def test_bad_arguments_are_clear(compiled):
         sim.simulate(1.0, params={"motors.m1.gearr": 1.0})
     with pytest.raises(ValueError, match="`x0` must have 9 entries"):
         sim.simulate(1.0, x0=[0.0])
+    with pytest.raises(ValueError, match=r"`t_eval` runs to 2.0 s, past `t_end` = 1.0 s"):
+        sim.simulate(1.0, t_eval=np.linspace(0.0, 2.0, 5))
+    with pytest.raises(ValueError, match="`t_eval` is empty"):
+        sim.simulate(1.0, t_eval=[])
 
 
 def test_packed_struct_layouts_match_the_ctypes_mirrors():
@@ -326,10 +330,10 @@ def test_packed_struct_layouts_match_the_ctypes_mirrors():
 
 
 def test_arrays_changed_in_place_between_runs_are_read_again(compiled):
-    """The binding keeps the address of a t_eval (and of the nominal parameters) while the
-    same array object comes again; the values must still be read on every run."""
+    """No address of a user's array outlives a call: values changed in place, and data
+    moved by ``resize`` (which needs no other reference to the array), are read afresh."""
     sim = compiled("robot3")
-    t = np.linspace(0.0, 1.0, 11)
+    t = np.linspace(0.0, 1.0, 11).copy()  # owns its data (resize below)
     first = sim.simulate(1.0, t_eval=t)
     t[:] = np.linspace(0.0, 0.5, 11)  # the same object, other times
     again = sim.simulate(1.0, t_eval=t)
@@ -337,9 +341,30 @@ def test_arrays_changed_in_place_between_runs_are_read_again(compiled):
     np.testing.assert_array_equal(again.t, fresh.t)
     np.testing.assert_array_equal(again.x, fresh.x)
     assert not np.array_equal(again.x, first.x)
-    # a list is converted each time, never remembered
+    del first, again, fresh
+    t.resize(4_000_000, refcheck=False)  # the data moves; the old block is freed
+    t.resize(11, refcheck=False)
+    t[:] = np.linspace(0.0, 0.25, 11)
+    moved = sim.simulate(1.0, t_eval=t)
+    np.testing.assert_array_equal(moved.x, sim.simulate(1.0, t_eval=t.copy()).x)
+    # a list is converted each time
     listed = sim.simulate(1.0, t_eval=list(t))
-    np.testing.assert_array_equal(listed.x, fresh.x)
+    np.testing.assert_array_equal(listed.x, moved.x)
+
+
+def test_arrays_whose_dtype_or_shape_changed_in_place_are_converted_again(compiled):
+    """numpy allows ``a.dtype = ...`` and ``a.shape = ...`` on the same object."""
+    sim = compiled("robot3")
+    t = np.linspace(0.0, 1.0, 12)
+    base = sim.simulate(1.0, t_eval=t)
+    t.shape = (3, 4)  # the same times, as a 2-D array: flattened
+    np.testing.assert_array_equal(sim.simulate(1.0, t_eval=t).x, base.x)
+    t.shape = (12,)
+    t.dtype = np.int64  # the bits of the doubles as integers: converted, then out of range
+    with pytest.raises(ValueError, match="past `t_end`"):
+        sim.simulate(1.0, t_eval=t)
+    as_float32 = np.linspace(0.0, 1.0, 12).astype(np.float32)
+    np.testing.assert_allclose(sim.simulate(1.0, t_eval=as_float32).t, as_float32.astype(float))
 
 
 def test_solver_info_of_run_is_the_constructed_object():
@@ -369,3 +394,41 @@ def test_step_options_reach_the_integrator(compiled):
     assert failed.value.result.solver.stats["steps"] == 25
     with pytest.raises(emdyn.SimulationError, match="BDF_STEP_TOO_SMALL|BDF_ERR_TEST_FAILURE"):
         sim.simulate(1.0, dt=0.1, min_step=0.05, first_step=0.05)
+
+
+def test_arrays_whose_dtype_or_shape_changed_in_place_are_converted_again(compiled):
+    """numpy allows ``a.dtype = ...`` and ``a.shape = ...`` on the same object: the
+    remembered address and view must not survive that."""
+    sim = compiled("robot3")
+    t = np.linspace(0.0, 1.0, 12)
+    base = sim.simulate(1.0, t_eval=t)
+    t.shape = (3, 4)  # the same times, as a 2-D array: flattened again
+    np.testing.assert_array_equal(sim.simulate(1.0, t_eval=t).x, base.x)
+    t.shape = (12,)
+    as_float32 = np.linspace(0.0, 1.0, 12).astype(np.float32)
+    t.dtype = np.int64  # the bits of the doubles, read as integers: a conversion, not garbage
+    times = t.astype(float)
+    assert times[-1] > 1e18  # (the bits of 1.0 as an integer)
+    with pytest.raises(ValueError, match="past `t_end`"):  # converted, and then out of range
+        sim.simulate(1.0, t_eval=t)
+    np.testing.assert_allclose(sim.simulate(1.0, t_eval=as_float32).t, as_float32.astype(float))
+
+
+def test_bad_option_types_name_the_option(compiled):
+    sim = compiled("robot3")
+    with pytest.raises(TypeError, match="`max_order` must be an integer, got 5.0"):
+        sim.simulate(0.1, max_order=5.0)
+    with pytest.raises(TypeError, match="`rtol` must be a number, got None"):
+        sim.simulate(0.1, rtol=None)
+    with pytest.raises(TypeError, match="`max_step` must be a number"):
+        sim.simulate(0.1, max_step="1e-3")
+    with pytest.raises(ValueError, match=r"`max_steps` = 10{20} is out of range"):
+        sim.simulate(0.1, max_steps=10**20)
+
+
+def test_result_times_are_not_a_view_of_the_callers_array(compiled):
+    sim = compiled("robot3")
+    t = np.linspace(0.0, 1.0, 11)
+    res = sim.simulate(1.0, t_eval=t)
+    t[:] = -1.0  # the caller reuses its buffer
+    np.testing.assert_array_equal(res.t, np.linspace(0.0, 1.0, 11))

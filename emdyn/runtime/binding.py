@@ -10,6 +10,7 @@ checks them against the compiled library's ``sizeof``.
 from __future__ import annotations
 
 import ctypes as C
+import numbers
 import struct
 import threading
 from typing import NamedTuple
@@ -112,6 +113,60 @@ def address(arr: np.ndarray) -> int:
         return 0
 
 
+class PinnedArray(NamedTuple):
+    """A private read-only copy of some doubles and its data address, taken once.
+
+    For arrays the caller owns and keeps for many runs (a Simulator's nominal parameters
+    and input breakpoints): :meth:`Library.run` then skips taking the address (~20 us once
+    other work has evicted the caches). Addresses of a user's arrays are taken afresh on
+    every call: ``ndarray.resize`` can move their data without any other change to see.
+    """
+
+    array: np.ndarray
+    address: int
+
+
+def pinned(values) -> PinnedArray:
+    """``values`` as a :class:`PinnedArray` (a contiguous, read-only float copy)."""
+    arr = np.array(values, dtype=float).ravel()
+    addr = address(arr)
+    arr.flags.writeable = False  # after taking the address: from_buffer needs a writable one
+    return PinnedArray(arr, addr)
+
+
+def _with_address(values) -> tuple:
+    """``(array, address)`` of ``values`` as contiguous doubles (a PinnedArray as it is)."""
+    if type(values) is PinnedArray:
+        return values
+    arr = np.ascontiguousarray(values, dtype=float)
+    return arr, address(arr)
+
+
+#: Integer options and their C types (bdf_options): the range a value must fit.
+_INTEGER_OPTIONS = {"max_order": C.c_int, "max_steps": C.c_long}
+
+
+def _option_error(**values) -> Exception:
+    """The error for the option that ``struct.pack_into`` refused (named as
+    ``simulate()`` names it): only called once packing has failed."""
+    for name, value in values.items():
+        ctype = _INTEGER_OPTIONS.get(name)
+        if ctype is not None:
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                return TypeError(f"`{name}` must be an integer, got {value!r}")
+            limit = 2 ** (8 * C.sizeof(ctype) - 1) - 1
+            if not -limit - 1 <= value <= limit:
+                return ValueError(f"`{name}` = {value} is out of range (at most {limit})")
+        elif not isinstance(value, numbers.Real):
+            return TypeError(f"`{name}` must be a number, got {value!r}")
+    return ValueError(f"invalid integrator options {values}")
+
+
+def _plain(values):
+    """The array of a PinnedArray, anything else as it is."""
+    return values.array if type(values) is PinnedArray else values
+
+
 class _CallFrame:
     """The C structs of one :meth:`Library.run`, made once per thread and refilled.
 
@@ -180,7 +235,6 @@ class Library:
                        C.c_void_p, C.c_void_p, C.c_int, C.c_void_p]
         self._simulate = fn
         self._frames = threading.local()
-        self._known = {}  # see _contiguous
         fn = self.lib.emdyn_outputs
         fn.restype = C.c_int
         fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_int, C.c_void_p,
@@ -202,11 +256,11 @@ class Library:
         """The outputs (len(t), ny) at the states ``x``, ``xd`` of a run started at ``t0``
         with the breakpoints ``tstops`` and tolerances ``rtol``, ``atol`` (used to re-solve
         loop multipliers, see simulate.c); rows where the output function fails are NaN."""
-        p = np.ascontiguousarray(p, dtype=float)
+        p = np.ascontiguousarray(_plain(p), dtype=float)
         t = np.ascontiguousarray(t, dtype=float)
         x = np.ascontiguousarray(x, dtype=float)
         xd = np.ascontiguousarray(xd, dtype=float)
-        tstops = np.ascontiguousarray(tstops, dtype=float)
+        tstops = np.ascontiguousarray(_plain(tstops), dtype=float)
         nx = x.shape[1] if x.ndim == 2 else 0
         atol = per_state(atol, nx)
         opt = BdfOptions(float(rtol), atol.ctypes.data, 0.0, 0.0, 0.0, 5, 0, 0.0, 1,
@@ -228,23 +282,6 @@ class Library:
             raise RuntimeError(f"emdyn runtime ABI mismatch in {self.path}: C sizes {tuple(sizes)}, "
                                f"Python mirrors {mine}; rebuild with rebuild='always'")
 
-    def _contiguous(self, key: str, values) -> tuple:
-        """``values`` as contiguous doubles and the data address: ``(array, address)``.
-
-        The answer for ``key`` is kept while the same array object comes again (the nominal
-        parameters, a ``t_eval`` reused over a sweep), which skips numpy altogether; the C
-        reads the data on every call, so changes made in place still count. Anything that
-        needs a copy (a list, another dtype) is converted afresh each call.
-        """
-        last = self._known.get(key)
-        if last is not None and last[0] is values:
-            return last
-        arr = np.ascontiguousarray(values, dtype=float)
-        known = (arr, address(arr))
-        if arr is values:
-            self._known[key] = known
-        return known
-
     def _frame(self, nx: int) -> _CallFrame:
         """This thread's call frame, or a new one inside a progress callback of a run."""
         frame = getattr(self._frames, "frame", None)
@@ -262,12 +299,12 @@ class Library:
         Every line here runs once per simulation, and once the caches are cold (another
         method ran in between) each numpy or ctypes call in it costs microseconds: so the
         structs are packed in one call each and addresses are taken as few times as
-        possible (see ``_CallFrame``, ``address``, ``_contiguous``).
+        possible (see ``_CallFrame``, ``address``, ``PinnedArray``).
         """
         nx, n_out = len(x0), len(t_out)
-        p, p_addr = self._contiguous("p", p)
-        t_out, t_addr = self._contiguous("t_out", t_out)
-        tstops, ts_addr = self._contiguous("tstops", tstops)
+        p, p_addr = _with_address(p)
+        t_out, t_addr = _with_address(t_out)
+        tstops, ts_addr = _with_address(tstops)
         frame = self._frame(nx)
         state = frame.state  # x, xd (in: initial values, out: the state reached), atol
         state[0], state[1], state[2] = x0, xd0, atol
@@ -278,15 +315,19 @@ class Library:
         y_out = np.empty((n_out, ny)) if outputs else None
         opt_addr, stats_addr, nd_addr, msg_addr, hooks_addr, s_addr = frame.addr
         row = 8 * nx  # bytes (C doubles)
-        _OPTIONS_LAYOUT.pack_into(frame.opt, 0, rtol, s_addr + 2 * row, h_init, h_max, h_min, max_order, 0, 0.0,
-                                  max_steps, ts_addr, len(tstops), int(skip_init), constraint_tol)
+        try:
+            _OPTIONS_LAYOUT.pack_into(frame.opt, 0, rtol, s_addr + 2 * row, h_init, h_max, h_min, max_order, 0, 0.0,
+                                      max_steps, ts_addr, len(tstops), int(skip_init), constraint_tol)
+        except struct.error:
+            raise _option_error(rtol=rtol, first_step=h_init, max_step=h_max, min_step=h_min, max_order=max_order,
+                                max_steps=max_steps, constraint_tol=constraint_tol) from None
+        enc = self.encode(signals)
         if progress:
             frame.progress = PROGRESS_FN(lambda _user, t: progress(t))
             _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0,
                                     C.cast(frame.progress, C.c_void_p).value, 0, progress_interval)
         else:
             _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0)
-        enc = self.encode(signals)
         frame.busy = True
         try:
             status = self._simulate(self.descriptor, p_addr, enc.address, opt_addr, t0, s_addr, s_addr + row, n_out,
