@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from emdyn.cli_args import figure_to_write, file_to_write, folder_to_write, positive_integer, positive_number
 from emdyn.errors import EmdynError, SpecError
 
 
@@ -178,64 +179,64 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compile", help="generate C for a spec and build its library")
     p.add_argument("spec")
-    p.add_argument("-o", "--output", help="also write the generated C into this folder")
+    p.add_argument("-o", "--output", type=folder_to_write, help="also write the generated C into this folder")
     p.add_argument("--mode", choices=("motor", "ideal"))
     p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
     p.set_defaults(func=_cmd_compile)
 
     p = sub.add_parser("simulate", help="simulate a spec with the compiled C integrator")
     p.add_argument("spec")
-    p.add_argument("--t-end", type=float, default=3.0, help="final time [s] (default 3)")
-    p.add_argument("--dt", type=float, default=None, help="output spacing [s] (default t_end/1000)")
-    p.add_argument("--rtol", type=float, default=1e-6)
-    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--t-end", type=positive_number, default=3.0, help="final time [s] (default 3)")
+    p.add_argument("--dt", type=positive_number, default=None, help="output spacing [s] (default t_end/1000)")
+    p.add_argument("--rtol", type=positive_number, default=1e-6)
+    p.add_argument("--atol", type=positive_number, default=1e-8)
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="override a parameter, e.g. motors.m1.gear=150 or m1.La='10 mH' (repeatable)")
     p.add_argument("--mode", choices=("motor", "ideal"), help="motors, or ideal torques (seed's comparison)")
     p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
-    p.add_argument("--out", help="write the result as CSV")
-    p.add_argument("--plot", help="write a PNG of angles, currents, torques and voltages")
+    p.add_argument("--out", type=file_to_write, help="write the result as CSV")
+    p.add_argument("--plot", type=figure_to_write, help="write a PNG of angles, currents, torques and voltages")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("compare", help="simulate with motors and with ideal torques; CSV, figures, summary")
     p.add_argument("spec")
-    p.add_argument("--t-end", type=float, default=3.0, help="final time [s] (default 3)")
-    p.add_argument("--dt", type=float, default=1e-3, help="output spacing [s] (default 1e-3)")
-    p.add_argument("--rtol", type=float, default=1e-6)
-    p.add_argument("--atol", type=float, default=1e-8)
+    p.add_argument("--t-end", type=positive_number, default=3.0, help="final time [s] (default 3)")
+    p.add_argument("--dt", type=positive_number, default=1e-3, help="output spacing [s] (default 1e-3)")
+    p.add_argument("--rtol", type=positive_number, default=1e-6)
+    p.add_argument("--atol", type=positive_number, default=1e-8)
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter in both runs")
     p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
-    p.add_argument("--out", help="output folder (default compare-<spec name>)")
+    p.add_argument("--out", type=folder_to_write, help="output folder (default compare-<spec name>)")
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("animate", help="draw the bodies' shapes and markers over a run as a GIF (or MP4)")
     p.add_argument("spec")
-    p.add_argument("--result", help="a CSV of `emdyn simulate --out` or `emdyn compare` (default: simulate)")
+    p.add_argument("--result", type=str, help="a CSV of `emdyn simulate --out` or `emdyn compare` (default: simulate)")
     p.add_argument("--run", choices=("motor", "ideal", "both"),
                    help="which run (a compare CSV holds both; without --result: which mode to simulate)")
-    p.add_argument("--t-end", type=float, default=3.0, help="final time when simulating [s] (default 3)")
+    p.add_argument("--t-end", type=positive_number, default=3.0, help="final time when simulating [s] (default 3)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
-    p.add_argument("--frames", type=int, default=60)
-    p.add_argument("--fps", type=int, default=20)
+    p.add_argument("--frames", type=positive_integer, default=60)
+    p.add_argument("--fps", type=positive_integer, default=20)
     p.add_argument("--up", choices=("x", "y", "z"), help="world axis drawn vertical (default: against gravity)")
-    p.add_argument("--out", required=True, help="robot.gif (or .mp4)")
+    p.add_argument("--out", required=True, type=file_to_write, help="robot.gif (or .mp4)")
     p.set_defaults(func=_cmd_animate)
 
     p = sub.add_parser("optimize", help="design driver input voltages for a task (IPOPT), verify them in C")
     p.add_argument("task", help="task file (format: emdyn-task/1) naming a spec")
-    p.add_argument("--out", help="folder for the optimized inputs as CSV tables and a spec snippet")
-    p.add_argument("--plot", help="write a PNG of voltages, currents, torques and motion against bounds")
+    p.add_argument("--out", type=folder_to_write, help="folder for the optimized inputs as CSV tables and a spec snippet")
+    p.add_argument("--plot", type=figure_to_write, help="write a PNG of voltages, currents, torques and motion against bounds")
     p.set_defaults(func=_cmd_optimize)
 
     p = sub.add_parser("modes", help="linearize at a point; natural frequencies, damping, mode kinds and shapes")
     p.add_argument("spec")
-    p.add_argument("--n", type=int, default=None, help="list only the first N modes (default all)")
+    p.add_argument("--n", type=positive_integer, default=None, help="list only the first N modes (default all)")
     p.add_argument("--at", choices=("x0", "equilibrium"), default="x0",
                    help="operating point: the spec's start (default) or the static equilibrium with zero inputs")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
     p.add_argument("--mode", choices=("motor", "ideal"), help="override the spec's mode")
-    p.add_argument("--plot", help="write a PNG of the first mode shapes")
-    p.add_argument("--n-plot", type=int, default=4, help="mode shapes drawn (default 4)")
+    p.add_argument("--plot", type=figure_to_write, help="write a PNG of the first mode shapes")
+    p.add_argument("--n-plot", type=positive_integer, default=4, help="mode shapes drawn (default 4)")
     p.set_defaults(func=_cmd_modes)
     return parser
 
@@ -250,6 +251,10 @@ def main(argv=None) -> int:
         return 2
     except EmdynError as exc:
         print(f"emdyn: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # a file that could not be read or written after all (disk full, ...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"emdyn: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
 
 

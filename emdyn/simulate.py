@@ -12,6 +12,7 @@ given.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from numbers import Real
@@ -33,9 +34,26 @@ DEFAULT_CONSTRAINT_TOL = 1e-11
 #: A terminal progress line appears only for runs longer than this [s of wall time].
 PROGRESS_AFTER = 1.0
 PROGRESS_STEPS = 100
+#: A spacing that leaves less than this fraction of an interval before t_end divides it
+#: (round-off of t_end / dt); the same constant is EMDYN_GRID_SLACK in runtime/simulate.h.
+GRID_SLACK = 1e-9
 #: Output times may pass t_end by this much relative (round-off of times computed as
 #: sums, e.g. an optimiser's grid): the run then ends at the last output time.
 T_EVAL_SLACK = 1e-12
+
+
+def output_grid(t_end: float, dt: float) -> np.ndarray:
+    """Output times for a spacing ``dt`` [s]: ``k dt`` below ``t_end``, then ``t_end``.
+
+    The last interval is shorter when ``dt`` does not divide ``t_end`` (3 s at 0.7 s:
+    0, 0.7, 1.4, 2.1, 2.8, 3); a remainder below GRID_SLACK intervals counts as none, so
+    3 s at 0.01 s gives 301 times. runtime/main.c builds the same grid from the same
+    expressions, so the standalone simulator writes the same times.
+    """
+    n_intervals = max(1, math.ceil(t_end / dt - GRID_SLACK))
+    t_out = np.arange(n_intervals + 1) * dt
+    t_out[-1] = t_end
+    return t_out
 
 
 def as_signal(value) -> sig.Signal:
@@ -179,8 +197,7 @@ class Simulator:
         elif dt is not None:
             if not dt > 0:
                 raise ValueError(f"`dt` must be > 0, got {dt!r}")
-            t_out = np.arange(0.0, t_end + 0.5 * dt, dt)
-            t_out[-1] = min(t_out[-1], t_end)
+            t_out = output_grid(t_end, dt)
         else:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
         p = model.parameter_vector(params) if params else self._p_nominal

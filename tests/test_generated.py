@@ -3,6 +3,7 @@ now; codegen is deterministic; names never reach C unescaped."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 
 import numpy as np
@@ -57,20 +58,37 @@ def test_c_string_roundtrip_through_the_compiler(tmp_path):
     assert out == nasty.encode("utf-8")
 
 
-def test_standalone_c_matches_the_python_path(tmp_path, compiled):
-    """The documented cc command builds generated/robot3 + the runtime + main.c into a
-    Python-free simulator whose CSV equals the Python path's."""
+@pytest.mark.parametrize("name, runs", [
+    ("robot3", [("3", "0.01"), ("3", "0.7")]),  # 0.7 s does not divide 3 s: a short last interval
+    ("fourbar", [("1", "0.01")]),  # closed loop: the constraint tolerance of simulate()
+])
+def test_standalone_c_matches_the_python_path(tmp_path, compiled, name, runs):
+    """The documented cc command builds generated/<spec> + the runtime + main.c into a
+    Python-free simulator whose CSV (times and outputs) equals the Python path's."""
     runtime = ROOT / "emdyn" / "runtime"
-    exe = tmp_path / "robot3"
-    cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_robot3_model",
-           *sorted(str(p) for p in (ROOT / "generated" / "robot3").glob("*.c")),
+    exe = tmp_path / name
+    cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", f"-DEMDYN_MODEL=emdyn_{name}_model",
+           *sorted(str(p) for p in (ROOT / "generated" / name).glob("*.c")),
            *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
-    out = subprocess.run([str(exe), "3", "0.01", "1e-6", "1e-8"], check=True, capture_output=True, text=True)
-    lines = out.stdout.splitlines()
-    res = compiled("robot3").simulate(3.0, dt=0.01, rtol=1e-6, atol=1e-8)
-    assert lines[0].split(",") == ["t", *res.output_names]
-    data = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
-    assert data.shape == (len(res.t), 1 + len(res.output_names))
-    np.testing.assert_allclose(data[:, 0], res.t, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(data[:, 1:], res.y, rtol=1e-9, atol=1e-12)
+    sim = compiled(name)
+    for t_end, dt in runs:
+        out = subprocess.run([str(exe), t_end, dt, "1e-6", "1e-8"], check=True, capture_output=True, text=True)
+        lines = out.stdout.splitlines()
+        res = sim.simulate(float(t_end), dt=float(dt), rtol=1e-6, atol=1e-8)
+        assert res.t[-1] == float(t_end)
+        assert lines[0].split(",") == ["t", *res.output_names]
+        data = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+        assert data.shape == (len(res.t), 1 + len(res.output_names)), (name, dt)
+        np.testing.assert_array_equal(data[:, 0], res.t)
+        np.testing.assert_allclose(data[:, 1:], res.y, rtol=1e-9, atol=1e-12)
+
+
+def test_runtime_defaults_agree_with_the_python_api():
+    """simulate.h repeats two defaults of emdyn.simulate for main.c."""
+    from emdyn import simulate
+
+    header = (ROOT / "emdyn" / "runtime" / "simulate.h").read_text()
+    defines = dict(re.findall(r"#define (EMDYN_\w+) (\S+)", header))
+    assert float(defines["EMDYN_DEFAULT_CONSTRAINT_TOL"]) == simulate.DEFAULT_CONSTRAINT_TOL
+    assert float(defines["EMDYN_GRID_SLACK"]) == simulate.GRID_SLACK

@@ -432,3 +432,11 @@ def test_result_times_are_not_a_view_of_the_callers_array(compiled):
     res = sim.simulate(1.0, t_eval=t)
     t[:] = -1.0  # the caller reuses its buffer
     np.testing.assert_array_equal(res.t, np.linspace(0.0, 1.0, 11))
+
+
+def test_output_grid_ends_at_t_end():
+    from emdyn.simulate import output_grid
+
+    np.testing.assert_allclose(output_grid(3.0, 0.7), [0.0, 0.7, 1.4, 2.1, 2.8, 3.0], rtol=0, atol=1e-15)
+    assert len(output_grid(3.0, 0.01)) == 301 and output_grid(3.0, 0.01)[-1] == 3.0
+    np.testing.assert_array_equal(output_grid(1.0, 5.0), [0.0, 1.0])  # dt past t_end: both ends

@@ -14,6 +14,7 @@
  * %.17g. Exit status 0 on success; on failure the rows computed so far are written,
  * the integrator's message goes to stderr and the status is 1.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -65,7 +66,9 @@ int main(int argc, char **argv)
     if (t_end > m->breakpoint_horizon)
         fprintf(stderr, "warning: input breakpoints are listed up to %g s only; restarts past it are missed\n",
                 m->breakpoint_horizon);
-    n_out = (int)(t_end / dt + 0.5) + 1;
+    /* the grid of emdyn.simulate.output_grid, from the same expressions */
+    n_out = (int)ceil(t_end / dt - EMDYN_GRID_SLACK);
+    n_out = (n_out > 1 ? n_out : 1) + 1;
     t_out = (double *)malloc(sizeof(double) * (size_t)n_out);
     x_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->nx);
     y_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->ny);
@@ -76,7 +79,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "out of memory\n");
         return 1;
     }
-    for (k = 0; k < n_out; ++k) t_out[k] = k * dt < t_end ? k * dt : t_end;
+    for (k = 0; k < n_out; ++k) t_out[k] = k * dt;
     t_out[n_out - 1] = t_end;
     for (i = 0; i < m->nx; ++i) {
         x[i] = m->x0[i];
@@ -88,6 +91,7 @@ int main(int argc, char **argv)
     opt.atol = atol;
     opt.tstops = m->breakpoints;
     opt.n_tstops = m->n_breakpoints;
+    if (m->n_dep > 0) opt.constraint_tol = EMDYN_DEFAULT_CONSTRAINT_TOL; /* closed loops, as simulate() */
     status = emdyn_simulate(m, NULL, NULL, &opt, 0.0, x, xd, n_out, t_out, x_out, NULL, y_out, &n_done, &stats,
                             msg, MSG_LEN);
     printf("t");

@@ -13,6 +13,14 @@
 #include "bdf.h"
 #include "emdyn_model.h"
 
+/* Defaults shared with the Python API (emdyn/simulate.py; tests/test_generated.py checks
+ * that the values agree). Closed loops: the corrector iterates until every closure row
+ * is below EMDYN_DEFAULT_CONSTRAINT_TOL [m, rad, m/s, rad/s]. Output grid of a spacing
+ * dt: k dt while below t_end, then t_end; a remainder under EMDYN_GRID_SLACK intervals
+ * counts as none. */
+#define EMDYN_DEFAULT_CONSTRAINT_TOL 1e-11
+#define EMDYN_GRID_SLACK 1e-9
+
 #ifdef __cplusplus
 extern "C" {
 #endif

@@ -1,0 +1,62 @@
+"""The command line refuses bad arguments at parse time, with the argument named, and
+turns failures to write into one-line errors (no traceback)."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import SPECS
+from emdyn.cli import main
+
+ROBOT3 = str(SPECS / "robot3.yaml")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--dt", "-0.01"], "argument --dt: must be a finite number > 0, got '-0.01'"),
+    (["--dt", "0"], "argument --dt: must be a finite number > 0"),
+    (["--t-end", "0"], "argument --t-end: must be a finite number > 0, got '0'"),
+    (["--t-end", "nan"], "argument --t-end: must be a finite number > 0, got 'nan'"),
+    (["--t-end", "inf"], "argument --t-end: must be a finite number > 0"),
+    (["--rtol", "abc"], "argument --rtol: expected a number, got 'abc'"),
+    (["--atol=-1e-8"], "argument --atol: must be a finite number > 0"),
+    (["--out", "no_such_folder/x.csv"], "argument --out: cannot write 'no_such_folder/x.csv': folder "
+                                        "'no_such_folder' does not exist"),
+    (["--out", "."], "argument --out: '.' is a folder; give a file name"),
+    (["--plot", "fig.foo"], "argument --plot: cannot save a figure as 'fig.foo': the file name must end in one "
+                            "of"),
+])
+def test_simulate_refuses_bad_arguments_before_loading(args, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        main(["simulate", ROBOT3, *args])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    assert "Traceback" not in err
+
+
+def test_compile_output_folder_must_be_makeable(capsys, tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    with pytest.raises(SystemExit) as exit_:
+        main(["compile", ROBOT3, "-o", str(afile / "x")])
+    assert exit_.value.code == 2
+    assert f"cannot make folder '{afile / 'x'}': '{afile}' is not a folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["compile", ROBOT3, "-o", str(afile)])
+    assert "exists and is not a folder" in capsys.readouterr().err
+
+
+def test_a_write_that_fails_late_is_one_line(capsys, tmp_path, monkeypatch):
+    """A write that passes the parse-time check but fails later (here: the CSV writer
+    raises as on a full disk) is reported as ``emdyn: <file>: <reason>``, status 1."""
+    import emdyn.result
+
+    def full_disk(self, path, *a, **k):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(emdyn.result.Result, "to_csv", full_disk)
+    out = tmp_path / "r.csv"
+    assert main(["simulate", ROBOT3, "--t-end", "0.05", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.strip().endswith(f"emdyn: {out}: No space left on device"), err
