@@ -26,7 +26,7 @@ def _parse_sets(items, model):
     out = {}
     for item in items or ():
         name, sep, value = item.partition("=")
-        if not sep:
+        if not sep or not name.strip():
             raise SystemExit(f"emdyn: --set expects NAME=VALUE, got '{item}'")
         try:
             index = model.parameters.index(name.strip())
@@ -35,8 +35,9 @@ def _parse_sets(items, model):
         unit = model.parameters.entries[index].unit
         dim = DIMENSIONLESS if unit in ("1", "SI") else Dimension(unit, unit)
         try:
-            out[model.parameters.names[index]] = to_si(_number_or_text(value.strip()), dim)
-        except UnitError as exc:
+            out[model.parameters.names[index]] = model.parameters.check(index, to_si(_number_or_text(value.strip()),
+                                                                                    dim))
+        except (UnitError, ValueError) as exc:
             raise SystemExit(f"emdyn: --set {item}: {exc}") from None
     return out
 

@@ -55,8 +55,8 @@ def _declare_spring(f, tree, params):
     """Stiffness, damping and rest parameters of a spring-damper, in its joint's units."""
     rot = tree.link_of_joint(f.joint).joint.type == "revolute"
     pre = f"force_elements.{f.name}"
-    return (params.add(f"{pre}.stiffness", f.stiffness, "N*m/rad" if rot else "N/m"),
-            params.add(f"{pre}.damping", f.damping, "N*m*s/rad" if rot else "N*s/m"),
+    return (params.add(f"{pre}.stiffness", f.stiffness, "N*m/rad" if rot else "N/m", "nonnegative"),
+            params.add(f"{pre}.damping", f.damping, "N*m*s/rad" if rot else "N*s/m", "nonnegative"),
             params.add(f"{pre}.rest", f.rest, "rad" if rot else "m"))
 
 

@@ -15,13 +15,40 @@ import casadi as ca
 import numpy as np
 
 
+#: The value checks of a parameter and what a failing override is told. The first three
+#: are the spec loader's checks of the field; a structural zero (a motor's La: with La = 0
+#: the current is an algebraic variable of the compiled model) must keep its zero-ness.
+BOUNDS = {
+    "": None,
+    "positive": "must be > 0, as in the spec",
+    "nonnegative": "must be >= 0, as in the spec",
+    "nonzero": "must be non-zero, as in the spec",
+    "kept_positive": "must stay > 0: the model was built with a nonzero value (a state that a zero "
+                     "would make algebraic); give 0 in the spec instead",
+    "kept_zero": "must stay 0: the model was built with 0 (an algebraic variable); give the value in the "
+                 "spec instead",
+}
+
+
 @dataclass(frozen=True)
 class Parameter:
-    """One entry of ``p``: name, nominal SI value and unit text."""
+    """One entry of ``p``: name, nominal SI value, unit text and the check its spec field
+    has (a key of :data:`BOUNDS`; overrides must pass it too)."""
 
     name: str
     value: float
     unit: str
+    bound: str = ""
+
+    def violation(self, value: float) -> str | None:
+        """Why ``value`` [SI] is not valid for this parameter, or None."""
+        if not np.isfinite(value):
+            return "must be finite"
+        b = self.bound
+        if ((b in ("positive", "kept_positive") and not value > 0) or (b == "nonnegative" and value < 0)
+                or (b == "nonzero" and value == 0) or (b == "kept_zero" and value != 0)):
+            return BOUNDS[b]
+        return None
 
 
 class ParameterBuilder:
@@ -32,12 +59,15 @@ class ParameterBuilder:
         self._symbols: list = []
         self._index: dict[str, int] = {}
 
-    def add(self, name: str, value: float, unit: str):
-        """Declare a parameter and return its SX symbol (the same symbol if declared twice)."""
+    def add(self, name: str, value: float, unit: str, bound: str = ""):
+        """Declare a parameter and return its SX symbol (the same symbol if declared twice).
+        ``bound``: the value check of its spec field (see :data:`BOUNDS`)."""
+        if bound not in BOUNDS:
+            raise ValueError(f"unknown parameter bound '{bound}'; valid: {sorted(BOUNDS)}")
         if name in self._index:
             return self._symbols[self._index[name]]
         self._index[name] = len(self._entries)
-        self._entries.append(Parameter(name, float(value), unit))
+        self._entries.append(Parameter(name, float(value), unit, bound))
         sym = ca.SX.sym(name)
         self._symbols.append(sym)
         return sym
@@ -78,13 +108,26 @@ class ParameterTable:
             return matches[0]
         if len(matches) > 1:
             raise KeyError(f"parameter '{name}' is ambiguous: {[names[i] for i in matches]}")
-        close = difflib.get_close_matches(name, names, n=3, cutoff=0.5)
-        hint = f"; did you mean {close}?" if close else ""
+        close = [f"'{c}'" for c in difflib.get_close_matches(name, names, n=3, cutoff=0.5)]
+        hint = f"; did you mean {' or '.join(close) if len(close) < 3 else ', '.join(close[:-1]) + ' or ' + close[-1]}?" \
+            if close else ""
         raise KeyError(f"unknown parameter '{name}'{hint} ({len(names)} parameters; see `emdyn check`)")
 
+    def check(self, index: int, value: float) -> float:
+        """``value`` [SI] for parameter ``index``, or ValueError saying which check of its
+        spec field it fails (a gear of 0, a negative mass...)."""
+        entry = self.entries[index]
+        why = entry.violation(value)
+        if why is not None:
+            unit = "" if entry.unit in ("", "1") else f" {entry.unit}"
+            raise ValueError(f"parameter '{entry.name}' = {value!r}{unit}: {why}")
+        return value
+
     def vector(self, overrides=None) -> np.ndarray:
-        """The nominal ``p`` with ``overrides`` ({name: SI value}) applied."""
+        """The nominal ``p`` with ``overrides`` ({name: SI value}) applied, each checked
+        as the spec loader checks its field."""
         p = self.values
         for name, value in (overrides or {}).items():
-            p[self.index(name)] = float(value)
+            i = self.index(name)
+            p[i] = self.check(i, float(value))
         return p

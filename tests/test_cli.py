@@ -60,3 +60,17 @@ def test_a_write_that_fails_late_is_one_line(capsys, tmp_path, monkeypatch):
     assert main(["simulate", ROBOT3, "--t-end", "0.05", "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert err.strip().endswith(f"emdyn: {out}: No space left on device"), err
+
+
+@pytest.mark.parametrize("item, message", [
+    ("motors.m1.gear=0", "--set motors.m1.gear=0: parameter 'motors.m1.gear' = 0.0: must be non-zero"),
+    ("bodies.link2.mass=-3", "parameter 'bodies.link2.mass' = -3.0 kg: must be >= 0"),
+    ("motors.m1.La=-1 mH", "parameter 'motors.m1.La' = -0.001 H: must stay > 0"),
+    ("motors.m2.driver.gain=0", "parameter 'motors.m2.driver.gain' = 0.0: must be > 0"),
+    ("=5", "--set expects NAME=VALUE, got '=5'"),
+    ("m1.gearr=3", "unknown parameter 'm1.gearr'; did you mean 'motors.m1.gear', "),
+])
+def test_set_applies_the_spec_checks(item, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["simulate", ROBOT3, "--t-end", "0.01", "--set", item])
+    assert message in str(exit_.value.code), exit_.value.code

@@ -440,3 +440,18 @@ def test_output_grid_ends_at_t_end():
     np.testing.assert_allclose(output_grid(3.0, 0.7), [0.0, 0.7, 1.4, 2.1, 2.8, 3.0], rtol=0, atol=1e-15)
     assert len(output_grid(3.0, 0.01)) == 301 and output_grid(3.0, 0.01)[-1] == 3.0
     np.testing.assert_array_equal(output_grid(1.0, 5.0), [0.0, 1.0])  # dt past t_end: both ends
+
+
+def test_parameter_overrides_pass_the_spec_checks(compiled):
+    """A gear of 0 or a negative inductance is refused in a spec; as an override too."""
+    sim = compiled("robot3")
+    with pytest.raises(ValueError, match=r"parameter 'motors.m1.gear' = 0.0: must be non-zero, as in the spec"):
+        sim.simulate(0.1, params={"m1.gear": 0.0})
+    with pytest.raises(ValueError, match=r"'motors.m3.Ra' = -1.0 ohm: must be > 0"):
+        sim.simulate(0.1, params={"motors.m3.Ra": -1.0})
+    with pytest.raises(ValueError, match="must be finite"):
+        sim.simulate(0.1, params={"bodies.link2.mass": float("nan")})
+    # La = 0 is a valid spec, but this model was built with the current as a state
+    with pytest.raises(ValueError, match=r"'motors.m1.La' = 0.0 H: must stay > 0: the model was built"):
+        sim.simulate(0.1, params={"motors.m1.La": 0.0})
+    assert sim.simulate(0.1, params={"motors.m1.La": 2e-3, "bodies.link2.mass": 0.0}).complete

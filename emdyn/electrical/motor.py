@@ -40,6 +40,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from emdyn.spec.loader import MOTOR_FIELDS
+
 
 @dataclass(frozen=True)
 class MotorSymbols:
@@ -64,18 +66,21 @@ class MotorSymbols:
 def declare_motor_parameters(motor, params) -> MotorSymbols:
     """Declare ``motors.<name>.<field>`` parameters (and ``.driver.<field>``)."""
     pre = f"motors.{motor.name}"
-    add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit)  # noqa: E731
+    # each with the check its spec field has (the loader's MOTOR_FIELDS), for overrides
+    add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELDS[f][1])  # noqa: E731
     s = dict(
-        Ka=add("Ka", "V*s/rad"), Kb=add("Kb", "N*m/A"), Ra=add("Ra", "ohm"), La=add("La", "H"),
+        Ka=add("Ka", "V*s/rad"), Kb=add("Kb", "N*m/A"), Ra=add("Ra", "ohm"),
+        # La = 0 makes the current algebraic in the compiled model (model.py): keep its zero-ness
+        La=params.add(f"{pre}.La", motor.La, "H", "kept_positive" if motor.La > 0 else "kept_zero"),
         J=add("rotor_inertia", "kg*m^2"), b=add("damping", "N*m*s/rad"),
         tau_c=add("static_friction", "N*m"), w_s=add("friction_smoothing", "rad/s"),
         N=add("gear", "1"), V_bus=add("bus_voltage", "V"), I_peak=add("peak_current", "A"),
     )
     d = motor.driver
     if d.type == "current_feedback":
-        s.update(A=params.add(f"{pre}.driver.gain", d.gain, "1"),
-                 R1=params.add(f"{pre}.driver.sense_resistance", d.sense_resistance, "ohm"),
-                 width=params.add(f"{pre}.driver.saturation_width", d.saturation_width, "V"))
+        s.update(A=params.add(f"{pre}.driver.gain", d.gain, "1", "positive"),
+                 R1=params.add(f"{pre}.driver.sense_resistance", d.sense_resistance, "ohm", "positive"),
+                 width=params.add(f"{pre}.driver.saturation_width", d.saturation_width, "V", "positive"))
     return MotorSymbols(**s)
 
 

@@ -39,7 +39,7 @@ def declare_link_parameters(tree: KinematicTree, params) -> tuple:
     for lk in tree.links:
         b, j = lk.body, lk.joint
         pre = f"bodies.{b.name}"
-        mass = params.add(f"{pre}.mass", b.mass, "kg")
+        mass = params.add(f"{pre}.mass", b.mass, "kg", "nonnegative")
         com = params.vec3(f"{pre}.com", b.com, "m")
         I = np.array(b.inertia)
         ent = {k: params.add(f"{pre}.inertia.{k}", I[i, k2], "kg*m^2")
