@@ -10,6 +10,7 @@ import pytest
 
 import emdyn
 from emdyn.errors import SpecError
+from conftest import SPECS
 from emdyn.spec.loader import load_spec
 
 GOOD = """
@@ -170,7 +171,17 @@ def test_duplicate_key_and_invalid_yaml(write_spec):
     assert (issue.line, issue.field) == (first + 1, "motors.m1.gear")
     assert issue.message == f"duplicate key 'gear' (first at line {first})"
     issue = one_issue(write_spec("format: emdyn/1\nbodies: [\n"))
-    assert issue.field == "<yaml>" and issue.message.startswith("invalid YAML")
+    assert (issue.line, issue.field) == (3, "bodies") and issue.message.startswith("invalid YAML")  # at the end
+    # a syntax error names the field whose value is broken and the line it starts on
+    path = write_spec(GOOD.replace("mass: 2 kg", "mass: [2 kg"))
+    issue = one_issue(path)
+    assert (issue.line, issue.field) == (line_of(path, "mass: [2 kg"), "bodies.arm.mass")
+    assert issue.message == (f"invalid YAML: expected ',' or ']', but got ':' on line {line_of(path, 'mass: [2 kg') + 1}"
+                             f" (while parsing a flow sequence that starts on this line)")
+    issue = one_issue(write_spec(GOOD.replace("    mass: 2 kg", "\tmass: 2 kg")))
+    assert issue.field == "bodies.arm" and "'\\t'" in issue.message
+    issue = one_issue(write_spec("[\n"))
+    assert issue.field == "<yaml>"  # no key before it
 
 
 def test_unsafe_yaml_tag_is_rejected(write_spec):
@@ -232,3 +243,26 @@ def test_cli_check_exit_status(write_spec, capsys):
 def test_load_via_package_api(write_spec):
     model = emdyn.load(write_spec(GOOD), mode="ideal")
     assert model.spec.mode == "ideal" and model.state_names == ("j1.q", "j1.qd")
+
+
+def test_valid_names_are_listed_once(write_spec):
+    """A key that is both required and optional (a motor's 'driver') is shown once."""
+    path = write_spec(GOOD.replace("    gear: 50", "    gearr: 50"))
+    issue = next(i for i in issues_of(path) if "unknown field" in i.message)
+    valid = issue.message.split("Valid: [")[1].rstrip("]").split(", ")
+    assert "driver" in valid and len(valid) == len(set(valid)), valid
+
+
+def test_an_error_in_a_shared_catalogue_file_is_reported_once(tmp_path):
+    """robot3's three motors share motors/be343j.yaml: a bad value there is one problem."""
+    import shutil
+
+    (tmp_path / "motors").mkdir()
+    catalogue = (SPECS / "motors" / "be343j.yaml").read_text()
+    bad = catalogue.replace("Ra: ", "Ra: -", 1)
+    assert bad != catalogue
+    (tmp_path / "motors" / "be343j.yaml").write_text(bad)
+    shutil.copy(SPECS / "robot3.yaml", tmp_path / "robot3.yaml")
+    issues = issues_of(tmp_path / "robot3.yaml")
+    ra = [i for i in issues if i.field.endswith("Ra")]
+    assert len(ra) == 1 and "must be > 0" in ra[0].message and ra[0].file.endswith("be343j.yaml"), issues

@@ -528,7 +528,7 @@ class _SpecBuilder:
                 elif cat_doc is not None and key in cat_doc.data:
                     sub = Reader(cat_doc)
                     vals[key] = sub.quantity((key,), cat_doc.data[key], dim, **kw)
-                    r.issues.extend(sub.issues)
+                    r.issues.extend(i for i in sub.issues if i not in r.issues)  # once per catalogue file
                 elif key == "friction_smoothing":
                     vals[key] = r.quantity(p + (key,), MISSING, dim, default=DEFAULT_FRICTION_SMOOTHING)
                 elif key in ("damping", "static_friction", "rotor_inertia"):

@@ -32,7 +32,7 @@ def field_name(path) -> str:
 
 def suggestion(name: str, valid) -> str:
     """`` (did you mean 'x'?)`` for the nearest valid name, and the valid names."""
-    valid = sorted(str(v) for v in valid)
+    valid = sorted({str(v) for v in valid})  # a key may be both required and optional
     close = difflib.get_close_matches(str(name), valid, n=1, cutoff=SUGGESTION_CUTOFF)
     shown = ", ".join(valid[:12]) + (", ..." if len(valid) > 12 else "")
     if close:

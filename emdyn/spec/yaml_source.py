@@ -9,6 +9,7 @@ data plus a table ``{field path: line}``.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -97,6 +98,25 @@ def load_document(path: str | Path) -> Document:
     return parse_document(text, file)
 
 
+_KEY_LINE = re.compile(r"^( *)(- +)?([A-Za-z_][\w.-]*)\s*:(\s|$)")
+
+
+def _field_at(text: str, line_index: int) -> str:
+    """The dotted path of the block-mapping key on or above ``line_index`` (0-based), from
+    the indentation of the text: for a syntax error, where no parsed nodes exist yet.
+    ``<yaml>`` when no key precedes it."""
+    stack: list = []
+    for raw in text.splitlines()[: line_index + 1]:
+        m = _KEY_LINE.match(raw)
+        if not m:
+            continue
+        indent = len(m.group(1)) + len(m.group(2) or "")
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        stack.append((indent, m.group(3)))
+    return ".".join(key for _, key in stack) or "<yaml>"
+
+
 def parse_document(text: str, file: str = "<string>") -> Document:
     """Parse YAML text (see :func:`load_document`)."""
     loader = yaml.SafeLoader(text)
@@ -106,9 +126,15 @@ def parse_document(text: str, file: str = "<string>") -> Document:
         lines: dict = {}
         data = {} if node is None else _convert(node, loader, (), lines, issues, file)
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else None
-        raise SpecError([SpecIssue(file, line, "<yaml>", f"invalid YAML: {exc.problem or exc}")]) from None
+        # the construct that is broken starts at the context mark (an unclosed '[' on the
+        # line before the parser notices); without one, the problem mark is the place
+        start = exc.context_mark if exc.context_mark is not None else exc.problem_mark
+        line = start.line + 1 if start is not None else None
+        message = f"invalid YAML: {exc.problem or exc}"
+        if exc.context and exc.problem_mark is not None and start is not exc.problem_mark:
+            message += f" on line {exc.problem_mark.line + 1} ({exc.context} that starts on this line)"
+        field = _field_at(text, start.line) if start is not None else "<yaml>"
+        raise SpecError([SpecIssue(file, line, field, message)]) from None
     except yaml.YAMLError as exc:
         raise SpecError([SpecIssue(file, None, "<yaml>", f"invalid YAML: {exc}")]) from None
     finally:
