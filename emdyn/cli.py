@@ -172,6 +172,8 @@ def _cmd_modes(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emdyn", description="Electromechanical simulation of "
                                      "mechanisms driven by DC motors.")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="also log emdyn's decisions to stderr: cache hits and misses, compiles, waits")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("check", help="validate a spec and print a summary")
     p.add_argument("spec", help="YAML spec file")
@@ -242,9 +244,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _log_decisions() -> None:
+    """INFO records of the ``emdyn`` loggers to stderr (warnings reach it anyway)."""
+    import logging
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+    logger = logging.getLogger("emdyn")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``emdyn`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if args.verbose:
+        _log_decisions()
     try:
         return args.func(args)
     except SpecError as exc:

@@ -74,3 +74,17 @@ def test_set_applies_the_spec_checks(item, message, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["simulate", ROBOT3, "--t-end", "0.01", "--set", item])
     assert message in str(exit_.value.code), exit_.value.code
+
+
+def test_verbose_logs_the_cache_decision(capsys):
+    import logging
+
+    logger = logging.getLogger("emdyn")
+    handlers, level = list(logger.handlers), logger.level
+    try:
+        assert main(["-v", "compile", ROBOT3]) == 0
+        err = capsys.readouterr().err
+        assert "emdyn.codegen: cache hit for emdyn_robot3" in err or "emdyn.codegen: compiled emdyn_robot3" in err, err
+    finally:
+        logger.handlers[:] = handlers
+        logger.setLevel(level)

@@ -9,6 +9,8 @@ import multiprocessing
 import shutil
 import stat
 import subprocess
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -215,7 +217,7 @@ def test_rebuild_never(tmp_path):
         build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, rebuild="never")
     text = str(info.value)
     assert "rebuild='auto'" in text and "libtiny.so" in text and "key " in text
-    assert not any(p.is_dir() for p in tmp_path.iterdir())
+    assert not list(tmp_path.iterdir())  # 'never' writes nothing, not even a lock file
     built = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path)
     reused = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path,
                                   rebuild="never")
@@ -233,6 +235,10 @@ def test_invalid_arguments(tmp_path):
         build_shared_library(TINY_SOURCES, name="a/b", cache_dir=tmp_path)
     with pytest.raises(TypeError):
         build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, flags="-O2")
+    with pytest.raises(ValueError, match="invalid library name"):  # a newline would reach file names
+        build_shared_library(TINY_SOURCES, name="tiny\n", cache_dir=tmp_path)
+    with pytest.raises(CompileError, match="cannot read the C compiler command"):
+        build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler="'unbalanced")
 
 
 def test_syntax_error_raises_with_diagnostics(tmp_path, caplog):
@@ -397,3 +403,67 @@ def test_concurrent_builds_same_key(tmp_path):
     assert _temp_dirs(tmp_path / "c") == []
     entry = cache.CacheEntry(root=tmp_path / "c", name="tiny", key=outcomes[0][2])
     assert entry.check()[0] is not None
+
+
+def test_every_word_of_the_compiler_command_and_its_program_file_enter_the_key(tmp_path):
+    """CC="cc -DX=1" or a wrapper that adds flags and passes --version through reports
+    the same version line as cc: the key must still differ."""
+    plain = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=REAL_CC)
+    worded = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path,
+                                  compiler=f"{REAL_CC} -DTINY_EXTRA=1")
+    assert worded.compiler_id == plain.compiler_id
+    assert worded.key != plain.key and not worded.cache_hit
+    wrapper = _write_script(tmp_path / "adds-flags-cc", f'exec "{REAL_CC}" -DTINY_WRAPPED "$@"\n')
+    wrapped = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(wrapper))
+    assert wrapped.compiler_id == plain.compiler_id
+    assert wrapped.key not in (plain.key, worded.key) and not wrapped.cache_hit
+
+
+def test_a_hung_compiler_is_stopped(tmp_path, monkeypatch):
+    hung = _write_script(tmp_path / "hung-cc", (
+        'case " $* " in *" -o "*) sleep 30;; esac\n'
+        f'exec "{REAL_CC}" "$@"\n'))
+    monkeypatch.setenv("EMDYN_COMPILE_TIMEOUT", "1")
+    started = time.monotonic()
+    with pytest.raises(CompileError, match="did not finish within 1 s and was stopped"):
+        build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(hung))
+    assert time.monotonic() - started < 10
+    monkeypatch.setenv("EMDYN_COMPILE_TIMEOUT", "soon")
+    with pytest.raises(CompileError, match="EMDYN_COMPILE_TIMEOUT = 'soon' must be a number of seconds"):
+        build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(hung))
+
+
+def test_a_builder_waiting_for_the_lock_says_so(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="emdyn.codegen")
+    first = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path)
+    entry = cache.CacheEntry(root=tmp_path, name="tiny", key=first.key)
+    done = threading.Event()
+    with cache.entry_lock(entry):  # as a concurrent builder would hold it
+        worker = threading.Thread(target=lambda: (build_shared_library(
+            TINY_SOURCES, name="tiny", cache_dir=tmp_path, rebuild="always"), done.set()))
+        worker.start()
+        deadline = time.monotonic() + 10
+        while "waiting for a concurrent build of tiny" not in caplog.text and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert "waiting for a concurrent build of tiny" in caplog.text
+        assert not done.is_set()
+    worker.join(30)
+    assert done.is_set()
+
+
+def test_temporary_folders_of_an_interrupted_build_are_removed(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="emdyn.codegen")
+    first = build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path)
+    left = tmp_path / f"{cache.TEMP_PREFIX}{first.path.parent.name}-killed"
+    left.mkdir()
+    (left / "tiny.o").write_text("half")
+    build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, rebuild="always")
+    assert not left.exists() and "left by an interrupted build of tiny" in caplog.text
+
+
+def test_an_unusable_cache_folder_is_a_clear_error(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for root in (afile, afile / "sub"):
+        with pytest.raises(CompileError, match=r"the cache folder .* is not usable .*set \$EMDYN_CACHE"):
+            build_shared_library(TINY_SOURCES, name="tiny", cache_dir=root)

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import platformdirs
 
+from emdyn.errors import CompileError
+
 #: Bumped whenever the key recipe, the layout or the manifest schema changes,
 #: so libraries cached by an older emdyn are rebuilt instead of misread.
 FORMAT_VERSION = 1
@@ -54,7 +56,7 @@ KEY_PREFIX_LEN = 16
 TEMP_PREFIX = ".tmp-"
 
 #: Allowed library names: they become file names and C-ish identifiers.
-_NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+_NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # used with fullmatch: no trailing newline
 
 #: Reason :meth:`CacheEntry.check` gives when the entry folder does not exist.
 NO_ENTRY = "no cache entry"
@@ -65,7 +67,7 @@ _HASH_CHUNK = 1 << 16
 
 def validate_name(name: str) -> str:
     """Return ``name`` if it is usable as a library name, else raise ValueError."""
-    if not isinstance(name, str) or not _NAME_RE.match(name):
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
         raise ValueError(
             f"invalid library name {name!r}: use letters, digits, '_', '.', '-' "
             "and start with a letter, digit or '_'")
@@ -267,8 +269,26 @@ def install(build_dir: Path, entry: CacheEntry, file_names: Sequence[str]) -> No
     os.replace(build_dir / MANIFEST_NAME, entry.manifest)
 
 
+def make_root(root: Path) -> None:
+    """Create the cache root, or CompileError saying why it is not usable."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        if not os.access(root, os.W_OK):
+            raise PermissionError(13, "permission denied", str(root))
+    except OSError as exc:
+        raise CompileError(f"the cache folder {root} is not usable ({exc.strerror or exc}); set "
+                           f"${CACHE_ENV_VAR} to a writable folder or pass cache_dir=") from None
+
+
+def stale_temp_dirs(entry: CacheEntry) -> list[Path]:
+    """Temporary build folders of ``entry`` in the cache root. Only the holder of the
+    entry's lock makes them, so, with the lock held, any found are from a dead builder."""
+    prefix = f"{TEMP_PREFIX}{entry.folder.name}-"
+    return sorted(p for p in entry.root.glob(f"{prefix}*") if p.is_dir())
+
+
 @contextlib.contextmanager
-def entry_lock(entry: CacheEntry) -> Iterator[None]:
+def entry_lock(entry: CacheEntry, on_wait=None) -> Iterator[None]:
     """Hold an exclusive advisory lock on ``entry`` for the ``with`` body.
 
     Serialises builders of one key across threads and processes, so the second
@@ -278,11 +298,17 @@ def entry_lock(entry: CacheEntry) -> Iterator[None]:
     is released by the kernel if the holder dies. Lock files are tiny and are
     never deleted: unlinking a lock file while another process waits on it
     would let a third process lock a different inode under the same name.
+    ``on_wait`` is called (to log it) when the lock is held by another builder.
     """
-    entry.root.mkdir(parents=True, exist_ok=True)
+    make_root(entry.root)
     lock_path = entry.root / f".{entry.folder.name}.lock"
     with open(lock_path, "a+b") as handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:  # another builder holds it: say so, then wait
+            if on_wait is not None:
+                on_wait()
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
         try:
             yield
         finally:

@@ -67,6 +67,13 @@ LINK_LIBS = ("-lm",)
 #: Accepted values of ``rebuild``.
 REBUILD_MODES = ("auto", "always", "never")
 
+#: A compiler command that runs longer than this [s] is stopped and the build fails, so
+#: a hung compiler does not also hang every process waiting for this key's lock. The
+#: largest shipped model (the antenna, 125 states) compiles in ~1.5 s; override with
+#: $EMDYN_COMPILE_TIMEOUT.
+COMPILE_TIMEOUT_S = 600.0
+COMPILE_TIMEOUT_ENV_VAR = "EMDYN_COMPILE_TIMEOUT"
+
 #: Suffixes of sources handed to the compiler; everything else (headers) is
 #: only written beside them.
 C_SUFFIXES = (".c",)
@@ -137,7 +144,10 @@ def resolve_compiler(compiler: str | None = None) -> tuple[str, ...]:
     if text is None:
         text = FALLBACK_COMPILER
         source = "the default"
-    words = shlex.split(text)
+    try:
+        words = shlex.split(text)
+    except ValueError as exc:  # an unbalanced quote
+        raise CompileError(f"cannot read the C compiler command {text!r} (from {source}): {exc}") from None
     if not words:
         raise CompileError(f"empty C compiler command from {source}")
     program = shutil.which(words[0])
@@ -184,6 +194,23 @@ def compiler_identity(compiler: tuple[str, ...]) -> str:
     if not version:
         raise CompileError(f"C compiler {compiler[0]} printed no version", [*compiler, "--version"])
     return f"{version} | {machine}"
+
+
+@functools.lru_cache(maxsize=None)
+def compiler_fingerprint(compiler: tuple[str, ...]) -> str:
+    """What of a compiler command enters the cache key besides :func:`compiler_identity`:
+    the program file's content hash and every further word of the command.
+
+    The version line alone does not tell ``CC="gcc -m32"`` from ``gcc``, nor a wrapper
+    script that adds flags and passes ``--version`` through. Hashed once per process
+    (~2 ms for a 1 MB compiler driver).
+    """
+    program = Path(compiler[0]).resolve()
+    try:
+        digest = cache.file_sha256(program)[:16]
+    except OSError as exc:
+        raise CompileError(f"cannot read the C compiler {program}: {exc.strerror}", list(compiler)) from None
+    return f"program {program} sha256 {digest} | words {shlex.join(compiler[1:])}"
 
 
 def resolve_flags(flags: Sequence[str] | None) -> tuple[str, ...]:
@@ -300,7 +327,8 @@ def build_shared_library(
     compiler_id = compiler_identity(compiler_cmd)
     all_flags = resolve_flags(flags)
     includes = [Path(d).expanduser().absolute() for d in include_dirs]
-    key = cache.compute_key(sources, compiler_id=compiler_id, flags=all_flags,
+    key = cache.compute_key(sources, compiler_id=f"{compiler_id} | {compiler_fingerprint(compiler_cmd)}",
+                            flags=all_flags,
                             emdyn_version=_emdyn_version(),
                             extra_headers=_include_headers(includes))
     root = cache.resolve_cache_root(cache_dir)
@@ -312,8 +340,16 @@ def build_shared_library(
         manifest, reason = entry.check()
         if manifest is not None:
             return _hit(entry, manifest, compiler_id, log, "")
+        if rebuild == "never":  # decided without the lock: 'never' writes nothing to the cache
+            log.info("cache miss for %s (key %s) with rebuild='never': %s", name, key[:16], reason)
+            raise CompileError(
+                f"no valid cached library for {name!r}: looked for {entry.library} "
+                f"(key {key}) and found {reason}; rebuild='never' forbids compiling. "
+                "Use rebuild='auto' to build it.")
 
-    with cache.entry_lock(entry):
+    cache.make_root(root)
+    with cache.entry_lock(entry, on_wait=lambda: log.info(
+            "waiting for a concurrent build of %s (key %s) to finish", name, key[:16])):
         if rebuild == "always":
             log.info("rebuild forced (rebuild='always') for %s (key %s): compiling into %s",
                      name, key[:16], entry.folder)
@@ -324,13 +360,6 @@ def build_shared_library(
             if manifest is not None:
                 return _hit(entry, manifest, compiler_id, log,
                             " (installed by a concurrent builder)")
-            if rebuild == "never":
-                log.info("cache miss for %s (key %s) with rebuild='never': %s", name,
-                         key[:16], reason)
-                raise CompileError(
-                    f"no valid cached library for {name!r}: looked for {entry.library} "
-                    f"(key {key}) and found {reason}; rebuild='never' forbids compiling. "
-                    "Use rebuild='auto' to build it.")
             if reason == cache.NO_ENTRY:
                 log.info("cache miss for %s (key %s): compiling into %s", name, key[:16],
                          entry.folder)
@@ -353,8 +382,12 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
                          c_files: list[str], compiler_cmd: tuple[str, ...], compiler_id: str,
                          flags: tuple[str, ...], includes: list[Path],
                          log: logging.Logger) -> BuildResult:
-    """Compile in a private temporary folder in the cache root, then install atomically."""
-    entry.root.mkdir(parents=True, exist_ok=True)
+    """Compile in a private temporary folder in the cache root, then install atomically.
+    Called with the entry's lock held: temporary folders of this key left by a builder
+    that died (killed mid-compile) are removed first."""
+    for stale in cache.stale_temp_dirs(entry):
+        shutil.rmtree(stale, ignore_errors=True)
+        log.info("removed %s, left by an interrupted build of %s", stale, entry.name)
     # Inside the cache root, so the final os.replace never crosses file systems
     # (a cross-device move would be a copy, and a reader could see it half done).
     build_dir = Path(tempfile.mkdtemp(prefix=f"{cache.TEMP_PREFIX}{entry.folder.name}-",
@@ -444,9 +477,29 @@ def parallel_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _run_one(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
+def compile_timeout() -> float:
+    """Seconds one compiler command may run: $EMDYN_COMPILE_TIMEOUT, else COMPILE_TIMEOUT_S."""
+    text = os.environ.get(COMPILE_TIMEOUT_ENV_VAR, "").strip()
+    if not text:
+        return COMPILE_TIMEOUT_S
     try:
-        return subprocess.run(command, check=False, capture_output=True, text=True, cwd=cwd)
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise CompileError(f"${COMPILE_TIMEOUT_ENV_VAR} = {text!r} must be a number of seconds > 0")
+    return value
+
+
+def _run_one(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    timeout = compile_timeout()
+    try:
+        return subprocess.run(command, check=False, capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    except subprocess.TimeoutExpired as exc:  # subprocess.run has killed it
+        raise CompileError(f"C compiler did not finish within {timeout:g} s and was stopped (raise "
+                           f"${COMPILE_TIMEOUT_ENV_VAR} for a slower machine)", command,
+                           exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes)
+                           else (exc.stderr or "")) from None
     except OSError as exc:
         raise CompileError(f"could not run C compiler: {exc}", command) from exc
 
