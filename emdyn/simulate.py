@@ -25,6 +25,8 @@ from emdyn.result import Result, SolverInfo
 from emdyn.runtime.binding import STATUS_NAMES, Library, PinnedArray, per_state, pinned
 
 DEFAULT_RTOL = 1e-6
+#: bdf.h's BDF_BAD_INPUT: the C checked the arguments and did not start.
+BAD_INPUT = STATUS_NAMES.index("BDF_BAD_INPUT")
 #: Absolute tolerance [SI unit of each state: rad, m, rad/s, m/s, A].
 DEFAULT_ATOL = 1e-8
 DEFAULT_N_OUT = 1001
@@ -192,11 +194,13 @@ class Simulator:
         model = self.model
         if not t_end > 0:
             raise ValueError(f"`t_end` must be > 0, got {t_end!r}")
+        if not math.isfinite(t_end):
+            raise ValueError(f"`t_end` must be finite, got {t_end!r}")
         if t_eval is not None:
             t_out = self._output_times(t_eval)
         elif dt is not None:
-            if not dt > 0:
-                raise ValueError(f"`dt` must be > 0, got {dt!r}")
+            if not (dt > 0 and math.isfinite(dt)):
+                raise ValueError(f"`dt` must be a finite number > 0, got {dt!r}")
             t_out = output_grid(t_end, dt)
         else:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
@@ -227,14 +231,16 @@ class Simulator:
         show = self._stderr_is_terminal() if progress is None else progress
         reporter = _Progress(t_last) if show else None
         ny = len(output_names)
-        run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
-                            rtol=rtol, atol=atol_v, tstops=tstops, h_init=first_step, h_max=max_step,
-                            h_min=min_step, max_order=max_order, max_steps=max_steps,
-                            constraint_tol=constraint_tol if model.has_loops else 0.0, ny=ny,
-                            outputs=False, measure_time=measure_time, progress=reporter,
-                            progress_interval=t_last / PROGRESS_STEPS)
-        if reporter:
-            reporter.done()
+        try:
+            run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
+                                rtol=rtol, atol=atol_v, tstops=tstops, h_init=first_step, h_max=max_step,
+                                h_min=min_step, max_order=max_order, max_steps=max_steps,
+                                constraint_tol=constraint_tol if model.has_loops else 0.0, ny=ny,
+                                outputs=False, measure_time=measure_time, progress=reporter,
+                                progress_interval=t_last / PROGRESS_STEPS)
+        finally:
+            if reporter:
+                reporter.done()
         n = run.n_done
         info = SolverInfo.of_run(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
                                  run.message, float(rtol), atol_info, run.stats, run.model_seconds,
@@ -250,6 +256,8 @@ class Simulator:
         result = Result(model.name, model.spec.mode, t_done, state_names, x_done, xd_done,
                         output_names, output_units, outputs, info, complete=run.status == 0,
                         driven_joints=driven_joints)
+        if run.status == BAD_INPUT:  # an argument the C refused (rtol = 0, a NaN in x0...): no run to keep
+            raise ValueError(f"simulation of '{model.name}' not started: {run.message}")
         if run.status != 0:
             t_fail = run.stats["t_reached"]
             raise SimulationError(f"simulation of '{model.name}' failed: {info.status}: {run.message} "
@@ -266,14 +274,21 @@ class _Progress:
         self.t_end = t_end
         self.start = time.monotonic()
         self.shown = False
+        self.broken = False
 
     def __call__(self, t: float) -> None:
-        if time.monotonic() - self.start < PROGRESS_AFTER:
+        if self.broken or time.monotonic() - self.start < PROGRESS_AFTER:
             return
-        self.shown = True
-        sys.stderr.write(f"\r  t = {t:.4g} / {self.t_end:.4g} s ({100 * t / self.t_end:3.0f} %)")
-        sys.stderr.flush()
+        try:
+            sys.stderr.write(f"\r  t = {t:.4g} / {self.t_end:.4g} s ({100 * t / self.t_end:3.0f} %)")
+            sys.stderr.flush()
+            self.shown = True
+        except OSError:  # a closed or full stderr must not stop the run
+            self.broken = True
 
     def done(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
+        if self.shown and not self.broken:
+            try:
+                sys.stderr.write("\n")
+            except OSError:
+                pass

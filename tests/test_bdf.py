@@ -72,7 +72,7 @@ class Result:
 def solve(lib, problem, x0, t_out, *, par=(), xd0=None, t0=0.0, rtol=1e-6, atol=1e-10,
           tstops=(), **options) -> Result:
     """Run one harness problem; options are bdf_options fields."""
-    n = int(par[0]) if problem == P_LINSYS else DIM[problem]
+    n = abs(int(par[0])) if problem == P_LINSYS else DIM[problem]
     opt = Options()
     lib.bdf_default_options(C.byref(opt))
     atol_a = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, float), (n,)))
@@ -268,6 +268,27 @@ def test_linear_system_needs_pivoting(lib):
     assert np.abs(r.x_out - ex).max() < 1e-6 * np.abs(x0).max()
     # measured 769; scipy's BDF needs 554 steps for the same tolerances
     assert r.stats.steps < 1000
+
+
+def test_linear_system_needs_row_interchanges(lib):
+    """The same kind of system with its equations in reverse order and a zero
+    anti-diagonal in A: every diagonal entry of the Newton matrix is then exactly zero,
+    so the LU without row interchanges would stop at the first pivot."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(11)
+    n = 12
+    A = -np.diag(np.logspace(0, 4, n)) + 0.3 * rng.normal(size=(n, n))
+    A[np.arange(n)[::-1], np.arange(n)] = 0.0  # row n-1-i of column i: the reversed diagonal
+    np.fill_diagonal(A, -np.logspace(0, 4, n))
+    assert np.all(np.linalg.eigvals(A).real < 0)
+    x0 = rng.normal(size=n)
+    t = np.array([0.0, 0.5, 1.0])
+    par = np.concatenate([[-n], A.ravel(order="F")])
+    r = solve(lib, P_LINSYS, x0, t, par=par, rtol=1e-8, atol=1e-10)
+    assert r.status == SUCCESS, r.msg
+    ex = np.array([expm(A * ti) @ x0 for ti in t])
+    assert np.abs(r.x_out - ex).max() < 1e-6 * np.abs(x0).max()
 
 
 # ---------------------------------------------------------------------------

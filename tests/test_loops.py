@@ -157,7 +157,9 @@ def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
     # the singular time it names is where the mechanism is flat: the crank at pi (it
     # starts at pi/2, turning up), and the run stopped right after it
     assert abs(np.sin(crank)) < 1e-2, crank
-    assert t_star <= err.t < t_star + 0.1
+    # the failure time is the singular time, and no output row lies past it (the motion
+    # there is not unique)
+    assert err.t == pytest.approx(t_star, rel=1e-5) and part.t[-1] <= err.t
 
 
 def test_cut_joint_validation(write_spec):

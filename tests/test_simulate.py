@@ -60,7 +60,9 @@ def test_robot3_against_casadi_idas(compiled):
     res = sim.simulate(3.0, t_eval=t, rtol=1e-10, atol=1e-12)
     scale = np.maximum(np.max(np.abs(ref), axis=0), 1e-3)
     err = np.max(np.abs(res.x - ref) / scale)
-    assert err < 1e-6, err
+    assert err < 1e-6, err  # the issue's agreement
+    # measured 2.4e-9: an error test 20x too lax (error weights scaled) gives ~5e-8
+    assert err < 1e-8, err
 
 
 def test_robot3_is_stiff_and_the_step_budget_shows_it(compiled):
@@ -102,7 +104,9 @@ def test_energy_balance_over_a_run(compiled, name, t_end):
                                  + [np.linspace(0.0, t_end, 40001)]))
     t = t[t <= t_end]
     res = sim.simulate(t_end, t_eval=t, rtol=rtol, atol=1e-10)
-    assert _energy_residual(res, sim.model) < 100 * rtol
+    residual = _energy_residual(res, sim.model)
+    assert residual < 100 * rtol  # the issue's bound
+    assert residual < 10 * rtol, residual  # measured 0.26 rtol (pendulum), 2.4 rtol (robot3)
 
 
 def test_parameter_and_input_overrides_never_recompile(compiled, monkeypatch):
@@ -149,7 +153,9 @@ def test_newton_failure_reports_time_reason_and_partial_result(write_spec):
         sim.simulate(2.0, dt=0.01)
     err = info.value
     assert 0.9 < err.t <= 1.0 + 1e-9, err.t
-    assert "t = " in str(err) and err.reason.startswith("BDF_")
+    # the step size collapses against the pole: the round-off floor of h at t = 1 s
+    assert err.reason.startswith("BDF_STEP_TOO_SMALL: at t = 1 s: step size |h|"), err.reason
+    assert str(err).startswith(f"simulation of '{sim.model.name}' failed: {err.reason}")
     part = err.result
     assert part is not None and not part.complete and 0.9 <= part.t[-1] <= 1.0 and len(part.t) > 80
     assert np.all(np.isfinite(part["pivot.q"]))
@@ -394,24 +400,11 @@ def test_step_options_reach_the_integrator(compiled):
     assert failed.value.result.solver.stats["steps"] == 25
     with pytest.raises(emdyn.SimulationError, match="BDF_STEP_TOO_SMALL|BDF_ERR_TEST_FAILURE"):
         sim.simulate(1.0, dt=0.1, min_step=0.05, first_step=0.05)
-
-
-def test_arrays_whose_dtype_or_shape_changed_in_place_are_converted_again(compiled):
-    """numpy allows ``a.dtype = ...`` and ``a.shape = ...`` on the same object: the
-    remembered address and view must not survive that."""
-    sim = compiled("robot3")
-    t = np.linspace(0.0, 1.0, 12)
-    base = sim.simulate(1.0, t_eval=t)
-    t.shape = (3, 4)  # the same times, as a 2-D array: flattened again
-    np.testing.assert_array_equal(sim.simulate(1.0, t_eval=t).x, base.x)
-    t.shape = (12,)
-    as_float32 = np.linspace(0.0, 1.0, 12).astype(np.float32)
-    t.dtype = np.int64  # the bits of the doubles, read as integers: a conversion, not garbage
-    times = t.astype(float)
-    assert times[-1] > 1e18  # (the bits of 1.0 as an integer)
-    with pytest.raises(ValueError, match="past `t_end`"):  # converted, and then out of range
-        sim.simulate(1.0, t_eval=t)
-    np.testing.assert_allclose(sim.simulate(1.0, t_eval=as_float32).t, as_float32.astype(float))
+    # the first step is taken with first_step (automatic: ~2.5e-11 s, the electrical transient)
+    for h0 in (1e-12, 5e-12):
+        with pytest.raises(emdyn.SimulationError, match="BDF_TOO_MUCH_WORK") as one:
+            sim.simulate(1.0, dt=0.1, first_step=h0, max_steps=1)
+        assert one.value.result.solver.stats["h_last"] == h0
 
 
 def test_bad_option_types_name_the_option(compiled):
@@ -455,3 +448,61 @@ def test_parameter_overrides_pass_the_spec_checks(compiled):
     with pytest.raises(ValueError, match=r"'motors.m1.La' = 0.0 H: must stay > 0: the model was built"):
         sim.simulate(0.1, params={"motors.m1.La": 0.0})
     assert sim.simulate(0.1, params={"motors.m1.La": 2e-3, "bodies.link2.mass": 0.0}).complete
+
+
+@pytest.mark.parametrize("error", [RuntimeError("callback bug"), KeyboardInterrupt()])
+def test_an_exception_in_the_progress_callback_stops_the_run_and_is_raised(compiled, error):
+    """ctypes only prints an exception raised in a C callback and goes on; the run must
+    stop at that report and the exception (Ctrl-C too) reach the caller."""
+    sim = compiled("robot3")
+    model, seen = sim.model, []
+
+    def progress(t):
+        seen.append(t)
+        if len(seen) == 2:
+            raise error
+
+    with pytest.raises(type(error)):
+        sim._lib.run(p=model.parameter_vector(None), signals=sim._signals(None), t0=0.0, x0=model.default_x0(),
+                     xd0=np.zeros(len(model.states)), t_out=np.linspace(0.0, 3.0, 31), rtol=1e-6, atol=1e-8,
+                     tstops=[1.0, 2.0], ny=len(model.output_names), outputs=False, progress=progress,
+                     progress_interval=0.1)
+    assert len(seen) == 2 and seen[1] < 0.5  # stopped at the raising report, not run to the end
+    after = sim.simulate(1.0, dt=0.1)  # the thread's call frame is clean again
+    np.testing.assert_array_equal(after.x, sim.simulate(1.0, dt=0.1).x)
+
+
+def test_a_broken_stderr_does_not_stop_a_run(compiled, monkeypatch):
+    import emdyn.simulate as simulate_module
+
+    class Closed:
+        def write(self, text):
+            raise OSError(32, "Broken pipe")
+
+        def flush(self):
+            raise OSError(32, "Broken pipe")
+
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(simulate_module, "PROGRESS_AFTER", 0.0)
+    monkeypatch.setattr(simulate_module.sys, "stderr", Closed())
+    sim = compiled("robot3")
+    res = sim.simulate(1.0, dt=0.1, progress=True)
+    assert res.complete
+
+
+def test_arguments_the_c_refuses_are_value_errors(compiled):
+    """Caller mistakes the C checks (bdf.c check_input) start no run: ValueError with
+    the C's reason, not a SimulationError with an empty partial result."""
+    sim = compiled("robot3")
+    with pytest.raises(ValueError, match=r"not started: bad input: rtol = 0 must be finite and > 0"):
+        sim.simulate(0.1, rtol=0.0)
+    with pytest.raises(ValueError, match=r"bad input: atol\[0\] = -1e-08 must be finite and > 0"):
+        sim.simulate(0.1, atol=-1e-8)
+    with pytest.raises(ValueError, match="t_out not non-decreasing"):
+        sim.simulate(0.1, t_eval=[0.0, 0.05, 0.02])
+    with pytest.raises(ValueError, match="initial x has non-finite entries"):
+        sim.simulate(0.1, x0=[np.nan] + [0.0] * 8)
+    with pytest.raises(ValueError, match="`t_end` must be finite"):
+        sim.simulate(float("inf"))

@@ -47,7 +47,8 @@ class Signal(C.Structure):
                 ("values", _dp), ("n_ops", C.c_int), ("ops", _ip), ("consts", _dp), ("max_stack", C.c_int)]
 
 
-PROGRESS_FN = C.CFUNCTYPE(None, C.c_void_p, C.c_double)
+#: emdyn_progress_fn: nonzero stops the run (simulate.h).
+PROGRESS_FN = C.CFUNCTYPE(C.c_int, C.c_void_p, C.c_double)
 
 
 class Hooks(C.Structure):
@@ -175,7 +176,7 @@ class _CallFrame:
     simulates again gets a frame of its own (``busy``).
     """
 
-    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "busy", "state", "addr", "progress")
+    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "busy", "state", "addr", "progress", "raised")
 
     def __init__(self, nx: int):
         self.opt = BdfOptions()
@@ -186,6 +187,7 @@ class _CallFrame:
         self.busy = False
         self.state = np.zeros((3, nx))  # x0 (the C writes the state reached), xd0, atol
         self.progress = None  # the running C callback, kept alive during the call
+        self.raised = None  # what the progress callback raised: re-raised after the C returns
         self.addr = tuple(C.addressof(o) for o in (self.opt, self.stats, self.n_done, self.msg, self.hooks)) + (
             address(self.state),)
 
@@ -323,7 +325,15 @@ class Library:
                                 max_steps=max_steps, constraint_tol=constraint_tol) from None
         enc = self.encode(signals)
         if progress:
-            frame.progress = PROGRESS_FN(lambda _user, t: progress(t))
+            def report(_user, t):
+                try:
+                    progress(t)
+                except BaseException as exc:  # Ctrl-C included: stop the C run, raise it below
+                    frame.raised = exc
+                    return 1
+                return 0
+
+            frame.progress = PROGRESS_FN(report)
             _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0,
                                     C.cast(frame.progress, C.c_void_p).value, 0, progress_interval)
         else:
@@ -336,6 +346,9 @@ class Library:
         finally:
             frame.busy = False
             frame.progress = None
+        if frame.raised is not None:  # (ctypes would only print it and go on)
+            raised, frame.raised = frame.raised, None
+            raise raised
         _, model_seconds, total_seconds, _, _, _ = _HOOKS_LAYOUT.unpack_from(frame.hooks)
         return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory, y_out,
                          dict(zip(STAT_NAMES, _STATS_LAYOUT.unpack_from(frame.stats))), model_seconds, total_seconds)

@@ -63,6 +63,7 @@ typedef struct {
     int *piv;
     emdyn_hooks *hooks; /* NULL or instrumentation */
     double next_report; /* next progress time */
+    double t_stop;      /* the loop monitor's singular time, when it lies before the step that found it */
 } sim_ctx;
 
 static double now_seconds(void)
@@ -169,10 +170,6 @@ static int add_kernel_newton(sim_ctx *c, const double *x, const double *xd, doub
 static int cb_residual(void *user, double t, const double *x, const double *xd, double *F)
 {
     sim_ctx *c = (sim_ctx *)user;
-    if (c->hooks && c->hooks->progress && t >= c->next_report) {
-        c->hooks->progress(c->hooks->progress_user, t);
-        while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
-    }
     eval_inputs(c, t, input_side(c, t));
     if (call(c, &c->m->residual, t, x, xd, NULL, F)) return 1;
     return c->m->rbd ? add_kernel_residual(c, x, xd, F) : 0;
@@ -307,6 +304,7 @@ static int cb_monitor(void *user, double t, const double *x, const double *xd, c
                                      "state there %.3g of its start value, threshold %.3g): a dead point or "
                                      "change point, past which the motion is not unique",
                                      t, name, t_star, r_i, thr);
+                        c->t_stop = t_star; /* the outputs past it are cut off (emdyn_simulate_ex) */
                         return 1;
                     }
                     if (!(r_i < pr[1])) break; /* no deeper valley between the steps */
@@ -511,6 +509,7 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     memset(c, 0, sizeof *c);
     c->m = m;
     c->u_t = NAN; /* no inputs evaluated yet */
+    c->t_stop = HUGE_VAL;
     c->p = p ? p : m->p_default;
     c->inputs = inputs ? inputs : m->inputs;
     work_size(&m->residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -639,6 +638,21 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
 }
 
 /* The integrator's view of the model (callbacks on c). */
+/* After every accepted step: the progress report (which may stop the run) and the
+ * loop-singularity monitor. */
+static int cb_step(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
+{
+    sim_ctx *c = (sim_ctx *)user;
+    if (c->hooks && c->hooks->progress && t >= c->next_report) {
+        while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
+        if (c->hooks->progress(c->hooks->progress_user, t)) {
+            if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "at t = %.10g s: stopped by the progress callback", t);
+            return 1;
+        }
+    }
+    return c->m->n_monitor > 0 ? cb_monitor(user, t, x, xd, msg, msg_len) : 0;
+}
+
 static void fill_problem(sim_ctx *c, bdf_problem *prob)
 {
     const emdyn_model *m = c->m;
@@ -647,7 +661,7 @@ static void fill_problem(sim_ctx *c, bdf_problem *prob)
     prob->n = m->nx;
     prob->init_residual = cb_init_residual;
     prob->init_newton = cb_init_newton;
-    prob->monitor = m->n_monitor > 0 ? cb_monitor : NULL;
+    prob->monitor = m->n_monitor > 0 || (c->hooks && c->hooks->progress) ? cb_step : NULL;
     /* index-2 weighting only where there are index-2 variables (loop multipliers) */
     for (k = 0; m->index2 && k < m->nx && !prob->index2; ++k)
         if (m->index2[k]) prob->index2 = m->index2;
@@ -739,6 +753,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     int status, k;
     double t_start = 0.0;
     *n_done = 0;
+    if (stats) memset(stats, 0, sizeof *stats); /* also when the work space cannot be allocated */
     status = ctx_init(&c, m, p, inputs);
     if (status) {
         ctx_free(&c);
@@ -756,6 +771,12 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     if (!xd_buf && y_out) xd_buf = (double *)calloc((size_t)n_out * (size_t)m->nx, sizeof(double));
     fill_problem(&c, &prob);
     status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, n_done, stats, msg, msg_len);
+    if (status == BDF_STOPPED && c.t_stop < HUGE_VAL) {
+        /* the loop went singular between the last two steps: the motion past t_stop is
+         * not unique, so neither are the output rows the last step wrote past it */
+        while (*n_done > 0 && t_out[*n_done - 1] > c.t_stop) --*n_done;
+        if (stats) stats->t_reached = c.t_stop;
+    }
     clear_fixed_inputs(&c);
     if (hooks) hooks->total_seconds = now_seconds() - t_start;
     /* the output pass is not integration: keep it out of model_seconds, whose share of

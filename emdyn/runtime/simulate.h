@@ -56,15 +56,17 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
                   const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
                   const double *xd_out, double *y_out);
 
-/* Optional instrumentation of one run. */
-typedef void (*emdyn_progress_fn)(void *user, double t);
+/* Optional instrumentation of one run. The progress function is called after the
+ * accepted step that passes each progress_interval; a nonzero return stops the run with
+ * BDF_STOPPED (the Python binding returns 1 when its callback raised, Ctrl-C included). */
+typedef int (*emdyn_progress_fn)(void *user, double t);
 
 typedef struct {
     int measure_time;          /* 1: fill model_seconds / total_seconds (two clock reads
                                   per model call; for benchmarks) */
     double model_seconds;      /* out: wall time inside generated residual/Newton code */
     double total_seconds;      /* out: wall time of the whole integration */
-    emdyn_progress_fn progress;/* may be NULL: called as t passes each progress_interval */
+    emdyn_progress_fn progress;/* may be NULL: see emdyn_progress_fn */
     void *progress_user;
     double progress_interval;  /* [s] of simulated time */
 } emdyn_hooks;

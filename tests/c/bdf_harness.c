@@ -24,7 +24,8 @@ enum {
                          par1 = 0: residual returns 1, par1 = 1: residual
                          returns NaN with 0, par1 = 2: newton returns 1 */
     P_SINGULAR = 8,   /* xd + x = 0, newton returns the zero matrix */
-    P_LINSYS = 9,     /* xd = A x, par[0] = n (<= 32), par[1..n*n] = A col-major */
+    P_LINSYS = 9,     /* xd = A x, par[0] = n (<= 32), par[1..n*n] = A col-major;
+                         par[0] = -n: the same equations in reverse row order */
     P_COUNT = 10
 };
 
@@ -34,6 +35,7 @@ typedef struct {
     int problem;
     double par[8];
     int nlin;
+    int reversed;  /* P_LINSYS rows in reverse order (row interchanges needed) */
     const double *A;
     long n_res, n_jac;
     int n_seg;
@@ -131,7 +133,7 @@ static int residual(void *user, double t, const double *x, const double *xd,
         for (i = 0; i < n; i++) {
             double s = xd[i];
             for (j = 0; j < n; j++) s -= u->A[i + j * n] * x[j];
-            F[i] = s;
+            F[u->reversed ? n - 1 - i : i] = s;
         }
         return 0;
     }
@@ -181,9 +183,10 @@ static int newton(void *user, double t, const double *x, const double *xd,
         J[0] = 0.0;
         return 0;
     case P_LINSYS: {
-        int i, n = u->nlin;
-        for (i = 0; i < n * n; i++) J[i] = -u->A[i];
-        for (i = 0; i < n; i++) J[i + i * n] += cj;
+        int i, j, n = u->nlin;
+        for (j = 0; j < n; j++)
+            for (i = 0; i < n; i++)
+                J[(u->reversed ? n - 1 - i : i) + j * n] = -u->A[i + j * n] + (i == j ? cj : 0.0);
         return 0;
     }
     default:
@@ -226,7 +229,8 @@ int harness_solve(int problem, const double *par, const bdf_options *opt,
     for (i = 0; i < 8; i++) u.par[i] = par ? par[i] : 0.0;
     prob.n = harness_dim(problem);
     if (problem == P_LINSYS) {
-        u.nlin = par ? (int)par[0] : 0;
+        u.nlin = par ? (int)fabs(par[0]) : 0;
+        u.reversed = par ? par[0] < 0 : 0;
         u.A = par ? par + 1 : NULL;
         prob.n = u.nlin;
     }
