@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from numbers import Real
 
 import numpy as np
@@ -33,7 +32,8 @@ DEFAULT_N_OUT = 1001
 #: Closed loops: the corrector iterates until every closure row (Phi = 0 [m, rad],
 #: J_c v = 0 [m/s, rad/s]) is below this, so constraints hold far below rtol.
 DEFAULT_CONSTRAINT_TOL = 1e-11
-#: A terminal progress line appears only for runs longer than this [s of wall time].
+#: Progress is reported (a terminal line, and Ctrl-C is seen) once a run has taken this long
+#: [s of wall time].
 PROGRESS_AFTER = 1.0
 PROGRESS_STEPS = 100
 #: A spacing that leaves less than this fraction of an interval before t_end divides it
@@ -99,7 +99,6 @@ class Simulator:
         self._x0_nominal = model.default_x0()
         self._xd0_guess = np.zeros_like(self._x0_nominal)
         self._tstops_last = (None, None, ())  # (signals, end time, breakpoints)
-        self._stderr_last = (None, False)  # (sys.stderr, its isatty())
         self._input_names = tuple(i.name for i in model.inputs)
         self._nominal_signals = tuple(i.signal for i in model.inputs)
         self._names = (model.state_names, model.output_names, model.output_units,
@@ -123,18 +122,6 @@ class Simulator:
         change when the caller reuses the array."""
         t_out = np.array(t_eval, dtype=float)
         return t_out if t_out.ndim == 1 else t_out.ravel()
-
-    def _stderr_is_terminal(self) -> bool:
-        """Whether ``sys.stderr`` is a terminal, asked once per stream object (a system call,
-        ~18 us once the caches are cold). A file descriptor redirected under the same stream
-        object (``os.dup2``) keeps the first answer: at worst a progress line goes to a file,
-        and only for runs longer than PROGRESS_AFTER."""
-        stream, answer = self._stderr_last
-        if stream is not sys.stderr:
-            stream = sys.stderr
-            answer = bool(stream.isatty())
-            self._stderr_last = (stream, answer)
-        return answer
 
     def _signals(self, inputs):
         if not inputs:
@@ -228,8 +215,9 @@ class Simulator:
             raise ValueError(f"`t_eval` runs to {t_last!r} s, past `t_end` = {t_end!r} s; output times must "
                              f"lie in [0, t_end]")
         tstops = self._breakpoints(signals, t_last)
-        show = self._stderr_is_terminal() if progress is None else progress
-        reporter = _Progress(t_last) if show else None
+        # always installed, so that Ctrl-C stops a long run (Python sees the signal only in
+        # Python code); the C calls it only once the run has taken PROGRESS_AFTER of wall time
+        reporter = _Progress(t_last, progress)
         ny = len(output_names)
         try:
             run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
@@ -237,10 +225,9 @@ class Simulator:
                                 h_min=min_step, max_order=max_order, max_steps=max_steps,
                                 constraint_tol=constraint_tol if model.has_loops else 0.0, ny=ny,
                                 outputs=False, measure_time=measure_time, progress=reporter,
-                                progress_interval=t_last / PROGRESS_STEPS)
+                                progress_interval=t_last / PROGRESS_STEPS, progress_after=PROGRESS_AFTER)
         finally:
-            if reporter:
-                reporter.done()
+            reporter.done()
         n = run.n_done
         info = SolverInfo.of_run(STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status),
                                  run.message, float(rtol), atol_info, run.stats, run.model_seconds,
@@ -268,27 +255,36 @@ class Simulator:
 
 
 class _Progress:
-    """``t = 1.20 / 3.00 s (40 %)`` on stderr, only once a run has taken a while."""
+    """``t = 1.20 / 3.00 s (40 %)`` on stderr, for runs that take a while (the C calls it
+    only after PROGRESS_AFTER of wall time, at PROGRESS_STEPS points of the run).
 
-    def __init__(self, t_end: float):
+    ``show``: True, False, or None for "when stderr is a terminal", asked at the first
+    report (so a short run never asks). A closed or full stderr is not an error of the run.
+    """
+
+    def __init__(self, t_end: float, show: bool | None):
         self.t_end = t_end
-        self.start = time.monotonic()
+        self.show = show
         self.shown = False
-        self.broken = False
 
     def __call__(self, t: float) -> None:
-        if self.broken or time.monotonic() - self.start < PROGRESS_AFTER:
+        if self.show is None:
+            try:
+                self.show = bool(sys.stderr.isatty())
+            except (AttributeError, OSError, ValueError):  # no stderr, or a closed one
+                self.show = False
+        if not self.show:
             return
         try:
             sys.stderr.write(f"\r  t = {t:.4g} / {self.t_end:.4g} s ({100 * t / self.t_end:3.0f} %)")
             sys.stderr.flush()
             self.shown = True
-        except OSError:  # a closed or full stderr must not stop the run
-            self.broken = True
+        except (OSError, ValueError):  # closed or full: stop showing, go on integrating
+            self.show = False
 
     def done(self) -> None:
-        if self.shown and not self.broken:
+        if self.shown and self.show:
             try:
                 sys.stderr.write("\n")
-            except OSError:
+            except (OSError, ValueError):
                 pass

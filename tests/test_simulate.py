@@ -472,6 +472,31 @@ def test_an_exception_in_the_progress_callback_stops_the_run_and_is_raised(compi
     np.testing.assert_array_equal(after.x, sim.simulate(1.0, dt=0.1).x)
 
 
+def test_ctrl_c_stops_a_long_run_without_a_terminal(compiled, monkeypatch):
+    """No progress line (stderr is not a terminal here), but the reports still run Python
+    once the run has taken PROGRESS_AFTER: a SIGINT then stops it within a report."""
+    import os
+    import signal
+    import threading
+    import time
+
+    import emdyn.simulate as simulate_module
+
+    monkeypatch.setattr(simulate_module, "PROGRESS_AFTER", 0.05)
+    sim = compiled("robot3")
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    started = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):  # a run of ~5 s uninterrupted
+            sim.simulate(20000.0, dt=10.0, inputs={"m1": "5*sin(20*t)"}, rtol=1e-8, max_steps=10**8,
+                         progress=False)
+    finally:
+        timer.cancel()
+    assert time.monotonic() - started < 2.0
+    assert sim.simulate(0.5, dt=0.1).complete  # and the next run is normal
+
+
 def test_a_broken_stderr_does_not_stop_a_run(compiled, monkeypatch):
     import emdyn.simulate as simulate_module
 
@@ -506,3 +531,34 @@ def test_arguments_the_c_refuses_are_value_errors(compiled):
         sim.simulate(0.1, x0=[np.nan] + [0.0] * 8)
     with pytest.raises(ValueError, match="`t_end` must be finite"):
         sim.simulate(float("inf"))
+
+
+def test_unknown_signal_names_get_the_nearest_names(compiled, tmp_path):
+    res = compiled("robot3").simulate(0.1, dt=0.01)
+    for read in (lambda: res["m1.torqe"], lambda: res.unit("m1.torqe"),
+                 lambda: res.plot(["j2.q", "m1.torqe"], path=tmp_path / "x.png")):
+        with pytest.raises(KeyError, match=r"no signal 'm1.torqe' in the result of 'robot3'; did you mean 'm1.torque'"):
+            read()
+    res.plot("m1.i", path=tmp_path / "one.png")  # one name as a string
+    assert (tmp_path / "one.png").stat().st_size > 0
+
+
+def test_a_plot_of_named_signals_gives_each_unit_its_own_axis(compiled):
+    import matplotlib.pyplot as plt
+
+    res = compiled("robot3").simulate(0.1, dt=0.01)
+    fig = res.plot(["j2.q", "m2.i", "m2.torque", "j3.q"])
+    labels = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
+    assert labels == ["[rad]", "[A]", "[N*m]"], labels
+    plt.close(fig)
+
+
+def test_results_pickle_and_copy_with_their_outputs(compiled):
+    import copy
+    import pickle
+
+    res = compiled("robot3").simulate(0.2, dt=0.01)
+    for other in (pickle.loads(pickle.dumps(res)), copy.copy(res), copy.deepcopy(res)):
+        np.testing.assert_array_equal(other.x, res.x)
+        np.testing.assert_array_equal(other["m1.torque"], res["m1.torque"])
+        assert other.solver == res.solver and other.names == res.names and other.complete

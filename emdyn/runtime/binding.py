@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes as C
 import numbers
+import signal
 import struct
 import threading
 from typing import NamedTuple
@@ -53,7 +54,8 @@ PROGRESS_FN = C.CFUNCTYPE(C.c_int, C.c_void_p, C.c_double)
 
 class Hooks(C.Structure):
     _fields_ = [("measure_time", C.c_int), ("model_seconds", C.c_double), ("total_seconds", C.c_double),
-                ("progress", PROGRESS_FN), ("progress_user", C.c_void_p), ("progress_interval", C.c_double)]
+                ("progress", PROGRESS_FN), ("progress_user", C.c_void_p), ("progress_interval", C.c_double),
+                ("progress_after", C.c_double)]
 
 
 def per_state(atol, nx: int) -> np.ndarray:
@@ -96,7 +98,7 @@ STAT_NAMES = tuple(name for name, _ in BdfStats._fields_)
 #: option and 3 hook fields one by one took ~35 us, the two packs ~10 us.
 _OPTIONS_LAYOUT = struct.Struct("@dPdddiidlPiid")
 _STATS_LAYOUT = struct.Struct("@llllllllddi0l")
-_HOOKS_LAYOUT = struct.Struct("@iddPPd")
+_HOOKS_LAYOUT = struct.Struct("@iddPPdd")
 
 
 def address(arr: np.ndarray) -> int:
@@ -176,7 +178,8 @@ class _CallFrame:
     simulates again gets a frame of its own (``busy``).
     """
 
-    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "busy", "state", "addr", "progress", "raised")
+    __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "busy", "state", "addr", "progress", "raised",
+                 "callback", "callback_addr", "interrupted")
 
     def __init__(self, nx: int):
         self.opt = BdfOptions()
@@ -186,10 +189,32 @@ class _CallFrame:
         self.hooks = Hooks()
         self.busy = False
         self.state = np.zeros((3, nx))  # x0 (the C writes the state reached), xd0, atol
-        self.progress = None  # the running C callback, kept alive during the call
-        self.raised = None  # what the progress callback raised: re-raised after the C returns
+        self.progress = None  # the Python progress function of the running call
+        self.raised = None  # what it raised: re-raised after the C returns
+        self.interrupted = False  # a SIGINT came during the C call (see Library.run)
+        # one C callback for the frame's life (making a CFUNCTYPE costs ~10 us cold)
+        self.callback = PROGRESS_FN(self._report)
+        self.callback_addr = C.cast(self.callback, C.c_void_p).value
         self.addr = tuple(C.addressof(o) for o in (self.opt, self.stats, self.n_done, self.msg, self.hooks)) + (
             address(self.state),)
+
+    def _report(self, _user, t: float) -> int:
+        """The C progress callback: 1 stops the run, after a SIGINT or when the Python
+        function raised (ctypes would only print the exception and go on)."""
+        if self.interrupted:
+            return 1
+        try:
+            self.progress(t)
+        except BaseException as exc:
+            self.raised = exc
+            return 1
+        return 0
+
+    def _on_sigint(self, _signum, _frame) -> None:
+        """SIGINT handler during a C call: only a flag. Python's own handler would raise
+        KeyboardInterrupt at the entry of the next callback, before any ``try`` in it,
+        and ctypes would print and drop it."""
+        self.interrupted = True
 
 
 class RunOutput(NamedTuple):
@@ -294,7 +319,7 @@ class Library:
 
     def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
             max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, ny, outputs=True,
-            measure_time=False, progress=None, progress_interval=0.0) -> RunOutput:
+            measure_time=False, progress=None, progress_interval=0.0, progress_after=0.0) -> RunOutput:
         """Integrate once in C; see simulate.h for the meaning of every argument.
         ``outputs=False`` skips the output functions (``RunOutput.y`` is None).
 
@@ -325,19 +350,19 @@ class Library:
                                 max_steps=max_steps, constraint_tol=constraint_tol) from None
         enc = self.encode(signals)
         if progress:
-            def report(_user, t):
-                try:
-                    progress(t)
-                except BaseException as exc:  # Ctrl-C included: stop the C run, raise it below
-                    frame.raised = exc
-                    return 1
-                return 0
-
-            frame.progress = PROGRESS_FN(report)
-            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0,
-                                    C.cast(frame.progress, C.c_void_p).value, 0, progress_interval)
+            frame.progress = progress
+            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, frame.callback_addr, 0,
+                                    progress_interval, progress_after)
         else:
-            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0)
+            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0, 0.0)
+        # Ctrl-C: on the main thread, SIGINT only sets a flag while the C runs; the next
+        # progress report stops the run, and KeyboardInterrupt is raised here afterwards
+        # (~6 us a call, against a Ctrl-C that would otherwise be lost)
+        guard = progress is not None and threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, frame._on_sigint) if guard else None
+        if previous is signal.SIG_IGN:  # the caller ignores Ctrl-C: so do we
+            signal.signal(signal.SIGINT, previous)
+            guard = False
         frame.busy = True
         try:
             status = self._simulate(self.descriptor, p_addr, enc.address, opt_addr, t0, s_addr, s_addr + row, n_out,
@@ -346,9 +371,15 @@ class Library:
         finally:
             frame.busy = False
             frame.progress = None
+            if guard:
+                signal.signal(signal.SIGINT, previous)
+        if frame.interrupted:
+            frame.interrupted = False
+            if callable(previous):  # Python's default handler raises KeyboardInterrupt
+                previous(signal.SIGINT, None)
         if frame.raised is not None:  # (ctypes would only print it and go on)
             raised, frame.raised = frame.raised, None
             raise raised
-        _, model_seconds, total_seconds, _, _, _ = _HOOKS_LAYOUT.unpack_from(frame.hooks)
+        _, model_seconds, total_seconds, _, _, _, _ = _HOOKS_LAYOUT.unpack_from(frame.hooks)
         return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory, y_out,
                          dict(zip(STAT_NAMES, _STATS_LAYOUT.unpack_from(frame.stats))), model_seconds, total_seconds)

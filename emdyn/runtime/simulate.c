@@ -64,6 +64,7 @@ typedef struct {
     emdyn_hooks *hooks; /* NULL or instrumentation */
     double next_report; /* next progress time */
     double t_stop;      /* the loop monitor's singular time, when it lies before the step that found it */
+    double wall_start;  /* [s] now_seconds() when the run began (progress_after) */
 } sim_ctx;
 
 static double now_seconds(void)
@@ -645,7 +646,9 @@ static int cb_step(void *user, double t, const double *x, const double *xd, char
     sim_ctx *c = (sim_ctx *)user;
     if (c->hooks && c->hooks->progress && t >= c->next_report) {
         while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
-        if (c->hooks->progress(c->hooks->progress_user, t)) {
+        /* the clock is read only here, at the report times */
+        if (now_seconds() - c->wall_start >= c->hooks->progress_after &&
+            c->hooks->progress(c->hooks->progress_user, t)) {
             if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "at t = %.10g s: stopped by the progress callback", t);
             return 1;
         }
@@ -765,6 +768,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     if (hooks) {
         hooks->model_seconds = 0.0;
         t_start = now_seconds();
+        c.wall_start = t_start;
         c.next_report = t0;
         if (hooks->progress && !(hooks->progress_interval > 0.0)) c.hooks->progress = NULL;
     }

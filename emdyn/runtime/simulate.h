@@ -69,6 +69,8 @@ typedef struct {
     emdyn_progress_fn progress;/* may be NULL: see emdyn_progress_fn */
     void *progress_user;
     double progress_interval;  /* [s] of simulated time */
+    double progress_after;     /* [s] of wall time: no call before the run has taken this long
+                                  (a short run then costs no callback at all) */
 } emdyn_hooks;
 
 /* emdyn_simulate with instrumentation (hooks may be NULL). */
