@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from emdyn.errors import EmdynError
+
 DEFAULT_T_END = 3.0
 #: Output spacing [s]: fine enough to resolve the mechanical motion and a step's first
 #: millisecond; the current's own rise (La / (Ra + (1 + A) R1) ~ 15 us) is faster still.
@@ -97,11 +99,15 @@ def end_effector(model) -> str | None:
 
 
 def ideal_start(motor_model, ideal_model, x0_motor) -> np.ndarray:
-    """The ideal run's x0: the motor run's joint positions and rates (ideal mode has no
-    current states; x = [q, v] in both layouts)."""
-    n = len(ideal_model.states)
-    assert motor_model.state_names[:n] == ideal_model.state_names, "q, v layouts differ"
-    return np.asarray(x0_motor, dtype=float)[:n].copy()
+    """The ideal run's x0, state by state by name, from the motor run's x0: joint positions
+    and rates, and a closed loop's multipliers (which sit after the motor currents in the
+    motor layout; the consistent initialisation solves them again). Ideal mode has no
+    current states."""
+    index = {name: i for i, name in enumerate(motor_model.state_names)}
+    missing = [name for name in ideal_model.state_names if name not in index]
+    if missing:
+        raise EmdynError(f"the ideal model of '{ideal_model.name}' has states the motor model lacks: {missing}")
+    return np.asarray(x0_motor, dtype=float)[[index[name] for name in ideal_model.state_names]]
 
 
 def declared_joints(model) -> list[str]:

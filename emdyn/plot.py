@@ -41,14 +41,22 @@ def default_panels(result, driven_joints=()):
     return panels
 
 
+def _panels_by_unit(result, names) -> list:
+    """``(title, names, unit)`` per distinct unit of ``names``, in first-seen order."""
+    groups: dict = {}
+    for n in names:
+        groups.setdefault(result.unit(n), []).append(n)
+    return [(", ".join(group), group, unit or "-") for unit, group in groups.items()]
+
+
 def plot_result(result, names=None, path=None, driven_joints=()):
-    """One panel per group of signals; ``names`` (a list) puts them in a single panel.
+    """One panel per group of signals; ``names`` (a list) are drawn one panel per unit, in
+    the order they come (an angle and a current never share an axis).
 
     ``driven_joints``: names of motor-driven joints, shown alone when there are too many
     joints to plot. Returns the matplotlib Figure; saves it to ``path`` if given.
     """
-    panels = [("signals", list(names), "/".join(sorted({result.unit(n) for n in names})))] if names \
-        else default_panels(result, driven_joints)
+    panels = _panels_by_unit(result, names) if names else default_panels(result, driven_joints)
     cols = 2 if len(panels) > 1 else 1
     rows = (len(panels) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 3.2 * rows), squeeze=False, sharex=True)

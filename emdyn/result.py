@@ -98,6 +98,13 @@ class Result:
     def __setattr__(self, name, value):
         raise AttributeError(f"Result is read-only (tried to set '{name}')")
 
+    def __reduce__(self):
+        """Pickle (and copy) by the constructor's arguments, the outputs computed first: a
+        lazy output function holds the compiled library, which cannot travel (results of
+        a sweep run in worker processes come back this way)."""
+        return (Result, (self.model, self.mode, self.t, self.state_names, self.x, self.xd, self.output_names,
+                         self.output_units, self.y, self.solver, self.complete, self.driven_joints))
+
     def __repr__(self) -> str:
         return (f"Result(model={self.model!r}, mode={self.mode!r}, {len(self.t)} times "
                 f"{self.t[0] if len(self.t) else 0:g}..{self.t[-1] if len(self.t) else 0:g} s, "
@@ -123,19 +130,23 @@ class Result:
     def __contains__(self, name) -> bool:
         return name in self._index
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def _where(self, name: str) -> tuple:
+        """(array, column) of signal ``name``, or KeyError with the nearest names."""
         try:
-            where, i = self._index[name]
+            return self._index[name]
         except KeyError:
-            close = difflib.get_close_matches(name, self._index, n=3, cutoff=0.5)
-            hint = f"; did you mean {close}?" if close else ""
+            close = [f"'{c}'" for c in difflib.get_close_matches(str(name), self._index, n=3, cutoff=0.5)]
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
             raise KeyError(f"no signal '{name}' in the result of '{self.model}'{hint} "
                            f"(see result.names for all {len(self._index)})") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        where, i = self._where(name)
         return getattr(self, where)[:, i]
 
     def unit(self, name: str) -> str:
-        """SI unit of a signal."""
-        where, i = self._index[name]
+        """SI unit of a signal ("" for a state that is not also an output)."""
+        where, i = self._where(name)
         if where == "y":
             return self.output_units[i]
         return ""
@@ -162,4 +173,6 @@ class Result:
         """Figure of the given signals (default: joint angles, currents, torques, voltages)."""
         from emdyn.plot import plot_result
 
+        if isinstance(names, str):  # one name, not its letters
+            names = [names]
         return plot_result(self, names=names, path=path, driven_joints=self.driven_joints)

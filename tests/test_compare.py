@@ -225,6 +225,19 @@ def test_compare_is_generic_voltage_driver_and_other_marker():
     assert s["motors"]["m1"]["torque"]["segments"] == []  # a sine has no interval of constant command
 
 
+@pytest.mark.parametrize("name", ["fourbar", "slider_crank"])
+def test_compare_on_a_closed_loop_starts_both_runs_from_the_same_joints(name):
+    """A closed loop's multipliers follow the motor currents in the motor layout and the
+    joint rates in the ideal one: the ideal start is taken state by state by name."""
+    cmp = compare(SPECS / f"{name}.yaml", t_end=0.1)
+    model = cmp.model
+    joints = [n for n in model.state_names if n.endswith((".q", ".qd"))]
+    assert joints
+    for n in joints:
+        assert cmp.ideal[n][0] == cmp.motor[n][0], n
+    assert cmp.motor.complete and cmp.ideal.complete
+
+
 def test_antenna_torque_is_the_command_less_back_emf(studies, antenna_numbers):
     """After the start, the current-feedback driver's circuit (as in Study 1) explains the
     whole generated-minus-requested torque of motor 2:

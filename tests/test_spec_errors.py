@@ -266,3 +266,8 @@ def test_an_error_in_a_shared_catalogue_file_is_reported_once(tmp_path):
     issues = issues_of(tmp_path / "robot3.yaml")
     ra = [i for i in issues if i.field.endswith("Ra")]
     assert len(ra) == 1 and "must be > 0" in ra[0].message and ra[0].file.endswith("be343j.yaml"), issues
+
+
+def test_a_model_name_too_long_for_file_names(write_spec):
+    issue = one_issue(write_spec(GOOD.replace("format: emdyn/1", "format: emdyn/1\nname: " + "a" * 241, 1)))
+    assert issue.field == "name" and issue.message.startswith("name is 241 characters long; at most 64")

@@ -592,7 +592,8 @@ class _Parser:
         if token.kind == _OP and token.text == ",":
             self.error("',' is only allowed between function arguments", token.column)
         if token.kind == _END:
-            self.error(f"missing ')' to close '(' at column {opening.column + 1}", token.column)
+            # pointed at the '(' left open: "missing ')' to close this '(' at column 4 of 'sin(t'"
+            self.error("missing ')' to close this '('", opening.column)
         self.unexpected_after_operand(token)
 
     def name(self, token: _Token, nesting: int):

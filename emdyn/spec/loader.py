@@ -49,6 +49,10 @@ DEFAULT_SATURATION_FRACTION = 0.01
 #: Motor-side speed [rad/s] over which Coulomb friction's sign is smoothed (tanh).
 DEFAULT_FRICTION_SMOOTHING = 1.0
 
+#: Longest model name: it becomes file names (generated/<name>/<name>_residual.c, the cache
+#: folder <name>-<key>), and most file systems allow 255 bytes per name.
+MAX_NAME_LENGTH = 64
+
 TOP_KEYS = ("format", "name", "description", "gravity", "mode", "index_reduction", "bodies", "joints",
             "force_elements", "motors")
 BODY_KEYS = ("mass", "com", "inertia", "shape", "markers", "description")
@@ -121,6 +125,9 @@ class _SpecBuilder:
         name = r.string(("name",), data.get("name", MISSING), default=Path(self.doc.file).stem)
         if name is not None and not _identifier(name):
             r.error(("name",), f"name '{name}' must start with a letter and contain only letters, digits, '_'")
+        elif name is not None and len(name) > MAX_NAME_LENGTH:
+            r.error(("name",), f"name is {len(name)} characters long; at most {MAX_NAME_LENGTH} (it names the "
+                    f"generated C files, symbols and the cache folder)")
         gravity = r.vector(("gravity",), data.get("gravity", MISSING), U.ACCELERATION, default=(0.0, 0.0, 0.0))
         mode = r.choice(("mode",), data.get("mode", MISSING), MODES, default="motor")
         if mode_override is not None:
