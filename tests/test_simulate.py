@@ -473,8 +473,10 @@ def test_an_exception_in_the_progress_callback_stops_the_run_and_is_raised(compi
 
 
 def test_ctrl_c_stops_a_long_run_without_a_terminal(compiled, monkeypatch):
-    """No progress line (stderr is not a terminal here), but the reports still run Python
-    once the run has taken PROGRESS_AFTER: a SIGINT then stops it within a report."""
+    """A real SIGINT, with no progress line (stderr is not a terminal here): the C catches
+    it for the run's length and stops after the current step; KeyboardInterrupt follows.
+    (Python's own handler would raise it at the entry of a ctypes callback, where ctypes
+    prints and drops it.)"""
     import os
     import signal
     import threading

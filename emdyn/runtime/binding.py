@@ -55,7 +55,7 @@ PROGRESS_FN = C.CFUNCTYPE(C.c_int, C.c_void_p, C.c_double)
 class Hooks(C.Structure):
     _fields_ = [("measure_time", C.c_int), ("model_seconds", C.c_double), ("total_seconds", C.c_double),
                 ("progress", PROGRESS_FN), ("progress_user", C.c_void_p), ("progress_interval", C.c_double),
-                ("progress_after", C.c_double)]
+                ("progress_after", C.c_double), ("catch_sigint", C.c_int), ("interrupted", C.c_int)]
 
 
 def per_state(atol, nx: int) -> np.ndarray:
@@ -98,7 +98,7 @@ STAT_NAMES = tuple(name for name, _ in BdfStats._fields_)
 #: option and 3 hook fields one by one took ~35 us, the two packs ~10 us.
 _OPTIONS_LAYOUT = struct.Struct("@dPdddiidlPiid")
 _STATS_LAYOUT = struct.Struct("@llllllllddi0l")
-_HOOKS_LAYOUT = struct.Struct("@iddPPdd")
+_HOOKS_LAYOUT = struct.Struct("@iddPPddii")
 
 
 def address(arr: np.ndarray) -> int:
@@ -179,7 +179,7 @@ class _CallFrame:
     """
 
     __slots__ = ("opt", "stats", "n_done", "msg", "hooks", "busy", "state", "addr", "progress", "raised",
-                 "callback", "callback_addr", "interrupted")
+                 "callback", "callback_addr")
 
     def __init__(self, nx: int):
         self.opt = BdfOptions()
@@ -191,7 +191,6 @@ class _CallFrame:
         self.state = np.zeros((3, nx))  # x0 (the C writes the state reached), xd0, atol
         self.progress = None  # the Python progress function of the running call
         self.raised = None  # what it raised: re-raised after the C returns
-        self.interrupted = False  # a SIGINT came during the C call (see Library.run)
         # one C callback for the frame's life (making a CFUNCTYPE costs ~10 us cold)
         self.callback = PROGRESS_FN(self._report)
         self.callback_addr = C.cast(self.callback, C.c_void_p).value
@@ -199,22 +198,14 @@ class _CallFrame:
             address(self.state),)
 
     def _report(self, _user, t: float) -> int:
-        """The C progress callback: 1 stops the run, after a SIGINT or when the Python
-        function raised (ctypes would only print the exception and go on)."""
-        if self.interrupted:
-            return 1
+        """The C progress callback: 1 stops the run, when the Python function raised
+        (ctypes would only print the exception and go on)."""
         try:
             self.progress(t)
         except BaseException as exc:
             self.raised = exc
             return 1
         return 0
-
-    def _on_sigint(self, _signum, _frame) -> None:
-        """SIGINT handler during a C call: only a flag. Python's own handler would raise
-        KeyboardInterrupt at the entry of the next callback, before any ``try`` in it,
-        and ctypes would print and drop it."""
-        self.interrupted = True
 
 
 class RunOutput(NamedTuple):
@@ -349,20 +340,17 @@ class Library:
             raise _option_error(rtol=rtol, first_step=h_init, max_step=h_max, min_step=h_min, max_order=max_order,
                                 max_steps=max_steps, constraint_tol=constraint_tol) from None
         enc = self.encode(signals)
+        # Ctrl-C: on the main thread the C catches SIGINT for the run's length (a flag read
+        # after every step; Python's own handler would raise KeyboardInterrupt only at the
+        # entry of a ctypes callback, before any try in it, where ctypes prints and drops
+        # it), stops, and the Python handler is called below
+        catch = int(threading.current_thread() is threading.main_thread())
         if progress:
             frame.progress = progress
             _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, frame.callback_addr, 0,
-                                    progress_interval, progress_after)
+                                    progress_interval, progress_after, catch, 0)
         else:
-            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0, 0.0)
-        # Ctrl-C: on the main thread, SIGINT only sets a flag while the C runs; the next
-        # progress report stops the run, and KeyboardInterrupt is raised here afterwards
-        # (~6 us a call, against a Ctrl-C that would otherwise be lost)
-        guard = progress is not None and threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, frame._on_sigint) if guard else None
-        if previous is signal.SIG_IGN:  # the caller ignores Ctrl-C: so do we
-            signal.signal(signal.SIGINT, previous)
-            guard = False
+            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0, 0.0, catch, 0)
         frame.busy = True
         try:
             status = self._simulate(self.descriptor, p_addr, enc.address, opt_addr, t0, s_addr, s_addr + row, n_out,
@@ -371,15 +359,15 @@ class Library:
         finally:
             frame.busy = False
             frame.progress = None
-            if guard:
-                signal.signal(signal.SIGINT, previous)
-        if frame.interrupted:
-            frame.interrupted = False
-            if callable(previous):  # Python's default handler raises KeyboardInterrupt
-                previous(signal.SIGINT, None)
         if frame.raised is not None:  # (ctypes would only print it and go on)
             raised, frame.raised = frame.raised, None
             raise raised
-        _, model_seconds, total_seconds, _, _, _, _ = _HOOKS_LAYOUT.unpack_from(frame.hooks)
+        _, model_seconds, total_seconds, _, _, _, _, _, interrupted = _HOOKS_LAYOUT.unpack_from(frame.hooks)
+        if interrupted:
+            handler = signal.getsignal(signal.SIGINT)
+            if callable(handler):
+                handler(signal.SIGINT, None)  # Python's default raises KeyboardInterrupt
+            else:
+                raise KeyboardInterrupt
         return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory, y_out,
                          dict(zip(STAT_NAMES, _STATS_LAYOUT.unpack_from(frame.stats))), model_seconds, total_seconds)

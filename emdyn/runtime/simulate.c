@@ -15,6 +15,7 @@
 #include "simulate.h"
 
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -638,12 +639,28 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
     return status;
 }
 
+/* SIGINT while a run with hooks->catch_sigint is on: only a flag (async-signal-safe),
+ * read after every accepted step. Process-wide, so only the caller's main thread asks
+ * for it (the Python binding). */
+static volatile sig_atomic_t sigint_seen = 0;
+
+static void on_sigint(int signum)
+{
+    (void)signum;
+    sigint_seen = 1;
+}
+
 /* The integrator's view of the model (callbacks on c). */
-/* After every accepted step: the progress report (which may stop the run) and the
- * loop-singularity monitor. */
+/* After every accepted step: SIGINT, the progress report (either may stop the run) and
+ * the loop-singularity monitor. */
 static int cb_step(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
 {
     sim_ctx *c = (sim_ctx *)user;
+    if (c->hooks && c->hooks->catch_sigint && sigint_seen) {
+        c->hooks->interrupted = 1;
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "at t = %.10g s: interrupted (SIGINT)", t);
+        return 1;
+    }
     if (c->hooks && c->hooks->progress && t >= c->next_report) {
         while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
         /* the clock is read only here, at the report times */
@@ -664,7 +681,8 @@ static void fill_problem(sim_ctx *c, bdf_problem *prob)
     prob->n = m->nx;
     prob->init_residual = cb_init_residual;
     prob->init_newton = cb_init_newton;
-    prob->monitor = m->n_monitor > 0 || (c->hooks && c->hooks->progress) ? cb_step : NULL;
+    prob->monitor = m->n_monitor > 0 || (c->hooks && (c->hooks->progress || c->hooks->catch_sigint)) ? cb_step
+                                                                                                      : NULL;
     /* index-2 weighting only where there are index-2 variables (loop multipliers) */
     for (k = 0; m->index2 && k < m->nx && !prob->index2; ++k)
         if (m->index2[k]) prob->index2 = m->index2;
@@ -755,6 +773,9 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     double *xd_buf = xd_out;
     int status, k;
     double t_start = 0.0;
+    struct sigaction old_sigint;
+    int sigint_installed = 0;
+    sig_atomic_t outer_seen = 0;
     *n_done = 0;
     if (stats) memset(stats, 0, sizeof *stats); /* also when the work space cannot be allocated */
     status = ctx_init(&c, m, p, inputs);
@@ -766,6 +787,18 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     c.hooks = hooks;
     c.seg_begin = t0;
     if (hooks) {
+        hooks->interrupted = 0;
+        if (hooks->catch_sigint) {
+            struct sigaction sa;
+            memset(&sa, 0, sizeof sa);
+            sa.sa_handler = on_sigint;
+            sigemptyset(&sa.sa_mask);
+            sigaction(SIGINT, &sa, &old_sigint);
+            if (old_sigint.sa_handler == SIG_IGN) sigaction(SIGINT, &old_sigint, NULL); /* ignored: keep it so */
+            else sigint_installed = 1;
+            outer_seen = sigint_seen; /* a run started from a progress callback of another */
+            sigint_seen = 0;
+        }
         hooks->model_seconds = 0.0;
         t_start = now_seconds();
         c.wall_start = t_start;
@@ -782,6 +815,10 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
         if (stats) stats->t_reached = c.t_stop;
     }
     clear_fixed_inputs(&c);
+    if (sigint_installed) {
+        sigaction(SIGINT, &old_sigint, NULL);
+        sigint_seen = outer_seen || sigint_seen; /* the outer run sees it too */
+    }
     if (hooks) hooks->total_seconds = now_seconds() - t_start;
     /* the output pass is not integration: keep it out of model_seconds, whose share of
      * total_seconds is the figure of merit */

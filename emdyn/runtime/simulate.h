@@ -71,6 +71,10 @@ typedef struct {
     double progress_interval;  /* [s] of simulated time */
     double progress_after;     /* [s] of wall time: no call before the run has taken this long
                                   (a short run then costs no callback at all) */
+    int catch_sigint;          /* 1: a SIGINT during the run stops it after the current step
+                                  (BDF_STOPPED) instead of being lost in the C; the caller's
+                                  handler is restored after (not installed over SIG_IGN) */
+    int interrupted;           /* out: 1 if a SIGINT stopped the run */
 } emdyn_hooks;
 
 /* emdyn_simulate with instrumentation (hooks may be NULL). */
