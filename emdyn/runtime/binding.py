@@ -29,7 +29,7 @@ MSG_LEN = 1024
 
 
 class BdfOptions(C.Structure):
-    # the pointers as c_void_p: they are set from raw numpy addresses (ndarray.ctypes.data)
+    # the pointers as c_void_p: they are set from raw addresses (binding.address, or packed)
     _fields_ = [("rtol", C.c_double), ("atol", C.c_void_p), ("h_init", C.c_double), ("h_max", C.c_double),
                 ("h_min", C.c_double), ("max_order", C.c_int), ("fixed_order", C.c_int),
                 ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", C.c_void_p),
