@@ -389,3 +389,36 @@ def test_antenna_slew_leaves_far_less_vibration_than_a_cosine(compiled):
     assert np.max(np.abs(res["m2.i"])) < 32.2 and np.max(np.abs(res["m2.v"])) < 340
     # vibration: measured 3700x less at T and 2e4x less over the 2 s after it
     assert E[0] < E_cos[0] / 1000 and E.mean() < E_cos.mean() / 5000
+
+
+def test_current_and_amplifier_bounds_are_refused_in_ideal_mode(write_spec):
+    """Ideal mode has no motor current state and no amplifier: a bound on either is a task
+    error (it was dropped silently, or raised inside the transcription)."""
+    text = (SPECS / "robot3.yaml").read_text()
+    assert "\nmode:" not in text  # robot3 takes the default mode, motor
+    spec = write_spec("mode: ideal\n" + text, "ideal.yaml")
+    for bound in ("current: 3 A", "amplifier: 300 V"):
+        path = write_spec(f"""
+            format: emdyn-task/1
+            spec: {spec}
+            optimize:
+              horizon: 1.5 s
+              bounds: {{{bound}}}
+              final: {{q: {{j1: 60 deg}}, qd: rest}}
+              objective: {{input_effort: 1}}
+            """, "task.yaml")
+        with pytest.raises(SpecError) as info:
+            load_task(path)
+        key = bound.split(":")[0]
+        assert f"task.yaml:5: optimize.bounds.{key}: the spec's mode is ideal" in str(info.value), str(info.value)
+    # the default current bound (peak) does not apply there, and that is no error
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {spec}
+        optimize:
+          horizon: 1.5 s
+          final: {{q: {{j1: 60 deg}}, qd: rest}}
+          objective: {{input_effort: 1}}
+        """, "task.yaml")
+    task = load_task(path)
+    assert all(v is None for v in task.bounds.current.values())

@@ -18,6 +18,7 @@ A task names a model spec and says what its motors should do::
                                        # bus voltage for a voltage driver
         terminal_voltage: bus          # |m.v| <= bus voltage (default); a voltage; or none
         current: peak                  # |m.i| <= peak current (default); a current; or none
+                                       # (no current or amplifier bound in mode ideal)
         amplifier: none                # |m.amplifier| (driver output) limit; default none
         joints: {j1: [-170 deg, 170 deg]}   # joint ranges (default: unbounded)
       final:                           # boundary conditions at T (initial state: the spec's)
@@ -337,6 +338,16 @@ class _TaskBuilder:
             if amp[name] is not None and motor.driver.type != "current_feedback":
                 r.error(path + ("amplifier",), f"motor '{name}' has a {motor.driver.type} driver: no amplifier "
                         "output to bound")
+        if self.model.spec.mode == "ideal":
+            # ideal torques: no motor current state and no driver amplifier to bound (the
+            # transcription bounds states and outputs of the model; the current bound was
+            # dropped silently and an amplifier bound raised deep inside it)
+            for key, given in (("current", cur), ("amplifier", amp)):
+                if g(key) is not MISSING and any(v is not None for v in given.values()):
+                    r.error(path + (key,), f"the spec's mode is ideal (motors replaced by the torques they "
+                            f"command): no motor {key} to bound; bound 'vin', or use a spec in mode motor")
+            cur = {name: None for name in cur}
+            amp = {name: None for name in amp}
         joints = {}
         jraw = g("joints")
         if jraw is not MISSING and isinstance(r.named_mappings(path + ("joints",), jraw), dict):
