@@ -33,6 +33,7 @@ import gc
 import datetime
 import os
 import platform
+import random
 import shlex
 import statistics
 import subprocess
@@ -73,6 +74,11 @@ HEADLINE_REPS_FULL, HEADLINE_REPS_QUICK = 15, 3
 #: block is a warm-up and not recorded).
 B2B_ROUNDS_FULL, B2B_ROUNDS_QUICK = 5, 2
 B2B_CALLS = 6
+#: Seed of the interleaved rounds' random method order (the same order in every run).
+INTERLEAVE_SEED = 20261212
+#: Rounds of the "right after each method" timing: emdyn and the fastest SUNDIALS variant
+#: timed right after one call of each method.
+AFTER_REPS_FULL, AFTER_REPS_QUICK = 15, 3
 COMPILE_REPS_FULL, COMPILE_REPS_QUICK = 3, 1
 CACHE_HIT_REPS = 20
 #: Calls per timing loop of the Python -> CasADi Function overhead measurement.
@@ -148,15 +154,18 @@ def angle_error(x: np.ndarray, x_ref: np.ndarray, q_rows) -> float:
 
 
 def time_interleaved(runners, points: dict, reps: int) -> None:
-    """``reps`` timed rounds of every runner, in rotating order so that slow drifts of a shared
-    machine hit all methods alike; wall times go to ``points[name].seconds``. As in
+    """``reps`` timed rounds of every runner, each round in a new (seeded) random order, so
+    that slow drifts of a shared machine hit all methods alike and each method follows a mix
+    of the others (a rotating order would put every method after the same predecessor in
+    every round); wall times go to ``points[name].seconds``. As in
     :mod:`timeit`, Python's garbage collector is paused during each timed call, for every
     method: otherwise whichever call happens to trigger a collection of the objects the
     others left (CasADi's, mostly) pays for it. (Not collected before each call either: a
     collection frees memory that the allocator returns to the system, and the next call's
     output arrays then pay page faults, ~57 us for two 1201 x 9 arrays here.)"""
-    for k in range(reps):
-        for r in runners[k % len(runners):] + runners[:k % len(runners)]:
+    order = random.Random(INTERLEAVE_SEED)
+    for _ in range(reps):
+        for r in order.sample(runners, len(runners)):
             gc.disable()
             try:
                 started = time.perf_counter()
@@ -314,10 +323,35 @@ def headline(points) -> tuple[float, dict]:
     return target, chosen
 
 
-def time_headline(runners, chosen: dict, reps: int, b2b_rounds: int) -> tuple[dict, dict]:
+def time_after_each(runners, targets, reps: int) -> dict:
+    """Each of ``targets`` timed right after one call of each runner (itself included: that
+    is a second call in a row), ``reps`` rounds. This shows what a method's cold start costs
+    it, by predecessor, with the same predecessor for every target.
+
+    Returns ``{predecessor name: {target name: [seconds]}}``.
+    """
+    seconds = {p.name: {t.name: [] for t in targets} for p in runners}
+    for _ in range(reps):
+        for p in runners:
+            for t in targets:
+                p.run()
+                gc.disable()
+                try:
+                    started = time.perf_counter()
+                    t.run()
+                    seconds[p.name][t.name].append(time.perf_counter() - started)
+                finally:
+                    gc.enable()
+    return seconds
+
+
+def time_headline(runners, chosen: dict, reps: int, b2b_rounds: int,
+                  after_reps: int) -> tuple[dict, dict, dict]:
     """Re-time every method at its headline tolerance, all in the same interleaved rounds, so
     the headline ratios do not mix timings taken minutes apart on a noisy machine; then
-    again back to back (:func:`time_back_to_back`). Returns both {name: Point}."""
+    again back to back (:func:`time_back_to_back`), and emdyn and the fastest SUNDIALS
+    variant right after each method (:func:`time_after_each`). Returns both {name: Point}
+    and the latter's timings."""
     live = [r for r in runners if chosen[r.name] is not None]
     fresh, b2b = {}, {}
     for r in live:
@@ -327,7 +361,16 @@ def time_headline(runners, chosen: dict, reps: int, b2b_rounds: int) -> tuple[di
         b2b[r.name] = Point(pt.rtol, pt.error, counts=pt.counts)
     time_interleaved(live, fresh, reps)
     time_back_to_back(live, b2b, b2b_rounds, B2B_CALLS)
-    return {name: fresh.get(name) for name in chosen}, {name: b2b.get(name) for name in chosen}
+    fastest = fastest_sundials(fresh)
+    targets = [r for r in live if r.name in (EMDYN, fastest)]
+    after = time_after_each(live, targets, after_reps) if fastest else {}
+    return {name: fresh.get(name) for name in chosen}, {name: b2b.get(name) for name in chosen}, after
+
+
+def fastest_sundials(points: dict) -> str | None:
+    """Name of the SUNDIALS variant with the smallest median in ``points`` (None if none ran)."""
+    sundials = {n: p for n, p in points.items() if n.startswith(("IDAS", "CVODES")) and p is not None}
+    return min(sundials, key=lambda n: sundials[n].median) if sundials else None
 
 
 # -- report -------------------------------------------------------------------------------
@@ -365,8 +408,8 @@ def machine() -> dict:
             "numpy": np.__version__, "emdyn": emdyn_source()}
 
 
-def render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead, peer_build, reps, headline_reps,
-           b2b_rounds, n_outputs) -> str:
+def render(args, points, chosen, b2b, after, prepare, ref_diff, comp, share, overhead, peer_build, reps,
+           headline_reps, b2b_rounds, after_reps, n_outputs) -> str:
     target, _ = headline(points)
     emdyn_pt = chosen[EMDYN]
     m = machine()
@@ -394,8 +437,8 @@ def render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead, 
            "timed separately below, not in these times)", "",
            f"### Headline: equal accuracy (error ≤ emdyn's at rtol {RTOL_HEADLINE:g}: {target:.2e} rad)", "",
            "Each peer at the loosest swept rtol that reaches emdyn's error, all methods re-timed together "
-           f"after the sweep, twice: **interleaved**, {headline_reps} rounds of one call per method (each call "
-           "finds the caches the method before it left), and **back to back**, "
+           f"after the sweep, twice: **interleaved**, {headline_reps} rounds of one call per method, each round "
+           "in a new random order (each call finds the caches the method before it left), and **back to back**, "
            f"{b2b_rounds} rounds of {B2B_CALLS} calls in a row per method, the first of each block not "
            "recorded (as `timeit` repeats a statement, and as a sweep or an optimisation calls a simulator).", "",
            "| method | rtol | error [rad] | interleaved [ms] | / emdyn | spread | back to back [ms] | / emdyn "
@@ -414,6 +457,7 @@ def render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead, 
     out += ["", "f evals: residual (emdyn, IDAS) or right-hand side (CVODES, scipy) evaluations; Jacobian evals: "
             "emdyn's Newton-matrix evaluations, SUNDIALS' Jacobian calls, scipy's `njev`. Steps of the peers are "
             "summed over the three segments.", ""]
+    out += render_after_each(after, after_reps)
     out += render_targets(points, chosen, b2b, comp, share)
     out += render_emdyn_details(comp, share, emdyn_pt, overhead, prepare, peer_build)
     out += render_sweep(points)
@@ -421,10 +465,27 @@ def render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead, 
     return "\n".join(out) + "\n"
 
 
+def render_after_each(after: dict, after_reps: int) -> list:
+    """The table of :func:`time_after_each`: medians and the ratio, by predecessor."""
+    if not after:
+        return []
+    fastest = next(n for n in next(iter(after.values())) if n != EMDYN)
+    out = ["### Right after each method", "",
+           f"emdyn and the fastest SUNDIALS variant ({fastest}), each timed right after one call of the "
+           f"method in the first column ({after_reps} rounds, medians): what a cold start costs each, with the "
+           "same predecessor for both. The first row is a second call in a row.", "",
+           f"| called right after | emdyn [ms] | {fastest} [ms] | ratio |", "|---|---:|---:|---:|"]
+    rows = sorted(after.items(), key=lambda kv: kv[0] != EMDYN)  # emdyn's own row first
+    for pred, by_target in rows:
+        e, f = statistics.median(by_target[EMDYN]), statistics.median(by_target[fastest])
+        out.append(f"| {pred} | {_ms(e)} | {_ms(f)} | {f / e:.1f}x |")
+    return out + [""]
+
+
 def render_targets(points, chosen, b2b, comp, share) -> list:
     emdyn_t = chosen[EMDYN].median
     sundials = {n: p for n, p in chosen.items() if n.startswith(("IDAS", "CVODES")) and p is not None}
-    fastest = min(sundials, key=lambda n: sundials[n].median) if sundials else None
+    fastest = fastest_sundials(chosen)
     bdf = chosen.get(SCIPY_BDF)
     emdyn_b2b = b2b[EMDYN].median
 
@@ -564,13 +625,14 @@ def main(argv=None) -> int:
         log("headline ...")
         headline_reps = HEADLINE_REPS_QUICK if args.quick else HEADLINE_REPS_FULL
         b2b_rounds = B2B_ROUNDS_QUICK if args.quick else B2B_ROUNDS_FULL
-        chosen, b2b = time_headline(runners, headline(points)[1], headline_reps, b2b_rounds)
+        after_reps = AFTER_REPS_QUICK if args.quick else AFTER_REPS_FULL
+        chosen, b2b, after = time_headline(runners, headline(points)[1], headline_reps, b2b_rounds, after_reps)
         log("model share, call overhead ...")
         share = model_share(sim, problem, max(reps, 5))
         overhead = call_overhead(functions, forms, problem)
-    section = render(args, points, chosen, b2b, prepare, ref_diff, comp, share, overhead,
+    section = render(args, points, chosen, b2b, after, prepare, ref_diff, comp, share, overhead,
                      {"forms": forms.build_seconds, "scipy_lib": lib_seconds}, reps, headline_reps, b2b_rounds,
-                     len(model.output_names))
+                     after_reps, len(model.output_names))
     if args.no_write:
         print(section)
     else:
