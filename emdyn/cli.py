@@ -8,6 +8,11 @@ import sys
 from emdyn.cli_args import figure_to_write, file_to_write, folder_to_write, positive_integer, positive_number
 from emdyn.errors import EmdynError, SpecError
 
+#: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of
+#: its inputs breaks a limit or strays from the optimizer's motion (1: an error; 2: a spec
+#: or usage error).
+VERIFICATION_FAILED = 3
+
 
 def _cmd_check(args) -> int:
     import emdyn
@@ -137,6 +142,10 @@ def _cmd_optimize(args) -> int:
     if args.plot:
         ver.plot(path=args.plot)
         print(f"wrote {args.plot}")
+    if not ver.ok:  # the inputs and plot are written: a failed check loses nothing
+        print(f"emdyn optimize: {plan.task.name}: the C re-simulation does not verify the plan: "
+              + "; ".join(ver.problems), file=sys.stderr)
+        return VERIFICATION_FAILED
     return 0
 
 
@@ -225,7 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=file_to_write, help="robot.gif (or .mp4)")
     p.set_defaults(func=_cmd_animate)
 
-    p = sub.add_parser("optimize", help="design driver input voltages for a task (IPOPT), verify them in C")
+    p = sub.add_parser("optimize", help="design driver input voltages for a task (IPOPT), verify them in C",
+                       epilog=f"exit status: 0 solved and verified; {VERIFICATION_FAILED} solved, but the C "
+                              "re-simulation breaks a limit or strays from the optimized motion (outputs still "
+                              "written); 1 not solved or another error; 2 a task, spec or usage error")
     p.add_argument("task", help="task file (format: emdyn-task/1) naming a spec")
     p.add_argument("--out", type=folder_to_write, help="folder for the optimized inputs as CSV tables and a spec snippet")
     p.add_argument("--plot", type=figure_to_write, help="write a PNG of voltages, currents, torques and motion against bounds")

@@ -4,6 +4,7 @@ infeasibility, task errors, verification by C re-simulation, and the shipped rob
 from __future__ import annotations
 
 import dataclasses
+import re
 import subprocess
 import sys
 
@@ -207,6 +208,31 @@ def test_cli_optimize_writes_inputs_and_plot(tmp_path):
     assert bad.returncode == 1 and "infeasible" in bad.stderr
 
 
+def test_cli_optimize_exits_3_when_the_resimulation_breaks_a_limit(tmp_path):
+    """3 implicit-Euler intervals of 2 s: IPOPT solves the NLP, but the C re-simulation of
+    its inputs strays from its motion and overshoots the active 3 A limit between the
+    collocation points by ~2.4 %; the inputs are still written."""
+    out = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "coarse_grid.yaml"),
+                          "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert out.returncode == 3, out.stderr
+    assert "Solve_Succeeded" in out.stdout and "verified: NO" in out.stdout
+    assert re.search(r"\|m1\.i\| \[A\] +limit +3 +optimizer +3 +simulation +3\.0\d+ +VIOLATED between collocation "
+                     r"points \(\+2\.\d+%, over 0\.2%\)", out.stdout), out.stdout
+    assert "does not verify the plan" in out.stderr and "refine the grid" in out.stderr
+    assert (tmp_path / "out" / "m1_vin.csv").is_file()
+
+
+def test_bound_verdicts_between_and_at_collocation_points():
+    from emdyn.optimize.verify import BoundCheck
+
+    between = BoundCheck("|m1.amplifier| [V]", 330.0, 330.0, 330.3)  # robot3_min_time's overshoot
+    assert between.ok and between.verdict() == "ok (+0.09% between collocation points, within 0.2%)"
+    assert not BoundCheck("a", 330.0, 330.0, 331.0).ok
+    at_points = BoundCheck("a", 330.0, 330.1, 330.0)
+    assert not at_points.ok and at_points.verdict() == "VIOLATED at the collocation points"
+    assert BoundCheck("a", 330.0, 329.0, 329.5).verdict() == "ok"
+
+
 # -- the shipped robot3 problems -------------------------------------------------------------------
 def _check_bounds(plan, ver):
     """Bounds hold at every collocation point (to IPOPT's tolerance) and in the fine C
@@ -215,6 +241,7 @@ def _check_bounds(plan, ver):
     for b in ver.bounds:
         assert b.collocation_max <= b.limit * (1 + 1e-6) + 1e-7, b
         assert b.simulation_max <= b.limit * (1 + 2e-3), b
+    assert ver.ok, ver.problems
 
 
 @pytest.mark.slow

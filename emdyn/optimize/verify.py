@@ -6,6 +6,12 @@ spec's model is integrated by ``model.compile().simulate(..., inputs=...)`` at t
 tolerances, output at every collocation point. The report gives the largest difference
 per state kind (joint positions, rates, currents) and checks every bound on the
 simulated trajectory, sampled far finer than the collocation grid.
+
+The verdict (:attr:`Verification.ok`, and the exit status of ``emdyn optimize``) asks for
+two things. The re-simulated joint positions stay within ``POSITION_TOLERANCE`` of the
+optimizer's, and so within it of the final conditions. And every limit holds: at the
+collocation points to IPOPT's tolerance, and between them, where collocation imposes nothing,
+to ``BOUND_OVERSHOOT``.
 """
 
 from __future__ import annotations
@@ -19,6 +25,17 @@ VERIFY_RTOL = 1e-9
 VERIFY_ATOL = 1e-11
 #: Samples per collocation interval for the bound check of the simulation.
 BOUND_SAMPLES_PER_INTERVAL = 20
+#: Largest |q_optimizer - q_simulation| [rad or m] a verified plan may have (issue 6's
+#: criterion): the re-simulation then also meets the final positions to this.
+POSITION_TOLERANCE = 1e-3
+#: Relative slack of a limit at the collocation points, where the NLP imposes it
+#: (IPOPT's constraint tolerance, relative).
+BOUND_TOLERANCE = 1e-6
+#: Relative overshoot of a limit allowed between collocation points, in the fine
+#: re-simulation. Collocation imposes limits only at its points, and an active amplifier
+#: limit is overshot by the current loop's lag (robot3_min_time: 0.09 %). 0.2 % is below
+#: the precision of a datasheet limit (330 V given to 3 digits).
+BOUND_OVERSHOOT = 2e-3
 
 
 @dataclass(frozen=True)
@@ -32,7 +49,24 @@ class BoundCheck:
 
     @property
     def ok(self) -> bool:
-        return self.simulation_max <= self.limit * (1 + 1e-6) and self.collocation_max <= self.limit * (1 + 1e-6)
+        """Held at the collocation points (to ``BOUND_TOLERANCE``) and in the simulation
+        (to ``BOUND_OVERSHOOT``)."""
+        return (self.collocation_max <= self.limit * (1 + BOUND_TOLERANCE)
+                and self.simulation_max <= self.limit * (1 + BOUND_OVERSHOOT))
+
+    @property
+    def overshoot(self) -> float:
+        """Relative excess of the simulation over the limit (0 when within it)."""
+        return max(0.0, self.simulation_max / self.limit - 1.0) if self.limit > 0 else 0.0
+
+    def verdict(self) -> str:
+        if not self.collocation_max <= self.limit * (1 + BOUND_TOLERANCE):
+            return "VIOLATED at the collocation points"
+        if not self.ok:
+            return f"VIOLATED between collocation points (+{self.overshoot:.2%}, over {BOUND_OVERSHOOT:.1%})"
+        if self.overshoot > BOUND_TOLERANCE:
+            return f"ok (+{self.overshoot:.2%} between collocation points, within {BOUND_OVERSHOOT:.1%})"
+        return "ok"
 
 
 @dataclass(frozen=True)
@@ -73,6 +107,23 @@ class Verification:
     def bounds_ok(self) -> bool:
         return all(b.ok for b in self.bounds)
 
+    @property
+    def problems(self) -> tuple:
+        """What fails the verification, one sentence each (empty: verified)."""
+        out = []
+        if not self.position_error <= POSITION_TOLERANCE:
+            out.append(f"the re-simulated joint positions differ from the optimizer's by up to "
+                       f"{self.position_error:.3g} rad or m (more than {POSITION_TOLERANCE:g}): refine the grid "
+                       f"(`intervals`, `degree`)")
+        out += [f"{b.name} {b.verdict()}: limit {b.limit:.6g}, simulation {b.simulation_max:.6g}"
+                for b in self.bounds if not b.ok]
+        return tuple(out)
+
+    @property
+    def ok(self) -> bool:
+        """The plan holds in the C re-simulation (see the module's docstring)."""
+        return not self.problems
+
     def __str__(self) -> str:
         units = {"q": "rad", "v": "rad/s", "i": "A"}
         lines = [f"verification of '{self.plan.task.name}' (C BDF, rtol {VERIFY_RTOL:g}):",
@@ -81,7 +132,9 @@ class Verification:
                  "  at T: " + ", ".join(f"{k} {v:.3g} {units.get(k, '')}" for k, v in self.final_error.items())]
         for b in self.bounds:
             lines.append(f"  {b.name:<24} limit {b.limit:9.4g}   optimizer {b.collocation_max:9.4g}   "
-                         f"simulation {b.simulation_max:9.4g}   {'ok' if b.ok else 'VIOLATED'}")
+                         f"simulation {b.simulation_max:9.4g}   {b.verdict()}")
+        problems = self.problems
+        lines.append("  verified: " + ("yes" if not problems else "NO: " + "; ".join(problems)))
         return "\n".join(lines)
 
     def plot(self, path=None):
