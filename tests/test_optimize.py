@@ -166,6 +166,33 @@ def test_task_errors_are_located_with_suggestions(write_spec):
     assert text.count("'3 V' has dimension") == 1  # a scalar bound is checked once, not per motor
 
 
+def test_boundary_conditions_outside_the_bounds_are_task_errors(write_spec):
+    """A final position outside its joint range, an initial one outside it, a final input
+    over the V_in bound: infeasible before any dynamics, so said at the field (IPOPT said
+    only "infeasible" after its iterations)."""
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 1.5 s
+          bounds:
+            vin: 100 V
+            joints: {{j1: [-170 deg, 170 deg], j2: [10 deg, 90 deg]}}
+          final: {{q: {{j1: 200 deg, j2: 45 deg}}, qd: rest, vin: {{m3: -150 V}}}}
+          objective: {{resistive_energy: 1}}
+        """, "task.yaml")
+    with pytest.raises(SpecError) as info:
+        load_task(path)
+    text = str(info.value)
+    for needle in ("task.yaml:8: optimize.final.q.j1: final position 200 deg lies outside the range "
+                   "[-170 deg, 170 deg] of bounds.joints.j1",
+                   "task.yaml:7: optimize.bounds.joints.j2: the spec's initial position 0 deg of joint 'j2' lies "
+                   "outside this range [10 deg, 90 deg]",
+                   "optimize.final.vin.m3: final input -150 V exceeds the |V_in| bound 100 V of motor 'm3'"):
+        assert needle in text, (needle, text)
+    assert "j1: final position" in text and text.count("lies outside") == 2  # j2's final 45 deg is inside
+
+
 def test_task_files_are_told_apart_from_specs():
     assert is_task_file(SPECS / "robot3_rest_to_rest.yaml") and is_task_file(SPECS / "robot3_min_time.yaml")
     assert not is_task_file(SPECS / "robot3.yaml")

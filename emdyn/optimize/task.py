@@ -45,6 +45,7 @@ and all are raised together as one :class:`~emdyn.errors.SpecError`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -242,6 +243,8 @@ class _TaskBuilder:
                          default="piecewise_linear")
         bounds = self._bounds(p + ("bounds",), g("bounds"))
         final_q, final_qd, final_vin = self._final(p + ("final",), g("final"), free)
+        if bounds is not None:
+            self._consistent(p, bounds, final_q, final_vin)
         objective = self._objective(p + ("objective",), g("objective"), horizon)
         solver = self._solver(p + ("solver",), g("solver"))
         if not model.spec.motors:
@@ -363,6 +366,29 @@ class _TaskBuilder:
                     else:
                         joints[name] = vals
         return Bounds(vin, vt, cur, amp, joints)
+
+    def _consistent(self, path, bounds, final_q, final_vin):
+        """Bounds that the boundary conditions break make the task infeasible before any
+        dynamics: said here, at the field, instead of by IPOPT as "infeasible"."""
+        r = self.r
+        x0 = dict(zip(self.model.state_names, self.model.default_x0()))
+        for name, (lo, hi) in bounds.joints.items():
+            rot = self.joints[name].joint.type == "revolute"
+            show = (lambda v: f"{math.degrees(v):.6g} deg") if rot else (lambda v: f"{v:.6g} m")  # noqa: E731
+            span = f"[{show(lo)}, {show(hi)}]"
+            q0 = x0.get(f"{name}.q")
+            if q0 is not None and not lo <= q0 <= hi:
+                r.error(path + ("bounds", "joints", name), f"the spec's initial position {show(q0)} of joint "
+                        f"'{name}' lies outside this range {span}")
+            qT = final_q.get(name)
+            if qT is not None and not lo <= qT <= hi:
+                r.error(path + ("final", "q", name), f"final position {show(qT)} lies outside the range {span} "
+                        f"of bounds.joints.{name}")
+        for name, v in final_vin.items():
+            limit = bounds.vin.get(name)
+            if limit is not None and abs(v) > limit:
+                r.error(path + ("final", "vin", name), f"final input {v:.6g} V exceeds the |V_in| bound "
+                        f"{limit:.6g} V of motor '{name}'")
 
     def _final(self, path, raw, free):
         r = self.r
