@@ -5,6 +5,9 @@ from __future__ import annotations
 import difflib
 import functools
 import io
+import os
+import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -43,6 +46,32 @@ def _signal_index(output_names: tuple, state_names: tuple) -> dict:
         index.setdefault(n, ("x", i))
         index[f"der({n})"] = ("xd", i)
     return index
+
+
+def _warn_non_finite(model: str, t, output_names, y) -> None:
+    """Warn once per Result when an output is NaN or infinite at some output time: the
+    integrator never evaluates the model there (the dense output interpolates states), so
+    an input undefined at an isolated time, ``(t - 1)/(t - 1)`` at t = 1 s, reaches only the
+    outputs, and the run is complete."""
+    bad = ~np.isfinite(y)
+    if not bad.any():
+        return
+    cols = np.flatnonzero(bad.any(axis=0))
+    first = int(np.flatnonzero(bad[:, cols[0]])[0])
+    names = ", ".join(f"'{output_names[c]}'" for c in cols[:4]) + (", ..." if len(cols) > 4 else "")
+    warnings.warn(f"'{model}': {int(bad.sum())} output values are not finite, in {names}; the first, "
+                  f"'{output_names[cols[0]]}' = {y[first, cols[0]]}, at t = {t[first]:.10g} s (an input or "
+                  "expression undefined there?)", RuntimeWarning, stacklevel=_caller_level())
+
+
+def _caller_level() -> int:
+    """``stacklevel`` of the first frame outside this package: the user's line that read
+    the outputs, however many of the package's frames lie between."""
+    package = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(package + os.sep):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 class Result:
@@ -120,6 +149,7 @@ class Result:
                                  f"{(len(self.t), len(self.output_names))}")
             object.__setattr__(self, "_y", y)
             object.__setattr__(self, "_y_source", None)
+            _warn_non_finite(self.model, self.t, self.output_names, y)
         return self._y
 
     @property

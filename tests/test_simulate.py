@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -564,3 +566,20 @@ def test_results_pickle_and_copy_with_their_outputs(compiled):
         np.testing.assert_array_equal(other.x, res.x)
         np.testing.assert_array_equal(other["m1.torque"], res["m1.torque"])
         assert other.solver == res.solver and other.names == res.names and other.complete
+
+
+def test_an_output_undefined_at_an_output_time_warns_at_the_caller(compiled):
+    """(t - 1)/(t - 1) is NaN at t = 1 s only: the integrator never evaluates there, the
+    outputs do; the run is complete, and the first read of the outputs warns, at the
+    line that read them, naming the outputs and the time."""
+    sim = compiled("motor_inertia")
+    res = sim.simulate(2.0, 0.5, inputs={"m1": "12*(t - 1)/(t - 1)"})
+    assert res.complete
+    with pytest.warns(RuntimeWarning, match=r"'m1.vin'.*at t = 1 s") as caught:
+        vin = res["m1.vin"]
+    assert caught[0].filename == __file__
+    assert np.isnan(vin[2]) and np.all(vin[[0, 1, 3, 4]] == 12.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res.y  # once per Result
+        sim.simulate(2.0, 0.5).y  # and none when every output is finite
