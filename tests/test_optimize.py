@@ -476,3 +476,13 @@ def test_current_and_amplifier_bounds_are_refused_in_ideal_mode(write_spec):
         """, "task.yaml")
     task = load_task(path)
     assert all(v is None for v in task.bounds.current.values())
+
+
+def test_the_bound_check_samples_every_interval_of_a_refined_grid():
+    from emdyn.optimize.verify import BOUND_SAMPLES_PER_INTERVAL, fine_times
+
+    edges = np.array([0.0, 0.5, 0.5 + 1e-3, 1.0])  # a refined grid: one interval 500x shorter
+    t = fine_times(edges)
+    assert len(t) == 3 * BOUND_SAMPLES_PER_INTERVAL + 1 and t[0] == 0.0 and t[-1] == 1.0
+    assert np.all(np.diff(t) > 0)
+    assert np.count_nonzero((t >= 0.5) & (t < 0.5 + 1e-3)) == BOUND_SAMPLES_PER_INTERVAL

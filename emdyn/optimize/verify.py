@@ -79,7 +79,8 @@ class Verification:
     result : emdyn.result.Result
         The re-simulation at the plan's collocation times.
     fine : emdyn.result.Result
-        The re-simulation on a fine grid (bound checks, plots).
+        The re-simulation at ``BOUND_SAMPLES_PER_INTERVAL`` times per collocation
+        interval (bound checks, plots).
     max_error : dict kind -> float
         Largest |optimizer - simulation| over all collocation points per state kind:
         ``q`` [rad or m], ``v`` [rad/s or m/s], ``i`` [A].
@@ -160,8 +161,7 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
     inputs = plan.input_signals()
     kw = dict(rtol=rtol, atol=atol, params=params, inputs=inputs)
     res = sim.simulate(plan.T, t_eval=plan.t, **kw)
-    n_fine = BOUND_SAMPLES_PER_INTERVAL * plan.task.intervals + 1
-    fine = sim.simulate(plan.T, t_eval=np.linspace(0.0, plan.T, n_fine), **kw)
+    fine = sim.simulate(plan.T, t_eval=fine_times(col.fractions * plan.T), **kw)
     kinds = [s.kind for s in model.states]
     diff = np.abs(res.x - plan.x)
     # an algebraic current (La = 0) at t = 0 is the simulator's given x0, not a solution value
@@ -174,6 +174,16 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
             final_error[kind] = float(diff[-1, cols].max())
     files = plan.write_inputs(folder) if folder is not None else {}
     return Verification(plan, res, fine, max_error, final_error, bound_checks(plan, fine), files)
+
+
+def fine_times(edges) -> np.ndarray:
+    """``BOUND_SAMPLES_PER_INTERVAL`` samples in each collocation interval between
+    ``edges`` [s], ends included: a refined grid's short intervals are sampled as finely
+    as its long ones."""
+    edges = np.asarray(edges, dtype=float)
+    s = np.arange(BOUND_SAMPLES_PER_INTERVAL) / BOUND_SAMPLES_PER_INTERVAL
+    inner = (edges[:-1, None] + s[None, :] * np.diff(edges)[:, None]).ravel()
+    return np.append(inner, edges[-1])
 
 
 def bound_checks(plan, fine) -> tuple:
