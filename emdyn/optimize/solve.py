@@ -238,8 +238,9 @@ def optimize(task, *, params=None) -> Plan:
     SpecError
         The task or its spec is invalid.
     OptimizationError
-        IPOPT found no solution (``infeasible`` in the message when it proved the
-        constraints inconsistent); ``.iterate`` holds the point it stopped at.
+        IPOPT found no solution (``infeasible`` in the message when it converged to a
+        point of locally least constraint violation, IPOPT's "Infeasible_Problem_Detected");
+        ``.iterate`` holds the point it stopped at.
     """
     if not isinstance(task, Task):
         task = load_task(task)
@@ -407,8 +408,11 @@ def _inputs_at_points(plan, col):
 
 def _failure(task, report, plan) -> OptimizationError:
     if report.status in INFEASIBLE:
-        head = (f"task '{task.name}' is infeasible: IPOPT proved that no input satisfies the dynamics, "
-                f"limits and boundary conditions together")
+        # IPOPT's verdict is local (it converged to a minimum of the constraint violation),
+        # not a proof; almost always the task asks too much
+        head = (f"task '{task.name}' looks infeasible: IPOPT found no input that satisfies the dynamics, "
+                f"limits and boundary conditions together, and stopped at a point of least violation "
+                f"(a horizon too short for the limits, or unreachable final conditions?)")
     elif report.constraint_violation > FEASIBLE_VIOLATION:
         head = (f"task '{task.name}': no feasible point found (likely infeasible: a horizon too short for "
                 f"the current and voltage limits, or unreachable final conditions)")
