@@ -235,18 +235,32 @@ def test_cli_optimize_writes_inputs_and_plot(tmp_path):
     assert bad.returncode == 1 and "infeasible" in bad.stderr
 
 
-def test_cli_optimize_exits_3_when_the_resimulation_breaks_a_limit(tmp_path):
-    """3 implicit-Euler intervals of 2 s: IPOPT solves the NLP, but the C re-simulation of
-    its inputs strays from its motion and overshoots the active 3 A limit between the
-    collocation points by ~2.4 %; the inputs are still written."""
+def test_cli_optimize_exits_3_when_the_resimulation_strays(tmp_path):
+    """8 implicit-Euler intervals for 2 s: IPOPT solves the NLP, but the C
+    re-simulation of its inputs strays from its motion by ~0.19 rad; the inputs are still
+    written."""
     out = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "coarse_grid.yaml"),
                           "--out", str(tmp_path / "out")], capture_output=True, text=True)
     assert out.returncode == 3, out.stderr
     assert "Solve_Succeeded" in out.stdout and "verified: NO" in out.stdout
-    assert re.search(r"\|m1\.i\| \[A\] +limit +3 +optimizer +3 +simulation +3\.0\d+ +VIOLATED between collocation "
-                     r"points \(\+2\.\d+%, over 0\.2%\)", out.stdout), out.stdout
     assert "does not verify the plan" in out.stderr and "refine the grid" in out.stderr
     assert (tmp_path / "out" / "m1_vin.csv").is_file()
+
+
+def test_a_limit_overshot_between_collocation_points_is_backed_off():
+    """On the coarse grid the active 3 A current limit is overshot by 2.4 % between the
+    collocation points; the NLP's limit is tightened by 1.5x the overshoot and re-solved,
+    and the re-simulation then keeps the task's limit."""
+    from emdyn.optimize.solve import BACKOFF_SAFETY
+    from emdyn.optimize.verify import BOUND_OVERSHOOT
+
+    plan = optimize(DATA / "coarse_grid.yaml")
+    (signal, factor), = plan.report.backoff
+    assert signal == "m1.i" and 1 - BACKOFF_SAFETY * 0.03 < factor < 1 - BACKOFF_SAFETY * 0.02
+    check, = [b for b in plan.verify().bounds if b.signal == "m1.i"]
+    assert check.limit == 3.0 and check.collocation_max == pytest.approx(3.0 * factor, rel=1e-6)
+    assert check.ok and check.simulation_max <= 3.0 * (1 + BOUND_OVERSHOOT)
+    assert "m1.i limit backed off to 0.96" in str(plan.report)
 
 
 def test_bound_verdicts_between_and_at_collocation_points():

@@ -22,6 +22,13 @@ Choices:
 - **Grid refinement** (``solver: {refine: 3}`` passes): intervals where a motor's friction
   switches sign are split and the problem re-solved from the interpolated solution
   (:func:`~emdyn.optimize.transcription.refine_grid`).
+- **Back-off of limits** overshot between collocation points: collocation imposes a
+  limit only at its points, and an active one is overshot between them in the C
+  re-simulation (robot3_min_time: its amplifier limit by 0.6 % within ~15 us current-loop
+  transients). When the overshoot exceeds the verification's tolerance
+  (:data:`~emdyn.optimize.verify.BOUND_OVERSHOOT`), the NLP's limit is tightened by
+  ``BACKOFF_SAFETY`` times the overshoot and the problem re-solved warm, at most
+  ``BACKOFF_PASSES`` times; the task's own limits are what the verification checks.
 - IPOPT's own gradient-based scaling; tolerances from the task.
 
 Failures raise :class:`~emdyn.errors.OptimizationError` with attributes ``status``
@@ -55,6 +62,9 @@ WARM_MU = 1e-4
 WARM_PUSH = 1e-6
 #: Steps of the warm-start simulation per collocation point (accuracy is not critical).
 WARM_START_RTOL = 1e-5
+#: Limit back-off: re-solves at most, and the tightening per relative overshoot.
+BACKOFF_PASSES = 3
+BACKOFF_SAFETY = 1.5
 
 
 @dataclass(frozen=True)
@@ -75,11 +85,14 @@ class SolveReport:
         Wall times: NLP construction, warm-start simulation, IPOPT.
     n_variables, n_constraints : int
     stage_iterations : tuple of int
-        Iterations of each IPOPT run: continuation stages, then refined grids.
+        Iterations of each IPOPT run: continuation stages, refined grids, back-off.
     intervals : int
         Collocation intervals of the final grid.
     refinements : int
         Grid refinement passes done (:func:`~emdyn.optimize.transcription.refine_grid`).
+    backoff : tuple of (str, float)
+        Limits the NLP imposed tightened, as (signal, factor on the task's limit), after
+        the C re-simulation overshot them between collocation points.
     """
 
     status: str
@@ -95,6 +108,7 @@ class SolveReport:
     stage_iterations: tuple = ()
     intervals: int = 0
     refinements: int = 0
+    backoff: tuple = ()  # ((signal, factor), ...): limits tightened in the NLP
 
     def __str__(self) -> str:
         stages = f" ({' + '.join(map(str, self.stage_iterations))})" if len(self.stage_iterations) > 1 else ""
@@ -102,7 +116,8 @@ class SolveReport:
                 f"constraint violation {self.constraint_violation:.2e}, solve {self.solve_seconds:.2f} s "
                 f"(build {self.build_seconds:.2f} s, warm start {self.warm_start_seconds:.2f} s; {self.intervals} "
                 f"intervals after {self.refinements} refinements, {self.n_variables} variables, "
-                f"{self.n_constraints} constraints)")
+                f"{self.n_constraints} constraints"
+                + "".join(f"; {sig} limit backed off to {f:.4g}x" for sig, f in self.backoff) + ")")
 
 
 @dataclass(frozen=True)
@@ -286,15 +301,47 @@ def optimize(task, *, params=None) -> Plan:
         if fractions is None:
             break
         prev = (col, w)
-    report = SolveReport(status=status, success=status in SUCCESS, iterations=sum(iters),
-                         objective=float(sol["f"]), constraint_violation=col.violation(w), build_seconds=build_s,
-                         warm_start_seconds=warm_s, solve_seconds=solve_s, n_variables=col.n_w,
-                         n_constraints=int(lbg.size), stage_iterations=tuple(iters), intervals=col.N,
-                         refinements=refinement)
-    plan = make_plan(col, w, report)
-    if not report.success:
-        raise _failure(task, report, plan)
+    def report_of(sol, w, status, margins=()):
+        return SolveReport(status=status, success=status in SUCCESS, iterations=sum(iters),
+                           objective=float(sol["f"]), constraint_violation=col.violation(w), build_seconds=build_s,
+                           warm_start_seconds=warm_s, solve_seconds=solve_s, n_variables=col.n_w,
+                           n_constraints=int(lbg.size), stage_iterations=tuple(iters), intervals=col.N,
+                           refinements=refinement, backoff=tuple(margins))
+
+    plan = make_plan(col, w, report_of(sol, w, status))
+    if not plan.report.success:
+        raise _failure(task, plan.report, plan)
+    margins = {}
+    for _ in range(BACKOFF_PASSES):
+        over = overshot_limits(plan, col)
+        if not over:
+            break
+        for signal, excess in over.items():
+            margins[signal] = margins.get(signal, 1.0) * (1.0 - BACKOFF_SAFETY * excess)
+        lbx, ubx, lbg, ubg = col.bounds(margins)
+        solver = warm = warm or _Solver(col, task.solver, warm=True)
+        t_solve = time.perf_counter()
+        sol_b = solver(x0=w, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **lam)
+        solve_s += time.perf_counter() - t_solve
+        stats = solver.stats()
+        iters.append(int(stats.get("iter_count", -1)))
+        status_b = str(stats.get("return_status", "unknown"))
+        if status_b not in SUCCESS:  # keep the last solution; its verification tells the overshoot
+            break
+        sol, w = sol_b, np.array(sol_b["x"]).ravel()
+        lam = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+        plan = make_plan(col, w, report_of(sol, w, status_b, sorted(margins.items())))
     return plan
+
+
+def overshot_limits(plan, col) -> dict:
+    """``{signal: relative overshoot}`` of the limits the NLP can tighten that the C
+    re-simulation overshoots beyond the verification's tolerance."""
+    from emdyn.optimize.verify import verify
+
+    adjustable = col.adjustable_limits()
+    return {b.signal: b.overshoot for b in verify(plan).bounds
+            if b.signal in adjustable and not b.ok and b.collocation_max <= b.limit * (1 + 1e-6)}
 
 
 def continuation_stages(task, model, p) -> list:

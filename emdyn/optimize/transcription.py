@@ -291,8 +291,14 @@ class Collocation:
         self._g_fn = ca.Function("g", [w, p], [g])
         self._f_fn = ca.Function("f", [w, p], [J])
 
-    def bounds(self):
-        """``(lbx, ubx, lbg, ubg)``: initial and final conditions, state and input limits."""
+    def bounds(self, margins=None):
+        """``(lbx, ubx, lbg, ubg)``: initial and final conditions, state and input limits.
+
+        ``margins``: ``{signal: factor}`` scales the limit of a motor current (``m1.i``)
+        or path output (``m1.amplifier``, ``m1.v``) by ``factor`` <= 1 (the back-off of
+        :func:`emdyn.optimize.solve.optimize`).
+        """
+        margins = margins or {}
         task, model, nx, d, N, sl = self.task, self.model, self.nx, self.scheme.degree, self.N, self.slices
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
@@ -308,6 +314,7 @@ class Collocation:
             lim = task.bounds.current.get(m)
             if lim is not None and f"{m}.i" in names:
                 k = names.index(f"{m}.i")
+                lim = lim * margins.get(f"{m}.i", 1.0)
                 lo_state[k], hi_state[k] = -lim, lim
         for j, (lo, hi) in task.bounds.joints.items():
             k = names.index(f"{j}.q")
@@ -333,12 +340,21 @@ class Collocation:
         if self.free_T:
             lbx[sl["T"]] = task.horizon.lower
             ubx[sl["T"]] = task.horizon.upper
-        lim = np.array([pl.limit for pl in self.path_limits] + [0.0] * (self.n_path - len(self.path_limits)))
+        lim = np.array([pl.limit * margins.get(pl.name, 1.0) for pl in self.path_limits]
+                       + [0.0] * (self.n_path - len(self.path_limits)))
         is_eq = np.arange(self.n_path) >= len(self.path_limits)  # loop invariants: = 0
         lo_p = np.where(is_eq, 0.0, -lim)
         lbg = np.concatenate([np.zeros(self.n_residual), np.tile(lo_p, self.n_points), np.zeros(self.n_start)])
         ubg = np.concatenate([np.zeros(self.n_residual), np.tile(lim, self.n_points), np.zeros(self.n_start)])
         return lbx, ubx, lbg, ubg
+
+    def adjustable_limits(self) -> tuple:
+        """Signals whose limit :meth:`bounds` can tighten: bounded motor currents and path
+        outputs."""
+        names = self.model.state_names
+        cur = [f"{m}.i" for m in self.motor_names
+               if self.task.bounds.current.get(m) is not None and f"{m}.i" in names]
+        return tuple(cur) + tuple(pl.name for pl in self.path_limits)
 
     # -- packing --------------------------------------------------------------------
     def pack(self, X, U, T):

@@ -33,8 +33,9 @@ POSITION_TOLERANCE = 1e-3
 BOUND_TOLERANCE = 1e-6
 #: Relative overshoot of a limit allowed between collocation points, in the fine
 #: re-simulation. Collocation imposes limits only at its points, and an active amplifier
-#: limit is overshot by the current loop's lag (robot3_min_time: 0.09 %). 0.2 % is below
-#: the precision of a datasheet limit (330 V given to 3 digits).
+#: limit is overshot by the current loop's lag (robot3_min_time: 0.6 %, until
+#: :func:`~emdyn.optimize.solve.optimize` backs the limit off). 0.2 % is below the
+#: precision of a datasheet limit (330 V given to 3 digits).
 BOUND_OVERSHOOT = 2e-3
 
 
@@ -46,6 +47,7 @@ class BoundCheck:
     limit: float
     collocation_max: float
     simulation_max: float
+    signal: str = ""  # the limited signal (m1.amplifier, m1.i...)
 
     @property
     def ok(self) -> bool:
@@ -196,17 +198,18 @@ def bound_checks(plan, fine) -> tuple:
         sim_vals = fine[signal] if sim_values is None else sim_values
         if lower is None:
             checks.append(BoundCheck(name, float(limit), float(np.max(np.abs(col_vals))),
-                                     float(np.max(np.abs(sim_vals)))))
+                                     float(np.max(np.abs(sim_vals))), signal))
         else:  # an interval [lower, limit]: report the distance outside, as a limit of 0 excess
             mid, half = 0.5 * (lower + limit), 0.5 * (limit - lower)
             checks.append(BoundCheck(name, half, float(np.max(np.abs(col_vals - mid))),
-                                     float(np.max(np.abs(sim_vals - mid)))))
+                                     float(np.max(np.abs(sim_vals - mid))), signal))
 
     for m in model.spec.motors:
         b = task.bounds
         if m.name in task.free_inputs and b.vin.get(m.name) is not None:
             checks.append(BoundCheck(f"|{m.name}.vin| [V]", b.vin[m.name],
-                                     float(np.max(np.abs(plan.inputs[m.name]))), float(np.max(np.abs(fine[f"{m.name}.vin"])))))
+                                     float(np.max(np.abs(plan.inputs[m.name]))), float(np.max(np.abs(fine[f"{m.name}.vin"]))),
+                                     f"{m.name}.vin"))
         if b.terminal_voltage.get(m.name) is not None:
             add(f"|{m.name}.v| [V]", f"{m.name}.v", b.terminal_voltage[m.name])
         if b.current.get(m.name) is not None and f"{m.name}.i" in model.state_names:

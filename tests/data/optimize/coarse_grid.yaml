@@ -1,7 +1,7 @@
-# Deliberately too coarse: 3 intervals of degree-1 Radau (implicit Euler) for 2 s of the
+# Deliberately too coarse: 8 intervals of degree-1 Radau (implicit Euler) for 2 s of the
 # linear motor, so the C re-simulation of the optimized inputs strays from the optimizer's
-# motion and overshoots the active current limit between collocation points
-# (tests/test_optimize.py: `emdyn optimize` exits 3).
+# motion (exit 3), and overshoots the active 3 A limit between collocation points by 2.4 %
+# until the limit is backed off (tests/test_optimize.py).
 format: emdyn-task/1
 spec: linear_motor.yaml
 optimize:
