@@ -200,7 +200,8 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
     motor_model = base if base.spec.mode == "motor" else base.with_mode("motor")
     ideal_model = motor_model.with_mode("ideal")
     params = dict(params or {})
-    x0 = motor_model.default_x0()
+    # new lengths move a loop's assembled start: assemble it again with the overrides
+    x0 = motor_model.initial_state(params)[0] if params and motor_model.has_loops else motor_model.default_x0()
     motor = motor_model.compile(rebuild=rebuild).simulate(t_end, dt, rtol=rtol, atol=atol, x0=x0, params=params)
     ideal = ideal_model.compile(rebuild=rebuild).simulate(
         t_end, dt, rtol=rtol, atol=atol, x0=ideal_start(motor_model, ideal_model, x0), params=params)

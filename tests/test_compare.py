@@ -238,6 +238,21 @@ def test_compare_on_a_closed_loop_starts_both_runs_from_the_same_joints(name):
     assert cmp.motor.complete and cmp.ideal.complete
 
 
+def test_compare_with_a_loop_length_override_assembles_the_start_again():
+    """Moving the four-bar's ground pivot changes where its loop closes: the start is
+    assembled with the override (it was the nominal one, off the constraint: the run failed
+    at t = 0)."""
+    params = {"joints.j4.parent_frame.position.x": 0.38}
+    cmp = compare(SPECS / "fourbar.yaml", t_end=0.1, params=params)
+    x0, _ = cmp.model.initial_state(params)
+    names = cmp.model.state_names
+    for n in (n for n in names if n.endswith(".q")):
+        assert cmp.motor[n][0] == pytest.approx(x0[names.index(n)], abs=1e-12) == cmp.ideal[n][0]
+    assert cmp.motor[cmp.model.state_names[1]][0] != pytest.approx(cmp.model.default_x0()[1], abs=1e-6)
+    assert cmp.motor.complete and cmp.ideal.complete
+    assert max(abs(cmp.motor["j4.violation.position"])) < 1e-9
+
+
 def test_antenna_torque_is_the_command_less_back_emf(studies, antenna_numbers):
     """After the start, the current-feedback driver's circuit (as in Study 1) explains the
     whole generated-minus-requested torque of motor 2:
