@@ -137,39 +137,60 @@ def read_csv(path) -> dict:
     return {n: data[:, k] for k, n in enumerate(header)}
 
 
+#: Directions ``up`` may name: a world axis, or its negative.
+UP_CHOICES = tuple(WORLD_AXES) + tuple("-" + a for a in WORLD_AXES)
+#: Animation file formats, by suffix.
+FORMATS = (".gif", ".mp4")
+
+
 def _display(points, up: str) -> np.ndarray:
-    """World -> display coordinates: a cyclic permutation (keeps handedness) that puts
-    world axis ``up`` on the display's vertical axis."""
-    k = WORLD_AXES.index(up)
-    order = [(k + 1) % 3, (k + 2) % 3, k]
-    return np.asarray(points)[..., order]
+    """World -> display coordinates: a rotation that puts world direction ``up`` (``"y"``,
+    or ``"-y"`` for gravity along +y) on the display's vertical axis: a cyclic permutation
+    of the axes, then for a negative direction a half turn about the display's second axis
+    (both keep handedness)."""
+    k = WORLD_AXES.index(up.lstrip("-"))
+    out = np.asarray(points)[..., [(k + 1) % 3, (k + 2) % 3, k]]
+    if up.startswith("-"):
+        out = out * np.array([-1.0, 1.0, -1.0])
+    return out
+
+
+def _display_labels(up: str) -> list:
+    """The world direction along each display axis, as :func:`_display` maps them."""
+    k = WORLD_AXES.index(up.lstrip("-"))
+    names = [WORLD_AXES[(k + 1) % 3], WORLD_AXES[(k + 2) % 3], WORLD_AXES[k]]
+    if up.startswith("-"):
+        names[0], names[2] = "-" + names[0], "-" + names[2]
+    return names
 
 
 def default_up(model) -> str:
-    """The world axis opposite to gravity, else ``z``."""
+    """The world direction opposite to gravity (its largest component), else ``z``."""
     g = np.asarray(model.spec.gravity, dtype=float)
-    return WORLD_AXES[int(np.argmax(np.abs(g)))] if np.any(g) else "z"
+    if not np.any(g):
+        return "z"
+    k = int(np.argmax(np.abs(g)))
+    return WORLD_AXES[k] if g[k] < 0 else "-" + WORLD_AXES[k]
 
 
 def pick_writer(out: Path, fps: int):
-    """``(writer, path)``: PillowWriter for GIF, else FFMpegWriter for MP4 (the path's
-    suffix follows the writer)."""
+    """``(writer, path)``: PillowWriter for ``.gif``, FFMpegWriter for ``.mp4``; an
+    unknown suffix or a missing writer is an error (never another file than asked for)."""
     from matplotlib import animation
 
+    suffix = out.suffix.lower()
+    if suffix not in FORMATS:
+        raise EmdynError(f"cannot write an animation as '{out}': the file name must end in "
+                         f"{' or '.join(FORMATS)}")
+    if suffix == ".mp4":
+        if not animation.FFMpegWriter.isAvailable():
+            raise EmdynError(f"cannot write '{out}': MP4 needs ffmpeg on the path; install it, or write a .gif")
+        return animation.FFMpegWriter(fps=fps), out
     try:
         import PIL  # noqa: F401
-        has_pillow = True
     except ImportError:
-        has_pillow = False
-    has_ffmpeg = animation.FFMpegWriter.isAvailable()
-    if out.suffix.lower() == ".mp4" and has_ffmpeg:
-        return animation.FFMpegWriter(fps=fps), out
-    if has_pillow:
-        return animation.PillowWriter(fps=fps), out.with_suffix(".gif")
-    if has_ffmpeg:
-        return animation.FFMpegWriter(fps=fps), out.with_suffix(".mp4")
-    raise EmdynError("no animation writer: install pillow (`pip install pillow`) for GIF, or put ffmpeg on the "
-                     "path for MP4")
+        raise EmdynError(f"cannot write '{out}': GIF needs pillow (`pip install pillow`)") from None
+    return animation.PillowWriter(fps=fps), out
 
 
 def animate(model, runs: dict, out, *, fps: int = DEFAULT_FPS, frames: int = DEFAULT_FRAMES,
@@ -183,11 +204,11 @@ def animate(model, runs: dict, out, *, fps: int = DEFAULT_FPS, frames: int = DEF
         ``{label: (t, q)}`` with ``q`` of shape (len(t), nq); label ``"motor"``,
         ``"ideal"`` or ``""`` chooses the style (the ideal run is translucent).
     out : path
-        ``.gif`` or ``.mp4``; the suffix follows the writer available.
+        ``.gif`` (pillow) or ``.mp4`` (ffmpeg).
     frames : int
         Frames, evenly spaced in time over the shortest run.
-    up : {"x", "y", "z"}, optional
-        World axis drawn vertical; default against gravity.
+    up : {"x", "y", "z", "-x", "-y", "-z"}, optional
+        World direction drawn vertical; default against gravity.
 
     Returns
     -------
@@ -222,12 +243,13 @@ def animate(model, runs: dict, out, *, fps: int = DEFAULT_FPS, frames: int = DEF
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     span = max(float(np.max(hi - lo)), 1e-3)
     mid = (lo + hi) / 2
-    dlo, dhi = _display(mid - span / 2, up), _display(mid + span / 2, up)
+    a, b = _display(mid - span / 2, up), _display(mid + span / 2, up)
+    dlo, dhi = np.minimum(a, b), np.maximum(a, b)  # a negative up flips two display axes
     dot = DOT_FRACTION * span
 
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
-    labels = [_display(np.array(list(WORLD_AXES)), up)]
+    labels = [_display_labels(up)]
 
     def draw(k):
         ax.cla()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from emdyn.cli_args import figure_to_write, file_to_write, folder_to_write, positive_integer, positive_number
+from emdyn.cli_args import animation_to_write, figure_to_write, file_to_write, folder_to_write, positive_integer, positive_number
 from emdyn.errors import EmdynError, SpecError
 
 #: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of
@@ -230,8 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
     p.add_argument("--frames", type=positive_integer, default=60)
     p.add_argument("--fps", type=positive_integer, default=20)
-    p.add_argument("--up", choices=("x", "y", "z"), help="world axis drawn vertical (default: against gravity)")
-    p.add_argument("--out", required=True, type=file_to_write, help="robot.gif (or .mp4)")
+    p.add_argument("--up", choices=("x", "y", "z", "-x", "-y", "-z"),
+                   help="world direction drawn vertical, e.g. --up=-y (default: against gravity)")
+    p.add_argument("--out", required=True, type=animation_to_write, help="robot.gif (or .mp4, with ffmpeg)")
     p.set_defaults(func=_cmd_animate)
 
     p = sub.add_parser("optimize", help="design driver input voltages for a task (IPOPT), verify them in C",

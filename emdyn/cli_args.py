@@ -62,6 +62,17 @@ def figure_to_write(text: str) -> str:
     return text
 
 
+def animation_to_write(text: str) -> str:
+    """A file to write (see :func:`file_to_write`) named ``.gif`` or ``.mp4``."""
+    file_to_write(text)
+    from emdyn.animate import FORMATS
+
+    if Path(text).suffix.lower() not in FORMATS:
+        raise argparse.ArgumentTypeError(f"cannot write an animation as '{text}': the file name must end in "
+                                         f"{' or '.join(FORMATS)}")
+    return text
+
+
 def folder_to_write(text: str) -> str:
     """A folder that exists, or that can be made (with its missing parents) under the
     nearest folder that exists; either must be writable."""

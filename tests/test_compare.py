@@ -225,6 +225,45 @@ def test_compare_is_generic_voltage_driver_and_other_marker():
     assert s["motors"]["m1"]["torque"]["segments"] == []  # a sine has no interval of constant command
 
 
+@pytest.mark.parametrize("gravity, up", [([0, -9.81, 0], "y"), ([0, 9.81, 0], "-y"), ([0, 0, -9.81], "z"),
+                                         ([9.81, 0, 0.1], "-x"), ([0, 0, 0], "z")])
+def test_animation_draws_gravity_downwards(write_spec, gravity, up):
+    """The default vertical is against gravity, sign included (with gravity along +y a
+    hanging pendulum was drawn pointing up), by a proper rotation of the world axes."""
+    from emdyn.animate import _display, _display_labels, default_up
+
+    model = emdyn.load(write_spec(f"""
+        format: emdyn/1
+        gravity: {gravity}
+        bodies: {{b: {{mass: 1 kg, inertia: {{xx: 1, yy: 1, zz: 1}}}}}}
+        joints: {{j: {{type: revolute, parent: world, child: b, axis: [0, 0, 1]}}}}
+        """))
+    assert default_up(model) == up
+    R = _display(np.eye(3), up)  # rows: the world axes in display coordinates
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    g = np.asarray(gravity, dtype=float)
+    if g.any():
+        assert _display(g, up)[2] < 0 and abs(_display(g, up)[2]) >= np.max(np.abs(_display(g, up)[:2]))
+    labels = _display_labels(up)
+    for axis, row in zip("xyz", R):
+        k = int(np.flatnonzero(row)[0])
+        assert labels[k] == ("-" if row[k] < 0 else "") + axis
+
+
+def test_animation_formats_are_gif_and_mp4_only(tmp_path, capsys):
+    from emdyn.animate import pick_writer
+    from emdyn.cli import main
+    from emdyn.errors import EmdynError
+
+    with pytest.raises(EmdynError, match=r"must end in \.gif or \.mp4"):
+        pick_writer(tmp_path / "robot.avi", 10)
+    (tmp_path / "robot.gif").write_bytes(b"keep")
+    with pytest.raises(SystemExit) as info:
+        main(["animate", str(SPECS / "pendulum.yaml"), "--out", str(tmp_path / "robot.png")])
+    assert info.value.code == 2 and "must end in .gif or .mp4" in capsys.readouterr().err
+    assert (tmp_path / "robot.gif").read_bytes() == b"keep"  # was silently overwritten by a .png request
+
+
 @pytest.mark.parametrize("name", ["fourbar", "slider_crank"])
 def test_compare_on_a_closed_loop_starts_both_runs_from_the_same_joints(name):
     """A closed loop's multipliers follow the motor currents in the motor layout and the
