@@ -197,6 +197,10 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
     import emdyn
 
     base = spec if isinstance(spec, emdyn.Model) else emdyn.load(spec)
+    if not base.spec.motors:
+        from emdyn.errors import EmdynError
+
+        raise EmdynError(f"model '{base.name}' has no motors: no motor and ideal-torque runs to compare")
     motor_model = base if base.spec.mode == "motor" else base.with_mode("motor")
     ideal_model = motor_model.with_mode("ideal")
     params = dict(params or {})

@@ -346,6 +346,7 @@ def linearize(model, x_op=None, u_op=None, *, t=0.0, params=None) -> LinearModel
     EmdynError
         Wrong sizes, a point off the loop constraints, or a singular (not index-1) point.
     """
+    model.require_states("linearize")
     n = len(model.states)
     p = model.parameter_vector(params)
     x = model.default_x0() if x_op is None else np.asarray(x_op, dtype=float).ravel()
@@ -419,6 +420,7 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     ndarray
         The full state.
     """
+    model.require_states("linearize")
     n = len(model.states)
     p = model.parameter_vector(params)
     x = model.default_x0() if x_guess is None else np.asarray(x_guess, dtype=float).ravel().copy()

@@ -374,6 +374,15 @@ class Model:
         """The same spec with motors (``"motor"``) or ideal torques (``"ideal"``)."""
         return Model(self.spec.with_mode(mode), backend=self._backend_request)
 
+    def require_states(self, task: str) -> None:
+        """Raise :class:`EmdynError` when the model has no state (every joint fixed or
+        locked, no motor current): there is nothing to ``task``."""
+        if not self.states:
+            from emdyn.errors import EmdynError
+
+            raise EmdynError(f"model '{self.name}' has no states (every joint is fixed or locked, and no motor "
+                             f"adds a current): nothing to {task}")
+
     def compile(self, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None):
         """Generate C, compile it with the runtime (content-hashed cache) and load it.
 
@@ -389,6 +398,7 @@ class Model:
         -------
         emdyn.simulate.Simulator
         """
+        self.require_states("compile and simulate")
         from emdyn.codegen.build import build_model
         from emdyn.simulate import Simulator
 
@@ -416,6 +426,7 @@ class Model:
         constraints: see :meth:`assemble`); ``xd0`` and the algebraic entries of ``x0``
         (multipliers) then solve the initialisation residual (IDA's YA_YDP form).
         """
+        self.require_states("initialise")
         p = self.parameter_vector(params)
         if x0 is None:
             x = self.default_x0()

@@ -88,3 +88,24 @@ def test_verbose_logs_the_cache_decision(capsys):
     finally:
         logger.handlers[:] = handlers
         logger.setLevel(level)
+
+
+@pytest.mark.parametrize("command, message", [
+    (["simulate"], "has no states (every joint is fixed or locked, and no motor adds a current): nothing to compile"),
+    (["modes"], "has no states"),
+    (["animate", "--out", "{tmp}/a.gif"], "has no states"),
+    (["compare", "--out", "{tmp}/c"], "has no motors: no motor and ideal-torque runs to compare"),
+])
+def test_a_model_without_states_or_motors_is_one_line(command, message, capsys, tmp_path, write_spec):
+    """Every joint locked: a ufunc TypeError (modes), a C 'n = 0' ValueError (compare,
+    animate) or a ZeroDivisionError after the files (compare without motors) before."""
+    spec = write_spec("""
+        format: emdyn/1
+        bodies: {b: {mass: 1 kg, inertia: {xx: 1, yy: 1, zz: 1}}}
+        joints: {j: {type: revolute, parent: world, child: b, axis: [0, 0, 1], locked: true}}
+        """)
+    args = [a.replace("{tmp}", str(tmp_path)) for a in command]
+    assert main([args[0], str(spec), *args[1:]]) == 1
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "c").exists()
