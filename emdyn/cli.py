@@ -14,6 +14,10 @@ from emdyn.errors import EmdynError, SpecError
 VERIFICATION_FAILED = 3
 
 
+class UsageError(Exception):
+    """A command-line value the spec refuses (``--set``): exit status 2, as argparse's."""
+
+
 def _cmd_check(args) -> int:
     import emdyn
     from emdyn.summary import describe
@@ -32,18 +36,18 @@ def _parse_sets(items, model):
     for item in items or ():
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
-            raise SystemExit(f"emdyn: --set expects NAME=VALUE, got '{item}'")
+            raise UsageError(f"--set expects NAME=VALUE, got '{item}'")
         try:
             index = model.parameters.index(name.strip())
         except KeyError as exc:
-            raise SystemExit(f"emdyn: --set {item}: {exc.args[0]}") from None
+            raise UsageError(f"--set {item}: {exc.args[0]}") from None
         unit = model.parameters.entries[index].unit
         dim = DIMENSIONLESS if unit in ("1", "SI") else Dimension(unit, unit)
         try:
             out[model.parameters.names[index]] = model.parameters.check(index, to_si(_number_or_text(value.strip()),
                                                                                     dim))
         except (UnitError, ValueError) as exc:
-            raise SystemExit(f"emdyn: --set {item}: {exc}") from None
+            raise UsageError(f"--set {item}: {exc}") from None
     return out
 
 
@@ -275,7 +279,7 @@ def main(argv=None) -> int:
         _log_decisions()
     try:
         return args.func(args)
-    except SpecError as exc:
+    except (SpecError, UsageError) as exc:
         print(f"emdyn: {exc}", file=sys.stderr)
         return 2
     except EmdynError as exc:

@@ -71,9 +71,9 @@ def test_a_write_that_fails_late_is_one_line(capsys, tmp_path, monkeypatch):
     ("m1.gearr=3", "unknown parameter 'm1.gearr'; did you mean 'motors.m1.gear', "),
 ])
 def test_set_applies_the_spec_checks(item, message, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["simulate", ROBOT3, "--t-end", "0.01", "--set", item])
-    assert message in str(exit_.value.code), exit_.value.code
+    assert main(["simulate", ROBOT3, "--t-end", "0.01", "--set", item]) == 2  # a usage error, as argparse's
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_verbose_logs_the_cache_decision(capsys):
