@@ -319,7 +319,8 @@ def rate_summary(motor_rate, ideal_rate) -> dict:
 
 
 def summarize(model, motor, ideal, params=None, body_rates=None) -> dict:
-    """JSON-ready summary of a motor/ideal pair (SI units: m, s, N m, A, V, rad/s).
+    """JSON-ready summary of a motor/ideal pair (SI units: m, s, N m (N on a prismatic joint), A, V,
+    rad/s).
 
     Keys: ``spec``, ``t_end``, ``tip`` (see :func:`tip_summary`), ``motors`` (per motor:
     ``torque`` from :func:`torque_summary` and ``limits`` from :func:`limit_summary`),
@@ -333,10 +334,16 @@ def summarize(model, motor, ideal, params=None, body_rates=None) -> dict:
     motors, reached = {}, []
     for m in model.spec.motors:
         lim = limit_summary(model, motor, ideal, m.name, params)
-        motors[m.name] = {"joint": m.joint, "torque": torque_summary(model, motor, ideal, m.name), "limits": lim}
+        motors[m.name] = {"joint": m.joint, "torque": torque_summary(model, motor, ideal, m.name), "limits": lim,
+                          "torque_unit": motor.unit(f"{m.name}.torque")}  # N*m, or N on a prismatic joint
         if lim["current_limit_reached"]:
             reached.append(f"{m.name}: current {lim['current_peak']:.4g} A reached the {lim['peak_current_limit']:.4g} A peak")
-        if lim["bus_voltage_reached"]:
+        if lim["bus_voltage_reached"] and lim["voltage_peak"] > lim["bus_voltage"] and m.driver.type == "voltage":
+            # a voltage driver applies its input unlimited: this run is above what the bus gives
+            reached.append(f"{m.name}: {lim['voltage_signal']} {lim['voltage_peak']:.4g} V exceeds the "
+                           f"{lim['bus_voltage']:.4g} V bus (a voltage driver applies its input unlimited: "
+                           f"not a physical run of this bus)")
+        elif lim["bus_voltage_reached"]:
             reached.append(f"{m.name}: {lim['voltage_signal']} {lim['voltage_peak']:.4g} V reached the "
                            f"{lim['bus_voltage']:.4g} V bus")
     joints = {}
@@ -366,14 +373,15 @@ def summary_text(summary: dict) -> str:
                    f"largest travel from the start: motor {tip['travel_motor'] * 1e3:.4g} mm, "
                    f"ideal {tip['travel_ideal'] * 1e3:.4g} mm")
     for name, d in summary["motors"].items():
-        tq, lim = d["torque"], d["limits"]
-        out.append(f"  {name} ({d['joint']}): generated torque peak {tq['generated_peak']:.4g} N*m at "
-                   f"t = {tq['generated_peak_at']:.3g} s (command peak {tq['command_peak']:.4g} N*m); "
+        tq, lim, unit = d["torque"], d["limits"], d["torque_unit"]
+        what = "force" if unit == "N" else "torque"
+        out.append(f"  {name} ({d['joint']}): generated {what} peak {tq['generated_peak']:.4g} {unit} at "
+                   f"t = {tq['generated_peak_at']:.3g} s (command peak {tq['command_peak']:.4g} {unit}); "
                    f"current peak {lim['current_peak']:.4g} A of {lim['peak_current_limit']:.4g} A; "
                    f"{lim['voltage_signal']} peak {lim['voltage_peak']:.4g} V of {lim['bus_voltage']:.4g} V")
         for s in tq["segments"]:
             out.append(f"      {s['t0']:g}..{s['t1']:g} s: command {s['command']:.4g}, generated "
-                       f"{s['start']:.4g} -> {s['end']:.4g} N*m (peak {s['peak']:.4g} at {s['peak_at']:.3g} s)")
+                       f"{s['start']:.4g} -> {s['end']:.4g} {unit} (peak {s['peak']:.4g} at {s['peak_at']:.3g} s)")
     for name, r in summary.get("bodies", {}).items():
         out.append(f"  {name} (absolute, about the joint axis): peak motor {r['rate_peak_motor']:.4g} rad/s, "
                    f"ideal {r['rate_peak_ideal']:.4g} rad/s; RMS ratio motor/ideal {r['rms_ratio']:.3g}, "

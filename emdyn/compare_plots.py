@@ -65,7 +65,8 @@ def torque_figure(cmp, path, dpi=DEFAULT_DPI):
         ax.plot(cmp.motor.t, cmp.motor[f"{m.name}.torque"], **{**MOTOR_STYLE, "label": "generated N Kb I (motor model)"})
         ax.plot(cmp.ideal.t, cmp.ideal[f"{m.name}.torque"], **{**IDEAL_STYLE, "label": "requested (ideal torque)"})
         ax.set_title(f"{m.name} on {m.joint}")
-        ax.set_ylabel("joint torque [N m]")
+        unit = cmp.motor.unit(f"{m.name}.torque")
+        ax.set_ylabel(f"joint {'force' if unit == 'N' else 'torque'} [{unit.replace('*', ' ')}]")
     return _finish(fig, axes, _title(cmp), path, dpi)
 
 

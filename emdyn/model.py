@@ -144,7 +144,8 @@ class Model:
             qd_j = 0 if locked else v[lk.v_index]
             qdd_j = 0 if locked else acc[lk.v_index]
             c, cd = (cur[k], curd[k]) if n_i else (0, 0)
-            terms = motor_terms(m, s, spec.mode, qd_j, qdd_j, c, cd, u[k], locked)
+            force_unit = "N" if lk.joint.type == "prismatic" else "N*m"
+            terms = motor_terms(m, s, spec.mode, qd_j, qdd_j, c, cd, u[k], locked, force_unit=force_unit)
             if not locked:
                 applied[lk.v_index] = applied[lk.v_index] + terms.joint_force
             circuit_rows += terms.rows

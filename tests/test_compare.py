@@ -225,6 +225,35 @@ def test_compare_is_generic_voltage_driver_and_other_marker():
     assert s["motors"]["m1"]["torque"]["segments"] == []  # a sine has no interval of constant command
 
 
+def test_a_voltage_driver_above_its_bus_is_said_to_exceed_it():
+    """A voltage driver applies V_in unlimited: 20 V on a 10 V bus exceeds it (the summary
+    said it 'reached' the bus, as if limited)."""
+    from emdyn.compare import summary_text
+
+    cmp = compare(SPECS / "pendulum.yaml", t_end=0.6, params={"motors.m1.bus_voltage": 10.0})
+    reached = " ".join(cmp.summary["limits_reached"])
+    assert "m1.v 20 V exceeds the 10 V bus (a voltage driver applies its input unlimited" in reached
+    assert "reached the 10 V bus" not in reached and "exceeds the 10 V bus" in summary_text(cmp.summary)
+
+
+def test_a_motor_on_a_prismatic_joint_gives_a_force_in_newtons(write_spec):
+    model = emdyn.load(write_spec("""
+        format: emdyn/1
+        gravity: [0, 0, 0]
+        bodies: {cart: {mass: 2 kg, inertia: {xx: 1, yy: 1, zz: 1}}}
+        joints: {slide: {type: prismatic, parent: world, child: cart, axis: [1, 0, 0]}}
+        motors:
+          m1: {catalog: be343j, joint: slide, gear: 100, driver: voltage, input: {type: step, times: [0], levels: [5 V]}}
+        """))
+    cmp = compare(model, t_end=0.05)
+    assert cmp.motor.unit("m1.torque") == cmp.motor.unit("m1.shaft_torque") == "N" == cmp.ideal.unit("m1.torque")
+    assert cmp.summary["motors"]["m1"]["torque_unit"] == "N"
+    from emdyn.compare import summary_text
+
+    text = summary_text(cmp.summary)
+    assert "generated force peak" in text and " N at " in text and "N*m" not in text
+
+
 @pytest.mark.parametrize("gravity, up", [([0, -9.81, 0], "y"), ([0, 9.81, 0], "-y"), ([0, 0, -9.81], "z"),
                                          ([9.81, 0, 0.1], "-x"), ([0, 0, 0], "z")])
 def test_animation_draws_gravity_downwards(write_spec, gravity, up):

@@ -142,8 +142,11 @@ class MotorTerms:
     magnetic: object
 
 
-def motor_terms(motor, s: MotorSymbols, mode: str, qd, qdd, current, current_rate, vin, locked: bool) -> MotorTerms:
-    """Equations of one motor. ``qd``, ``qdd``: joint rate and acceleration (0 if locked)."""
+def motor_terms(motor, s: MotorSymbols, mode: str, qd, qdd, current, current_rate, vin, locked: bool,
+                *, force_unit: str) -> MotorTerms:
+    """Equations of one motor. ``qd``, ``qdd``: joint rate and acceleration (0 if locked);
+    ``force_unit``: of the joint force, "N*m" (revolute) or "N" (prismatic: the gear is
+    then in rad/m, and ``torque`` a force)."""
     w = s.N * qd
     name = motor.name
     if mode == "ideal":
@@ -152,7 +155,7 @@ def motor_terms(motor, s: MotorSymbols, mode: str, qd, qdd, current, current_rat
         v_t = s.Ra * i_cmd + s.Ka * w
         outputs = {
             f"{name}.i": (i_cmd, "A"), f"{name}.v": (v_t, "V"), f"{name}.vin": (vin, "V"),
-            f"{name}.torque": (torque, "N*m"), f"{name}.shaft_torque": (torque, "N*m"),
+            f"{name}.torque": (torque, force_unit), f"{name}.shaft_torque": (torque, force_unit),
             f"{name}.power": (v_t * i_cmd, "W"),
             f"{name}.loss_resistive": (s.Ra * i_cmd**2, "W"), f"{name}.loss_mechanical": (0 * w, "W"),
         }
@@ -164,7 +167,7 @@ def motor_terms(motor, s: MotorSymbols, mode: str, qd, qdd, current, current_rat
     row = s.La * current_rate + s.Ra * current + s.Ka * w - v_t
     outputs = {
         f"{name}.i": (current, "A"), f"{name}.v": (v_t, "V"), f"{name}.vin": (vin, "V"),
-        f"{name}.torque": (generated, "N*m"), f"{name}.shaft_torque": (shaft, "N*m"),
+        f"{name}.torque": (generated, force_unit), f"{name}.shaft_torque": (shaft, force_unit),
         f"{name}.power": (v_t * current, "W"),
         f"{name}.loss_resistive": (s.Ra * current**2, "W"),
         f"{name}.loss_mechanical": (friction * w, "W"),
