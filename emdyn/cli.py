@@ -12,6 +12,9 @@ from emdyn.errors import EmdynError, SpecError
 #: its inputs breaks a limit or strays from the optimizer's motion (1: an error; 2: a spec
 #: or usage error).
 VERIFICATION_FAILED = 3
+#: ``emdyn modes`` at the spec's start notes that it is no equilibrium when some |x'| is
+#: above this [SI units per second]: modes of a moving point hold only near that instant.
+EQUILIBRIUM_RATE = 1e-9
 
 
 class UsageError(Exception):
@@ -162,9 +165,15 @@ def _cmd_modes(args) -> int:
 
     model = emdyn.load(args.spec, mode=args.mode)
     params = _parse_sets(args.set, model)
+    note = ""
     if args.at == "x0":  # the spec's consistent start, inputs at t = 0
-        x_op, u_op = model.initial_state(params=params)[0], None
+        (x_op, xd_op), u_op = model.initial_state(params=params), None
         where = "the spec's start (inputs at t = 0)"
+        k = int(np.argmax(np.abs(xd_op))) if len(xd_op) else 0
+        if len(xd_op) and abs(xd_op[k]) > EQUILIBRIUM_RATE:
+            note = (f"note: the start is not an equilibrium (der({model.state_names[k]}) = {xd_op[k]:.4g} "
+                    f"{_rate_unit(model, k)}): these modes hold only near this instant; "
+                    "`--at equilibrium` linearizes about a rest point")
     else:  # static equilibrium with zero driver inputs, Newton from the spec's start
         u_op = np.zeros(len(model.inputs))
         x_op = equilibrium(model, model.initial_state(params=params)[0], u_op, params=params)
@@ -173,6 +182,8 @@ def _cmd_modes(args) -> int:
     modal = modes(lm)
     print(f"{model.name} ({model.spec.mode}): {lm.n_states} states at {where}; "
           f"{modal.n_zero_eigenvalues} zero eigenvalue(s), {len(modal.of_kind('rigid-body'))} rigid-body mode(s)")
+    if note:
+        print(note)
     print(modal.table(args.n))
     if args.plot:
         from emdyn.mode_plots import plot_mode_shapes
@@ -180,6 +191,15 @@ def _cmd_modes(args) -> int:
         plot_mode_shapes(modal, model, args.plot, n=args.n_plot)
         print(f"wrote {args.plot}")
     return 0
+
+
+def _rate_unit(model, k: int) -> str:
+    """Unit of der(state k): the state's unit per second."""
+    name = model.state_names[k]
+    unit = model.output_units[model.output_names.index(name)] if name in model.output_names else ""
+    if unit.endswith("/s"):  # rad/s -> rad/s^2
+        return unit[:-2] + "/s^2"
+    return f"{unit}/s" if unit else "1/s"
 
 
 def build_parser() -> argparse.ArgumentParser:

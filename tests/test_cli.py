@@ -109,3 +109,12 @@ def test_a_model_without_states_or_motors_is_one_line(command, message, capsys, 
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "c").exists()
+
+
+def test_modes_at_a_start_that_is_no_equilibrium_says_so(capsys):
+    """The pendulum starts at 5 deg: its modes there are not those of a rest point."""
+    assert main(["modes", str(SPECS / "pendulum.yaml"), "--n", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "note: the start is not an equilibrium (der(pivot.qd) = -1.633 rad/s^2)" in out
+    assert main(["modes", str(SPECS / "pendulum.yaml"), "--n", "1", "--at", "equilibrium"]) == 0
+    assert "not an equilibrium" not in capsys.readouterr().out
