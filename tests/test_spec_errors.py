@@ -104,13 +104,26 @@ def test_negative_mass(write_spec):
     assert (issue.line, issue.field, issue.message) == (line_of(path, "mass: -2"), "bodies.arm.mass", "must be >= 0, got '-2 kg'")
 
 
-def test_inertia_not_positive_definite(write_spec):
+def test_inertia_not_positive_semidefinite(write_spec):
     spec = GOOD.replace("    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}",
                         "    inertia: {xx: 0.1, yy: -0.1, zz: 0.1}")
     path = write_spec(spec)
     issue = one_issue(path)
     assert (issue.line, issue.field) == (line_of(path, "inertia:"), "bodies.arm.inertia")
-    assert "positive definite" in issue.message
+    assert "must be positive semidefinite" in issue.message
+
+
+@pytest.mark.parametrize("inertia", ["{xx: 0, yy: 0, zz: 0}", "{xx: 0.02, yy: 0, zz: 0.02}"])
+def test_a_point_mass_or_a_thin_rod_is_a_body_with_a_warning(write_spec, inertia):
+    """A point mass (zero inertia) or an explicitly thin rod: accepted, as shape: rod was
+    (they were refused as not positive definite), with a warning about a joint turning
+    the body alone about an axis of zero moment."""
+    spec = GOOD.replace("    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}",
+                        f"    inertia: {inertia}\n    com: [0.3, 0, 0]")
+    model = emdyn.load(write_spec(spec))
+    # the mechanism's mass matrix (rotor inertia apart): m r^2 + I_zz
+    assert model.mass_matrix([0.0])[0, 0] == pytest.approx(2 * 0.3**2 + model.spec.bodies[0].inertia[2][2])
+    assert any("bodies.arm.inertia: singular inertia" in w for w in model.spec.warnings), model.spec.warnings
 
 
 def test_inertia_triangle_inequality(write_spec):

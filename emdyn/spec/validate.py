@@ -13,6 +13,9 @@ from emdyn.spec.schema import WORLD
 #: Relative slack of the principal-moment triangle inequality (thin rods and plates sit
 #: exactly on it).
 TRIANGLE_SLACK = 1e-9
+#: Smallest principal moment, relative to the largest, below which an inertia counts as
+#: singular (a point mass, a thin rod): accepted, with a warning.
+SINGULAR_INERTIA = 1e-12
 
 
 def check_tree(r, bodies, joints) -> None:
@@ -52,7 +55,7 @@ def check_tree(r, bodies, joints) -> None:
 
 
 def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
-    """Mass, inertia (positive definite, triangle inequality) and motor constants.
+    """Mass, inertia (positive semidefinite, triangle inequality) and motor constants.
 
     ``generated``: bodies a flexible body expanded into (their massless hinge bodies are
     by construction, not worth a warning)."""
@@ -68,13 +71,17 @@ def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
                 r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")
             continue
         eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+        if eig[0] < -SINGULAR_INERTIA * max(eig[-1], 0.0) or (eig[-1] == 0 and eig[0] < 0):
+            r.error(p + ("inertia",), f"inertia must be positive semidefinite; principal moments {_fmt(eig)} "
+                    "kg*m^2")
+            continue
         thin_rod = b.shape is not None and b.shape.kind == "rod" and "inertia" not in _given(r, p)
-        if thin_rod and eig[0] >= -1e-15 * eig[-1] and eig[1] > 0:
-            # a thin rod has no inertia about its own axis; fine unless a joint spins it there
-            continue
-        if eig[0] <= 0:
-            r.error(p + ("inertia",), f"inertia must be positive definite; principal moments {_fmt(eig)} kg*m^2")
-            continue
+        if eig[0] <= SINGULAR_INERTIA * eig[-1] and not thin_rod:
+            # a point mass (all zero) or a thin rod (zero about its axis) is a body, but a joint
+            # that turns it alone about such an axis meets no inertia: the mass matrix is
+            # singular there (the integrator then fails with that reason)
+            r.warn(p + ("inertia",), f"singular inertia (principal moments {_fmt(eig)} kg*m^2: a point mass "
+                   "or a thin rod): fine unless a joint turns this body alone about an axis of zero moment")
         a, b_, c = eig
         if a + b_ < c * (1 - TRIANGLE_SLACK):
             r.error(p + ("inertia",), f"principal moments {_fmt(eig)} kg*m^2 violate the triangle "
