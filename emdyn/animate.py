@@ -133,7 +133,15 @@ def read_csv(path) -> dict:
         header = fh.readline().strip().split(",")
     if header[0] != "t":
         raise EmdynError(f"{path}: not an emdyn result CSV (first column is '{header[0]}', expected 't')")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    with open(path, encoding="utf-8") as fh:
+        if not any(line.strip() for line in fh.readlines()[1:]):
+            raise EmdynError(f"{path}: the CSV has a header but no rows: nothing to animate")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:  # a cell that is no number, a short row
+        raise EmdynError(f"{path}: not a table of numbers under its header: {exc}") from None
+    if data.shape[1] != len(header):
+        raise EmdynError(f"{path}: {data.shape[1]} values per row under a header of {len(header)} columns")
     return {n: data[:, k] for k, n in enumerate(header)}
 
 

@@ -21,6 +21,14 @@ class UsageError(Exception):
     """A command-line value the spec refuses (``--set``): exit status 2, as argparse's."""
 
 
+def folder_argument(text: str, what: str) -> str:
+    """``text`` through :func:`folder_to_write`, its refusal a :class:`UsageError`."""
+    try:
+        return folder_to_write(text)
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"{what}: {exc}") from None
+
+
 def _cmd_check(args) -> int:
     import emdyn
     from emdyn.summary import describe
@@ -106,12 +114,13 @@ def _cmd_compare(args) -> int:
     from emdyn.compare import compare, summary_text, write
 
     model = emdyn.load(args.spec)
+    # the default folder gets --out's checks before the two runs, not after them
+    out = args.out or folder_argument(f"compare-{model.name}", "the default output folder")
     cmp = compare(model, t_end=args.t_end, dt=args.dt, params=_parse_sets(args.set, model), rtol=args.rtol,
                   atol=args.atol, rebuild=args.rebuild)
-    out = args.out or f"compare-{model.name}"
     paths = write(cmp, out)
     print(summary_text(cmp.summary))
-    print(f"wrote {len(paths)} files to {out}/: " + ", ".join(p.name for p in paths))
+    print(f"wrote {len(paths)} files to {out.rstrip('/')}/: " + ", ".join(p.name for p in paths))
     return 0
 
 
@@ -144,7 +153,7 @@ def _cmd_optimize(args) -> int:
     ver = plan.verify(folder=args.out)
     print(ver)
     if args.out:
-        print(f"wrote the optimized inputs (CSV) and a spec snippet to {args.out}/: "
+        print(f"wrote the optimized inputs (CSV) and a spec snippet to {args.out.rstrip('/')}/: "
               + ", ".join(p.name for p in ver.files.values()))
     if args.plot:
         ver.plot(path=args.plot)

@@ -118,3 +118,26 @@ def test_modes_at_a_start_that_is_no_equilibrium_says_so(capsys):
     assert "note: the start is not an equilibrium (der(pivot.qd) = -1.633 rad/s^2)" in out
     assert main(["modes", str(SPECS / "pendulum.yaml"), "--n", "1", "--at", "equilibrium"]) == 0
     assert "not an equilibrium" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("text, message", [
+    ("t,j1.q,j2.q,j3.q\n", "has a header but no rows"),
+    ("t,j1.q,j2.q,j3.q\n0,0,0,x\n", "not a table of numbers under its header"),
+])
+def test_animate_a_broken_result_csv_is_one_line(text, message, capsys, tmp_path):
+    csv = tmp_path / "r.csv"
+    csv.write_text(text)
+    assert main(["animate", ROBOT3, "--result", str(csv), "--out", str(tmp_path / "a.gif")]) == 1
+    err = capsys.readouterr().err
+    assert message in err and str(csv) in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_compare_checks_its_default_folder_before_the_runs(capsys, tmp_path, monkeypatch):
+    """compare-<name> taken by a file: said at once (it was "File exists" after both runs)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "compare-pendulum").write_text("a file")
+    import emdyn.compare
+
+    monkeypatch.setattr(emdyn.compare, "compare", lambda *a, **k: pytest.fail("ran before the folder check"))
+    assert main(["compare", str(SPECS / "pendulum.yaml"), "--t-end", "0.1"]) == 2
+    assert "the default output folder: 'compare-pendulum' exists and is not a folder" in capsys.readouterr().err
