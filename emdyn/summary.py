@@ -3,6 +3,17 @@
 from __future__ import annotations
 
 
+def _vector(values) -> str:
+    """``[0.102222, 0.05, 0]``: six significant digits, as a spec would give them."""
+    return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
+
+
+def _input_kind(inp) -> str:
+    """The spec's name of an input's type: ``ConstantInput`` -> ``constant``."""
+    name = type(inp).__name__
+    return name[:-len("Input")].lower() if name.endswith("Input") else name
+
+
 def describe(model) -> str:
     """Bodies, joints, DOF, motors, states, inputs, parameters (with units), defaults, warnings."""
     spec, tree = model.spec, model.tree
@@ -11,9 +22,9 @@ def describe(model) -> str:
            f"{dof} DOF, {len(spec.motors)} motors, mode {spec.mode}"]
     out.append("bodies:")
     for b in spec.bodies:
-        shape = f", {b.shape.kind} {list(b.shape.size)} m" if b.shape else ""
+        shape = f", {b.shape.kind} {_vector(b.shape.size)} m" if b.shape else ""
         marks = f", markers {[m.name for m in b.markers]}" if b.markers else ""
-        out.append(f"  {b.name}: {b.mass:g} kg, com {list(b.com)} m{shape}{marks}")
+        out.append(f"  {b.name}: {b.mass:g} kg, com {_vector(b.com)} m{shape}{marks}")
     for e in spec.flexible:
         b = e.beam
         how = f"calibrated to {b.first_frequency:g} Hz" if b.first_frequency else "stiffness given"
@@ -48,7 +59,7 @@ def describe(model) -> str:
         for m in spec.motors:
             cat = f" ({m.catalog})" if m.catalog else ""
             out.append(f"  {m.name}{cat}: joint {m.joint}, gear {m.gear:g}, driver {m.driver.type}, "
-                       f"command {m.command}, input {type(m.input).__name__}")
+                       f"command {m.command}, input {_input_kind(m.input)}")
     out.append(f"states ({len(model.states)}):")
     out.append("  " + ", ".join(f"{s.name} [{s.unit}]{' (algebraic)' if s.algebraic else ''}"
                                 for s in model.states))
