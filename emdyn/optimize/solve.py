@@ -337,11 +337,12 @@ def optimize(task, *, params=None) -> Plan:
 def overshot_limits(plan, col) -> dict:
     """``{signal: relative overshoot}`` of the limits the NLP can tighten that the C
     re-simulation overshoots beyond the verification's tolerance."""
-    from emdyn.optimize.verify import verify
+    from emdyn.optimize.verify import BOUND_TOLERANCE, verify
 
     adjustable = col.adjustable_limits()
+    # (a limit broken at the collocation points themselves is IPOPT's to report, not ours to tighten)
     return {b.signal: b.overshoot for b in verify(plan).bounds
-            if b.signal in adjustable and not b.ok and b.collocation_max <= b.limit * (1 + 1e-6)}
+            if b.signal in adjustable and not b.ok and b.collocation_max <= b.limit * (1 + BOUND_TOLERANCE)}
 
 
 def continuation_stages(task, model, p) -> list:
