@@ -51,6 +51,29 @@ KERNEL_MIN_DOF = 12
 INIT_NEWTON_ITERS = 2
 
 
+def _warn_moved_start(spec, q_given, v_given, loops, held_q, held_v) -> None:
+    """Warn when closing the loops moved the start of a joint it should hold: the q0 of a
+    motor-driven joint or of a joint given a velocity, or that velocity. (The q0 of the
+    other joints are the assembly's guesses.)"""
+    from emdyn.warn import warn
+
+    moved = []
+    for what, links, given, got, index in (("q0", held_q, q_given, loops.q0, "q_index"),
+                                           ("qd0", held_v, v_given, loops.v0, "v_index")):
+        for lk in links:
+            k = getattr(lk, index)
+            a, b = float(given[k]), float(got[k])
+            if abs(b - a) > 1e-9 * max(1.0, abs(a)):
+                deg = lk.joint.type == "revolute" and what == "q0"
+                # (round-off zeros shown as 0)
+                show = (lambda x: f"{np.degrees(x):.6g} deg") if deg else (  # noqa: E731
+                    lambda x: f"{0.0 if abs(x) < 1e-12 else x:.6g}")
+                moved.append(f"joint '{lk.joint.name}' {what} {show(a)} -> {show(b)}")
+    if moved:
+        warn(f"'{spec.name}': closing the loop(s) {list(loops.cut_names)} moved the spec's start: "
+             + "; ".join(moved) + " (the loop leaves these joints no freedom here)")
+
+
 def _declare_spring(f, tree, params):
     """Stiffness, damping and rest parameters of a spring-damper, in its joint's units."""
     rot = tree.link_of_joint(f.joint).joint.type == "revolute"
@@ -173,8 +196,19 @@ class Model:
         prefer_v = tuple(tree.link_of_joint(m.joint).v_index for m in spec.motors
                          if tree.link_of_joint(m.joint).nv)
         x_guess = self._spec_x0(tree)
+        # a joint given a start velocity is one the user drives: after the motor joints, the
+        # loop keeps it independent (its q0 and qd0 held) where it can; the q0 of the other
+        # joints are guesses of the assembly
+        driven = [lk for lk in tree.links if lk.nv == 1 and any(lk.joint.qd0)]
+        given_q = tuple(lk.q_index for lk in driven if lk.nq == 1)
+        given_v = tuple(lk.v_index for lk in driven)
         self.loops = loops = close_loops(cuts, q, v, G, p, q_guess=x_guess[:nq], v_guess=x_guess[nq:nq + nv],
-                                         p_nominal=self.parameters.values, prefer_q=prefer_q, prefer_v=prefer_v)
+                                         p_nominal=self.parameters.values, prefer_q=prefer_q, prefer_v=prefer_v,
+                                         given_q=given_q, given_v=given_v)
+        if loops.rows:
+            _warn_moved_start(spec, x_guess[:nq], x_guess[nq:nq + nv], loops,
+                              [lk for lk in tree.links if lk.nq == 1 and lk.q_index in prefer_q + given_q],
+                              [lk for lk in tree.links if lk.nv == 1 and lk.v_index in given_v])
 
         form = build_formulation(spec.index_reduction if loops.rows else "none", tree, loops, q, v, acc, qd,
                                  vd, kin, dyn_rows, cur, curd, circuit_rows)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import difflib
 import functools
 import io
-import os
-import sys
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from emdyn.warn import warn
 
 
 @dataclass(frozen=True)
@@ -59,19 +58,9 @@ def _warn_non_finite(model: str, t, output_names, y) -> None:
     cols = np.flatnonzero(bad.any(axis=0))
     first = int(np.flatnonzero(bad[:, cols[0]])[0])
     names = ", ".join(f"'{output_names[c]}'" for c in cols[:4]) + (", ..." if len(cols) > 4 else "")
-    warnings.warn(f"'{model}': {int(bad.sum())} output values are not finite, in {names}; the first, "
-                  f"'{output_names[cols[0]]}' = {y[first, cols[0]]}, at t = {t[first]:.10g} s (an input or "
-                  "expression undefined there?)", RuntimeWarning, stacklevel=_caller_level())
-
-
-def _caller_level() -> int:
-    """``stacklevel`` of the first frame outside this package: the user's line that read
-    the outputs, however many of the package's frames lie between."""
-    package = os.path.dirname(os.path.abspath(__file__))
-    frame, level = sys._getframe(1), 1
-    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(package + os.sep):
-        frame, level = frame.f_back, level + 1
-    return level
+    warn(f"'{model}': {int(bad.sum())} output values are not finite, in {names}; the first, "
+         f"'{output_names[cols[0]]}' = {y[first, cols[0]]}, at t = {t[first]:.10g} s (an input or "
+         "expression undefined there?)", RuntimeWarning)
 
 
 class Result:

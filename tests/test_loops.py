@@ -48,6 +48,34 @@ def test_fourbar_assembly_matches_closed_form():
     assert np.abs(jc @ v2).max() < 1e-14 and v2[0] == 0.5  # the motor joint's rate is kept
 
 
+def _fourbar_without_motors(write_spec, j1_start: str, extra: str = "") -> emdyn.Model:
+    text = (SPECS / "fourbar.yaml").read_text()
+    text = text[:text.index("motors:")].replace("    q0: 90 deg\n", j1_start, 1)
+    return emdyn.load(write_spec(text + extra))
+
+
+def test_a_loop_without_motors_holds_the_joint_given_a_velocity(write_spec):
+    """No motor to prefer: the crank, given q0 60 deg and qd0 12 rad/s, stays independent
+    (the pivoting at the guess held j2 at its -60 deg guess and moved the crank to 91.3 deg
+    at rest); the other joints' q0 are the assembly's guesses."""
+    model = _fourbar_without_motors(write_spec, "    q0: 60 deg\n    qd0: 12\n")
+    x0, names = model.default_x0(), model.state_names
+    assert np.degrees(x0[names.index("j1.q")]) == pytest.approx(60.0, abs=1e-9)
+    assert x0[names.index("j1.qd")] == pytest.approx(12.0, abs=1e-12)
+    assert [names[i] for i in model.loops.dependent_q] == ["j2.q", "j3.q"]
+
+
+def test_a_given_start_the_loop_cannot_keep_warns(write_spec):
+    """The motor's crank is held at rest; a velocity also given to the coupler cannot be
+    kept in a one-DOF loop: warned, naming the joint and both values."""
+    text = (SPECS / "fourbar.yaml").read_text().replace("    q0: -60 deg\n", "    q0: -60 deg\n    qd0: 5\n", 1)
+    with pytest.warns(UserWarning, match=r"closing the loop\(s\) \['j4'\] moved the spec's start: joint 'j2' "
+                                         r"q0 -60 deg -> -58.5934 deg; joint 'j2' qd0 5 -> 0 \(") as caught:
+        model = emdyn.load(write_spec(text))
+    assert caught[0].filename == __file__  # the user's line, not emdyn's
+    assert model.default_x0()[model.state_names.index("j1.qd")] == 0.0
+
+
 def test_impossible_loop_reports_the_loop_and_residual(write_spec):
     text = (SPECS / "fourbar.yaml").read_text().replace("position: [0.4, 0, 0]", "position: [0.9, 0, 0]")
     with pytest.raises(AssemblyError) as info:

@@ -284,3 +284,11 @@ def test_an_error_in_a_shared_catalogue_file_is_reported_once(tmp_path):
 def test_a_model_name_too_long_for_file_names(write_spec):
     issue = one_issue(write_spec(GOOD.replace("format: emdyn/1", "format: emdyn/1\nname: " + "a" * 241, 1)))
     assert issue.field == "name" and issue.message.startswith("name is 241 characters long; at most 64")
+
+
+@pytest.mark.parametrize("path, what", [(SPECS / "robot3_min_time.yaml", "an optimal-input task (run `emdyn optimize`"),
+                                        (SPECS / "motors" / "be343j.yaml", "a motor catalogue entry")])
+def test_a_task_or_motor_file_given_as_a_spec_says_what_it_is(path, what):
+    with pytest.raises(SpecError) as info:
+        emdyn.load(path)
+    assert len(info.value.issues) == 1 and f"this file is {what}" in str(info.value)

@@ -78,8 +78,14 @@ class LoopClosure:
         return [k for k, (owner, _) in enumerate(self.rows) if owner == cut]
 
 
-def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, prefer_v) -> LoopClosure:
-    """Assemble the start, select independent rows and coordinates of all cut joints."""
+def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, prefer_v,
+                given_q=(), given_v=()) -> LoopClosure:
+    """Assemble the start, select independent rows and coordinates of all cut joints.
+
+    ``prefer_q``/``prefer_v``: coordinates kept independent if the loop allows
+    (motor-driven joints); ``given_q``/``given_v`` next (joints with a start in the spec:
+    the assembly holds them at it, rather than an arbitrary joint).
+    """
     if not cuts:
         return LoopClosure(q0=np.asarray(q_guess, float), v0=np.asarray(v_guess, float))
     phi_all = ca.vertcat(*[c.phi for c in cuts])
@@ -92,8 +98,8 @@ def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, pref
     num = lambda f: (lambda qq: np.array(f(qq, p_nominal)))  # noqa: E731
     # rows and coordinates are chosen at the guess, then confirmed at the assembled start
     kept = independent_rows(num(f_phiq)(q_guess))
-    dep_q, _ = independent_columns(num(f_phiq)(q_guess)[kept], prefer=prefer_q)
-    dep_v, _ = independent_columns(num(f_jc)(q_guess)[kept], prefer=prefer_v)
+    dep_q, _ = independent_columns(num(f_phiq)(q_guess)[kept], prefer=prefer_q, then_prefer=given_q)
+    dep_v, _ = independent_columns(num(f_jc)(q_guess)[kept], prefer=prefer_v, then_prefer=given_v)
     asm = assemble(lambda qq: num(f_phi)(qq).ravel(), num(f_phiq), num(f_jc), q_guess, v_guess, (dep_q, dep_v),
                    owners)
     kept = independent_rows(num(f_phiq)(asm.q))
@@ -105,8 +111,8 @@ def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, pref
         raise AssemblyError(f"cut joint(s) {redundant_loops} add no independent constraint: the loop they "
                             "close is already rigid or closed by another cut joint (redundant loop)",
                             redundant_loops, 0.0)
-    dep_q, _ = independent_columns(num(f_phiq)(asm.q)[kept], prefer=prefer_q)
-    dep_v, _ = independent_columns(num(f_jc)(asm.q)[kept], prefer=prefer_v)
+    dep_q, _ = independent_columns(num(f_phiq)(asm.q)[kept], prefer=prefer_q, then_prefer=given_q)
+    dep_v, _ = independent_columns(num(f_jc)(asm.q)[kept], prefer=prefer_v, then_prefer=given_v)
     phi = phi_all[kept]
     Jc = ca.jacobian(phi, q) @ G
     jc0 = np.array(ca.Function("jc0", [q, p], [Jc])(asm.q, p_nominal))

@@ -124,13 +124,14 @@ def independent_rows(J: np.ndarray, tol: float = RANK_TOL) -> list:
     return kept
 
 
-def independent_columns(J: np.ndarray, prefer=(), tol: float = RANK_TOL) -> tuple:
+def independent_columns(J: np.ndarray, prefer=(), tol: float = RANK_TOL, then_prefer=()) -> tuple:
     """Split the columns of a full-row-rank ``J`` (m x n) into m dependent and n - m
     independent ones (generalized coordinate partitioning, Wehage & Haug 1982).
 
     Dependent columns are chosen by pivoted elimination (largest pivot first), trying
-    columns not in ``prefer`` first, so preferred coordinates (motor-driven joints) stay
-    independent whenever the loop allows it.
+    columns in neither ``prefer`` nor ``then_prefer`` first, then those not in ``prefer``,
+    so preferred coordinates (motor-driven joints; then joints the spec gives a start)
+    stay independent whenever the loop allows it.
 
     Returns
     -------
@@ -142,7 +143,8 @@ def independent_columns(J: np.ndarray, prefer=(), tol: float = RANK_TOL) -> tupl
     dependent: list = []
     for _ in range(m):
         best = None
-        for pool in ([c for c in range(n) if c not in prefer], list(range(n))):
+        for pool in ([c for c in range(n) if c not in prefer and c not in then_prefer],
+                     [c for c in range(n) if c not in prefer], list(range(n))):
             cand = [c for c in pool if c not in dependent]
             if not cand:
                 continue

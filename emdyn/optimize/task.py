@@ -52,10 +52,10 @@ from pathlib import Path
 from emdyn.electrical import signals as sig
 from emdyn.errors import ExpressionError, SpecError
 from emdyn.spec import units as U
+from emdyn.spec.loader import TASK_FORMAT as FORMAT  # the loader tells tasks from specs
 from emdyn.spec.reader import MISSING, Reader
 from emdyn.spec.yaml_source import load_document
 
-FORMAT = "emdyn-task/1"
 TOP_KEYS = ("format", "name", "description", "spec", "optimize")
 OPTIMIZE_KEYS = ("horizon", "intervals", "degree", "free_inputs", "parameterization", "bounds", "final",
                  "objective", "solver")

@@ -44,6 +44,8 @@ from emdyn.spec.yaml_source import Document, load_document
 
 FORMAT = "emdyn/1"
 MOTOR_FORMAT = "emdyn-motor/1"
+#: The optimal-input task format (emdyn/optimize/task.py), told apart from specs.
+TASK_FORMAT = "emdyn-task/1"
 #: Relative smoothing width of the driver's +-bus-voltage limit (fraction of the bus).
 DEFAULT_SATURATION_FRACTION = 0.01
 #: Motor-side speed [rad/s] over which Coulomb friction's sign is smoothed (tanh).
@@ -116,6 +118,11 @@ class _SpecBuilder:
 
     def build(self, mode_override):
         r, data = self.r, self.doc.data
+        other = {TASK_FORMAT: "an optimal-input task (run `emdyn optimize` on it)",
+                 MOTOR_FORMAT: "a motor catalogue entry (name it in a spec's motors: {catalog: ...})"}
+        if isinstance(data, dict) and data.get("format") in other:  # not a spec: say what it is, once
+            r.error(("format",), f"this file is {other[data['format']]}, not a model spec (format '{FORMAT}')")
+            raise SpecError(r.issues)
         top = r.mapping((), data, required=("format", "bodies", "joints"), optional=TOP_KEYS)
         if top is None:
             raise SpecError(r.issues)
