@@ -136,7 +136,8 @@ class ModalResult:
         rows = [f"{'#':>3}  {'f [Hz]':>11}  {'zeta':>8}  {'kind':<17}  dominant states"]
         shown = self.modes[:n] if n else self.modes
         for k, m in enumerate(shown, start=1):
-            zeta = "-" if np.isnan(m.damping_ratio) else f"{m.damping_ratio + 0.0:8.4f}"  # no "-0.0000"
+            z = m.damping_ratio
+            zeta = "-" if np.isnan(z) else f"{0.0 if abs(z) < 5e-5 else z:8.4f}"  # no "-0.0000" of a round-off
             freq = f"{m.frequency:11.5g}" if m.oscillatory or m.kind == "rigid-body" else f"{m.frequency:10.5g}r"
             rows.append(f"{k:>3}  {freq:>11}  {zeta:>8}  {m.kind:<17}  {', '.join(m.dominant)}")
         if any(not m.oscillatory and m.kind != "rigid-body" for m in shown):
