@@ -36,6 +36,7 @@ from emdyn.mechanics.loops import cut_rows
 from emdyn.mechanics.tree import build_tree
 from emdyn.parameters import ParameterBuilder
 from emdyn.spec.schema import Spec
+from emdyn.spec.units import joint_position_text
 
 FREE_Q_NAMES = ("px", "py", "pz", "qw", "qx", "qy", "qz")
 FREE_V_NAMES = ("wx", "wy", "wz", "vx", "vy", "vz")
@@ -64,10 +65,10 @@ def _warn_moved_start(spec, q_given, v_given, loops, held_q, held_v) -> None:
             k = getattr(lk, index)
             a, b = float(given[k]), float(got[k])
             if abs(b - a) > 1e-9 * max(1.0, abs(a)):
-                deg = lk.joint.type == "revolute" and what == "q0"
-                # (round-off zeros shown as 0)
-                show = (lambda x: f"{np.degrees(x):.6g} deg") if deg else (  # noqa: E731
-                    lambda x: f"{0.0 if abs(x) < 1e-12 else x:.6g}")
+                if what == "q0":
+                    show = lambda x: joint_position_text(x, lk.joint.type)  # noqa: E731
+                else:  # a rate; round-off zeros shown as 0
+                    show = lambda x: f"{0.0 if abs(x) < 1e-12 else x:.6g}"  # noqa: E731
                 moved.append(f"joint '{lk.joint.name}' {what} {show(a)} -> {show(b)}")
     if moved:
         warn(f"'{spec.name}': closing the loop(s) {list(loops.cut_names)} moved the spec's start: "

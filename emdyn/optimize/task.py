@@ -45,7 +45,6 @@ and all are raised together as one :class:`~emdyn.errors.SpecError`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -373,8 +372,8 @@ class _TaskBuilder:
         r = self.r
         x0 = dict(zip(self.model.state_names, self.model.default_x0()))
         for name, (lo, hi) in bounds.joints.items():
-            rot = self.joints[name].joint.type == "revolute"
-            show = (lambda v: f"{math.degrees(v):.6g} deg") if rot else (lambda v: f"{v:.6g} m")  # noqa: E731
+            jtype = self.joints[name].joint.type
+            show = lambda v: U.joint_position_text(v, jtype)  # noqa: E731
             span = f"[{show(lo)}, {show(hi)}]"
             q0 = x0.get(f"{name}.q")
             if q0 is not None and not lo <= q0 <= hi:

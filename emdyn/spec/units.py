@@ -13,6 +13,7 @@ a datasheet's 1.2e-2 N*m/krpm is 1.1459e-4 N*m*s.
 from __future__ import annotations
 
 import functools
+import math
 import re
 from dataclasses import dataclass
 
@@ -131,3 +132,11 @@ def to_si(value, dim: Dimension) -> float:
             f"in {dim.si} or a compatible unit"
         )
     return float(quantity.to(target).magnitude)
+
+
+def joint_position_text(value: float, joint_type: str) -> str:
+    """A joint position [rad or m] for a message: degrees for a revolute joint (as specs
+    are usually written), metres otherwise; six significant digits."""
+    if joint_type == "revolute":
+        return f"{math.degrees(value):.6g} deg"
+    return f"{value:.6g} m"
