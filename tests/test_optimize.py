@@ -500,3 +500,16 @@ def test_the_bound_check_samples_every_interval_of_a_refined_grid():
     assert len(t) == 3 * BOUND_SAMPLES_PER_INTERVAL + 1 and t[0] == 0.0 and t[-1] == 1.0
     assert np.all(np.diff(t) > 0)
     assert np.count_nonzero((t >= 0.5) & (t < 0.5 + 1e-3)) == BOUND_SAMPLES_PER_INTERVAL
+
+
+def test_the_back_off_check_is_reused_by_verify(min_effort_plan, tmp_path):
+    """optimize() re-simulates its plan once for the back-off check; plan.verify() with the
+    same tolerances reuses those simulations (and still writes its files)."""
+    from emdyn.optimize.verify import VERIFY_ATOL, VERIFY_RTOL
+
+    rtol, atol, checked = min_effort_plan._checked
+    assert (rtol, atol) == (VERIFY_RTOL, VERIFY_ATOL)
+    ver = min_effort_plan.verify(folder=tmp_path)
+    assert ver.result is checked.result and ver.fine is checked.fine and ver.files
+    other = min_effort_plan.verify(rtol=1e-8)
+    assert other.result is not checked.result and other.position_error < 1e-6

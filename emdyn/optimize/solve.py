@@ -151,6 +151,9 @@ class Plan:
     inputs: dict
     report: SolveReport
     collocation: Collocation = field(repr=False, compare=False, default=None)
+    #: ``(rtol, atol, Verification)`` of the last re-simulation (the back-off's, reused by
+    #: :meth:`verify`: the same simulations are not run twice).
+    _checked: tuple = field(repr=False, compare=False, default=None)
 
     @property
     def model(self):

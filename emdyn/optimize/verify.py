@@ -16,6 +16,7 @@ to ``BOUND_OVERSHOOT``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,6 +157,10 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
     folder : path, optional
         Also write the inputs as CSV and a spec snippet there (:meth:`Plan.write_inputs`).
     """
+    cached = getattr(plan, "_checked", None)
+    if cached is not None and cached[:2] == (rtol, atol):  # already simulated (optimize's back-off)
+        files = plan.write_inputs(folder) if folder is not None else {}
+        return dataclasses.replace(cached[2], files=files)
     model = plan.model
     sim = model.compile()
     col = plan.collocation
@@ -175,7 +180,9 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
             max_error[kind] = float(diff[:, cols].max())
             final_error[kind] = float(diff[-1, cols].max())
     files = plan.write_inputs(folder) if folder is not None else {}
-    return Verification(plan, res, fine, max_error, final_error, bound_checks(plan, fine), files)
+    ver = Verification(plan, res, fine, max_error, final_error, bound_checks(plan, fine), files)
+    object.__setattr__(plan, "_checked", (rtol, atol, dataclasses.replace(ver, files={})))
+    return ver
 
 
 def fine_times(edges) -> np.ndarray:
