@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from emdyn.animation_options import FORMATS, UP_CHOICES, WORLD_AXES
 from emdyn.errors import EmdynError
 from emdyn.plot import plt  # the Agg backend when headless
 
@@ -35,7 +36,6 @@ DOT_FRACTION = 0.02
 RUN_STYLES = {"motor": {"face": "C0", "alpha": 0.85, "edge": "k"},
               "ideal": {"face": "C3", "alpha": 0.25, "edge": "C3"},
               "": {"face": "C0", "alpha": 0.85, "edge": "k"}}
-WORLD_AXES = "xyz"
 
 
 def body_pose_function(model):
@@ -145,12 +145,6 @@ def read_csv(path) -> dict:
     return {n: data[:, k] for k, n in enumerate(header)}
 
 
-#: Directions ``up`` may name: a world axis, or its negative.
-UP_CHOICES = tuple(WORLD_AXES) + tuple("-" + a for a in WORLD_AXES)
-#: Animation file formats, by suffix.
-FORMATS = (".gif", ".mp4")
-
-
 def _display(points, up: str) -> np.ndarray:
     """World -> display coordinates: a rotation that puts world direction ``up`` (``"y"``,
     or ``"-y"`` for gravity along +y) on the display's vertical axis: a cyclic permutation
@@ -161,6 +155,13 @@ def _display(points, up: str) -> np.ndarray:
     if up.startswith("-"):
         out = out * np.array([-1.0, 1.0, -1.0])
     return out
+
+
+def _display_box(mid, span: float, up: str) -> tuple:
+    """``(lower, upper)`` display corners of the world cube of side ``span`` around ``mid``
+    (a negative ``up`` flips two display axes, so the corners are sorted)."""
+    a, b = _display(np.asarray(mid) - span / 2, up), _display(np.asarray(mid) + span / 2, up)
+    return np.minimum(a, b), np.maximum(a, b)
 
 
 def _display_labels(up: str) -> list:
@@ -226,6 +227,8 @@ def animate(model, runs: dict, out, *, fps: int = DEFAULT_FPS, frames: int = DEF
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     up = up or default_up(model)
+    if up not in UP_CHOICES:
+        raise ValueError(f"up must be one of {', '.join(UP_CHOICES)}, got {up!r}")
     poses = PoseEvaluator(model, params)
     t_end = min(float(t[-1]) for t, _ in runs.values())
     t_frames = np.linspace(0.0, t_end, max(int(frames), 2))
@@ -251,8 +254,7 @@ def animate(model, runs: dict, out, *, fps: int = DEFAULT_FPS, frames: int = DEF
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     span = max(float(np.max(hi - lo)), 1e-3)
     mid = (lo + hi) / 2
-    a, b = _display(mid - span / 2, up), _display(mid + span / 2, up)
-    dlo, dhi = np.minimum(a, b), np.maximum(a, b)  # a negative up flips two display axes
+    dlo, dhi = _display_box(mid, span, up)
     dot = DOT_FRACTION * span
 
     fig = plt.figure(figsize=(6, 6))

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
+from emdyn.animation_options import UP_CHOICES
 from emdyn.cli_args import animation_to_write, figure_to_write, file_to_write, folder_to_write, positive_integer, positive_number
 from emdyn.errors import EmdynError, SpecError
 
@@ -263,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
     p.add_argument("--frames", type=positive_integer, default=60)
     p.add_argument("--fps", type=positive_integer, default=20)
-    p.add_argument("--up", choices=("x", "y", "z", "-x", "-y", "-z"),
+    p.add_argument("--up", choices=UP_CHOICES,
                    help="world direction drawn vertical, e.g. --up=-y (default: against gravity)")
     p.add_argument("--out", required=True, type=animation_to_write, help="robot.gif (or .mp4, with ffmpeg)")
     p.set_defaults(func=_cmd_animate)
@@ -301,11 +303,23 @@ def _log_decisions() -> None:
     logger.setLevel(logging.INFO)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning on the command line: ``emdyn: warning: ...`` (the file and line of a
+    Python warning would point into the emdyn script, not at the user's spec)."""
+    print(f"emdyn: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``emdyn`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     if args.verbose:
         _log_decisions()
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return args.func(args)
     except (SpecError, UsageError) as exc:

@@ -52,6 +52,11 @@ KERNEL_MIN_DOF = 12
 INIT_NEWTON_ITERS = 2
 
 
+#: A start the loop closure changed by more than this (relative, at least absolute) is
+#: warned about: well above the assembly's Newton tolerance, far below any intent.
+MOVED_START_TOL = 1e-9
+
+
 def _warn_moved_start(spec, q_given, v_given, loops, held_q, held_v) -> None:
     """Warn when closing the loops moved the start of a joint it should hold: the q0 of a
     motor-driven joint or of a joint given a velocity, or that velocity. (The q0 of the
@@ -64,11 +69,11 @@ def _warn_moved_start(spec, q_given, v_given, loops, held_q, held_v) -> None:
         for lk in links:
             k = getattr(lk, index)
             a, b = float(given[k]), float(got[k])
-            if abs(b - a) > 1e-9 * max(1.0, abs(a)):
+            if abs(b - a) > MOVED_START_TOL * max(1.0, abs(a)):
                 if what == "q0":
                     show = lambda x: joint_position_text(x, lk.joint.type)  # noqa: E731
                 else:  # a rate; round-off zeros shown as 0
-                    show = lambda x: f"{0.0 if abs(x) < 1e-12 else x:.6g}"  # noqa: E731
+                    show = lambda x: f"{0.0 if abs(x) < MOVED_START_TOL * 1e-3 else x:.6g}"  # noqa: E731
                 moved.append(f"joint '{lk.joint.name}' {what} {show(a)} -> {show(b)}")
     if moved:
         warn(f"'{spec.name}': closing the loop(s) {list(loops.cut_names)} moved the spec's start: "

@@ -52,6 +52,9 @@ DOMINANT_FRACTION = 0.3
 MAX_DOMINANT = 4
 KINDS = ("rigid-body", "mechanical", "electromechanical")
 
+#: Decimals of the damping ratio in :meth:`Modes.table`.
+ZETA_DIGITS = 4
+
 
 @dataclass(frozen=True)
 class Mode:
@@ -137,7 +140,8 @@ class ModalResult:
         shown = self.modes[:n] if n else self.modes
         for k, m in enumerate(shown, start=1):
             z = m.damping_ratio
-            zeta = "-" if np.isnan(z) else f"{0.0 if abs(z) < 5e-5 else z:8.4f}"  # no "-0.0000" of a round-off
+            # printed to ZETA_DIGITS: a round-off below half the last digit prints 0, not "-0.0000"
+            zeta = "-" if np.isnan(z) else f"{0.0 if abs(z) < 0.5 * 10.0**-ZETA_DIGITS else z:8.{ZETA_DIGITS}f}"
             freq = f"{m.frequency:11.5g}" if m.oscillatory or m.kind == "rigid-body" else f"{m.frequency:10.5g}r"
             rows.append(f"{k:>3}  {freq:>11}  {zeta:>8}  {m.kind:<17}  {', '.join(m.dominant)}")
         if any(not m.oscillatory and m.kind != "rigid-body" for m in shown):

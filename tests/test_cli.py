@@ -141,3 +141,12 @@ def test_compare_checks_its_default_folder_before_the_runs(capsys, tmp_path, mon
     monkeypatch.setattr(emdyn.compare, "compare", lambda *a, **k: pytest.fail("ran before the folder check"))
     assert main(["compare", str(SPECS / "pendulum.yaml"), "--t-end", "0.1"]) == 2
     assert "the default output folder: 'compare-pendulum' exists and is not a folder" in capsys.readouterr().err
+
+
+def test_a_warning_on_the_command_line_is_one_emdyn_line(capsys, write_spec):
+    """Not Python's "<script>:8: UserWarning: ..." with a line of the emdyn script."""
+    text = (SPECS / "fourbar.yaml").read_text().replace("    q0: -60 deg\n", "    q0: -60 deg\n    qd0: 5\n", 1)
+    assert main(["check", str(write_spec(text))]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("emdyn: warning: 'fourbar': closing the loop(s) ['j4'] moved the spec's start: joint 'j2'")
+    assert "UserWarning" not in err and len(err.strip().splitlines()) == 1

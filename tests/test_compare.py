@@ -259,7 +259,7 @@ def test_a_motor_on_a_prismatic_joint_gives_a_force_in_newtons(write_spec):
 def test_animation_draws_gravity_downwards(write_spec, gravity, up):
     """The default vertical is against gravity, sign included (with gravity along +y a
     hanging pendulum was drawn pointing up), by a proper rotation of the world axes."""
-    from emdyn.animate import _display, _display_labels, default_up
+    from emdyn.animate import _display, _display_box, _display_labels, animate, default_up
 
     model = emdyn.load(write_spec(f"""
         format: emdyn/1
@@ -277,6 +277,10 @@ def test_animation_draws_gravity_downwards(write_spec, gravity, up):
     for axis, row in zip("xyz", R):
         k = int(np.flatnonzero(row)[0])
         assert labels[k] == ("-" if row[k] < 0 else "") + axis
+    lo, hi = _display_box(np.array([1.0, 2.0, 3.0]), 2.0, up)  # axis limits: increasing on every axis
+    assert np.all(hi - lo == pytest.approx(2.0))
+    with pytest.raises(ValueError, match="up must be one of x, y, z, -x, -y, -z, got 'w'"):
+        animate(model, {"": (np.array([0.0, 1.0]), np.zeros((2, 1)))}, "never.gif", up="w")
 
 
 def test_animation_formats_are_gif_and_mp4_only(tmp_path, capsys):

@@ -3,6 +3,8 @@ minimal-coordinate solution, energy, singular configurations and loop errors."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -58,7 +60,9 @@ def test_a_loop_without_motors_holds_the_joint_given_a_velocity(write_spec):
     """No motor to prefer: the crank, given q0 60 deg and qd0 12 rad/s, stays independent
     (the pivoting at the guess held j2 at its -60 deg guess and moved the crank to 91.3 deg
     at rest); the other joints' q0 are the assembly's guesses."""
-    model = _fourbar_without_motors(write_spec, "    q0: 60 deg\n    qd0: 12\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the crank is held: nothing moved to warn about
+        model = _fourbar_without_motors(write_spec, "    q0: 60 deg\n    qd0: 12\n")
     x0, names = model.default_x0(), model.state_names
     assert np.degrees(x0[names.index("j1.q")]) == pytest.approx(60.0, abs=1e-9)
     assert x0[names.index("j1.qd")] == pytest.approx(12.0, abs=1e-12)

@@ -254,24 +254,62 @@ def test_a_limit_overshot_between_collocation_points_is_backed_off():
     from emdyn.optimize.solve import BACKOFF_SAFETY
     from emdyn.optimize.verify import BOUND_OVERSHOOT
 
+    from emdyn.optimize.verify import fine_times
+
     plan = optimize(DATA / "coarse_grid.yaml")
     (signal, factor), = plan.report.backoff
     assert signal == "m1.i" and 1 - BACKOFF_SAFETY * 0.03 < factor < 1 - BACKOFF_SAFETY * 0.02
-    check, = [b for b in plan.verify().bounds if b.signal == "m1.i"]
+    ver = plan.verify()
+    check, = [b for b in ver.bounds if b.signal == "m1.i"]
     assert check.limit == 3.0 and check.collocation_max == pytest.approx(3.0 * factor, rel=1e-6)
     assert check.ok and check.simulation_max <= 3.0 * (1 + BOUND_OVERSHOOT)
-    assert "m1.i limit backed off to 0.96" in str(plan.report)
+    assert "m1.i limit backed off to 0.96" in str(plan.report) and not plan.report.backoff_note
+    np.testing.assert_array_equal(ver.fine.t, fine_times(plan.collocation.fractions * plan.T))
+
+
+def test_an_overshoot_of_an_inactive_limit_is_not_backed_off():
+    """The optimizer's current stays at 1.9 A of 5 A; the simulation's 5.26 A comes from a
+    grid too coarse for the motion: no back-off (it cannot help), the verification says it."""
+    plan = optimize(DATA / "coarse_inactive_limit.yaml")
+    assert plan.report.backoff == () and len(plan.report.stage_iterations) == 1
+    ver = plan.verify()
+    check, = [b for b in ver.bounds if b.signal == "m1.i"]
+    assert check.collocation_max < 0.5 * check.limit and not check.ok and not ver.ok
+
+
+def test_a_failed_back_off_re_solve_keeps_the_solution_before_it_and_says_so(monkeypatch):
+    import emdyn.optimize.solve as solve
+
+    class WarmFails(solve._Solver):  # the back-off's warm re-solve ends "infeasible"
+        def __init__(self, col, options, warm):
+            super().__init__(col, options, warm)
+            self.fails = warm
+
+        def stats(self):
+            st = dict(super().stats())
+            if self.fails:
+                st["return_status"] = "Infeasible_Problem_Detected"
+            return st
+
+    monkeypatch.setattr(solve, "_Solver", WarmFails)
+    plan = optimize(DATA / "coarse_grid.yaml")
+    r = plan.report
+    assert r.success and r.backoff == () and len(r.stage_iterations) == 2 and r.iterations == sum(r.stage_iterations)
+    assert re.fullmatch(r"back-off pass 1 \(m1\.i at 0\.96\d*x\) ended in Infeasible_Problem_Detected; kept the "
+                        r"solution before it", r.backoff_note), r.backoff_note
+    check, = [b for b in plan.verify().bounds if b.signal == "m1.i"]
+    assert check.collocation_max == pytest.approx(3.0, rel=1e-6) and not check.ok  # the untightened solution
 
 
 def test_bound_verdicts_between_and_at_collocation_points():
     from emdyn.optimize.verify import BoundCheck
 
-    between = BoundCheck("|m1.amplifier| [V]", 330.0, 330.0, 330.3)  # robot3_min_time's overshoot
+    between = BoundCheck("|m1.amplifier| [V]", 330.0, 330.0, 330.3, "m1.amplifier")  # 0.09 %
     assert between.ok and between.verdict() == "ok (+0.09% between collocation points, within 0.2%)"
-    assert not BoundCheck("a", 330.0, 330.0, 331.0).ok
-    at_points = BoundCheck("a", 330.0, 330.1, 330.0)
+    assert not BoundCheck("a", 330.0, 330.0, 331.0, "a").ok
+    at_points = BoundCheck("a", 330.0, 330.1, 330.0, "a")
     assert not at_points.ok and at_points.verdict() == "VIOLATED at the collocation points"
-    assert BoundCheck("a", 330.0, 329.0, 329.5).verdict() == "ok"
+    assert BoundCheck("a", 330.0, 329.0, 329.5, "a").verdict() == "ok"
 
 
 # -- the shipped robot3 problems -------------------------------------------------------------------
@@ -279,9 +317,11 @@ def _check_bounds(plan, ver):
     """Bounds hold at every collocation point (to IPOPT's tolerance) and in the fine C
     re-simulation to 0.2 % -- between collocation points a limit is not imposed, and an
     active amplifier limit is overshot by the current loop's lag (measured 0.1 % on (b))."""
+    from emdyn.optimize.verify import BOUND_OVERSHOOT, BOUND_TOLERANCE
+
     for b in ver.bounds:
-        assert b.collocation_max <= b.limit * (1 + 1e-6) + 1e-7, b
-        assert b.simulation_max <= b.limit * (1 + 2e-3), b
+        assert b.collocation_max <= b.limit * (1 + BOUND_TOLERANCE) + 1e-7, b
+        assert b.simulation_max <= b.limit * (1 + BOUND_OVERSHOOT), b
     assert ver.ok, ver.problems
 
 

@@ -83,8 +83,9 @@ def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, pref
     """Assemble the start, select independent rows and coordinates of all cut joints.
 
     ``prefer_q``/``prefer_v``: coordinates kept independent if the loop allows
-    (motor-driven joints); ``given_q``/``given_v`` next (joints with a start in the spec:
-    the assembly holds them at it, rather than an arbitrary joint).
+    (motor-driven joints); ``given_q``/``given_v`` next (joints the spec gives a start
+    velocity, i.e. drives: the assembly holds their q0 and qd0 rather than those of an
+    arbitrary joint; the q0 of the others are guesses).
     """
     if not cuts:
         return LoopClosure(q0=np.asarray(q_guess, float), v0=np.asarray(v_guess, float))

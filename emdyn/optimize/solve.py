@@ -39,6 +39,7 @@ Failures raise :class:`~emdyn.errors.OptimizationError` with attributes ``status
 from __future__ import annotations
 
 import csv
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from emdyn.electrical import signals as sig
-from emdyn.errors import OptimizationError, SimulationError
+from emdyn.errors import CompileError, OptimizationError, SimulationError
 from emdyn.optimize.task import Task, load_task
 from emdyn.optimize.transcription import Collocation, interpolate_solution, refine_grid
 
@@ -62,9 +63,17 @@ WARM_MU = 1e-4
 WARM_PUSH = 1e-6
 #: Steps of the warm-start simulation per collocation point (accuracy is not critical).
 WARM_START_RTOL = 1e-5
-#: Limit back-off: re-solves at most, and the tightening per relative overshoot.
+#: Limit back-off. A pass tightens a limit by BACKOFF_SAFETY times its relative overshoot:
+#: the overshoot of a limit the optimizer rides scales with the limit, so 1x would just
+#: reach it, and the half more covers its change with the re-solved motion (robot3_min_time:
+#: one pass). Three passes at most: a limit still overshot after two is not converging.
 BACKOFF_PASSES = 3
 BACKOFF_SAFETY = 1.5
+#: Largest relative overshoot backed off: more means a grid too coarse for the motion
+#: (refine it), not a lag between points; and 1.5x of it keeps every factor above 0.9.
+BACKOFF_MAX_OVERSHOOT = 0.05
+#: A limit counts as active when the optimizer comes within this fraction of it.
+BACKOFF_ACTIVE = 0.99
 
 
 @dataclass(frozen=True)
@@ -93,6 +102,8 @@ class SolveReport:
     backoff : tuple of (str, float)
         Limits the NLP imposed tightened, as (signal, factor on the task's limit), after
         the C re-simulation overshot them between collocation points.
+    backoff_note : str
+        Why the back-off stopped before the limits held (a failed re-solve), or "".
     """
 
     status: str
@@ -109,6 +120,7 @@ class SolveReport:
     intervals: int = 0
     refinements: int = 0
     backoff: tuple = ()  # ((signal, factor), ...): limits tightened in the NLP
+    backoff_note: str = ""  # why the back-off stopped early, if it did
 
     def __str__(self) -> str:
         stages = f" ({' + '.join(map(str, self.stage_iterations))})" if len(self.stage_iterations) > 1 else ""
@@ -117,7 +129,8 @@ class SolveReport:
                 f"(build {self.build_seconds:.2f} s, warm start {self.warm_start_seconds:.2f} s; {self.intervals} "
                 f"intervals after {self.refinements} refinements, {self.n_variables} variables, "
                 f"{self.n_constraints} constraints"
-                + "".join(f"; {sig} limit backed off to {f:.4g}x" for sig, f in self.backoff) + ")")
+                + "".join(f"; {sig} limit backed off to {f:.4g}x" for sig, f in self.backoff)
+                + (f"; {self.backoff_note}" if self.backoff_note else "") + ")")
 
 
 @dataclass(frozen=True)
@@ -304,48 +317,78 @@ def optimize(task, *, params=None) -> Plan:
         if fractions is None:
             break
         prev = (col, w)
-    def report_of(sol, w, status, margins=()):
-        return SolveReport(status=status, success=status in SUCCESS, iterations=sum(iters),
-                           objective=float(sol["f"]), constraint_violation=col.violation(w), build_seconds=build_s,
-                           warm_start_seconds=warm_s, solve_seconds=solve_s, n_variables=col.n_w,
-                           n_constraints=int(lbg.size), stage_iterations=tuple(iters), intervals=col.N,
-                           refinements=refinement, backoff=tuple(margins))
-
-    plan = make_plan(col, w, report_of(sol, w, status))
+    times = {"build": build_s, "warm_start": warm_s, "solve": solve_s}
+    plan = make_plan(col, w, _report(col, sol, w, status, iters, times, refinement))
     if not plan.report.success:
         raise _failure(task, plan.report, plan)
-    margins = {}
-    for _ in range(BACKOFF_PASSES):
-        over = overshot_limits(plan, col)
+    return back_off_limits(plan, col, lambda: warm or _Solver(col, task.solver, warm=True), w, p, lam, iters, times,
+                           refinement)
+
+
+def _report(col, sol, w, status, iters, times, refinement, margins=(), note="") -> SolveReport:
+    return SolveReport(status=status, success=status in SUCCESS, iterations=sum(iters), objective=float(sol["f"]),
+                       constraint_violation=col.violation(w), build_seconds=times["build"],
+                       warm_start_seconds=times["warm_start"], solve_seconds=times["solve"], n_variables=col.n_w,
+                       n_constraints=col.n_constraints, stage_iterations=tuple(iters), intervals=col.N,
+                       refinements=refinement, backoff=tuple(margins), backoff_note=note)
+
+
+def back_off_limits(plan, col, make_solver, w, p, lam, iters, times, refinement) -> Plan:
+    """Tighten the NLP's limits that the C re-simulation overshoots between collocation
+    points, and re-solve warm (see the module's docstring), at most ``BACKOFF_PASSES``
+    times. Only an active limit (the optimizer at it) overshot by at most
+    ``BACKOFF_MAX_OVERSHOOT`` is backed off, and only while its overshoot shrinks; larger
+    ones mean a grid too coarse for the motion, which the verification reports. A failed
+    re-solve keeps the last solution and says so in its report."""
+    margins, previous = {}, {}
+    solver = None
+    for n in range(BACKOFF_PASSES):
+        over = {s: e for s, e in overshot_limits(plan, col, margins).items()
+                if e <= BACKOFF_MAX_OVERSHOOT and e < previous.get(s, np.inf)}
         if not over:
             break
+        trial = dict(margins)
         for signal, excess in over.items():
-            margins[signal] = margins.get(signal, 1.0) * (1.0 - BACKOFF_SAFETY * excess)
-        lbx, ubx, lbg, ubg = col.bounds(margins)
-        solver = warm = warm or _Solver(col, task.solver, warm=True)
-        t_solve = time.perf_counter()
-        sol_b = solver(x0=w, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **lam)
-        solve_s += time.perf_counter() - t_solve
+            trial[signal] = trial.get(signal, 1.0) * (1.0 - BACKOFF_SAFETY * excess)
+        lbx, ubx, lbg, ubg = col.bounds(trial)
+        solver = solver or make_solver()
+        started = time.perf_counter()
+        sol = solver(x0=w, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **lam)
+        times["solve"] += time.perf_counter() - started
         stats = solver.stats()
         iters.append(int(stats.get("iter_count", -1)))
-        status_b = str(stats.get("return_status", "unknown"))
-        if status_b not in SUCCESS:  # keep the last solution; its verification tells the overshoot
-            break
-        sol, w = sol_b, np.array(sol_b["x"]).ravel()
+        status = str(stats.get("return_status", "unknown"))
+        if status not in SUCCESS:  # keep the last solution: its verification tells the overshoot
+            note = (f"back-off pass {n + 1} ({', '.join(f'{s} at {f:.4g}x' for s, f in sorted(trial.items()))}) "
+                    f"ended in {status}; kept the solution before it")
+            old = plan.report
+            report = dataclasses.replace(old, iterations=sum(iters), stage_iterations=tuple(iters),
+                                         solve_seconds=times["solve"], backoff_note=note)
+            return dataclasses.replace(plan, report=report)
+        previous, margins = over, trial
+        w = np.array(sol["x"]).ravel()
         lam = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
-        plan = make_plan(col, w, report_of(sol, w, status_b, sorted(margins.items())))
+        plan = make_plan(col, w, _report(col, sol, w, status, iters, times, refinement, sorted(margins.items())))
     return plan
 
 
-def overshot_limits(plan, col) -> dict:
-    """``{signal: relative overshoot}`` of the limits the NLP can tighten that the C
-    re-simulation overshoots beyond the verification's tolerance."""
+def overshot_limits(plan, col, margins) -> dict:
+    """``{signal: relative overshoot}`` of the active limits the NLP can tighten that the
+    C re-simulation overshoots beyond the verification's tolerance. ``margins``: the
+    factors already applied (a limit is active when the optimizer is within
+    ``BACKOFF_ACTIVE`` of the NLP's tightened value). A re-simulation that fails gives
+    none: the verification then reports why."""
     from emdyn.optimize.verify import BOUND_TOLERANCE, verify
 
     adjustable = col.adjustable_limits()
+    try:
+        checks = verify(plan).bounds
+    except (SimulationError, CompileError):
+        return {}
     # (a limit broken at the collocation points themselves is IPOPT's to report, not ours to tighten)
-    return {b.signal: b.overshoot for b in verify(plan).bounds
-            if b.signal in adjustable and not b.ok and b.collocation_max <= b.limit * (1 + BOUND_TOLERANCE)}
+    return {b.signal: b.overshoot for b in checks
+            if b.signal in adjustable and not b.ok and b.collocation_max <= b.limit * (1 + BOUND_TOLERANCE)
+            and b.collocation_max >= BACKOFF_ACTIVE * b.limit * margins.get(b.signal, 1.0)}
 
 
 def continuation_stages(task, model, p) -> list:

@@ -299,6 +299,8 @@ class Collocation:
         :func:`emdyn.optimize.solve.optimize`).
         """
         margins = margins or {}
+        if any(not 0.0 < f <= 1.0 for f in margins.values()):
+            raise ValueError(f"limit margins must lie in (0, 1], got {margins}")
         task, model, nx, d, N, sl = self.task, self.model, self.nx, self.scheme.degree, self.N, self.slices
         lbx = np.full(self.n_w, -np.inf)
         ubx = np.full(self.n_w, np.inf)
@@ -347,6 +349,11 @@ class Collocation:
         lbg = np.concatenate([np.zeros(self.n_residual), np.tile(lo_p, self.n_points), np.zeros(self.n_start)])
         ubg = np.concatenate([np.zeros(self.n_residual), np.tile(lim, self.n_points), np.zeros(self.n_start)])
         return lbx, ubx, lbg, ubg
+
+    @property
+    def n_constraints(self) -> int:
+        """Rows of g: collocation residuals, path limits at every point, start rows."""
+        return self.n_residual + self.n_path * self.n_points + self.n_start
 
     def adjustable_limits(self) -> tuple:
         """Signals whose limit :meth:`bounds` can tighten: bounded motor currents and path

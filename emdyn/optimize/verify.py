@@ -48,7 +48,7 @@ class BoundCheck:
     limit: float
     collocation_max: float
     simulation_max: float
-    signal: str = ""  # the limited signal (m1.amplifier, m1.i...)
+    signal: str  # the limited signal (m1.amplifier, m1.i, j1.q...): what a back-off tightens
 
     @property
     def ok(self) -> bool:
@@ -63,6 +63,7 @@ class BoundCheck:
         return max(0.0, self.simulation_max / self.limit - 1.0) if self.limit > 0 else 0.0
 
     def verdict(self) -> str:
+        """``ok``, ``ok (+x % between collocation points ...)`` or why it is VIOLATED."""
         if not self.collocation_max <= self.limit * (1 + BOUND_TOLERANCE):
             return "VIOLATED at the collocation points"
         if not self.ok:

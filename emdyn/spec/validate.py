@@ -71,7 +71,7 @@ def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
                 r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")
             continue
         eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
-        if eig[0] < -SINGULAR_INERTIA * max(eig[-1], 0.0) or (eig[-1] == 0 and eig[0] < 0):
+        if eig[0] < -SINGULAR_INERTIA * max(eig[-1], 0.0):
             r.error(p + ("inertia",), f"inertia must be positive semidefinite; principal moments {_fmt(eig)} "
                     "kg*m^2")
             continue
