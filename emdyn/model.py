@@ -31,6 +31,7 @@ import numpy as np
 from emdyn.electrical.inputs import input_signal
 from emdyn.electrical.motor import declare_motor_parameters, motor_terms
 from emdyn.mechanics import dynamics as dyn
+from emdyn.mechanics.assembly import AssemblyError
 from emdyn.mechanics.closure import build_formulation, close_loops
 from emdyn.mechanics.loops import cut_rows
 from emdyn.mechanics.tree import build_tree
@@ -208,9 +209,12 @@ class Model:
         driven = [lk for lk in tree.links if lk.nv == 1 and any(lk.joint.qd0)]
         given_q = tuple(lk.q_index for lk in driven if lk.nq == 1)
         given_v = tuple(lk.v_index for lk in driven)
-        self.loops = loops = close_loops(cuts, q, v, G, p, q_guess=x_guess[:nq], v_guess=x_guess[nq:nq + nv],
-                                         p_nominal=self.parameters.values, prefer_q=prefer_q, prefer_v=prefer_v,
-                                         given_q=given_q, given_v=given_v)
+        try:
+            self.loops = loops = close_loops(cuts, q, v, G, p, q_guess=x_guess[:nq], v_guess=x_guess[nq:nq + nv],
+                                             p_nominal=self.parameters.values, prefer_q=prefer_q,
+                                             prefer_v=prefer_v, given_q=given_q, given_v=given_v)
+        except AssemblyError as exc:  # say which spec: the loop names alone do not
+            raise AssemblyError(f"{spec.file}: {exc}", exc.loops, exc.residual) from None
         if loops.rows:
             _warn_moved_start(spec, x_guess[:nq], x_guess[nq:nq + nv], loops,
                               [lk for lk in tree.links if lk.nq == 1 and lk.q_index in prefer_q + given_q],

@@ -292,3 +292,41 @@ def test_a_task_or_motor_file_given_as_a_spec_says_what_it_is(path, what):
     with pytest.raises(SpecError) as info:
         emdyn.load(path)
     assert len(info.value.issues) == 1 and f"this file is {what}" in str(info.value)
+
+
+def _mutated(tmp_path, spec: str, path: tuple, value):
+    """``specs/<spec>.yaml`` with the node at ``path`` replaced by ``value``."""
+    import yaml
+
+    data = yaml.safe_load((SPECS / f"{spec}.yaml").read_text())
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    out = tmp_path / f"{spec}.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+@pytest.mark.parametrize("spec, path, value, message", [
+    ("robot3", ("format",), [], "format: unsupported format '[]'"),
+    ("pendulum", ("bodies", "rod", "markers"), 5, "bodies.rod.markers: expected a mapping of marker name"),
+    ("pendulum", ("bodies", "rod", "markers"), "bob", "bodies.rod.markers: expected a mapping of marker name"),
+    ("robot3", ("motors", "m1", "catalog"), "x" * 300, "catalog entry name is 300 characters long; at most 64"),
+    ("robot3", ("bodies", "link2", "shape", "size", 1), 1e308, "bodies.link2.shape.size[1]: 1e+308 is beyond any "
+                                                              "mechanism (|value| <= 1e+50 m)"),
+    ("pendulum", ("joints", "pivot", "axis", 1), 1e308, "joints.pivot.axis[1]: 1e+308 is beyond any mechanism "
+                                                        "(|value| <= 1e+50)"),
+    ("antenna", ("bodies", "panel1", "flexible", "mass"), 0, "bodies.panel1.flexible.mass: must be > 0, got 0"),
+    ("antenna", ("bodies", "panel1", "flexible", "length"), 0, "bodies.panel1.flexible.length: must be > 0"),
+    ("antenna", ("bodies", "panel1", "markers"), [], "bodies.panel1.markers: expected a mapping of marker name"),
+])
+def test_fuzzed_fields_are_spec_errors(tmp_path, spec, path, value, message):
+    """Values a fuzzer of the loader found to give tracebacks (unhashable format, markers
+    that are no mapping, a catalogue name too long for a file name, 1e308 overflowing an
+    inertia, a zero beam mass or length reaching the beam's expansion) or to pass silently
+    (markers: [] on a flexible body), each now one located SpecError."""
+    with pytest.raises(SpecError) as info:
+        emdyn.load(_mutated(tmp_path, spec, path, value))
+    assert message in str(info.value), str(info.value)
+    assert all(i.line for i in info.value.issues if i.field)  # every issue located

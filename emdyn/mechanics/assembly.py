@@ -78,7 +78,7 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
         it += 1
     if not res <= tol:
         rows = np.abs(phi(q))
-        loops = sorted({row_owner[i] for i in np.flatnonzero(rows > tol)})
+        loops = sorted({row_owner[i] for i in np.flatnonzero(~(rows <= tol))})  # NaN rows included
         raise AssemblyError(f"cannot assemble the loop(s) closed by {loops}: closure residual "
                             f"{res:.3g} (m or rad) after {it} Newton iterations on the dependent coordinates "
                             f"{dep_q}; check the link lengths and the approximate q0 of the loop's joints",

@@ -46,6 +46,8 @@ FORMAT = "emdyn/1"
 MOTOR_FORMAT = "emdyn-motor/1"
 #: The optimal-input task format (emdyn/optimize/task.py), told apart from specs.
 TASK_FORMAT = "emdyn-task/1"
+#: Longest catalogue entry name (a file name in a catalogue folder).
+MAX_CATALOG_NAME = 64
 #: Relative smoothing width of the driver's +-bus-voltage limit (fraction of the bus).
 DEFAULT_SATURATION_FRACTION = 0.01
 #: Motor-side speed [rad/s] over which Coulomb friction's sign is smoothed (tanh).
@@ -120,8 +122,9 @@ class _SpecBuilder:
         r, data = self.r, self.doc.data
         other = {TASK_FORMAT: "an optimal-input task (run `emdyn optimize` on it)",
                  MOTOR_FORMAT: "a motor catalogue entry (name it in a spec's motors: {catalog: ...})"}
-        if isinstance(data, dict) and data.get("format") in other:  # not a spec: say what it is, once
-            r.error(("format",), f"this file is {other[data['format']]}, not a model spec (format '{FORMAT}')")
+        fmt = data.get("format") if isinstance(data, dict) else None
+        if isinstance(fmt, str) and fmt in other:  # not a spec: say what it is, once
+            r.error(("format",), f"this file is {other[fmt]}, not a model spec (format '{FORMAT}')")
             raise SpecError(r.issues)
         top = r.mapping((), data, required=("format", "bodies", "joints"), optional=TOP_KEYS)
         if top is None:
@@ -204,7 +207,8 @@ class _SpecBuilder:
                 else:
                     seen[name] = (section,)
                 markers = entry.get("markers") if isinstance(entry, dict) and section == "bodies" else None
-                for marker in markers or {}:
+                # (a markers field that is no mapping is reported where it is read)
+                for marker in markers if isinstance(markers, dict) else ():
                     if marker in seen:
                         self.r.error((section, name, "markers", marker),
                                      f"name '{marker}' is already used in {seen[marker][0]}")
@@ -292,7 +296,8 @@ class _SpecBuilder:
         if None in (length, width, thick, mass, n, zeta, nu) or (stiffness is None and freq is None):
             return None
         exp = flexible.expand(flexible.FlexibleBeam(p[-1], length, width, thick, mass, n, stiffness, freq, zeta, nu))
-        markers = raw.get("markers") or {}
+        markers = raw.get("markers")
+        markers = {} if markers is None else markers
         if not isinstance(markers, dict):
             r.error(p + ("markers",), "expected a mapping of marker name -> [x, y, z]")
             markers = {}
@@ -499,6 +504,9 @@ class _SpecBuilder:
         r = self.r
         if not isinstance(name, str) or not _identifier(name.replace("-", "_")):
             r.error(p, f"catalog entry must be a plain name, got {name!r}")
+            return None
+        if len(name) > MAX_CATALOG_NAME:
+            r.error(p, f"catalog entry name is {len(name)} characters long; at most {MAX_CATALOG_NAME}")
             return None
         for folder in self.catalog_dirs:
             path = folder / f"{name}.yaml"

@@ -15,6 +15,9 @@ from emdyn.spec import units
 from emdyn.spec.yaml_source import Document
 
 MISSING = object()
+#: Largest |SI value| a spec field may hold: far beyond any mechanism, and small enough that
+#: squares, cubes and fourth powers of it (inertias, beam sections) stay finite doubles.
+MAX_MAGNITUDE = 1e50
 #: difflib similarity above which a name is suggested (0.5 lets 'j2' suggest 'j1').
 SUGGESTION_CUTOFF = 0.5
 
@@ -115,12 +118,20 @@ class Reader:
         if not math.isfinite(x):
             self.error(path, f"must be finite, got {value!r}")
             return None
+        if abs(x) > MAX_MAGNITUDE:
+            unit = "" if dim.si in ("1", "dimensionless") else f" {dim.si}"
+            self.error(path, f"{value!r} is beyond any mechanism (|value| <= {MAX_MAGNITUDE:g}{unit})")
+            return None
+        # a value that fails its sign check is not returned: later stages would divide by it
         if positive and not x > 0:
             self.error(path, f"must be > 0, got {value!r}")
-        elif nonnegative and x < 0:
+            return None
+        if nonnegative and x < 0:
             self.error(path, f"must be >= 0, got {value!r}")
-        elif nonzero and x == 0:
+            return None
+        if nonzero and x == 0:
             self.error(path, "must be non-zero")
+            return None
         return x
 
     def vector(self, path, value, dim, n=3, *, default=MISSING, derived=False):

@@ -105,11 +105,11 @@ def to_si(value, dim: Dimension) -> float:
         Malformed text, unknown unit, or a unit of another dimension.
     """
     if isinstance(value, bool):
-        raise UnitError(f"expected a {dim.name} (number or '<number> <unit>'), got a boolean")
+        raise UnitError(f"expected {_a(dim.name)} (number or '<number> <unit>'), got a boolean")
     if isinstance(value, (int, float)):
         return float(value)
     if not isinstance(value, str):
-        raise UnitError(f"expected a {dim.name} (number or '<number> <unit>'), got {type(value).__name__}")
+        raise UnitError(f"expected {_a(dim.name)} (number or '<number> <unit>'), got {type(value).__name__}")
     m = _QUANTITY_RE.match(value)
     if m is None:
         raise UnitError(f"'{value}' is not '<number> <unit>' (e.g. '15.09 mH')")
@@ -132,6 +132,11 @@ def to_si(value, dim: Dimension) -> float:
             f"in {dim.si} or a compatible unit"
         )
     return float(quantity.to(target).magnitude)
+
+
+def _a(noun: str) -> str:
+    """``noun`` with its indefinite article: "an angle", "a length"."""
+    return f"{'an' if noun[:1].lower() in 'aeiou' else 'a'} {noun}"
 
 
 def joint_position_text(value: float, joint_type: str) -> str:
