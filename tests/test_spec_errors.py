@@ -330,3 +330,26 @@ def test_fuzzed_fields_are_spec_errors(tmp_path, spec, path, value, message):
         emdyn.load(_mutated(tmp_path, spec, path, value))
     assert message in str(info.value), str(info.value)
     assert all(i.line for i in info.value.issues if i.field)  # every issue located
+
+
+def test_an_empty_file_and_an_invalid_shape_are_one_issue_each(write_spec):
+    """An empty spec was five issues (three missing fields, no body, no joint); a body with
+    a shape of an unknown type also got "give 'inertia' or a 'shape'"."""
+    with pytest.raises(SpecError) as info:
+        emdyn.load(write_spec("# nothing yet\n"))
+    assert len(info.value.issues) == 1 and "the file is empty; a spec has 'format: emdyn/1'" in str(info.value)
+    with pytest.raises(SpecError) as info:
+        emdyn.load(write_spec(GOOD.replace("type: box", "type: cube")))
+    assert len(info.value.issues) == 1 and "shape.type: 'cube' is not valid" in str(info.value)
+
+
+def test_an_invalid_command_or_a_missing_input_is_said_once(write_spec):
+    """The input was then also checked as a voltage ('500 N*mm' ... expected voltage), and
+    a missing input was reported twice."""
+    with pytest.raises(SpecError) as info:
+        emdyn.load(write_spec(GOOD.replace("    driver: voltage\n", "    driver: voltage\n    command: torq\n")
+                              .replace("input: 12 V", "input: 500 N*mm")))
+    assert [i.field for i in info.value.issues] == ["motors.m1.command"], str(info.value)
+    with pytest.raises(SpecError) as info:
+        emdyn.load(write_spec(GOOD.replace("    input: 12 V\n", "")))
+    assert [i.message for i in info.value.issues] == ["missing required field 'input'"], str(info.value)

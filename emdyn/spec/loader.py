@@ -122,6 +122,9 @@ class _SpecBuilder:
         r, data = self.r, self.doc.data
         other = {TASK_FORMAT: "an optimal-input task (run `emdyn optimize` on it)",
                  MOTOR_FORMAT: "a motor catalogue entry (name it in a spec's motors: {catalog: ...})"}
+        if data is None or data == {}:  # an empty document: one issue, not one per missing field
+            r.error((), f"the file is empty; a spec has 'format: {FORMAT}', 'bodies' and 'joints'")
+            raise SpecError(r.issues)
         fmt = data.get("format") if isinstance(data, dict) else None
         if isinstance(fmt, str) and fmt in other:  # not a spec: say what it is, once
             r.error(("format",), f"this file is {other[fmt]}, not a model spec (format '{FORMAT}')")
@@ -243,7 +246,7 @@ class _SpecBuilder:
                 inertia = tuple(tuple(map(float, row)) for row in inertia_s)
                 com = r.vector(p + ("com",), raw.get("com", MISSING), U.LENGTH, default=tuple(com_s), derived=True)
             else:
-                if mass:
+                if mass and "shape" not in raw:  # (a shape given but invalid is reported at it)
                     r.error(p, "give 'inertia' (about the centre of mass) or a 'shape' to derive it from")
                 inertia = ((0.0,) * 3,) * 3
                 com = r.vector(p + ("com",), raw.get("com", MISSING), U.LENGTH, default=(0.0, 0.0, 0.0))
@@ -563,8 +566,10 @@ class _SpecBuilder:
             command = r.choice(p + ("command",), raw.get("command", MISSING), ("voltage", "torque"),
                                default="voltage")
             driver = self._driver(p + ("driver",), raw.get("driver", MISSING), vals.get("bus_voltage"))
-            inp = self._input(p + ("input",), raw.get("input", MISSING),
-                              U.TORQUE if command == "torque" else U.VOLTAGE)
+            # an invalid command is reported at it: the input's unit cannot be checked then;
+            # a missing input is reported by the mapping check above
+            inp = None if command is None or "input" not in raw else self._input(
+                p + ("input",), raw["input"], U.TORQUE if command == "torque" else U.VOLTAGE)
             if joint is None or driver is None or inp is None or any(v is None for v in vals.values()):
                 continue
             out.append(Motor(name=name, joint=joint, driver=driver, input=inp, command=command,
