@@ -150,7 +150,9 @@ class Model:
         params = ParameterBuilder()
         gravity = params.vec3("gravity", spec.gravity, "m/s^2")
         links = dyn.declare_link_parameters(tree, params)
-        motor_syms = [declare_motor_parameters(m, params) for m in spec.motors]
+        motor_syms = [declare_motor_parameters(m, params,
+                                               linear=tree.link_of_joint(m.joint).joint.type == "prismatic")
+                      for m in spec.motors]
         spring_syms = [_declare_spring(f, tree, params) for f in spec.force_elements]
 
         # Symbols. The acceleration ``acc`` is its own symbol while the equations are

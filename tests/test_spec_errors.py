@@ -353,3 +353,27 @@ def test_an_invalid_command_or_a_missing_input_is_said_once(write_spec):
     with pytest.raises(SpecError) as info:
         emdyn.load(write_spec(GOOD.replace("    input: 12 V\n", "")))
     assert [i.message for i in info.value.issues] == ["missing required field 'input'"], str(info.value)
+
+
+def test_a_gear_on_a_prismatic_joint_is_in_rad_per_metre(write_spec, capsys):
+    """A screw of lead 10 mm: 628.3 rad/m; a length is refused, and --set takes rad/m."""
+    from emdyn.cli import main
+
+    text = """
+        format: emdyn/1
+        gravity: [0, 0, 0]
+        bodies: {cart: {mass: 2 kg, inertia: {xx: 1, yy: 1, zz: 1}}}
+        joints: {slide: {type: prismatic, parent: world, child: cart, axis: [1, 0, 0]}}
+        motors:
+          m1: {catalog: be343j, joint: slide, gear: GEAR, driver: voltage, input: 5 V}
+        """
+    model = emdyn.load(write_spec(text.replace("GEAR", "628.3 rad/m")))
+    assert model.spec.motors[0].gear == 628.3
+    assert model.parameters.entries[model.parameters.index("motors.m1.gear")].unit == "rad/m"
+    with pytest.raises(SpecError, match=r"motors\.m1\.gear: '10 mm' has dimension .*expected linear gear ratio"):
+        emdyn.load(write_spec(text.replace("GEAR", "10 mm")))
+    spec = write_spec(text.replace("GEAR", "628.3"))
+    assert main(["simulate", str(spec), "--t-end", "0.01", "--set", "m1.gear=300 rad/m",
+                 "--out", str(spec.with_suffix(".csv"))]) == 0
+    assert main(["simulate", str(spec), "--t-end", "0.01", "--set", "m1.gear=300 m"]) == 2
+    assert "--set m1.gear=300 m: '300 m' has dimension" in capsys.readouterr().err

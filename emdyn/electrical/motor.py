@@ -63,8 +63,9 @@ class MotorSymbols:
     width: object = None
 
 
-def declare_motor_parameters(motor, params) -> MotorSymbols:
-    """Declare ``motors.<name>.<field>`` parameters (and ``.driver.<field>``)."""
+def declare_motor_parameters(motor, params, *, linear: bool) -> MotorSymbols:
+    """Declare ``motors.<name>.<field>`` parameters (and ``.driver.<field>``); ``linear``:
+    the motor drives a prismatic joint, its gear in rad/m."""
     pre = f"motors.{motor.name}"
     # each with the check its spec field has (the loader's MOTOR_FIELDS), for overrides
     add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELDS[f][1])  # noqa: E731
@@ -74,7 +75,7 @@ def declare_motor_parameters(motor, params) -> MotorSymbols:
         La=params.add(f"{pre}.La", motor.La, "H", "kept_positive" if motor.La > 0 else "kept_zero"),
         J=add("rotor_inertia", "kg*m^2"), b=add("damping", "N*m*s/rad"),
         tau_c=add("static_friction", "N*m"), w_s=add("friction_smoothing", "rad/s"),
-        N=add("gear", "1"), V_bus=add("bus_voltage", "V"), I_peak=add("peak_current", "A"),
+        N=add("gear", "rad/m" if linear else "1"), V_bus=add("bus_voltage", "V"), I_peak=add("peak_current", "A"),
     )
     d = motor.driver
     if d.type == "current_feedback":

@@ -546,8 +546,11 @@ class _SpecBuilder:
                 else:
                     driven[joint] = name
             vals = {}
+            linear = joint is not None and joint_types.get(joint) == "prismatic"
             for key, (dim, check) in MOTOR_FIELDS.items():
                 kw = {check: True}
+                if key == "gear" and linear:  # motor rad per metre of travel
+                    dim = U.LINEAR_GEAR
                 if key in raw:
                     vals[key] = r.quantity(p + (key,), raw[key], dim, **kw)
                 elif cat_doc is not None and key in cat_doc.data:

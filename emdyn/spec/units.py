@@ -53,6 +53,9 @@ ANGULAR_VELOCITY = Dimension("angular velocity", "rad/s")
 VELOCITY = Dimension("velocity", "m/s")
 ACCELERATION = Dimension("acceleration", "m/s^2")
 FREQUENCY = Dimension("frequency", "Hz")
+#: A gear on a prismatic joint: motor radians per metre of travel (a screw of lead 10 mm
+#: per turn: 2 pi / 0.01 m = 628 rad/m).
+LINEAR_GEAR = Dimension("linear gear ratio", "rad/m")
 VOLTAGE = Dimension("voltage", "V")
 CURRENT = Dimension("current", "A")
 RESISTANCE = Dimension("resistance", "ohm")
