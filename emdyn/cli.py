@@ -7,7 +7,8 @@ import sys
 import warnings
 
 from emdyn.animation_options import UP_CHOICES
-from emdyn.cli_args import animation_to_write, figure_to_write, file_to_write, folder_to_write, positive_integer, positive_number
+from emdyn.cli_args import (animation_to_write, figure_to_write, file_to_write, folder_to_write, positive_integer,
+                            positive_number)
 from emdyn.errors import EmdynError, SpecError
 
 #: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of

@@ -25,10 +25,12 @@ Choices:
 - **Back-off of limits** overshot between collocation points: collocation imposes a
   limit only at its points, and an active one is overshot between them in the C
   re-simulation (robot3_min_time: its amplifier limit by 0.6 % within ~15 us current-loop
-  transients). When the overshoot exceeds the verification's tolerance
-  (:data:`~emdyn.optimize.verify.BOUND_OVERSHOOT`), the NLP's limit is tightened by
-  ``BACKOFF_SAFETY`` times the overshoot and the problem re-solved warm, at most
-  ``BACKOFF_PASSES`` times; the task's own limits are what the verification checks.
+  transients). When an active limit's overshoot exceeds the verification's tolerance
+  (:data:`~emdyn.optimize.verify.BOUND_OVERSHOOT`) but not ``BACKOFF_MAX_OVERSHOOT`` (more
+  means a grid too coarse), the NLP's limit is tightened by ``BACKOFF_SAFETY`` times the
+  overshoot and the problem re-solved warm, while the overshoot shrinks, at most
+  ``BACKOFF_PASSES`` times (:func:`back_off_limits`); the task's own limits are what the
+  verification checks.
 - IPOPT's own gradient-based scaling; tolerances from the task.
 
 Failures raise :class:`~emdyn.errors.OptimizationError` with attributes ``status``
@@ -378,7 +380,7 @@ def overshot_limits(plan, col, margins) -> dict:
     factors already applied (a limit is active when the optimizer is within
     ``BACKOFF_ACTIVE`` of the NLP's tightened value). A re-simulation that fails gives
     none: the verification then reports why."""
-    from emdyn.optimize.verify import BOUND_TOLERANCE, verify
+    from emdyn.optimize.verify import verify
 
     adjustable = col.adjustable_limits()
     try:
@@ -387,7 +389,7 @@ def overshot_limits(plan, col, margins) -> dict:
         return {}
     # (a limit broken at the collocation points themselves is IPOPT's to report, not ours to tighten)
     return {b.signal: b.overshoot for b in checks
-            if b.signal in adjustable and not b.ok and b.collocation_max <= b.limit * (1 + BOUND_TOLERANCE)
+            if b.signal in adjustable and not b.ok and b.held_at_points
             and b.collocation_max >= BACKOFF_ACTIVE * b.limit * margins.get(b.signal, 1.0)}
 
 

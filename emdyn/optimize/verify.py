@@ -51,11 +51,14 @@ class BoundCheck:
     signal: str  # the limited signal (m1.amplifier, m1.i, j1.q...): what a back-off tightens
 
     @property
+    def held_at_points(self) -> bool:
+        """Held at the collocation points, where the NLP imposes it (to ``BOUND_TOLERANCE``)."""
+        return self.collocation_max <= self.limit * (1 + BOUND_TOLERANCE)
+
+    @property
     def ok(self) -> bool:
-        """Held at the collocation points (to ``BOUND_TOLERANCE``) and in the simulation
-        (to ``BOUND_OVERSHOOT``)."""
-        return (self.collocation_max <= self.limit * (1 + BOUND_TOLERANCE)
-                and self.simulation_max <= self.limit * (1 + BOUND_OVERSHOOT))
+        """Held at the collocation points and in the simulation (to ``BOUND_OVERSHOOT``)."""
+        return self.held_at_points and self.simulation_max <= self.limit * (1 + BOUND_OVERSHOOT)
 
     @property
     def overshoot(self) -> float:
@@ -64,7 +67,7 @@ class BoundCheck:
 
     def verdict(self) -> str:
         """``ok``, ``ok (+x % between collocation points ...)`` or why it is VIOLATED."""
-        if not self.collocation_max <= self.limit * (1 + BOUND_TOLERANCE):
+        if not self.held_at_points:
             return "VIOLATED at the collocation points"
         if not self.ok:
             return f"VIOLATED between collocation points (+{self.overshoot:.2%}, over {BOUND_OVERSHOOT:.1%})"
