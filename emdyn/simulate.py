@@ -123,6 +123,21 @@ class Simulator:
         t_out = np.array(t_eval, dtype=float)
         return t_out if t_out.ndim == 1 else t_out.ravel()
 
+    def _start(self, params, x0) -> tuple:
+        """The parameter vector and the initial state of a run: the nominal ones, or with
+        ``params`` overridden (closed loops then assembled again), or ``x0`` as given."""
+        model = self.model
+        p = model.parameter_vector(params) if params else self._p_nominal
+        if x0 is not None:
+            x0v = np.asarray(x0, dtype=float)
+        elif params and model.has_loops:  # new lengths: assemble the loops again
+            x0v, _ = model.initial_state(params)
+        else:
+            x0v = self._x0_nominal
+        if x0v.shape != self._x0_nominal.shape:
+            raise ValueError(f"`x0` must have {len(model.state_names)} entries {model.state_names}, got {x0v.shape}")
+        return p, x0v
+
     def _signals(self, inputs):
         if not inputs:
             return self._nominal_signals
@@ -191,17 +206,9 @@ class Simulator:
             t_out = output_grid(t_end, dt)
         else:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
-        p = model.parameter_vector(params) if params else self._p_nominal
+        p, x0v = self._start(params, x0)
         signals = self._signals(inputs)
-        if x0 is not None:
-            x0v = np.asarray(x0, dtype=float)
-        elif params and model.has_loops:  # new lengths: assemble the loops again
-            x0v, _ = model.initial_state(params)
-        else:
-            x0v = self._x0_nominal
         state_names, output_names, output_units, driven_joints = self._names
-        if x0v.shape != self._x0_nominal.shape:
-            raise ValueError(f"`x0` must have {len(state_names)} entries {state_names}, got {x0v.shape}")
         nx = len(x0v)
         if isinstance(atol, (float, int)):  # the usual case, kept a number (the C block takes it)
             atol_v, atol_info = float(atol), (float(atol),) * nx
@@ -252,6 +259,62 @@ class Simulator:
                                   f"attached as .result)", t=t_fail, reason=f"{info.status}: {run.message}",
                                   result=result)
         return result
+
+
+    def closed_loop(self, controller, period: float, t_end: float, *, dt: float | None = None, t_eval=None,
+                    rtol: float = DEFAULT_RTOL, atol=DEFAULT_ATOL, x0=None, params=None, max_step: float = 0.0,
+                    max_order: int = 5, max_steps_per_sample: int = 500000,
+                    constraint_tol: float = DEFAULT_CONSTRAINT_TOL) -> Result:
+        """Simulate under a sampled controller: ``controller(t, state)`` is called at
+        ``t = 0, period, 2 period, ...`` and the inputs it returns are held until the next
+        sample (zero-order hold, as a digital controller's DAC holds them).
+
+        Parameters
+        ----------
+        controller : callable
+            ``controller(t, state) -> inputs``. ``t`` [s] is the sample time; ``state`` a
+            read-only mapping of the states at ``t`` by name (``state["j1.q"]`` [rad],
+            ``state["j1.qd"]`` [rad/s], ``state["m1.i"]`` [A]; ``state.x`` is the array in
+            ``model.state_names`` order). Return ``{input or motor name: value}`` setting
+            every input (``{"m1": 12.0}`` or ``{"m1.vin": 12.0}``, [V]), or one number per
+            input in ``model.inputs`` order. The spec's own input signals are not used.
+        period : float
+            Sample period [s]. The last interval ends at ``t_end`` and is shorter when
+            ``period`` does not divide it.
+        t_end : float
+            Final time [s].
+        dt : float, optional
+            Output spacing [s] (states between samples show the electrical transients the
+            held inputs cause); or give ``t_eval`` (non-decreasing times in [0, t_end]).
+            Default: outputs at the sample times.
+        rtol, atol, x0, params, max_step, max_order, constraint_tol
+            As for :meth:`simulate`.
+        max_steps_per_sample : int
+            Budget of integrator steps in one sample interval.
+
+        Returns
+        -------
+        Result
+            States and outputs at the output times; the held inputs are the outputs
+            ``<motor>.vin``. ``solver.stats`` sums the counters over the samples (each
+            sample is a restart: the held input jumps there).
+
+        Raises
+        ------
+        SimulationError
+            When the integrator fails, or the controller raises or returns something
+            that is not one finite value per input: says at which sample and why, with
+            the trajectory up to then as ``.result`` (and the controller's exception as
+            ``__cause__``).
+        """
+        from emdyn.closed_loop import run_closed_loop  # a layer above this module
+
+        model = self.model
+        p, x0v = self._start(params, x0)
+        return run_closed_loop(self._lib, model, p, x0v, controller, period, t_end, dt=dt, t_eval=t_eval, rtol=rtol,
+                               atol=atol, max_step=max_step, max_order=max_order,
+                               max_steps_per_sample=max_steps_per_sample,
+                               constraint_tol=constraint_tol if model.has_loops else 0.0)
 
 
 class _Progress:

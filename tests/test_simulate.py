@@ -81,11 +81,20 @@ def test_robot3_is_stiff_and_the_step_budget_shows_it(compiled):
     assert res.solver.stats["steps"] < explicit_min_steps / 10, (res.solver.stats, explicit_min_steps)
 
 
-def _energy_residual(res, model):
-    e = res["energy.kinetic"] + res["energy.potential"] + res["energy.magnetic"]
+def _stored_energy(res):
+    """Kinetic + potential + magnetic energy [J] at the output times."""
+    return res["energy.kinetic"] + res["energy.potential"] + res["energy.magnetic"]
+
+
+def _net_power(res, model):
+    """The motors' input power less every loss [W]: the rate of the stored energy."""
     power = sum(res[f"{m.name}.power"] - res[f"{m.name}.loss_resistive"] - res[f"{m.name}.loss_mechanical"]
                 - res[f"{m.name}.emf_mismatch"] for m in model.spec.motors)
-    power = power - sum(res[f"{f.name}.loss"] for f in model.spec.force_elements)
+    return power - sum(res[f"{f.name}.loss"] for f in model.spec.force_elements)
+
+
+def _energy_residual(res, model):
+    e, power = _stored_energy(res), _net_power(res, model)
     # Simpson's rule (4th order on the non-uniform grid): the trapezoid's h^2/(12 tau^2)
     # error on the 15.7 ms current transient of a voltage-driven BE343J would be 1e-6
     work = cumulative_simpson(power, x=res.t, initial=0.0)

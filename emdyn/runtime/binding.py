@@ -71,18 +71,23 @@ def _array(values, ctype):
 
 
 class EncodedSignals:
-    """Signals as C structs, with their data kept alive as long as this object."""
+    """Signals as C structs, with their data kept alive as long as this object.
+
+    ``values[i]`` is signal i's C array of table values (the C reads it at every
+    evaluation: writing into it changes the signal for the next run)."""
 
     def __init__(self, signals):
         self._keep = []
         self.structs = []
+        self.values = []
         for sig in signals:
             d = sig.encode()
             times, values = _array(d["times"], C.c_double), _array(d["values"], C.c_double)
             ops, consts = _array(d["ops"], C.c_int), _array(d["consts"], C.c_double)
             s = Signal(d["kind"], d["interpolation"], d["n_points"], C.cast(times, _dp), C.cast(values, _dp),
                        d["n_ops"], C.cast(ops, _ip), C.cast(consts, _dp), d["max_stack"])
-            self._keep += [times, values, ops, consts]
+            self._keep += [times, ops, consts]
+            self.values.append(values)
             self.structs.append(s)
         self.pointers = (C.POINTER(Signal) * max(len(self.structs), 1))(*[C.pointer(s) for s in self.structs])
         self.address = C.addressof(self.pointers)
@@ -262,8 +267,11 @@ class Library:
         self._check_abi()
 
     def encode(self, signals) -> EncodedSignals:
-        """The C structs of ``signals``; the last encoding is reused while the same signal
-        objects come again (signals are immutable), which saves ~20 us per run."""
+        """The C structs of ``signals`` (an :class:`EncodedSignals` as it is); the last
+        encoding is reused while the same signal objects come again (signals are
+        immutable), which saves ~20 us per run."""
+        if isinstance(signals, EncodedSignals):  # encoded by the caller (emdyn.closed_loop.HeldInputs)
+            return signals
         last, enc = self._encoded
         if enc is None or len(last) != len(signals) or any(a is not b for a, b in zip(last, signals)):
             enc = EncodedSignals(signals)

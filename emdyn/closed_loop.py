@@ -1,0 +1,261 @@
+"""A sampled controller in the loop: the controller runs in Python at a fixed period, the
+model integrates in C between samples with the inputs held (zero-order hold).
+
+This is how a digital motion controller drives a robot: at each sample ``t_k = k T`` it
+reads the measurable states (joint positions and velocities from the encoders, motor
+currents from the drivers' current sense) and sets the driver inputs, which its DAC
+holds until the next sample. The seed's point is that the motion then depends on the
+motor's electrical dynamics, so the controller must be designed on that model.
+
+Each sample interval is one C run (:meth:`emdyn.runtime.binding.Library.run`) that
+starts from the state the last one reached: the held input jumps at ``t_k``, so the
+integrator restarts there with a consistent derivative, exactly as ``simulate`` restarts
+at a declared input step. The controller is called once per sample, never per
+integrator step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from numbers import Real
+
+import numpy as np
+
+from emdyn.electrical import signals as sig
+from emdyn.errors import SimulationError
+from emdyn.result import Result, SolverInfo
+from emdyn.runtime.binding import STATUS_NAMES, EncodedSignals, per_state
+
+#: Counters of the C runs that add up over the samples (the others describe the last run).
+SUMMED_STATS = ("steps", "residual_evals", "newton_evals", "factorizations", "newton_iters",
+                "error_test_failures", "newton_failures", "restarts")
+#: Sample times k*period closer than this fraction of a period to t_end end the run there
+#: (round-off of t_end / period), as simulate.GRID_SLACK does for output grids.
+SAMPLE_SLACK = 1e-9
+#: ``Result.solver.status`` of a run the controller ended (raised, or returned no valid
+#: inputs); an integrator failure keeps the integrator's status name.
+CONTROLLER_FAILED = "CONTROLLER_FAILED"
+
+
+class StateView(Mapping):
+    """The states at a sample instant, read-only: ``state["j1.q"]`` [SI], or
+    ``state.x`` as an array in ``Model.state_names`` order (a copy per sample)."""
+
+    __slots__ = ("x", "_index")
+
+    def __init__(self, x: np.ndarray, index: dict):
+        self.x = x
+        self._index = index
+
+    def __getitem__(self, name: str) -> float:
+        try:
+            return float(self.x[self._index[name]])
+        except KeyError:
+            raise KeyError(f"no state '{name}'; states are {list(self._index)}") from None
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __repr__(self) -> str:
+        return "StateView(" + ", ".join(f"{n}={self.x[i]:.6g}" for n, i in self._index.items()) + ")"
+
+
+class HeldInputs(EncodedSignals):
+    """One constant input per driver, encoded once; :meth:`hold` writes the next sample's
+    values into the C structs in place (new signal objects each sample would cost
+    ~100 us of encoding, three times the C run of a robot3 sample)."""
+
+    def __init__(self, n: int):
+        super().__init__([sig.constant(0.0) for _ in range(n)])
+
+    def hold(self, values) -> None:
+        for table, value in zip(self.values, values):
+            table[0] = value  # a constant is a one-point table
+
+
+def sample_times(t_end: float, period: float) -> np.ndarray:
+    """``0, T, 2T, ...`` below ``t_end``, then ``t_end`` [s] (the last interval may be short)."""
+    n = max(1, math.ceil(t_end / period - SAMPLE_SLACK))
+    t = np.arange(n + 1) * period
+    t[-1] = t_end
+    return t
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def _held_values(command, input_names: tuple, t: float) -> list:
+    """The controller's return value as one float per input, in model order.
+
+    ``command`` is a mapping ``{input or motor name: value}`` (every input must be set:
+    a motor the controller forgot would silently keep an old voltage) or a sequence of
+    ``len(input_names)`` numbers.
+    """
+    n = len(input_names)
+    if isinstance(command, Mapping):
+        values = [None] * n
+        for key, value in command.items():
+            name = key if key in input_names else f"{key}.vin"
+            if name not in input_names:
+                raise ValueError(f"the controller set an unknown input '{key}' at t = {t:.6g} s; inputs are "
+                                 f"{list(input_names)}")
+            values[input_names.index(name)] = value
+        missing = [input_names[i] for i, v in enumerate(values) if v is None]
+        if missing:
+            raise ValueError(f"the controller set no value for {missing} at t = {t:.6g} s; it must set every "
+                             f"input {list(input_names)}")
+    else:
+        try:
+            if command is None or isinstance(command, (str, bytes)):
+                raise TypeError
+            values = list(np.asarray(command, dtype=float).ravel())
+        except (TypeError, ValueError):
+            raise ValueError(f"the controller returned {type(command).__name__} at t = {t:.6g} s; return a "
+                             f"mapping {{input name: value}} or {_count(n, 'number')} in the order "
+                             f"{list(input_names)}") from None
+        if len(values) != n:
+            raise ValueError(f"the controller returned {_count(len(values), 'value')} at t = {t:.6g} s; the model has "
+                             f"{_count(n, 'input')} {list(input_names)}")
+    out = []
+    for name, value in zip(input_names, values):
+        number = isinstance(value, (Real, np.floating, np.integer))
+        if not number or not math.isfinite(float(value)):
+            shown = float(value) if number else repr(value)
+            raise ValueError(f"the controller set {name} = {shown} at t = {t:.6g} s; a finite number is required")
+        out.append(float(value))
+    return out
+
+
+def _output_times(samples: np.ndarray, t_end: float, dt, t_eval) -> np.ndarray:
+    """The output times [s]: ``t_eval`` (a copy), the grid of spacing ``dt``, or the samples."""
+    from emdyn.simulate import output_grid  # (emdyn.simulate imports this module inside a method)
+
+    if t_eval is not None:
+        if dt is not None:
+            raise ValueError("give `dt` or `t_eval`, not both")
+        t_out = np.array(t_eval, dtype=float).ravel()  # a copy: Result.t must not change with the caller's
+        if not len(t_out) or not np.all(np.isfinite(t_out)) or np.any(np.diff(t_out) < 0) \
+                or t_out[0] < 0 or t_out[-1] > t_end:
+            raise ValueError(f"`t_eval` must be non-decreasing finite times in [0, t_end = {t_end!r}] s")
+        return t_out
+    if dt is not None:
+        if not (isinstance(dt, Real) and dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"`dt` must be a finite number > 0 [s], got {dt!r}")
+        return output_grid(float(t_end), float(dt))
+    return samples
+
+
+def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, *, dt: float | None = None,
+                    t_eval=None, rtol: float, atol, max_step: float, max_order: int, max_steps_per_sample: int,
+                    constraint_tol: float) -> Result:
+    """Simulate ``model`` (compiled as ``lib``, a :class:`~emdyn.runtime.binding.Library`)
+    from the state ``x0`` with parameters ``p`` under a sampled controller; the arguments
+    are those of :meth:`emdyn.simulate.Simulator.closed_loop`, which checks ``x0``."""
+    from emdyn.simulate import BAD_INPUT
+
+    if not (isinstance(period, Real) and period > 0 and math.isfinite(period)):
+        raise ValueError(f"`period` must be a finite number > 0 [s], got {period!r}")
+    if not (isinstance(t_end, Real) and t_end > 0 and math.isfinite(t_end)):
+        raise ValueError(f"`t_end` must be a finite number > 0 [s], got {t_end!r}")
+    if not callable(controller):
+        raise TypeError(f"`controller` must be callable as controller(t, state), got {type(controller).__name__}")
+    input_names = tuple(i.name for i in model.inputs)
+    if not input_names:
+        raise ValueError(f"model '{model.name}' has no driver inputs (no motors): nothing for a controller to set")
+    samples = sample_times(float(t_end), float(period))
+    t_out = _output_times(samples, t_end, dt, t_eval)
+    state_names = model.state_names
+    x = np.array(x0, dtype=float)
+    nx = len(x)
+    atol_v = per_state(atol, nx)
+    atol_info = tuple(atol_v.tolist())
+    index = {name: i for i, name in enumerate(state_names)}
+    ny = len(model.output_names)
+
+    xd = np.zeros(nx)
+    inputs = HeldInputs(len(input_names))
+    ts, xs, xds = [], [], []   # output rows, block per sample interval
+    held = []                  # the held input values, one row per sample interval
+    stats = dict.fromkeys(SUMMED_STATS, 0)
+    model_seconds = total_seconds = 0.0
+    failure = None
+    sample = 0  # 1-based number of the sample being run
+    j = 0  # next output time
+    for k in range(len(samples) - 1):
+        t0, t1 = float(samples[k]), float(samples[k + 1])
+        sample = k + 1
+        try:
+            command = controller(t0, StateView(x.copy(), index))
+        except Exception as exc:  # the user's code: kept as the cause, with the run so far
+            failure = (t0, CONTROLLER_FAILED, f"the controller raised {type(exc).__name__}: {exc}", exc)
+            break
+        try:
+            u = _held_values(command, input_names, t0)
+        except ValueError as exc:
+            failure = (t0, CONTROLLER_FAILED, str(exc), None)
+            break
+        held.append(u)
+        inputs.hold(u)
+        # output times of this interval: (t0, t1] (and t = 0 in the first), then t1 itself,
+        # which gives the state the next sample reads
+        j_end = int(np.searchsorted(t_out, t1, side="right"))
+        seg_t = t_out[j:j_end]
+        wanted = len(seg_t)
+        if wanted == 0 or seg_t[-1] != t1:
+            seg_t = np.append(seg_t, t1)
+        run = lib.run(p=p, signals=inputs, t0=t0, x0=x, xd0=xd, t_out=seg_t,
+                           rtol=rtol, atol=atol_v, tstops=(), h_init=0.0, h_max=max_step, h_min=0.0,
+                           max_order=max_order, max_steps=max_steps_per_sample, constraint_tol=constraint_tol,
+                           ny=ny, outputs=False)
+        for name in SUMMED_STATS:
+            stats[name] += run.stats[name]
+        for name in ("t_reached", "h_last", "order_last"):
+            stats[name] = run.stats[name]
+        model_seconds += run.model_seconds
+        total_seconds += run.total_seconds
+        n = min(run.n_done, wanted)
+        ts.append(seg_t[:n])
+        xs.append(run.trajectory[0, :n])
+        xds.append(run.trajectory[1, :n])
+        if run.status == BAD_INPUT:  # an argument the C refused (rtol = 0...): the first run tells
+            raise ValueError(f"closed-loop simulation of '{model.name}' not started: {run.message}")
+        if run.status != 0:
+            status = STATUS_NAMES[run.status] if 0 <= run.status < len(STATUS_NAMES) else str(run.status)
+            failure = (run.stats["t_reached"], status, f"{status}: {run.message}", None)
+            break
+        x = run.trajectory[0, len(seg_t) - 1].copy()
+        xd = run.trajectory[1, len(seg_t) - 1].copy()
+        j = j_end
+    stats["restarts"] += max(len(held) - 1, 0)  # every sample after the first restarts the integrator
+
+    t_done = np.concatenate(ts) if ts else np.empty(0)
+    x_done = np.concatenate(xs) if xs else np.empty((0, nx))
+    xd_done = np.concatenate(xds) if xds else np.empty((0, nx))
+    status, message = ("BDF_SUCCESS", f"success: {len(held)} samples") if failure is None else failure[1:3]
+    info = SolverInfo.of_run(status, message, float(rtol), atol_info, stats, model_seconds, total_seconds)
+    # the inputs as one piecewise-constant signal each, for the outputs (m1.vin, powers...)
+    held_arr = np.array(held).reshape(len(held), len(input_names))
+    sample_t = samples[:len(held)]
+    signals = [sig.step(sample_t, held_arr[:, i], initial=held_arr[0, i]) if len(held) else sig.constant(0.0)
+               for i in range(len(input_names))]
+    tstops = sample_t[1:]
+
+    def outputs():  # on the first read of an output (Result.y)
+        return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny,
+                           rtol=rtol, atol=atol_v)
+
+    result = Result(model.name, model.spec.mode, t_done, state_names, x_done, xd_done, model.output_names,
+                    model.output_units, outputs, info, complete=failure is None,
+                    driven_joints=tuple(m.joint for m in model.spec.motors))
+    if failure is not None:
+        t_fail, _, reason, cause = failure
+        raise SimulationError(f"closed-loop simulation of '{model.name}' failed at t = {t_fail:.6g} s "
+                              f"(sample {sample} of {len(samples) - 1}): {reason} "
+                              f"({len(t_done)} of {len(t_out)} output times computed; the partial result is "
+                              f"attached as .result)", t=t_fail, reason=reason, result=result) from cause
+    return result

@@ -1,0 +1,228 @@
+"""A sampled controller in the loop (Simulator.closed_loop): the exact discrete-time
+solution of a linear plant, agreement with simulate() on the same held inputs, energy,
+and every way a controller can go wrong."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import simpson
+from scipy.linalg import expm
+
+from emdyn.closed_loop import sample_times
+from emdyn.electrical import signals as sig
+from emdyn.errors import SimulationError
+
+from test_simulate import _net_power, _stored_energy
+
+
+def _motor_inertia_matrices(model):
+    """(A, b) of x' = A x + b V for motor_inertia's states (q, w, I), from the model's own
+    parameter table (the same hand derivation as test_model_physics)."""
+    p = dict(zip(model.parameters.names, model.parameters.values))
+    g = lambda k: p[f"motors.m1.{k}"]  # noqa: E731
+    N = g("gear")
+    J = p["bodies.flywheel.inertia.zz"] + N**2 * g("rotor_inertia")
+    A = np.array([[0, 1, 0],
+                  [0, -N**2 * g("damping") / J, N * g("Kb") / J],
+                  [0, -g("Ka") * N / g("La"), -g("Ra") / g("La")]])
+    return A, np.array([0.0, 0.0, 1.0 / g("La")])
+
+
+def _zoh(A, b, T):
+    """Exact zero-order-hold discretisation: x_{k+1} = Phi x_k + gamma u_k."""
+    aug = np.zeros((4, 4))
+    aug[:3, :3], aug[:3, 3] = A, b
+    E = expm(aug * T)
+    return E[:3, :3], E[:3, 3]
+
+
+def test_sampled_speed_loop_matches_the_exact_discrete_time_solution(compiled):
+    """PI speed control of the linear motor_inertia plant at 2 ms: the states at every
+    sample against x_{k+1} = Phi x_k + gamma u_k from the matrix exponential."""
+    sim = compiled("motor_inertia")
+    T, w_ref, kp, ki = 2e-3, 4.0, 0.5, 100.0  # gains of a loop that settles in 0.3 s
+    A, b = _motor_inertia_matrices(sim.model)
+    Phi, gamma = _zoh(A, b, T)
+
+    def pi_law(x, integral):
+        return kp * (w_ref - x[1]) + ki * integral
+
+    # the reference: the same controller on the exact discretisation
+    x, integral, ref = np.zeros(3), 0.0, [np.zeros(3)]
+    for _ in range(200):
+        u = pi_law(x, integral)
+        integral += T * (w_ref - x[1])
+        x = Phi @ x + gamma * u
+        ref.append(x)
+    ref = np.array(ref)
+
+    memory = {"integral": 0.0}
+
+    def controller(t, state):
+        u = pi_law(state.x, memory["integral"])
+        memory["integral"] += T * (w_ref - state["shaft.qd"])
+        return {"m1": u}
+
+    scale = np.max(np.abs(ref), axis=0)
+    errors = {}
+    for rtol in (1e-6, 1e-8, 1e-10):
+        memory["integral"] = 0.0
+        res = sim.closed_loop(controller, T, 200 * T, rtol=rtol, atol=rtol * 1e-2)
+        assert np.allclose(res.t, np.arange(201) * T, rtol=0, atol=1e-15)
+        errors[rtol] = np.max(np.abs(res.x - ref) / scale)
+    # measured 3.1e-5, 2.7e-7, 1.9e-9: the integration error, falling with rtol; a
+    # controller that saw the state one sample late would be off by ~1e-1
+    assert errors[1e-10] < 2e-8, errors
+    assert errors[1e-8] < errors[1e-6] / 10 and errors[1e-10] < errors[1e-8] / 10, errors
+    # the loop is live: the speed settles near the reference, the current moved through
+    assert abs(res["shaft.qd"][-1] - w_ref) < 0.01 * w_ref
+    assert np.max(np.abs(res["m1.i"])) > 0.1
+    # the held inputs are the outputs m1.vin (left limit at each sample, as simulate's
+    # outputs at an input step)
+    u_held = np.diff(res["m1.vin"][1:])  # piecewise constant: changes only at samples
+    assert np.count_nonzero(u_held) > 100
+
+
+@pytest.mark.parametrize("name, level", [("robot3", 0.06), ("fourbar", 12.0)])
+def test_held_inputs_agree_with_simulate_on_the_same_step_signals(compiled, name, level):
+    """A controller that plays back a precomputed sequence is simulate() with step
+    inputs at the sample times: the same restarts, so the same trajectory (fourbar: a
+    closed loop, its constraints re-solved at every restart)."""
+    sim = compiled(name)
+    T, n = 0.05, 20
+    times = sample_times(n * T, T)[:-1]
+    names = [i.name for i in sim.model.inputs]
+    rng = np.random.default_rng(3)
+    levels = rng.uniform(-level, level, size=(n, len(names)))
+
+    def playback(t, state):
+        return levels[int(round(t / T))]
+
+    res = sim.closed_loop(playback, T, n * T, dt=0.01, rtol=1e-9, atol=1e-11)
+    ref = sim.simulate(n * T, dt=0.01, rtol=1e-9, atol=1e-11,
+                       inputs={input_name: sig.step(times, levels[:, i], initial=levels[0, i])
+                               for i, input_name in enumerate(names)})
+    assert res.t.shape == ref.t.shape and np.allclose(res.t, ref.t, rtol=0, atol=1e-15)
+    # the differential states (a loop's multipliers are algebraic: BDF's raw values of
+    # them wander after a restart; the outputs use them solved again from q, v)
+    diff = [not s.algebraic for s in sim.model.states]
+    scale = np.max(np.abs(ref.x[:, diff]), axis=0)
+    err_x = np.max(np.abs(res.x[:, diff] - ref.x[:, diff]) / scale)
+    err_y = np.max(np.abs(res.y - ref.y)) / np.max(np.abs(ref.y))
+    # measured: robot3 identical (the same 7137 steps); fourbar 5e-8 / 5e-8 (equal up to
+    # the first restart, then 20866 steps against 19463: a fresh run's start and a
+    # restart inside one run set up the loop's initialisation differently, not traced)
+    assert err_x < 1e-7 and err_y < 1e-7, (err_x, err_y)
+    assert res.solver.stats["restarts"] == n - 1
+
+
+def test_energy_balance_holds_under_a_pd_controller(compiled):
+    """robot3 driven by a 1 kHz PD law on the joint angles: over every sample interval
+    the change of the stored energy is the work of the motors' net power (the check
+    simulate() passes, test_simulate). The power jumps with the held input at each
+    sample, so it is integrated interval by interval, from just after the jump, on
+    output times clustered where the ~15 us current transient follows it."""
+    sim = compiled("robot3")
+    target = np.array([0.3, -0.2, 0.1])
+    q_idx = [sim.model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]
+    v_idx = [sim.model.state_names.index(f"j{k}.qd") for k in (1, 2, 3)]
+
+    def pd(t, state):
+        x = state.x
+        return 0.5 * (target - x[q_idx]) - 0.05 * x[v_idx]
+
+    T, t_end, rtol = 1e-3, 0.2, 1e-8
+    samples = sample_times(t_end, T)
+    after = np.concatenate([[1e-12], np.geomspace(1e-8, T, 80)])  # 1e-12 s: the right limit
+    t = np.unique(np.concatenate([samples] + [k + after for k in samples[:-1]]))
+    res = sim.closed_loop(pd, T, t_end, t_eval=t[t <= t_end], rtol=rtol, atol=1e-10)
+    assert res.complete
+    assert np.max(np.abs(res.x[-1, q_idx] - res.x[0, q_idx])) > 0.05  # it moved
+    e, power = _stored_energy(res), _net_power(res, sim.model)
+    at = np.searchsorted(res.t, samples)  # rows of the sample times (left limits)
+    works = np.array([simpson(power[a + 1:b + 1], x=res.t[a + 1:b + 1])  # from the right limit on
+                      for a, b in zip(at, at[1:])])
+    # as in test_simulate: the worst gap between energy change and work since t = 0
+    gap = (e[at[1:]] - e[0]) - np.cumsum(works)
+    residual = np.max(np.abs(gap)) / (np.sum(np.abs(works)) + np.max(np.abs(e - e[0])))
+    assert residual < 100 * rtol  # the bound simulate() is held to
+    assert residual < 10 * rtol, residual  # measured 3.6e-8, most of it in the first sample
+
+
+def test_a_failing_controller_keeps_the_run_so_far(compiled):
+    sim = compiled("motor_inertia")
+
+    def controller(t, state):
+        if t > 0.0105:
+            raise RuntimeError("sensor lost")
+        return [6.0]
+
+    with pytest.raises(SimulationError, match=r"t = 0\.011 s .*the controller raised RuntimeError: sensor lost") as err:
+        sim.closed_loop(controller, 1e-3, 0.05)
+    partial = err.value.result
+    assert isinstance(err.value.__cause__, RuntimeError)
+    assert not partial.complete and partial.solver.status == "CONTROLLER_FAILED"
+    assert partial.t[-1] == pytest.approx(0.011) and len(partial.t) == 12
+    assert partial["shaft.qd"][-1] > 0.0 and np.all(partial["m1.vin"] == 6.0)
+
+
+@pytest.mark.parametrize("command, message", [
+    ({"m1": float("nan")}, r"m1\.vin = nan at t = 0 s; a finite number"),
+    ({"m9": 1.0}, r"unknown input 'm9' at t = 0 s; inputs are \['m1\.vin'\]"),
+    ({}, r"no value for \['m1\.vin'\]"),
+    ([1.0, 2.0], r"returned 2 values at t = 0 s; the model has 1 input \['m1\.vin'\]"),
+    ({"m1": "fast"}, r"m1\.vin = 'fast'"),
+    ("fast", r"returned str at t = 0 s; return a mapping \{input name: value\} or 1 number in"),
+    (None, r"returned NoneType at t = 0 s"),
+])
+def test_a_bad_command_is_a_clear_error_at_its_sample(compiled, command, message):
+    sim = compiled("motor_inertia")
+    with pytest.raises(SimulationError, match=message) as err:
+        sim.closed_loop(lambda t, s: command, 1e-3, 0.01)
+    assert err.value.t == 0.0 and len(err.value.result.t) == 0
+
+
+def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
+    sim = compiled("motor_inertia")
+    with pytest.raises(SimulationError, match=r"failed at t = .*BDF_TOO_MUCH_WORK") as err:
+        sim.closed_loop(lambda t, s: [24.0], 1e-3, 0.01, max_steps_per_sample=5, rtol=1e-10)
+    partial = err.value.result
+    assert not partial.complete and partial.solver.status == "BDF_TOO_MUCH_WORK"
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"period": 0.0}, r"`period` must be a finite number > 0"),
+    ({"period": float("inf")}, r"`period` must be a finite number > 0"),
+    ({"t_end": -1.0}, r"`t_end` must be a finite number > 0"),
+    ({"dt": 0.0}, r"`dt` must be a finite number > 0"),
+    ({"x0": [0.0, 0.0]}, r"`x0` must have 3 entries"),
+    ({"t_eval": [0.0, 0.02]}, r"`t_eval` must be non-decreasing finite times in \[0, t_end = 0.01\]"),
+    ({"t_eval": [0.005, 0.001]}, r"`t_eval` must be non-decreasing"),
+    ({"t_eval": [0.0], "dt": 1e-3}, r"give `dt` or `t_eval`, not both"),
+    ({"rtol": 0.0}, r"not started: bad input: rtol = 0 must be finite and > 0"),
+])
+def test_bad_arguments_are_refused_before_any_run(compiled, kwargs, message):
+    sim = compiled("motor_inertia")
+    args = {"period": 1e-3, "t_end": 0.01, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        sim.closed_loop(lambda t, s: [1.0], **args)
+
+
+def test_state_view_names_the_states(compiled):
+    sim = compiled("motor_inertia")
+    seen = {}
+
+    def controller(t, state):
+        seen.update(state)
+        with pytest.raises(KeyError, match=r"no state 'j1.q'; states are \['shaft.q', 'shaft.qd', 'm1.i'\]"):
+            state["j1.q"]
+        return [0.0]
+
+    sim.closed_loop(controller, 1e-3, 2e-3)
+    assert set(seen) == {"shaft.q", "shaft.qd", "m1.i"}
+
+
+def test_sample_times_end_at_t_end():
+    assert np.allclose(sample_times(0.01, 3e-3), [0.0, 3e-3, 6e-3, 9e-3, 0.01])
+    assert len(sample_times(3.0, 1e-3)) == 3001  # 3 / 1e-3 round-off is not an extra sample
