@@ -4,15 +4,17 @@ and every way a controller can go wrong."""
 
 from __future__ import annotations
 
+import subprocess
+
 import numpy as np
 import pytest
 from scipy.integrate import simpson
 from scipy.linalg import expm
 
+from conftest import ROOT
 from emdyn.closed_loop import sample_times
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
-
 from test_simulate import _net_power, _stored_energy
 
 
@@ -37,30 +39,38 @@ def _zoh(A, b, T):
     return E[:3, :3], E[:3, 3]
 
 
+#: The PI speed loop of the linear plant: period [s], speed target [rad/s], gains [V s/rad,
+#: V/rad], samples; gains of a loop that settles in 0.3 s.
+PI_LOOP = dict(T=2e-3, w_ref=4.0, kp=0.5, ki=100.0, n=200)
+
+
+def _pi_command(x, integral):
+    return PI_LOOP["kp"] * (PI_LOOP["w_ref"] - x[1]) + PI_LOOP["ki"] * integral
+
+
+def _pi_reference(model):
+    """The PI loop closed on the exact discretisation: the states at the n + 1 samples."""
+    A, b = _motor_inertia_matrices(model)
+    Phi, gamma = _zoh(A, b, PI_LOOP["T"])
+    x, integral, ref = np.zeros(3), 0.0, [np.zeros(3)]
+    for _ in range(PI_LOOP["n"]):
+        u = _pi_command(x, integral)
+        integral += PI_LOOP["T"] * (PI_LOOP["w_ref"] - x[1])
+        x = Phi @ x + gamma * u
+        ref.append(x)
+    return np.array(ref)
+
+
 def test_sampled_speed_loop_matches_the_exact_discrete_time_solution(compiled):
     """PI speed control of the linear motor_inertia plant at 2 ms: the states at every
     sample against x_{k+1} = Phi x_k + gamma u_k from the matrix exponential."""
     sim = compiled("motor_inertia")
-    T, w_ref, kp, ki = 2e-3, 4.0, 0.5, 100.0  # gains of a loop that settles in 0.3 s
-    A, b = _motor_inertia_matrices(sim.model)
-    Phi, gamma = _zoh(A, b, T)
-
-    def pi_law(x, integral):
-        return kp * (w_ref - x[1]) + ki * integral
-
-    # the reference: the same controller on the exact discretisation
-    x, integral, ref = np.zeros(3), 0.0, [np.zeros(3)]
-    for _ in range(200):
-        u = pi_law(x, integral)
-        integral += T * (w_ref - x[1])
-        x = Phi @ x + gamma * u
-        ref.append(x)
-    ref = np.array(ref)
-
+    T, n, w_ref = PI_LOOP["T"], PI_LOOP["n"], PI_LOOP["w_ref"]
+    ref = _pi_reference(sim.model)
     memory = {"integral": 0.0}
 
     def controller(t, state):
-        u = pi_law(state.x, memory["integral"])
+        u = _pi_command(state.x, memory["integral"])
         memory["integral"] += T * (w_ref - state["shaft.qd"])
         return {"m1": u}
 
@@ -68,8 +78,8 @@ def test_sampled_speed_loop_matches_the_exact_discrete_time_solution(compiled):
     errors = {}
     for rtol in (1e-6, 1e-8, 1e-10):
         memory["integral"] = 0.0
-        res = sim.closed_loop(controller, T, 200 * T, rtol=rtol, atol=rtol * 1e-2)
-        assert np.allclose(res.t, np.arange(201) * T, rtol=0, atol=1e-15)
+        res = sim.closed_loop(controller, T, n * T, rtol=rtol, atol=rtol * 1e-2)
+        assert np.allclose(res.t, np.arange(n + 1) * T, rtol=0, atol=1e-15)
         errors[rtol] = np.max(np.abs(res.x - ref) / scale)
     # measured 3.1e-5, 2.7e-7, 1.9e-9: the integration error, falling with rtol; a
     # controller that saw the state one sample late would be off by ~1e-1
@@ -226,3 +236,38 @@ def test_state_view_names_the_states(compiled):
 def test_sample_times_end_at_t_end():
     assert np.allclose(sample_times(0.01, 3e-3), [0.0, 3e-3, 6e-3, 9e-3, 0.01])
     assert len(sample_times(3.0, 1e-3)) == 3001  # 3 / 1e-3 round-off is not an extra sample
+
+
+def test_c_plant_behind_a_pipe_runs_the_same_loop(tmp_path, compiled):
+    """hil_main.c (emdyn_advance per sample), built as documented and driven line by line
+    through its pipes by the PI loop above: the exact ZOH solution again, with no Python
+    in the plant; then a malformed line is refused with its number."""
+    runtime = ROOT / "emdyn" / "runtime"
+    exe = tmp_path / "motor_inertia_hil"
+    cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
+           *sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")),
+           *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "hil_main.c")), "-lm",
+           "-o", str(exe)]
+    subprocess.run(cmd, check=True, capture_output=True)
+    model = compiled("motor_inertia").model
+    T, n, w_ref = PI_LOOP["T"], PI_LOOP["n"], PI_LOOP["w_ref"]
+    plant = subprocess.Popen([str(exe), "1e-10", "1e-12"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, bufsize=1)
+    assert plant.stdout.readline().strip().split(",") == ["t", *model.state_names]
+    rows = [[float(v) for v in plant.stdout.readline().split(",")]]
+    integral = 0.0
+    for k in range(n):
+        x = np.array(rows[-1][1:])
+        u = _pi_command(x, integral)
+        integral += T * (w_ref - x[1])
+        plant.stdin.write(f"{(k + 1) * T!r} {float(u)!r}\n")
+        rows.append([float(v) for v in plant.stdout.readline().split(",")])
+    plant.stdin.write("0.1 1.0\n")  # a time not after the last
+    plant.stdin.close()
+    assert plant.wait(timeout=30) == 2
+    assert "input line 201: expected '<t_next> <m1.vin>' with t_next > 0.4" in plant.stderr.read()
+    data = np.array(rows)
+    assert np.allclose(data[:, 0], np.arange(n + 1) * T, rtol=0, atol=1e-15)
+    ref = _pi_reference(model)
+    err = np.max(np.abs(data[:, 1:] - ref) / np.max(np.abs(ref), axis=0))
+    assert err < 2e-8, err  # measured 1.9e-9, as the Python closed loop at rtol 1e-10

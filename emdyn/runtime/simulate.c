@@ -763,6 +763,47 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
     return status;
 }
 
+int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt, double t, double t_next,
+                  const double *u, double *x, double *xd, double *y, bdf_stats *stats, char *msg, int msg_len)
+{
+    static const double held_from = 0.0; /* a one-point hold table is that value at every t */
+    emdyn_signal *held = NULL;
+    const emdyn_signal **inputs = NULL;
+    double *x_out = NULL;
+    bdf_options o;
+    int k, n_done = 0, status;
+    if (!m || !opt || !x || !xd || (m->nu > 0 && !u)) {
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "bad input: m, opt, x, xd or u is NULL");
+        return BDF_BAD_INPUT;
+    }
+    held = (emdyn_signal *)calloc((size_t)m->nu + 1, sizeof *held);
+    inputs = (const emdyn_signal **)calloc((size_t)m->nu + 1, sizeof *inputs);
+    x_out = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    if (!held || !inputs || !x_out) {
+        free(held);
+        free(inputs);
+        free(x_out);
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "at t = %.10g s: out of memory", t);
+        return BDF_NO_MEMORY;
+    }
+    for (k = 0; k < m->nu; ++k) {
+        held[k].kind = EMDYN_SIGNAL_TABLE;
+        held[k].interpolation = EMDYN_INTERP_HOLD;
+        held[k].n_points = 1;
+        held[k].times = &held_from;
+        held[k].values = u + k;
+        inputs[k] = held + k;
+    }
+    o = *opt;
+    o.tstops = NULL;
+    o.n_tstops = 0;
+    status = emdyn_simulate(m, p, inputs, &o, t, x, xd, 1, &t_next, x_out, NULL, y, &n_done, stats, msg, msg_len);
+    free(held);
+    free(inputs);
+    free(x_out);
+    return status;
+}
+
 int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
                       const bdf_options *opt, double t0, double *x, double *xd,
                       int n_out, const double *t_out, double *x_out, double *xd_out, double *y_out,

@@ -56,6 +56,23 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
                   const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
                   const double *xd_out, double *y_out);
 
+/*
+ * One sample interval of a digital controller (hardware in the loop, embedded use):
+ * advance the model from t to t_next with the nu driver inputs held at u (zero-order
+ * hold). A restart at t, as at a declared input step: xd and the algebraic variables
+ * are made consistent with u, then the integration runs to t_next.
+ *   p        np parameters (NULL: m->p_default)
+ *   opt      integrator options; its tstops are ignored (the inputs are constant)
+ *   x, xd    in: the state at t (xd: the derivative the last call left, or any guess);
+ *            out: the state reached, t_next on success
+ *   y        ny outputs at t_next (the left limit: u still held), or NULL
+ *   stats    the counters of this interval (may be NULL)
+ * Returns a bdf_status; msg names time and reason on failure, when x, xd hold the last
+ * state reached. Allocates its work space per call (as emdyn_simulate does).
+ */
+int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt, double t, double t_next,
+                  const double *u, double *x, double *xd, double *y, bdf_stats *stats, char *msg, int msg_len);
+
 /* Optional instrumentation of one run. The progress function is called after the
  * accepted step that passes each progress_interval; a nonzero return stops the run with
  * BDF_STOPPED (the Python binding returns 1 when its callback raised, Ctrl-C included). */

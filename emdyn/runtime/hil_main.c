@@ -1,0 +1,146 @@
+/*
+ * hil_main.c -- a generated model as a sampled plant behind a pipe, no Python: an
+ * external controller (a real one over a serial bridge, a controller process, a test)
+ * sends the held driver inputs of each sample and reads back the state it leads to.
+ *
+ * Build (from a source checkout; EMDYN_MODEL names the generated descriptor):
+ *
+ *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
+ *      generated/robot3/*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
+ *      emdyn/runtime/simulate.c emdyn/runtime/rbd.c emdyn/runtime/hil_main.c -lm -o robot3_hil
+ *
+ *   ./robot3_hil [rtol=1e-6] [atol=1e-8]
+ *
+ * Protocol, one line each way per sample (text, so any language can drive it):
+ *   out, at start:  "t,<state names>" then "0,<x0>" (the spec's nominal start)
+ *   in:             "<t_next> <u_1> ... <u_nu>"  (the inputs [V] held from the last time)
+ *   out:            "<t_next>,<x(t_next)>"        (%.17g, flushed)
+ * End of input ends the run (status 0). A malformed line (wrong count, not a number, a
+ * time not after the last) is named on stderr with its line number, status 2; an
+ * integrator failure prints its message on stderr, status 1. Each line is one
+ * emdyn_advance (simulate.h): a restart at the sample, as the held input jumps there.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "simulate.h"
+
+#ifndef EMDYN_MODEL
+#error "define EMDYN_MODEL as the generated descriptor, e.g. -DEMDYN_MODEL=emdyn_robot3_model"
+#endif
+
+extern const emdyn_model EMDYN_MODEL;
+
+#define DEFAULT_RTOL 1e-6
+#define DEFAULT_ATOL 1e-8
+#define MSG_LEN 1024
+#define LINE_MAX_CHARS 65536
+
+static double arg_or(int argc, char **argv, int k, double fallback)
+{
+    char *end;
+    double v;
+    if (argc <= k) return fallback;
+    v = strtod(argv[k], &end);
+    if (end == argv[k] || *end != '\0' || !(v > 0.0)) {
+        fprintf(stderr, "argument %d ('%s') is not a number > 0; usage: %s [rtol] [atol]\n", k, argv[k], argv[0]);
+        exit(2);
+    }
+    return v;
+}
+
+static void print_state(double t, const emdyn_model *m, const double *x)
+{
+    int i;
+    printf("%.17g", t);
+    for (i = 0; i < m->nx; ++i) printf(",%.17g", x[i]);
+    printf("\n");
+    fflush(stdout);
+}
+
+/* "<t_next> <u_1> ... <u_nu>" into t_next, u; 0 on success, else the count of numbers read. */
+static int parse_line(const char *line, int nu, double *t_next, double *u)
+{
+    const char *s = line;
+    char *end;
+    int k;
+    *t_next = strtod(s, &end);
+    if (end == s || !isfinite(*t_next)) return -1;
+    for (k = 0; k < nu; ++k) {
+        s = end;
+        u[k] = strtod(s, &end);
+        if (end == s || !isfinite(u[k])) return k + 1;
+    }
+    while (*end == ' ' || *end == '\t' || *end == '\r' || *end == '\n') ++end;
+    return *end == '\0' ? 0 : nu + 2;
+}
+
+int main(int argc, char **argv)
+{
+    const emdyn_model *m = &EMDYN_MODEL;
+    double rtol = arg_or(argc, argv, 1, DEFAULT_RTOL);
+    double atol_value = arg_or(argc, argv, 2, DEFAULT_ATOL);
+    double *x, *xd, *atol, *u, t = 0.0, t_next;
+    char *line;
+    bdf_options opt;
+    char msg[MSG_LEN];
+    long line_no = 0;
+    int i, status = 0;
+
+    x = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    xd = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    atol = (double *)malloc(sizeof(double) * (size_t)m->nx);
+    u = (double *)malloc(sizeof(double) * (size_t)(m->nu + 1));
+    line = (char *)malloc(LINE_MAX_CHARS);
+    if (!x || !xd || !atol || !u || !line) {
+        fprintf(stderr, "out of memory\n");
+        return 1;
+    }
+    for (i = 0; i < m->nx; ++i) {
+        x[i] = m->x0[i];
+        xd[i] = m->xd0[i];
+        atol[i] = atol_value;
+    }
+    bdf_default_options(&opt);
+    opt.rtol = rtol;
+    opt.atol = atol;
+    if (m->n_dep > 0) opt.constraint_tol = EMDYN_DEFAULT_CONSTRAINT_TOL; /* closed loops, as simulate() */
+
+    printf("t");
+    for (i = 0; i < m->nx; ++i) printf(",%s", m->state_names[i]);
+    printf("\n");
+    print_state(t, m, x);
+    while (fgets(line, LINE_MAX_CHARS, stdin)) {
+        int bad;
+        ++line_no;
+        if (strspn(line, " \t\r\n") == strlen(line)) continue; /* blank */
+        bad = parse_line(line, m->nu, &t_next, u);
+        if (bad != 0 || !(t_next > t)) {
+            fprintf(stderr, "%s: input line %ld: expected '<t_next> <%s>", m->name, line_no,
+                    m->nu > 0 ? m->input_names[0] : "");
+            for (i = 1; i < m->nu; ++i) fprintf(stderr, " <%s>", m->input_names[i]);
+            if (bad != 0)
+                fprintf(stderr, "' (%d numbers), with t_next > %.17g s; got: %s", m->nu + 1, t, line);
+            else
+                fprintf(stderr, "' with t_next > %.17g s (the last time); got t_next = %.17g\n", t, t_next);
+            status = 2;
+            break;
+        }
+        status = emdyn_advance(m, NULL, &opt, t, t_next, u, x, xd, NULL, NULL, msg, MSG_LEN);
+        if (status != BDF_SUCCESS) {
+            fprintf(stderr, "%s: input line %ld: %s: %s\n", m->name, line_no, bdf_status_name(status), msg);
+            status = 1;
+            break;
+        }
+        t = t_next;
+        print_state(t, m, x);
+    }
+    free(x);
+    free(xd);
+    free(atol);
+    free(u);
+    free(line);
+    return status;
+}
