@@ -377,3 +377,76 @@ def test_a_gear_on_a_prismatic_joint_is_in_rad_per_metre(write_spec, capsys):
                  "--out", str(spec.with_suffix(".csv"))]) == 0
     assert main(["simulate", str(spec), "--t-end", "0.01", "--set", "m1.gear=300 m"]) == 2
     assert "--set m1.gear=300 m: '300 m' has dimension" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["a,b", "a\nb", "", "1", "tip.x", "tip x", "spitze\u00e4"])
+def test_a_marker_name_must_be_a_name(tmp_path, name):
+    """Marker names become output names and CSV columns ('<marker>.x'): 'a,b' gave a
+    header of 22 columns over 19 of data, a newline split the header line (fuzzer)."""
+    with pytest.raises(SpecError) as info:
+        emdyn.load(_mutated(tmp_path, "pendulum", ("bodies", "rod", "markers"), {name: [0.0, -0.5, 0.0]}))
+    assert len(info.value.issues) == 1
+    issue = info.value.issues[0]
+    assert issue.field.startswith("bodies.rod.markers") and issue.line, issue
+    assert f"marker name {name!r} must start with a letter and contain only letters, digits and '_'" \
+        in issue.message
+
+
+@pytest.mark.parametrize("text, message", [
+    ("a0: &a0 [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n"
+     + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 7)) + "bodies: *a6\n",
+     "the document expands to more than 100000 values (aliases nested in aliases?)"),
+    ("format: emdyn/1\nbodies: &a {b: *a}\n", "bodies.b: this alias refers to a value that contains it (a cycle)"),
+])
+def test_yaml_aliases_cannot_blow_up_or_loop(write_spec, text, message):
+    """Aliases expand where they are used: 369 bytes nested six deep took 86 s and 4.7 GB
+    to load, a self-reference was a RecursionError (fuzzer). Both are one SpecError now."""
+    with pytest.raises(SpecError) as info:
+        emdyn.load(write_spec(text))
+    assert message in str(info.value)
+
+
+def test_yaml_aliases_still_share_values(write_spec):
+    spec = write_spec(GOOD.replace("    gear: 50\n", "    gear: &g 50\n    bus_voltage: *g\n"))
+    motor = load_spec(spec).motors[0]
+    assert motor.gear == 50 and motor.bus_voltage == 50
+
+
+@pytest.mark.parametrize("content, message", [
+    ("t,v\n", "has no data rows"),
+    ("0,1\n1,nan\n", "line 2: 1, nan must be finite numbers within 1e+50"),
+    ("0,1\n1,2,3\n", "line 2: expected two numbers (t [s], value [SI]), got '1,2,3'"),
+    ("0,1\n1\n", "line 2: expected two numbers"),
+    ("t,v\n0,1\n1,1e60\n", "line 3: 1, 1e60 must be finite numbers within 1e+50"),
+    ("0,1\n1,x\n", "line 2: expected two numbers"),
+    (b"0,1\n1,\xff\n", "is not UTF-8 text"),
+])
+def test_a_table_file_is_checked_like_an_inline_table(write_spec, tmp_path, content, message):
+    """A NaN or an empty table file gave a traceback from the signal, a non-UTF-8 one a
+    UnicodeDecodeError, an extra column was ignored and 1e60 passed (fuzzer)."""
+    table = tmp_path / "vin.csv"
+    (table.write_bytes if isinstance(content, bytes) else table.write_text)(content)
+    spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: vin.csv}"))
+    issue = one_issue(spec)
+    assert issue.field == "motors.m1.input.csv" and issue.line == line_of(spec, "csv: vin.csv"), issue
+    assert message in issue.message, issue.message
+
+
+def test_a_table_file_that_is_no_file_is_refused(write_spec, tmp_path):
+    spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: /dev/zero}"))
+    assert "'/dev/zero' is not a file" in one_issue(spec).message  # was read without end
+    (tmp_path / "ok.csv").write_text("# t [s], V\nt,v\n0,1\n\n1,2\n")
+    spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: ok.csv}"))
+    table = load_spec(spec).motors[0].input
+    assert table.times == (0.0, 1.0) and table.values == (1.0, 2.0)
+
+
+@pytest.mark.parametrize("expression, value", [("sqrt(-1)", "nan"), ("0/0", "nan"), ("1e308*1e308", "inf"),
+                                               ("1/t", "inf")])
+def test_an_input_that_is_not_finite_at_the_start_is_refused(write_spec, expression, value):
+    """sqrt(-1) passed `emdyn check` and failed the run as a residual failure that named no
+    input (fuzzer)."""
+    spec = write_spec(GOOD.replace("input: 12 V", f'input: "{expression}"'))
+    issue = one_issue(spec)
+    assert issue.field == "motors.m1.input" and f"the input is {value} at t = 0 s; it must be a finite" \
+        in issue.message, issue

@@ -33,7 +33,7 @@ from emdyn.errors import ExpressionError, SpecError
 from emdyn.spec import flexible
 from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
-from emdyn.spec.reader import MISSING, Reader
+from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader
 from emdyn.spec.schema import (
     DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
     ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
@@ -212,7 +212,11 @@ class _SpecBuilder:
                 markers = entry.get("markers") if isinstance(entry, dict) and section == "bodies" else None
                 # (a markers field that is no mapping is reported where it is read)
                 for marker in markers if isinstance(markers, dict) else ():
-                    if marker in seen:
+                    if not _identifier(marker):  # it names outputs and CSV columns: '<marker>.x'
+                        self.r.error((section, name, "markers", marker),
+                                     f"marker name {marker!r} must start with a letter and contain only letters, "
+                                     f"digits and '_'")
+                    elif marker in seen:
                         self.r.error((section, name, "markers", marker),
                                      f"name '{marker}' is already used in {seen[marker][0]}")
                     else:
@@ -655,11 +659,18 @@ class _SpecBuilder:
         return None if text is None else self._expression(p + ("expression",), text)
 
     def _expression(self, p, text):
-        from emdyn.spec.expressions import parse_expression
+        from emdyn.spec.expressions import evaluate, parse_expression
         try:
-            parse_expression(text)
+            expr = parse_expression(text)
         except ExpressionError as exc:
             self.r.error(p, f"invalid input expression: {exc}")
+            return None
+        with np.errstate(all="ignore"):  # the value is the message; numpy's warning is not
+            start = float(np.asarray(evaluate(expr, np.array([0.0]), 1)).ravel()[0])
+        if not math.isfinite(start):
+            # (an input that is NaN everywhere, 'sqrt(-1)', passed check and failed the run
+            # as a residual failure naming no input)
+            self.r.error(p, f"the input is {start} at t = 0 s; it must be a finite number of t")
             return None
         return ExpressionInput(text)
 
@@ -673,18 +684,9 @@ class _SpecBuilder:
                 return None
             csv_path = Path(self.doc.file).parent / str(raw["csv"])
             try:
-                with open(csv_path, newline="", encoding="utf-8") as fh:
-                    rows = [row for row in csv.reader(fh) if row and not row[0].lstrip().startswith("#")]
-            except OSError as exc:
-                r.error(p + ("csv",), f"cannot read '{csv_path}': {exc.strerror}")
-                return None
-            try:
-                if rows and not _is_number(rows[0][0]):
-                    rows = rows[1:]  # header line
-                times = tuple(float(row[0]) for row in rows)
-                values = tuple(float(row[1]) for row in rows)
-            except (ValueError, IndexError):
-                r.error(p + ("csv",), f"'{csv_path}' must have two numeric columns (t [s], value [SI])")
+                times, values = read_table_csv(csv_path)
+            except TableFileError as exc:
+                r.error(p + ("csv",), str(exc))
                 return None
             source = str(raw["csv"])
         else:
@@ -700,6 +702,60 @@ class _SpecBuilder:
             r.error(p + ("times",), "table times must be strictly increasing")
             return None
         return TableInput(times, values, interp, source)
+
+
+#: Largest table file read [bytes]: a 3-hour log at 1 kHz is ~0.5 GB of text; a spec's
+#: input is far shorter, and a size check keeps a wrong path (a device, a data dump)
+#: from being read without end.
+MAX_TABLE_BYTES = 64 * 2**20
+
+
+class TableFileError(ValueError):
+    """A table file that cannot be an input: the message names the file and the line."""
+
+
+def read_table_csv(path: Path) -> tuple[tuple, tuple]:
+    """Times [s] and values [SI] of a two-column CSV table (an optional header line,
+    ``#`` comments and blank lines skipped).
+
+    Raises
+    ------
+    TableFileError
+        Not a readable regular file, larger than MAX_TABLE_BYTES, not UTF-8, no data
+        rows, a row without exactly two numbers, or a value that is not finite or is
+        beyond |MAX_MAGNITUDE|.
+    """
+    try:
+        if not path.is_file():
+            raise TableFileError(f"'{path}' is not a file")
+        size = path.stat().st_size
+        if size > MAX_TABLE_BYTES:
+            raise TableFileError(f"'{path}' is {size / 2**20:.0f} MiB; a table file is at most "
+                                 f"{MAX_TABLE_BYTES // 2**20} MiB")
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [(k, row) for k, row in enumerate(csv.reader(fh), start=1)
+                    if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
+    except OSError as exc:
+        raise TableFileError(f"cannot read '{path}': {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise TableFileError(f"'{path}' is not UTF-8 text (byte {exc.start})") from None
+    if rows and not _is_number(rows[0][1][0]):
+        rows = rows[1:]  # header line
+    if not rows:
+        raise TableFileError(f"'{path}' has no data rows (t [s], value [SI])")
+    times, values = [], []
+    for k, row in rows:
+        cells = [cell.strip() for cell in row]
+        if len(cells) != 2 or not all(_is_number(c) for c in cells):
+            raise TableFileError(f"'{path}' line {k}: expected two numbers (t [s], value [SI]), got "
+                                 f"{','.join(row)[:60]!r}")
+        t, v = float(cells[0]), float(cells[1])
+        if not (math.isfinite(t) and math.isfinite(v)) or max(abs(t), abs(v)) > MAX_MAGNITUDE:
+            raise TableFileError(f"'{path}' line {k}: {cells[0]}, {cells[1]} must be finite numbers within "
+                                 f"{MAX_MAGNITUDE:g}")
+        times.append(t)
+        values.append(v)
+    return tuple(times), tuple(values)
 
 
 def _identifier(name) -> bool:

@@ -49,9 +49,32 @@ class Document:
 
 
 _PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
+#: Most nodes a document may expand to. Aliases are expanded where they are used, so a few
+#: hundred bytes of nested aliases can stand for billions of nodes (a "billion laughs"):
+#: a shipped spec has a few hundred nodes, the largest plausible one a few thousand.
+MAX_NODES = 100_000
 
 
-def _convert(node, loader, path, lines, issues, file):
+class _Expansion:
+    """What a conversion has expanded so far: the node count, and the collection nodes on
+    the path from the root (an alias back to one of them is a cycle)."""
+
+    def __init__(self):
+        self.count = 0
+        self.open: set = set()
+
+
+def _convert(node, loader, path, lines, issues, file, seen=None):
+    seen = _Expansion() if seen is None else seen
+    seen.count += 1
+    if seen.count > MAX_NODES:
+        raise SpecError([SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
+                                   f"the document expands to more than {MAX_NODES} values (aliases nested in "
+                                   f"aliases?); a spec is far smaller")])
+    if id(node) in seen.open:
+        issues.append(SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
+                                "this alias refers to a value that contains it (a cycle)"))
+        return None
     lines[path] = node.start_mark.line + 1
     expected = _PLAIN_TAGS.get(type(node))
     if expected is not None and node.tag != expected:
@@ -59,6 +82,16 @@ def _convert(node, loader, path, lines, issues, file):
         issues.append(SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
                                 f"unsupported YAML tag '{node.tag}'"))
         return None
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        seen.open.add(id(node))
+        try:
+            return _convert_collection(node, loader, path, lines, issues, file, seen)
+        finally:
+            seen.open.discard(id(node))
+    return loader.construct_object(node, deep=True)
+
+
+def _convert_collection(node, loader, path, lines, issues, file, seen):
     if isinstance(node, yaml.MappingNode):
         out = {}
         for key_node, value_node in node.value:
@@ -73,13 +106,11 @@ def _convert(node, loader, path, lines, issues, file):
                                         f"duplicate key '{key}' (first at line {lines[path + (key,)]})"))
                 continue
             lines[path + (key,)] = key_node.start_mark.line + 1
-            out[key] = _convert(value_node, loader, path + (key,), lines, issues, file)
+            out[key] = _convert(value_node, loader, path + (key,), lines, issues, file, seen)
             # a key's own line is the more useful one for a mapping or list value
             lines[path + (key,)] = key_node.start_mark.line + 1
         return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_convert(item, loader, path + (i,), lines, issues, file) for i, item in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+    return [_convert(item, loader, path + (i,), lines, issues, file, seen) for i, item in enumerate(node.value)]
 
 
 def load_document(path: str | Path) -> Document:
