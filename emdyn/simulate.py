@@ -61,8 +61,13 @@ def output_grid(t_end: float, dt: float) -> np.ndarray:
 def as_signal(value) -> sig.Signal:
     """An input override as a signal: a Signal, a number (constant), an expression of
     ``t`` (text), or ``(times, values)`` (linear table)."""
-    if isinstance(value, sig.Signal):
+    if type(value) in (sig.TableSignal, sig.ExpressionSignal):
         return value
+    if isinstance(value, sig.Signal):
+        # the C evaluates a signal's encoding unchecked (a program's constant indices, a
+        # table's point count): only emdyn's own signal types make one that is sound
+        raise TypeError(f"an input signal must be one of emdyn's (a table or an expression: emdyn.electrical."
+                        f"signals.TableSignal, step, sine, constant, or text), got a {type(value).__name__}")
     if isinstance(value, Real):
         return sig.constant(float(value))
     if isinstance(value, str):
@@ -105,14 +110,22 @@ class Simulator:
                        tuple(m.joint for m in model.spec.motors))
 
     def _breakpoints(self, signals, t_end: float) -> PinnedArray:
-        """Sorted input breakpoints in (0, t_end) [s]: the integrator restarts there."""
+        """Sorted input breakpoints in (0, t_end] [s]: the integrator restarts there; one at
+        t_end itself makes the outputs there take the inputs' left limit, as the state
+        reached was integrated with it (main.c lists every breakpoint, so does the same)."""
         last_signals, last_end, last = self._tstops_last
         if last_end == t_end and (last_signals is signals or (
                 last_signals is not None and len(last_signals) == len(signals) and all(
                     a is b for a, b in zip(last_signals, signals)))):
             return last
-        tstops = pinned(sorted({float(b) for s in signals for b in s.breakpoints(window=(0.0, t_end))
-                                if 0.0 < b < t_end}))  # shared by the runs with these signals
+        times = set()
+        for name, s in zip(self._input_names, signals):
+            try:
+                times.update(float(b) for b in s.breakpoints(window=(0.0, t_end)) if 0.0 < b <= t_end)
+            except ValueError as exc:  # a floor/ceil of t jumping too often to restart at each jump
+                raise ValueError(f"input {name}: {exc}; a restart at each jump would be too many: use a hold table "
+                                 f"or a shorter run") from None
+        tstops = pinned(sorted(times))  # shared by the runs with these signals
         self._tstops_last = (tuple(signals), t_end, tstops)
         return tstops
 

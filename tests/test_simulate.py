@@ -592,3 +592,59 @@ def test_an_output_undefined_at_an_output_time_warns_at_the_caller(compiled):
         warnings.simplefilter("error")
         res.y  # once per Result
         sim.simulate(2.0, 0.5).y  # and none when every output is finite
+
+
+def test_outputs_at_t_end_on_an_input_step_take_the_left_limit(compiled):
+    """The state at t_end was integrated with the input before its step there, so the
+    outputs at t_end (m1.vin, m1.v) take that side, as at an interior step (fuzzer: they
+    took the value after the step at t_end, and before it at the same time mid-run)."""
+    from emdyn.electrical import signals as sig
+
+    sim = compiled("pendulum")
+    step = sig.step([0.5, 1.0], [3.0, 5.0], 0.0)
+    short = sim.simulate(1.0, t_eval=[0.0, 0.5, 1.0], inputs={"m1": step})
+    longer = sim.simulate(2.0, t_eval=[0.0, 0.5, 1.0, 2.0], inputs={"m1": step})
+    assert list(short["m1.vin"]) == [0.0, 0.0, 3.0]
+    assert list(longer["m1.vin"]) == [0.0, 0.0, 3.0, 5.0]
+    assert short["m1.v"][-1] == pytest.approx(longer["m1.v"][2], rel=1e-6)
+
+
+def test_a_non_finite_input_is_named_when_the_run_fails(compiled):
+    sim = compiled("pendulum")
+    with pytest.raises(emdyn.SimulationError, match=r"at t = 0\.5 s.*; the input m1\.vin was nan at t = 0\.5 s") \
+            as err:
+        sim.simulate(1.0, inputs={"m1": "sqrt(0.5 - t)"})
+    assert 0.49 < err.value.result.t[-1] < 0.5  # the output times before it
+
+
+def test_a_fast_floor_input_compiles_and_a_too_fast_one_is_named(write_spec, compiled):
+    """floor(28 t) jumps 100 801 times in the descriptor's hour of listed breakpoints: the
+    spec passed `emdyn check` and failed to compile with a ValueError (fuzzer). The
+    listing now stops at the horizon that fits; a run needing more restarts than the
+    expression can list names its input."""
+    from emdyn.codegen.emit import MAX_LISTED_BREAKPOINTS, breakpoint_listing
+
+    spec = (SPECS / "pendulum.yaml").read_text()
+    assert "input:" in spec
+    text = "\n".join(line if not line.strip().startswith("input:") else line.split("input:")[0]
+                     + 'input: "floor(28*t)"' for line in spec.splitlines())
+    model = emdyn.load(write_spec(text, "pendulum_floor.yaml"))
+    horizon, listed = breakpoint_listing(model)
+    assert 100 < horizon < 3600 and 0 < len(listed) <= MAX_LISTED_BREAKPOINTS
+    res = model.compile().simulate(0.2, rtol=1e-6)
+    assert res.solver.stats["restarts"] == 5  # the jumps at k/28 s in (0, 0.2]
+    with pytest.raises(ValueError, match=r"input m1\.vin: floor/ceil jumps 1000001 times"):
+        compiled("pendulum").simulate(1.0, inputs={"m1": "floor(1e6*t)"})
+
+
+def test_a_foreign_signal_type_is_refused(compiled):
+    """The C evaluates an encoding unchecked: a Signal subclass whose program named the
+    constant 100000000 of one segfaulted the process (fuzzer)."""
+    from emdyn.electrical import signals as sig
+
+    class Handmade(sig.Signal):
+        def encode(self):
+            return sig._encoded(kind=1, n_ops=2, ops=[0, 100000000], consts=[1.0], max_stack=2)
+
+    with pytest.raises(TypeError, match="an input signal must be one of emdyn's .* got a Handmade"):
+        compiled("pendulum").simulate(0.1, inputs={"m1": Handmade()})

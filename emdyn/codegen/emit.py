@@ -38,6 +38,8 @@ MONITOR_THRESHOLD = 1e-6
 #: The descriptor lists the spec inputs' breakpoints up to this time [s] (an expression
 #: such as floor(t) jumps infinitely often); the standalone main warns beyond it.
 BREAKPOINT_HORIZON = 3600.0
+#: Most breakpoints listed in a descriptor (one double each in the generated C).
+MAX_LISTED_BREAKPOINTS = 10_000
 
 
 @dataclass(frozen=True)
@@ -136,12 +138,28 @@ def _names(cname: str, names) -> str:
     return c_array("char *const", cname, list(names), c_string)
 
 
+def breakpoint_listing(model) -> tuple[float, tuple]:
+    """The horizon [s] and the input breakpoints in (0, horizon] that the descriptor lists
+    for the standalone simulators (main.c warns past the horizon; Python lists its own
+    for each run): BREAKPOINT_HORIZON, halved until at most MAX_LISTED_BREAKPOINTS fit (a
+    floor(100 t) input jumps 360 000 times in an hour: it would not compile, or not soon)."""
+    horizon = BREAKPOINT_HORIZON
+    while True:
+        try:
+            breakpoints = model.breakpoints(horizon + 1e-9)
+        except ValueError:  # more jumps than expressions.discontinuities lists at all
+            breakpoints = None
+        if breakpoints is not None and len(breakpoints) <= MAX_LISTED_BREAKPOINTS:
+            return horizon, tuple(breakpoints)
+        horizon /= 2
+
+
 def _descriptor(model, name: str, prefix: str) -> str:
     # the runtime solves for the consistent derivative; xd0 is only its initial guess
     x0 = model.default_x0()
     xd0 = [0.0] * len(x0)
     states = model.states
-    breakpoints = model.breakpoints(BREAKPOINT_HORIZON + 1e-9)
+    horizon, breakpoints = breakpoint_listing(model)
     # block structure of the kinematic rows (loops add Phi_q^T mu there: dense solve)
     tree = model.tree
     qblocks = [] if model.has_loops else [v for lk in tree.links if lk.nq
@@ -192,7 +210,7 @@ def _descriptor(model, name: str, prefix: str) -> str:
         f"    {fn('outputs')},",
         "    state_names, output_names, param_names, input_names,",
         "    p_default, x0, xd0, algebraic, error_mask, inputs,",
-        f"    {len(breakpoints)}, breakpoints, {c_double(BREAKPOINT_HORIZON)},",
+        f"    {len(breakpoints)}, breakpoints, {c_double(horizon)},",
         f"    {fn('init_residual' if model.has_loops else ('residual_rest' if kernel else 'residual'))},",
         f"    {fn('init_newton' if model.has_loops else ('newton_rest' if kernel else 'newton'))},",
         f"    {fn('monitor') if model.has_loops else '{0, 0, 0}'},",

@@ -286,7 +286,10 @@ def expression_to_casadi(expr: ex.Expr, t):
     """Translate an AST to a CasADi expression of ``t`` (SX or MX).
 
     Sub-expressions without ``t`` are folded with numpy first, so constants
-    are bit-identical to :func:`emdyn.spec.expressions.evaluate`.
+    are bit-identical to :func:`emdyn.spec.expressions.evaluate`. CasADi then
+    simplifies the rest symbolically, which can differ where a value is not
+    finite: t/t is 1 at t = 0 (NaN in numpy and C), 0*log(t) is 0, sqrt(t)^2 is t
+    at t < 0 (the optimiser's fixed inputs and reference signals are built so).
     """
     import casadi
 

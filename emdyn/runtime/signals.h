@@ -12,7 +12,8 @@
  *    EMDYN_SIDE_SHIFT_FLOOR); every other opcode works at t. Identical to
  *    emdyn/spec/expressions.py, which is the reference.
  *
- * Bit-for-bit agreement with numpy assumes no floating-point contraction
+ * Agreement with numpy (to the last bit for tables; see signals.c for the
+ * elementary functions of programs) assumes no floating-point contraction
  * (compile with -std=c99 or -ffp-contract=off; GCC ignores the STDC pragma).
  */
 #ifndef EMDYN_SIGNALS_H

@@ -66,6 +66,9 @@ typedef struct {
     double next_report; /* next progress time */
     double t_stop;      /* the loop monitor's singular time, when it lies before the step that found it */
     double wall_start;  /* [s] now_seconds() when the run began (progress_after) */
+    int bad_input;      /* the last input found non-finite (-1: none), at bad_input_t: a */
+    double bad_input_t; /* failed run names it, as the residual failure alone would not */
+    double bad_input_value;
 } sim_ctx;
 
 static double now_seconds(void)
@@ -85,8 +88,14 @@ static void eval_inputs(sim_ctx *c, double t, int side)
     if (t == c->u_t && side == c->u_side) return;
     c->u_t = t;
     c->u_side = side;
-    for (k = 0; k < c->m->nu; ++k)
+    for (k = 0; k < c->m->nu; ++k) {
         c->u[k] = c->u_fixed[k] ? c->u_seg[k] : emdyn_signal_eval(c->inputs[k], t, side, c->stack);
+        if (!isfinite(c->u[k])) {
+            c->bad_input = k;
+            c->bad_input_t = t;
+            c->bad_input_value = c->u[k];
+        }
+    }
 }
 
 /* 1 if signal s is a hold table with no step strictly inside (a, b): then it is constant
@@ -512,6 +521,7 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->m = m;
     c->u_t = NAN; /* no inputs evaluated yet */
     c->t_stop = HUGE_VAL;
+    c->bad_input = -1;
     c->p = p ? p : m->p_default;
     c->inputs = inputs ? inputs : m->inputs;
     work_size(&m->residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -854,6 +864,13 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
          * not unique, so neither are the output rows the last step wrote past it */
         while (*n_done > 0 && t_out[*n_done - 1] > c.t_stop) --*n_done;
         if (stats) stats->t_reached = c.t_stop;
+    }
+    if (status != BDF_SUCCESS && c.bad_input >= 0 && msg && msg_len > 0) {
+        size_t used = strlen(msg);
+        if ((size_t)msg_len > used + 1)
+            snprintf(msg + used, (size_t)msg_len - used, "; the input %s was %s at t = %.10g s",
+                     m->input_names[c.bad_input], isnan(c.bad_input_value) ? "nan"
+                     : c.bad_input_value > 0 ? "inf" : "-inf", c.bad_input_t);
     }
     clear_fixed_inputs(&c);
     if (sigint_installed) {
