@@ -68,7 +68,7 @@ def as_signal(value) -> sig.Signal:
         # table's point count): only emdyn's own signal types make one that is sound
         raise TypeError(f"an input signal must be one of emdyn's (a table or an expression: emdyn.electrical."
                         f"signals.TableSignal, step, sine, constant, or text), got a {type(value).__name__}")
-    if isinstance(value, Real):
+    if isinstance(value, Real) and not isinstance(value, bool):  # (True is no voltage)
         return sig.constant(float(value))
     if isinstance(value, str):
         return sig.ExpressionSignal(value)

@@ -648,3 +648,5 @@ def test_a_foreign_signal_type_is_refused(compiled):
 
     with pytest.raises(TypeError, match="an input signal must be one of emdyn's .* got a Handmade"):
         compiled("pendulum").simulate(0.1, inputs={"m1": Handmade()})
+    with pytest.raises(TypeError, match="an input is a Signal, a number, .* got bool"):
+        compiled("pendulum").simulate(0.1, inputs={"m1": True})  # was a 1 V constant
