@@ -92,3 +92,24 @@ def test_runtime_defaults_agree_with_the_python_api():
     defines = dict(re.findall(r"#define (EMDYN_\w+) (\S+)", header))
     assert float(defines["EMDYN_DEFAULT_CONSTRAINT_TOL"]) == simulate.DEFAULT_CONSTRAINT_TOL
     assert float(defines["EMDYN_GRID_SLACK"]) == simulate.GRID_SLACK
+
+
+def test_standalone_c_refuses_arguments_it_cannot_run(tmp_path):
+    """t_end / dt beyond an int was undefined behaviour (UBSan: 1e300 into int at main.c),
+    dt = inf made t_out[0] NaN, a default dt that underflowed was reported as 0 given."""
+    runtime = ROOT / "emdyn" / "runtime"
+    exe = tmp_path / "motor_inertia"
+    subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
+                    *sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")),
+                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")), "-lm",
+                    "-o", str(exe)], check=True, capture_output=True)
+    for args, message in [(["1", "1e-300"], "t_end / dt = 1e+300 output intervals; at most 10000000"),
+                          (["2147483647", "1"], "at most 10000000 (give a larger dt)"),
+                          (["inf"], "t_end must be a finite number > 0, got inf"),
+                          (["1", "inf"], "dt must be a finite number > 0, got inf"),
+                          (["5e-324"], "dt = t_end / 1000 = 0 is no step; give dt"),
+                          (["1", "x"], "argument 2 ('x') is not a number")]:
+        run = subprocess.run([str(exe), *args], capture_output=True, text=True)
+        assert run.returncode == 2 and message in run.stderr, (args, run.returncode, run.stderr)
+        assert run.stdout == ""
+    assert subprocess.run([str(exe), "0.01", "0.005"], capture_output=True).returncode == 0

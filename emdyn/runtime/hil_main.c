@@ -6,7 +6,7 @@
  * Build (from a source checkout; EMDYN_MODEL names the generated descriptor):
  *
  *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
- *      generated/robot3/*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
+ *      generated/robot3/robot3_*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
  *      emdyn/runtime/simulate.c emdyn/runtime/rbd.c emdyn/runtime/hil_main.c -lm -o robot3_hil
  *
  *   ./robot3_hil [rtol=1e-6] [atol=1e-8]

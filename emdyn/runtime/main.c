@@ -4,7 +4,7 @@
  * Build (from a source checkout; EMDYN_MODEL names the generated descriptor):
  *
  *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
- *      generated/robot3/*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
+ *      generated/robot3/robot3_*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
  *      emdyn/runtime/simulate.c emdyn/runtime/rbd.c emdyn/runtime/main.c -lm -o robot3
  *
  *   ./robot3 [t_end=3] [dt=t_end/1000] [rtol=1e-6] [atol=1e-8] > robot3.csv
@@ -12,7 +12,8 @@
  * Uses the spec's nominal parameters, inputs and initial state, and writes the same
  * CSV as emdyn's Result.to_csv(): header "t,<outputs>", one row per output time,
  * %.17g. Exit status 0 on success; on failure the rows computed so far are written,
- * the integrator's message goes to stderr and the status is 1.
+ * the integrator's message goes to stderr and the status is 1. Arguments that are no
+ * finite positive numbers, or more than MAX_ROWS output rows, are refused (status 2).
  */
 #include <math.h>
 #include <stdio.h>
@@ -31,6 +32,7 @@ extern const emdyn_model EMDYN_MODEL;
 #define DEFAULT_RTOL 1e-6
 #define DEFAULT_ATOL 1e-8
 #define MSG_LEN 1024
+#define MAX_ROWS 10000001 /* output rows: with 45 outputs, 3.6 GB of doubles */
 
 static double arg_or(int argc, char **argv, int k, double fallback)
 {
@@ -54,21 +56,31 @@ int main(int argc, char **argv)
     double rtol = arg_or(argc, argv, 3, DEFAULT_RTOL);
     double atol_value = arg_or(argc, argv, 4, DEFAULT_ATOL);
     int n_out, k, i, n_done = 0, status;
-    double *t_out, *x_out, *y_out, *x, *xd, *atol;
+    double rows, *t_out, *x_out, *y_out, *x, *xd, *atol;
     bdf_options opt;
     bdf_stats stats;
     char msg[MSG_LEN];
 
-    if (!(t_end > 0.0) || !(dt > 0.0)) {
-        fprintf(stderr, "t_end and dt must be > 0 (got %g, %g)\n", t_end, dt);
+    if (!(t_end > 0.0) || !isfinite(t_end)) {
+        fprintf(stderr, "t_end must be a finite number > 0, got %g\n", t_end);
+        return 2;
+    }
+    if (!(dt > 0.0) || !isfinite(dt)) {
+        fprintf(stderr, argc > 2 ? "dt must be a finite number > 0, got %g\n"
+                                 : "dt = t_end / 1000 = %g is no step; give dt\n", dt);
+        return 2;
+    }
+    /* in double first: t_end / dt can exceed any int */
+    rows = ceil(t_end / dt - EMDYN_GRID_SLACK);
+    if (!(rows < MAX_ROWS)) {
+        fprintf(stderr, "t_end / dt = %g output intervals; at most %d (give a larger dt)\n", rows, MAX_ROWS - 1);
         return 2;
     }
     if (t_end > m->breakpoint_horizon)
         fprintf(stderr, "warning: input breakpoints are listed up to %g s only; restarts past it are missed\n",
                 m->breakpoint_horizon);
     /* the grid of emdyn.simulate.output_grid, from the same expressions */
-    n_out = (int)ceil(t_end / dt - EMDYN_GRID_SLACK);
-    n_out = (n_out > 1 ? n_out : 1) + 1;
+    n_out = (rows > 1.0 ? (int)rows : 1) + 1;
     t_out = (double *)malloc(sizeof(double) * (size_t)n_out);
     x_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->nx);
     y_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->ny);
@@ -76,8 +88,9 @@ int main(int argc, char **argv)
     xd = (double *)malloc(sizeof(double) * (size_t)m->nx);
     atol = (double *)malloc(sizeof(double) * (size_t)m->nx);
     if (!t_out || !x_out || !y_out || !x || !xd || !atol) {
-        fprintf(stderr, "out of memory\n");
-        return 1;
+        fprintf(stderr, "out of memory for %d output rows\n", n_out);
+        status = BDF_NO_MEMORY;
+        goto done;
     }
     for (k = 0; k < n_out; ++k) t_out[k] = k * dt;
     t_out[n_out - 1] = t_end;
@@ -103,6 +116,7 @@ int main(int argc, char **argv)
         printf("\n");
     }
     if (status != BDF_SUCCESS) fprintf(stderr, "%s: %s: %s\n", m->name, bdf_status_name(status), msg);
+done:
     free(t_out);
     free(x_out);
     free(y_out);

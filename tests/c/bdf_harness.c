@@ -208,7 +208,8 @@ static void segment(void *user, double t_begin, double t_end)
 }
 
 /*
- * par[7] != 0: error_mask = all ones (algebraic components in the error test).
+ * par[7] != 0: error_mask = all ones (algebraic components in the error test); not for
+ * P_LINSYS, whose par holds the matrix (its par[7] is an entry, and its n exceeds the mask).
  * seg_log: 4*MAX_SEG doubles (t_begin, t_end, min t, max t of the residual
  * calls of that segment), n_seg: number of segment calls,
  * counts[0..1]: residual and newton calls seen by the callbacks.
@@ -239,7 +240,7 @@ int harness_solve(int problem, const double *par, const bdf_options *opt,
     prob.segment = segment;
     prob.user = &u;
     prob.algebraic = harness_algebraic(problem);
-    prob.error_mask = u.par[7] != 0.0 ? ALL_ONES : NULL;
+    prob.error_mask = problem != P_LINSYS && u.par[7] != 0.0 ? ALL_ONES : NULL;
     status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out,
                        n_done, stats, msg, msg_len);
     if (seg_log)
