@@ -189,9 +189,16 @@ def _cmd_modes(args) -> int:
     else:  # static equilibrium with zero driver inputs, Newton from the spec's start
         u_op = np.zeros(len(model.inputs))
         x_op = equilibrium(model, model.initial_state(params=params)[0], u_op, params=params)
-        where = "the static equilibrium with zero inputs"
+        where = "a static equilibrium with zero inputs (Newton from the spec's start)"
     lm = linearize(model, x_op, u_op, params=params)
     modal = modes(lm)
+    if args.at != "x0":
+        unstable = [m for m in modal.modes if m.kind != "rigid-body" and m.eigenvalue.real > 0.0]
+        if unstable:  # Newton finds rest points, stable or not (an inverted arm, a four-bar's toggle)
+            worst = max(unstable, key=lambda m: m.eigenvalue.real)
+            note = (f"note: this equilibrium is unstable: {len(unstable)} mode(s) grow, the fastest at "
+                    f"Re(lambda) = {worst.eigenvalue.real:.4g} 1/s (Newton starts from the spec's q0: another q0 "
+                    f"may reach another equilibrium)")
     print(f"{model.name} ({model.spec.mode}): {lm.n_states} states at {where}; "
           f"{modal.n_zero_eigenvalues} zero eigenvalue(s), {len(modal.of_kind('rigid-body'))} rigid-body mode(s)")
     if note:

@@ -52,6 +52,8 @@ Outputs: ``C``, ``D`` from ``y`` with ``dx' = A dx + B du`` (and the algebraic
 
 from __future__ import annotations
 
+import sys
+import types
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -61,7 +63,9 @@ from emdyn.errors import EmdynError
 
 #: Newton iterations allowed for the consistent x' (and algebraic x) at the point.
 CONSISTENT_MAX_ITERS = 20
-#: Residual norm [residual units] accepted as consistent / as on the loop constraints.
+#: Residual norm accepted as consistent, relative to 1 + the residual's norm at x' = 0 (the
+#: size of its static terms: a bent flexible panel's are ~1e5 N m, and the residual then
+#: stalls at ~1e-8 in round-off), and as on the loop constraints [m, rad].
 CONSISTENT_TOL = 1e-10
 LOOP_TOL = 1e-8
 #: Gauss-Newton iterations and tolerance of :func:`equilibrium`.
@@ -224,9 +228,11 @@ def consistent_point(model, x, u, p, t=0.0, fn=None):
     alg = np.array([s.algebraic for s in model.states], dtype=bool)
     x = np.array(x, dtype=float)
     xd = np.zeros_like(x)
+    scale = None
     for _ in range(CONSISTENT_MAX_ITERS):
         F, J = _evaluate(fn, t, x, xd, p, u)
-        if np.linalg.norm(F) <= CONSISTENT_TOL * (1.0 + np.linalg.norm(x)):
+        scale = 1.0 + np.linalg.norm(F) if scale is None else scale  # at x' = 0
+        if np.linalg.norm(F) <= CONSISTENT_TOL * scale:
             return x, xd
         M = np.where(alg[None, :], J.F_x, J.F_xd)
         step = _solve(M, -F, "the consistent x' at the operating point")
@@ -325,7 +331,8 @@ def linearize(model, x_op=None, u_op=None, *, t=0.0, params=None) -> LinearModel
     ----------
     model : emdyn.model.Model
     x_op : array, optional
-        Full model state (``model.state_names``); default ``model.default_x0()``. Its
+        Full model state (``model.state_names``); default ``model.default_x0()`` (with
+        loops and ``params``: the start assembled again with them). Its
         quaternions are normalised and its algebraic entries (multipliers, ``La = 0``
         currents) re-solved; with loops its q, v must satisfy the constraints
         (``model.assemble``).
@@ -349,7 +356,12 @@ def linearize(model, x_op=None, u_op=None, *, t=0.0, params=None) -> LinearModel
     model.require_states("linearize")
     n = len(model.states)
     p = model.parameter_vector(params)
-    x = model.default_x0() if x_op is None else np.asarray(x_op, dtype=float).ravel()
+    if x_op is not None:
+        x = np.asarray(x_op, dtype=float).ravel()
+    elif params and model.has_loops:  # new lengths or offsets: the start assembled again, as simulate() does
+        x = model.initial_state(params=params)[0]
+    else:
+        x = model.default_x0()
     if x.shape != (n,):
         raise EmdynError(f"x_op has {x.size} entries; {model.name} has {n} states {model.state_names}")
     u = model.input_values(t) if u_op is None else np.atleast_1d(np.asarray(u_op, dtype=float)).ravel()
@@ -413,7 +425,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     consistent), from ``x_guess`` (default the spec's start, velocities and currents as
     given) with inputs ``u`` (default zero: the unforced equilibrium). Where the
     equilibrium is not isolated (a free-floating body, a joint without stiffness)
-    the step is the least-norm one, so the result is the nearest equilibrium found.
+    the step is the least-norm one. The result is an equilibrium Newton reaches from
+    the guess: not necessarily the nearest (from robot3's horizontal start it moves
+    joint 3 by thousands of turns, an equivalent pose), and possibly an unstable one
+    (see the eigenvalues of :func:`linearize` there; `emdyn modes` says so).
 
     Returns
     -------
@@ -442,3 +457,14 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
         x = x_new
     raise EmdynError(f"no static equilibrium found from the guess: residual {np.linalg.norm(F):.3g} after "
                      f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs?)")
+
+
+class _CallableModule(types.ModuleType):
+    """This module, callable as :func:`linearize`: importing it sets ``emdyn.linearize``
+    to the module (the import system does), which must stay the function users call."""
+
+    def __call__(self, model, *args, **kwargs):
+        return linearize(model, *args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

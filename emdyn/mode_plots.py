@@ -69,7 +69,10 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         ax.set_xticks(list(ticks))
         ax.set_xticklabels([modal.position_names[k] for k in ticks], rotation=60, fontsize=7, ha="right")
         ax.axhline(0, color="k", lw=0.5)
-        label = f"{mode.frequency:.4g} Hz, zeta {mode.damping_ratio:.3g}" if mode.kind != "rigid-body" else "0 Hz"
+        zeta = mode.damping_ratio + 0.0  # (+ 0.0: a -0.0 prints as 0)
+        zeta = 0.0 if abs(zeta) < 0.5e-3 else zeta  # the 3 digits shown: no "-0"
+        kind = "" if mode.oscillatory else "r"  # a real eigenvalue: f is its corner frequency, as in the table
+        label = f"{mode.frequency:.4g} Hz{kind}, zeta {zeta:.3g}" if mode.kind != "rigid-body" else "0 Hz"
         ax.set_title(f"mode {modal.modes.index(mode) + 1}: {label}\n{mode.kind}", fontsize=9)
         if not has_markers:
             continue
@@ -95,7 +98,9 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         ax.set_ylabel("xyz"[axes_2d[1]] + " [m]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.legend(fontsize=6)
-    fig.suptitle(f"{model.name}: mode shapes (markers drawn at +-{DISPLAY_FRACTION:.0%} of their extent)",
+    # one column is 3.6 in wide: the title then takes two lines
+    sep = "\n" if len(shown) < 2 else " "
+    fig.suptitle(f"{model.name}: mode shapes{sep}(markers drawn at +-{DISPLAY_FRACTION:.0%} of their extent)",
                  fontsize=10)
     fig.tight_layout()
     if path is not None:

@@ -303,3 +303,70 @@ def test_cli_modes_prints_and_plots(tmp_path, capsys):
     assert png.stat().st_size > 10_000
     assert main(["modes", str(SPECS / "pendulum.yaml"), "--at", "equilibrium", "--mode", "ideal"]) == 0
     assert f"{np.sqrt(3 * 9.81 / 1.0) / (2 * np.pi):.5g}" in capsys.readouterr().out
+
+
+def test_emdyn_linearize_stays_callable_after_its_module_is_imported():
+    """Importing emdyn.linearize (as Model.linearize and `emdyn modes` do) set the package
+    attribute to the module: emdyn.linearize(model) then raised 'module is not callable'."""
+    import emdyn.linearize  # noqa: F401  (what Model.linearize does)
+
+    model = emdyn.load(SPECS / "pendulum.yaml")
+    assert emdyn.linearize(model).A.shape == model.linearize().A.shape
+
+
+@pytest.mark.parametrize("spec", ["fourbar", "slider_crank", "robot3_parallelogram"])
+def test_loop_outputs_have_finite_rows_at_rest(spec):
+    """The constraint-violation outputs were norm_2, whose derivative at exactly 0 is 0/0:
+    a NaN row in C for every loop model linearized at rest."""
+    lm = emdyn.load(SPECS / f"{spec}.yaml").linearize()
+    assert np.all(np.isfinite(lm.C)) and np.all(np.isfinite(lm.D))
+
+
+def test_a_bent_flexible_panel_linearizes():
+    """The antenna with N(0, 0.01 rad) on every panel hinge: the residual's terms are
+    ~1e5 N m and Newton stalls at ~1e-8 in round-off, which an absolute 1e-10 refused;
+    A still matches central differences of the residual."""
+    model = emdyn.load(SPECS / "antenna.yaml")
+    x = model.default_x0()
+    rng = np.random.default_rng(0)
+    bent = [i for i, s in enumerate(model.states) if s.kind == "q" and "_e" in s.name]
+    assert len(bent) > 10
+    x[bent] = rng.normal(0.0, 0.01, size=len(bent))
+    lm = model.linearize(x, [0.0, 0.0])
+    assert np.all(np.isfinite(lm.A)) and lm.A.shape[0] == lm.A.shape[1]
+
+
+def test_modes_says_when_the_equilibrium_is_unstable(capsys):
+    from emdyn import cli
+
+    assert cli.main(["modes", str(SPECS / "fourbar.yaml"), "--at", "equilibrium"]) == 0
+    out = capsys.readouterr().out
+    assert "a static equilibrium with zero inputs (Newton from the spec's start)" in out
+    assert "note: this equilibrium is unstable: 1 mode(s) grow, the fastest at Re(lambda) = 0.003694 1/s" in out
+    assert cli.main(["modes", str(SPECS / "pendulum.yaml"), "--at", "equilibrium"]) == 0
+    assert "unstable" not in capsys.readouterr().out
+
+
+def test_linearize_with_loop_parameters_assembles_the_start_again():
+    """A moved cut joint with the default x_op: 'x_op violates the loop constraints by 0.02'."""
+    model = emdyn.load(SPECS / "fourbar.yaml")
+    lm = model.linearize(params={"joints.j4.parent_frame.position.x": 0.42})
+    assert np.all(np.isfinite(lm.A))
+
+
+def test_mode_plot_titles(tmp_path):
+    """'zeta -0' in a title (the table printed 0), no 'r' for a real mode's corner
+    frequency, and a one-column suptitle cut off at 3.6 in."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from emdyn.mode_plots import plot_mode_shapes
+
+    model = emdyn.load(SPECS / "pendulum.yaml", mode="ideal")
+    fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert any(t.startswith("mode 1: 0.8568 Hz, zeta 0\n") for t in titles), titles
+    assert "\n(markers drawn" in fig._suptitle.get_text()
+    model = emdyn.load(SPECS / "pendulum.yaml")
+    fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
+    assert any("Hzr, zeta 1" in ax.get_title() for ax in fig.axes), [ax.get_title() for ax in fig.axes]

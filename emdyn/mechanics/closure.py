@@ -160,9 +160,19 @@ def _loop_outputs(loops: LoopClosure, lam, q, v, G):
     phi_dot_all = ca.jacobian(loops.phi_all, q) @ (G @ v)
     for cut in loops.cut_names:
         idx = [k for k, o in enumerate(loops.owners) if o == cut]
-        out[f"{cut}.violation.position"] = (ca.norm_2(loops.phi_all[idx]), "m|rad")
-        out[f"{cut}.violation.velocity"] = (ca.norm_2(phi_dot_all[idx]), "m/s|rad/s")
+        out[f"{cut}.violation.position"] = (_smooth_norm(loops.phi_all[idx]), "m|rad")
+        out[f"{cut}.violation.velocity"] = (_smooth_norm(phi_dot_all[idx]), "m/s|rad/s")
     return out
+
+
+#: |v| is taken as sqrt(v.v + NORM_FLOOR^2) - NORM_FLOOR: the same number wherever v is
+#: not ~1e-150, and a zero derivative at v = 0, where the norm's own is 0/0 (the C matrix
+#: of a linearization at rest had NaN rows for these outputs).
+NORM_FLOOR = 1e-150
+
+
+def _smooth_norm(v):
+    return ca.sqrt(ca.sumsqr(v) + NORM_FLOOR**2) - NORM_FLOOR
 
 
 def _gram_monitor(loops: LoopClosure):
