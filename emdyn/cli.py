@@ -199,7 +199,8 @@ def _cmd_modes(args) -> int:
             note = (f"note: this equilibrium is unstable: {len(unstable)} mode(s) grow, the fastest at "
                     f"Re(lambda) = {worst.eigenvalue.real:.4g} 1/s (Newton starts from the spec's q0: another q0 "
                     f"may reach another equilibrium)")
-    print(f"{model.name} ({model.spec.mode}): {lm.n_states} states at {where}; "
+    mode = model.spec.mode if model.spec.motors else "no motors"
+    print(f"{model.name} ({mode}): {lm.n_states} states at {where}; "
           f"{modal.n_zero_eigenvalues} zero eigenvalue(s), {len(modal.of_kind('rigid-body'))} rigid-body mode(s)")
     if note:
         print(note)

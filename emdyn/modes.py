@@ -19,8 +19,9 @@ Kind:
   apart. The generalized null space ``ker A^k`` (grown by projections, each step an SVD
   with the same tolerance) gives the algebraic multiplicity ``n0`` of the zero
   eigenvalue instead, and the ``n0`` eigenvalues nearest 0 are the rigid modes' ones.
-- ``electromechanical``: the motor currents' share of the mode's participation is at
-  least ``ELECTROMECHANICAL_SHARE``;
+- ``electrical``: the motor currents' share of the mode's participation is at least
+  ``ELECTRICAL_SHARE`` (a current-feedback driver's loop, a locked rotor's La/Ra pole);
+- ``electromechanical``: the currents' share is at least ``ELECTROMECHANICAL_SHARE``;
 - ``mechanical`` otherwise (structural: joints, springs, flexible elements).
 
 Participation: ``p_k = |w_k* v_k| / sum_j |w_j* v_j|`` with ``v``, ``w`` the right and
@@ -44,13 +45,15 @@ import scipy.linalg as sla
 #: Singular values of A below this fraction of ||A||_2 span its null space (the rigid
 #: modes); singular values are perturbed by eps ||A|| only, so this can be tight.
 NULL_TOL = 1e-9
-#: Share of motor-current participation from which a mode is electromechanical.
+#: Shares of motor-current participation from which a mode is electromechanical, and
+#: electrical (the mechanical states then take less than 1 % of it).
 ELECTROMECHANICAL_SHARE = 0.1
+ELECTRICAL_SHARE = 0.99
 #: States listed as a mode's dominant ones: participation at least this fraction of the largest.
 DOMINANT_FRACTION = 0.3
 #: At most this many dominant states are listed.
 MAX_DOMINANT = 4
-KINDS = ("rigid-body", "mechanical", "electromechanical")
+KINDS = ("rigid-body", "mechanical", "electromechanical", "electrical")
 
 #: Decimals of the damping ratio in :meth:`Modes.table`.
 ZETA_DIGITS = 4
@@ -68,7 +71,7 @@ class Mode:
         ``|lambda| / 2 pi`` [Hz] (0 for rigid-body modes).
     damping_ratio : float
         ``-Re(lambda)/|lambda|`` (nan for rigid-body modes).
-    kind : {"rigid-body", "mechanical", "electromechanical"}
+    kind : {"rigid-body", "mechanical", "electromechanical", "electrical"}
     electrical_share : float
         Participation of the current states (0..1).
     participation : ndarray
@@ -193,7 +196,8 @@ def _mode(lk, v, part, names, pos, cur, *, rigid):
     if rigid:
         kind, freq, zeta = "rigid-body", 0.0, float("nan")
     else:
-        kind = "electromechanical" if share >= ELECTROMECHANICAL_SHARE else "mechanical"
+        kind = ("electrical" if share >= ELECTRICAL_SHARE else
+                "electromechanical" if share >= ELECTROMECHANICAL_SHARE else "mechanical")
         freq, zeta = abs(lk) / (2 * np.pi), -lk.real / abs(lk)
     dominant = tuple(names[j] for j in np.argsort(-part)[:MAX_DOMINANT]
                      if part[j] >= DOMINANT_FRACTION * part.max())

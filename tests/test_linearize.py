@@ -370,3 +370,13 @@ def test_mode_plot_titles(tmp_path):
     model = emdyn.load(SPECS / "pendulum.yaml")
     fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
     assert any("Hzr, zeta 1" in ax.get_title() for ax in fig.axes), [ax.get_title() for ax in fig.axes]
+
+
+def test_a_current_loop_mode_is_electrical():
+    """robot3's current-feedback loops (~10.7 kHz, the driver's 15 us) are currents alone:
+    they were labelled electromechanical."""
+    modal = modes(emdyn.load(SPECS / "robot3.yaml").linearize())
+    fast = [m for m in modal.modes if m.frequency > 5e3]
+    assert len(fast) == 3 and all(m.kind == "electrical" and m.electrical_share > 0.99 for m in fast), \
+        [(m.frequency, m.kind, m.electrical_share) for m in fast]
+    assert any(m.kind in ("mechanical", "electromechanical") for m in modal.modes)
