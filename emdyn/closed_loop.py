@@ -30,9 +30,9 @@ from emdyn.runtime.binding import STATUS_NAMES, EncodedSignals, per_state
 #: Counters of the C runs that add up over the samples (the others describe the last run).
 SUMMED_STATS = ("steps", "residual_evals", "newton_evals", "factorizations", "newton_iters",
                 "error_test_failures", "newton_failures", "restarts")
-#: Sample times k*period closer than this fraction of a period to t_end end the run there
-#: (round-off of t_end / period), as simulate.GRID_SLACK does for output grids.
-SAMPLE_SLACK = 1e-9
+#: Most samples of one run: t_end / period beyond this is a mistake (1e-9 s for 1e3 s
+#: would allocate 1e12 sample times), and would take hours at ~70 us a sample.
+MAX_SAMPLES = 10_000_000
 #: ``Result.solver.status`` of a run the controller ended (raised, or returned no valid
 #: inputs); an integrator failure keeps the integrator's status name.
 CONTROLLER_FAILED = "CONTROLLER_FAILED"
@@ -78,11 +78,11 @@ class HeldInputs(EncodedSignals):
 
 
 def sample_times(t_end: float, period: float) -> np.ndarray:
-    """``0, T, 2T, ...`` below ``t_end``, then ``t_end`` [s] (the last interval may be short)."""
-    n = max(1, math.ceil(t_end / period - SAMPLE_SLACK))
-    t = np.arange(n + 1) * period
-    t[-1] = t_end
-    return t
+    """``0, T, 2T, ...`` below ``t_end``, then ``t_end`` [s] (the last interval may be
+    short): the output grid of :func:`emdyn.simulate.output_grid` with spacing T."""
+    from emdyn.simulate import output_grid  # (emdyn.simulate imports this module inside a method)
+
+    return output_grid(t_end, period)
 
 
 def _count(n: int, noun: str) -> str:
@@ -104,6 +104,9 @@ def _held_values(command, input_names: tuple, t: float) -> list:
             if name not in input_names:
                 raise ValueError(f"the controller set an unknown input '{key}' at t = {t:.6g} s; inputs are "
                                  f"{list(input_names)}")
+            if values[input_names.index(name)] is not None:
+                raise ValueError(f"the controller set {name} twice at t = {t:.6g} s (as '{name}' and as "
+                                 f"'{name[:-len('.vin')]}')")
             values[input_names.index(name)] = value
         missing = [input_names[i] for i, v in enumerate(values) if v is None]
         if missing:
@@ -123,7 +126,7 @@ def _held_values(command, input_names: tuple, t: float) -> list:
                              f"{_count(n, 'input')} {list(input_names)}")
     out = []
     for name, value in zip(input_names, values):
-        number = isinstance(value, (Real, np.floating, np.integer))
+        number = isinstance(value, (Real, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_))
         if not number or not math.isfinite(float(value)):
             shown = float(value) if number else repr(value)
             raise ValueError(f"the controller set {name} = {shown} at t = {t:.6g} s; a finite number is required")
@@ -138,9 +141,11 @@ def _output_times(samples: np.ndarray, t_end: float, dt, t_eval) -> np.ndarray:
     if t_eval is not None:
         if dt is not None:
             raise ValueError("give `dt` or `t_eval`, not both")
+        from emdyn.simulate import T_EVAL_SLACK
+
         t_out = np.array(t_eval, dtype=float).ravel()  # a copy: Result.t must not change with the caller's
         if not len(t_out) or not np.all(np.isfinite(t_out)) or np.any(np.diff(t_out) < 0) \
-                or t_out[0] < 0 or t_out[-1] > t_end:
+                or t_out[0] < 0 or t_out[-1] > t_end + T_EVAL_SLACK * max(1.0, abs(t_end)):
             raise ValueError(f"`t_eval` must be non-decreasing finite times in [0, t_end = {t_end!r}] s")
         return t_out
     if dt is not None:
@@ -167,12 +172,18 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
     input_names = tuple(i.name for i in model.inputs)
     if not input_names:
         raise ValueError(f"model '{model.name}' has no driver inputs (no motors): nothing for a controller to set")
+    if t_end / period > MAX_SAMPLES:
+        raise ValueError(f"t_end / period = {t_end / period:.3g} samples; at most {MAX_SAMPLES}")
+    if not (isinstance(rtol, Real) and rtol > 0 and math.isfinite(rtol)):
+        raise ValueError(f"`rtol` must be a finite number > 0, got {rtol!r}")  # before the controller runs
     samples = sample_times(float(t_end), float(period))
     t_out = _output_times(samples, t_end, dt, t_eval)
     state_names = model.state_names
     x = np.array(x0, dtype=float)
     nx = len(x)
     atol_v = per_state(atol, nx)
+    if not np.all(np.isfinite(atol_v) & (atol_v > 0)):
+        raise ValueError(f"`atol` must be finite and > 0 for every state, got {atol!r}")
     atol_info = tuple(atol_v.tolist())
     index = {name: i for i, name in enumerate(state_names)}
     ny = len(model.output_names)
@@ -182,6 +193,7 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
     ts, xs, xds = [], [], []   # output rows, block per sample interval
     held = []                  # the held input values, one row per sample interval
     stats = dict.fromkeys(SUMMED_STATS, 0)
+    stats.update(t_reached=float(samples[0]), h_last=0.0, order_last=0)  # as a run that took no step
     model_seconds = total_seconds = 0.0
     failure = None
     sample = 0  # 1-based number of the sample being run
@@ -236,7 +248,7 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
     t_done = np.concatenate(ts) if ts else np.empty(0)
     x_done = np.concatenate(xs) if xs else np.empty((0, nx))
     xd_done = np.concatenate(xds) if xds else np.empty((0, nx))
-    status, message = ("BDF_SUCCESS", f"success: {len(held)} samples") if failure is None else failure[1:3]
+    status, message = ("BDF_SUCCESS", f"success: {_count(len(held), 'sample')}") if failure is None else failure[1:3]
     info = SolverInfo.of_run(status, message, float(rtol), atol_info, stats, model_seconds, total_seconds)
     # the inputs as one piecewise-constant signal each, for the outputs (m1.vin, powers...)
     held_arr = np.array(held).reshape(len(held), len(input_names))

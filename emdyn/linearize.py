@@ -63,9 +63,9 @@ from emdyn.errors import EmdynError
 
 #: Newton iterations allowed for the consistent x' (and algebraic x) at the point.
 CONSISTENT_MAX_ITERS = 20
-#: Residual norm accepted as consistent, relative to 1 + the residual's norm at x' = 0 (the
-#: size of its static terms: a bent flexible panel's are ~1e5 N m, and the residual then
-#: stalls at ~1e-8 in round-off), and as on the loop constraints [m, rad].
+#: Residual norm accepted as consistent, relative to 1 + the size of the residual's terms
+#: at x' = 0 (the larger of its norm and of |F_x| |x|: a bent flexible panel's are ~1e5 N m,
+#: and the residual then stalls at ~1e-8 in round-off), and as on the loop constraints [m, rad].
 CONSISTENT_TOL = 1e-10
 LOOP_TOL = 1e-8
 #: Gauss-Newton iterations and tolerance of :func:`equilibrium`.
@@ -231,7 +231,8 @@ def consistent_point(model, x, u, p, t=0.0, fn=None):
     scale = None
     for _ in range(CONSISTENT_MAX_ITERS):
         F, J = _evaluate(fn, t, x, xd, p, u)
-        scale = 1.0 + np.linalg.norm(F) if scale is None else scale  # at x' = 0
+        if scale is None:  # at x' = 0: the net static terms, and |F_x| |x|, the size of the terms in x
+            scale = 1.0 + max(np.linalg.norm(F), np.linalg.norm(np.abs(J.F_x) @ np.abs(x)))
         if np.linalg.norm(F) <= CONSISTENT_TOL * scale:
             return x, xd
         M = np.where(alg[None, :], J.F_x, J.F_xd)

@@ -17,6 +17,8 @@ from emdyn import plot as _plot  # noqa: F401  (selects a headless backend befor
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from emdyn.modes import format_zeta  # noqa: E402
+
 #: Largest drawn marker displacement as a fraction of the markers' extent.
 DISPLAY_FRACTION = 0.15
 #: Step [rad or m per unit shape] used to measure the markers' sensitivity to a shape.
@@ -69,10 +71,9 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         ax.set_xticks(list(ticks))
         ax.set_xticklabels([modal.position_names[k] for k in ticks], rotation=60, fontsize=7, ha="right")
         ax.axhline(0, color="k", lw=0.5)
-        zeta = mode.damping_ratio + 0.0  # (+ 0.0: a -0.0 prints as 0)
-        zeta = 0.0 if abs(zeta) < 0.5e-3 else zeta  # the 3 digits shown: no "-0"
         kind = "" if mode.oscillatory else "r"  # a real eigenvalue: f is its corner frequency, as in the table
-        label = f"{mode.frequency:.4g} Hz{kind}, zeta {zeta:.3g}" if mode.kind != "rigid-body" else "0 Hz"
+        label = (f"{mode.frequency:.4g} Hz{kind}, zeta {format_zeta(mode.damping_ratio)}"
+                 if mode.kind != "rigid-body" else "0 Hz")
         ax.set_title(f"mode {modal.modes.index(mode) + 1}: {label}\n{mode.kind}", fontsize=9)
         if not has_markers:
             continue

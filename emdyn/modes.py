@@ -98,6 +98,14 @@ class Mode:
     oscillatory: bool
 
 
+def format_zeta(z: float) -> str:
+    """A damping ratio to ZETA_DIGITS decimals ("-" for none): a round-off below half the
+    last digit prints 0, not "-0.0000" (the table and the mode plots)."""
+    if np.isnan(z):
+        return "-"
+    return f"{0.0 if abs(z) < 0.5 * 10.0**-ZETA_DIGITS else z:.{ZETA_DIGITS}f}"
+
+
 @dataclass(frozen=True)
 class ModalResult:
     """The modes of a :class:`~emdyn.linearize.LinearModel`, rigid-body modes first,
@@ -142,9 +150,7 @@ class ModalResult:
         rows = [f"{'#':>3}  {'f [Hz]':>11}  {'zeta':>8}  {'kind':<17}  dominant states"]
         shown = self.modes[:n] if n else self.modes
         for k, m in enumerate(shown, start=1):
-            z = m.damping_ratio
-            # printed to ZETA_DIGITS: a round-off below half the last digit prints 0, not "-0.0000"
-            zeta = "-" if np.isnan(z) else f"{0.0 if abs(z) < 0.5 * 10.0**-ZETA_DIGITS else z:8.{ZETA_DIGITS}f}"
+            zeta = format_zeta(m.damping_ratio)
             freq = f"{m.frequency:11.5g}" if m.oscillatory or m.kind == "rigid-body" else f"{m.frequency:10.5g}r"
             rows.append(f"{k:>3}  {freq:>11}  {zeta:>8}  {m.kind:<17}  {', '.join(m.dominant)}")
         if any(not m.oscillatory and m.kind != "rigid-body" for m in shown):

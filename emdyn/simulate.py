@@ -309,8 +309,10 @@ class Simulator:
         -------
         Result
             States and outputs at the output times; the held inputs are the outputs
-            ``<motor>.vin``. ``solver.stats`` sums the counters over the samples (each
-            sample is a restart: the held input jumps there).
+            ``<motor>.vin`` (at a sample time the value held up to it, the left limit, as
+            at any input step: the value set there shows from the next output time on).
+            ``solver.stats`` sums the counters over the samples (each sample is a
+            restart: the held input jumps there).
 
         Raises
         ------

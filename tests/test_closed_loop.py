@@ -183,6 +183,8 @@ def test_a_failing_controller_keeps_the_run_so_far(compiled):
     ({}, r"no value for \['m1\.vin'\]"),
     ([1.0, 2.0], r"returned 2 values at t = 0 s; the model has 1 input \['m1\.vin'\]"),
     ({"m1": "fast"}, r"m1\.vin = 'fast'"),
+    ({"m1": True}, r"m1\.vin = True at t = 0 s; a finite number"),
+    ({"m1": 1.0, "m1.vin": 2.0}, r"set m1\.vin twice at t = 0 s"),
     ("fast", r"returned str at t = 0 s; return a mapping \{input name: value\} or 1 number in"),
     (None, r"returned NoneType at t = 0 s"),
 ])
@@ -190,7 +192,9 @@ def test_a_bad_command_is_a_clear_error_at_its_sample(compiled, command, message
     sim = compiled("motor_inertia")
     with pytest.raises(SimulationError, match=message) as err:
         sim.closed_loop(lambda t, s: command, 1e-3, 0.01)
-    assert err.value.t == 0.0 and len(err.value.result.t) == 0
+    partial = err.value.result
+    assert err.value.t == 0.0 and len(partial.t) == 0
+    assert partial.solver.stats["t_reached"] == 0.0 and partial.solver.stats["steps"] == 0
 
 
 def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
@@ -210,7 +214,9 @@ def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
     ({"t_eval": [0.0, 0.02]}, r"`t_eval` must be non-decreasing finite times in \[0, t_end = 0.01\]"),
     ({"t_eval": [0.005, 0.001]}, r"`t_eval` must be non-decreasing"),
     ({"t_eval": [0.0], "dt": 1e-3}, r"give `dt` or `t_eval`, not both"),
-    ({"rtol": 0.0}, r"not started: bad input: rtol = 0 must be finite and > 0"),
+    ({"rtol": 0.0}, r"`rtol` must be a finite number > 0, got 0.0"),
+    ({"atol": -1.0}, r"`atol` must be finite and > 0 for every state"),
+    ({"period": 1e-12, "t_end": 1.0}, r"t_end / period = 1e\+12 samples; at most 10000000"),
 ])
 def test_bad_arguments_are_refused_before_any_run(compiled, kwargs, message):
     sim = compiled("motor_inertia")
@@ -266,6 +272,8 @@ def test_c_plant_behind_a_pipe_runs_the_same_loop(tmp_path, compiled):
     plant.stdin.close()
     assert plant.wait(timeout=30) == 2
     assert "input line 201: expected '<t_next> <m1.vin>' with t_next > 0.4" in plant.stderr.read()
+    refused = subprocess.run([str(exe), "inf"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "argument 1 ('inf') is not a finite number > 0" in refused.stderr
     data = np.array(rows)
     assert np.allclose(data[:, 0], np.arange(n + 1) * T, rtol=0, atol=1e-15)
     ref = _pi_reference(model)

@@ -105,10 +105,12 @@ def test_standalone_c_refuses_arguments_it_cannot_run(tmp_path):
                     "-o", str(exe)], check=True, capture_output=True)
     for args, message in [(["1", "1e-300"], "t_end / dt = 1e+300 output intervals; at most 10000000"),
                           (["2147483647", "1"], "at most 10000000 (give a larger dt)"),
-                          (["inf"], "t_end must be a finite number > 0, got inf"),
-                          (["1", "inf"], "dt must be a finite number > 0, got inf"),
+                          (["inf"], "argument 1 ('inf') is not a finite number > 0; usage: "),
+                          (["1", "inf"], "argument 2 ('inf') is not a finite number > 0"),
+                          (["1", "0.5", "inf"], "argument 3 ('inf') is not a finite number > 0"),
+                          (["1", "0.5", "1e-6", "0"], "argument 4 ('0') is not a finite number > 0"),
                           (["5e-324"], "dt = t_end / 1000 = 0 is no step; give dt"),
-                          (["1", "x"], "argument 2 ('x') is not a number")]:
+                          (["1", "x"], "argument 2 ('x') is not a finite number > 0")]:
         run = subprocess.run([str(exe), *args], capture_output=True, text=True)
         assert run.returncode == 2 and message in run.stderr, (args, run.returncode, run.stderr)
         assert run.stdout == ""

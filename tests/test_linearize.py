@@ -365,11 +365,11 @@ def test_mode_plot_titles(tmp_path):
     model = emdyn.load(SPECS / "pendulum.yaml", mode="ideal")
     fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
     titles = [ax.get_title() for ax in fig.axes]
-    assert any(t.startswith("mode 1: 0.8568 Hz, zeta 0\n") for t in titles), titles
+    assert any(t.startswith("mode 1: 0.8568 Hz, zeta 0.0000\n") for t in titles), titles  # as the table
     assert "\n(markers drawn" in fig._suptitle.get_text()
     model = emdyn.load(SPECS / "pendulum.yaml")
     fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
-    assert any("Hzr, zeta 1" in ax.get_title() for ax in fig.axes), [ax.get_title() for ax in fig.axes]
+    assert any("Hzr, zeta 1.0000" in ax.get_title() for ax in fig.axes), [ax.get_title() for ax in fig.axes]
 
 
 def test_a_current_loop_mode_is_electrical():

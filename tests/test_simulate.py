@@ -635,6 +635,10 @@ def test_a_fast_floor_input_compiles_and_a_too_fast_one_is_named(write_spec, com
     assert res.solver.stats["restarts"] == 5  # the jumps at k/28 s in (0, 0.2]
     with pytest.raises(ValueError, match=r"input m1\.vin: floor/ceil jumps 1000001 times"):
         compiled("pendulum").simulate(1.0, inputs={"m1": "floor(1e6*t)"})
+    # faster than anything listable even over the shortest horizon: none listed (the halving
+    # went on for ever, a review found)
+    text = text.replace('"floor(28*t)"', '"floor(1e14*t)"')
+    assert breakpoint_listing(emdyn.load(write_spec(text, "pendulum_floor.yaml"))) == (0.0, ())
 
 
 def test_a_foreign_signal_type_is_refused(compiled):

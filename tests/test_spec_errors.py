@@ -388,14 +388,14 @@ def test_a_marker_name_must_be_a_name(tmp_path, name):
     assert len(info.value.issues) == 1
     issue = info.value.issues[0]
     assert issue.field.startswith("bodies.rod.markers") and issue.line, issue
-    assert f"marker name {name!r} must start with a letter and contain only letters, digits and '_'" \
+    assert f"marker name {name!r} must start with a letter and contain only ASCII letters, digits and '_'" \
         in issue.message
 
 
 @pytest.mark.parametrize("text, message", [
     ("a0: &a0 [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n"
      + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 7)) + "bodies: *a6\n",
-     "the document expands to more than 100000 values (aliases nested in aliases?)"),
+     "the document has more than 1000000 values, each use of an alias counted (aliases nested in aliases?)"),
     ("format: emdyn/1\nbodies: &a {b: *a}\n", "bodies.b: this alias refers to a value that contains it (a cycle)"),
 ])
 def test_yaml_aliases_cannot_blow_up_or_loop(write_spec, text, message):
@@ -419,7 +419,7 @@ def test_yaml_aliases_still_share_values(write_spec):
     ("0,1\n1\n", "line 2: expected two numbers"),
     ("t,v\n0,1\n1,1e60\n", "line 3: 1, 1e60 must be finite numbers within 1e+50"),
     ("0,1\n1,x\n", "line 2: expected two numbers"),
-    (b"0,1\n1,\xff\n", "is not UTF-8 text"),
+    (b"0,1\n1,\xff\n", "line 2: not UTF-8 text"),
 ])
 def test_a_table_file_is_checked_like_an_inline_table(write_spec, tmp_path, content, message):
     """A NaN or an empty table file gave a traceback from the signal, a non-UTF-8 one a
@@ -437,6 +437,11 @@ def test_a_table_file_that_is_no_file_is_refused(write_spec, tmp_path):
     assert "'/dev/zero' is not a file" in one_issue(spec).message  # was read without end
     (tmp_path / "ok.csv").write_text("# t [s], V\nt,v\n0,1\n\n1,2\n")
     spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: ok.csv}"))
+    table = load_spec(spec).motors[0].input
+    assert table.times == (0.0, 1.0) and table.values == (1.0, 2.0)
+    # a byte-order mark (a spreadsheet's "CSV UTF-8") made the first row a header: t = 0 lost
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf0,1\n1,2\n")
+    spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: bom.csv}"))
     table = load_spec(spec).motors[0].input
     assert table.times == (0.0, 1.0) and table.values == (1.0, 2.0)
 

@@ -38,8 +38,11 @@ MONITOR_THRESHOLD = 1e-6
 #: The descriptor lists the spec inputs' breakpoints up to this time [s] (an expression
 #: such as floor(t) jumps infinitely often); the standalone main warns beyond it.
 BREAKPOINT_HORIZON = 3600.0
-#: Most breakpoints listed in a descriptor (one double each in the generated C).
+#: Most breakpoints listed in a descriptor (one double each in the generated C), the
+#: shortest horizon [s] listed, and the relative slack that keeps a jump at the horizon in.
 MAX_LISTED_BREAKPOINTS = 10_000
+MIN_LISTED_HORIZON = 1e-6
+BREAKPOINT_SLACK = 1e-12
 
 
 @dataclass(frozen=True)
@@ -144,14 +147,15 @@ def breakpoint_listing(model) -> tuple[float, tuple]:
     for each run): BREAKPOINT_HORIZON, halved until at most MAX_LISTED_BREAKPOINTS fit (a
     floor(100 t) input jumps 360 000 times in an hour: it would not compile, or not soon)."""
     horizon = BREAKPOINT_HORIZON
-    while True:
+    while horizon >= MIN_LISTED_HORIZON:
         try:
-            breakpoints = model.breakpoints(horizon + 1e-9)
+            breakpoints = model.breakpoints(horizon * (1.0 + BREAKPOINT_SLACK))
         except ValueError:  # more jumps than expressions.discontinuities lists at all
             breakpoints = None
         if breakpoints is not None and len(breakpoints) <= MAX_LISTED_BREAKPOINTS:
             return horizon, tuple(breakpoints)
         horizon /= 2
+    return 0.0, ()  # jumps faster than ~1e10 per second: none listed (main.c warns for any t_end)
 
 
 def _descriptor(model, name: str, prefix: str) -> str:

@@ -25,6 +25,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "main_args.h"
 #include "simulate.h"
 
 #ifndef EMDYN_MODEL
@@ -36,20 +37,8 @@ extern const emdyn_model EMDYN_MODEL;
 #define DEFAULT_RTOL 1e-6
 #define DEFAULT_ATOL 1e-8
 #define MSG_LEN 1024
+#define USAGE "[rtol] [atol]"
 #define LINE_MAX_CHARS 65536
-
-static double arg_or(int argc, char **argv, int k, double fallback)
-{
-    char *end;
-    double v;
-    if (argc <= k) return fallback;
-    v = strtod(argv[k], &end);
-    if (end == argv[k] || *end != '\0' || !(v > 0.0)) {
-        fprintf(stderr, "argument %d ('%s') is not a number > 0; usage: %s [rtol] [atol]\n", k, argv[k], argv[0]);
-        exit(2);
-    }
-    return v;
-}
 
 static void print_state(double t, const emdyn_model *m, const double *x)
 {
@@ -80,8 +69,8 @@ static int parse_line(const char *line, int nu, double *t_next, double *u)
 int main(int argc, char **argv)
 {
     const emdyn_model *m = &EMDYN_MODEL;
-    double rtol = arg_or(argc, argv, 1, DEFAULT_RTOL);
-    double atol_value = arg_or(argc, argv, 2, DEFAULT_ATOL);
+    double rtol = emdyn_positive_arg(argc, argv, 1, DEFAULT_RTOL, USAGE);
+    double atol_value = emdyn_positive_arg(argc, argv, 2, DEFAULT_ATOL, USAGE);
     double *x, *xd, *atol, *u, t = 0.0, t_next;
     char *line;
     bdf_options opt;

@@ -19,6 +19,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
+#include "main_args.h"
 #include "simulate.h"
 
 #ifndef EMDYN_MODEL
@@ -32,42 +33,24 @@ extern const emdyn_model EMDYN_MODEL;
 #define DEFAULT_RTOL 1e-6
 #define DEFAULT_ATOL 1e-8
 #define MSG_LEN 1024
+#define USAGE "[t_end] [dt] [rtol] [atol]"
 #define MAX_ROWS 10000001 /* output rows: with 45 outputs, 3.6 GB of doubles */
-
-static double arg_or(int argc, char **argv, int k, double fallback)
-{
-    char *end;
-    double v;
-    if (argc <= k) return fallback;
-    v = strtod(argv[k], &end);
-    if (end == argv[k] || *end != '\0') {
-        fprintf(stderr, "argument %d ('%s') is not a number; usage: %s [t_end] [dt] [rtol] [atol]\n", k, argv[k],
-                argv[0]);
-        exit(2);
-    }
-    return v;
-}
 
 int main(int argc, char **argv)
 {
     const emdyn_model *m = &EMDYN_MODEL;
-    double t_end = arg_or(argc, argv, 1, DEFAULT_T_END);
-    double dt = arg_or(argc, argv, 2, t_end / DEFAULT_N_OUT);
-    double rtol = arg_or(argc, argv, 3, DEFAULT_RTOL);
-    double atol_value = arg_or(argc, argv, 4, DEFAULT_ATOL);
+    double t_end = emdyn_positive_arg(argc, argv, 1, DEFAULT_T_END, USAGE);
+    double dt = emdyn_positive_arg(argc, argv, 2, t_end / DEFAULT_N_OUT, USAGE);
+    double rtol = emdyn_positive_arg(argc, argv, 3, DEFAULT_RTOL, USAGE);
+    double atol_value = emdyn_positive_arg(argc, argv, 4, DEFAULT_ATOL, USAGE);
     int n_out, k, i, n_done = 0, status;
     double rows, *t_out, *x_out, *y_out, *x, *xd, *atol;
     bdf_options opt;
     bdf_stats stats;
     char msg[MSG_LEN];
 
-    if (!(t_end > 0.0) || !isfinite(t_end)) {
-        fprintf(stderr, "t_end must be a finite number > 0, got %g\n", t_end);
-        return 2;
-    }
-    if (!(dt > 0.0) || !isfinite(dt)) {
-        fprintf(stderr, argc > 2 ? "dt must be a finite number > 0, got %g\n"
-                                 : "dt = t_end / 1000 = %g is no step; give dt\n", dt);
+    if (!(dt > 0.0)) { /* (the default t_end / 1000 can underflow) */
+        fprintf(stderr, "dt = t_end / %d = %g is no step; give dt\n", DEFAULT_N_OUT, dt);
         return 2;
     }
     /* in double first: t_end / dt can exceed any int */

@@ -745,10 +745,12 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
         x_out = xs;
         xd_out = xs + nxo;
     }
-    for (k = 0; k < n_out; ++k) {
+    for (k = 0, b = 0; k < n_out; ++k) {
         int side = 1;
-        for (b = 0; b < n_tstops; ++b)
-            if (tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
+        /* both sorted: one walk (a closed loop has a breakpoint per sample, and one scan
+         * of them per output row was quadratic) */
+        while (b < n_tstops && tstops[b] < t_out[k]) ++b;
+        if (b < n_tstops && tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
         if (outputs_at(c, t_out[k], side, x_out + (size_t)k * (size_t)m->nx, xd_out + (size_t)k * (size_t)m->nx,
                        y_out + (size_t)k * (size_t)m->ny)) {
             for (b = 0; b < m->ny; ++b) y_out[(size_t)k * (size_t)m->ny + (size_t)b] = NAN;
@@ -808,6 +810,9 @@ int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt,
     o.tstops = NULL;
     o.n_tstops = 0;
     status = emdyn_simulate(m, p, inputs, &o, t, x, xd, 1, &t_next, x_out, NULL, y, &n_done, stats, msg, msg_len);
+    /* the output row is the state reached, projected onto the loop constraints (the
+     * outputs y are of it; Python's closed loop carries it on too) */
+    if (status == BDF_SUCCESS && n_done == 1) memcpy(x, x_out, sizeof(double) * (size_t)m->nx);
     free(held);
     free(inputs);
     free(x_out);

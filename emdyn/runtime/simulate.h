@@ -45,7 +45,7 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
                        double t, int side, const double *x, const double *xd, double *y);
 
 /* The outputs y (n_out*ny) at n_out states of a run (t_out, x_out, xd_out as
- * emdyn_simulate wrote them; t0 and opt as given to it: opt's tstops make outputs at
+ * emdyn_simulate wrote them, t_out non-decreasing; t0 and opt as given to it: opt's tstops make outputs at
  * an interior breakpoint see the inputs' left limit, like the states, and its
  * tolerances drive the re-solve of loop multipliers described in simulate.c). Lets a
  * caller integrate with y_out = NULL and evaluate the outputs later, or only some.

@@ -214,8 +214,8 @@ class _SpecBuilder:
                 for marker in markers if isinstance(markers, dict) else ():
                     if not _identifier(marker):  # it names outputs and CSV columns: '<marker>.x'
                         self.r.error((section, name, "markers", marker),
-                                     f"marker name {marker!r} must start with a letter and contain only letters, "
-                                     f"digits and '_'")
+                                     f"marker name {marker!r} must start with a letter and contain only ASCII "
+                                     f"letters, digits and '_'")
                     elif marker in seen:
                         self.r.error((section, name, "markers", marker),
                                      f"name '{marker}' is already used in {seen[marker][0]}")
@@ -732,13 +732,16 @@ def read_table_csv(path: Path) -> tuple[tuple, tuple]:
         if size > MAX_TABLE_BYTES:
             raise TableFileError(f"'{path}' is {size / 2**20:.0f} MiB; a table file is at most "
                                  f"{MAX_TABLE_BYTES // 2**20} MiB")
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = [(k, row) for k, row in enumerate(csv.reader(fh), start=1)
-                    if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
+        data = path.read_bytes()
     except OSError as exc:
         raise TableFileError(f"cannot read '{path}': {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8-sig")  # (-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark)
     except UnicodeDecodeError as exc:
-        raise TableFileError(f"'{path}' is not UTF-8 text (byte {exc.start})") from None
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise TableFileError(f"'{path}' line {line}: not UTF-8 text") from None
+    rows = [(k, row) for k, row in enumerate(csv.reader(text.splitlines()), start=1)
+            if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
     if rows and not _is_number(rows[0][1][0]):
         rows = rows[1:]  # header line
     if not rows:

@@ -49,10 +49,11 @@ class Document:
 
 
 _PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
-#: Most nodes a document may expand to. Aliases are expanded where they are used, so a few
-#: hundred bytes of nested aliases can stand for billions of nodes (a "billion laughs"):
-#: a shipped spec has a few hundred nodes, the largest plausible one a few thousand.
-MAX_NODES = 100_000
+#: Most values a document may expand to, each use of an alias counted anew. Aliases are
+#: expanded where they are used, so a few hundred bytes of nested aliases can stand for
+#: billions of values (a "billion laughs"): a shipped spec has a few hundred, an inline
+#: table of 100 000 points 200 000 (a measured input belongs in a CSV file anyway).
+MAX_NODES = 1_000_000
 
 
 class _Expansion:
@@ -69,8 +70,8 @@ def _convert(node, loader, path, lines, issues, file, seen=None):
     seen.count += 1
     if seen.count > MAX_NODES:
         raise SpecError([SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
-                                   f"the document expands to more than {MAX_NODES} values (aliases nested in "
-                                   f"aliases?); a spec is far smaller")])
+                                   f"the document has more than {MAX_NODES} values, each use of an alias "
+                                   f"counted (aliases nested in aliases?); a spec is far smaller")])
     if id(node) in seen.open:
         issues.append(SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
                                 "this alias refers to a value that contains it (a cycle)"))
