@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from numbers import Real
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -45,6 +45,7 @@ class StateView(Mapping):
     __slots__ = ("x", "_index")
 
     def __init__(self, x: np.ndarray, index: dict):
+        x.flags.writeable = False  # the controller reads the plant; writing is a bug to show
         self.x = x
         self._index = index
 
@@ -85,6 +86,10 @@ def sample_times(t_end: float, period: float) -> np.ndarray:
     return output_grid(t_end, period)
 
 
+#: numpy dtype kinds of a numeric command: signed and unsigned integers, floats.
+_NUMBER_KINDS = "iuf"
+
+
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
@@ -114,9 +119,12 @@ def _held_values(command, input_names: tuple, t: float) -> list:
                              f"input {list(input_names)}")
     else:
         try:
-            if command is None or isinstance(command, (str, bytes)):
+            if command is None or isinstance(command, (str, bytes, np.ma.MaskedArray)):
                 raise TypeError
-            values = list(np.asarray(command, dtype=float).ravel())
+            array = np.asarray(command)
+            if array.dtype.kind not in _NUMBER_KINDS:  # bools, text, objects (10**400), mixed lists
+                raise TypeError
+            values = list(array.astype(float).ravel())
         except (TypeError, ValueError):
             raise ValueError(f"the controller returned {type(command).__name__} at t = {t:.6g} s; return a "
                              f"mapping {{input name: value}} or {_count(n, 'number')} in the order "
@@ -126,6 +134,8 @@ def _held_values(command, input_names: tuple, t: float) -> list:
                              f"{_count(n, 'input')} {list(input_names)}")
     out = []
     for name, value in zip(input_names, values):
+        if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in _NUMBER_KINDS:
+            value = value[()]  # a 0-d array is its number, in a mapping as in a sequence
         number = isinstance(value, (Real, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_))
         if not number or not math.isfinite(float(value)):
             shown = float(value) if number else repr(value)
@@ -176,8 +186,18 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         raise ValueError(f"t_end / period = {t_end / period:.3g} samples; at most {MAX_SAMPLES}")
     if not (isinstance(rtol, Real) and rtol > 0 and math.isfinite(rtol)):
         raise ValueError(f"`rtol` must be a finite number > 0, got {rtol!r}")  # before the controller runs
+    if not (isinstance(max_order, Integral) and not isinstance(max_order, bool) and 1 <= max_order <= 5):
+        raise ValueError(f"`max_order` must be a whole number in 1..5, got {max_order!r}")
+    if not (isinstance(max_steps_per_sample, Integral) and not isinstance(max_steps_per_sample, bool)
+            and max_steps_per_sample > 0):
+        raise ValueError(f"`max_steps_per_sample` must be a whole number > 0, got {max_steps_per_sample!r}")
+    if not (isinstance(max_step, Real) and max_step >= 0 and math.isfinite(max_step)):
+        raise ValueError(f"`max_step` must be a finite number >= 0 [s] (0: no limit), got {max_step!r}")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError(f"`x0` must be finite, got {list(np.asarray(x0, dtype=float))}")
     samples = sample_times(float(t_end), float(period))
     t_out = _output_times(samples, t_end, dt, t_eval)
+    samples[-1] = max(samples[-1], t_out[-1])  # a t_eval past t_end by round-off: run to it, as simulate()
     state_names = model.state_names
     x = np.array(x0, dtype=float)
     nx = len(x)

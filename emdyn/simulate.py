@@ -320,7 +320,8 @@ class Simulator:
             When the integrator fails, or the controller raises or returns something
             that is not one finite value per input: says at which sample and why, with
             the trajectory up to then as ``.result`` (and the controller's exception as
-            ``__cause__``).
+            ``__cause__``). Ctrl-C raises KeyboardInterrupt, as in :meth:`simulate`,
+            without the samples so far.
         """
         from emdyn.closed_loop import run_closed_loop  # a layer above this module
 

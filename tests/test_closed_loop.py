@@ -88,10 +88,13 @@ def test_sampled_speed_loop_matches_the_exact_discrete_time_solution(compiled):
     # the loop is live: the speed settles near the reference, the current moved through
     assert abs(res["shaft.qd"][-1] - w_ref) < 0.01 * w_ref
     assert np.max(np.abs(res["m1.i"])) > 0.1
-    # the held inputs are the outputs m1.vin (left limit at each sample, as simulate's
-    # outputs at an input step)
-    u_held = np.diff(res["m1.vin"][1:])  # piecewise constant: changes only at samples
-    assert np.count_nonzero(u_held) > 100
+    # the held inputs are the outputs m1.vin: at t_k the value held up to t_k (the left
+    # limit, as simulate's outputs at an input step), from t = 0 the first command
+    integral, held = 0.0, []
+    for x in ref[:-1]:
+        held.append(_pi_command(x, integral))
+        integral += T * (w_ref - x[1])
+    np.testing.assert_allclose(res["m1.vin"], [held[0], *held], rtol=1e-6)
 
 
 @pytest.mark.parametrize("name, level", [("robot3", 0.06), ("fourbar", 12.0)])
@@ -125,6 +128,9 @@ def test_held_inputs_agree_with_simulate_on_the_same_step_signals(compiled, name
     # restart inside one run set up the loop's initialisation differently, not traced)
     assert err_x < 1e-7 and err_y < 1e-7, (err_x, err_y)
     assert res.solver.stats["restarts"] == n - 1
+    if name == "robot3":  # the same steps: every counter summed over the samples is simulate's
+        for counter in ("steps", "residual_evals", "newton_evals", "error_test_failures"):
+            assert res.solver.stats[counter] == ref.solver.stats[counter], counter
 
 
 def test_energy_balance_holds_under_a_pd_controller(compiled):
@@ -184,6 +190,10 @@ def test_a_failing_controller_keeps_the_run_so_far(compiled):
     ([1.0, 2.0], r"returned 2 values at t = 0 s; the model has 1 input \['m1\.vin'\]"),
     ({"m1": "fast"}, r"m1\.vin = 'fast'"),
     ({"m1": True}, r"m1\.vin = True at t = 0 s; a finite number"),
+    ([True], r"returned list at t = 0 s"),
+    (["2"], r"returned list at t = 0 s"),
+    ([10**400], r"returned list at t = 0 s"),
+    (np.ma.masked_array([1.0], mask=[True]), r"returned MaskedArray at t = 0 s"),
     ({"m1": 1.0, "m1.vin": 2.0}, r"set m1\.vin twice at t = 0 s"),
     ("fast", r"returned str at t = 0 s; return a mapping \{input name: value\} or 1 number in"),
     (None, r"returned NoneType at t = 0 s"),
@@ -215,14 +225,20 @@ def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
     ({"t_eval": [0.005, 0.001]}, r"`t_eval` must be non-decreasing"),
     ({"t_eval": [0.0], "dt": 1e-3}, r"give `dt` or `t_eval`, not both"),
     ({"rtol": 0.0}, r"`rtol` must be a finite number > 0, got 0.0"),
+    ({"max_order": 9}, r"`max_order` must be a whole number in 1..5, got 9"),
+    ({"max_step": -1.0}, r"`max_step` must be a finite number >= 0"),
+    ({"max_steps_per_sample": 0}, r"`max_steps_per_sample` must be a whole number > 0"),
+    ({"x0": [float("nan"), 0.0, 0.0]}, r"`x0` must be finite"),
     ({"atol": -1.0}, r"`atol` must be finite and > 0 for every state"),
     ({"period": 1e-12, "t_end": 1.0}, r"t_end / period = 1e\+12 samples; at most 10000000"),
 ])
 def test_bad_arguments_are_refused_before_any_run(compiled, kwargs, message):
     sim = compiled("motor_inertia")
     args = {"period": 1e-3, "t_end": 0.01, **kwargs}
+    calls = []
     with pytest.raises(ValueError, match=message):
-        sim.closed_loop(lambda t, s: [1.0], **args)
+        sim.closed_loop(lambda t, s: calls.append(t) or [1.0], **args)
+    assert not calls  # refused before the controller acted (it may hold state, or drive hardware)
 
 
 def test_state_view_names_the_states(compiled):
@@ -279,3 +295,56 @@ def test_c_plant_behind_a_pipe_runs_the_same_loop(tmp_path, compiled):
     ref = _pi_reference(model)
     err = np.max(np.abs(data[:, 1:] - ref) / np.max(np.abs(ref), axis=0))
     assert err < 2e-8, err  # measured 1.9e-9, as the Python closed loop at rtol 1e-10
+
+
+def test_the_controller_cannot_write_the_plant_state_and_outputs_are_copies(compiled):
+    sim = compiled("motor_inertia")
+
+    def writer(t, state):
+        state.x[1] = 100.0
+        return [1.0]
+
+    with pytest.raises(SimulationError, match="the controller raised ValueError: assignment destination is read-only"):
+        sim.closed_loop(writer, 1e-3, 0.01)
+    t_eval = np.linspace(0.0, 0.01, 11)
+    res = sim.closed_loop(lambda t, s: [1.0], 1e-3, 0.01, t_eval=t_eval)
+    t_eval[:] = -1.0
+    assert res.t[0] == 0.0 and res.t[-1] == 0.01
+
+
+def test_a_t_eval_past_t_end_by_round_off_is_computed(compiled):
+    """np.cumsum([0, .1, .1, .1]) ends at 0.30000000000000004: simulate() runs to it; the
+    closed loop accepted it and silently dropped the last row (review)."""
+    t_eval = np.cumsum([0.0, 0.1, 0.1, 0.1])
+    res = compiled("motor_inertia").closed_loop(lambda t, s: [1.0], 0.1, 0.3, t_eval=t_eval)
+    assert res.complete and len(res.t) == 4 and res.t[-1] == t_eval[-1]
+
+
+def test_c_plant_refuses_a_line_longer_than_its_buffer(tmp_path):
+    """A line past 65535 characters was cut by fgets and each piece taken as a line: a
+    sample at 1 V from "12.5" cut after its "1" (review)."""
+    runtime = ROOT / "emdyn" / "runtime"
+    exe = tmp_path / "motor_inertia_hil"
+    subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
+                    *sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")),
+                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "hil_main.c")),
+                    "-lm", "-o", str(exe)], check=True, capture_output=True)
+    run = subprocess.run([str(exe)], input="0.001 " + " " * 65528 + "12.5\n", capture_output=True, text=True)
+    assert run.returncode == 2 and "input line 1 is longer than 65534 characters" in run.stderr, run.stderr
+    assert len(run.stdout.splitlines()) == 2  # the header and the start: no sample ran
+
+
+def test_the_readme_pid_example_does_what_its_comment_says(compiled, monkeypatch):
+    """The README's PID block, run as written (its `sim` is robot3's): at 3 s the joints are
+    2.4, 2.2 and 0.3 mrad off the target, as its comment says."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```python\n(import numpy as np\n\ntarget, integral = .*?)```", text, re.S).group(1)
+    assert "# at 3 s 2.4, 2.2, 0.3 mrad off, still settling" in block
+    namespace = {"sim": compiled("robot3")}
+    monkeypatch.setattr("emdyn.result.Result.plot", lambda self, *a, **k: None)  # the figure is not the point
+    exec(compile(block, "README.md", "exec"), namespace)  # the repository's own text, not user input
+    res, target = namespace["res"], namespace["target"]
+    off = np.abs(res.x[-1, :3] - target) * 1e3
+    np.testing.assert_allclose(off, [2.4, 2.2, 0.3], atol=0.05)

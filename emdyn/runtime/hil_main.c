@@ -12,7 +12,8 @@
  *   ./robot3_hil [rtol=1e-6] [atol=1e-8]
  *
  * Protocol, one line each way per sample (text, so any language can drive it):
- *   out, at start:  "t,<state names>" then "0,<x0>" (the spec's nominal start)
+ *   out, at start:  "t,<state names>" then "0,<x0>" (the spec's nominal start; loop
+ *                   multipliers there are its guesses, made consistent by the first sample)
  *   in:             "<t_next> <u_1> ... <u_nu>"  (the inputs [V] held from the last time)
  *   out:            "<t_next>,<x(t_next)>"        (%.17g, flushed)
  * End of input ends the run (status 0). A malformed line (wrong count, not a number, a
@@ -104,6 +105,12 @@ int main(int argc, char **argv)
     while (fgets(line, LINE_MAX_CHARS, stdin)) {
         int bad;
         ++line_no;
+        if (!strchr(line, '\n') && !feof(stdin)) { /* fgets stopped at the buffer: the rest would be a line */
+            fprintf(stderr, "%s: input line %ld is longer than %d characters\n", m->name, line_no,
+                    LINE_MAX_CHARS - 2);
+            status = 2;
+            break;
+        }
         if (strspn(line, " \t\r\n") == strlen(line)) continue; /* blank */
         bad = parse_line(line, m->nu, &t_next, u);
         if (bad != 0 || !(t_next > t)) {

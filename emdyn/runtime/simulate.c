@@ -753,7 +753,8 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
         if (b < n_tstops && tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
         if (outputs_at(c, t_out[k], side, x_out + (size_t)k * (size_t)m->nx, xd_out + (size_t)k * (size_t)m->nx,
                        y_out + (size_t)k * (size_t)m->ny)) {
-            for (b = 0; b < m->ny; ++b) y_out[(size_t)k * (size_t)m->ny + (size_t)b] = NAN;
+            int i;
+            for (i = 0; i < m->ny; ++i) y_out[(size_t)k * (size_t)m->ny + (size_t)i] = NAN;
             failed++;
         }
     }
