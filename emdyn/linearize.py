@@ -427,9 +427,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     given) with inputs ``u`` (default zero: the unforced equilibrium). Where the
     equilibrium is not isolated (a free-floating body, a joint without stiffness)
     the step is the least-norm one. The result is an equilibrium Newton reaches from
-    the guess: not necessarily the nearest (from robot3's horizontal start it moves
-    joint 3 by thousands of turns, an equivalent pose), and possibly an unstable one
-    (see the eigenvalues of :func:`linearize` there; `emdyn modes` says so).
+    the guess: not necessarily the nearest, and possibly an unstable one (see the
+    eigenvalues of :func:`linearize` there; `emdyn modes` says so). Angles are returned
+    within (-pi, pi] where whole turns do not change the residual (from robot3's
+    horizontal start Newton winds joint 3 up by thousands of turns: an equivalent pose).
 
     Returns
     -------
@@ -444,9 +445,20 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     x = normalise_quaternions(model, x)
     zero = np.zeros(n)
     everything = np.ones(n, dtype=bool)
+    def at_rest(x) -> bool:
+        return np.linalg.norm(np.array(model.residual(t, x, zero, p, u)).ravel()) \
+            <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x))
+
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
         if np.linalg.norm(F) <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
+            # an angle Newton wound up by whole turns (robot3's joint 3: 5087 of them) is the
+            # same pose within one turn, unless a spring on it counts the turns
+            for i in (i for i, s in enumerate(model.states) if s.kind == "q" and s.unit == "rad"):
+                if abs(x[i]) > np.pi:
+                    turned = x.copy()
+                    turned[i] = np.mod(x[i] + np.pi, 2 * np.pi) - np.pi
+                    x = turned if at_rest(turned) else x
             return x
         Jx = np.array(model.newton(t, x, zero, p, u, 0.0))
         T0, _, _, _, _, quats = _minimal_map(model, x, everything)

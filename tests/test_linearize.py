@@ -380,3 +380,14 @@ def test_a_current_loop_mode_is_electrical():
     assert len(fast) == 3 and all(m.kind == "electrical" and m.electrical_share > 0.99 for m in fast), \
         [(m.frequency, m.kind, m.electrical_share) for m in fast]
     assert any(m.kind in ("mechanical", "electromechanical") for m in modal.modes)
+
+
+def test_equilibrium_angles_within_one_turn():
+    """From robot3's horizontal start Newton wound joint 3 up by 5087 turns (31963 rad) and
+    left joint 2 at 270 deg: the same pose, hanging down, given within one turn."""
+    model = emdyn.load(SPECS / "robot3.yaml")
+    x = equilibrium(model)
+    q = x[[model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]]
+    np.testing.assert_allclose(q, [0.0, -np.pi / 2, 0.0], atol=1e-9)
+    F = np.array(model.residual(0.0, x, np.zeros_like(x), model.parameter_vector(), np.zeros(3))).ravel()
+    assert np.linalg.norm(F) < 1e-8
