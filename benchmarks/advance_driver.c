@@ -14,8 +14,8 @@
 #include <stdlib.h>
 #include <time.h>
 
-#include "main_args.h"
 #include "simulate.h"
+#include "standalone.h"
 
 extern const emdyn_model emdyn_robot3_model;
 
@@ -54,14 +54,7 @@ int main(int argc, char **argv)
     if (m->nx > 16 || m->nu != 3) return 1;
     wall = (double *)malloc(sizeof(double) * (size_t)n);
     if (!wall) return 1;
-    for (i = 0; i < m->nx; ++i) {
-        x[i] = m->x0[i];
-        xd[i] = m->xd0[i];
-        atol[i] = atol_value;
-    }
-    bdf_default_options(&opt);
-    opt.rtol = rtol;
-    opt.atol = atol;
+    emdyn_nominal_start(m, rtol, atol_value, x, xd, atol, &opt);
     t0 = now();
     for (k = 0; k < n; ++k) {
         double t = (double)k * period, t_next = k + 1 < n ? (double)(k + 1) * period : t_end, started = now();

@@ -26,8 +26,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "main_args.h"
 #include "simulate.h"
+#include "standalone.h"
 
 #ifndef EMDYN_MODEL
 #error "define EMDYN_MODEL as the generated descriptor, e.g. -DEMDYN_MODEL=emdyn_robot3_model"
@@ -88,15 +88,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "out of memory\n");
         return 1;
     }
-    for (i = 0; i < m->nx; ++i) {
-        x[i] = m->x0[i];
-        xd[i] = m->xd0[i];
-        atol[i] = atol_value;
-    }
-    bdf_default_options(&opt);
-    opt.rtol = rtol;
-    opt.atol = atol;
-    if (m->n_dep > 0) opt.constraint_tol = EMDYN_DEFAULT_CONSTRAINT_TOL; /* closed loops, as simulate() */
+    emdyn_nominal_start(m, rtol, atol_value, x, xd, atol, &opt);
 
     printf("t");
     for (i = 0; i < m->nx; ++i) printf(",%s", m->state_names[i]);

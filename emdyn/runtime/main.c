@@ -19,8 +19,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "main_args.h"
 #include "simulate.h"
+#include "standalone.h"
 
 #ifndef EMDYN_MODEL
 #error "define EMDYN_MODEL as the generated descriptor, e.g. -DEMDYN_MODEL=emdyn_robot3_model"
@@ -77,17 +77,9 @@ int main(int argc, char **argv)
     }
     for (k = 0; k < n_out; ++k) t_out[k] = k * dt;
     t_out[n_out - 1] = t_end;
-    for (i = 0; i < m->nx; ++i) {
-        x[i] = m->x0[i];
-        xd[i] = m->xd0[i];
-        atol[i] = atol_value;
-    }
-    bdf_default_options(&opt);
-    opt.rtol = rtol;
-    opt.atol = atol;
+    emdyn_nominal_start(m, rtol, atol_value, x, xd, atol, &opt);
     opt.tstops = m->breakpoints;
     opt.n_tstops = m->n_breakpoints;
-    if (m->n_dep > 0) opt.constraint_tol = EMDYN_DEFAULT_CONSTRAINT_TOL; /* closed loops, as simulate() */
     status = emdyn_simulate(m, NULL, NULL, &opt, 0.0, x, xd, n_out, t_out, x_out, NULL, y_out, &n_done, &stats,
                             msg, MSG_LEN);
     printf("t");
