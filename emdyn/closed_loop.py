@@ -165,27 +165,21 @@ def _output_times(samples: np.ndarray, t_end: float, dt, t_eval) -> np.ndarray:
     return samples
 
 
-def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, *, dt: float | None = None,
-                    t_eval=None, rtol: float, atol, max_step: float, max_order: int, max_steps_per_sample: int,
-                    constraint_tol: float) -> Result:
-    """Simulate ``model`` (compiled as ``lib``, a :class:`~emdyn.runtime.binding.Library`)
-    from the state ``x0`` with parameters ``p`` under a sampled controller; the arguments
-    are those of :meth:`emdyn.simulate.Simulator.closed_loop`, which checks ``x0``."""
-    from emdyn.simulate import BAD_INPUT
-
+def _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0):
+    """Every argument the C would refuse, refused before the controller first acts (it may
+    keep state, or drive hardware)."""
     if not (isinstance(period, Real) and period > 0 and math.isfinite(period)):
         raise ValueError(f"`period` must be a finite number > 0 [s], got {period!r}")
     if not (isinstance(t_end, Real) and t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"`t_end` must be a finite number > 0 [s], got {t_end!r}")
     if not callable(controller):
         raise TypeError(f"`controller` must be callable as controller(t, state), got {type(controller).__name__}")
-    input_names = tuple(i.name for i in model.inputs)
-    if not input_names:
+    if not model.inputs:
         raise ValueError(f"model '{model.name}' has no driver inputs (no motors): nothing for a controller to set")
     if t_end / period > MAX_SAMPLES:
         raise ValueError(f"t_end / period = {t_end / period:.3g} samples; at most {MAX_SAMPLES}")
     if not (isinstance(rtol, Real) and rtol > 0 and math.isfinite(rtol)):
-        raise ValueError(f"`rtol` must be a finite number > 0, got {rtol!r}")  # before the controller runs
+        raise ValueError(f"`rtol` must be a finite number > 0, got {rtol!r}")
     if not (isinstance(max_order, Integral) and not isinstance(max_order, bool) and 1 <= max_order <= 5):
         raise ValueError(f"`max_order` must be a whole number in 1..5, got {max_order!r}")
     if not (isinstance(max_steps_per_sample, Integral) and not isinstance(max_steps_per_sample, bool)
@@ -195,17 +189,28 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         raise ValueError(f"`max_step` must be a finite number >= 0 [s] (0: no limit), got {max_step!r}")
     if not np.all(np.isfinite(x0)):
         raise ValueError(f"`x0` must be finite, got {list(np.asarray(x0, dtype=float))}")
+
+
+def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, *, dt: float | None = None,
+                    t_eval=None, rtol: float, atol, max_step: float, max_order: int, max_steps_per_sample: int,
+                    constraint_tol: float) -> Result:
+    """Simulate ``model`` (compiled as ``lib``, a :class:`~emdyn.runtime.binding.Library`)
+    from the state ``x0`` with parameters ``p`` under a sampled controller; the arguments
+    are those of :meth:`emdyn.simulate.Simulator.closed_loop`, which checks ``x0``."""
+    from emdyn.simulate import BAD_INPUT
+
+    _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0)
+    input_names = tuple(i.name for i in model.inputs)
     samples = sample_times(float(t_end), float(period))
     t_out = _output_times(samples, t_end, dt, t_eval)
     samples[-1] = max(samples[-1], t_out[-1])  # a t_eval past t_end by round-off: run to it, as simulate()
-    state_names = model.state_names
     x = np.array(x0, dtype=float)
     nx = len(x)
     atol_v = per_state(atol, nx)
     if not np.all(np.isfinite(atol_v) & (atol_v > 0)):
         raise ValueError(f"`atol` must be finite and > 0 for every state, got {atol!r}")
     atol_info = tuple(atol_v.tolist())
-    index = {name: i for i, name in enumerate(state_names)}
+    index = {name: i for i, name in enumerate(model.state_names)}
     ny = len(model.output_names)
 
     xd = np.zeros(nx)
@@ -240,10 +245,9 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         wanted = len(seg_t)
         if wanted == 0 or seg_t[-1] != t1:
             seg_t = np.append(seg_t, t1)
-        run = lib.run(p=p, signals=inputs, t0=t0, x0=x, xd0=xd, t_out=seg_t,
-                           rtol=rtol, atol=atol_v, tstops=(), h_init=0.0, h_max=max_step, h_min=0.0,
-                           max_order=max_order, max_steps=max_steps_per_sample, constraint_tol=constraint_tol,
-                           ny=ny, outputs=False)
+        run = lib.run(p=p, signals=inputs, t0=t0, x0=x, xd0=xd, t_out=seg_t, rtol=rtol, atol=atol_v, tstops=(),
+                      h_init=0.0, h_max=max_step, h_min=0.0, max_order=max_order, max_steps=max_steps_per_sample,
+                      constraint_tol=constraint_tol, ny=ny, outputs=False)
         for name in SUMMED_STATS:
             stats[name] += run.stats[name]
         for name in ("t_reached", "h_last", "order_last"):
@@ -265,29 +269,37 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         j = j_end
     stats["restarts"] += max(len(held) - 1, 0)  # every sample after the first restarts the integrator
 
+    status, message = ("BDF_SUCCESS", f"success: {_count(len(held), 'sample')}") if failure is None else failure[1:3]
+    info = SolverInfo.of_run(status, message, float(rtol), atol_info, stats, model_seconds, total_seconds)
+    result = _result(lib, model, p, (ts, xs, xds), held, samples, info, failure is None, rtol, atol_v)
+    if failure is not None:
+        t_fail, _, reason, cause = failure
+        raise SimulationError(f"closed-loop simulation of '{model.name}' failed at t = {t_fail:.6g} s "
+                              f"(sample {sample} of {len(samples) - 1}): {reason} "
+                              f"({len(result.t)} of {len(t_out)} output times computed; the partial result is "
+                              f"attached as .result)", t=t_fail, reason=reason, result=result) from cause
+    return result
+
+
+def _result(lib, model, p, blocks, held, samples, info, complete: bool, rtol, atol_v) -> Result:
+    """The Result of the samples run: the output rows of every interval, and outputs computed
+    on first read with each input as the step signal of its held values."""
+    ts, xs, xds = blocks
+    nx, nu = len(model.state_names), len(model.inputs)
     t_done = np.concatenate(ts) if ts else np.empty(0)
     x_done = np.concatenate(xs) if xs else np.empty((0, nx))
     xd_done = np.concatenate(xds) if xds else np.empty((0, nx))
-    status, message = ("BDF_SUCCESS", f"success: {_count(len(held), 'sample')}") if failure is None else failure[1:3]
-    info = SolverInfo.of_run(status, message, float(rtol), atol_info, stats, model_seconds, total_seconds)
-    # the inputs as one piecewise-constant signal each, for the outputs (m1.vin, powers...)
-    held_arr = np.array(held).reshape(len(held), len(input_names))
+    held_arr = np.array(held).reshape(len(held), nu)
     sample_t = samples[:len(held)]
     signals = [sig.step(sample_t, held_arr[:, i], initial=held_arr[0, i]) if len(held) else sig.constant(0.0)
-               for i in range(len(input_names))]
+               for i in range(nu)]
     tstops = sample_t[1:]
+    ny = len(model.output_names)
 
     def outputs():  # on the first read of an output (Result.y)
         return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny,
                            rtol=rtol, atol=atol_v)
 
-    result = Result(model.name, model.spec.mode, t_done, state_names, x_done, xd_done, model.output_names,
-                    model.output_units, outputs, info, complete=failure is None,
-                    driven_joints=tuple(m.joint for m in model.spec.motors))
-    if failure is not None:
-        t_fail, _, reason, cause = failure
-        raise SimulationError(f"closed-loop simulation of '{model.name}' failed at t = {t_fail:.6g} s "
-                              f"(sample {sample} of {len(samples) - 1}): {reason} "
-                              f"({len(t_done)} of {len(t_out)} output times computed; the partial result is "
-                              f"attached as .result)", t=t_fail, reason=reason, result=result) from cause
-    return result
+    return Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done, model.output_names,
+                  model.output_units, outputs, info, complete=complete,
+                  driven_joints=tuple(m.joint for m in model.spec.motors))
