@@ -301,7 +301,9 @@ class Simulator:
             held inputs cause); or give ``t_eval`` (non-decreasing times in [0, t_end]).
             Default: outputs at the sample times.
         rtol, atol, x0, params, max_step, max_order, constraint_tol
-            As for :meth:`simulate`.
+            As for :meth:`simulate`. Every sample restarts the integrator, which costs
+            accuracy at a given rtol: robot3 under a 1 kHz PID is 2.5e-5 rad off at rtol
+            1e-6 and 8e-8 at 1e-8 (benchmarks/README.md, closed-loop notes).
         max_steps_per_sample : int
             Budget of integrator steps in one sample interval.
 

@@ -582,3 +582,19 @@ def test_random_trees_round_trip_and_agree(clib):
             side_ref = signal.value(t, side=side)
             side_c = c_eval(clib, signal, t, side)
             assert (np.isnan(side_c) == np.isnan(side_ref)).all(), text
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: sg.TableSignal((-1e308, 1e308), (1.0, 2.0)), r"table times\[0\] is -1e\+308; \|value\| <= 1e\+50"),
+    (lambda: sg.TableSignal((0.0, 1.0), (0.0, 1e60)), r"table values\[1\] is 1e\+60"),
+    (lambda: sg.TableSignal([[0.0, 1.0], [2.0, 3.0]], [1.0, 2.0, 3.0, 4.0]),
+     r"table times must be a flat sequence of numbers, got shape \(2, 2\)"),
+    (lambda: sg.sine(1.0, 1e308), r"sine frequency_hz must be a finite number within 1e\+50"),
+    (lambda: sg.step([-1.7e308], [1.0]), r"table times\[0\] is -1.7e\+308"),
+])
+def test_signals_beyond_any_mechanism_are_refused(make, message):
+    """A table across +-1e308 interpolated to NaN, sine(1, 1e308) was NaN at t = 0, a step at
+    -1.7e308 was refused as 'times[0] is -inf' (its lead point overflowed), a nested table
+    was flattened (fuzzer): the spec's own limit of 1e50 and a flat table now hold here too."""
+    with pytest.raises(ValueError, match=message):
+        make()

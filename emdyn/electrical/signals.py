@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from emdyn.spec import expressions as ex
+from emdyn.spec.limits import MAX_MAGNITUDE
 
 __all__ = [
     "Signal",
@@ -146,6 +147,9 @@ class TableSignal(Signal):
     _v: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        for name, data in (("times", self.times), ("values", self.values)):
+            if np.ndim(data) > 1:  # (a nested list was flattened into one table)
+                raise ValueError(f"table {name} must be a flat sequence of numbers, got shape {np.shape(data)}")
         times = tuple(float(x) for x in np.asarray(self.times, dtype=float).ravel())
         values = tuple(float(x) for x in np.asarray(self.values, dtype=float).ravel())
         if self.interpolation not in INTERPOLATIONS:
@@ -160,6 +164,10 @@ class TableSignal(Signal):
             bad = [i for i, x in enumerate(data) if not math.isfinite(x)]
             if bad:
                 raise ValueError(f"table {name}[{bad[0]}] is {data[bad[0]]!r}; all must be finite")
+            big = [i for i, x in enumerate(data) if abs(x) > MAX_MAGNITUDE]
+            if big:  # (interpolating across +-1e308 overflowed to NaN, silently)
+                raise ValueError(f"table {name}[{big[0]}] is {data[big[0]]!r}; |value| <= {MAX_MAGNITUDE:g}, as in "
+                                 f"a spec")
         for i in range(1, len(times)):
             if not times[i] > times[i - 1]:
                 raise ValueError(
@@ -400,6 +408,9 @@ def step(times, levels, initial: float = 0.0) -> TableSignal:
     levels = [float(x) for x in np.asarray(levels, dtype=float).ravel()]
     if len(times) != len(levels):
         raise ValueError(f"step has {len(times)} times but {len(levels)} levels")
+    if times and not (math.isfinite(times[0]) and abs(times[0]) <= MAX_MAGNITUDE):
+        # (checked before the lead point below, which would overflow to -inf first)
+        raise ValueError(f"table times[0] is {times[0]!r}; |value| <= {MAX_MAGNITUDE:g}, as in a spec")
     if not times:
         return constant(initial)
     if float(initial) != levels[0]:
@@ -438,8 +449,8 @@ def sine(
         raise ValueError(f"kind must be 'sin' or 'cos', got {kind!r}")
     numbers = {"amplitude": amplitude, "frequency_hz": frequency_hz, "phase_rad": phase_rad, "offset": offset}
     for name, number in numbers.items():
-        if not math.isfinite(float(number)):
-            raise ValueError(f"sine {name} must be finite, got {number!r}")
+        if not math.isfinite(float(number)) or abs(float(number)) > MAX_MAGNITUDE:
+            raise ValueError(f"sine {name} must be a finite number within {MAX_MAGNITUDE:g}, got {number!r}")
     argument = ex.Bin("*", ex.Bin("*", ex.Bin("*", ex.Num(2.0), ex.Num(math.pi)), ex.Num(frequency_hz)), ex.Var())
     if float(phase_rad) != 0.0:
         argument = ex.Bin("+", argument, ex.Num(phase_rad))

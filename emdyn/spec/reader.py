@@ -12,12 +12,10 @@ import math
 
 from emdyn.errors import SpecIssue
 from emdyn.spec import units
+from emdyn.spec.limits import MAX_MAGNITUDE
 from emdyn.spec.yaml_source import Document
 
 MISSING = object()
-#: Largest |SI value| a spec field may hold: far beyond any mechanism, and small enough that
-#: squares, cubes and fourth powers of it (inertias, beam sections) stay finite doubles.
-MAX_MAGNITUDE = 1e50
 #: difflib similarity above which a name is suggested (0.5 lets 'j2' suggest 'j1').
 SUGGESTION_CUTOFF = 0.5
 
