@@ -33,7 +33,7 @@ from emdyn.errors import ExpressionError, SpecError
 from emdyn.spec import flexible
 from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
-from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader
+from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader, is_identifier
 from emdyn.spec.schema import (
     DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
     ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
@@ -136,7 +136,7 @@ class _SpecBuilder:
         if fmt is not MISSING and fmt != FORMAT:
             r.error(("format",), f"unsupported format '{fmt}'; this emdyn reads '{FORMAT}'")
         name = r.string(("name",), data.get("name", MISSING), default=Path(self.doc.file).stem)
-        if name is not None and not _identifier(name):
+        if name is not None and not is_identifier(name):
             r.error(("name",), f"name '{name}' must start with a letter and contain only letters, digits, '_'")
         elif name is not None and len(name) > MAX_NAME_LENGTH:
             r.error(("name",), f"name is {len(name)} characters long; at most {MAX_NAME_LENGTH} (it names the "
@@ -212,7 +212,7 @@ class _SpecBuilder:
                 markers = entry.get("markers") if isinstance(entry, dict) and section == "bodies" else None
                 # (a markers field that is no mapping is reported where it is read)
                 for marker in markers if isinstance(markers, dict) else ():
-                    if not _identifier(marker):  # it names outputs and CSV columns: '<marker>.x'
+                    if not is_identifier(marker):  # it names outputs and CSV columns: '<marker>.x'
                         self.r.error((section, name, "markers", marker),
                                      f"marker name {marker!r} must start with a letter and contain only ASCII "
                                      f"letters, digits and '_'")
@@ -509,7 +509,7 @@ class _SpecBuilder:
     def _catalog(self, p, name):
         """Raw fields of a catalogue entry, or None (issue recorded)."""
         r = self.r
-        if not isinstance(name, str) or not _identifier(name.replace("-", "_")):
+        if not isinstance(name, str) or not is_identifier(name.replace("-", "_")):
             r.error(p, f"catalog entry must be a plain name, got {name!r}")
             return None
         if len(name) > MAX_CATALOG_NAME:
@@ -759,11 +759,6 @@ def read_table_csv(path: Path) -> tuple[tuple, tuple]:
         times.append(t)
         values.append(v)
     return tuple(times), tuple(values)
-
-
-def _identifier(name) -> bool:
-    return isinstance(name, str) and name[:1].isalpha() and name.isascii() and \
-        all(c.isalnum() or c == "_" for c in name)
 
 
 def _is_number(text: str) -> bool:

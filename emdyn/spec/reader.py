@@ -90,7 +90,7 @@ class Reader:
             self.error(path, f"expected a mapping of names to entries, got {_kind(value)}")
             return {}
         for name in value:
-            if not _is_identifier(name):
+            if not is_identifier(name):
                 self.error(tuple(path) + (name,),
                            f"name '{name}' must start with a letter and contain only letters, digits and '_'")
         return value
@@ -202,7 +202,8 @@ class Reader:
         return value
 
 
-def _is_identifier(name) -> bool:
+def is_identifier(name) -> bool:
+    """A name of the spec language: an ASCII letter, then ASCII letters, digits and '_'."""
     return isinstance(name, str) and name[:1].isalpha() and all(c.isalnum() or c == "_" for c in name) \
         and name.isascii()
 
