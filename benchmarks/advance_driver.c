@@ -55,6 +55,7 @@ int main(int argc, char **argv)
     wall = (double *)malloc(sizeof(double) * (size_t)n);
     if (!wall) return 1;
     emdyn_nominal_start(m, rtol, atol_value, x, xd, atol, &opt);
+    opt.order_wait = 1; /* a restart every sample: bdf.h, "Order selection" */
     t0 = now();
     for (k = 0; k < n; ++k) {
         double t = (double)k * period, t_next = k + 1 < n ? (double)(k + 1) * period : t_end, started = now();

@@ -53,7 +53,7 @@ PERIODS = (1e-3, 1e-4)  # [s]: 1 and 10 kHz
 RTOL, RTOL_REF = 1e-6, 1e-10
 ATOL_PER_RTOL = 1e-2
 #: Tolerances tried for the peers, loosest first (CVODES is more accurate than emdyn at the
-#: same rtol here: emdyn's order falls to 1-2 late in each sample, see the notes).
+#: same rtol here, see the notes).
 RTOLS = (1e-4, 3.16e-5, 1e-5, 3.16e-6, 1e-6, 3.16e-7, 1e-7, 3.16e-8)
 REPS = 5
 #: The README's PID law: gains [V/rad, V/(rad s), V s/rad] and target [rad].

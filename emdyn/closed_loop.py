@@ -12,6 +12,15 @@ starts from the state the last one reached: the held input jumps at ``t_k``, so 
 integrator restarts there with a consistent derivative, exactly as ``simulate`` restarts
 at a declared input step. The controller is called once per sample, never per
 integrator step.
+
+The runs use the integrator's ``order_wait`` (bdf.h, "Order selection"): the order is
+lowered only after k + 1 steps at order k, as CVODE does. With the DASSL/IDA rule that
+``simulate`` keeps, the order fell to 1-2 as each sample's current transient ended and
+had no constant steps to climb back before the next sample: robot3 under a 1 kHz PID
+loop was 2.54e-5 rad off at rtol 1e-6 and 8.2e-8 at 1e-8; with the wait 3.2e-6 and
+3.4e-9, for 4.5 % and 2 % more steps (benchmarks/README.md, closed-loop notes). The
+open-loop run does not gain from it (at rtol 1e-4 its error grew 1.3x for 8 % more
+steps), so ``simulate`` does not use it.
 """
 
 from __future__ import annotations
@@ -247,7 +256,7 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
             seg_t = np.append(seg_t, t1)
         run = lib.run(p=p, signals=inputs, t0=t0, x0=x, xd0=xd, t_out=seg_t, rtol=rtol, atol=atol_v, tstops=(),
                       h_init=0.0, h_max=max_step, h_min=0.0, max_order=max_order, max_steps=max_steps_per_sample,
-                      constraint_tol=constraint_tol, ny=ny, outputs=False)
+                      constraint_tol=constraint_tol, order_wait=True, ny=ny, outputs=False)
         for name in SUMMED_STATS:
             stats[name] += run.stats[name]
         for name in ("t_reached", "h_last", "order_last"):

@@ -167,7 +167,7 @@ class Simulator:
                  atol=DEFAULT_ATOL, x0=None, params=None, inputs=None, max_step: float = 0.0,
                  min_step: float = 0.0, first_step: float = 0.0, max_order: int = 5, max_steps: int = 500000,
                  progress: bool | None = None, measure_time: bool = False,
-                 constraint_tol: float = DEFAULT_CONSTRAINT_TOL) -> Result:
+                 constraint_tol: float = DEFAULT_CONSTRAINT_TOL, order_wait: bool = False) -> Result:
         """Integrate from t = 0 to ``t_end`` [s].
 
         Parameters
@@ -199,6 +199,12 @@ class Simulator:
         constraint_tol : float
             Closed loops: largest closure-row residual the corrector accepts [m, rad,
             m/s, rad/s]; 0 leaves it to the Newton tolerance.
+        order_wait : bool
+            Lower the BDF order only after k + 1 steps at order k (CVODE's rule; default:
+            the DASSL/IDA rule, which lowers it as soon as the error estimates say so). For
+            inputs that jump every few milliseconds, as :meth:`closed_loop` (which always
+            uses it) plays them: each restart's transient then ends at order 3-5 rather
+            than 1-2 (runtime/bdf.h, "Order selection").
 
         Raises
         ------
@@ -243,7 +249,8 @@ class Simulator:
             run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
                                 rtol=rtol, atol=atol_v, tstops=tstops, h_init=first_step, h_max=max_step,
                                 h_min=min_step, max_order=max_order, max_steps=max_steps,
-                                constraint_tol=constraint_tol if model.has_loops else 0.0, ny=ny,
+                                constraint_tol=constraint_tol if model.has_loops else 0.0,
+                                order_wait=order_wait, ny=ny,
                                 outputs=False, measure_time=measure_time, progress=reporter,
                                 progress_interval=t_last / PROGRESS_STEPS, progress_after=PROGRESS_AFTER)
         finally:
@@ -301,9 +308,10 @@ class Simulator:
             held inputs cause); or give ``t_eval`` (non-decreasing times in [0, t_end]).
             Default: outputs at the sample times.
         rtol, atol, x0, params, max_step, max_order, constraint_tol
-            As for :meth:`simulate`. Every sample restarts the integrator, which costs
-            accuracy at a given rtol: robot3 under a 1 kHz PID is 2.5e-5 rad off at rtol
-            1e-6 and 8e-8 at 1e-8 (benchmarks/README.md, closed-loop notes).
+            As for :meth:`simulate` (with ``order_wait``, see there). Every sample
+            restarts the integrator, which costs accuracy at a given rtol: robot3 under
+            a 1 kHz PID is 3.2e-6 rad off at rtol 1e-6 and 3.4e-9 at 1e-8, where CVODES
+            is 10x closer at the same rtol (benchmarks/README.md, closed-loop notes).
         max_steps_per_sample : int
             Budget of integrator steps in one sample interval.
 

@@ -113,7 +113,7 @@ def test_held_inputs_agree_with_simulate_on_the_same_step_signals(compiled, name
         return levels[int(round(t / T))]
 
     res = sim.closed_loop(playback, T, n * T, dt=0.01, rtol=1e-9, atol=1e-11)
-    ref = sim.simulate(n * T, dt=0.01, rtol=1e-9, atol=1e-11,
+    ref = sim.simulate(n * T, dt=0.01, rtol=1e-9, atol=1e-11, order_wait=True,  # as closed_loop
                        inputs={input_name: sig.step(times, levels[:, i], initial=levels[0, i])
                                for i, input_name in enumerate(names)})
     assert res.t.shape == ref.t.shape and np.allclose(res.t, ref.t, rtol=0, atol=1e-15)
@@ -123,14 +123,49 @@ def test_held_inputs_agree_with_simulate_on_the_same_step_signals(compiled, name
     scale = np.max(np.abs(ref.x[:, diff]), axis=0)
     err_x = np.max(np.abs(res.x[:, diff] - ref.x[:, diff]) / scale)
     err_y = np.max(np.abs(res.y - ref.y)) / np.max(np.abs(ref.y))
-    # measured: robot3 identical (the same 7137 steps); fourbar 5e-8 / 5e-8 (equal up to
-    # the first restart, then 20866 steps against 19463: a fresh run's start and a
-    # restart inside one run set up the loop's initialisation differently, not traced)
+    # measured: robot3 identical (the same 6990 steps; without order_wait on the simulate
+    # side 7137 steps and 1.6e-7); fourbar 4.2e-8 / 4.2e-8 (equal up to the first restart,
+    # then 20476 steps against 20399: a fresh run's start and a restart inside one run set
+    # up the loop's initialisation differently, not traced)
     assert err_x < 1e-7 and err_y < 1e-7, (err_x, err_y)
     assert res.solver.stats["restarts"] == n - 1
     if name == "robot3":  # the same steps: every counter summed over the samples is simulate's
         for counter in ("steps", "residual_evals", "newton_evals", "error_test_failures"):
             assert res.solver.stats[counter] == ref.solver.stats[counter], counter
+
+
+def test_order_wait_keeps_the_accuracy_of_a_restart_every_sample(compiled):
+    """robot3 under a 1 kHz PD law: the inputs jump at every sample, so every sample is a
+    restart. Against the loop at rtol 1e-10, closed_loop (always with order_wait) and
+    simulate() playing the same held inputs with order_wait stay near rtol; with the
+    DASSL/IDA order rule, the order falls to 1-2 late in every sample, ten times further
+    off for about as many steps (runtime/bdf.h, "Order selection")."""
+    sim = compiled("robot3")
+    target = np.array([0.3, -0.2, 0.1])
+    q_idx = [sim.model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]
+    v_idx = [sim.model.state_names.index(f"j{k}.qd") for k in (1, 2, 3)]
+
+    def pd(t, state):
+        x = state.x
+        return 50.0 * (target - x[q_idx]) - 5.0 * x[v_idx]
+
+    T, t_end, rtol = 1e-3, 0.2, 1e-6
+    ref = sim.closed_loop(pd, T, t_end, rtol=1e-10, atol=1e-12)
+    res = sim.closed_loop(pd, T, t_end, rtol=rtol, atol=rtol * 1e-2)
+    assert np.max(np.abs(ref.x[-1, q_idx] - ref.x[0, q_idx])) > 0.05  # it moved
+    err_loop = np.max(np.abs(res.x[:, q_idx] - ref.x[:, q_idx]))
+    names = [i.name for i in sim.model.inputs]
+    held = {n: sig.step(ref.t[1:-1], ref[n][2:], initial=ref[n][1]) for n in names}  # the value set at each sample
+    errors, steps = {}, {}
+    for wait in (True, False):
+        run = sim.simulate(t_end, t_eval=ref.t, rtol=rtol, atol=rtol * 1e-2, order_wait=wait, inputs=held)
+        errors[wait] = np.max(np.abs(run.x[:, q_idx] - ref.x[:, q_idx]))
+        steps[wait] = run.solver.stats["steps"]
+    # measured (rad): closed_loop 1.04e-6; simulate 1.07e-6 with the wait (13609 steps),
+    # 1.04e-5 without (13177 steps)
+    assert err_loop < 3 * rtol and errors[True] < 3 * rtol, (err_loop, errors)
+    assert errors[False] > 5 * errors[True], errors
+    assert steps[True] < 1.1 * steps[False], steps
 
 
 def test_energy_balance_holds_under_a_pd_controller(compiled):
@@ -163,7 +198,7 @@ def test_energy_balance_holds_under_a_pd_controller(compiled):
     gap = (e[at[1:]] - e[0]) - np.cumsum(works)
     residual = np.max(np.abs(gap)) / (np.sum(np.abs(works)) + np.max(np.abs(e - e[0])))
     assert residual < 100 * rtol  # the bound simulate() is held to
-    assert residual < 10 * rtol, residual  # measured 3.6e-8, most of it in the first sample
+    assert residual < 10 * rtol, residual  # measured 1.1e-8 (3.6e-8 before order_wait)
 
 
 def test_a_failing_controller_keeps_the_run_so_far(compiled):

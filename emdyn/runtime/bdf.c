@@ -145,6 +145,7 @@ void bdf_default_options(bdf_options *opt)
     opt->n_tstops = 0;
     opt->skip_init = 0;
     opt->constraint_tol = 0.0;
+    opt->order_wait = 0;
 }
 
 /* ------------------------------------------------------------------ */
@@ -186,6 +187,7 @@ typedef struct {
     double psi[MAX_ORDER + 1];
     double tn, hused;
     int kused, ns, phase;
+    int nq, nq_order;    /* accepted steps in a row at order nq_order */
     double *yn, *ypn;    /* accepted state at tn */
     double *ysave, *ypsave;  /* state before a (re)initialisation */
     int in_init;             /* 1 while consistent_init runs: use init callbacks */
@@ -836,6 +838,10 @@ static void complete_step(bdf_work *w, double t_new, double h)
     const int kdiff = k - w->kused;
     int i, j, knext = k;
     double hnext = h;
+    const int nq = (k == w->nq_order) ? w->nq + 1 : 1;
+
+    w->nq = nq;
+    w->nq_order = k;
 
     if (w->fixed_step > 0.0) {
         knext = k < w->maxord ? k + 1 : k;
@@ -852,7 +858,8 @@ static void complete_step(bdf_work *w, double t_new, double h)
                 action = k < w->maxord ? RAISE : MAINTAIN;
                 err_kp1 = w->err_k;
             } else if (w->knew == k - 1) {
-                action = LOWER;
+                /* order_wait: not before k + 1 steps at order k (CVODE's qwait) */
+                action = w->opt->order_wait && nq < k + 1 ? MAINTAIN : LOWER;
             } else if (k == w->maxord || k + 1 >= w->ns_try || kdiff == 1) {
                 action = MAINTAIN;
             } else {
@@ -950,6 +957,8 @@ static void start_history(bdf_work *w, double t, double seglen, double hmin)
     w->hused = 0.0;
     w->kused = 0;
     w->ns = 0;
+    w->nq = 0;
+    w->nq_order = 0;
     w->phase = 0;
     w->k = 1;
     w->h = h0;

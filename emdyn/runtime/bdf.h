@@ -50,6 +50,15 @@
  * 0.33 in that weighted norm (IDA's choice), so the global error is of the
  * order of the tolerances, not far below them.
  *
+ * Order selection: after each accepted step the order may go to k-1, k or
+ * k+1 by the error estimates at those orders ([BCP 5.2], IDA); a raise needs
+ * k+1 steps of constant size at order k.  With opt->order_wait = 1 a lowering
+ * after an accepted step also waits until k+1 steps were taken at order k (as
+ * CVODE's qwait); an error-test failure still lowers it at once.  For many
+ * short segments (a sampled controller's restart at every sample): the IDA
+ * rule lets the order fall to 1-2 as each segment's transient ends, and
+ * constant steps to raise it again never come before the segment does.
+ *
  * ---------------------------------------------------------------------------
  * Newton matrix
  * ---------------------------------------------------------------------------
@@ -181,6 +190,8 @@ typedef struct {
     int skip_init;          /* 1: x, xd given at t0 are consistent (the
                                re-initialisations at tstops still happen) */
     double constraint_tol;  /* see bdf_problem.constraint_rows; 0 = off */
+    int order_wait;         /* 0 = DASSL/IDA order selection; 1 = see "Order
+                               selection" above */
 } bdf_options;
 
 typedef struct {
@@ -198,7 +209,7 @@ typedef struct {
 
 /* rtol 1e-6, atol NULL (caller must set), h_init/h_max/h_min 0, max_order 5,
  * fixed_order 0, fixed_step 0, max_steps 500000, no tstops, skip_init 0,
- * constraint_tol 0. */
+ * constraint_tol 0, order_wait 0. */
 void bdf_default_options(bdf_options *opt);
 
 /* Identifier of a status code, e.g. "BDF_TOO_MUCH_WORK"; "BDF_UNKNOWN" if out

@@ -33,7 +33,8 @@ class BdfOptions(C.Structure):
     _fields_ = [("rtol", C.c_double), ("atol", C.c_void_p), ("h_init", C.c_double), ("h_max", C.c_double),
                 ("h_min", C.c_double), ("max_order", C.c_int), ("fixed_order", C.c_int),
                 ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", C.c_void_p),
-                ("n_tstops", C.c_int), ("skip_init", C.c_int), ("constraint_tol", C.c_double)]
+                ("n_tstops", C.c_int), ("skip_init", C.c_int), ("constraint_tol", C.c_double),
+                ("order_wait", C.c_int)]
 
 
 class BdfStats(C.Structure):
@@ -98,10 +99,11 @@ STAT_NAMES = tuple(name for name, _ in BdfStats._fields_)
 
 
 #: The byte layouts of BdfOptions, BdfStats and Hooks for :mod:`struct` (native alignment;
-#: ``0l`` pads BdfStats to its C size). One ``pack_into`` fills a struct with a single C call:
-#: measured on robot3 right after a scipy BDF run had evicted the caches, setting the 13
-#: option and 3 hook fields one by one took ~35 us, the two packs ~10 us.
-_OPTIONS_LAYOUT = struct.Struct("@dPdddiidlPiid")
+#: ``0l`` pads BdfOptions and BdfStats to their C sizes). One ``pack_into`` fills a struct
+#: with a single C call: measured on robot3 right after a scipy BDF run had evicted the
+#: caches, setting the 13 option and 3 hook fields one by one took ~35 us, the two packs
+#: ~10 us.
+_OPTIONS_LAYOUT = struct.Struct("@dPdddiidlPiidi0l")
 _STATS_LAYOUT = struct.Struct("@llllllllddi0l")
 _HOOKS_LAYOUT = struct.Struct("@iddPPddii")
 
@@ -317,7 +319,7 @@ class Library:
         return frame
 
     def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
-            max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, ny, outputs=True,
+            max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, order_wait=False, ny, outputs=True,
             measure_time=False, progress=None, progress_interval=0.0, progress_after=0.0) -> RunOutput:
         """Integrate once in C; see simulate.h for the meaning of every argument.
         ``outputs=False`` skips the output functions (``RunOutput.y`` is None).
@@ -343,7 +345,8 @@ class Library:
         row = 8 * nx  # bytes (C doubles)
         try:
             _OPTIONS_LAYOUT.pack_into(frame.opt, 0, rtol, s_addr + 2 * row, h_init, h_max, h_min, max_order, 0, 0.0,
-                                      max_steps, ts_addr, len(tstops), int(skip_init), constraint_tol)
+                                      max_steps, ts_addr, len(tstops), int(skip_init), constraint_tol,
+                                      int(order_wait))
         except struct.error:
             raise _option_error(rtol=rtol, first_step=h_init, max_step=h_max, min_step=h_min, max_order=max_order,
                                 max_steps=max_steps, constraint_tol=constraint_tol) from None

@@ -89,6 +89,7 @@ int main(int argc, char **argv)
         return 1;
     }
     emdyn_nominal_start(m, rtol, atol_value, x, xd, atol, &opt);
+    opt.order_wait = 1; /* a restart every sample: bdf.h, "Order selection" */
 
     printf("t");
     for (i = 0; i < m->nx; ++i) printf(",%s", m->state_names[i]);

@@ -62,7 +62,9 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
  * hold). A restart at t, as at a declared input step: xd and the algebraic variables
  * are made consistent with u, then the integration runs to t_next.
  *   p        np parameters (NULL: m->p_default)
- *   opt      integrator options; its tstops are ignored (the inputs are constant)
+ *   opt      integrator options; its tstops are ignored (the inputs are constant);
+ *            order_wait = 1 suits a restart every sample (bdf.h, "Order selection":
+ *            what emdyn.closed_loop and hil_main.c use)
  *   x, xd    in: the state at t (xd: the derivative the last call left, or any guess);
  *            out: the state reached, t_next on success
  *   y        ny outputs at t_next (the left limit: u still held), or NULL
