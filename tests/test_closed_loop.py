@@ -134,6 +134,20 @@ def test_held_inputs_agree_with_simulate_on_the_same_step_signals(compiled, name
             assert res.solver.stats[counter] == ref.solver.stats[counter], counter
 
 
+def _robot3_pd(model, kp: float, kd: float):
+    """A PD law on robot3's joint angles toward [0.3, -0.2, 0.1] rad (gains [V/rad],
+    [V s/rad]), and the indices of the angles in the state."""
+    target = np.array([0.3, -0.2, 0.1])
+    q_idx = [model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]
+    v_idx = [model.state_names.index(f"j{k}.qd") for k in (1, 2, 3)]
+
+    def pd(t, state):
+        x = state.x
+        return kp * (target - x[q_idx]) - kd * x[v_idx]
+
+    return pd, q_idx
+
+
 def test_order_wait_keeps_the_accuracy_of_a_restart_every_sample(compiled):
     """robot3 under a 1 kHz PD law: the inputs jump at every sample, so every sample is a
     restart. Against the loop at rtol 1e-10, closed_loop (always with order_wait) and
@@ -141,13 +155,7 @@ def test_order_wait_keeps_the_accuracy_of_a_restart_every_sample(compiled):
     DASSL/IDA order rule, the order falls to 1-2 late in every sample, ten times further
     off for about as many steps (runtime/bdf.h, "Order selection")."""
     sim = compiled("robot3")
-    target = np.array([0.3, -0.2, 0.1])
-    q_idx = [sim.model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]
-    v_idx = [sim.model.state_names.index(f"j{k}.qd") for k in (1, 2, 3)]
-
-    def pd(t, state):
-        x = state.x
-        return 50.0 * (target - x[q_idx]) - 5.0 * x[v_idx]
+    pd, q_idx = _robot3_pd(sim.model, kp=50.0, kd=5.0)
 
     T, t_end, rtol = 1e-3, 0.2, 1e-6
     ref = sim.closed_loop(pd, T, t_end, rtol=1e-10, atol=1e-12)
@@ -175,13 +183,7 @@ def test_energy_balance_holds_under_a_pd_controller(compiled):
     sample, so it is integrated interval by interval, from just after the jump, on
     output times clustered where the ~15 us current transient follows it."""
     sim = compiled("robot3")
-    target = np.array([0.3, -0.2, 0.1])
-    q_idx = [sim.model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]
-    v_idx = [sim.model.state_names.index(f"j{k}.qd") for k in (1, 2, 3)]
-
-    def pd(t, state):
-        x = state.x
-        return 0.5 * (target - x[q_idx]) - 0.05 * x[v_idx]
+    pd, q_idx = _robot3_pd(sim.model, kp=0.5, kd=0.05)
 
     T, t_end, rtol = 1e-3, 0.2, 1e-8
     samples = sample_times(t_end, T)
