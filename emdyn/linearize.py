@@ -71,6 +71,13 @@ LOOP_TOL = 1e-8
 #: Gauss-Newton iterations and tolerance of :func:`equilibrium`.
 EQUILIBRIUM_MAX_ITERS = 50
 EQUILIBRIUM_TOL = 1e-10
+#: A Gauss-Newton step below this (relative to 1 + max |x|) with the residual not yet zero is
+#: a stall: the guess sits where the residual is flat in every direction it can move (robot3
+#: in ideal mode, horizontal: the gravity torques ~ cos q have zero slope there).
+EQUILIBRIUM_STALL = 1e-12
+#: Then every joint coordinate [rad or m] is moved by this, at most EQUILIBRIUM_KICKS times.
+EQUILIBRIUM_KICK = 1e-3
+EQUILIBRIUM_KICKS = 3
 ROTATION_NAMES = ("rx", "ry", "rz")
 
 
@@ -428,7 +435,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     equilibrium is not isolated (a free-floating body, a joint without stiffness)
     the step is the least-norm one. The result is an equilibrium Newton reaches from
     the guess: not necessarily the nearest, and possibly an unstable one (see the
-    eigenvalues of :func:`linearize` there; `emdyn modes` says so). Angles are returned
+    eigenvalues of :func:`linearize` there; `emdyn modes` says so). Where Newton stalls
+    (a zero step while the residual is not zero: the guess is a point where the residual
+    is flat, as gravity's cos q at a horizontal arm) the joint coordinates are moved by
+    EQUILIBRIUM_KICK and Newton goes on. Angles are returned
     within (-pi, pi] where whole turns do not change the residual (from robot3's
     horizontal start Newton winds joint 3 up by thousands of turns: an equivalent pose).
 
@@ -449,6 +459,9 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
         return np.linalg.norm(np.array(model.residual(t, x, zero, p, u)).ravel()) \
             <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x))
 
+    # the scalar joint coordinates (not quaternions), moved off a point where Newton stalls
+    coordinates = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit in ("rad", "m")]
+    kicks = 0
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
         if np.linalg.norm(F) <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
@@ -459,6 +472,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
                     turned = x.copy()
                     turned[i] = np.mod(x[i] + np.pi, 2 * np.pi) - np.pi
                     x = turned if at_rest(turned) else x
+            for i in coordinates if kicks else ():  # a coordinate the residual does not see keeps no kick
+                unkicked = x.copy()
+                unkicked[i] -= kicks * EQUILIBRIUM_KICK
+                x = unkicked if at_rest(unkicked) else x
             return x
         Jx = np.array(model.newton(t, x, zero, p, u, 0.0))
         T0, _, _, _, _, quats = _minimal_map(model, x, everything)
@@ -467,6 +484,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
         for xi, mi in quats:  # exact Gibbs retraction keeps |quat| = 1
             quat = quat_left(x[xi:xi + 4]) @ np.concatenate(([1.0], 0.5 * dz[mi:mi + 3]))
             x_new[xi:xi + 4] = quat / np.linalg.norm(quat)
+        if kicks < EQUILIBRIUM_KICKS and \
+                np.max(np.abs(x_new - x)) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x))):
+            kicks += 1
+            x_new[coordinates] += EQUILIBRIUM_KICK
         x = x_new
     raise EmdynError(f"no static equilibrium found from the guess: residual {np.linalg.norm(F):.3g} after "
                      f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs?)")

@@ -391,3 +391,19 @@ def test_equilibrium_angles_within_one_turn():
     np.testing.assert_allclose(q, [0.0, -np.pi / 2, 0.0], atol=1e-9)
     F = np.array(model.residual(0.0, x, np.zeros_like(x), model.parameter_vector(), np.zeros(3))).ravel()
     assert np.linalg.norm(F) < 1e-8
+
+
+def test_equilibrium_from_a_point_where_newton_stalls():
+    """robot3 in ideal mode starts horizontal, where gravity's torques ~ cos q have zero
+    slope and the motors are gone: the Gauss-Newton step is exactly zero there (it used to
+    end in "no static equilibrium found"). Moved off by EQUILIBRIUM_KICK, Newton finds one:
+    link 2 up, link 3 hanging from it (unstable, as `emdyn modes` says); joint 1, about the
+    vertical, which gravity does not see, keeps its start value."""
+    model = emdyn.load(SPECS / "robot3.yaml", mode="ideal")
+    x = equilibrium(model)
+    F = np.array(model.residual(0.0, x, np.zeros_like(x), model.parameter_vector(), np.zeros(3))).ravel()
+    assert np.linalg.norm(F) < 1e-8
+    q = x[[model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]]
+    assert q[0] == 0.0
+    np.testing.assert_allclose(np.abs(q[1:]), [np.pi / 2, np.pi], atol=1e-9)  # measured +pi/2, +pi
+    assert np.all(np.abs(q) <= np.pi)
