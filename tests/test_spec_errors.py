@@ -455,3 +455,127 @@ def test_an_input_that_is_not_finite_at_the_start_is_refused(write_spec, express
     issue = one_issue(spec)
     assert issue.field == "motors.m1.input" and f"the input is {value} at t = 0 s; it must be a finite" \
         in issue.message, issue
+
+
+# -- YAML 1.1's plain-scalar rules, units with angles, encodings (a review's findings) ------
+@pytest.mark.parametrize("text, value", [("50:1", None), ("050", 50.0), ("5e1", 50.0)])
+def test_yaml_numbers_are_read_as_yaml_1_2_reads_them(write_spec, text, value):
+    """PyYAML's YAML 1.1 rules read ``gear: 50:1`` as the base-60 number 3001 and ``050``
+    as the octal 40: a silently wrong gear. Now ``50:1`` is text the field refuses, ``050``
+    is fifty, and ``5e1`` a number (YAML 1.1 wanted ``5.0e1``)."""
+    path = write_spec(GOOD.replace("gear: 50", f"gear: {text}"))
+    if value is None:
+        issue = one_issue(path)
+        assert (issue.line, issue.field) == (line_of(path, "gear:"), "motors.m1.gear")
+        assert issue.message == "'50:1' is not '<number> <unit>' (e.g. '15.09 mH')"
+    else:
+        assert load_spec(path).motors[0].gear == value
+
+
+def test_yaml_1_1_booleans_are_names(write_spec):
+    """``no`` and ``on`` are text, as in YAML 1.2: the message names what was written."""
+    issue = one_issue(write_spec(GOOD.replace("parent: world", "parent: no")))
+    assert issue.field == "joints.j1.parent" and issue.message.startswith("unknown body 'no'")
+
+
+@pytest.mark.parametrize("field, old, new, message", [
+    ("motors.m1.input.frequency", "input: 12 V", "input: {type: sine, amplitude: 1 V, frequency: 30 rpm}",
+     "'30 rpm' is an angular speed; a frequency counts cycles per second, in Hz ('30 rpm' is 0.5 Hz)"),
+    ("joints.j1.q0", "axis: [0, 0, 1]", "axis: [0, 0, 1]\n    q0: 10 deg^2",
+     "'10 deg^2' has angle^2 in it; expected angle in rad"),
+    ("joints.j1.qd0", "axis: [0, 0, 1]", "axis: [0, 0, 1]\n    qd0: 2 Hz",
+     "'2 Hz': Hz counts cycles, angular velocity is in rad/s: write rad/s or rpm (1 Hz is 2 pi rad/s)"),
+    ("motors.m1.gear", "gear: 50", "gear: 50 deg", "'50 deg' has angle^1 in it; expected dimensionless ratio "
+     "in dimensionless"),
+])
+def test_angles_are_not_dimensionless_where_it_matters(write_spec, field, old, new, message):
+    """pint counts radians as dimensionless, so it converted 30 rpm to 3.14 Hz (a sine
+    input 2 pi too fast) and took 10 deg^2 as an angle."""
+    issue = one_issue(write_spec(GOOD.replace(old, new)))
+    assert (issue.field, issue.message) == (field, message)
+
+
+@pytest.mark.parametrize("unit, message", [
+    ("V/(rad/s", "malformed unit 'V/(rad/s' (TokenError)"), ("m^0", "malformed unit 'm^0' (KeyError)"),
+    ("kgg", "unknown unit 'kgg'; did you mean 'kg'?"), ("KG", "unknown unit 'KG'; did you mean 'kg'?"),
+])
+def test_malformed_and_misspelled_units(write_spec, unit, message):
+    """pint's parser raised raw TokenError and KeyError; an unknown name gets the nearest
+    common unit."""
+    issue = one_issue(write_spec(GOOD.replace("mass: 2 kg", f"mass: 2 {unit}")))
+    assert issue.field == "bodies.arm.mass" and issue.message == message
+
+
+def test_greek_mu_is_the_micro_prefix(write_spec):
+    spec = load_spec(write_spec(GOOD.replace("gear: 50", "gear: 50\n    La: 15090 \u03bcH")))
+    assert spec.motors[0].La == pytest.approx(15090e-6)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("1e60 V", "'1e60 V' is beyond any mechanism (|value| <= 1e+50 V)"),
+    ("20 A", "'20 A' has dimension [current]; expected voltage in V or a compatible unit"),
+    ("500 N*mm", "'500 N*mm' is a torque, and this motor's command is a voltage: set `command: torque` to give "
+     "the input as a torque"),
+])
+def test_an_input_written_as_a_quantity_is_checked_as_one(write_spec, text, message):
+    """A number with a unit is a constant input, with the checks of any quantity; it used to
+    skip them (1e60 V loaded) or be parsed again as an expression (a syntax error)."""
+    issue = one_issue(write_spec(GOOD.replace("input: 12 V", f"input: {text}")))
+    assert (issue.field, issue.message) == ("motors.m1.input", message)
+
+
+def test_a_file_that_is_not_utf8_or_has_control_characters(tmp_path):
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(GOOD.replace("gravity:", "# 10\xb0\ngravity:").encode("latin-1"))
+    issue = one_issue(latin1)
+    assert (issue.line, issue.field) == (3, "<file>")
+    assert issue.message == "not UTF-8 text: byte 0xb0 at column 5 (save the file as UTF-8)"
+    nul = tmp_path / "nul.yaml"
+    nul.write_text(GOOD.replace("    mass: 2 kg", "    mass: 2 kg\x00"))
+    issue = one_issue(nul)
+    assert issue.line == 6 and "character #x0000 is not allowed" in issue.message
+
+
+def test_yaml_nested_too_deeply_for_the_parser(write_spec):
+    issue = one_issue(write_spec(GOOD + "description: " + "[" * 400 + "]" * 400 + "\n"))
+    assert "nested too deeply" in issue.message
+
+
+@pytest.mark.parametrize("what, entry", [
+    ("a motor", ("    joint: j1\n    gear: 20", "    joint: j4\n    gear: 20")),
+    ("a spring_damper", (None, "\nforce_elements:\n  s1: {type: spring_damper, joint: j4, stiffness: 1}\n")),
+])
+def test_nothing_drives_or_springs_a_cut_joint(tmp_path, what, entry):
+    """A cut joint closes a loop and has no coordinate: this was a StopIteration."""
+    old, new = entry
+    text = (SPECS / "fourbar.yaml").read_text()
+    text = text.replace(old, new, 1) if old else text + new
+    (tmp_path / "motors").symlink_to(SPECS / "motors")
+    path = tmp_path / "fourbar.yaml"
+    path.write_text(text)
+    issue = one_issue(path)
+    assert issue.message == (f"'j4' is a cut joint (`cut: true`: the closure of a loop, with no coordinate of its "
+                             f"own), so {what} cannot act on it; revolute and prismatic joints: ['j1', 'j2', 'j3']")
+
+
+def test_free_joint_start_values_have_their_own_units(write_spec):
+    """A free joint's q0 is positions then a quaternion, qd0 body rates then velocities:
+    '100 mm' was refused as 'expected dimensionless ratio' and '10 deg' taken as 0.17 m."""
+    free = GOOD.replace("type: revolute", "type: free").replace(
+        "    axis: [0, 0, 1]\n", "    q0: [100 mm, 0, 0, 1e-200, 0, 0, 0]\n    qd0: [0, 0, 60 rpm, 0.1 m/s, 0, 0]\n")
+    free = free[:free.index("motors:")]
+    spec = load_spec(write_spec(free))
+    joint = spec.joints[0]
+    assert joint.q0 == pytest.approx((0.1, 0, 0, 1, 0, 0, 0)) and joint.qd0 == pytest.approx((0, 0, 6.283185, 0.1, 0, 0))
+    issue = one_issue(write_spec(free.replace("100 mm", "10 deg")))
+    assert issue.field == "joints.j1.q0[0]" and "expected length in m" in issue.message
+
+
+@pytest.mark.parametrize("nu", [-1, 0.6])
+def test_poisson_ratio_range(write_spec, nu):
+    flexible = GOOD.replace("    mass: 2 kg\n    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}\n",
+                            "    flexible: {length: 0.5 m, width: 50 mm, thickness: 5 mm, mass: 1 kg, elements: 3, "
+                            f"first_frequency: 4 Hz, poisson: {nu}}}\n")
+    issue = one_issue(write_spec(flexible))
+    assert issue.field == "bodies.arm.flexible.poisson"
+    assert issue.message == f"Poisson's ratio must lie in (-1, 0.5], got {nu:g}"

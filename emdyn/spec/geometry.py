@@ -22,7 +22,10 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def quaternion_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """Rotation of the unit quaternion ``w + xi + yj + zk`` (normalised here)."""
+    """Rotation of the unit quaternion ``w + xi + yj + zk`` (normalised here, scaled first
+    so that a tiny one, 1e-200, does not underflow to a zero norm)."""
+    scale = max(abs(w), abs(x), abs(y), abs(z))
+    w, x, y, z = w / scale, x / scale, y / scale, z / scale
     n = np.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([

@@ -75,6 +75,18 @@ MOTOR_FIELDS = {  # name: (dimension, check)
 }
 CATALOG_ONLY_KEYS = ("format", "name", "vendor", "source", "mass", "description")
 MOTOR_KEYS = tuple(MOTOR_FIELDS) + ("catalog", "joint", "driver", "input", "command", "description")
+#: Units of a free joint's q0 = [x, y, z, qw, qx, qy, qz] and qd0 = [wx, wy, wz, vx, vy, vz].
+FREE_Q0_DIMS = (U.LENGTH,) * 3 + (U.DIMENSIONLESS,) * 4
+FREE_QD0_DIMS = (U.ANGULAR_VELOCITY,) * 3 + (U.VELOCITY,) * 3
+#: The type a loader check sees for a joint with ``cut: true``.
+CUT_JOINT = "cut"
+
+
+def _cut_joint_message(what: str, joint: str, joint_types: dict) -> str:
+    """Why ``what`` cannot act on the cut joint ``joint``, and which joints it can."""
+    usable = [n for n, t in joint_types.items() if t in ("revolute", "prismatic")]
+    return (f"'{joint}' is a cut joint (`cut: true`: the closure of a loop, with no coordinate of its own), "
+            f"so {what} cannot act on it; revolute and prismatic joints: {usable}")
 INPUT_KEYS = {
     "constant": ("value",), "step": ("times", "levels", "initial"),
     "table": ("times", "values", "csv", "interpolation"),
@@ -157,6 +169,9 @@ class _SpecBuilder:
         joints = [self._attach_to_flexible(j) for j in
                   self._joints(joint_entries, [n for n in body_entries if n != WORLD])]
         joint_types = {n: (e.get("type") if isinstance(e, dict) else None) for n, e in joint_entries.items()}
+        # a cut joint (a loop's closure) has no coordinate: nothing drives or springs it
+        cut = [n for n, e in joint_entries.items() if isinstance(e, dict) and e.get("cut") is True]
+        joint_types.update({n: CUT_JOINT for n in cut if joint_types[n] in JOINT_TYPES})
         forces = self._forces(r.named_mappings(("force_elements",), data.get("force_elements", MISSING)),
                               joint_types)
         for exp in self.flexible.values():  # the elements a flexible body expanded into
@@ -262,7 +277,8 @@ class _SpecBuilder:
             if raw.get("markers") is not None and not isinstance(raw.get("markers"), dict):
                 r.error(p + ("markers",), "expected a mapping of marker name -> [x, y, z]")
             if mass is not None and inertia is not None and com is not None:
-                out.append(Body(name, mass, com, inertia, shape, tuple(markers)))
+                out.append(Body(name, mass, com, inertia, shape, tuple(markers),
+                                inertia_from_shape="inertia" not in raw and shape is not None))
         return out
 
     def _flexible(self, p, raw):
@@ -289,6 +305,9 @@ class _SpecBuilder:
         zeta = r.quantity(fp + ("damping_ratio",), g("damping_ratio"), U.DIMENSIONLESS, default=0.0,
                           nonnegative=True)
         nu = r.quantity(fp + ("poisson",), g("poisson"), U.DIMENSIONLESS, default=flexible.DEFAULT_POISSON)
+        if nu is not None and not -1.0 < nu <= 0.5:  # G = E / (2 (1 + nu)) > 0 needs nu > -1; 0.5: incompressible
+            r.error(fp + ("poisson",), f"Poisson's ratio must lie in (-1, 0.5], got {nu:g}")
+            nu = None
         stiffness = freq = None
         if ("stiffness" in f) == ("first_frequency" in f):
             r.error(fp, "give either 'stiffness' {EI_y, EI_z, GJ} or 'first_frequency', not both or neither")
@@ -433,24 +452,36 @@ class _SpecBuilder:
                     r.error(p + (key,), "a fixed joint has no coordinates")
             return (), ()
         if jtype == "free":
-            q0 = r.number_list(p + ("q0",), raw["q0"], U.DIMENSIONLESS, min_len=7) if "q0" in raw \
-                else (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-            if q0 is not None and len(q0) != 7:
-                r.error(p + ("q0",), "a free joint's q0 is [x, y, z, qw, qx, qy, qz] (7 values)")
-                q0 = None
+            q0 = self._free_values(p + ("q0",), raw, "q0", FREE_Q0_DIMS, "[x, y, z, qw, qx, qy, qz]",
+                                   (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
             if q0 is not None:
-                n = math.sqrt(sum(c * c for c in q0[3:]))
-                if n == 0:
+                scale = max(abs(c) for c in q0[3:])  # first, so that a tiny quaternion does not underflow
+                if scale == 0:
                     r.error(p + ("q0",), "the quaternion part of q0 must be non-zero")
                     q0 = None
                 else:
-                    q0 = q0[:3] + tuple(c / n for c in q0[3:])
-            qd0 = r.vector(p + ("qd0",), raw.get("qd0", MISSING), U.DIMENSIONLESS, n=6, default=(0.0,) * 6)
+                    n = math.sqrt(sum((c / scale) ** 2 for c in q0[3:]))
+                    q0 = q0[:3] + tuple(c / scale / n for c in q0[3:])
+            qd0 = self._free_values(p + ("qd0",), raw, "qd0", FREE_QD0_DIMS, "[wx, wy, wz, vx, vy, vz] (body "
+                                    "frame)", (0.0,) * 6)
             return q0, qd0
         q0 = r.quantity(p + ("q0",), raw.get("q0", MISSING), qdim, default=0.0)
         qd0 = r.quantity(p + ("qd0",), raw.get("qd0", MISSING), vdim, default=0.0)
         assert nq == nv == 1
         return (None if q0 is None else (q0,)), (None if qd0 is None else (qd0,))
+
+    def _free_values(self, p, raw, key, dims, layout, default):
+        """A free joint's q0 or qd0: one value per entry of ``dims``, each in its own unit
+        (positions m, quaternion 1, rates rad/s, velocities m/s)."""
+        r = self.r
+        if key not in raw:
+            return default
+        value = raw[key]
+        if not isinstance(value, list) or len(value) != len(dims):
+            r.error(p, f"a free joint's {key} is {layout} ({len(dims)} values), got {value!r}")
+            return None
+        out = [r.quantity(p + (i,), v, dim) for i, (v, dim) in enumerate(zip(value, dims))]
+        return None if None in out else tuple(out)
 
     def _frame(self, p, raw):
         r = self.r
@@ -490,6 +521,9 @@ class _SpecBuilder:
             if joint is None:
                 continue
             jt = joint_types[joint]
+            if jt == CUT_JOINT:
+                r.error(p + ("joint",), _cut_joint_message("a spring_damper", joint, joint_types))
+                continue
             if jt not in JOINT_TYPES:
                 continue  # that joint's own entry is already reported
             if jt not in ("revolute", "prismatic"):
@@ -541,7 +575,9 @@ class _SpecBuilder:
             cat_doc = self._catalog(p + ("catalog",), raw["catalog"]) if "catalog" in raw else None
             catalog_failed = "catalog" in raw and cat_doc is None
             joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
-            if joint is not None and joint_types[joint] in JOINT_TYPES:
+            if joint is not None and joint_types[joint] == CUT_JOINT:
+                r.error(p + ("joint",), _cut_joint_message("a motor", joint, joint_types))
+            elif joint is not None and joint_types[joint] in JOINT_TYPES:
                 if joint_types[joint] not in ("revolute", "prismatic"):
                     r.error(p + ("joint",), f"a motor drives a revolute or prismatic joint; '{joint}' is "
                             f"{joint_types[joint]}")
@@ -616,10 +652,17 @@ class _SpecBuilder:
             v = r.quantity(p, raw, dim)
             return None if v is None else ConstantInput(v)
         if isinstance(raw, str):
-            try:
-                return ConstantInput(U.to_si(raw, dim))
-            except U.UnitError:
+            if not U.is_quantity_text(raw):
                 return self._expression(p, raw)
+            # a number with a unit: checked as every quantity is (dimension, finite, size),
+            # not parsed again as an expression, whose error would be about syntax
+            other = U.TORQUE if dim is U.VOLTAGE else U.VOLTAGE
+            if U.is_quantity_text(raw, dim=other):
+                r.error(p, f"'{raw}' is a {other.name}, and this motor's command is a {dim.name}: set "
+                        f"`command: {'torque' if other is U.TORQUE else 'voltage'}` to give the input as a {other.name}")
+                return None
+            v = r.quantity(p, raw, dim)
+            return None if v is None else ConstantInput(v)
         if r.mapping(p, raw, required=("type",), optional=("type",) + sum(INPUT_KEYS.values(), ())) is None:
             return None
         kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(INPUT_KEYS), reported=True)

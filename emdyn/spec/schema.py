@@ -91,6 +91,10 @@ class Body:
         Inertia tensor about the centre of mass, body axes [kg m^2].
     shape : Shape or None
         The solid the inertia came from, kept for drawing.
+    markers : tuple of Marker
+    inertia_from_shape : bool
+        The inertia is the shape's for the mass (none given): an override of the mass
+        scales it too.
     """
 
     name: str
@@ -99,6 +103,7 @@ class Body:
     inertia: Mat3
     shape: Shape | None = None
     markers: tuple = ()
+    inertia_from_shape: bool = False
 
 
 @dataclass(frozen=True)

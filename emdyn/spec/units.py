@@ -12,9 +12,11 @@ a datasheet's 1.2e-2 N*m/krpm is 1.1459e-4 N*m*s.
 
 from __future__ import annotations
 
+import difflib
 import functools
 import math
 import re
+import tokenize
 from dataclasses import dataclass
 
 import pint
@@ -22,8 +24,14 @@ import pint
 #: Number first, then an optional unit made of names, powers, products and quotients.
 _QUANTITY_RE = re.compile(
     r"^\s*(?P<num>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
-    r"(?P<unit>[A-Za-zµΩ°][A-Za-z0-9_µΩ°*/^().\s-]*)?\s*$"
+    r"(?P<unit>[A-Za-zµμΩ°][A-Za-z0-9_µμΩ°*/^().\s-]*)?\s*$"
 )
+#: The Greek mu (U+03BC), which keyboards give as often as the micro sign (U+00B5) pint knows.
+_GREEK_MU, _MICRO_SIGN = "\u03bc", "\u00b5"
+#: Units the unknown-unit message may suggest: what specs and datasheets write.
+_COMMON_UNITS = ("m", "mm", "cm", "um", "km", "kg", "g", "s", "ms", "us", "min", "h", "rad", "deg", "degree",
+                 "rpm", "krpm", "rad/s", "Hz", "kHz", "V", "mV", "kV", "A", "mA", "ohm", "kohm", "mohm", "H", "mH",
+                 "uH", "N", "N*m", "mN*m", "N*mm", "W", "kW", "J", "kg*m^2", "g*cm^2", "kg*cm^2", "percent")
 
 
 @dataclass(frozen=True)
@@ -122,19 +130,74 @@ def to_si(value, dim: Dimension) -> float:
         return number
     if "__" in unit_text:
         raise UnitError(f"'{unit_text}' is not a unit")
+    unit_text = unit_text.replace(_GREEK_MU, _MICRO_SIGN)
     ureg = registry()
-    try:
-        unit = ureg.parse_units(unit_text)
-    except (pint.errors.PintError, AssertionError, ValueError, TypeError, AttributeError, SyntaxError) as exc:
-        raise UnitError(f"unknown unit '{unit_text}' ({exc.__class__.__name__})") from None
+    unit = _parse_unit(ureg, unit_text)
     target = ureg.parse_units(dim.si)
     quantity = number * unit
     if quantity.dimensionality != target.dimensionality:
+        hint = " ('Nm' is not newton metres to pint: write N*m)" if "Nm" in unit_text else ""
         raise UnitError(
             f"'{value}' has dimension {quantity.dimensionality}; expected {dim.name} "
-            f"in {dim.si} or a compatible unit"
+            f"in {dim.si} or a compatible unit{hint}"
         )
+    _check_angles(value, quantity, target, dim)
     return float(quantity.to(target).magnitude)
+
+
+def is_quantity_text(text: str, dim: Dimension | None = None) -> bool:
+    """Whether ``text`` is ``"<number> <unit>"`` with a unit pint knows (of dimension
+    ``dim`` if given): an input written so is a constant, anything else an expression."""
+    m = _QUANTITY_RE.match(text)
+    if m is None:
+        return False
+    try:
+        to_si(text, dim or DIMENSIONLESS)
+    except UnitError as exc:
+        return dim is None and not str(exc).startswith(("unknown unit", "malformed unit", "'" + text + "' is not"))
+    return True
+
+
+def _parse_unit(ureg, unit_text: str):
+    """The pint unit of ``unit_text``, or a UnitError naming what is wrong with it (and,
+    for an unknown name, the nearest common unit)."""
+    try:
+        return ureg.parse_units(unit_text)
+    except pint.errors.UndefinedUnitError as exc:
+        given = exc.unit_names if isinstance(exc.unit_names, (list, tuple)) else [exc.unit_names]
+        name = str(given[0]) if given else unit_text
+        near = [u for u in _COMMON_UNITS if u.lower() == name.lower()][:1] or \
+            difflib.get_close_matches(name, _COMMON_UNITS, n=1, cutoff=0.6)
+        hint = f"; did you mean '{near[0]}'?" if near else ""
+        where = f" in '{unit_text}'" if name != unit_text else ""
+        raise UnitError(f"unknown unit '{name}'{where}{hint}") from None
+    # pint's parser is Python's tokenizer and a recursive evaluator: a missing ')' raises
+    # tokenize.TokenError, 'm^0' a KeyError, thousands of factors a RecursionError
+    except (pint.errors.PintError, AssertionError, ValueError, TypeError, AttributeError, SyntaxError, KeyError,
+            IndexError, RecursionError, tokenize.TokenError) as exc:
+        raise UnitError(f"malformed unit '{unit_text}' ({exc.__class__.__name__})") from None
+
+
+def _radian_power(quantity) -> float:
+    """The power of the radian in ``quantity``'s root units (pint counts angles as
+    dimensionless, so only this tells 30 rpm from 30 1/min)."""
+    return dict(quantity.to_root_units().unit_items()).get("radian", 0)
+
+
+def _check_angles(value, quantity, target, dim: Dimension) -> None:
+    """Angles are dimensionless to pint, which converts 30 rpm to 3.14 Hz and takes
+    10 deg^2 as an angle: refuse a value whose angle power is not the field's (a value
+    without angles is taken as SI: 1/s for rad/s), and Hz (cycles) where radians count."""
+    have, want = _radian_power(quantity), _radian_power(1.0 * target)
+    if have not in (0, want):
+        if want == 0 and have == 1 and dim is FREQUENCY:
+            cycles = quantity.to_root_units().magnitude / (2 * math.pi)
+            raise UnitError(f"'{value}' is an angular speed; a frequency counts cycles per second, in Hz "
+                            f"('{value}' is {cycles:.6g} Hz)")
+        raise UnitError(f"'{value}' has angle^{have:g} in it; expected {dim.name} in {dim.si}")
+    if have == 0 and want != 0 and "hertz" in dict(quantity.unit_items()):
+        raise UnitError(f"'{value}': Hz counts cycles, {dim.name} is in {dim.si}: write rad/s or rpm "
+                        f"(1 Hz is 2 pi rad/s)")
 
 
 def _a(noun: str) -> str:

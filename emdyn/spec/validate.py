@@ -64,17 +64,14 @@ def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
             continue
         p = ("bodies", b.name)
         inertia = np.array(b.inertia)
+        problem = inertia_problem(b.mass, inertia)
+        if problem is not None:
+            r.error(p + ("inertia",), problem)
+            continue
         if b.mass == 0:
-            if np.any(inertia != 0):
-                r.error(p + ("inertia",), "a massless body must have zero inertia")
-            else:
-                r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")
+            r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")
             continue
         eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
-        if eig[0] < -SINGULAR_INERTIA * max(eig[-1], 0.0):
-            r.error(p + ("inertia",), f"inertia must be positive semidefinite; principal moments {_fmt(eig)} "
-                    "kg*m^2")
-            continue
         thin_rod = b.shape is not None and b.shape.kind == "rod" and "inertia" not in _given(r, p)
         if eig[0] <= SINGULAR_INERTIA * eig[-1] and not thin_rod:
             # a point mass (all zero) or a thin rod (zero about its axis) is a body, but a joint
@@ -82,10 +79,6 @@ def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
             # singular there (the integrator then fails with that reason)
             r.warn(p + ("inertia",), f"singular inertia (principal moments {_fmt(eig)} kg*m^2: a point mass "
                    "or a thin rod): fine unless a joint turns this body alone about an axis of zero moment")
-        a, b_, c = eig
-        if a + b_ < c * (1 - TRIANGLE_SLACK):
-            r.error(p + ("inertia",), f"principal moments {_fmt(eig)} kg*m^2 violate the triangle "
-                    "inequality I1 + I2 >= I3: no rigid body has them")
     for m in motors:
         if m.Ka != m.Kb:
             w = m.bus_voltage / m.Ka  # no-load motor speed at bus voltage [rad/s]
@@ -94,6 +87,22 @@ def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
                    f"Ka = {m.Ka:g} V*s/rad differs from Kb = {m.Kb:g} N*m/A: the motor does not conserve "
                    f"energy, (Ka - Kb)*w*i = {m.Ka - m.Kb:+.4g}*w*i W (e.g. {loss:+.4g} W at the no-load speed "
                    f"{w:.4g} rad/s and peak current {m.peak_current:g} A)")
+
+
+def inertia_problem(mass: float, inertia) -> str | None:
+    """What no rigid body of mass ``mass`` [kg] can have in the inertia tensor ``inertia``
+    [kg m^2] about its centre of mass, or None: moments of a massless body, a tensor that
+    is not positive semidefinite, principal moments against the triangle inequality."""
+    inertia = np.asarray(inertia, dtype=float)
+    if mass == 0:
+        return "a massless body must have zero inertia" if np.any(inertia != 0) else None
+    eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    if eig[0] < -SINGULAR_INERTIA * max(eig[-1], 0.0):
+        return f"inertia must be positive semidefinite; principal moments {_fmt(eig)} kg*m^2"
+    if eig[0] + eig[1] < eig[2] * (1 - TRIANGLE_SLACK):
+        return (f"principal moments {_fmt(eig)} kg*m^2 violate the triangle inequality I1 + I2 >= I3: no rigid "
+                f"body has them")
+    return None
 
 
 def _given(r, path) -> dict:

@@ -2,9 +2,10 @@
 
 PyYAML's safe loader gives plain Python data but forgets line numbers, and silently
 keeps the last of two duplicate keys. Specs need both: every error names file, line and
-field. So the document is composed into nodes with ``yaml.SafeLoader`` (no Python
-object construction, no tags beyond the YAML core schema) and converted here into plain
-data plus a table ``{field path: line}``.
+field. So the document is composed into nodes with :class:`SpecLoader` (``yaml.SafeLoader``:
+no Python object construction, no tags beyond the YAML core schema, whose plain scalars
+it reads by YAML 1.2) and converted here into plain data plus a table
+``{field path: line}``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,45 @@ class Document:
             path = path[:-1]
         return self.lines.get((), None)
 
+
+class SpecLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with the YAML 1.2 core schema's plain scalars.
+
+    PyYAML resolves plain scalars by YAML 1.1, whose rules silently change what a spec
+    says: ``gear: 50:1`` is the base-60 number 3001, ``gear: 050`` the octal 40, a step at
+    ``1:30`` s is 90 s, and ``parent: no`` or a body named ``on`` is a bool. YAML 1.2
+    (and so JSON) reads only ``true``/``false`` as bools and decimal digits as integers;
+    ``1e-3`` is a float (YAML 1.1 wants ``1.0e-3``); dates stay text. Anything else is
+    text, which a numeric field then refuses with its line.
+    """
+
+
+SpecLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers
+            if tag not in ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float",
+                           "tag:yaml.org,2002:timestamp")]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+SpecLoader.add_implicit_resolver("tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"),
+                                 list("tTfF"))
+SpecLoader.add_implicit_resolver("tag:yaml.org,2002:int", re.compile(r"^[-+]?[0-9]+$"), list("-+0123456789"))
+SpecLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+               r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),
+    list("-+.0123456789"))
+
+
+def _decimal_int(loader, node):
+    """An integer in decimal, as YAML 1.2 reads it (``050`` is 50, not octal 40)."""
+    text = loader.construct_scalar(node)
+    try:
+        return int(text, 10)
+    except ValueError:  # an explicit !!int tag on something else
+        raise yaml.constructor.ConstructorError(None, None, f"'{text}' is not a decimal integer",
+                                                node.start_mark) from None
+
+
+SpecLoader.add_constructor("tag:yaml.org,2002:int", _decimal_int)
 
 _PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
 #: Most values a document may expand to, each use of an alias counted anew. Aliases are
@@ -124,9 +164,17 @@ def load_document(path: str | Path) -> Document:
     """
     file = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        data = Path(path).read_bytes()
     except OSError as exc:
         raise SpecError([SpecIssue(file, None, "<file>", f"cannot read: {exc.strerror}")]) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        newline = b"\n"
+        line = data.count(newline, 0, exc.start) + 1
+        column = exc.start - data.rfind(newline, 0, exc.start)
+        raise SpecError([SpecIssue(file, line, "<file>", f"not UTF-8 text: byte 0x{data[exc.start]:02x} at "
+                                   f"column {column} (save the file as UTF-8)")]) from None
     return parse_document(text, file)
 
 
@@ -151,8 +199,14 @@ def _field_at(text: str, line_index: int) -> str:
 
 def parse_document(text: str, file: str = "<string>") -> Document:
     """Parse YAML text (see :func:`load_document`)."""
-    loader = yaml.SafeLoader(text)
     issues: list[SpecIssue] = []
+    try:
+        loader = SpecLoader(text)  # checks the characters: a NUL or other control byte
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, exc.position) + 1
+        raise SpecError([SpecIssue(file, line, _field_at(text, line - 1),
+                                   f"invalid YAML: character #x{exc.character:04x} is not allowed in YAML "
+                                   f"text")]) from None
     try:
         node = loader.get_single_node()
         lines: dict = {}
@@ -169,6 +223,9 @@ def parse_document(text: str, file: str = "<string>") -> Document:
         raise SpecError([SpecIssue(file, line, field, message)]) from None
     except yaml.YAMLError as exc:
         raise SpecError([SpecIssue(file, None, "<yaml>", f"invalid YAML: {exc}")]) from None
+    except RecursionError:  # PyYAML's parser and composer recurse once per nesting level
+        raise SpecError([SpecIssue(file, None, "<yaml>", "invalid YAML: lists or mappings nested too deeply "
+                                   "(hundreds of levels) for the parser; a spec needs a few")]) from None
     finally:
         loader.dispose()
     if issues:
