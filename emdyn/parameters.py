@@ -9,6 +9,7 @@ spec's field paths, e.g. ``motors.m1.gear`` or ``bodies.link2.com.x``.
 from __future__ import annotations
 
 import difflib
+import re
 from dataclasses import dataclass
 
 import casadi as ca
@@ -30,15 +31,23 @@ BOUNDS = {
 }
 
 
+#: A body's mass and inertia entries, ``bodies.<name>.mass`` and ``...inertia.xx`` etc.:
+#: an override of any of them is checked with the whole tensor (a rigid body's, as the spec's).
+_BODY_ENTRY = re.compile(r"^(bodies\.[^.]+)\.(mass|inertia\.(?:xx|yy|zz|xy|xz|yz))$")
+_INERTIA_KEYS = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+
+
 @dataclass(frozen=True)
 class Parameter:
     """One entry of ``p``: name, nominal SI value, unit text and the check its spec field
-    has (a key of :data:`BOUNDS`; overrides must pass it too)."""
+    has (a key of :data:`BOUNDS`; overrides must pass it too). ``per_mass``: the mass
+    parameter this value is proportional to (a shape's inertia), "" if none."""
 
     name: str
     value: float
     unit: str
     bound: str = ""
+    per_mass: str = ""
 
     def violation(self, value: float) -> str | None:
         """Why ``value`` [SI] is not valid for this parameter, or None."""
@@ -59,15 +68,16 @@ class ParameterBuilder:
         self._symbols: list = []
         self._index: dict[str, int] = {}
 
-    def add(self, name: str, value: float, unit: str, bound: str = ""):
+    def add(self, name: str, value: float, unit: str, bound: str = "", per_mass: str = ""):
         """Declare a parameter and return its SX symbol (the same symbol if declared twice).
-        ``bound``: the value check of its spec field (see :data:`BOUNDS`)."""
+        ``bound``: the value check of its spec field (see :data:`BOUNDS`); ``per_mass``: a
+        mass parameter the value scales with when only that mass is overridden."""
         if bound not in BOUNDS:
             raise ValueError(f"unknown parameter bound '{bound}'; valid: {sorted(BOUNDS)}")
         if name in self._index:
             return self._symbols[self._index[name]]
         self._index[name] = len(self._entries)
-        self._entries.append(Parameter(name, float(value), unit, bound))
+        self._entries.append(Parameter(name, float(value), unit, bound, per_mass))
         sym = ca.SX.sym(name)
         self._symbols.append(sym)
         return sym
@@ -125,9 +135,43 @@ class ParameterTable:
 
     def vector(self, overrides=None) -> np.ndarray:
         """The nominal ``p`` with ``overrides`` ({name: SI value}) applied, each checked
-        as the spec loader checks its field."""
+        as the spec loader checks its field.
+
+        A body whose inertia came from its shape keeps the shape's: overriding its mass
+        alone scales its inertia entries with it (a uniform rod of twice the mass has
+        twice the inertia). The mass and inertia of a body with any of them overridden
+        are then checked together, as the spec's are (a positive semidefinite tensor
+        within the triangle inequality; zero inertia for zero mass).
+        """
         p = self.values
-        for name, value in (overrides or {}).items():
+        if not overrides:
+            return p
+        touched = set()
+        for name, value in overrides.items():
             i = self.index(name)
             p[i] = self.check(i, float(value))
+            touched.add(i)
+        names = self.names
+        for i, entry in enumerate(self.entries):
+            if entry.per_mass and i not in touched:
+                m = names.index(entry.per_mass)
+                if m in touched and self.entries[m].value != 0:
+                    p[i] = entry.value * p[m] / self.entries[m].value
+        for body in sorted({match.group(1) for match in (_BODY_ENTRY.match(names[i]) for i in touched) if match}):
+            self._check_body(body, p)
         return p
+
+    def _check_body(self, body: str, p: np.ndarray) -> None:
+        """ValueError if the mass and inertia of ``body`` (``bodies.<name>``) in ``p`` are
+        no rigid body's (the spec loader's check, emdyn.spec.validate.inertia_problem)."""
+        from emdyn.spec.validate import inertia_problem  # the spec stage's check, used as is
+
+        names = self.names
+        if f"{body}.mass" not in names or f"{body}.inertia.xx" not in names:
+            return
+        inertia = np.zeros((3, 3))
+        for key, (a, b) in _INERTIA_KEYS.items():
+            inertia[a, b] = inertia[b, a] = p[names.index(f"{body}.inertia.{key}")]
+        problem = inertia_problem(p[names.index(f"{body}.mass")], inertia)
+        if problem is not None:
+            raise ValueError(f"parameters of '{body}' after the overrides: {problem}")

@@ -207,9 +207,12 @@ def test_parameters_are_read_from_p(lib):
     model = emdyn.load(SPECS / "robot3.yaml")
     kern = RbdKernel(lib, tables_from_model(model))
     rng = np.random.default_rng(7)
-    names = [n for n in model.parameters.names if n.startswith(("bodies.", "joints.", "gravity"))]
-    p = model.parameter_vector({n: model.parameter_vector()[model.parameters.index(n)] * rng.uniform(0.5, 1.5)
-                                + rng.uniform(-0.1, 0.1) for n in names})
+    # every entry moved on its own, into p directly: overrides would refuse the tensors that
+    # are no rigid body's, which do not matter to reading p
+    p = model.parameter_vector()
+    for i, n in enumerate(model.parameters.names):
+        if n.startswith(("bodies.", "joints.", "gravity")):
+            p[i] = p[i] * rng.uniform(0.5, 1.5) + rng.uniform(-0.1, 0.1)
     q, v, a = random_state(model, rng)
     tau_ref = np.array(model._id_fn(q, v, a, p)).ravel()
     assert _rel(kern.inverse_dynamics(p, q, v, a), tau_ref) < TOL

@@ -461,6 +461,26 @@ def test_parameter_overrides_pass_the_spec_checks(compiled):
     assert sim.simulate(0.1, params={"motors.m1.La": 2e-3, "bodies.link2.mass": 0.0}).complete
 
 
+def test_body_overrides_are_checked_and_a_shape_keeps_its_inertia():
+    """A body's mass and inertia overrides are checked as a whole, as the spec's tensor is:
+    a negative moment used to run (pendulum kinetic energy down to -0.93 J). And a shape
+    body's inertia follows an overridden mass: the uniform rod's m L^2 / 3 about the pivot
+    (it stayed at the nominal mass's), so its small-oscillation frequency does not depend on m."""
+    model = emdyn.load(SPECS / "pendulum.yaml")
+    with pytest.raises(ValueError, match=r"parameters of 'bodies.rod' after the overrides: inertia must be positive "
+                                         r"semidefinite; principal moments \[-0.5, 0, 0.0208333\] kg\*m\^2"):
+        model.parameter_vector({"bodies.rod.inertia.zz": -0.5})
+    with pytest.raises(ValueError, match="violate the triangle inequality"):
+        model.parameter_vector({"rod.inertia.xx": 0.0, "rod.inertia.yy": 0.0, "rod.inertia.zz": 5.0})
+    length = 0.5
+    for mass in (1.0, 2.0, 3.5):
+        M = model.mass_matrix(np.zeros(1), params={"bodies.rod.mass": mass})
+        np.testing.assert_allclose(M, [[mass * length**2 / 3]], rtol=1e-12)
+    # an inertia given with the override is taken as given (a thin rod along y: xx = zz)
+    M = model.mass_matrix(np.zeros(1), params={"bodies.rod.mass": 2.0, "rod.inertia.xx": 0.05, "rod.inertia.zz": 0.05})
+    np.testing.assert_allclose(M, [[0.05 + 2.0 * (length / 2) ** 2]], rtol=1e-12)
+
+
 @pytest.mark.parametrize("error", [RuntimeError("callback bug"), KeyboardInterrupt()])
 def test_an_exception_in_the_progress_callback_stops_the_run_and_is_raised(compiled, error):
     """ctypes only prints an exception raised in a C callback and goes on; the run must

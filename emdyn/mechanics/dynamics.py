@@ -42,7 +42,8 @@ def declare_link_parameters(tree: KinematicTree, params) -> tuple:
         mass = params.add(f"{pre}.mass", b.mass, "kg", "nonnegative")
         com = params.vec3(f"{pre}.com", b.com, "m")
         I = np.array(b.inertia)
-        ent = {k: params.add(f"{pre}.inertia.{k}", I[i, k2], "kg*m^2")
+        per_mass = f"{pre}.mass" if b.inertia_from_shape else ""  # a shape's inertia scales with its mass
+        ent = {k: params.add(f"{pre}.inertia.{k}", I[i, k2], "kg*m^2", per_mass=per_mass)
                for k, (i, k2) in {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2),
                                   "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}.items()}
         inertia = ca.vertcat(
