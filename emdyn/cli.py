@@ -7,8 +7,8 @@ import sys
 import warnings
 
 from emdyn.animation_options import UP_CHOICES
-from emdyn.cli_args import (animation_to_write, figure_to_write, file_to_write, folder_to_write, positive_integer,
-                            positive_number)
+from emdyn.cli_args import (animation_to_write, figure_to_write, folder_to_write, positive_integer,
+                            positive_number, result_to_write)
 from emdyn.errors import EmdynError, SpecError
 
 #: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of
@@ -18,6 +18,8 @@ VERIFICATION_FAILED = 3
 #: ``emdyn modes`` at the spec's start notes that it is no equilibrium when some |x'| is
 #: above this [SI units per second]: modes of a moving point hold only near that instant.
 EQUILIBRIUM_RATE = 1e-9
+#: Exit status after Ctrl-C (128 + SIGINT, as a shell reports it).
+INTERRUPTED = 130
 
 
 class UsageError(Exception):
@@ -62,6 +64,10 @@ def _parse_sets(items, model):
                                                                                     dim))
         except (UnitError, ValueError) as exc:
             raise UsageError(f"--set {item}: {exc}") from None
+    try:  # the checks of the values together (a body's mass and inertia tensor)
+        model.parameter_vector(out)
+    except ValueError as exc:
+        raise UsageError(f"--set: {exc}") from None
     return out
 
 
@@ -81,22 +87,48 @@ def _cmd_simulate(args) -> int:
     try:
         result = sim.simulate(args.t_end, args.dt, rtol=args.rtol, atol=args.atol, params=params)
     except emdyn.SimulationError as exc:
-        if args.out and exc.result is not None:
-            exc.result.to_csv(args.out)
-            print(f"emdyn: partial result up to t = {exc.t:g} s written to {args.out}", file=sys.stderr)
-        raise
+        # the failure is said first: a partial result that cannot be written must not hide it
+        print(f"emdyn: {exc}", file=sys.stderr)
+        partial = exc.result
+        if partial is not None and len(partial.t):
+            for path in (p for p in (args.out, args.plot) if p):
+                _write_result(partial, path, f"partial result (t = 0 .. {partial.t[-1]:g} s, the last output "
+                              f"time reached)")
+        return 1
+    except KeyboardInterrupt:
+        print("emdyn: interrupted (Ctrl-C); nothing written", file=sys.stderr)
+        return INTERRUPTED
+    except ValueError as exc:  # an argument simulate() refuses (too many output times for --dt)
+        raise UsageError(str(exc)) from None
     s = result.solver.stats
     print(f"{model.name} ({model.spec.mode}): t = 0 .. {result.t[-1]:g} s, {s['steps']} steps, "
           f"{s['residual_evals']} residuals, {s['newton_evals']} Newton matrices, "
           f"{result.solver.total_seconds * 1e3:.3g} ms in C"
           f" ({'cache hit' if sim.build.cache_hit else f'compiled in {sim.build.compile_seconds:.2f} s'})")
-    if args.out:
-        result.to_csv(args.out)
-        print(f"wrote {args.out}")
-    if args.plot:
-        result.plot(path=args.plot)
-        print(f"wrote {args.plot}")
-    return 0
+    failed = [path for path in (args.out, args.plot) if path and not _write_result(result, path, "result")]
+    return 1 if failed else 0
+
+
+def _write_result(result, path: str, what: str) -> bool:
+    """Write ``result`` to ``path``: a figure for --plot's suffixes, ``.npz`` (numpy), else
+    CSV. Says what it wrote, or why it could not, on stderr; False if it could not, so that
+    one failed file does not keep the other from being written."""
+    from pathlib import Path
+
+    suffix = Path(path).suffix.lower()
+    try:
+        if suffix == ".npz":
+            result.to_npz(path)
+        elif suffix in (".csv", ".txt", ""):
+            result.to_csv(path)
+        else:
+            result.plot(path=path)
+    except OSError as exc:
+        print(f"emdyn: could not write the {what} to {path}: {exc.strerror or exc}", file=sys.stderr)
+        return False
+    print(f"wrote {what} to {path}" if what != "result" else f"wrote {path}",
+          file=sys.stderr if what != "result" else sys.stdout)
+    return True
 
 
 def _cmd_compile(args) -> int:
@@ -215,11 +247,10 @@ def _cmd_modes(args) -> int:
 
 def _rate_unit(model, k: int) -> str:
     """Unit of der(state k): the state's unit per second."""
+    from emdyn.result import rate_unit
+
     name = model.state_names[k]
-    unit = model.output_units[model.output_names.index(name)] if name in model.output_names else ""
-    if unit.endswith("/s"):  # rad/s -> rad/s^2
-        return unit[:-2] + "/s^2"
-    return f"{unit}/s" if unit else "1/s"
+    return rate_unit(model.output_units[model.output_names.index(name)] if name in model.output_names else "")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -250,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a parameter, e.g. motors.m1.gear=150 or m1.La='10 mH' (repeatable)")
     p.add_argument("--mode", choices=("motor", "ideal"), help="motors, or ideal torques (seed's comparison)")
     p.add_argument("--rebuild", choices=("auto", "always", "never"), default="auto")
-    p.add_argument("--out", type=file_to_write, help="write the result as CSV")
+    p.add_argument("--out", type=result_to_write, help="write the result: CSV (.csv, or no suffix), or numpy (.npz)")
     p.add_argument("--plot", type=figure_to_write, help="write a PNG of angles, currents, torques and voltages")
     p.set_defaults(func=_cmd_simulate)
 

@@ -49,6 +49,20 @@ def file_to_write(text: str) -> str:
     return text
 
 
+#: The file types ``emdyn simulate --out`` writes: CSV, or numpy's npz (Result.to_npz).
+RESULT_SUFFIXES = (".csv", ".txt", ".npz", "")
+
+
+def result_to_write(text: str) -> str:
+    """A file to write (see :func:`file_to_write`) that is a CSV or an ``.npz``: any other
+    suffix would get CSV text under a name that says otherwise."""
+    file_to_write(text)
+    if Path(text).suffix.lower() not in RESULT_SUFFIXES:
+        raise argparse.ArgumentTypeError(f"cannot write a result as '{text}': the file name must end in .csv or "
+                                         f".npz (or .txt, or no suffix, for CSV)")
+    return text
+
+
 def figure_to_write(text: str) -> str:
     """A file to write (see :func:`file_to_write`) in a format matplotlib can save."""
     file_to_write(text)

@@ -69,8 +69,10 @@ def plot_result(result, names=None, path=None, driven_joints=()):
         ax.legend(fontsize="small")
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
-    for ax in axes[-1]:
+    for col in range(min(cols, len(panels))):  # each column's lowest panel in use (an odd count leaves one empty)
+        ax = axes[(len(panels) - 1 - col) // cols, col]
         ax.set_xlabel("t [s]")
+        ax.xaxis.set_tick_params(labelbottom=True)
     fig.suptitle(f"{result.model} ({result.mode} mode)")
     fig.tight_layout()
     if path is not None:

@@ -37,6 +37,17 @@ class SolverInfo:
         return info
 
 
+#: The name of the times in ``result[...]`` and in the first CSV column.
+TIME = "t"
+
+
+def rate_unit(unit: str) -> str:
+    """The unit of a signal's time derivative: rad/s -> rad/s^2, A -> A/s, "" -> 1/s."""
+    if unit.endswith("/s"):
+        return unit[:-2] + "/s^2"
+    return f"{unit}/s" if unit else "1/s"
+
+
 @functools.lru_cache(maxsize=64)
 def _signal_index(output_names: tuple, state_names: tuple) -> dict:
     """name -> (array, column) of a result; shared by all results of one model (read only)."""
@@ -159,15 +170,30 @@ class Result:
             raise KeyError(f"no signal '{name}' in the result of '{self.model}'{hint} "
                            f"(see result.names for all {len(self._index)})") from None
 
-    def __getitem__(self, name: str) -> np.ndarray:
+    def __getitem__(self, name) -> np.ndarray:
+        """``result["m1.i"]``: one signal over ``t``; ``result["t"]`` the times; a list of
+        names gives their columns side by side, shape (len(t), len(names))."""
+        if isinstance(name, (list, tuple)):
+            return np.column_stack([self[n] for n in name]) if name else np.zeros((len(self.t), 0))
+        if not isinstance(name, str):
+            raise TypeError(f"a Result is indexed by signal name, result['m1.i'], or a list of names, not by "
+                            f"{type(name).__name__}; slice the arrays (result.t, result.x, result.y) instead")
+        if name == TIME:
+            return self.t
         where, i = self._where(name)
         return getattr(self, where)[:, i]
 
     def unit(self, name: str) -> str:
-        """SI unit of a signal ("" for a state that is not also an output)."""
+        """SI unit of a signal (``der(x)``: x's per second; "" for a state that is no
+        output and has no unit known here)."""
+        if name == TIME:
+            return "s"
         where, i = self._where(name)
         if where == "y":
             return self.output_units[i]
+        if where == "xd":
+            state = self.state_names[i]
+            return rate_unit(self.unit(state)) if state in self._index else ""
         return ""
 
     def to_csv(self, path=None) -> str:

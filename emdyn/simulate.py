@@ -39,6 +39,9 @@ PROGRESS_STEPS = 100
 #: A spacing that leaves less than this fraction of an interval before t_end divides it
 #: (round-off of t_end / dt); the same constant is EMDYN_GRID_SLACK in runtime/simulate.h.
 GRID_SLACK = 1e-9
+#: Most output times of a ``dt`` grid (10 million rows of robot3's 9 states and their
+#: derivatives are 1.4 GB); runtime/main.c has the same bound (MAX_ROWS).
+MAX_OUTPUT_TIMES = 10_000_000
 #: Output times may pass t_end by this much relative (round-off of times computed as
 #: sums, e.g. an optimiser's grid): the run then ends at the last output time.
 T_EVAL_SLACK = 1e-12
@@ -52,7 +55,11 @@ def output_grid(t_end: float, dt: float) -> np.ndarray:
     3 s at 0.01 s gives 301 times. runtime/main.c builds the same grid from the same
     expressions, so the standalone simulator writes the same times.
     """
-    n_intervals = max(1, math.ceil(t_end / dt - GRID_SLACK))
+    intervals = t_end / dt - GRID_SLACK
+    if not intervals < MAX_OUTPUT_TIMES:  # (inf for dt = 1e-320)
+        raise ValueError(f"`dt` = {dt!r} s over `t_end` = {t_end!r} s would give {intervals + 1:.3g} output times; "
+                         f"at most {MAX_OUTPUT_TIMES:g}: give a larger dt")
+    n_intervals = max(1, math.ceil(intervals))
     t_out = np.arange(n_intervals + 1) * dt
     t_out[-1] = t_end
     return t_out

@@ -59,7 +59,63 @@ def test_a_write_that_fails_late_is_one_line(capsys, tmp_path, monkeypatch):
     out = tmp_path / "r.csv"
     assert main(["simulate", ROBOT3, "--t-end", "0.05", "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert err.strip().endswith(f"emdyn: {out}: No space left on device"), err
+    assert err.strip().endswith(f"emdyn: could not write the result to {out}: No space left on device"), err
+
+
+def test_out_writes_npz_by_its_suffix_and_refuses_other_suffixes(capsys, tmp_path):
+    """``--out r.npz`` used to write CSV text into r.npz."""
+    import numpy as np
+
+    out = tmp_path / "r.npz"
+    assert main(["simulate", ROBOT3, "--t-end", "0.01", "--out", str(out)]) == 0
+    data = np.load(out)
+    assert data["t"][-1] == 0.01 and data["x"].shape == (len(data["t"]), 9)
+    with pytest.raises(SystemExit) as exit_:
+        main(["simulate", ROBOT3, "--out", str(tmp_path / "r.json")])
+    assert exit_.value.code == 2
+    assert "the file name must end in .csv or .npz" in capsys.readouterr().err
+
+
+def _failing_pendulum(write_spec) -> str:
+    """The pendulum driven by 1/(0.05 - t) V: the integrator fails near t = 0.05 s."""
+    text = (SPECS / "pendulum.yaml").read_text()
+    start = text.index("    input:")
+    end = text.index("\n", start)
+    return str(write_spec(text[:start] + '    input: "1/(0.05 - t)"' + text[end:], name="failpend.yaml"))
+
+
+def test_a_failed_run_is_said_first_and_its_partial_result_written(capsys, tmp_path, write_spec, monkeypatch):
+    """The partial result's message gives the last output time written (it gave how far the
+    integrator got, 0.05 s, with rows only to 0.04 s); a partial result that cannot be
+    written no longer hides the failure."""
+    spec = _failing_pendulum(write_spec)
+    out = tmp_path / "f.csv"
+    assert main(["simulate", spec, "--t-end", "0.1", "--dt", "0.02", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("emdyn: simulation of 'pendulum' failed:") and "t = 0.0" in err[0], err
+    assert err[1] == f"wrote partial result (t = 0 .. 0.04 s, the last output time reached) to {out}"
+    assert out.read_text().splitlines()[-1].startswith("0.04")
+    import emdyn.cli_args
+
+    blocked = tmp_path / "f2.csv"
+    blocked.mkdir()  # a folder where the file goes: stands in for a write that fails late
+    monkeypatch.setattr(emdyn.cli_args, "file_to_write", lambda text: text)  # (the parse-time check)
+    assert main(["simulate", spec, "--t-end", "0.1", "--dt", "0.02", "--out", str(blocked)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("emdyn: simulation of 'pendulum' failed:"), err
+    assert err[1].startswith(f"emdyn: could not write the partial result (t = 0 .. 0.04 s, the last output time "
+                             f"reached) to {blocked}: "), err
+
+
+def test_ctrl_c_is_one_line_and_status_130(capsys, monkeypatch):
+    import emdyn.simulate
+
+    def interrupted(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(emdyn.simulate.Simulator, "simulate", interrupted)
+    assert main(["simulate", ROBOT3, "--t-end", "0.01"]) == 130
+    assert capsys.readouterr().err == "emdyn: interrupted (Ctrl-C); nothing written\n"
 
 
 @pytest.mark.parametrize("item, message", [
@@ -69,6 +125,8 @@ def test_a_write_that_fails_late_is_one_line(capsys, tmp_path, monkeypatch):
     ("motors.m2.driver.gain=0", "parameter 'motors.m2.driver.gain' = 0.0: must be > 0"),
     ("=5", "--set expects NAME=VALUE, got '=5'"),
     ("m1.gearr=3", "unknown parameter 'm1.gearr'; did you mean 'motors.m1.gear', "),
+    ("link1.inertia.xx=-1", "--set: parameters of 'bodies.link1' after the overrides: inertia must be positive "
+                            "semidefinite"),
 ])
 def test_set_applies_the_spec_checks(item, message, capsys):
     assert main(["simulate", ROBOT3, "--t-end", "0.01", "--set", item]) == 2  # a usage error, as argparse's
@@ -150,3 +208,12 @@ def test_a_warning_on_the_command_line_is_one_emdyn_line(capsys, write_spec):
     err = capsys.readouterr().err
     assert err.startswith("emdyn: warning: 'fourbar': closing the loop(s) ['j4'] moved the spec's start: joint 'j2'")
     assert "UserWarning" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("dt", ["1e-12", "1e-320"])
+def test_a_dt_that_makes_too_many_output_times_is_one_line(dt, capsys):
+    """It was a 7 TiB allocation error (1e-12) or an OverflowError (1e-320)."""
+    assert main(["simulate", ROBOT3, "--t-end", "1", "--dt", dt]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"emdyn: `dt` = {float(dt)!r} s over `t_end` = 1.0 s would give ") and \
+        err.rstrip().endswith("output times; at most 1e+07: give a larger dt"), err

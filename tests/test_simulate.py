@@ -674,3 +674,16 @@ def test_a_foreign_signal_type_is_refused(compiled):
         compiled("pendulum").simulate(0.1, inputs={"m1": Handmade()})
     with pytest.raises(TypeError, match="an input is a Signal, a number, .* got bool"):
         compiled("pendulum").simulate(0.1, inputs={"m1": True})  # was a 1 V constant
+
+
+def test_result_indexing_by_time_lists_and_the_units_of_derivatives(compiled):
+    sim = compiled("robot3")
+    res = sim.simulate(0.01, dt=0.005)
+    np.testing.assert_array_equal(res["t"], res.t)
+    both = res[["m1.i", "j2.q"]]
+    assert both.shape == (3, 2) and np.array_equal(both[:, 1], res["j2.q"])
+    assert (res.unit("t"), res.unit("der(j1.q)"), res.unit("der(j1.qd)"), res.unit("der(m1.i)")) == \
+        ("s", "rad/s", "rad/s^2", "A/s")
+    with pytest.raises(TypeError, match=r"a Result is indexed by signal name, result\['m1.i'\], or a list of names, "
+                                        r"not by slice"):
+        res[0:2]
