@@ -35,6 +35,7 @@ from emdyn.mechanics.assembly import AssemblyError
 from emdyn.mechanics.closure import build_formulation, close_loops
 from emdyn.mechanics.loops import cut_rows
 from emdyn.mechanics.tree import build_tree
+from emdyn.errors import EmdynError
 from emdyn.parameters import ParameterBuilder
 from emdyn.spec.schema import Spec
 from emdyn.spec.units import joint_position_text
@@ -48,9 +49,12 @@ FREE_V_NAMES = ("wx", "wy", "wz", "vx", "vy", "vz")
 #: 28 MB of C that gcc did not finish in 10 minutes).
 BACKENDS = ("auto", "symbolic", "kernel")
 KERNEL_MIN_DOF = 12
-#: Newton iterations for the consistent initial x' (the residual is affine in x', so one
-#: suffices; the second confirms it).
-INIT_NEWTON_ITERS = 2
+#: Newton iterations for the consistent initial x' and algebraic x, and the residual they
+#: stop at (relative to 1 + the residual's size at x' = 0). The residual is affine in x', so
+#: one step suffices, but not in an algebraic current (La = 0) behind a driver's smooth
+#: saturation: two steps left 0.0755 V on such a circuit row, 11 mA off its root.
+INIT_MAX_ITERS = 20
+INIT_TOL = 1e-12
 
 
 #: A start the loop closure changed by more than this (relative, at least absolute) is
@@ -271,8 +275,6 @@ class Model:
         if requested not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {requested!r}")
         if requested == "kernel" and loops.rows:
-            from emdyn.errors import EmdynError
-
             raise EmdynError("backend='kernel' does not handle closed loops yet; use backend='symbolic'")
         if requested == "auto":
             return "kernel" if not loops.rows and tree.nv >= KERNEL_MIN_DOF else "symbolic"
@@ -425,8 +427,6 @@ class Model:
         """Raise :class:`EmdynError` when the model has no state (every joint fixed or
         locked, no motor current): there is nothing to ``task``."""
         if not self.states:
-            from emdyn.errors import EmdynError
-
             raise EmdynError(f"model '{self.name}' has no states (every joint is fixed or locked, and no motor "
                              f"adds a current): nothing to {task}")
 
@@ -485,15 +485,20 @@ class Model:
         u = self.input_values(0.0)
         xd = np.zeros_like(x)
         alg = np.array([s.algebraic for s in self.states])
-        for _ in range(INIT_NEWTON_ITERS):
+        scale = None
+        for _ in range(INIT_MAX_ITERS):
             F = np.array(self.init_residual(0.0, x, xd, p, u)).ravel()
+            scale = 1.0 + np.linalg.norm(F) if scale is None else scale
+            if np.linalg.norm(F) <= INIT_TOL * scale:
+                return x, xd
             J0 = np.array(self.init_newton(0.0, x, xd, p, u, 0.0))
             J1 = np.array(self.init_newton(0.0, x, xd, p, u, 1.0))
             mixed = np.where(alg[None, :], J0, J1 - J0)
             step = np.linalg.solve(mixed, -F)
             xd[~alg] += step[~alg]
             x[alg] += step[alg]
-        return x, xd
+        raise EmdynError(f"'{self.name}': no consistent x' at t = 0: initialisation residual "
+                         f"{np.linalg.norm(F):.3g} after {INIT_MAX_ITERS} Newton iterations")
 
     @staticmethod
     def _spec_x0(tree) -> np.ndarray:

@@ -139,3 +139,43 @@ def test_idas_integration_matches_closed_form():
     for k, tk in enumerate(grid):
         ref, _ = motor_inertia_closed_form(model, tk)
         np.testing.assert_allclose(xs[:, k], ref, rtol=1e-8, atol=1e-9)
+
+
+def test_initial_state_solves_an_algebraic_current_behind_a_saturating_driver(write_spec):
+    """La = 0 makes the current algebraic; with a current-feedback driver near its bus
+    voltage the circuit row is nonlinear in it (the smooth saturation), and two fixed
+    Newton steps left 0.0755 V on the row, 11 mA off. The root by bisection, and the C
+    runtime's own initialisation, against initial_state()."""
+    from scipy.optimize import brentq
+
+    from emdyn.electrical.motor import smooth_saturation
+
+    model = emdyn.load(write_spec("""
+        format: emdyn/1
+        name: la0cf
+        bodies:
+          flywheel: {mass: 1 kg, inertia: {xx: 0.01, yy: 0.01, zz: 0.01}}
+        joints:
+          shaft: {type: revolute, parent: world, child: flywheel, axis: [0, 0, 1]}
+        motors:
+          m1:
+            catalog: be343j
+            joint: shaft
+            gear: 10
+            static_friction: 0
+            La: 0 H
+            bus_voltage: 48 V
+            driver: {type: current_feedback, gain: 100, sense_resistance: 0.5 ohm}
+            input: 16.92 V
+        """))
+    x0, xd0 = model.initial_state()
+    F = np.array(model.residual(0.0, x0, xd0, model.parameter_vector(), model.input_values(0.0))).ravel()
+    assert np.max(np.abs(F)) < 1e-10
+    m = model.spec.motors[0]
+    r1, width = m.driver.sense_resistance, m.driver.saturation_width
+
+    def circuit(i):  # (Ra + R1) I = u(V_in - R1 I) at rest (w = 0)
+        return (m.Ra + r1) * i - float(smooth_saturation(ca.DM(m.driver.gain * (16.92 - r1 * i)), 48.0, width))
+
+    exact = brentq(circuit, 0.0, 40.0, xtol=1e-14)
+    assert x0[model.state_names.index("m1.i")] == pytest.approx(exact, rel=1e-12)  # measured 32.854470 A
