@@ -193,9 +193,104 @@ def test_boundary_conditions_outside_the_bounds_are_task_errors(write_spec):
     assert "j1: final position" in text and text.count("lies outside") == 2  # j2's final 45 deg is inside
 
 
+def test_a_motor_that_keeps_its_spec_input_does_not_make_the_task_infeasible(write_spec):
+    """m3 keeps robot3's step of 100 N*mm from t = 0. The start-on-manifold rows (I'(0) = 0
+    at a piecewise-linear start) covered every motor, and m3's, with V_in(0) fixed, was a
+    nonzero constant: IPOPT reported 'infeasible' (violation 5.77) for a feasible task."""
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 1.5 s
+          intervals: 12
+          free_inputs: [m1, m2]
+          final: {{q: {{j1: 60 deg, j2: -30 deg}}, qd: {{j1: 0, j2: 0}}}}
+          objective: {{resistive_energy: 1}}
+          solver: {{refine: 0}}
+        """, "task.yaml")
+    plan = optimize(path)
+    assert plan.report.success, plan.report.status
+    assert plan.report.constraint_violation < 1e-4  # IPOPT's tolerance, in SI units of the rows (measured 1.8e-6)
+
+
+def test_a_failure_in_the_frictionless_stage_is_measured_on_that_stage(write_spec):
+    """robot3 to a far pose in 0.25 s is infeasible, and IPOPT says so already in the first
+    continuation stage (static friction off). The violation was measured on the spec's
+    model, with friction: always N tau_c = 199 * 0.029 = 5.77 N m, whatever the task."""
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 0.25 s
+          intervals: 20
+          bounds: {{vin: 322 V, terminal_voltage: bus, current: peak, amplifier: 330 V}}
+          final: {{q: {{j1: 60 deg, j2: -30 deg, j3: 45 deg}}, qd: rest}}
+          objective: {{resistive_energy: 1}}
+          solver: {{refine: 0}}
+        """, "task.yaml")
+    with pytest.raises(OptimizationError, match=r"looks infeasible.*IPOPT status Infeasible_Problem_Detected in "
+                                                r"stage 1 of 2, static friction off; after") as info:
+        optimize(path)
+    friction = 199 * 0.029
+    assert 0.1 < info.value.report.constraint_violation < 0.9 * friction  # measured 2.06
+
+
 def test_task_files_are_told_apart_from_specs():
     assert is_task_file(SPECS / "robot3_rest_to_rest.yaml") and is_task_file(SPECS / "robot3_min_time.yaml")
     assert not is_task_file(SPECS / "robot3.yaml")
+    with pytest.raises(SpecError) as info:  # one issue, not one per key a task lacks or a spec has
+        load_task(SPECS / "robot3.yaml")
+    assert [i.message for i in info.value.issues] == [
+        "this file is a model spec (run `emdyn simulate` on it, or name it in a task's `spec:`), not an "
+        "optimal-input task (format 'emdyn-task/1')"]
+
+
+def _robot3_task(write_spec, line: str):
+    """A task on robot3 with m1 and m2 free over 1 s, and ``line`` under ``optimize:``."""
+    return write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 1 s
+          free_inputs: [m1, m2]
+          {line}
+          objective: {{resistive_energy: 1}}
+        """, "task.yaml")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("{current: peek}", "optimize.bounds.current: 'peek' is neither a current nor a keyword; did you mean 'peak'? "
+                        "Valid: [none, peak]"),
+    ("{terminal_voltage: {m1: buss}}", "optimize.bounds.terminal_voltage.m1: 'buss' is neither a voltage nor a "
+                                       "keyword; did you mean 'bus'? Valid: [bus, none]"),
+])
+def test_misspelled_limit_keywords(write_spec, text, message):
+    """These said "'peek' is not '<number> <unit>'"."""
+    with pytest.raises(SpecError) as info:
+        load_task(_robot3_task(write_spec, f"bounds: {text}"))
+    field, text = message.split(": ", 1)
+    assert [i.message for i in info.value.issues if i.field == field] == [text], str(info.value)
+
+
+def test_a_task_name_that_is_no_identifier_is_fine(write_spec, tmp_path):
+    """The task's name (its file's stem by default) named the CasADi solver, which must be
+    an identifier: 'robot3-fast' was a RuntimeError from CasADi."""
+    from emdyn.optimize.solve import _Solver
+    from emdyn.optimize.transcription import Collocation
+
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'pendulum.yaml'}
+        optimize:
+          horizon: 0.5 s
+          intervals: 4
+          final: {{q: {{pivot: 20 deg}}}}
+          objective: {{resistive_energy: 1}}
+        """, "pendulum-fast.yaml")
+    task = load_task(path)
+    assert task.name == "pendulum-fast"
+    col = Collocation(task, task.model.parameter_vector(), None)
+    assert _Solver(col, task.solver, warm=False).fn.name() == "emdyn_pendulum_fast"
 
 
 # -- residual vibration term -------------------------------------------------------------
@@ -376,19 +471,13 @@ def test_final_vin_pins_the_last_input_node():
 
 
 def test_final_vin_must_name_a_free_input(write_spec):
-    path = write_spec(f"""
-        format: emdyn-task/1
-        spec: {SPECS / 'robot3.yaml'}
-        optimize:
-          horizon: 1 s
-          free_inputs: [m1, m2]
-          final: {{vin: {{m3: 0 V, m1: 2 A}}}}
-          objective: {{resistive_energy: 1}}
-        """, "task.yaml")
+    """m3 is a motor, but it keeps its spec input (this said "unknown free input 'm3'; did
+    you mean 'm2'?")."""
     with pytest.raises(SpecError) as info:
-        load_task(path)
+        load_task(_robot3_task(write_spec, "final: {vin: {m3: 0 V, m1: 2 A}}"))
     text = str(info.value)
-    assert "optimize.final.vin.m3: unknown free input 'm3'" in text and "optimize.final.vin.m1: '2 A'" in text
+    assert "optimize.final.vin.m3: motor 'm3' keeps its spec input" in text and "optimize.final.vin.m1: '2 A'" in text
+    assert "optimize.final.vin.m3: unknown free input" not in text  # it named m2 as the nearest
 
 
 # -- residual vibration, measured apart from rigid motion -----------------------------------------
@@ -495,8 +584,11 @@ def test_antenna_slew_leaves_far_less_vibration_than_a_cosine(compiled):
     assert np.degrees(np.ptp(res["hinge2.q"][k:])) < 0.02 < 1.0 < np.degrees(np.ptp(cos_res["hinge2.q"][k:]))
     # bounds on the full model too
     assert np.max(np.abs(res["m2.i"])) < 32.2 and np.max(np.abs(res["m2.v"])) < 340
-    # vibration: measured 3700x less at T and 2e4x less over the 2 s after it
-    assert E[0] < E_cos[0] / 1000 and E.mean() < E_cos.mean() / 5000
+    # vibration: measured 1083x less at T and 4996x less over the 2 s after it (1412x and
+    # 6963x before the start rows left out the fixed motor m1: IPOPT's lower optimum of the
+    # task's objective, 0.01721 against 0.01809, trades some of it for resistive energy);
+    # asserted at half of that, for other platforms' round-off in IPOPT's path
+    assert E[0] < E_cos[0] / 500 and E.mean() < E_cos.mean() / 2500
 
 
 def test_current_and_amplifier_bounds_are_refused_in_ideal_mode(write_spec):

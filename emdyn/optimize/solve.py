@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -312,6 +313,7 @@ def optimize(task, *, params=None) -> Plan:
             iters.append(int(stats.get("iter_count", -1)))
             status = str(stats.get("return_status", "unknown"))
             if status not in SUCCESS:
+                failed_stage = (n, len(stages), stage_p)
                 break
         if status not in SUCCESS or refinement == task.solver.refine:
             break
@@ -320,16 +322,21 @@ def optimize(task, *, params=None) -> Plan:
             break
         prev = (col, w)
     times = {"build": build_s, "warm_start": warm_s, "solve": solve_s}
+    if status not in SUCCESS:
+        # the violation and the iterate are those of the problem IPOPT stopped in (the
+        # frictionless first stage: the nominal model's friction would show as a violation)
+        n, n_stages, stage_p = failed_stage
+        stage = f"stage {n + 1} of {n_stages}, {STAGE_NAMES[n]}" if n_stages == len(STAGE_NAMES) else ""
+        plan = make_plan(col, w, _report(col, sol, w, status, iters, times, refinement, p=stage_p), p=stage_p)
+        raise _failure(task, plan.report, plan, stage)
     plan = make_plan(col, w, _report(col, sol, w, status, iters, times, refinement))
-    if not plan.report.success:
-        raise _failure(task, plan.report, plan)
     return back_off_limits(plan, col, lambda: warm or _Solver(col, task.solver, warm=True), w, p, lam, iters, times,
                            refinement)
 
 
-def _report(col, sol, w, status, iters, times, refinement, margins=(), note="") -> SolveReport:
+def _report(col, sol, w, status, iters, times, refinement, margins=(), note="", p=None) -> SolveReport:
     return SolveReport(status=status, success=status in SUCCESS, iterations=sum(iters), objective=float(sol["f"]),
-                       constraint_violation=col.violation(w), build_seconds=times["build"],
+                       constraint_violation=col.violation(w, p), build_seconds=times["build"],
                        warm_start_seconds=times["warm_start"], solve_seconds=times["solve"], n_variables=col.n_w,
                        n_constraints=col.n_constraints, stage_iterations=tuple(iters), intervals=col.N,
                        refinements=refinement, backoff=tuple(margins), backoff_note=note)
@@ -393,6 +400,10 @@ def overshot_limits(plan, col, margins) -> dict:
             and b.collocation_max >= BACKOFF_ACTIVE * b.limit * margins.get(b.signal, 1.0)}
 
 
+#: What the stages of :func:`continuation_stages` solve, for messages.
+STAGE_NAMES = ("static friction off", "the spec's model")
+
+
 def continuation_stages(task, model, p) -> list:
     """Parameter vectors to solve with in turn; the last is always ``p`` itself."""
     names = model.parameters.names
@@ -408,7 +419,9 @@ class _Solver:
     """The IPOPT nlpsol of a collocation (cold, or warm-started: see solver_options)."""
 
     def __init__(self, col, options, warm):
-        self.fn = ca.nlpsol("emdyn_" + col.task.name, "ipopt", col.nlp, solver_options(options, warm=warm))
+        # a CasADi name is an identifier; a task's name (its file's stem) need not be one
+        name = "emdyn_" + re.sub(r"\W", "_", col.task.name, flags=re.ASCII)
+        self.fn = ca.nlpsol(name, "ipopt", col.nlp, solver_options(options, warm=warm))
 
     def __call__(self, **kw):
         return self.fn(**kw)
@@ -465,8 +478,9 @@ def _zero_start(col, lbx, ubx):
     return col.pack(X, np.zeros((col.nf, col.n_nodes)), T)
 
 
-def make_plan(col: Collocation, w, report) -> Plan:
-    """Plan of a decision vector: times, states, outputs at collocation points, inputs."""
+def make_plan(col: Collocation, w, report, p=None) -> Plan:
+    """Plan of a decision vector: times, states, outputs at collocation points (with the
+    parameters ``p``, default the collocation's), inputs."""
     model = col.model
     T, X, Xd, U = col.unpack(w)
     t = col.unit_times() * T
@@ -474,7 +488,7 @@ def make_plan(col: Collocation, w, report) -> Plan:
     inputs = {col.motor_names[i]: U[k].copy() for k, i in enumerate(col.free)}
     plan = Plan(col.task, T, t, X.T.copy(), np.zeros((0, len(model.output_names))), u_times, inputs, report, col)
     u_all = _inputs_at_points(plan, col)
-    p = col.p
+    p = col.p if p is None else p
     y = np.array([np.array(model.outputs(tk, X[:, k + 1], Xd[:, k], p, u_all[k])).ravel()
                   for k, tk in enumerate(t[1:])])
     object.__setattr__(plan, "y", y)
@@ -502,7 +516,7 @@ def _inputs_at_points(plan, col):
     return np.array(out)
 
 
-def _failure(task, report, plan) -> OptimizationError:
+def _failure(task, report, plan, stage="") -> OptimizationError:
     if report.status in INFEASIBLE:
         # IPOPT's verdict is local (it converged to a minimum of the constraint violation),
         # not a proof; almost always the task asks too much
@@ -514,8 +528,9 @@ def _failure(task, report, plan) -> OptimizationError:
                 f"the current and voltage limits, or unreachable final conditions)")
     else:
         head = f"task '{task.name}': IPOPT did not converge"
-    exc = OptimizationError(f"{head} (IPOPT status {report.status}; after {report.iterations} iterations the "
-                            f"best iterate violates the constraints by {report.constraint_violation:.3g}); "
+    where = f" in {stage}" if stage else ""
+    exc = OptimizationError(f"{head} (IPOPT status {report.status}{where}; after {report.iterations} iterations "
+                            f"the best iterate violates the constraints by {report.constraint_violation:.3g}); "
                             f"the iterate is attached as .iterate")
     exc.status = report.status
     exc.report = report

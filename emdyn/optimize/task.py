@@ -23,7 +23,9 @@ A task names a model spec and says what its motors should do::
         joints: {j1: [-170 deg, 170 deg]}   # joint ranges (default: unbounded)
       final:                           # boundary conditions at T (initial state: the spec's)
         q: {j1: 60 deg}
-        qd: rest                       # all joint rates zero, or {j1: 0, ...}
+        qd: rest                       # all joint rates zero at T, or {j1: 0, ...}; only at T:
+                                       # after it the inputs hold their last node, which
+                                       # need not hold the arm against gravity
         vin: {m1: 0 V}                 # free inputs' last node, e.g. 0 V: the input
                                        # returns to zero at T without a jump after it
       objective:                       # weighted sum of named terms, each SI-valued
@@ -51,8 +53,9 @@ from pathlib import Path
 from emdyn.electrical import signals as sig
 from emdyn.errors import ExpressionError, SpecError
 from emdyn.spec import units as U
-from emdyn.spec.loader import TASK_FORMAT as FORMAT  # the loader tells tasks from specs
-from emdyn.spec.reader import MISSING, Reader
+from emdyn.spec.loader import FORMAT as SPEC_FORMAT  # the loader and this module tell tasks from specs
+from emdyn.spec.loader import TASK_FORMAT as FORMAT
+from emdyn.spec.reader import MISSING, Reader, suggestion
 from emdyn.spec.yaml_source import load_document
 
 TOP_KEYS = ("format", "name", "description", "spec", "optimize")
@@ -213,6 +216,11 @@ class _TaskBuilder:
         import emdyn
 
         r, data = self.r, self.doc.data
+        fmt = data.get("format") if isinstance(data, dict) else None
+        if fmt == SPEC_FORMAT:  # not a task: say what it is, once (not one issue per spec key)
+            r.error(("format",), f"this file is a model spec (run `emdyn simulate` on it, or name it in a task's "
+                    f"`spec:`), not an optimal-input task (format '{FORMAT}')")
+            raise SpecError(r.issues)
         if r.mapping((), data, required=("format", "spec", "optimize"), optional=TOP_KEYS) is None:
             raise SpecError(r.issues)
         fmt = data.get("format", MISSING)
@@ -311,8 +319,18 @@ class _TaskBuilder:
             return out
         if raw is MISSING or raw is None or raw == "none" or (keyword and raw == keyword[0]):
             return {name: self._limit(path, raw, dim, motor, default_fn, keyword) for name, motor in self.motors.items()}
-        value = self.r.quantity(path, raw, dim, positive=True)  # one value for every motor: checked once
+        value = None if self._misspelled(path, raw, dim, keyword) else \
+            self.r.quantity(path, raw, dim, positive=True)  # one value for every motor: checked once
         return {name: value for name in self.motors}
+
+    def _misspelled(self, path, raw, dim, keyword) -> bool:
+        """True (and said at ``path``) when ``raw`` is a word but not a limit's keyword:
+        'peek' for 'peak' got "is not '<number> <unit>'"."""
+        if not (isinstance(raw, str) and raw.isidentifier()):
+            return False
+        words = ["none"] + ([keyword[0]] if keyword else [])
+        self.r.error(path, f"'{raw}' is neither a {dim.name} nor a keyword{suggestion(raw, words)}")
+        return True
 
     def _limit(self, path, raw, dim, motor, default_fn, keyword):
         if raw is MISSING:
@@ -321,6 +339,8 @@ class _TaskBuilder:
             return None
         if keyword and raw == keyword[0]:
             return keyword[1](motor)
+        if self._misspelled(path, raw, dim, keyword):
+            return None
         return self.r.quantity(path, raw, dim, positive=True)
 
     def _bounds(self, path, raw):
@@ -430,6 +450,10 @@ class _TaskBuilder:
         out = {}
         for name, v in raw.items():
             fp = path + (name,)
+            if name in self.motors and name not in free:  # a motor, but one that keeps its spec input
+                r.error(fp, f"motor '{name}' keeps its spec input (free_inputs: {list(free)}): only a free input "
+                        f"has a final value to set")
+                continue
             if r.reference(fp, name, list(free), "free input") is None:
                 continue
             x = r.quantity(fp, v, U.VOLTAGE)

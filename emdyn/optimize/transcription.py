@@ -229,7 +229,8 @@ class Collocation:
         return L
 
     def _start_on_manifold(self, x0, u0_free, p):
-        """Circuit rows at t = 0 with ``I'(0) = 0`` (piecewise-linear inputs only).
+        """The free motors' circuit rows at t = 0 with ``I'(0) = 0`` (piecewise-linear
+        inputs only).
 
         The spec starts with given currents (zero); a first input node off the current
         loop's equilibrium would make the true current jump within ~15 us -- a terminal
@@ -239,7 +240,11 @@ class Collocation:
         anyway; there the spikes are physical and the verification reports them.)
         """
         model = self.model
-        rows = [k for k, s in enumerate(model.states) if s.kind == "i" and not s.algebraic]
+        # the free motors' circuits only: a motor that keeps its spec input has a fixed
+        # V_in(0), which no free input can balance (its row would be a nonzero constant,
+        # and the task "infeasible"); its current transient at t = 0 is the spec's
+        currents = {s.name: k for k, s in enumerate(model.states) if s.kind == "i" and not s.algebraic}
+        rows = [currents[f"{self.motor_names[i]}.i"] for i in self.free if f"{self.motor_names[i]}.i" in currents]
         if not self.linear or not rows:
             return ca.MX(0, 1)
         u = [None] * len(self.motor_names)
@@ -386,11 +391,13 @@ class Collocation:
         Xd = np.array(self._xd_fn(w, self.p))
         return T, X, Xd, U
 
-    def violation(self, w) -> float:
-        """Largest violation of any constraint or bound at ``w`` (SI units of each row)."""
+    def violation(self, w, p=None) -> float:
+        """Largest violation of any constraint or bound at ``w`` (SI units of each row), for
+        the parameters ``p`` (default the collocation's: a continuation stage solves with
+        others)."""
         lbx, ubx, lbg, ubg = self.bounds()
         w = np.asarray(w, dtype=float).ravel()
-        g = np.array(self._g_fn(w, self.p)).ravel()
+        g = np.array(self._g_fn(w, self.p if p is None else p)).ravel()
         viol = [np.maximum(lbx - w, 0), np.maximum(w - ubx, 0), np.maximum(lbg - g, 0), np.maximum(g - ubg, 0)]
         return float(max(v.max(initial=0.0) for v in viol))
 
