@@ -579,3 +579,36 @@ def test_poisson_ratio_range(write_spec, nu):
     issue = one_issue(write_spec(flexible))
     assert issue.field == "bodies.arm.flexible.poisson"
     assert issue.message == f"Poisson's ratio must lie in (-1, 0.5], got {nu:g}"
+
+
+def test_a_name_taken_from_the_file_name_says_so(tmp_path):
+    path = tmp_path / "my-robot.yaml"
+    path.write_text(GOOD)
+    issue = one_issue(path)
+    assert issue.field == "name" and issue.message.endswith(
+        "(without a `name:` field the model is named after the file, 'my-robot.yaml': add `name: ...`)")
+
+
+def test_flexible_elements_are_bounded(write_spec):
+    """The expansion's cost grows as n^3: 1000 elements would hang `emdyn check` for hours."""
+    spec = GOOD.replace("    mass: 2 kg\n    shape: {type: box, size: [0.4, 0.05, 0.05], center: [0.2, 0, 0]}\n",
+                        "    flexible: {length: 0.5 m, width: 50 mm, thickness: 5 mm, mass: 1 kg, elements: 1000, "
+                        "first_frequency: 4 Hz}\n")
+    issue = one_issue(write_spec(spec))
+    assert (issue.field, issue.message) == ("bodies.arm.flexible.elements",
+                                            "elements must be a whole number in [1, 100], got 1000")
+
+
+def test_a_broken_catalogue_entry_does_not_hide_the_specs_own_problems(tmp_path):
+    (tmp_path / "motors").mkdir()
+    (tmp_path / "motors" / "broken.yaml").write_text("format: emdyn-motor/1\nRaa: 1\n")
+    (tmp_path / "motors" / "adir.yaml").mkdir()  # a folder named like an entry is no entry
+    spec = GOOD.replace("catalog: be343j", "catalog: broken").replace("gear: 50", "gear: 0")
+    spec += "  m2:\n    catalog: adir\n    joint: j1\n    gear: 5\n    driver: voltage\n    input: 1 V\n"
+    path = tmp_path / "spec.yaml"
+    path.write_text(spec)
+    messages = {(i.file.rsplit("/", 1)[-1], i.field): i.message for i in issues_of(path)}
+    assert messages[("spec.yaml", "motors.m1.gear")].startswith("must be non-zero")
+    assert messages[("broken.yaml", "Raa")].startswith("unknown field 'Raa'; did you mean 'Ra'?")
+    assert messages[("spec.yaml", "motors.m2.catalog")].startswith("no motor catalogue entry 'adir'")
+    assert "did you mean 'adir'" not in messages[("spec.yaml", "motors.m2.catalog")]

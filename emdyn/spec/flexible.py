@@ -39,6 +39,9 @@ import numpy as np
 from emdyn.spec.schema import Body, Frame, Joint, Shape, SpringDamper
 
 DEFAULT_ELEMENTS = 9
+#: Most elements of one beam: the expansion's cost grows as n^3 (20: 0.35 s, 40: 3.6 s,
+#: 80: 24 s to load), and the model's states as 6 n; 1000 would hang `emdyn check` for hours.
+MAX_ELEMENTS = 100
 DEFAULT_POISSON = 0.3
 AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 HINGE_NAMES = ("tx", "by", "bz")  # torsion about x, bending about y, bending about z

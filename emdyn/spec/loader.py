@@ -129,6 +129,7 @@ class _SpecBuilder:
         self.doc = doc
         self.r = Reader(doc)
         self.catalog_dirs = catalog_dirs
+        self.reported_catalogs: set = set()  # catalogue files whose problems are in r.issues
 
     def build(self, mode_override):
         r, data = self.r, self.doc.data
@@ -149,7 +150,10 @@ class _SpecBuilder:
             r.error(("format",), f"unsupported format '{fmt}'; this emdyn reads '{FORMAT}'")
         name = r.string(("name",), data.get("name", MISSING), default=Path(self.doc.file).stem)
         if name is not None and not is_identifier(name):
-            r.error(("name",), f"name '{name}' must start with a letter and contain only letters, digits, '_'")
+            given = "name" in data if isinstance(data, dict) else False
+            r.error(("name",), f"name '{name}' must start with a letter and contain only letters, digits, '_'" +
+                    ("" if given else f" (without a `name:` field the model is named after the file, "
+                                      f"'{Path(self.doc.file).name}': add `name: ...`)"))
         elif name is not None and len(name) > MAX_NAME_LENGTH:
             r.error(("name",), f"name is {len(name)} characters long; at most {MAX_NAME_LENGTH} (it names the "
                     f"generated C files, symbols and the cache folder)")
@@ -299,8 +303,8 @@ class _SpecBuilder:
         thick = r.quantity(fp + ("thickness",), g("thickness"), U.LENGTH, positive=True)
         mass = r.quantity(fp + ("mass",), g("mass"), U.MASS, positive=True)
         n = f.get("elements", flexible.DEFAULT_ELEMENTS)
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            r.error(fp + ("elements",), f"elements must be a whole number >= 1, got {n!r}")
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= flexible.MAX_ELEMENTS:
+            r.error(fp + ("elements",), f"elements must be a whole number in [1, {flexible.MAX_ELEMENTS}], got {n!r}")
             n = None
         zeta = r.quantity(fp + ("damping_ratio",), g("damping_ratio"), U.DIMENSIONLESS, default=0.0,
                           nonnegative=True)
@@ -552,18 +556,32 @@ class _SpecBuilder:
         for folder in self.catalog_dirs:
             path = folder / f"{name}.yaml"
             if path.is_file():
-                doc = load_document(path)
+                # a broken entry's problems join the spec's (located in the entry's file), once
+                # however many motors name it: the spec's own problems are still all reported
+                try:
+                    doc = load_document(path)
+                except SpecError as exc:
+                    self._report_catalog(path, exc.issues)
+                    return None
                 sub = Reader(doc)
                 sub.mapping((), doc.data, required=("format",), optional=CATALOG_ONLY_KEYS + tuple(MOTOR_FIELDS))
                 if isinstance(doc.data, dict) and doc.data.get("format") not in (MOTOR_FORMAT, None):
                     sub.error(("format",), f"a motor catalogue entry has format '{MOTOR_FORMAT}'")
                 if sub.issues:
-                    raise SpecError(sub.issues)
+                    self._report_catalog(path, sub.issues)
+                    return None
                 return doc
-        known = sorted({f.stem for d in self.catalog_dirs if d.is_dir() for f in d.glob("*.yaml")})
+        known = sorted({f.stem for d in self.catalog_dirs if d.is_dir() for f in d.glob("*.yaml") if f.is_file()})
         from emdyn.spec.reader import suggestion
         r.error(p, f"no motor catalogue entry '{name}'{suggestion(name, known)}")
         return None
+
+    def _report_catalog(self, path, issues) -> None:
+        """Add a catalogue file's problems to the spec's, the first time the file is named."""
+        key = str(path.resolve())
+        if key not in self.reported_catalogs:
+            self.reported_catalogs.add(key)
+            self.r.issues.extend(issues)
 
     def _motors(self, entries, joint_types):
         r, out = self.r, []
