@@ -45,8 +45,7 @@ def _cmd_check(args) -> int:
 
 def _parse_sets(items, model):
     """``--set motors.m1.gear=150`` -> {name: SI value} (values may carry units)."""
-    from emdyn.spec.units import UnitError, to_si, DIMENSIONLESS
-    from emdyn.spec.units import Dimension
+    from emdyn.spec.units import DIMENSIONLESS, UnitError, dimension_of, to_si
 
     out = {}
     for item in items or ():
@@ -58,7 +57,7 @@ def _parse_sets(items, model):
         except KeyError as exc:
             raise UsageError(f"--set {item}: {exc.args[0]}") from None
         unit = model.parameters.entries[index].unit
-        dim = DIMENSIONLESS if unit in ("1", "SI") else Dimension(unit, unit)
+        dim = DIMENSIONLESS if unit == "SI" else dimension_of(unit)
         try:
             out[model.parameters.names[index]] = model.parameters.check(index, to_si(_number_or_text(value.strip()),
                                                                                     dim))

@@ -263,9 +263,11 @@ def _robot3_task(write_spec, line: str):
                         "Valid: [none, peak]"),
     ("{terminal_voltage: {m1: buss}}", "optimize.bounds.terminal_voltage.m1: 'buss' is neither a voltage nor a "
                                        "keyword; did you mean 'bus'? Valid: [bus, none]"),
+    ("{vin: {m1: 100 V, m3: 50 V}}", "optimize.bounds.vin.m3: motor 'm3' keeps its spec input (free_inputs: ['m1', "
+                                     "'m2']): a V_in bound applies to free inputs only"),
 ])
-def test_misspelled_limit_keywords(write_spec, text, message):
-    """These said "'peek' is not '<number> <unit>'"."""
+def test_misspelled_limit_keywords_and_a_bound_on_a_fixed_input(write_spec, text, message):
+    """These said "'peek' is not '<number> <unit>'", and m3's bound was ignored silently."""
     with pytest.raises(SpecError) as info:
         load_task(_robot3_task(write_spec, f"bounds: {text}"))
     field, text = message.split(": ", 1)
@@ -468,6 +470,21 @@ def test_final_vin_pins_the_last_input_node():
         assert plan.verify().position_error < 1e-6
         gaps.append(plan.report.objective / J - 1)
     assert 0 < gaps[1] < 0.6 * gaps[0] and gaps[0] < 0.1
+
+
+def test_a_tracking_reference_with_a_wrong_unit_says_so(write_spec):
+    """'3 V' for an angle was "invalid reference expression: unexpected 'V'"."""
+    path = write_spec(f"""
+        format: emdyn-task/1
+        spec: {SPECS / 'robot3.yaml'}
+        optimize:
+          horizon: 1 s
+          objective: {{tracking: {{signals: {{j1.q: 3 V}}}}}}
+        """, "task.yaml")
+    with pytest.raises(SpecError) as info:
+        load_task(path)
+    assert [i.message for i in info.value.issues] == ["'3 V' has dimension [mass] * [length] ** 2 / [time] ** 3 / "
+                                                      "[current]; expected angle in rad or a compatible unit"]
 
 
 def test_final_vin_must_name_a_free_input(write_spec):

@@ -345,7 +345,7 @@ def build_shared_library(
             raise CompileError(
                 f"no valid cached library for {name!r}: looked for {entry.library} "
                 f"(key {key}) and found {reason}; rebuild='never' forbids compiling. "
-                "Use rebuild='auto' to build it.")
+                "Use rebuild='auto' (`--rebuild auto` on the command line) to build it.")
 
     cache.make_root(root)
     with cache.entry_lock(entry, on_wait=lambda: log.info(

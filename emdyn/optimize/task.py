@@ -248,7 +248,7 @@ class _TaskBuilder:
         free = self._free_inputs(p + ("free_inputs",), g("free_inputs"))
         param = r.choice(p + ("parameterization",), g("parameterization"), PARAMETERIZATIONS,
                          default="piecewise_linear")
-        bounds = self._bounds(p + ("bounds",), g("bounds"))
+        bounds = self._bounds(p + ("bounds",), g("bounds"), free)
         final_q, final_qd, final_vin = self._final(p + ("final",), g("final"), free)
         if bounds is not None:
             self._consistent(p, bounds, final_q, final_vin)
@@ -343,13 +343,18 @@ class _TaskBuilder:
             return None
         return self.r.quantity(path, raw, dim, positive=True)
 
-    def _bounds(self, path, raw):
+    def _bounds(self, path, raw, free):
         r = self.r
         if raw is MISSING:
             raw = {}
         if r.mapping(path, raw, optional=BOUND_KEYS) is None:
             raw = {}
         g = lambda key: raw.get(key, MISSING)  # noqa: E731
+        if isinstance(g("vin"), dict):  # a V_in bound is on a designed input: a fixed one's is ignored
+            for name in g("vin"):
+                if name in self.motors and free and name not in free:
+                    r.error(path + ("vin", name), f"motor '{name}' keeps its spec input (free_inputs: "
+                            f"{list(free)}): a V_in bound applies to free inputs only")
         bus = ("bus", lambda m: m.bus_voltage)
         peak = ("peak", lambda m: m.peak_current)
         vin = self._per_motor(path + ("vin",), g("vin"), U.VOLTAGE, default_vin_limit, bus)
@@ -505,7 +510,7 @@ class _TaskBuilder:
             if r.reference(sp, name, names, "signal") is None:
                 continue
             unit = self.model.output_units[names.index(name)]
-            dim = U.DIMENSIONLESS if unit in ("1", "") else U.Dimension(unit, unit)
+            dim = U.dimension_of(unit)
             signal = self._reference_signal(sp, ref, dim)
             if signal is not None:
                 out.append((name, signal))
@@ -529,12 +534,12 @@ class _TaskBuilder:
                 r.error(path, str(exc))
                 return None
         if isinstance(ref, (int, float)) and not isinstance(ref, bool):
-            return sig.constant(float(ref))
+            v = r.quantity(path, ref, dim)
+            return None if v is None else sig.constant(v)
         if isinstance(ref, str):
-            try:
-                return sig.constant(U.to_si(ref, dim))
-            except U.UnitError:
-                pass
+            if U.is_quantity_text(ref):  # a number with a unit: checked as a quantity (3 V for an angle)
+                v = r.quantity(path, ref, dim)
+                return None if v is None else sig.constant(v)
             try:
                 return sig.ExpressionSignal(ref)
             except ExpressionError as exc:

@@ -80,6 +80,17 @@ DENSITY_LINEAR = Dimension("mass per length", "kg/m")
 BENDING_STIFFNESS = Dimension("bending stiffness", "N*m^2")
 
 
+def dimension_of(si: str) -> Dimension:
+    """The dimension of this module whose SI unit is ``si`` ("rad": angle), for a value
+    known only by its unit (a parameter, an output); "1" or "" is a ratio."""
+    if si in ("1", ""):
+        return DIMENSIONLESS
+    for dim in globals().values():
+        if isinstance(dim, Dimension) and dim.si == si:
+            return dim
+    return Dimension("quantity", si)
+
+
 class UnitError(ValueError):
     """A value's unit is unknown, malformed or of the wrong dimension."""
 
