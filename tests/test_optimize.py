@@ -487,6 +487,32 @@ def test_a_tracking_reference_with_a_wrong_unit_says_so(write_spec):
                                                       "[current]; expected angle in rad or a compatible unit"]
 
 
+def test_qd_hold_leaves_a_static_state_that_the_last_input_holds(write_spec):
+    """The pendulum to 30 deg in 1 s, then simulated on for 0.5 s with the inputs' last node
+    held. ``qd: rest`` is zero rate at T only: the held input need not balance gravity and
+    the pendulum moves on (measured 0.0755 deg); ``qd: hold`` adds x'(T) = 0, a static state,
+    and it stays (5e-7 deg)."""
+    sim = emdyn.load(SPECS / "pendulum.yaml").compile()
+    drift = {}
+    for qd in ("rest", "hold"):
+        path = write_spec(f"""
+            format: emdyn-task/1
+            spec: {SPECS / 'pendulum.yaml'}
+            optimize:
+              horizon: 1 s
+              intervals: 20
+              final: {{q: {{pivot: 30 deg}}, qd: {qd}}}
+              objective: {{resistive_energy: 1}}
+            """, f"{qd}.yaml")
+        plan = optimize(path)
+        assert plan.task.final_hold == (qd == "hold")
+        res = sim.simulate(1.5, t_eval=np.linspace(0.0, 1.5, 301), inputs=plan.input_signals(), rtol=1e-9, atol=1e-11)
+        after = res.t >= 1.0
+        assert np.degrees(res["pivot.q"][after][0]) == pytest.approx(30.0, abs=1e-3)
+        drift[qd] = np.degrees(np.ptp(res["pivot.q"][after]))
+    assert drift["hold"] < 1e-4 < 0.01 < drift["rest"], drift
+
+
 def test_final_vin_must_name_a_free_input(write_spec):
     """m3 is a motor, but it keeps its spec input (this said "unknown free input 'm3'; did
     you mean 'm2'?")."""

@@ -25,7 +25,9 @@ A task names a model spec and says what its motors should do::
         q: {j1: 60 deg}
         qd: rest                       # all joint rates zero at T, or {j1: 0, ...}; only at T:
                                        # after it the inputs hold their last node, which
-                                       # need not hold the arm against gravity
+                                       # need not hold the arm against gravity; or
+                                       # hold: rest and x'(T) = 0, a static state the
+                                       # last input holds after T
         vin: {m1: 0 V}                 # free inputs' last node, e.g. 0 V: the input
                                        # returns to zero at T without a jump after it
       objective:                       # weighted sum of named terms, each SI-valued
@@ -162,6 +164,9 @@ class Task:
     bounds : Bounds
     final_q, final_qd : dict joint -> float
         Final joint positions [rad or m] and rates [rad/s or m/s].
+    final_hold : bool
+        ``qd: hold``: also x'(T) = 0 (accelerations and current rates), a static state
+        that the inputs' last node holds after T.
     final_vin : dict motor -> float
         V_in [V] of free motors at their last input node (T for piecewise-linear inputs,
         the last interval for piecewise-constant ones).
@@ -181,6 +186,7 @@ class Task:
     bounds: Bounds = None
     final_q: dict = field(default_factory=dict)
     final_qd: dict = field(default_factory=dict)
+    final_hold: bool = False
     final_vin: dict = field(default_factory=dict)
     objective: tuple = ()
     solver: SolverOptions = SolverOptions()
@@ -262,6 +268,7 @@ class _TaskBuilder:
         return Task(file=self.doc.file, name=name, spec_path=spec_path, model=model, horizon=horizon,
                     intervals=intervals, degree=degree, free_inputs=free, parameterization=param,
                     bounds=bounds, final_q=final_q, final_qd=final_qd, final_vin=final_vin, objective=objective,
+                    final_hold=isinstance(g("final"), dict) and g("final").get("qd") == "hold",
                     solver=solver)
 
     # -- fields ----------------------------------------------------------------
@@ -425,7 +432,7 @@ class _TaskBuilder:
             val = raw.get(key, MISSING)
             if val is MISSING:
                 out.append({})
-            elif key == "qd" and val == "rest":
+            elif key == "qd" and val in ("rest", "hold"):
                 out.append({name: 0.0 for name in self.joints})
             elif isinstance(val, dict):
                 d = {}
@@ -440,7 +447,8 @@ class _TaskBuilder:
                         d[name] = x
                 out.append(d)
             else:
-                r.error(path + (key,), "expected a mapping {joint: value}" + (" or 'rest'" if key == "qd" else ""))
+                r.error(path + (key,), "expected a mapping {joint: value}" + (" or 'rest' or 'hold'" if key == "qd" else
+                                                                              ""))
                 out.append({})
         return out[0], out[1], self._final_vin(path + ("vin",), raw.get("vin", MISSING), free)
 

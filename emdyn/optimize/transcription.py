@@ -289,7 +289,11 @@ class Collocation:
         J = ca.sum2(cost) + self._terminal_cost(Xc[:, d * N - 1], T, p)
         start = self._start_on_manifold(x0, U[:, 0], p)
         self.n_start = start.numel()
-        g = ca.vertcat(ca.vec(F), ca.vec(path), start)
+        # qd: hold -- x'(T) = 0 on the differential states (the last collocation point is T)
+        hold = xd[[k for k, s in enumerate(self.model.states) if not s.algebraic], -1] if self.task.final_hold \
+            else ca.MX(0, 1)
+        self.n_hold = hold.numel()
+        g = ca.vertcat(ca.vec(F), ca.vec(path), start, hold)
         self.nlp = {"x": w, "p": p, "f": J, "g": g}
         self.n_residual = F.numel()
         self._xd_fn = ca.Function("xd_all", [w, p], [xd])
@@ -351,14 +355,15 @@ class Collocation:
                        + [0.0] * (self.n_path - len(self.path_limits)))
         is_eq = np.arange(self.n_path) >= len(self.path_limits)  # loop invariants: = 0
         lo_p = np.where(is_eq, 0.0, -lim)
-        lbg = np.concatenate([np.zeros(self.n_residual), np.tile(lo_p, self.n_points), np.zeros(self.n_start)])
-        ubg = np.concatenate([np.zeros(self.n_residual), np.tile(lim, self.n_points), np.zeros(self.n_start)])
+        rest = np.zeros(self.n_start + self.n_hold)
+        lbg = np.concatenate([np.zeros(self.n_residual), np.tile(lo_p, self.n_points), rest])
+        ubg = np.concatenate([np.zeros(self.n_residual), np.tile(lim, self.n_points), rest])
         return lbx, ubx, lbg, ubg
 
     @property
     def n_constraints(self) -> int:
-        """Rows of g: collocation residuals, path limits at every point, start rows."""
-        return self.n_residual + self.n_path * self.n_points + self.n_start
+        """Rows of g: collocation residuals, path limits at every point, start rows, hold rows."""
+        return self.n_residual + self.n_path * self.n_points + self.n_start + self.n_hold
 
     def adjustable_limits(self) -> tuple:
         """Signals whose limit :meth:`bounds` can tighten: bounded motor currents and path
