@@ -125,6 +125,22 @@ def joint_positions_from_result(model, result, run: str = "") -> tuple[np.ndarra
     return t, np.column_stack([np.asarray(result[pre + n]) for n in names]) if names else np.zeros((len(t), 0))
 
 
+def read_result(path) -> dict:
+    """A result file as {column: array}: an ``.npz`` of ``Result.to_npz`` (``emdyn simulate
+    --out r.npz``), else a CSV (:func:`read_csv`)."""
+    path = Path(path)
+    if path.suffix.lower() != ".npz":
+        return read_csv(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            t, y, names = data["t"], data["y"], [str(n) for n in data["output_names"]]
+    except (OSError, ValueError, KeyError) as exc:  # not an npz, or not Result.to_npz's
+        raise EmdynError(f"{path}: not an emdyn result .npz (Result.to_npz): {exc}") from None
+    if y.shape != (len(t), len(names)):
+        raise EmdynError(f"{path}: outputs of shape {y.shape} for {len(t)} times and {len(names)} names")
+    return {"t": t, **{n: y[:, k] for k, n in enumerate(names)}}
+
+
 def read_csv(path) -> dict:
     """A result CSV (``emdyn simulate --out``, ``Result.to_csv``, ``emdyn compare``) as
     {column: array}."""

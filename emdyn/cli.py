@@ -150,8 +150,11 @@ def _cmd_compare(args) -> int:
     model = emdyn.load(args.spec)
     # the default folder gets --out's checks before the two runs, not after them
     out = args.out or folder_argument(f"compare-{model.name}", "the default output folder")
-    cmp = compare(model, t_end=args.t_end, dt=args.dt, params=_parse_sets(args.set, model), rtol=args.rtol,
-                  atol=args.atol, rebuild=args.rebuild)
+    try:
+        cmp = compare(model, t_end=args.t_end, dt=args.dt, params=_parse_sets(args.set, model), rtol=args.rtol,
+                      atol=args.atol, rebuild=args.rebuild)
+    except ValueError as exc:  # an argument simulate() refuses (too many output times for --dt)
+        raise UsageError(str(exc)) from None
     paths = write(cmp, out)
     print(summary_text(cmp.summary))
     print(f"wrote {len(paths)} files to {out.rstrip('/')}/: " + ", ".join(p.name for p in paths))
@@ -160,12 +163,12 @@ def _cmd_compare(args) -> int:
 
 def _cmd_animate(args) -> int:
     import emdyn
-    from emdyn.animate import animate, joint_positions_from_result, read_csv
+    from emdyn.animate import animate, joint_positions_from_result, read_result
 
     model = emdyn.load(args.spec)
     params = _parse_sets(args.set, model)
     if args.result:
-        table = read_csv(args.result)
+        table = read_result(args.result)
         labels = ("motor", "ideal") if args.run == "both" else ((args.run,) if args.run else ("",))
         runs = {label: joint_positions_from_result(model, table, run=label) for label in labels}
     else:
@@ -297,7 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("animate", help="draw the bodies' shapes and markers over a run as a GIF (or MP4)")
     p.add_argument("spec")
-    p.add_argument("--result", type=str, help="a CSV of `emdyn simulate --out` or `emdyn compare` (default: simulate)")
+    p.add_argument("--result", type=str, help="a result of `emdyn simulate --out` (.csv or .npz) or the CSV of "
+                                             "`emdyn compare` (default: simulate)")
     p.add_argument("--run", choices=("motor", "ideal", "both"),
                    help="which run (a compare CSV holds both; without --result: which mode to simulate)")
     p.add_argument("--t-end", type=positive_number, default=3.0, help="final time when simulating [s] (default 3)")

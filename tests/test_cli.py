@@ -210,10 +210,18 @@ def test_a_warning_on_the_command_line_is_one_emdyn_line(capsys, write_spec):
     assert "UserWarning" not in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("dt", ["1e-12", "1e-320"])
-def test_a_dt_that_makes_too_many_output_times_is_one_line(dt, capsys):
+@pytest.mark.parametrize("command, dt", [("simulate", "1e-12"), ("simulate", "1e-320"), ("compare", "1e-12")])
+def test_a_dt_that_makes_too_many_output_times_is_one_line(command, dt, capsys, tmp_path):
     """It was a 7 TiB allocation error (1e-12) or an OverflowError (1e-320)."""
-    assert main(["simulate", ROBOT3, "--t-end", "1", "--dt", dt]) == 2
+    out = ["--out", str(tmp_path / "cmp")] if command == "compare" else []
+    assert main([command, ROBOT3, "--t-end", "1", "--dt", dt, *out]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"emdyn: `dt` = {float(dt)!r} s over `t_end` = 1.0 s would give ") and \
         err.rstrip().endswith("output times; at most 1e+07: give a larger dt"), err
+
+
+def test_animate_reads_the_npz_that_simulate_writes(tmp_path, capsys):
+    result = tmp_path / "r.npz"
+    assert main(["simulate", ROBOT3, "--t-end", "0.05", "--dt", "0.01", "--out", str(result)]) == 0
+    assert main(["animate", ROBOT3, "--result", str(result), "--frames", "3", "--out", str(tmp_path / "a.gif")]) == 0
+    assert (tmp_path / "a.gif").stat().st_size > 0

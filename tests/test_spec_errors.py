@@ -478,19 +478,25 @@ def test_yaml_1_1_booleans_are_names(write_spec):
     assert issue.field == "joints.j1.parent" and issue.message.startswith("unknown body 'no'")
 
 
+@pytest.mark.parametrize("text, hertz", [("30 rpm", 0.5), ("1 cycle/s", 1.0), ("3.14159265358979 rad/s", 0.5),
+                                         ("0.5 Hz", 0.5), ("2 kHz", 2000.0)])
+def test_an_angle_per_time_as_a_frequency_counts_cycles(write_spec, text, hertz):
+    """pint counts radians as dimensionless, so it made 30 rpm 3.14 Hz: a sine input 2 pi
+    too fast. A cycle is 2 pi rad."""
+    spec = load_spec(write_spec(GOOD.replace("input: 12 V", f"input: {{type: sine, amplitude: 1 V, frequency: {text}}}")))
+    assert spec.motors[0].input.frequency == pytest.approx(hertz, rel=1e-12)
+
+
 @pytest.mark.parametrize("field, old, new, message", [
-    ("motors.m1.input.frequency", "input: 12 V", "input: {type: sine, amplitude: 1 V, frequency: 30 rpm}",
-     "'30 rpm' is an angular speed; a frequency counts cycles per second, in Hz ('30 rpm' is 0.5 Hz)"),
     ("joints.j1.q0", "axis: [0, 0, 1]", "axis: [0, 0, 1]\n    q0: 10 deg^2",
      "'10 deg^2' has angle^2 in it; expected angle in rad"),
-    ("joints.j1.qd0", "axis: [0, 0, 1]", "axis: [0, 0, 1]\n    qd0: 2 Hz",
-     "'2 Hz': Hz counts cycles, angular velocity is in rad/s: write rad/s or rpm (1 Hz is 2 pi rad/s)"),
+    ("joints.j1.qd0", "axis: [0, 0, 1]", "axis: [0, 0, 1]\n    qd0: 2 kHz",
+     "'2 kHz': Hz counts cycles, and angular velocity is in rad/s: write the unit with rad (1 Hz is 2 pi rad/s)"),
     ("motors.m1.gear", "gear: 50", "gear: 50 deg", "'50 deg' has angle^1 in it; expected dimensionless ratio "
      "in dimensionless"),
 ])
 def test_angles_are_not_dimensionless_where_it_matters(write_spec, field, old, new, message):
-    """pint counts radians as dimensionless, so it converted 30 rpm to 3.14 Hz (a sine
-    input 2 pi too fast) and took 10 deg^2 as an angle."""
+    """pint counts radians as dimensionless: it took 10 deg^2 as an angle, 2 kHz as 2000 rad/s."""
     issue = one_issue(write_spec(GOOD.replace(old, new)))
     assert (issue.field, issue.message) == (field, message)
 
@@ -509,6 +515,11 @@ def test_malformed_and_misspelled_units(write_spec, unit, message):
 def test_greek_mu_is_the_micro_prefix(write_spec):
     spec = load_spec(write_spec(GOOD.replace("gear: 50", "gear: 50\n    La: 15090 \u03bcH")))
     assert spec.motors[0].La == pytest.approx(15090e-6)
+
+
+def test_a_quoted_plain_number_input_is_a_constant(write_spec):
+    """'12' is SI, as 12 is (a review of this change found it refused as 'a torque')."""
+    assert load_spec(write_spec(GOOD.replace("input: 12 V", "input: '12'"))).motors[0].input.value == 12.0
 
 
 @pytest.mark.parametrize("text, message", [

@@ -33,7 +33,7 @@ from emdyn.errors import ExpressionError, SpecError
 from emdyn.spec import flexible
 from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
-from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader, is_identifier
+from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader, field_name, is_identifier
 from emdyn.spec.schema import (
     DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
     ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
@@ -479,6 +479,8 @@ class _SpecBuilder:
         (positions m, quaternion 1, rates rad/s, velocities m/s)."""
         r = self.r
         if key not in raw:
+            units = ", ".join(dict.fromkeys(dim.si for dim in dims))
+            r.defaults.append(f"{field_name(p)} = [{', '.join(f'{v:g}' for v in default)}] ({units})")
             return default
         value = raw[key]
         if not isinstance(value, list) or len(value) != len(dims):
@@ -675,7 +677,7 @@ class _SpecBuilder:
             # a number with a unit: checked as every quantity is (dimension, finite, size),
             # not parsed again as an expression, whose error would be about syntax
             other = U.TORQUE if dim is U.VOLTAGE else U.VOLTAGE
-            if U.is_quantity_text(raw, dim=other):
+            if U.unit_text(raw) and U.is_quantity_text(raw, dim=other):  # ('12' is either: SI, the command's)
                 r.error(p, f"'{raw}' is a {other.name}, and this motor's command is a {dim.name}: set "
                         f"`command: {'torque' if other is U.TORQUE else 'voltage'}` to give the input as a {other.name}")
                 return None

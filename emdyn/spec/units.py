@@ -152,8 +152,18 @@ def to_si(value, dim: Dimension) -> float:
             f"'{value}' has dimension {quantity.dimensionality}; expected {dim.name} "
             f"in {dim.si} or a compatible unit{hint}"
         )
+    if dim is FREQUENCY and _radian_power(quantity) == 1:
+        # an angle per time (30 rpm, 1 cycle/s, pi rad/s) as a frequency: cycles per second,
+        # one cycle being 2 pi rad (pint, counting angles as dimensionless, gave 2 pi Hz)
+        return float(quantity.to_root_units().magnitude / (2 * math.pi))
     _check_angles(value, quantity, target, dim)
     return float(quantity.to(target).magnitude)
+
+
+def unit_text(text: str) -> str | None:
+    """The unit part of ``"<number> <unit>"`` ("" for a plain number), None for other text."""
+    m = _QUANTITY_RE.match(text)
+    return None if m is None else (m.group("unit") or "").strip()
 
 
 def is_quantity_text(text: str, dim: Dimension | None = None) -> bool:
@@ -196,18 +206,14 @@ def _radian_power(quantity) -> float:
 
 
 def _check_angles(value, quantity, target, dim: Dimension) -> None:
-    """Angles are dimensionless to pint, which converts 30 rpm to 3.14 Hz and takes
-    10 deg^2 as an angle: refuse a value whose angle power is not the field's (a value
-    without angles is taken as SI: 1/s for rad/s), and Hz (cycles) where radians count."""
+    """Angles are dimensionless to pint, which takes 10 deg^2 as an angle and 1 Hz as
+    1 rad/s: refuse a value whose angle power is not the field's (a value without angles
+    is taken as SI: 1/s for rad/s), and hertz (cycles) where radians count."""
     have, want = _radian_power(quantity), _radian_power(1.0 * target)
     if have not in (0, want):
-        if want == 0 and have == 1 and dim is FREQUENCY:
-            cycles = quantity.to_root_units().magnitude / (2 * math.pi)
-            raise UnitError(f"'{value}' is an angular speed; a frequency counts cycles per second, in Hz "
-                            f"('{value}' is {cycles:.6g} Hz)")
         raise UnitError(f"'{value}' has angle^{have:g} in it; expected {dim.name} in {dim.si}")
-    if have == 0 and want != 0 and "hertz" in dict(quantity.unit_items()):
-        raise UnitError(f"'{value}': Hz counts cycles, {dim.name} is in {dim.si}: write rad/s or rpm "
+    if have == 0 and want != 0 and any(name.endswith("hertz") for name, _ in quantity.unit_items()):
+        raise UnitError(f"'{value}': Hz counts cycles, and {dim.name} is in {dim.si}: write the unit with rad "
                         f"(1 Hz is 2 pi rad/s)")
 
 
