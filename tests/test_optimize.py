@@ -506,6 +506,8 @@ def test_qd_hold_leaves_a_static_state_that_the_last_input_holds(write_spec):
             """, f"{qd}.yaml")
         plan = optimize(path)
         assert plan.task.final_hold == (qd == "hold")
+        ver = plan.verify()  # a hold plan's verification also simulates past T
+        assert (ver.hold_drift is None) == (qd == "rest") and (qd == "rest" or ver.hold_drift < 1e-6)
         res = sim.simulate(1.5, t_eval=np.linspace(0.0, 1.5, 301), inputs=plan.input_signals(), rtol=1e-9, atol=1e-11)
         after = res.t >= 1.0
         assert np.degrees(res["pivot.q"][after][0]) == pytest.approx(30.0, abs=1e-3)

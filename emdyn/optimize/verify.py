@@ -11,7 +11,8 @@ The verdict (:attr:`Verification.ok`, and the exit status of ``emdyn optimize``)
 two things. The re-simulated joint positions stay within ``POSITION_TOLERANCE`` of the
 optimizer's, and so within it of the final conditions. And every limit holds: at the
 collocation points to IPOPT's tolerance, and between them, where collocation imposes nothing,
-to ``BOUND_OVERSHOOT``.
+to ``BOUND_OVERSHOOT``. A ``qd: hold`` plan must also stay: simulated on past T with its last
+input held, its joints move less than ``POSITION_TOLERANCE``.
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ BOUND_SAMPLES_PER_INTERVAL = 20
 #: Largest |q_optimizer - q_simulation| [rad or m] a verified plan may have (issue 6's
 #: criterion): the re-simulation then also meets the final positions to this.
 POSITION_TOLERANCE = 1e-3
+#: A ``qd: hold`` plan is also simulated on for this fraction of its horizon past T with the
+#: last input held; its joints must stay within POSITION_TOLERANCE of their state at T.
+HOLD_CHECK_FRACTION = 0.5
 #: Relative slack of a limit at the collocation points, where the NLP imposes it
 #: (IPOPT's constraint tolerance, relative).
 BOUND_TOLERANCE = 1e-6
@@ -96,6 +100,9 @@ class Verification:
     bounds : tuple of BoundCheck
     files : dict
         Written CSV files and spec snippet (when ``folder`` was given).
+    hold_drift : float or None
+        ``qd: hold`` plans: the largest joint motion [rad or m] in the HOLD_CHECK_FRACTION
+        of the horizon after T, with the last input held; None for other plans.
     """
 
     plan: object
@@ -105,6 +112,7 @@ class Verification:
     final_error: dict
     bounds: tuple
     files: dict = field(default_factory=dict)
+    hold_drift: float | None = None
 
     @property
     def position_error(self) -> float:
@@ -125,6 +133,9 @@ class Verification:
                        f"(`intervals`, `degree`)")
         out += [f"{b.name} {b.verdict()}: limit {b.limit:.6g}, simulation {b.simulation_max:.6g}"
                 for b in self.bounds if not b.ok]
+        if self.hold_drift is not None and not self.hold_drift <= POSITION_TOLERANCE:
+            out.append(f"after T the held last input lets the joints move by {self.hold_drift:.3g} rad or m "
+                       f"(more than {POSITION_TOLERANCE:g}): the final state is not static")
         return tuple(out)
 
     @property
@@ -141,6 +152,8 @@ class Verification:
         for b in self.bounds:
             lines.append(f"  {b.name:<24} limit {b.limit:9.4g}   optimizer {b.collocation_max:9.4g}   "
                          f"simulation {b.simulation_max:9.4g}   {b.verdict()}")
+        if self.hold_drift is not None:
+            lines.append(f"  held after T for {HOLD_CHECK_FRACTION:g} T: joints move by {self.hold_drift:.3g} rad or m")
         problems = self.problems
         lines.append("  verified: " + ("yes" if not problems else "NO: " + "; ".join(problems)))
         return "\n".join(lines)
@@ -183,8 +196,14 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
         if cols:
             max_error[kind] = float(diff[:, cols].max())
             final_error[kind] = float(diff[-1, cols].max())
+    hold_drift = None
+    if plan.task.final_hold:  # on past T, the inputs' tables holding their last node
+        t_hold = plan.T * (1.0 + np.linspace(0.0, HOLD_CHECK_FRACTION, 101))
+        held = sim.simulate(t_hold[-1], t_eval=np.concatenate([[0.0], t_hold]), **kw)
+        q = held.x[1:][:, [k for k, kd in enumerate(kinds) if kd == "q"]]
+        hold_drift = float(np.max(np.abs(q - q[0]))) if q.size else 0.0
     files = plan.write_inputs(folder) if folder is not None else {}
-    ver = Verification(plan, res, fine, max_error, final_error, bound_checks(plan, fine), files)
+    ver = Verification(plan, res, fine, max_error, final_error, bound_checks(plan, fine), files, hold_drift)
     object.__setattr__(plan, "_checked", (rtol, atol, dataclasses.replace(ver, files={})))
     return ver
 
