@@ -9,7 +9,7 @@ import warnings
 from emdyn.animation_options import UP_CHOICES
 from emdyn.cli_args import (animation_to_write, figure_to_write, folder_to_write, positive_integer,
                             positive_number, result_to_write)
-from emdyn.errors import EmdynError, SpecError
+from emdyn.errors import CompileError, EmdynError, SpecError
 
 #: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of
 #: its inputs breaks a limit or strays from the optimizer's motion (1: an error; 2: a spec
@@ -132,15 +132,32 @@ def _write_result(result, path: str, what: str) -> bool:
 
 def _cmd_compile(args) -> int:
     import emdyn
-    from emdyn.codegen.emit import write
+    from emdyn.codegen.emit import generate
 
     model = emdyn.load(args.spec, mode=args.mode)
-    sim = model.compile(rebuild=args.rebuild)
+    try:
+        sim = model.compile(rebuild=args.rebuild)
+    except CompileError:
+        if args.output:  # the C is wanted without a compiler too (to build on another machine)
+            _write_generated(generate(model), args.output)
+        raise
     if args.output:
-        written = write(sim.generated, args.output)
-        print(f"wrote {len(written)} changed file(s) of {len(sim.generated.files)} to {args.output}")
+        _write_generated(sim.generated, args.output)
     print(f"library {sim.build.path} ({'cache hit' if sim.build.cache_hit else 'compiled in %.2f s' % sim.build.compile_seconds})")
     return 0
+
+
+def _write_generated(generated, folder: str) -> None:
+    """Write the generated C into ``folder``, and warn of files an earlier emdyn left there
+    that this model no longer emits (`cc folder/*.c` would compile them too)."""
+    from emdyn.codegen.emit import stale_files, write
+
+    written = write(generated, folder)
+    print(f"wrote {len(written)} changed file(s) of {len(generated.files)} to {folder}")
+    stale = stale_files(generated, folder)
+    if stale:
+        print(f"emdyn: warning: {folder} also holds {', '.join(p.name for p in stale)}, which this model no "
+              f"longer emits: remove them before `cc {folder.rstrip('/')}/*.c ...`", file=sys.stderr)
 
 
 def _cmd_compare(args) -> int:

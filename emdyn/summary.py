@@ -9,7 +9,10 @@ def _vector(values) -> str:
 
 
 def _input_kind(inp) -> str:
-    """The spec's name of an input's type: ``ConstantInput`` -> ``constant``."""
+    """The spec's name of an input's type: ``ConstantInput`` -> ``constant`` (a SineInput
+    of kind cos is the spec's ``cosine``)."""
+    if getattr(inp, "kind", None) == "cos":
+        return "cosine"
     name = type(inp).__name__
     return name[:-len("Input")].lower() if name.endswith("Input") else name
 

@@ -225,3 +225,20 @@ def test_animate_reads_the_npz_that_simulate_writes(tmp_path, capsys):
     assert main(["simulate", ROBOT3, "--t-end", "0.05", "--dt", "0.01", "--out", str(result)]) == 0
     assert main(["animate", ROBOT3, "--result", str(result), "--frames", "3", "--out", str(tmp_path / "a.gif")]) == 0
     assert (tmp_path / "a.gif").stat().st_size > 0
+
+
+def test_compile_writes_the_c_without_a_compiler_and_warns_of_stale_files(tmp_path, capsys, monkeypatch):
+    """The C is wanted to build elsewhere: it was not written when no compiler was found.
+    A file an earlier emdyn emitted for this model is named (`cc DIR/*.c` would link it:
+    multiple definitions)."""
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / "pendulum_functions.c").write_text("/* an earlier layout */\n")
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    assert main(["compile", str(SPECS / "pendulum.yaml"), "-o", str(out), "--rebuild", "always"]) == 1
+    captured = capsys.readouterr()
+    assert sorted(p.name for p in out.glob("pendulum_*.c")) == [
+        "pendulum_functions.c", "pendulum_model.c", "pendulum_newton.c", "pendulum_outputs.c", "pendulum_residual.c"]
+    assert "wrote 7 changed file(s) of 7" in captured.out
+    assert f"{out} also holds pendulum_functions.c, which this model no longer emits" in captured.err
+    assert "C compiler" in captured.err and "not found" in captured.err

@@ -6,6 +6,7 @@ import ctypes
 import json
 import logging
 import multiprocessing
+import re
 import shutil
 import stat
 import subprocess
@@ -419,18 +420,47 @@ def test_every_word_of_the_compiler_command_and_its_program_file_enter_the_key(t
     assert wrapped.key not in (plain.key, worded.key) and not wrapped.cache_hit
 
 
-def test_a_hung_compiler_is_stopped(tmp_path, monkeypatch):
+def test_a_hung_compiler_is_stopped_with_its_children(tmp_path, monkeypatch):
+    """The timeout kills the compiler's whole process group: a wrapper's child (here a
+    sleep, in a real build gcc's cc1) used to run on as an orphan."""
+    marker = tmp_path / "child-alive"
     hung = _write_script(tmp_path / "hung-cc", (
-        'case " $* " in *" -o "*) sleep 30;; esac\n'
+        f'case " $* " in *" -o "*) (sleep 3; touch "{marker}") & wait;; esac\n'
         f'exec "{REAL_CC}" "$@"\n'))
     monkeypatch.setenv("EMDYN_COMPILE_TIMEOUT", "1")
     started = time.monotonic()
     with pytest.raises(CompileError, match="did not finish within 1 s and was stopped"):
         build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(hung))
     assert time.monotonic() - started < 10
-    monkeypatch.setenv("EMDYN_COMPILE_TIMEOUT", "soon")
-    with pytest.raises(CompileError, match="EMDYN_COMPILE_TIMEOUT = 'soon' must be a number of seconds"):
+    time.sleep(3)
+    assert not marker.exists()  # the child was killed with the driver
+    for text, why in (("soon", "must be a number of seconds"), ("inf", "must be a number of seconds in (0, 86400]")):
+        monkeypatch.setenv("EMDYN_COMPILE_TIMEOUT", text)
+        with pytest.raises(CompileError, match=re.escape(f"EMDYN_COMPILE_TIMEOUT = '{text}' {why}")):
+            build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(hung))
+
+
+def test_a_hung_compiler_query_is_stopped(tmp_path, monkeypatch):
+    """``--version`` runs before any cache lookup: a compiler that hangs there hung every
+    compile(), cache hits too."""
+    import emdyn.codegen.compiler as compiler_module
+
+    hung = _write_script(tmp_path / "hung-query-cc", "sleep 30\n")
+    monkeypatch.setattr(compiler_module, "PROBE_TIMEOUT_S", 1.0)
+    with pytest.raises(CompileError, match="C compiler query did not answer within 1 s and was stopped"):
         build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(hung))
+
+
+def test_a_library_that_is_none_is_never_cached(tmp_path):
+    """A 'compiler' that exits 0 and writes junk as the library: it was cached, and every
+    later run failed to load it with a raw OSError."""
+    junk = _write_script(tmp_path / "junk-cc", (
+        f'case " $* " in *" --version "*|*" -dumpmachine "*) exec "{REAL_CC}" "$@";; esac\n'
+        'out=""; prev=""; for a in "$@"; do [ "$prev" = "-o" ] && out="$a"; prev="$a"; done\n'
+        'echo junk > "$out"\n'))
+    with pytest.raises(CompileError, match=r"tiny.* is no shared library \(it starts with b'junk'"):
+        build_shared_library(TINY_SOURCES, name="tiny", cache_dir=tmp_path, compiler=str(junk))
+    assert not list(tmp_path.glob("*/manifest.json"))
 
 
 def test_a_builder_waiting_for_the_lock_says_so(tmp_path, caplog):

@@ -623,3 +623,21 @@ def test_a_broken_catalogue_entry_does_not_hide_the_specs_own_problems(tmp_path)
     assert messages[("broken.yaml", "Raa")].startswith("unknown field 'Raa'; did you mean 'Ra'?")
     assert messages[("spec.yaml", "motors.m2.catalog")].startswith("no motor catalogue entry 'adir'")
     assert "did you mean 'adir'" not in messages[("spec.yaml", "motors.m2.catalog")]
+
+
+def test_a_torque_command_on_a_prismatic_joint_is_a_force(write_spec):
+    """The gear is in rad/m there and the motor's "torque" outputs are forces in N, but the
+    input was checked as a torque: '1 N' was refused and '1 N*m' taken as 1 N."""
+    slider = GOOD.replace("type: revolute", "type: prismatic").replace("gear: 50", "gear: 628.3 rad/m\n    command: torque")
+    spec = load_spec(write_spec(slider.replace("input: 12 V", "input: 2 N")))
+    assert spec.motors[0].input.value == 2.0
+    issue = one_issue(write_spec(slider.replace("input: 12 V", "input: 2 N*m")))
+    assert issue.field == "motors.m1.input" and "expected force in N" in issue.message
+
+
+def test_check_names_a_cosine_input_as_the_spec_does(write_spec, capsys):
+    from emdyn.cli import main
+
+    spec = GOOD.replace("input: 12 V", "input: {type: cosine, amplitude: 1 V, frequency: 1 Hz}")
+    assert main(["check", str(write_spec(spec))]) == 0
+    assert "input cosine" in capsys.readouterr().out  # it said "input sine"

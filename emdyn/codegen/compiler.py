@@ -15,8 +15,10 @@ import datetime
 import functools
 import logging
 import os
+import re
 import shlex
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -72,7 +74,15 @@ REBUILD_MODES = ("auto", "always", "never")
 #: largest shipped model (the antenna, 125 states) compiles in ~1.5 s; override with
 #: $EMDYN_COMPILE_TIMEOUT.
 COMPILE_TIMEOUT_S = 600.0
+#: The largest $EMDYN_COMPILE_TIMEOUT accepted [s]: a day.
+MAX_COMPILE_TIMEOUT_S = 86400.0
+#: Seconds a compiler query (--version, -dumpmachine) may take.
+PROBE_TIMEOUT_S = 60.0
 COMPILE_TIMEOUT_ENV_VAR = "EMDYN_COMPILE_TIMEOUT"
+
+#: First bytes of a shared library: ELF (Linux, BSD), Mach-O 64 and 32 bit, either byte order.
+SHARED_LIBRARY_MAGIC = (b"\x7fELF", b"\xcf\xfa\xed\xfe", b"\xfe\xed\xfa\xcf", b"\xce\xfa\xed\xfe",
+                        b"\xfe\xed\xfa\xce")
 
 #: Suffixes of sources handed to the compiler; everything else (headers) is
 #: only written beside them.
@@ -159,9 +169,13 @@ def resolve_compiler(compiler: str | None = None) -> tuple[str, ...]:
 
 
 def _run_probe(command: list[str]) -> str:
-    """Run a compiler query and return its stdout, raising CompileError on failure."""
+    """Run a compiler query and return its stdout, raising CompileError on failure (or
+    after PROBE_TIMEOUT_S: a hung compiler would hang every compile() at this query)."""
     try:
-        proc = subprocess.run(command, check=False, capture_output=True, text=True)
+        proc = _run_killing_group(command, timeout=PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise CompileError(f"C compiler query did not answer within {PROBE_TIMEOUT_S:g} s and was stopped",
+                           command) from None
     except OSError as exc:
         raise CompileError(f"could not run C compiler: {exc}", command) from exc
     if proc.returncode != 0:
@@ -186,10 +200,14 @@ def compiler_identity(compiler: tuple[str, ...]) -> str:
     Returns
     -------
     str
-        E.g. ``"cc (Debian 12.2.0-14) 12.2.0 | x86_64-linux-gnu"``.
+        E.g. ``"(Debian 12.2.0-14) 12.2.0 | x86_64-linux-gnu"`` (gcc's own name
+        left out of its version line).
     """
     version_lines = _run_probe([*compiler, "--version"]).strip().splitlines()
     version = version_lines[0].strip() if version_lines else ""
+    # gcc starts the line with the name it was called by, "cc (Debian 12.2.0-14) 12.2.0":
+    # cc, gcc and gcc-12, one program (the fingerprint hashes its file), were three keys
+    version = re.sub(r"^\S+ (?=\()", "", version)
     machine = _run_probe([*compiler, "-dumpmachine"]).strip()
     if not version:
         raise CompileError(f"C compiler {compiler[0]} printed no version", [*compiler, "--version"])
@@ -432,6 +450,11 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
         if not (build_dir / lib_name).is_file():
             raise CompileError(f"C compiler exited 0 but wrote no {lib_name}", command,
                                "\n".join(diagnostics))
+        with open(build_dir / lib_name, "rb") as fh:
+            magic = fh.read(4)
+        if magic not in SHARED_LIBRARY_MAGIC:  # never cache what cannot be loaded (it would hit for good)
+            raise CompileError(f"C compiler exited 0 but {lib_name} is no shared library (it starts with "
+                               f"{magic!r}; ELF or Mach-O expected)", command, "\n".join(diagnostics))
         if diagnostics:
             log.warning("compiler diagnostics for %s:\n%s", entry.name, "\n".join(diagnostics))
         cache.write_manifest(build_dir / cache.MANIFEST_NAME, {
@@ -452,6 +475,9 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
         # Library before sources: the sources are informational, the library
         # is what matters once the manifest lands.
         cache.install(build_dir, entry, [lib_name, *sorted(sources)])
+    except OSError as exc:  # writing the sources, the manifest or the install: a full disk, say
+        raise CompileError(f"cannot write the build of {entry.name!r} in the cache {entry.root}: "
+                           f"{exc.strerror or exc}") from exc
     finally:
         # ignore_errors: a cleanup failure must not mask the build's own outcome;
         # it is reported below instead of passing silently.
@@ -486,20 +512,37 @@ def compile_timeout() -> float:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not value > 0:
-        raise CompileError(f"${COMPILE_TIMEOUT_ENV_VAR} = {text!r} must be a number of seconds > 0")
+    if not 0 < value <= MAX_COMPILE_TIMEOUT_S:  # (inf and 1e300 overflowed the wait)
+        raise CompileError(f"${COMPILE_TIMEOUT_ENV_VAR} = {text!r} must be a number of seconds in "
+                           f"(0, {MAX_COMPILE_TIMEOUT_S:g}]")
     return value
+
+
+def _run_killing_group(command: list[str], *, timeout: float, cwd=None) -> subprocess.CompletedProcess:
+    """``subprocess.run(command)`` in a session of its own; on the timeout the whole process
+    group is killed, not only the driver (gcc's cc1 and as, or a wrapper script's children,
+    would run on as orphans), and TimeoutExpired is raised with what it wrote."""
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+                          start_new_session=True) as proc:
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:  # (the group ended just now)
+                pass
+            out, err = proc.communicate()
+            raise subprocess.TimeoutExpired(command, timeout, out, err) from None
+    return subprocess.CompletedProcess(command, proc.returncode, out, err)
 
 
 def _run_one(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
     timeout = compile_timeout()
     try:
-        return subprocess.run(command, check=False, capture_output=True, text=True, cwd=cwd, timeout=timeout)
-    except subprocess.TimeoutExpired as exc:  # subprocess.run has killed it
+        return _run_killing_group(command, timeout=timeout, cwd=cwd)
+    except subprocess.TimeoutExpired as exc:
         raise CompileError(f"C compiler did not finish within {timeout:g} s and was stopped (raise "
-                           f"${COMPILE_TIMEOUT_ENV_VAR} for a slower machine)", command,
-                           exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes)
-                           else (exc.stderr or "")) from None
+                           f"${COMPILE_TIMEOUT_ENV_VAR} for a slower machine)", command, exc.stderr or "") from None
     except OSError as exc:
         raise CompileError(f"could not run C compiler: {exc}", command) from exc
 

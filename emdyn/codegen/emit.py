@@ -137,6 +137,14 @@ def write(generated: GeneratedModel, directory) -> list:
     return written
 
 
+def stale_files(generated: GeneratedModel, directory) -> list:
+    """Files in ``directory`` named like this model's C (``<name>_*.c`` or ``.h``) that
+    ``generated`` does not contain: left by an earlier emdyn, they would be compiled too."""
+    name = c_identifier(generated.name)
+    return sorted(p for pattern in (f"{name}_*.c", f"{name}_*.h") for p in Path(directory).glob(pattern)
+                  if p.name not in generated.files)
+
+
 def _names(cname: str, names) -> str:
     return c_array("char *const", cname, list(names), c_string)
 

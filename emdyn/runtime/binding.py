@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from emdyn.errors import CompileError
+
 _dp = C.POINTER(C.c_double)
 _ip = C.POINTER(C.c_int)
 
@@ -238,6 +240,15 @@ class RunOutput(NamedTuple):
         return self.trajectory[1]
 
 
+def _load(path: str) -> C.CDLL:
+    """``ctypes.CDLL(path)``, or CompileError saying which library could not be loaded."""
+    try:
+        return C.CDLL(path)
+    except OSError as exc:
+        raise CompileError(f"cannot load the compiled library {path}: {exc}; build it again with "
+                           f"rebuild='always'") from None
+
+
 class Library:
     """The runtime library and one model library: the descriptor and simulate entry point.
 
@@ -247,8 +258,8 @@ class Library:
 
     def __init__(self, runtime_path, model_path, descriptor: str):
         self.path = str(runtime_path)
-        self.lib = C.CDLL(self.path)
-        self.model_lib = C.CDLL(str(model_path))
+        self.lib = _load(self.path)
+        self.model_lib = _load(str(model_path))
         self.descriptor = C.addressof(C.c_byte.in_dll(self.model_lib, descriptor))
         # arrays travel as raw addresses (c_void_p): data_as(POINTER(c_double)) costs
         # ~3 us per array, a tenth of a whole small simulation's Python side

@@ -631,8 +631,10 @@ class _SpecBuilder:
             driver = self._driver(p + ("driver",), raw.get("driver", MISSING), vals.get("bus_voltage"))
             # an invalid command is reported at it: the input's unit cannot be checked then;
             # a missing input is reported by the mapping check above
+            # a commanded "torque" on a prismatic joint is a force [N] (the gear is in rad/m)
+            effort = U.FORCE if linear else U.TORQUE
             inp = None if command is None or "input" not in raw else self._input(
-                p + ("input",), raw["input"], U.TORQUE if command == "torque" else U.VOLTAGE)
+                p + ("input",), raw["input"], effort if command == "torque" else U.VOLTAGE)
             if joint is None or driver is None or inp is None or any(v is None for v in vals.values()):
                 continue
             out.append(Motor(name=name, joint=joint, driver=driver, input=inp, command=command,
@@ -676,10 +678,12 @@ class _SpecBuilder:
                 return self._expression(p, raw)
             # a number with a unit: checked as every quantity is (dimension, finite, size),
             # not parsed again as an expression, whose error would be about syntax
-            other = U.TORQUE if dim is U.VOLTAGE else U.VOLTAGE
-            if U.unit_text(raw) and U.is_quantity_text(raw, dim=other):  # ('12' is either: SI, the command's)
+            others = (U.TORQUE, U.FORCE) if dim is U.VOLTAGE else (U.VOLTAGE,)
+            other = next((d for d in others if U.unit_text(raw) and U.is_quantity_text(raw, dim=d)), None)
+            if other is not None:  # ('12', no unit, is either: SI in the command's unit)
                 r.error(p, f"'{raw}' is a {other.name}, and this motor's command is a {dim.name}: set "
-                        f"`command: {'torque' if other is U.TORQUE else 'voltage'}` to give the input as a {other.name}")
+                        f"`command: {'voltage' if other is U.VOLTAGE else 'torque'}` to give the input as a "
+                        f"{other.name}")
                 return None
             v = r.quantity(p, raw, dim)
             return None if v is None else ConstantInput(v)
