@@ -641,3 +641,12 @@ def test_check_names_a_cosine_input_as_the_spec_does(write_spec, capsys):
     spec = GOOD.replace("input: 12 V", "input: {type: cosine, amplitude: 1 V, frequency: 1 Hz}")
     assert main(["check", str(write_spec(spec))]) == 0
     assert "input cosine" in capsys.readouterr().out  # it said "input sine"
+
+
+def test_a_misspelled_required_field_is_one_problem(write_spec):
+    """'maas' was three: the unknown field, a missing 'mass' from the mapping check, and a
+    missing mass from the quantity."""
+    issue = one_issue(write_spec(GOOD.replace("mass: 2 kg", "maas: 2 kg")))
+    assert issue.field == "bodies.arm.maas" and "did you mean 'mass'?" in issue.message
+    issue = one_issue(write_spec(GOOD.replace("    mass: 2 kg\n", "")))
+    assert (issue.field, issue.message) == ("bodies.arm", "missing required field 'mass'")

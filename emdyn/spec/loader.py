@@ -258,7 +258,8 @@ class _SpecBuilder:
                 continue
             if r.mapping(p, raw, required=("mass",), optional=BODY_KEYS) is None:
                 continue
-            mass = r.quantity(p + ("mass",), raw["mass"] if "mass" in raw else MISSING, U.MASS, nonnegative=True)
+            # (a missing mass is reported by the mapping check above, or as the misspelling it is)
+            mass = r.quantity(p + ("mass",), raw["mass"], U.MASS, nonnegative=True) if "mass" in raw else None
             shape = self._shape(p + ("shape",), raw["shape"]) if "shape" in raw else None
             if "inertia" in raw:
                 inertia = self._inertia(p + ("inertia",), raw["inertia"])

@@ -74,11 +74,14 @@ class Reader:
             self.error(path, f"expected a mapping, got {_kind(value)}")
             return None
         allowed = tuple(required) + tuple(optional)
+        meant = set()  # required keys an unknown one is the misspelling of: said once, there
         for key in value:
             if key not in allowed:
                 self.error(tuple(path) + (key,), f"unknown field '{key}'{suggestion(key, allowed)}")
+                meant.update(difflib.get_close_matches(str(key), [str(k) for k in allowed], n=1,
+                                                       cutoff=SUGGESTION_CUTOFF))
         for key in required:
-            if key not in value:
+            if key not in value and key not in meant:
                 self.error(path, f"missing required field '{key}'")
         return value
 
