@@ -9,6 +9,7 @@ spec's field paths, e.g. ``motors.m1.gear`` or ``bodies.link2.com.x``.
 from __future__ import annotations
 
 import difflib
+import functools
 import re
 from dataclasses import dataclass
 
@@ -151,15 +152,25 @@ class ParameterTable:
             i = self.index(name)
             p[i] = self.check(i, float(value))
             touched.add(i)
+        for m in touched:
+            nominal = self.entries[m].value
+            for i in self._scaled_by.get(m, ()):
+                if i not in touched and nominal != 0:
+                    p[i] = self.entries[i].value * p[m] / nominal
         names = self.names
-        for i, entry in enumerate(self.entries):
-            if entry.per_mass and i not in touched:
-                m = names.index(entry.per_mass)
-                if m in touched and self.entries[m].value != 0:
-                    p[i] = entry.value * p[m] / self.entries[m].value
         for body in sorted({match.group(1) for match in (_BODY_ENTRY.match(names[i]) for i in touched) if match}):
             self._check_body(body, p)
         return p
+
+    @functools.cached_property
+    def _scaled_by(self) -> dict:
+        """{index of a mass: indices of the entries proportional to it} (``per_mass``)."""
+        names = self.names
+        out: dict = {}
+        for i, entry in enumerate(self.entries):
+            if entry.per_mass:
+                out.setdefault(names.index(entry.per_mass), []).append(i)
+        return out
 
     def _check_body(self, body: str, p: np.ndarray) -> None:
         """ValueError if the mass and inertia of ``body`` (``bodies.<name>``) in ``p`` are

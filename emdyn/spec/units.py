@@ -167,16 +167,20 @@ def unit_text(text: str) -> str | None:
 
 
 def is_quantity_text(text: str, dim: Dimension | None = None) -> bool:
-    """Whether ``text`` is ``"<number> <unit>"`` with a unit pint knows (of dimension
-    ``dim`` if given): an input written so is a constant, anything else an expression."""
-    m = _QUANTITY_RE.match(text)
-    if m is None:
+    """Whether ``text`` is ``"<number> <unit>"`` with a unit pint knows (of the dimension of
+    ``dim`` if given), or a plain number: an input written so is a constant, anything else
+    an expression."""
+    unit = unit_text(text)
+    if unit is None or "__" in unit:
         return False
+    if not unit:
+        return True
+    ureg = registry()
     try:
-        to_si(text, dim or DIMENSIONLESS)
-    except UnitError as exc:
-        return dim is None and not str(exc).startswith(("unknown unit", "malformed unit", "'" + text + "' is not"))
-    return True
+        parsed = _parse_unit(ureg, unit.replace(_GREEK_MU, _MICRO_SIGN))
+    except UnitError:
+        return False
+    return dim is None or parsed.dimensionality == ureg.parse_units(dim.si).dimensionality
 
 
 def _parse_unit(ureg, unit_text: str):
