@@ -527,13 +527,21 @@ def _run_killing_group(command: list[str], *, timeout: float, cwd=None) -> subpr
         try:
             out, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:  # (the group ended just now)
-                pass
+            _kill_group(proc)
             out, err = proc.communicate()
             raise subprocess.TimeoutExpired(command, timeout, out, err) from None
+        except BaseException:  # Ctrl-C: in a session of its own the compiler did not get it
+            _kill_group(proc)
+            raise
     return subprocess.CompletedProcess(command, proc.returncode, out, err)
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL the process group that ``proc`` leads."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:  # (the group ended just now)
+        pass
 
 
 def _run_one(command: list[str], cwd: Path) -> subprocess.CompletedProcess:
