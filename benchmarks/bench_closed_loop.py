@@ -40,7 +40,7 @@ import emdyn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_simulate import machine  # noqa: E402
-from peers import PEER_C_FLAGS, CasadiForms, Problem, Segment  # noqa: E402
+from peers import PEER_JIT_FLAGS, CasadiForms, Problem, Segment  # noqa: E402
 from readme_section import markers, write_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -88,7 +88,7 @@ class SundialsLoop:
     def __init__(self, model, forms: CasadiForms, plugin: str, period: float, rtol: float):
         self.model, self.forms, self.plugin, self.period = model, forms, plugin, period
         opts = {"reltol": rtol, "abstol": rtol * ATOL_PER_RTOL, "max_num_steps": 10**6, "jit": True,
-                "compiler": "shell", "jit_options": {"compiler": "gcc", "flags": list(PEER_C_FLAGS[3:])}}
+                "compiler": "shell", "jit_options": {"compiler": "gcc", "flags": list(PEER_JIT_FLAGS)}}
         f = forms
         if plugin == "idas":
             dae = {"t": f.t, "x": f.x, "z": f.z, "p": f.pu, "ode": f.z, "alg": f.residual}

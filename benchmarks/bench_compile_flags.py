@@ -47,10 +47,13 @@ BASE_FLAGS = ("-std=c99", "-fPIC", "-shared")
 #: this code shape: register allocation (IRA + LRA, run at every level from
 #: -O1 up) and tree PRE (-O2/-Os only) dominate. PRE is the one expensive pass
 #: that can be dropped on its own, hence the ``-fno-tree-pre`` rows.
+#: ``-fno-semantic-interposition`` lets gcc inline CasADi's global helper functions
+#: (casadi_sq, ...), which -fPIC otherwise calls through the PLT.
 VARIANTS = (
     ("-O0",),
     ("-O1",),
     ("-Os",),
+    ("-Os", "-fno-semantic-interposition"),
     ("-Os", "-fno-tree-pre"),
     ("-O2",),
     ("-O2", "-fno-tree-pre"),

@@ -53,7 +53,7 @@ import numpy as np
 
 import emdyn
 from bench_simulate import Point, _ms, equal_accuracy, machine, time_interleaved
-from peers import PEER_C_FLAGS
+from peers import PEER_JIT_FLAGS
 from readme_section import markers, write_section
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -169,7 +169,7 @@ class IdasRunner:
                 # abstolv covers [x; z]: the differential states, then every algebraic
                 "abstolv": [atol] * nd + [atol * factor] * nz}
         if self.jit:
-            opts.update(jit=True, compiler="shell", jit_options={"compiler": "gcc", "flags": list(PEER_C_FLAGS[3:])})
+            opts.update(jit=True, compiler="shell", jit_options={"compiler": "gcc", "flags": list(PEER_JIT_FLAGS)})
         return opts
 
     def _make(self, opts):

@@ -429,7 +429,7 @@ def render(args, points, chosen, b2b, after, prepare, ref_diff, comp, share, ove
            "at the input steps) with u held at the segment midpoint value; IDAS: x' = z, 0 = F(t, x, z), "
            "exact Jacobian, `suppress_algebraic`; CVODES and scipy: x' = -(dF/dx')^-1 F(t, x, 0) "
            "(`casadi.solve` on SX) with its exact Jacobian. \"SX VM\": CasADi's interpreter; \"jit C\": "
-           f"the integrator's `jit` option (gcc `{' '.join(peers.PEER_C_FLAGS[3:])}`, emdyn's flags, see "
+           f"the integrator's `jit` option (gcc `{' '.join(peers.PEER_JIT_FLAGS)}`, emdyn's flags, see "
            "[compile_flags.md](compile_flags.md)); scipy calls the compiled ODE and Jacobian through "
            "`casadi.external`",
            "- times are wall times of the Python call, the same for every method; each returns the states "

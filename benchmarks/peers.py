@@ -31,9 +31,13 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-#: Optimisation flags for the peers' generated C: the same as emdyn's model library
+from emdyn.codegen.compiler import DEFAULT_FLAGS
+
+#: Flags for the peers' generated C: the same as emdyn's model library
 #: (emdyn.codegen.compiler.DEFAULT_FLAGS, chosen in benchmarks/compile_flags.md).
-PEER_C_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os")
+PEER_C_FLAGS = DEFAULT_FLAGS
+#: Of those, the ones CasADi's jit is given (its shell compiler adds -fPIC -shared itself).
+PEER_JIT_FLAGS = tuple(f for f in DEFAULT_FLAGS if f not in ("-std=c99", "-fPIC", "-shared"))
 #: Names of the functions in the scipy peers' shared library.
 ODE_NAME, ODE_JAC_NAME = "peer_ode", "peer_ode_jac"
 
@@ -154,7 +158,7 @@ class SundialsRunner:
             opts["suppress_algebraic"] = True
         if self.jit:
             opts.update(jit=True, compiler="shell",
-                        jit_options={"compiler": "gcc", "flags": list(PEER_C_FLAGS[3:])})
+                        jit_options={"compiler": "gcc", "flags": list(PEER_JIT_FLAGS)})
         return opts
 
     def prepare(self, rtol: float, atol: float) -> float:

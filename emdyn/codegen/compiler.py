@@ -60,8 +60,14 @@ REQUIRED_FLAGS = ("-shared", "-fPIC")
 #:     makes the cached library non-portable: a cache folder shared over NFS or
 #:     baked into a container would crash with SIGILL on an older CPU, and the
 #:     key holds flags, not the CPU. Users who want it pass ``flags=``.
+#: -fno-semantic-interposition: CasADi's helpers (casadi_sq, casadi_fmax, casadi_fabs,
+#: casadi_log1p) are global functions, and in -fPIC code gcc must assume another library
+#: may replace them, so every use was a call through the PLT, never inlined. Nothing
+#: interposes them; with the flag they inline. Measured on robot3 (3 s, rtol 1e-6, C
+#: integration, A/B interleaved, 180 runs each): 0.93x the time, bitwise the same states;
+#: fourbar 0.95x, antenna 0.96x. clang accepts the flag too.
 #: No -ffast-math: it changes NaN/Inf semantics the integrator's checks rely on.
-DEFAULT_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os")
+DEFAULT_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os", "-fno-semantic-interposition")
 
 #: Libraries linked into every build: CasADi code calls sin, cos, sqrt, ...
 LINK_LIBS = ("-lm",)
