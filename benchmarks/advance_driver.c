@@ -43,7 +43,7 @@ int main(int argc, char **argv)
     const emdyn_model *m = &emdyn_robot3_model;
     double period = emdyn_positive_arg(argc, argv, 1, 1e-3, usage);
     double t_end = emdyn_positive_arg(argc, argv, 2, 1.0, usage);
-    double rtol = emdyn_positive_arg(argc, argv, 3, 1e-6, usage);
+    double rtol = emdyn_rtol_arg(argc, argv, 3, 1e-6, usage);
     double atol_value = emdyn_positive_arg(argc, argv, 4, 1e-8, usage);
     long n = (long)ceil(t_end / period - EMDYN_GRID_SLACK), k, steps = 0;
     double x[16], xd[16], atol[16], u[3], integral[3] = {0.0, 0.0, 0.0}, *wall, t0, total;

@@ -34,7 +34,8 @@ import numpy as np
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
 from emdyn.result import Result, SolverInfo
-from emdyn.runtime.binding import STATUS_NAMES, EncodedSignals, per_state
+from emdyn.runtime.binding import MAX_STEPS_LIMIT, STATUS_NAMES, EncodedSignals, per_state
+from emdyn.spec.limits import MAX_MAGNITUDE
 
 #: Counters of the C runs that add up over the samples (the others describe the last run).
 SUMMED_STATS = ("steps", "residual_evals", "newton_evals", "factorizations", "newton_iters",
@@ -146,10 +147,17 @@ def _held_values(command, input_names: tuple, t: float) -> list:
         if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in _NUMBER_KINDS:
             value = value[()]  # a 0-d array is its number, in a mapping as in a sequence
         number = isinstance(value, (Real, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_))
-        if not number or not math.isfinite(float(value)):
-            shown = float(value) if number else repr(value)
+        try:
+            as_float = float(value) if number else math.nan
+        except OverflowError:  # an int beyond any double (10**400)
+            as_float, number = math.nan, False
+        if not number or not math.isfinite(as_float):
+            shown = as_float if number else repr(value)
             raise ValueError(f"the controller set {name} = {shown} at t = {t:.6g} s; a finite number is required")
-        out.append(float(value))
+        if abs(as_float) > MAX_MAGNITUDE:  # the bound of every signal value (a spec's too)
+            raise ValueError(f"the controller set {name} = {as_float:g} at t = {t:.6g} s; |value| <= "
+                             f"{MAX_MAGNITUDE:g} is required")
+        out.append(as_float)
     return out
 
 
@@ -187,13 +195,14 @@ def _check_arguments(model, controller, period, t_end, rtol, max_order, max_step
         raise ValueError(f"model '{model.name}' has no driver inputs (no motors): nothing for a controller to set")
     if t_end / period > MAX_SAMPLES:
         raise ValueError(f"t_end / period = {t_end / period:.3g} samples; at most {MAX_SAMPLES}")
-    if not (isinstance(rtol, Real) and rtol > 0 and math.isfinite(rtol)):
-        raise ValueError(f"`rtol` must be a finite number > 0, got {rtol!r}")
+    if not (isinstance(rtol, Real) and 0 < rtol < 1):
+        raise ValueError(f"`rtol` must be a number in (0, 1), got {rtol!r}")
     if not (isinstance(max_order, Integral) and not isinstance(max_order, bool) and 1 <= max_order <= 5):
         raise ValueError(f"`max_order` must be a whole number in 1..5, got {max_order!r}")
     if not (isinstance(max_steps_per_sample, Integral) and not isinstance(max_steps_per_sample, bool)
-            and max_steps_per_sample > 0):
-        raise ValueError(f"`max_steps_per_sample` must be a whole number > 0, got {max_steps_per_sample!r}")
+            and 0 < max_steps_per_sample <= MAX_STEPS_LIMIT):
+        raise ValueError(f"`max_steps_per_sample` must be a whole number in 1..{MAX_STEPS_LIMIT}, got "
+                         f"{max_steps_per_sample!r}")
     if not (isinstance(max_step, Real) and max_step >= 0 and math.isfinite(max_step)):
         raise ValueError(f"`max_step` must be a finite number >= 0 [s] (0: no limit), got {max_step!r}")
     if not np.all(np.isfinite(x0)):

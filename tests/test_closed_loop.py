@@ -230,6 +230,9 @@ def test_a_failing_controller_keeps_the_run_so_far(compiled):
     ([True], r"returned list at t = 0 s"),
     (["2"], r"returned list at t = 0 s"),
     ([10**400], r"returned list at t = 0 s"),
+    ({"m1": 10**400}, r"m1\.vin = 1000.* at t = 0 s; a finite number"),
+    ({"m1": 1e51}, r"m1\.vin = 1e\+51 at t = 0 s; \|value\| <= 1e\+50"),
+    ([-1e51], r"m1\.vin = -1e\+51 at t = 0 s; \|value\| <= 1e\+50"),
     (np.ma.masked_array([1.0], mask=[True]), r"returned MaskedArray at t = 0 s"),
     ({"m1": 1.0, "m1.vin": 2.0}, r"set m1\.vin twice at t = 0 s"),
     ("fast", r"returned str at t = 0 s; return a mapping \{input name: value\} or 1 number in"),
@@ -242,6 +245,17 @@ def test_a_bad_command_is_a_clear_error_at_its_sample(compiled, command, message
     partial = err.value.result
     assert err.value.t == 0.0 and len(partial.t) == 0
     assert partial.solver.stats["t_reached"] == 0.0 and partial.solver.stats["steps"] == 0
+
+
+def test_a_too_large_command_later_keeps_the_samples_before(compiled):
+    """A command beyond the bound of every signal value, set at the third sample: refused
+    there, with the two samples before kept (it used to pass, and the Result's step signals
+    refused it after the whole run, losing it)."""
+    sim = compiled("motor_inertia")
+    with pytest.raises(SimulationError, match=r"t = 0\.002 s .*\|value\| <= 1e\+50") as err:
+        sim.closed_loop(lambda t, s: [1e51 if t > 1.5e-3 else 6.0], 1e-3, 0.01)
+    partial = err.value.result
+    assert partial.t[-1] == pytest.approx(0.002) and np.all(partial["m1.vin"] == 6.0)
 
 
 def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
@@ -261,10 +275,12 @@ def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
     ({"t_eval": [0.0, 0.02]}, r"`t_eval` must be non-decreasing finite times in \[0, t_end = 0.01\]"),
     ({"t_eval": [0.005, 0.001]}, r"`t_eval` must be non-decreasing"),
     ({"t_eval": [0.0], "dt": 1e-3}, r"give `dt` or `t_eval`, not both"),
-    ({"rtol": 0.0}, r"`rtol` must be a finite number > 0, got 0.0"),
+    ({"rtol": 0.0}, r"`rtol` must be a number in \(0, 1\), got 0.0"),
+    ({"rtol": 3.0}, r"`rtol` must be a number in \(0, 1\), got 3.0"),
     ({"max_order": 9}, r"`max_order` must be a whole number in 1..5, got 9"),
     ({"max_step": -1.0}, r"`max_step` must be a finite number >= 0"),
-    ({"max_steps_per_sample": 0}, r"`max_steps_per_sample` must be a whole number > 0"),
+    ({"max_steps_per_sample": 0}, r"`max_steps_per_sample` must be a whole number in 1\.\.9223372036854775807"),
+    ({"max_steps_per_sample": 2**64}, r"`max_steps_per_sample` must be a whole number in 1\.\..*got 18446744073709551616"),
     ({"x0": [float("nan"), 0.0, 0.0]}, r"`x0` must be finite"),
     ({"atol": -1.0}, r"`atol` must be finite and > 0 for every state"),
     ({"period": 1e-12, "t_end": 1.0}, r"t_end / period = 1e\+12 samples; at most 10000000"),
@@ -369,6 +385,11 @@ def test_c_plant_refuses_a_line_longer_than_its_buffer(tmp_path):
     run = subprocess.run([str(exe)], input="0.001 " + " " * 65528 + "12.5\n", capture_output=True, text=True)
     assert run.returncode == 2 and "input line 1 is longer than 65534 characters" in run.stderr, run.stderr
     assert len(run.stdout.splitlines()) == 2  # the header and the start: no sample ran
+    # main.c's "t_end dt" given to the plant were taken as rtol = 3, atol = 0.01 (review)
+    for args, message in [(["3", "0.01"], "argument 1 ('3') is rtol, which must be < 1; usage: "),
+                          (["1e-6", "1e-8", "x"], "3 arguments, at most 2; usage: ")]:
+        run = subprocess.run([str(exe), *args], input="0.001 12.5\n", capture_output=True, text=True)
+        assert run.returncode == 2 and message in run.stderr and run.stdout == "", (args, run.stderr)
 
 
 def test_the_readme_pid_example_does_what_its_comment_says(compiled, monkeypatch):

@@ -110,7 +110,9 @@ def test_standalone_c_refuses_arguments_it_cannot_run(tmp_path):
                           (["1", "0.5", "inf"], "argument 3 ('inf') is not a finite number > 0"),
                           (["1", "0.5", "1e-6", "0"], "argument 4 ('0') is not a finite number > 0"),
                           (["5e-324"], "dt = t_end / 1000 = 0 is no step; give dt"),
-                          (["1", "x"], "argument 2 ('x') is not a finite number > 0")]:
+                          (["1", "x"], "argument 2 ('x') is not a finite number > 0"),
+                          (["1", "0.5", "3"], "argument 3 ('3') is rtol, which must be < 1"),
+                          (["1", "0.5", "1e-6", "1e-8", "9"], "5 arguments, at most 4; usage: ")]:
         run = subprocess.run([str(exe), *args], capture_output=True, text=True)
         assert run.returncode == 2 and message in run.stderr, (args, run.returncode, run.stderr)
         assert run.stdout == ""

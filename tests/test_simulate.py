@@ -554,8 +554,10 @@ def test_arguments_the_c_refuses_are_value_errors(compiled):
     """Caller mistakes the C checks (bdf.c check_input) start no run: ValueError with
     the C's reason, not a SimulationError with an empty partial result."""
     sim = compiled("robot3")
-    with pytest.raises(ValueError, match=r"not started: bad input: rtol = 0 must be finite and > 0"):
+    with pytest.raises(ValueError, match=r"not started: bad input: rtol = 0 must be in \(0, 1\)"):
         sim.simulate(0.1, rtol=0.0)
+    with pytest.raises(ValueError, match=r"bad input: rtol = 3 must be in \(0, 1\)"):
+        sim.simulate(0.1, rtol=3.0)  # t_end typed for rtol
     with pytest.raises(ValueError, match=r"bad input: atol\[0\] = -1e-08 must be finite and > 0"):
         sim.simulate(0.1, atol=-1e-8)
     with pytest.raises(ValueError, match="t_out not non-decreasing"):

@@ -984,8 +984,10 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
     if (n <= 0) BAD("n = %d must be > 0", n);
     if (!prob->residual) BAD("residual callback is NULL");
     if (!prob->newton) BAD("newton callback is NULL");
-    if (!(opt->rtol > 0.0) || !isfinite(opt->rtol))
-        BAD("rtol = %g must be finite and > 0", opt->rtol);
+    /* rtol >= 1 allows an error as large as the solution itself: a slip (t_end typed for
+     * rtol), never a choice */
+    if (!(opt->rtol > 0.0 && opt->rtol < 1.0))
+        BAD("rtol = %g must be in (0, 1)", opt->rtol);
     if (!opt->atol) BAD("atol is NULL (n = %d entries required)", n);
     for (i = 0; i < n; i++)
         if (!(opt->atol[i] > 0.0) || !isfinite(opt->atol[i]))

@@ -156,6 +156,8 @@ def _with_address(values) -> tuple:
 
 #: Integer options and their C types (bdf_options): the range a value must fit.
 _INTEGER_OPTIONS = {"max_order": C.c_int, "max_steps": C.c_long}
+#: The largest step budget bdf_options.max_steps (a C long) holds.
+MAX_STEPS_LIMIT = 2 ** (8 * C.sizeof(C.c_long) - 1) - 1
 
 
 def _option_error(**values) -> Exception:

@@ -70,14 +70,17 @@ static int parse_line(const char *line, int nu, double *t_next, double *u)
 int main(int argc, char **argv)
 {
     const emdyn_model *m = &EMDYN_MODEL;
-    double rtol = emdyn_positive_arg(argc, argv, 1, DEFAULT_RTOL, USAGE);
-    double atol_value = emdyn_positive_arg(argc, argv, 2, DEFAULT_ATOL, USAGE);
+    double rtol, atol_value;
     double *x, *xd, *atol, *u, t = 0.0, t_next;
     char *line;
     bdf_options opt;
     char msg[MSG_LEN];
     long line_no = 0;
     int i, status = 0;
+
+    emdyn_arg_count(argc, argv, 2, USAGE);
+    rtol = emdyn_rtol_arg(argc, argv, 1, DEFAULT_RTOL, USAGE);
+    atol_value = emdyn_positive_arg(argc, argv, 2, DEFAULT_ATOL, USAGE);
 
     x = (double *)malloc(sizeof(double) * (size_t)m->nx);
     xd = (double *)malloc(sizeof(double) * (size_t)m->nx);

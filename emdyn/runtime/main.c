@@ -39,15 +39,18 @@ extern const emdyn_model EMDYN_MODEL;
 int main(int argc, char **argv)
 {
     const emdyn_model *m = &EMDYN_MODEL;
-    double t_end = emdyn_positive_arg(argc, argv, 1, DEFAULT_T_END, USAGE);
-    double dt = emdyn_positive_arg(argc, argv, 2, t_end / DEFAULT_N_OUT, USAGE);
-    double rtol = emdyn_positive_arg(argc, argv, 3, DEFAULT_RTOL, USAGE);
-    double atol_value = emdyn_positive_arg(argc, argv, 4, DEFAULT_ATOL, USAGE);
+    double t_end, dt, rtol, atol_value;
     int n_out, k, i, n_done = 0, status;
     double rows, *t_out, *x_out, *y_out, *x, *xd, *atol;
     bdf_options opt;
     bdf_stats stats;
     char msg[MSG_LEN];
+
+    emdyn_arg_count(argc, argv, 4, USAGE);
+    t_end = emdyn_positive_arg(argc, argv, 1, DEFAULT_T_END, USAGE);
+    dt = emdyn_positive_arg(argc, argv, 2, t_end / DEFAULT_N_OUT, USAGE);
+    rtol = emdyn_rtol_arg(argc, argv, 3, DEFAULT_RTOL, USAGE);
+    atol_value = emdyn_positive_arg(argc, argv, 4, DEFAULT_ATOL, USAGE);
 
     if (!(dt > 0.0)) { /* (the default t_end / 1000 can underflow) */
         fprintf(stderr, "dt = t_end / %d = %g is no step; give dt\n", DEFAULT_N_OUT, dt);
