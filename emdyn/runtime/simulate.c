@@ -437,19 +437,11 @@ static void ls_solve(void *user, double *x)
         bdf_lu_solve(n, c->ls_J, c->ls_piv, x);
         return;
     }
-    /* y = J_qq^-1 b_q block by block; a revolute or prismatic joint's block is 1 x 1, whose
-     * factor is the reciprocal of the entry (the product bdf_lu_solve would form: the same
-     * number), done here rather than by a call per joint (robot3: three calls per Newton
-     * iteration, 6 % of its cycles went to lu_solve) */
+    /* y = J_qq^-1 b_q block by block */
     for (b = 0; b < m->n_qblocks; ++b) {
         const int q0 = m->qblock[4 * b], nqb = m->qblock[4 * b + 1];
-        const double *A = c->ls_block + QBLOCK_MAX * QBLOCK_MAX * b;
-        if (nqb == 1) {
-            y[q0] = x[q0] * A[0];
-            continue;
-        }
         for (i = 0; i < nqb; ++i) y[q0 + i] = x[q0 + i];
-        bdf_lu_solve(nqb, A, c->ls_bpiv + QBLOCK_MAX * b, y + q0);
+        bdf_lu_solve(nqb, c->ls_block + QBLOCK_MAX * QBLOCK_MAX * b, c->ls_bpiv + QBLOCK_MAX * b, y + q0);
     }
     /* S x_r = b_r - J_rq y */
     for (j = 0; j < nq; ++j) {
