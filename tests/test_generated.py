@@ -84,6 +84,27 @@ def test_standalone_c_matches_the_python_path(tmp_path, compiled, name, runs):
         np.testing.assert_allclose(data[:, 1:], res.y, rtol=1e-9, atol=1e-12)
 
 
+def test_runtime_builds_without_posix_and_gives_the_same_csv(tmp_path):
+    """-DEMDYN_NO_POSIX, for embedded C libraries without clock_gettime and sigaction: the
+    runtime builds as strict C99 (-pedantic -Werror: any POSIX call would be an implicit
+    declaration) and the standalone simulator writes the same CSV as the POSIX build (the
+    flag did not compile before: the SIGINT code used sigaction unconditionally)."""
+    runtime = ROOT / "emdyn" / "runtime"
+    own = [str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")]
+    sources = [*sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")), *own]
+    strict = ["cc", "-std=c99", "-DEMDYN_NO_POSIX", "-pedantic", "-Wall", "-Wextra", "-Werror", "-fsyntax-only",
+              f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model"]
+    subprocess.run([*strict, *own], check=True, capture_output=True)  # (CasADi's own C has unused parameters)
+    csv = {}
+    for variant, flags in (("posix", []), ("no_posix", ["-DEMDYN_NO_POSIX"])):
+        exe = tmp_path / variant
+        subprocess.run(["cc", "-O1", "-std=c99", *flags, f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
+                        *sources, "-lm", "-o", str(exe)], check=True, capture_output=True)
+        csv[variant] = subprocess.run([str(exe), "0.05", "0.01"], check=True, capture_output=True,
+                                      text=True).stdout
+    assert len(csv["posix"].splitlines()) == 7 and csv["no_posix"] == csv["posix"]
+
+
 def test_runtime_defaults_agree_with_the_python_api():
     """simulate.h repeats two defaults of emdyn.simulate for main.c."""
     from emdyn import simulate

@@ -8,8 +8,11 @@
  * Newton matrix: CasADi returns it in compressed-column form; it is scattered into
  * the integrator's dense column-major matrix (zeros written once per call).
  */
-/* clock_gettime is POSIX, not C99; embedded builds without it define EMDYN_NO_CLOCK */
-#ifndef EMDYN_NO_CLOCK
+/* clock_gettime and sigaction are POSIX, not C99. Embedded builds without POSIX define
+ * EMDYN_NO_POSIX: the clock is then C99's clock() (processor time, for measure_time and
+ * progress_after) and hooks->catch_sigint uses C99's signal() (tests/test_generated.py
+ * builds the runtime so, -std=c99 -pedantic). */
+#ifndef EMDYN_NO_POSIX
 #define _POSIX_C_SOURCE 199309L
 #endif
 #include "simulate.h"
@@ -73,7 +76,7 @@ typedef struct {
 
 static double now_seconds(void)
 {
-#ifdef EMDYN_NO_CLOCK
+#ifdef EMDYN_NO_POSIX
     return (double)clock() / (double)CLOCKS_PER_SEC;
 #else
     struct timespec ts;
@@ -660,6 +663,48 @@ static void on_sigint(int signum)
     sigint_seen = 1;
 }
 
+/* on_sigint installed for one run and the caller's handler put back after it; a handler
+ * of SIG_IGN is kept (a process that ignores SIGINT goes on ignoring it). */
+typedef struct {
+#ifdef EMDYN_NO_POSIX
+    void (*old)(int);
+#else
+    struct sigaction old;
+#endif
+    int installed;
+    sig_atomic_t outer_seen; /* the flag of an outer run (one started a progress callback) */
+} sigint_catch;
+
+static void sigint_install(sigint_catch *g)
+{
+#ifdef EMDYN_NO_POSIX
+    g->old = signal(SIGINT, on_sigint);
+    if (g->old == SIG_IGN) signal(SIGINT, SIG_IGN);
+    g->installed = g->old != SIG_IGN && g->old != SIG_ERR;
+#else
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_sigint;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, &g->old);
+    if (g->old.sa_handler == SIG_IGN) sigaction(SIGINT, &g->old, NULL);
+    else g->installed = 1;
+#endif
+    g->outer_seen = sigint_seen;
+    sigint_seen = 0;
+}
+
+static void sigint_restore(sigint_catch *g)
+{
+    if (!g->installed) return;
+#ifdef EMDYN_NO_POSIX
+    signal(SIGINT, g->old);
+#else
+    sigaction(SIGINT, &g->old, NULL);
+#endif
+    sigint_seen = g->outer_seen || sigint_seen; /* the outer run sees it too */
+}
+
 /* The integrator's view of the model (callbacks on c). */
 /* After every accepted step: SIGINT, the progress report (either may stop the run) and
  * the loop-singularity monitor. */
@@ -830,9 +875,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     double *xd_buf = xd_out;
     int status, k;
     double t_start = 0.0;
-    struct sigaction old_sigint;
-    int sigint_installed = 0;
-    sig_atomic_t outer_seen = 0;
+    sigint_catch sigint = {0};
     *n_done = 0;
     if (stats) memset(stats, 0, sizeof *stats); /* also when the work space cannot be allocated */
     status = ctx_init(&c, m, p, inputs);
@@ -845,17 +888,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
     c.seg_begin = t0;
     if (hooks) {
         hooks->interrupted = 0;
-        if (hooks->catch_sigint) {
-            struct sigaction sa;
-            memset(&sa, 0, sizeof sa);
-            sa.sa_handler = on_sigint;
-            sigemptyset(&sa.sa_mask);
-            sigaction(SIGINT, &sa, &old_sigint);
-            if (old_sigint.sa_handler == SIG_IGN) sigaction(SIGINT, &old_sigint, NULL); /* ignored: keep it so */
-            else sigint_installed = 1;
-            outer_seen = sigint_seen; /* a run started from a progress callback of another */
-            sigint_seen = 0;
-        }
+        if (hooks->catch_sigint) sigint_install(&sigint);
         hooks->model_seconds = 0.0;
         t_start = now_seconds();
         c.wall_start = t_start;
@@ -879,10 +912,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
                      : c.bad_input_value > 0 ? "inf" : "-inf", c.bad_input_t);
     }
     clear_fixed_inputs(&c);
-    if (sigint_installed) {
-        sigaction(SIGINT, &old_sigint, NULL);
-        sigint_seen = outer_seen || sigint_seen; /* the outer run sees it too */
-    }
+    sigint_restore(&sigint);
     if (hooks) hooks->total_seconds = now_seconds() - t_start;
     /* the output pass is not integration: keep it out of model_seconds, whose share of
      * total_seconds is the figure of merit */
