@@ -153,7 +153,8 @@ def _write_generated(generated, folder: str) -> None:
     from emdyn.codegen.emit import stale_files, write
 
     written = write(generated, folder)
-    print(f"wrote {len(written)} changed file(s) of {len(generated.files)} to {folder}")
+    print(f"wrote {len(written)} changed file(s) of {len(generated.files)} to {folder}; its model descriptor is "
+          f"{generated.descriptor} (-DEMDYN_MODEL={generated.descriptor} for the runtime's main.c)")
     stale = stale_files(generated, folder)
     if stale:
         print(f"emdyn: warning: {folder} also holds {', '.join(p.name for p in stale)}, which this model no "

@@ -240,5 +240,10 @@ def test_compile_writes_the_c_without_a_compiler_and_warns_of_stale_files(tmp_pa
     assert sorted(p.name for p in out.glob("pendulum_*.c")) == [
         "pendulum_functions.c", "pendulum_model.c", "pendulum_newton.c", "pendulum_outputs.c", "pendulum_residual.c"]
     assert "wrote 7 changed file(s) of 7" in captured.out
+    assert "its model descriptor is emdyn_pendulum_model (-DEMDYN_MODEL=emdyn_pendulum_model" in captured.out
     assert f"{out} also holds pendulum_functions.c, which this model no longer emits" in captured.err
     assert "C compiler" in captured.err and "not found" in captured.err
+    ideal = tmp_path / "ideal"  # its own files and symbols: it links beside the motor build
+    assert main(["compile", str(SPECS / "pendulum.yaml"), "--mode", "ideal", "-o", str(ideal)]) == 1
+    assert "emdyn_pendulum_ideal_model" in capsys.readouterr().out
+    assert sorted(p.name for p in ideal.glob("*.c"))[0] == "pendulum_ideal_model.c"

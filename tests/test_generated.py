@@ -105,6 +105,55 @@ def test_runtime_builds_without_posix_and_gives_the_same_csv(tmp_path):
     assert len(csv["posix"].splitlines()) == 7 and csv["no_posix"] == csv["posix"]
 
 
+def test_motor_and_ideal_builds_of_one_spec_link_into_one_program(tmp_path):
+    """The ideal-torque build of a spec carries its own symbols (emdyn_pendulum_ideal_...):
+    both modes of one spec link into one program and simulate side by side (they had the
+    same symbols: 53 multiple definitions, from the review)."""
+    from emdyn.codegen.emit import write
+
+    runtime = ROOT / "emdyn" / "runtime"
+    model = emdyn.load(SPECS / "pendulum.yaml")
+    folders = []
+    for mode in ("motor", "ideal"):
+        folder = tmp_path / mode
+        write(generate(model.with_mode(mode)), folder)
+        folders.append(folder)
+    main = tmp_path / "both.c"
+    main.write_text("""#include <stdio.h>
+#include "simulate.h"
+extern const emdyn_model emdyn_pendulum_model, emdyn_pendulum_ideal_model;
+int main(void)
+{
+    const emdyn_model *models[2] = {&emdyn_pendulum_model, &emdyn_pendulum_ideal_model};
+    int k, i, n_done;
+    for (k = 0; k < 2; ++k) {
+        const emdyn_model *m = models[k];
+        double x[16], xd[16], atol[16], t_out = 0.5, x_out[16];
+        bdf_options opt;
+        bdf_stats st;
+        char msg[256];
+        for (i = 0; i < m->nx; ++i) { x[i] = m->x0[i]; xd[i] = m->xd0[i]; atol[i] = 1e-8; }
+        bdf_default_options(&opt);
+        opt.atol = atol;
+        if (emdyn_simulate(m, NULL, NULL, &opt, 0.0, x, xd, 1, &t_out, x_out, NULL, NULL, &n_done, &st, msg, 256))
+            return 1;
+        printf("%d %.17g\\n", m->nx, x_out[0]);
+    }
+    return 0;
+}
+""")
+    exe = tmp_path / "both"
+    subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", *(str(p) for f in folders for p in sorted(f.glob("*.c"))),
+                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c")), str(main), "-lm",
+                    "-o", str(exe)], check=True, capture_output=True)
+    lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split("\n")
+    (nx_motor, q_motor), (nx_ideal, q_ideal) = [line.split() for line in lines[:2]]
+    assert (int(nx_motor), int(nx_ideal)) == (3, 2)  # the ideal model has no current
+    for mode, q in (("motor", q_motor), ("ideal", q_ideal)):
+        res = emdyn.load(SPECS / "pendulum.yaml", mode=mode).compile().simulate(0.5, t_eval=[0.5])
+        assert float(q) == pytest.approx(res.x[-1, 0], rel=1e-6, abs=1e-9)
+
+
 def test_runtime_defaults_agree_with_the_python_api():
     """simulate.h repeats two defaults of emdyn.simulate for main.c."""
     from emdyn import simulate

@@ -12,7 +12,8 @@ The Newton matrices are most of a model's C; in their own file they compile besi
 rest on a second core (robot3: 0.49 s for the Newton file, 0.56 s for the other three).
 
 Every exported symbol carries the model prefix ``emdyn_<name>_`` so several models link
-into one program. Emission is deterministic: the same spec and emdyn (and CasADi)
+into one program (``<name>_ideal`` for a model in ideal-torque mode, so one spec's two modes
+do too). Emission is deterministic: the same spec and emdyn (and CasADi)
 version give byte-identical files (CasADi's output is a pure function of the graph;
 numbers are printed with ``repr``, which round-trips).
 """
@@ -69,14 +70,25 @@ class GeneratedModel:
         return f"{self.prefix}model"
 
 
+#: Appended to the C name of a model in ideal-torque mode: its motor and ideal builds
+#: then link into one program (one spec's two modes had the same symbols).
+IDEAL_SUFFIX = "_ideal"
+
+
+def c_name(model) -> str:
+    """The C identifier of ``model``'s files and symbols: the spec name, with
+    :data:`IDEAL_SUFFIX` in ideal-torque mode."""
+    return c_identifier(model.name) + (IDEAL_SUFFIX if model.spec.mode == "ideal" else "")
+
+
 def model_prefix(name: str) -> str:
     return f"emdyn_{c_identifier(name)}_"
 
 
 def generate(model) -> GeneratedModel:
     """Emit the C of ``model`` (an :class:`emdyn.model.Model`)."""
-    name = c_identifier(model.name)
-    prefix = model_prefix(model.name)
+    name = c_name(model)
+    prefix = model_prefix(name)
     kernel = model.backend == "kernel"
     residual = ("residual_rest" if kernel else "residual",) + (LOOP_RESIDUAL_FUNCTIONS if model.has_loops else ())
     newton = ("newton_rest" if kernel else "newton",) + (LOOP_NEWTON_FUNCTIONS if model.has_loops else ())
