@@ -1,7 +1,8 @@
 /*
  * advance_driver.c -- the sampled PID loop of bench_closed_loop.py in C: robot3's three
- * joints driven by emdyn_advance (simulate.h) one sample at a time, as embedded or
- * hardware-in-the-loop code would, with each sample's wall time measured.
+ * joints driven by emdyn_plant_advance (simulate.h; all allocation once, before the loop)
+ * one sample at a time, as embedded or hardware-in-the-loop code would, with each
+ * sample's wall time measured.
  *
  *   ./advance_driver <period [s]> <t_end [s]> <rtol> <atol>
  *
@@ -51,9 +52,11 @@ int main(int argc, char **argv)
     bdf_options opt;
     bdf_stats stats;
     int i;
+    emdyn_plant *plant;
     if (m->nx > 16 || m->nu != 3) return 1;
     wall = (double *)malloc(sizeof(double) * (size_t)n);
-    if (!wall) return 1;
+    plant = emdyn_plant_new(m);
+    if (!wall || !plant) return 1;
     emdyn_nominal_start(m, rtol, atol_value, x, xd, atol, &opt);
     opt.order_wait = 1; /* a restart every sample: bdf.h, "Order selection" */
     t0 = now();
@@ -64,7 +67,8 @@ int main(int argc, char **argv)
             integral[i] += period * error;
             u[i] = KP * error + KI * integral[i] - KD * x[3 + i];
         }
-        if (emdyn_advance(m, NULL, &opt, t, t_next, u, x, xd, NULL, &stats, msg, (int)sizeof msg) != BDF_SUCCESS) {
+        if (emdyn_plant_advance(plant, NULL, &opt, t, t_next, u, x, xd, NULL, &stats, msg, (int)sizeof msg)
+            != BDF_SUCCESS) {
             fprintf(stderr, "sample %ld: %s\n", k + 1, msg);
             return 1;
         }
@@ -76,5 +80,6 @@ int main(int argc, char **argv)
     printf("%ld %ld %.9g %.6g %.6g %.6g %.17g %.17g %.17g\n", n, steps, total, 1e6 * wall[n / 2],
            1e6 * wall[(n * 99) / 100], 1e6 * wall[n - 1], x[0], x[1], x[2]);
     free(wall);
+    emdyn_plant_free(plant);
     return 0;
 }

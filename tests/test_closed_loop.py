@@ -373,6 +373,89 @@ def test_a_t_eval_past_t_end_by_round_off_is_computed(compiled):
     assert res.complete and len(res.t) == 4 and res.t[-1] == t_eval[-1]
 
 
+PLANT_CHECK_C = r"""
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "simulate.h"
+#include "standalone.h"
+extern const emdyn_model EMDYN_MODEL;
+/* every heap allocation of the program's own code, counted (ld --wrap) */
+static long allocations = 0;
+void *__real_malloc(size_t n);
+void *__real_calloc(size_t n, size_t size);
+void *__real_realloc(void *p, size_t n);
+void *__wrap_malloc(size_t n) { ++allocations; return __real_malloc(n); }
+void *__wrap_calloc(size_t n, size_t size) { ++allocations; return __real_calloc(n, size); }
+void *__wrap_realloc(void *p, size_t n) { ++allocations; return __real_realloc(p, n); }
+#define NMAX 64
+#define YMAX 512
+int main(void)
+{
+    const emdyn_model *m = &EMDYN_MODEL;
+    double x[NMAX], xd[NMAX], x2[NMAX], xd2[NMAX], atol[NMAX], u[8], y[YMAX], y2[YMAX];
+    bdf_options opt;
+    char msg[256];
+    long k, in_advances = 0, differ = 0, before;
+    int i;
+    emdyn_plant *plant;
+    if (m->nx > NMAX || m->ny > YMAX || m->nu > 8) return 3;
+    emdyn_nominal_start(m, 1e-6, 1e-8, x, xd, atol, &opt);
+    opt.order_wait = 1;
+    memcpy(x2, x, sizeof x);
+    memcpy(xd2, xd, sizeof xd);
+    plant = emdyn_plant_new(m);
+    if (!plant) return 4;
+    for (k = 0; k < 200; ++k) {
+        double t = 1e-3 * (double)k;
+        for (i = 0; i < m->nu; ++i) u[i] = 6.0 * sin(0.05 * (double)k + i);
+        before = allocations;
+        if (emdyn_plant_advance(plant, NULL, &opt, t, t + 1e-3, u, x, xd, y, NULL, msg, 256)) {
+            printf("plant failed: %s\n", msg);
+            return 1;
+        }
+        in_advances += allocations - before;
+        if (emdyn_advance(m, NULL, &opt, t, t + 1e-3, u, x2, xd2, y2, NULL, msg, 256)) {
+            printf("advance failed: %s\n", msg);
+            return 1;
+        }
+        differ += memcmp(x, x2, sizeof(double) * (size_t)m->nx) != 0 || memcmp(xd, xd2, sizeof(double) * (size_t)m->nx) != 0
+                  || memcmp(y, y2, sizeof(double) * (size_t)m->ny) != 0;
+    }
+    u[0] = NAN;
+    i = emdyn_plant_advance(plant, NULL, &opt, 0.2, 0.201, u, x, xd, y, NULL, msg, 256);
+    emdyn_plant_free(plant);
+    printf("%ld %ld %ld %d %s\n", allocations, in_advances, differ, i, msg);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("name", ["robot3", "fourbar"])
+def test_the_plant_advances_without_allocating_and_as_emdyn_advance_does(tmp_path, name):
+    """emdyn_plant_advance, for a real-time loop: 200 samples of a varying command make no
+    heap allocation (malloc, calloc and realloc counted by ld --wrap) and give bitwise the
+    states and outputs of emdyn_advance, which allocates each sample (a plant of its own:
+    3 blocks; it was 28 on robot3, from the review); the closed loop fourbar takes the
+    outputs' multiplier re-solve too.
+    A NaN command is BDF_BAD_INPUT naming the input."""
+    runtime = ROOT / "emdyn" / "runtime"
+    main = tmp_path / "plant_check.c"
+    main.write_text(PLANT_CHECK_C)
+    exe = tmp_path / "plant_check"
+    subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", f"-DEMDYN_MODEL=emdyn_{name}_model",
+                    *sorted(str(p) for p in (ROOT / "generated" / name).glob("*.c")),
+                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c")), str(main),
+                    "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc", "-lm", "-o", str(exe)],
+                   check=True, capture_output=True)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split(maxsplit=4)
+    allocations, in_advances, differ, nan_status = (int(v) for v in out[:4])
+    assert allocations >= 3 + 200 * 3  # the counter sees the plant's and each emdyn_advance's blocks ...
+    assert in_advances == 0  # ... and none in the plant's advances
+    assert differ == 0
+    assert nan_status == 8 and out[4].startswith("bad input: u[0] (m1.vin) = nan at t = 0.2 s is not finite")
+
+
 def test_c_plant_refuses_a_line_longer_than_its_buffer(tmp_path):
     """A line past 65535 characters was cut by fgets and each piece taken as a line: a
     sample at 1 V from "12.5" cut after its "1" (review)."""

@@ -1034,16 +1034,24 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
     return BDF_SUCCESS;
 }
 
-static int alloc_work(bdf_work *w, int n)
+/* phi (MAX_ORDER + 2 columns) and the other n-vectors of a work space */
+#define WORK_VECTORS ((MAX_ORDER + 2) + 15)
+
+void bdf_work_size(int n, size_t *n_doubles, size_t *n_ints)
 {
-    const int nvec = (MAX_ORDER + 2) + 15;   /* phi + vectors */
-    size_t nn = (size_t)n * n;
-    double *p;
+    const size_t nn = (size_t)n * (size_t)n;
+    if (n_doubles) *n_doubles = (size_t)WORK_VECTORS * (size_t)n + 2 * nn;
+    if (n_ints) *n_ints = (size_t)3 * (size_t)n;
+}
+
+/* Lay the work space of n components out in dblock and iblock (bdf_work_size, zeroed). */
+static void carve_work(bdf_work *w, int n, double *dblock, int *iblock)
+{
+    double *p = dblock;
+    const size_t nn = (size_t)n * n;
     int j;
-    w->dblock = (double *)calloc((size_t)nvec * n + 2 * nn, sizeof(double));
-    w->iblock = (int *)calloc((size_t)3 * n, sizeof(int));
-    if (!w->dblock || !w->iblock) return 0;
-    p = w->dblock;
+    w->dblock = dblock;
+    w->iblock = iblock;
     for (j = 0; j < MAX_ORDER + 2; j++) { w->phi[j] = p; p += n; }
     w->yn = p; p += n;
     w->ypn = p; p += n;
@@ -1062,10 +1070,44 @@ static int alloc_work(bdf_work *w, int n)
     w->tmp = p; p += n;
     w->J = p; p += nn;
     w->J2 = p;
-    w->is_diff = w->iblock;
-    w->in_err = w->iblock + n;
-    w->piv = w->iblock + 2 * n;
+    w->is_diff = iblock;
+    w->in_err = iblock + n;
+    w->piv = iblock + 2 * n;
+}
+
+/* A zeroed work space of its own (freed by free_work); 0 when out of memory. */
+static int alloc_work(bdf_work *w, int n)
+{
+    size_t nd, ni;
+    double *d;
+    int *i;
+    bdf_work_size(n, &nd, &ni);
+    d = (double *)calloc(nd, sizeof(double));
+    i = (int *)calloc(ni, sizeof(int));
+    if (!d || !i) {
+        free(d);
+        free(i);
+        return 0;
+    }
+    carve_work(w, n, d, i);
     return 1;
+}
+
+static void free_work(bdf_work *w)
+{
+    free(w->dblock);
+    free(w->iblock);
+}
+
+/* The caller's work space (bdf_work_size), zeroed as alloc_work's is: a call in it
+ * computes the same numbers as one in a fresh allocation. */
+static void reuse_work(bdf_work *w, int n, double *dwork, int *iwork)
+{
+    size_t nd, ni;
+    bdf_work_size(n, &nd, &ni);
+    memset(dwork, 0, nd * sizeof(double));
+    memset(iwork, 0, ni * sizeof(int));
+    carve_work(w, n, dwork, iwork);
 }
 
 /* The problem and options into a fresh work space, with the component flags:
@@ -1210,43 +1252,26 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
     return BDF_SUCCESS;
 }
 
-int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
-              double *x, double *xd, int n_out, const double *t_out,
-              double *x_out, double *xd_out, int *n_done, bdf_stats *stats,
-              char *msg, int msg_len)
+/* bdf_solve after its checks, in the work space w (allocated or the caller's). */
+static int solve(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, double t0,
+                 double *x, double *xd, int n_out, const double *t_out,
+                 double *x_out, double *xd_out, int *n_done, bdf_stats *stats,
+                 char *msg, int msg_len)
 {
-    bdf_work w;
-    bdf_stats local_stats;
+    const int n = prob->n;
     double t_end, a;
-    int status, n, k_out = 0, js = 0, seg = 0;
+    int status, k_out = 0, js = 0, seg = 0;
 
-    if (n_done) *n_done = 0;
-    if (msg && msg_len > 0) msg[0] = '\0';
-    if (!stats) stats = &local_stats;
-    memset(stats, 0, sizeof *stats);
-    stats->t_reached = t0;
-
-    status = check_input(prob, opt, t0, x, xd, n_out, t_out, x_out, msg, msg_len);
-    if (status != BDF_SUCCESS) return status;
-
-    n = prob->n;
-    memset(&w, 0, sizeof w);
-    if (!alloc_work(&w, n)) {
-        free(w.dblock);
-        free(w.iblock);
-        format_msg(msg, msg_len, "at t = %.10g s: out of memory (n = %d)", t0, n);
-        return BDF_NO_MEMORY;
-    }
-    attach_problem(&w, prob, opt, stats);
-    w.fixed_order = opt->fixed_order;
-    w.maxord = opt->fixed_order ? opt->fixed_order : opt->max_order;
-    w.fixed_step = opt->fixed_step;
-    w.hmax = opt->h_max > 0.0 ? opt->h_max : HUGE_VAL;
+    attach_problem(w, prob, opt, stats);
+    w->fixed_order = opt->fixed_order;
+    w->maxord = opt->fixed_order ? opt->fixed_order : opt->max_order;
+    w->fixed_step = opt->fixed_step;
+    w->hmax = opt->h_max > 0.0 ? opt->h_max : HUGE_VAL;
 
     t_end = t_out[n_out - 1];
-    memcpy(w.yn, x, (size_t)n * sizeof(double));
-    memcpy(w.ypn, xd, (size_t)n * sizeof(double));
-    w.tn = t0;
+    memcpy(w->yn, x, (size_t)n * sizeof(double));
+    memcpy(w->ypn, xd, (size_t)n * sizeof(double));
+    w->tn = t0;
     while (js < opt->n_tstops && opt->tstops[js] <= t0) js++;
 
     a = t0;
@@ -1254,22 +1279,22 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
         double b = (js < opt->n_tstops && opt->tstops[js] < t_end) ? opt->tstops[js] : t_end;
         if (prob->segment) prob->segment(prob->user, a, b);
         if (seg > 0 || !opt->skip_init) {
-            memcpy(w.ysave, w.yn, (size_t)n * sizeof(double));
-            memcpy(w.ypsave, w.ypn, (size_t)n * sizeof(double));
-            status = consistent_init(&w, a, b - a, w.yn, w.ypn, msg, msg_len);
+            memcpy(w->ysave, w->yn, (size_t)n * sizeof(double));
+            memcpy(w->ypsave, w->ypn, (size_t)n * sizeof(double));
+            status = consistent_init(w, a, b - a, w->yn, w->ypn, msg, msg_len);
             if (status != BDF_SUCCESS) {   /* hand back the state before it */
-                memcpy(w.yn, w.ysave, (size_t)n * sizeof(double));
-                memcpy(w.ypn, w.ypsave, (size_t)n * sizeof(double));
+                memcpy(w->yn, w->ysave, (size_t)n * sizeof(double));
+                memcpy(w->ypn, w->ypsave, (size_t)n * sizeof(double));
                 break;
             }
         }
         if (seg == 0) {
-            w.tn = a;
-            w.kused = 0;
-            write_outputs(&w, n_out, t_out, x_out, xd_out, &k_out);
+            w->tn = a;
+            w->kused = 0;
+            write_outputs(w, n_out, t_out, x_out, xd_out, &k_out);
         }
         if (b > a) {
-            status = integrate_segment(&w, a, b, n_out, t_out, x_out, xd_out,
+            status = integrate_segment(w, a, b, n_out, t_out, x_out, xd_out,
                                        &k_out, msg, msg_len);
             if (status != BDF_SUCCESS) break;
         }
@@ -1283,21 +1308,82 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
         stats->restarts++;
     }
 
-    memcpy(x, w.yn, (size_t)n * sizeof(double));
-    memcpy(xd, w.ypn, (size_t)n * sizeof(double));
-    stats->t_reached = w.tn;
+    memcpy(x, w->yn, (size_t)n * sizeof(double));
+    memcpy(xd, w->ypn, (size_t)n * sizeof(double));
+    stats->t_reached = w->tn;
     if (n_done) *n_done = k_out;
     if (status == BDF_SUCCESS)
         format_msg(msg, msg_len,
                    "success: reached t = %.10g s in %ld steps (%ld restarts)",
-                   w.tn, stats->steps, stats->restarts);
-    free(w.dblock);
-    free(w.iblock);
+                   w->tn, stats->steps, stats->restarts);
     return status;
+}
+
+/* What bdf_solve and bdf_solve_in do before they integrate: the outputs reset, the
+ * arguments checked. */
+static int start(const bdf_problem *prob, const bdf_options *opt, double t0,
+                 const double *x, const double *xd, int n_out, const double *t_out,
+                 const double *x_out, int *n_done, bdf_stats *stats, char *msg, int msg_len)
+{
+    if (n_done) *n_done = 0;
+    if (msg && msg_len > 0) msg[0] = '\0';
+    memset(stats, 0, sizeof *stats);
+    stats->t_reached = t0;
+    return check_input(prob, opt, t0, x, xd, n_out, t_out, x_out, msg, msg_len);
+}
+
+int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
+              double *x, double *xd, int n_out, const double *t_out,
+              double *x_out, double *xd_out, int *n_done, bdf_stats *stats,
+              char *msg, int msg_len)
+{
+    bdf_work w;
+    bdf_stats local_stats;
+    int status;
+
+    if (!stats) stats = &local_stats;
+    status = start(prob, opt, t0, x, xd, n_out, t_out, x_out, n_done, stats, msg, msg_len);
+    if (status != BDF_SUCCESS) return status;
+    memset(&w, 0, sizeof w);
+    if (!alloc_work(&w, prob->n)) {
+        format_msg(msg, msg_len, "at t = %.10g s: out of memory (n = %d)", t0, prob->n);
+        return BDF_NO_MEMORY;
+    }
+    status = solve(&w, prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len);
+    free_work(&w);
+    return status;
+}
+
+int bdf_solve_in(const bdf_problem *prob, const bdf_options *opt, double t0,
+                 double *x, double *xd, int n_out, const double *t_out,
+                 double *x_out, double *xd_out, int *n_done, bdf_stats *stats,
+                 char *msg, int msg_len, double *dwork, int *iwork)
+{
+    bdf_work w;
+    bdf_stats local_stats;
+    int status;
+
+    if (!stats) stats = &local_stats;
+    status = start(prob, opt, t0, x, xd, n_out, t_out, x_out, n_done, stats, msg, msg_len);
+    if (status != BDF_SUCCESS) return status;
+    if (!dwork || !iwork) {
+        format_msg(msg, msg_len, "bad input: dwork or iwork is NULL");
+        return BDF_BAD_INPUT;
+    }
+    memset(&w, 0, sizeof w);
+    reuse_work(&w, prob->n, dwork, iwork);
+    return solve(&w, prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len);
 }
 
 int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
                           int n_pts, const double *t, double *x, double *xd)
+{
+    return bdf_consistent_points_in(prob, opt, n_pts, t, x, xd, NULL, NULL);
+}
+
+int bdf_consistent_points_in(const bdf_problem *prob, const bdf_options *opt,
+                             int n_pts, const double *t, double *x, double *xd,
+                             double *dwork, int *iwork)
 {
     bdf_work w;
     bdf_stats stats;
@@ -1307,11 +1393,8 @@ int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
     n = prob->n;
     memset(&w, 0, sizeof w);
     memset(&stats, 0, sizeof stats);
-    if (!alloc_work(&w, n)) {
-        free(w.dblock);
-        free(w.iblock);
-        return -1;
-    }
+    if (dwork && iwork) reuse_work(&w, n, dwork, iwork);
+    else if (!alloc_work(&w, n)) return -1;
     attach_problem(&w, prob, opt, &stats);
     for (k = 0; k < n_pts; k++) {
         double *xk = x + (size_t)k * n, *xdk = xd + (size_t)k * n;
@@ -1324,8 +1407,7 @@ int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
             failed++;
         }
     }
-    free(w.dblock);
-    free(w.iblock);
+    if (!(dwork && iwork)) free_work(&w);
     return failed;
 }
 

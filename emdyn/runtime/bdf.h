@@ -90,6 +90,8 @@
 #ifndef EMDYN_BDF_H
 #define EMDYN_BDF_H
 
+#include <stddef.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -240,6 +242,21 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt,
               int *n_done, bdf_stats *stats, char *msg, int msg_len);
 
 /*
+ * Allocation-free use, for a caller that calls the integrator in a real-time loop:
+ * bdf_work_size gives the work space of n components (*n_doubles doubles and *n_ints
+ * ints, either pointer may be NULL); bdf_solve_in is bdf_solve in the caller's dwork and
+ * iwork, which it zeroes first (so it computes bdf_solve's numbers) and never allocates.
+ * bdf_consistent_points_in likewise (NULL dwork or iwork: it allocates its own).
+ */
+void bdf_work_size(int n, size_t *n_doubles, size_t *n_ints);
+int bdf_solve_in(const bdf_problem *prob, const bdf_options *opt,
+                 double t0, double *x, double *xd,
+                 int n_out, const double *t_out,
+                 double *x_out, double *xd_out,
+                 int *n_done, bdf_stats *stats, char *msg, int msg_len,
+                 double *dwork, int *iwork);
+
+/*
  * Make n_pts given points consistent: for each time t[k], solve the problem's
  * initialisation equations (init_residual if set, else residual) for xd of the
  * differential components and x of the algebraic ones, holding the differential
@@ -252,6 +269,9 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt,
  */
 int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
                           int n_pts, const double *t, double *x, double *xd);
+int bdf_consistent_points_in(const bdf_problem *prob, const bdf_options *opt,
+                             int n_pts, const double *t, double *x, double *xd,
+                             double *dwork, int *iwork);
 
 /* The integrator's dense LU with partial pivoting (column-major n x n a,
  * overwritten by its factors; piv n ints), for callers' small systems.

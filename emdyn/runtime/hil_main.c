@@ -19,7 +19,8 @@
  * End of input ends the run (status 0). A malformed line (wrong count, not a number, a
  * time not after the last) is named on stderr with its line number, status 2; an
  * integrator failure prints its message on stderr, status 1. Each line is one
- * emdyn_advance (simulate.h): a restart at the sample, as the held input jumps there.
+ * emdyn_plant_advance (simulate.h; no allocation after the start): a restart at the
+ * sample, as the held input jumps there.
  */
 #include <math.h>
 #include <stdio.h>
@@ -72,6 +73,7 @@ int main(int argc, char **argv)
     const emdyn_model *m = &EMDYN_MODEL;
     double rtol, atol_value;
     double *x, *xd, *atol, *u, t = 0.0, t_next;
+    emdyn_plant *plant;
     char *line;
     bdf_options opt;
     char msg[MSG_LEN];
@@ -87,7 +89,8 @@ int main(int argc, char **argv)
     atol = (double *)malloc(sizeof(double) * (size_t)m->nx);
     u = (double *)malloc(sizeof(double) * (size_t)(m->nu + 1));
     line = (char *)malloc(LINE_MAX_CHARS);
-    if (!x || !xd || !atol || !u || !line) {
+    plant = emdyn_plant_new(m); /* everything a sample needs, allocated once */
+    if (!x || !xd || !atol || !u || !line || !plant) {
         fprintf(stderr, "out of memory\n");
         return 1;
     }
@@ -120,7 +123,7 @@ int main(int argc, char **argv)
             status = 2;
             break;
         }
-        status = emdyn_advance(m, NULL, &opt, t, t_next, u, x, xd, NULL, NULL, msg, MSG_LEN);
+        status = emdyn_plant_advance(plant, NULL, &opt, t, t_next, u, x, xd, NULL, NULL, msg, MSG_LEN);
         if (status != BDF_SUCCESS) {
             fprintf(stderr, "%s: input line %ld: %s: %s\n", m->name, line_no, bdf_status_name(status), msg);
             status = 1;
@@ -134,5 +137,6 @@ int main(int argc, char **argv)
     free(atol);
     free(u);
     free(line);
+    emdyn_plant_free(plant);
     return status;
 }

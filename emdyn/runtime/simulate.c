@@ -72,6 +72,8 @@ typedef struct {
     int bad_input;      /* the last input found non-finite (-1: none), at bad_input_t: a */
     double bad_input_t; /* failed run names it, as the residual failure alone would not */
     double bad_input_value;
+    void *block;        /* every buffer above, one allocation (ctx_init) */
+    size_t block_size;  /* [bytes] */
 } sim_ctx;
 
 static double now_seconds(void)
@@ -467,20 +469,36 @@ static void ls_solve(void *user, double *x)
     }
 }
 
-static int ls_alloc(sim_ctx *c)
+/* Hands out aligned pieces of one block; with base NULL it only adds their sizes up, so
+ * one layout function both measures a context's block and lays it out. */
+typedef struct {
+    char *base;
+    size_t used; /* [bytes] */
+} carver;
+#define PIECE_ALIGN 16
+
+static void *piece(carver *k, size_t count, size_t elem)
+{
+    void *p;
+    k->used = (k->used + PIECE_ALIGN - 1) / PIECE_ALIGN * PIECE_ALIGN;
+    p = k->base ? k->base + k->used : NULL;
+    k->used += count * elem;
+    return p;
+}
+
+static void ls_carve(sim_ctx *c, carver *k)
 {
     const emdyn_model *m = c->m;
     const size_t n = (size_t)m->nx, nq = (size_t)m->nq, nr = n - nq, nb = (size_t)m->n_qblocks;
     size_t nz = 0, b;
     for (b = 0; b < nb; ++b) nz += (size_t)(m->qblock[4 * b + 1] * m->qblock[4 * b + 3]);
-    c->ls_block = (double *)calloc(nb * QBLOCK_MAX * QBLOCK_MAX + 1, sizeof(double));
-    c->ls_Z = (double *)calloc(nz + 1, sizeof(double));
-    c->ls_Jrq = (double *)calloc(nr * nq + 1, sizeof(double));
-    c->ls_S = (double *)calloc(nr * nr + 1, sizeof(double));
-    c->ls_y = (double *)calloc(nq + 1, sizeof(double));
-    c->ls_piv = (int *)calloc(n + 1, sizeof(int)); /* n: the dense fallback uses it too */
-    c->ls_bpiv = (int *)calloc(nb * QBLOCK_MAX + 1, sizeof(int));
-    return c->ls_block && c->ls_Z && c->ls_Jrq && c->ls_S && c->ls_y && c->ls_piv && c->ls_bpiv ? 0 : 1;
+    c->ls_block = (double *)piece(k, nb * QBLOCK_MAX * QBLOCK_MAX + 1, sizeof(double));
+    c->ls_Z = (double *)piece(k, nz + 1, sizeof(double));
+    c->ls_Jrq = (double *)piece(k, nr * nq + 1, sizeof(double));
+    c->ls_S = (double *)piece(k, nr * nr + 1, sizeof(double));
+    c->ls_y = (double *)piece(k, nq + 1, sizeof(double));
+    c->ls_piv = (int *)piece(k, n + 1, sizeof(int)); /* n: the dense fallback uses it too */
+    c->ls_bpiv = (int *)piece(k, nb * QBLOCK_MAX + 1, sizeof(int));
 }
 
 static void cb_segment(void *user, double t_begin, double t_end)
@@ -515,11 +533,52 @@ static int max_stack(const emdyn_model *m, const emdyn_signal *const *inputs)
     return s;
 }
 
-/* Allocates the context's buffers; returns 0 or BDF_NO_MEMORY. */
+/* The sizes ctx_carve lays out, from the model's CasADi functions and the inputs. */
+typedef struct {
+    emdyn_int arg, res, iw, w, nnz;
+    int stack;
+} ctx_sizes;
+
+static void ctx_carve(sim_ctx *c, carver *k, const ctx_sizes *z)
+{
+    const emdyn_model *m = c->m;
+    const size_t nu = (size_t)(m->nu > 0 ? m->nu : 1);
+    c->u = (double *)piece(k, nu, sizeof(double));
+    c->u_seg = (double *)piece(k, nu, sizeof(double));
+    c->u_fixed = (int *)piece(k, nu, sizeof(int));
+    c->stack = (double *)piece(k, (size_t)z->stack, sizeof(double));
+    c->arg = (const double **)piece(k, (size_t)z->arg, sizeof(double *));
+    c->res = (double **)piece(k, (size_t)z->res, sizeof(double *));
+    c->iw = (emdyn_int *)piece(k, (size_t)(z->iw > 0 ? z->iw : 1), sizeof(emdyn_int));
+    c->w = (double *)piece(k, (size_t)(z->w > 0 ? z->w : 1), sizeof(double));
+    c->jac_nz = (double *)piece(k, (size_t)(z->nnz > 0 ? z->nnz : 1), sizeof(double));
+    c->mon = (double *)piece(k, (size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
+    if (m->rbd) {
+        size_t nv = (size_t)m->rbd->nv, nq = (size_t)m->rbd->nq;
+        c->rbd_work = (double *)piece(k, rbd_work_size(m->rbd) + nv * (1 + nq + 2 * nv) + 1, sizeof(double));
+        if (c->rbd_work) {
+            c->rbd_tau = c->rbd_work + rbd_work_size(m->rbd);
+            c->rbd_dq = c->rbd_tau + nv;
+            c->rbd_dv = c->rbd_dq + nv * nq;
+            c->rbd_M = c->rbd_dv + nv * nv;
+        }
+    }
+    if (m->n_qblocks > 0) ls_carve(c, k);
+    c->mon_hist = (double *)piece(k, (size_t)(4 * m->n_monitor + 1), sizeof(double));
+    c->mon_x = (double *)piece(k, m->n_monitor > 0 ? (size_t)(6 * m->nx) : 1, sizeof(double));
+    c->mon_i = (double *)piece(k, (size_t)(m->n_monitor + 1), sizeof(double));
+    c->proj = (double *)piece(k, (size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
+    c->rhs = (double *)piece(k, (size_t)(m->n_dep + 1), sizeof(double));
+    c->piv = (int *)piece(k, (size_t)(m->n_dep + 1), sizeof(int));
+}
+
+/* Sets the context up with its buffers in one zeroed block; returns 0 or BDF_NO_MEMORY
+ * (c->block is then NULL: ctx_free is still safe). */
 static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emdyn_signal *const *inputs)
 {
-    emdyn_int sz_arg = N_ARGS, sz_res = 1, sz_iw = 0, sz_w = 0;
-    emdyn_int nnz = sparsity_nnz(m->newton.sparsity_out(0));
+    ctx_sizes z = {N_ARGS, 1, 0, 0, 0, 1};
+    carver k = {NULL, 0};
+    z.nnz = sparsity_nnz(m->newton.sparsity_out(0));
     memset(c, 0, sizeof *c);
     c->m = m;
     c->u_t = NAN; /* no inputs evaluated yet */
@@ -527,76 +586,32 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->bad_input = -1;
     c->p = p ? p : m->p_default;
     c->inputs = inputs ? inputs : m->inputs;
-    work_size(&m->residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
-    work_size(&m->newton, &sz_arg, &sz_res, &sz_iw, &sz_w);
-    work_size(&m->outputs, &sz_arg, &sz_res, &sz_iw, &sz_w);
-    work_size(&m->init_residual, &sz_arg, &sz_res, &sz_iw, &sz_w);
-    work_size(&m->init_newton, &sz_arg, &sz_res, &sz_iw, &sz_w);
-    if (m->n_monitor > 0) work_size(&m->monitor, &sz_arg, &sz_res, &sz_iw, &sz_w);
+    work_size(&m->residual, &z.arg, &z.res, &z.iw, &z.w);
+    work_size(&m->newton, &z.arg, &z.res, &z.iw, &z.w);
+    work_size(&m->outputs, &z.arg, &z.res, &z.iw, &z.w);
+    work_size(&m->init_residual, &z.arg, &z.res, &z.iw, &z.w);
+    work_size(&m->init_newton, &z.arg, &z.res, &z.iw, &z.w);
+    if (m->n_monitor > 0) work_size(&m->monitor, &z.arg, &z.res, &z.iw, &z.w);
     if (m->n_dep > 0) {
-        work_size(&m->project, &sz_arg, &sz_res, &sz_iw, &sz_w);
-        if (sz_res < 4) sz_res = 4;
+        work_size(&m->project, &z.arg, &z.res, &z.iw, &z.w);
+        if (z.res < 4) z.res = 4;
     }
-    if (sparsity_nnz(m->init_newton.sparsity_out(0)) > nnz) nnz = sparsity_nnz(m->init_newton.sparsity_out(0));
-    c->u = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
-    c->u_seg = (double *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(double));
-    c->u_fixed = (int *)calloc((size_t)(m->nu > 0 ? m->nu : 1), sizeof(int));
-    c->stack = (double *)calloc((size_t)max_stack(m, c->inputs), sizeof(double));
-    c->arg = (const double **)calloc((size_t)sz_arg, sizeof(double *));
-    c->res = (double **)calloc((size_t)sz_res, sizeof(double *));
-    c->iw = (emdyn_int *)calloc((size_t)(sz_iw > 0 ? sz_iw : 1), sizeof(emdyn_int));
-    c->w = (double *)calloc((size_t)(sz_w > 0 ? sz_w : 1), sizeof(double));
-    c->jac_nz = (double *)calloc((size_t)(nnz > 0 ? nnz : 1), sizeof(double));
-    c->mon = (double *)calloc((size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
-    if (m->rbd) {
-        size_t nv = (size_t)m->rbd->nv, nq = (size_t)m->rbd->nq;
-        c->rbd_work = (double *)calloc(rbd_work_size(m->rbd) + nv * (1 + nq + 2 * nv) + 1, sizeof(double));
-        if (!c->rbd_work) return BDF_NO_MEMORY;
-        c->rbd_tau = c->rbd_work + rbd_work_size(m->rbd);
-        c->rbd_dq = c->rbd_tau + nv;
-        c->rbd_dv = c->rbd_dq + nv * nq;
-        c->rbd_M = c->rbd_dv + nv * nv;
-    }
-    if (m->n_qblocks > 0 && ls_alloc(c)) return BDF_NO_MEMORY;
-    c->mon_hist = (double *)calloc((size_t)(4 * m->n_monitor + 1), sizeof(double));
-    c->mon_x = (double *)calloc(m->n_monitor > 0 ? (size_t)(6 * m->nx) : 1, sizeof(double));
-    c->mon_i = (double *)calloc((size_t)(m->n_monitor + 1), sizeof(double));
-    c->proj = (double *)calloc((size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
-    c->rhs = (double *)calloc((size_t)(m->n_dep + 1), sizeof(double));
-    c->piv = (int *)calloc((size_t)(m->n_dep + 1), sizeof(int));
-    if (!c->u || !c->u_seg || !c->u_fixed ||
-        !c->stack || !c->arg || !c->res || !c->iw || !c->w || !c->jac_nz || !c->mon || !c->proj ||
-        !c->rhs || !c->piv || !c->mon_hist || !c->mon_x || !c->mon_i)
-        return BDF_NO_MEMORY;
+    if (sparsity_nnz(m->init_newton.sparsity_out(0)) > z.nnz) z.nnz = sparsity_nnz(m->init_newton.sparsity_out(0));
+    z.stack = max_stack(m, c->inputs);
+    ctx_carve(c, &k, &z);                 /* measure */
+    c->block = calloc(k.used, 1);
+    if (!c->block) return BDF_NO_MEMORY;
+    c->block_size = k.used;
+    k.base = (char *)c->block;
+    k.used = 0;
+    ctx_carve(c, &k, &z);                 /* lay out */
     return 0;
 }
 
 static void ctx_free(sim_ctx *c)
 {
-    free(c->jac_nz);
-    free(c->mon);
-    free(c->mon_hist);
-    free(c->mon_x);
-    free(c->mon_i);
-    free(c->rbd_work);
-    free(c->ls_block);
-    free(c->ls_Z);
-    free(c->ls_Jrq);
-    free(c->ls_S);
-    free(c->ls_y);
-    free(c->ls_piv);
-    free(c->ls_bpiv);
-    free(c->proj);
-    free(c->rhs);
-    free(c->piv);
-    free(c->u);
-    free(c->u_seg);
-    free(c->u_fixed);
-    free(c->stack);
-    free((void *)c->arg);
-    free(c->res);
-    free(c->iw);
-    free(c->w);
+    free(c->block);
+    c->block = NULL;
 }
 
 /* Put an interpolated output state back on the loop constraints: Newton on the
@@ -768,10 +783,18 @@ static void fill_problem(sim_ctx *c, bdf_problem *prob)
  * determines (then 6e-6 N from a tight reference). The states themselves stay as the
  * integrator left them: the solve costs about twice a run's integration on
  * robot3_parallelogram, paid only when outputs are read.
+ * scratch: NULL, or the work space of a caller that allocates once (emdyn_plant): 2 n_out
+ * nx doubles for the copies, and bdf_work_size(nx) for the solve.
  * Returns the number of failed rows, or -1 when out of memory. */
+typedef struct {
+    double *xs;
+    double *bdf_d;
+    int *bdf_i;
+} outputs_scratch;
+
 static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tstops, const double *tstops,
                         int n_out, const double *t_out, const double *x_out, const double *xd_out,
-                        double *y_out)
+                        double *y_out, const outputs_scratch *scratch)
 {
     const emdyn_model *m = c->m;
     const size_t nxo = (size_t)n_out * (size_t)m->nx;
@@ -780,13 +803,14 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
     int k, b, failed = 0;
     fill_problem(c, &prob);
     if (prob.index2 && opt && n_out > 0) {
-        xs = (double *)malloc(2 * nxo * sizeof(double));
+        xs = scratch ? scratch->xs : (double *)malloc(2 * nxo * sizeof(double));
         if (!xs) return -1;
         memcpy(xs, x_out, nxo * sizeof(double));
         memcpy(xs + nxo, xd_out, nxo * sizeof(double));
         clear_fixed_inputs(c);
         c->seg_begin = t0;
-        bdf_consistent_points(&prob, opt, n_out, t_out, xs, xs + nxo);
+        bdf_consistent_points_in(&prob, opt, n_out, t_out, xs, xs + nxo, scratch ? scratch->bdf_d : NULL,
+                                 scratch ? scratch->bdf_i : NULL);
         x_out = xs;
         xd_out = xs + nxo;
     }
@@ -803,7 +827,7 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
             failed++;
         }
     }
-    free(xs);
+    if (!scratch) free(xs);
     return failed;
 }
 
@@ -815,53 +839,200 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
     int status;
     if (!opt) return -1;
     status = ctx_init(&c, m, p, inputs);
-    if (status == 0) status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out);
+    if (status == 0)
+        status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out, NULL);
     else status = -1;
     ctx_free(&c);
+    return status;
+}
+
+static int run_in(sim_ctx *c, const bdf_options *opt, double t0, double *x, double *xd, int n_out,
+                  const double *t_out, double *x_out, double *xd_out, double *y_out, int *n_done, bdf_stats *stats,
+                  char *msg, int msg_len, emdyn_hooks *hooks, double *bdf_d, int *bdf_i,
+                  const outputs_scratch *scratch);
+
+/* ---- the plant: emdyn_advance without allocation --------------------------------- */
+struct emdyn_plant {
+    const emdyn_model *m;
+    sim_ctx ctx;            /* as ctx_init left it: each advance runs in a copy, its block zeroed */
+    emdyn_signal *held;     /* nu one-point hold tables of u */
+    const emdyn_signal **inputs;
+    double *u;              /* nu: the held values */
+    double *x_out, *xd_out; /* nx each: the row at t_next */
+    double *bdf_d;          /* the integrator's work space (bdf_work_size), which the */
+    int *bdf_i;             /* outputs' loop re-solve reuses after it */
+    outputs_scratch scratch;
+    void *block;            /* all of the above but ctx's, one allocation */
+};
+
+/* a one-point hold table is its value at every t */
+static const double HELD_FROM = 0.0;
+
+static void plant_carve(emdyn_plant *w, carver *k)
+{
+    const emdyn_model *m = w->m;
+    const size_t nu = (size_t)m->nu + 1, nx = (size_t)m->nx;
+    size_t nd, ni;
+    bdf_work_size(m->nx, &nd, &ni);
+    w->held = (emdyn_signal *)piece(k, nu, sizeof(emdyn_signal));
+    w->inputs = (const emdyn_signal **)piece(k, nu, sizeof(emdyn_signal *));
+    w->u = (double *)piece(k, nu, sizeof(double));
+    w->x_out = (double *)piece(k, nx, sizeof(double));
+    w->xd_out = (double *)piece(k, nx, sizeof(double));
+    w->bdf_d = (double *)piece(k, nd, sizeof(double));
+    w->bdf_i = (int *)piece(k, ni, sizeof(int));
+    w->scratch.xs = (double *)piece(k, 2 * nx, sizeof(double));
+    w->scratch.bdf_d = w->bdf_d;
+    w->scratch.bdf_i = w->bdf_i;
+}
+
+emdyn_plant *emdyn_plant_new(const emdyn_model *m)
+{
+    emdyn_plant *w;
+    carver k = {NULL, 0};
+    int j;
+    if (!m) return NULL;
+    w = (emdyn_plant *)calloc(1, sizeof *w);
+    if (!w) return NULL;
+    w->m = m;
+    plant_carve(w, &k); /* measure */
+    w->block = calloc(k.used, 1);
+    if (!w->block) {
+        free(w);
+        return NULL;
+    }
+    k.base = (char *)w->block;
+    k.used = 0;
+    plant_carve(w, &k); /* lay out */
+    for (j = 0; j < m->nu; ++j) {
+        w->held[j].kind = EMDYN_SIGNAL_TABLE;
+        w->held[j].interpolation = EMDYN_INTERP_HOLD;
+        w->held[j].n_points = 1;
+        w->held[j].times = &HELD_FROM;
+        w->held[j].values = w->u + j;
+        w->inputs[j] = w->held + j;
+    }
+    if (ctx_init(&w->ctx, m, NULL, w->inputs)) {
+        emdyn_plant_free(w);
+        return NULL;
+    }
+    return w;
+}
+
+void emdyn_plant_free(emdyn_plant *plant)
+{
+    if (!plant) return;
+    ctx_free(&plant->ctx);
+    free(plant->block);
+    free(plant);
+}
+
+int emdyn_plant_advance(emdyn_plant *plant, const double *p, const bdf_options *opt, double t, double t_next,
+                        const double *u, double *x, double *xd, double *y, bdf_stats *stats, char *msg, int msg_len)
+{
+    const emdyn_model *m;
+    sim_ctx c;
+    bdf_options o;
+    int k, n_done = 0, status;
+    if (!plant || !opt || !x || !xd || (plant->m->nu > 0 && !u)) {
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "bad input: plant, opt, x, xd or u is NULL");
+        return BDF_BAD_INPUT;
+    }
+    m = plant->m;
+    for (k = 0; k < m->nu; ++k) {
+        if (!isfinite(u[k])) { /* (the consistent initialisation would fail on it, less clearly) */
+            if (msg && msg_len > 0)
+                snprintf(msg, (size_t)msg_len, "bad input: u[%d] (%s) = %g at t = %.10g s is not finite", k,
+                         m->input_names[k], u[k], t);
+            return BDF_BAD_INPUT;
+        }
+        plant->u[k] = u[k];
+    }
+    c = plant->ctx;
+    memset(c.block, 0, c.block_size); /* as ctx_init's calloc left it: the numbers of a fresh run */
+    c.p = p ? p : m->p_default;
+    o = *opt;
+    o.tstops = NULL;
+    o.n_tstops = 0;
+    if (stats) memset(stats, 0, sizeof *stats);
+    status = run_in(&c, &o, t, x, xd, 1, &t_next, plant->x_out, plant->xd_out, y, &n_done, stats, msg, msg_len, NULL,
+                    plant->bdf_d, plant->bdf_i, &plant->scratch);
+    /* the output row is the state reached, projected onto the loop constraints (the
+     * outputs y are of it; Python's closed loop carries it on too) */
+    if (status == BDF_SUCCESS && n_done == 1) memcpy(x, plant->x_out, sizeof(double) * (size_t)m->nx);
     return status;
 }
 
 int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt, double t, double t_next,
                   const double *u, double *x, double *xd, double *y, bdf_stats *stats, char *msg, int msg_len)
 {
-    static const double held_from = 0.0; /* a one-point hold table is that value at every t */
-    emdyn_signal *held = NULL;
-    const emdyn_signal **inputs = NULL;
-    double *x_out = NULL;
-    bdf_options o;
-    int k, n_done = 0, status;
+    emdyn_plant *plant;
+    int status;
     if (!m || !opt || !x || !xd || (m->nu > 0 && !u)) {
         if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "bad input: m, opt, x, xd or u is NULL");
         return BDF_BAD_INPUT;
     }
-    held = (emdyn_signal *)calloc((size_t)m->nu + 1, sizeof *held);
-    inputs = (const emdyn_signal **)calloc((size_t)m->nu + 1, sizeof *inputs);
-    x_out = (double *)malloc(sizeof(double) * (size_t)m->nx);
-    if (!held || !inputs || !x_out) {
-        free(held);
-        free(inputs);
-        free(x_out);
+    plant = emdyn_plant_new(m);
+    if (!plant) {
         if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "at t = %.10g s: out of memory", t);
         return BDF_NO_MEMORY;
     }
-    for (k = 0; k < m->nu; ++k) {
-        held[k].kind = EMDYN_SIGNAL_TABLE;
-        held[k].interpolation = EMDYN_INTERP_HOLD;
-        held[k].n_points = 1;
-        held[k].times = &held_from;
-        held[k].values = u + k;
-        inputs[k] = held + k;
+    status = emdyn_plant_advance(plant, p, opt, t, t_next, u, x, xd, y, stats, msg, msg_len);
+    emdyn_plant_free(plant);
+    return status;
+}
+
+/* One run in the context c (set up by ctx_init, or an emdyn_plant's): emdyn_simulate_ex's
+ * work after the allocation. xd_out must be given when y_out is; bdf_d, bdf_i (the
+ * integrator's work space) and scratch may be NULL: then they are allocated. */
+static int run_in(sim_ctx *c, const bdf_options *opt, double t0, double *x, double *xd, int n_out,
+                  const double *t_out, double *x_out, double *xd_out, double *y_out, int *n_done, bdf_stats *stats,
+                  char *msg, int msg_len, emdyn_hooks *hooks, double *bdf_d, int *bdf_i,
+                  const outputs_scratch *scratch)
+{
+    const emdyn_model *m = c->m;
+    bdf_problem prob;
+    int status, k;
+    double t_start = 0.0;
+    sigint_catch sigint = {0};
+    c->hooks = hooks;
+    c->seg_begin = t0;
+    if (hooks) {
+        hooks->interrupted = 0;
+        if (hooks->catch_sigint) sigint_install(&sigint);
+        hooks->model_seconds = 0.0;
+        t_start = now_seconds();
+        c->wall_start = t_start;
+        c->next_report = t0;
+        if (hooks->progress && !(hooks->progress_interval > 0.0)) c->hooks->progress = NULL;
     }
-    o = *opt;
-    o.tstops = NULL;
-    o.n_tstops = 0;
-    status = emdyn_simulate(m, p, inputs, &o, t, x, xd, 1, &t_next, x_out, NULL, y, &n_done, stats, msg, msg_len);
-    /* the output row is the state reached, projected onto the loop constraints (the
-     * outputs y are of it; Python's closed loop carries it on too) */
-    if (status == BDF_SUCCESS && n_done == 1) memcpy(x, x_out, sizeof(double) * (size_t)m->nx);
-    free(held);
-    free(inputs);
-    free(x_out);
+    fill_problem(c, &prob);
+    status = bdf_d && bdf_i
+        ? bdf_solve_in(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len, bdf_d, bdf_i)
+        : bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len);
+    if (status == BDF_STOPPED && c->t_stop < HUGE_VAL) {
+        /* the loop went singular between the last two steps: the motion past t_stop is
+         * not unique, so neither are the output rows the last step wrote past it */
+        while (*n_done > 0 && t_out[*n_done - 1] > c->t_stop) --*n_done;
+        if (stats) stats->t_reached = c->t_stop;
+    }
+    if (status != BDF_SUCCESS && c->bad_input >= 0 && msg && msg_len > 0) {
+        size_t used = strlen(msg);
+        if ((size_t)msg_len > used + 1)
+            snprintf(msg + used, (size_t)msg_len - used, "; the input %s was %s at t = %.10g s",
+                     m->input_names[c->bad_input], isnan(c->bad_input_value) ? "nan"
+                     : c->bad_input_value > 0 ? "inf" : "-inf", c->bad_input_t);
+    }
+    clear_fixed_inputs(c);
+    sigint_restore(&sigint);
+    if (hooks) hooks->total_seconds = now_seconds() - t_start;
+    /* the output pass is not integration: keep it out of model_seconds, whose share of
+     * total_seconds is the figure of merit */
+    c->hooks = NULL;
+    if (m->n_dep > 0)
+        for (k = 0; k < *n_done; ++k) project_state(c, x_out + (size_t)k * (size_t)m->nx);
+    if (y_out && xd_out)
+        outputs_pass(c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_out, y_out, scratch);
     return status;
 }
 
@@ -871,56 +1042,23 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
                       int *n_done, bdf_stats *stats, char *msg, int msg_len, emdyn_hooks *hooks)
 {
     sim_ctx c;
-    bdf_problem prob;
     double *xd_buf = xd_out;
-    int status, k;
-    double t_start = 0.0;
-    sigint_catch sigint = {0};
+    int status;
     *n_done = 0;
     if (stats) memset(stats, 0, sizeof *stats); /* also when the work space cannot be allocated */
     status = ctx_init(&c, m, p, inputs);
+    /* the outputs need the derivatives: a buffer of its own when the caller wants none */
+    if (!status && !xd_buf && y_out && n_out > 0) {
+        xd_buf = (double *)calloc((size_t)n_out * (size_t)m->nx, sizeof(double));
+        if (!xd_buf) status = BDF_NO_MEMORY;
+    }
     if (status) {
         ctx_free(&c);
         if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "out of memory allocating model work space");
         return status;
     }
-    c.hooks = hooks;
-    c.seg_begin = t0;
-    if (hooks) {
-        hooks->interrupted = 0;
-        if (hooks->catch_sigint) sigint_install(&sigint);
-        hooks->model_seconds = 0.0;
-        t_start = now_seconds();
-        c.wall_start = t_start;
-        c.next_report = t0;
-        if (hooks->progress && !(hooks->progress_interval > 0.0)) c.hooks->progress = NULL;
-    }
-    if (!xd_buf && y_out) xd_buf = (double *)calloc((size_t)n_out * (size_t)m->nx, sizeof(double));
-    fill_problem(&c, &prob);
-    status = bdf_solve(&prob, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, n_done, stats, msg, msg_len);
-    if (status == BDF_STOPPED && c.t_stop < HUGE_VAL) {
-        /* the loop went singular between the last two steps: the motion past t_stop is
-         * not unique, so neither are the output rows the last step wrote past it */
-        while (*n_done > 0 && t_out[*n_done - 1] > c.t_stop) --*n_done;
-        if (stats) stats->t_reached = c.t_stop;
-    }
-    if (status != BDF_SUCCESS && c.bad_input >= 0 && msg && msg_len > 0) {
-        size_t used = strlen(msg);
-        if ((size_t)msg_len > used + 1)
-            snprintf(msg + used, (size_t)msg_len - used, "; the input %s was %s at t = %.10g s",
-                     m->input_names[c.bad_input], isnan(c.bad_input_value) ? "nan"
-                     : c.bad_input_value > 0 ? "inf" : "-inf", c.bad_input_t);
-    }
-    clear_fixed_inputs(&c);
-    sigint_restore(&sigint);
-    if (hooks) hooks->total_seconds = now_seconds() - t_start;
-    /* the output pass is not integration: keep it out of model_seconds, whose share of
-     * total_seconds is the figure of merit */
-    c.hooks = NULL;
-    if (m->n_dep > 0)
-        for (k = 0; k < *n_done; ++k) project_state(&c, x_out + (size_t)k * (size_t)m->nx);
-    if (y_out && xd_buf)
-        outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_buf, y_out);
+    status = run_in(&c, opt, t0, x, xd, n_out, t_out, x_out, xd_buf, y_out, n_done, stats, msg, msg_len, hooks,
+                    NULL, NULL, NULL);
     if (xd_buf != xd_out) free(xd_buf);
     ctx_free(&c);
     return status;

@@ -70,10 +70,24 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
  *   y        ny outputs at t_next (the left limit: u still held), or NULL
  *   stats    the counters of this interval (may be NULL)
  * Returns a bdf_status; msg names time and reason on failure, when x, xd hold the last
- * state reached. Allocates its work space per call (as emdyn_simulate does).
+ * state reached; a non-finite u is BDF_BAD_INPUT. Allocates its work space per call (as
+ * emdyn_simulate does); emdyn_plant_advance below does not.
  */
 int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt, double t, double t_next,
                   const double *u, double *x, double *xd, double *y, bdf_stats *stats, char *msg, int msg_len);
+
+/*
+ * emdyn_advance without allocation, for real-time loops: emdyn_plant_new allocates for
+ * model m everything the advances need, in two blocks (NULL when out of memory);
+ * emdyn_plant_advance is emdyn_advance in that plant -- the same arguments, checks and
+ * numbers, and no heap allocation; emdyn_plant_free releases it (NULL is fine). A plant
+ * serves one caller at a time: one per thread.
+ */
+typedef struct emdyn_plant emdyn_plant;
+emdyn_plant *emdyn_plant_new(const emdyn_model *m);
+int emdyn_plant_advance(emdyn_plant *plant, const double *p, const bdf_options *opt, double t, double t_next,
+                        const double *u, double *x, double *xd, double *y, bdf_stats *stats, char *msg, int msg_len);
+void emdyn_plant_free(emdyn_plant *plant);
 
 /* Optional instrumentation of one run. The progress function is called after the
  * accepted step that passes each progress_interval; a nonzero return stops the run with
