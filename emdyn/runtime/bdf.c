@@ -1337,20 +1337,27 @@ int bdf_solve(const bdf_problem *prob, const bdf_options *opt, double t0,
               double *x_out, double *xd_out, int *n_done, bdf_stats *stats,
               char *msg, int msg_len)
 {
-    bdf_work w;
-    bdf_stats local_stats;
-    int status;
-
-    if (!stats) stats = &local_stats;
-    status = start(prob, opt, t0, x, xd, n_out, t_out, x_out, n_done, stats, msg, msg_len);
-    if (status != BDF_SUCCESS) return status;
-    memset(&w, 0, sizeof w);
-    if (!alloc_work(&w, prob->n)) {
-        format_msg(msg, msg_len, "at t = %.10g s: out of memory (n = %d)", t0, prob->n);
+    size_t nd = 1, ni = 1;   /* (a bad prob: bdf_solve_in reports it) */
+    double *dwork;
+    int *iwork, status;
+    if (prob && prob->n > 0) bdf_work_size(prob->n, &nd, &ni);
+    dwork = (double *)malloc(nd * sizeof(double));
+    iwork = (int *)malloc(ni * sizeof(int));
+    if (!dwork || !iwork) {
+        free(dwork);
+        free(iwork);
+        if (n_done) *n_done = 0;
+        if (stats) {
+            memset(stats, 0, sizeof *stats);
+            stats->t_reached = t0;
+        }
+        format_msg(msg, msg_len, "at t = %.10g s: out of memory (n = %d)", t0, prob ? prob->n : 0);
         return BDF_NO_MEMORY;
     }
-    status = solve(&w, prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len);
-    free_work(&w);
+    status = bdf_solve_in(prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len,
+                          dwork, iwork);
+    free(dwork);
+    free(iwork);
     return status;
 }
 
