@@ -631,6 +631,27 @@ def test_outputs_at_t_end_on_an_input_step_take_the_left_limit(compiled):
     assert short["m1.v"][-1] == pytest.approx(longer["m1.v"][2], rel=1e-6)
 
 
+def test_a_step_in_an_expression_acts_at_once_after_the_restart(compiled):
+    """An expression's step is the same input as a hold table stepping at the same time:
+    the same states right after it and the same outputs on both sides of it. Inside an
+    expression a step is taken at t shifted by 2^-32 |t| to one side; past the restart the
+    shift pointed back across the breakpoint, so the first steps (~1e-11 s) saw 0 V
+    (the current was 3.7e-4 A off at 1000 s + 1 ms, from the review)."""
+    from emdyn.electrical import signals as sig
+
+    sim = compiled("motor_inertia")
+    t_step = 1000.0
+    times = t_step + np.array([-1e-7, 0.0, 1e-7, 1e-5, 1e-3])
+    runs = {name: sim.simulate(t_step + 1e-3, t_eval=times, rtol=1e-8, atol=1e-10, inputs={"m1": signal})
+            for name, signal in (("expression", f"24*step(t-{t_step})"),
+                                 ("table", sig.step([t_step], [24.0], 0.0)))}
+    expr, table = runs["expression"], runs["table"]
+    assert list(expr["m1.vin"]) == list(table["m1.vin"]) == [0.0, 0.0, 24.0, 24.0, 24.0]  # left limit at it
+    assert expr.solver.stats["steps"] == table.solver.stats["steps"]
+    np.testing.assert_allclose(expr["m1.i"], table["m1.i"], rtol=1e-12, atol=1e-15)
+    assert table["m1.i"][-1] > 0.01  # it moved
+
+
 def test_a_non_finite_input_is_named_when_the_run_fails(compiled):
     sim = compiled("pendulum")
     with pytest.raises(emdyn.SimulationError, match=r"at t = 0\.5 s.*; the input m1\.vin was nan at t = 0\.5 s") \

@@ -36,7 +36,8 @@ typedef struct {
     const emdyn_model *m;
     const double *p;
     const emdyn_signal *const *inputs;
-    double seg_begin;
+    double seg_begin;   /* the segment the integrator is on, [seg_begin, seg_end] [s] */
+    double seg_end;
     double *u;          /* nu */
     double u_t;         /* u holds the inputs at (u_t, u_side): the Newton iterations of a
                            step evaluate the residual at one t, the signals once */
@@ -143,9 +144,15 @@ static int call(sim_ctx *c, const emdyn_function *f, double t, const double *x, 
     return status;
 }
 
+/* The side the inputs are evaluated from at t in the segment: toward its interior, so
+ * every point of [seg_begin, seg_end] sees the one smooth branch of every input (the
+ * right limit at seg_begin, the left at seg_end). A step inside an expression is taken
+ * at t shifted by 2^-32 |t| toward that side (signals.c); side -1 everywhere past
+ * seg_begin made the first steps after a restart, ~1e-11 s long, see the input from
+ * before its jump (24 V step at 1000 s: 3.7e-4 A off, 13 error-test failures). */
 static int input_side(const sim_ctx *c, double t)
 {
-    return t <= c->seg_begin ? 1 : -1;
+    return t - c->seg_begin <= c->seg_end - t ? 1 : -1;
 }
 
 /* Kernel backend: add the mechanism's ID(q, v, a) to the dynamic rows. */
@@ -506,6 +513,7 @@ static void cb_segment(void *user, double t_begin, double t_end)
     sim_ctx *c = (sim_ctx *)user;
     int k;
     c->seg_begin = t_begin;
+    c->seg_end = t_end;
     clear_fixed_inputs(c);
     for (k = 0; k < c->m->nu; ++k)
         if (constant_on(c->inputs[k], t_begin, t_end)) {
@@ -583,6 +591,7 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->m = m;
     c->u_t = NAN; /* no inputs evaluated yet */
     c->t_stop = HUGE_VAL;
+    c->seg_end = HUGE_VAL;
     c->bad_input = -1;
     c->p = p ? p : m->p_default;
     c->inputs = inputs ? inputs : m->inputs;
@@ -797,37 +806,58 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
                         double *y_out, const outputs_scratch *scratch)
 {
     const emdyn_model *m = c->m;
-    const size_t nxo = (size_t)n_out * (size_t)m->nx;
+    const size_t nx = (size_t)m->nx, nxo = (size_t)n_out * nx;
     bdf_problem prob;
-    double *xs = NULL;
+    double *xs = NULL, *bdf_d = NULL;
+    int *bdf_i = NULL;
     int k, b, failed = 0;
     fill_problem(c, &prob);
+    clear_fixed_inputs(c);
     if (prob.index2 && opt && n_out > 0) {
-        xs = scratch ? scratch->xs : (double *)malloc(2 * nxo * sizeof(double));
-        if (!xs) return -1;
+        if (scratch) {
+            xs = scratch->xs;
+            bdf_d = scratch->bdf_d;
+            bdf_i = scratch->bdf_i;
+        } else {
+            size_t nd, ni;
+            bdf_work_size(m->nx, &nd, &ni);
+            xs = (double *)malloc(2 * nxo * sizeof(double));
+            bdf_d = (double *)malloc(nd * sizeof(double));
+            bdf_i = (int *)malloc(ni * sizeof(int));
+            if (!xs || !bdf_d || !bdf_i) {
+                free(xs);
+                free(bdf_d);
+                free(bdf_i);
+                return -1;
+            }
+        }
         memcpy(xs, x_out, nxo * sizeof(double));
         memcpy(xs + nxo, xd_out, nxo * sizeof(double));
-        clear_fixed_inputs(c);
-        c->seg_begin = t0;
-        bdf_consistent_points_in(&prob, opt, n_out, t_out, xs, xs + nxo, scratch ? scratch->bdf_d : NULL,
-                                 scratch ? scratch->bdf_i : NULL);
-        x_out = xs;
-        xd_out = xs + nxo;
     }
     for (k = 0, b = 0; k < n_out; ++k) {
-        int side = 1;
+        const double t = t_out[k];
+        double *xk = xs ? xs + (size_t)k * nx : NULL, *xdk = xs ? xs + nxo + (size_t)k * nx : NULL;
         /* both sorted: one walk (a closed loop has a breakpoint per sample, and one scan
-         * of them per output row was quadratic) */
-        while (b < n_tstops && tstops[b] < t_out[k]) ++b;
-        if (b < n_tstops && tstops[b] == t_out[k] && t_out[k] > t0) side = -1;
-        if (outputs_at(c, t_out[k], side, x_out + (size_t)k * (size_t)m->nx, xd_out + (size_t)k * (size_t)m->nx,
+         * of them per output row was quadratic); t's segment is the one the state was
+         * integrated on: at a breakpoint after t0 the one ending there (the left limit) */
+        while (b < n_tstops && tstops[b] < t) ++b;
+        c->seg_begin = b > 0 && tstops[b - 1] > t0 ? tstops[b - 1] : t0;
+        c->seg_end = b < n_tstops && tstops[b] > t0 ? tstops[b] : HUGE_VAL;
+        if (xs) { /* the multipliers the point's q, v determine, on its own segment's inputs */
+            bdf_consistent_points_in(&prob, opt, 1, &t_out[k], xk, xdk, bdf_d, bdf_i);
+        }
+        if (outputs_at(c, t, input_side(c, t), xs ? xk : x_out + (size_t)k * nx, xs ? xdk : xd_out + (size_t)k * nx,
                        y_out + (size_t)k * (size_t)m->ny)) {
             int i;
             for (i = 0; i < m->ny; ++i) y_out[(size_t)k * (size_t)m->ny + (size_t)i] = NAN;
             failed++;
         }
     }
-    if (!scratch) free(xs);
+    if (!scratch) {
+        free(xs);
+        free(bdf_d);
+        free(bdf_i);
+    }
     return failed;
 }
 
