@@ -182,7 +182,8 @@ def _output_times(samples: np.ndarray, t_end: float, dt, t_eval) -> np.ndarray:
     return samples
 
 
-def _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0):
+def _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0,
+                     constraint_tol):
     """Every argument the C would refuse, refused before the controller first acts (it may
     keep state, or drive hardware)."""
     if not (isinstance(period, Real) and period > 0 and math.isfinite(period)):
@@ -203,6 +204,8 @@ def _check_arguments(model, controller, period, t_end, rtol, max_order, max_step
             and 0 < max_steps_per_sample <= MAX_STEPS_LIMIT):
         raise ValueError(f"`max_steps_per_sample` must be a whole number in 1..{MAX_STEPS_LIMIT}, got "
                          f"{max_steps_per_sample!r}")
+    if not (isinstance(constraint_tol, Real) and constraint_tol >= 0 and math.isfinite(constraint_tol)):
+        raise ValueError(f"`constraint_tol` must be a finite number >= 0 (0: off), got {constraint_tol!r}")
     if not (isinstance(max_step, Real) and max_step >= 0 and math.isfinite(max_step)):
         raise ValueError(f"`max_step` must be a finite number >= 0 [s] (0: no limit), got {max_step!r}")
     if not np.all(np.isfinite(x0)):
@@ -217,7 +220,8 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
     are those of :meth:`emdyn.simulate.Simulator.closed_loop`, which checks ``x0``."""
     from emdyn.simulate import BAD_INPUT
 
-    _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0)
+    _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0,
+                     constraint_tol)
     input_names = tuple(i.name for i in model.inputs)
     samples = sample_times(float(t_end), float(period))
     t_out = _output_times(samples, t_end, dt, t_eval)

@@ -232,6 +232,8 @@ class Simulator:
             t_out = output_grid(t_end, dt)
         else:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
+        if not (isinstance(constraint_tol, Real) and constraint_tol >= 0 and math.isfinite(constraint_tol)):
+            raise ValueError(f"`constraint_tol` must be a finite number >= 0 (0: off), got {constraint_tol!r}")
         p, x0v = self._start(params, x0)
         signals = self._signals(inputs)
         state_names, output_names, output_units, driven_joints = self._names

@@ -568,6 +568,54 @@ def test_arguments_the_c_refuses_are_value_errors(compiled):
         sim.simulate(float("inf"))
 
 
+def test_runtime_entry_points_refuse_what_they_cannot_run(compiled, tmp_path):
+    """From a review of the C runtime: a NaN or negative constraint_tol switched the
+    closure tolerance off silently; a first scaled Newton step that is not finite was
+    reported as 'did not converge in 20 iterations'; emdyn_outputs without xd, and
+    emdyn_simulate_ex without opt or n_done, crashed; a progress interval below the
+    spacing of doubles near t hung the run."""
+    import ctypes
+
+    fourbar = compiled("fourbar")
+    for bad in (float("nan"), -1.0):
+        with pytest.raises(ValueError, match=r"`constraint_tol` must be a finite number >= 0"):
+            fourbar.simulate(0.1, constraint_tol=bad)
+    with pytest.raises(emdyn.SimulationError, match=r"scaled Newton step is not finite in iteration 0"):
+        compiled("robot3").simulate(0.1, rtol=1e-300, atol=1e-300)
+    lib = compiled("robot3")._lib
+    t = np.zeros(1)
+    x = np.zeros(9)
+    y = np.zeros(45)
+    assert lib._outputs(lib.descriptor, None, None, None, 0.0, 1, t.ctypes.data, x.ctypes.data, x.ctypes.data,
+                        y.ctypes.data) == -1  # opt NULL
+    from emdyn.runtime.binding import BdfOptions
+    atol = np.full(9, 1e-8)
+    opts = BdfOptions(1e-6, atol.ctypes.data, 0.0, 0.0, 0.0, 5, 0, 0.0, 1000, None, 0, 0, 0.0, 0)
+    assert lib._outputs(lib.descriptor, None, None, ctypes.byref(opts), 0.0, 1, t.ctypes.data, x.ctypes.data, None,
+                        y.ctypes.data) == -1  # xd NULL
+    msg = ctypes.create_string_buffer(256)
+    status = lib._simulate(lib.descriptor, None, None, None, 0.0, x.ctypes.data, x.ctypes.data, 1, t.ctypes.data,
+                           None, None, None, None, None, ctypes.addressof(msg), 256, None)
+    assert status == 8 and msg.value == b"bad input: m or opt is NULL"
+    # a progress interval of 1e-300 s: one report per step, and the run ends (in a child
+    # process, so that a hang fails the test instead of stopping the suite)
+    script = tmp_path / "progress.py"
+    script.write_text(
+        "import numpy as np, emdyn\n"
+        f"sim = emdyn.load({str(SPECS / 'robot3.yaml')!r}).compile()\n"
+        "calls = []\n"
+        "run = sim._lib.run(p=sim._p_nominal, signals=sim._nominal_signals, t0=0.0, x0=sim._x0_nominal,\n"
+        "                   xd0=sim._xd0_guess, t_out=np.array([0.0, 0.05]), rtol=1e-6, atol=1e-8, tstops=(),\n"
+        "                   ny=45, outputs=False, progress=calls.append, progress_interval=1e-300,\n"
+        "                   progress_after=0.0)\n"
+        "print(run.status, len(calls), run.stats['steps'])\n")
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True)
+    status, calls, steps = (int(v) for v in out.stdout.split())
+    assert status == 0 and 0 < calls <= steps
+
+
 def test_unknown_signal_names_get_the_nearest_names(compiled, tmp_path):
     res = compiled("robot3").simulate(0.1, dt=0.01)
     for read in (lambda: res["m1.torqe"], lambda: res.unit("m1.torqe"),

@@ -605,7 +605,13 @@ static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
         for (i = 0; i < n; i++) d[i] = -F[i];
         lu_solve(n, w->J, w->piv, d);
         dn = init_norm(w, d, tscale);
-        if (!isfinite(dn)) break;
+        if (!isfinite(dn)) {
+            format_msg(msg, msg_len,
+                       "at t = %.10g s: consistent initialisation failed: the scaled "
+                       "Newton step is not finite in iteration %d (atol too small "
+                       "for the state's size, or a non-finite residual)", t, it);
+            return BDF_INIT_FAILURE;
+        }
         if (dn <= INIT_TOL) {
             init_apply(w, x, xd, d, 1.0, x, xd);
             return BDF_SUCCESS;
@@ -997,6 +1003,8 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
     if (opt->fixed_order < 0 || opt->fixed_order > opt->max_order)
         BAD("fixed_order = %d must be 0 or in 1..max_order = %d",
             opt->fixed_order, opt->max_order);
+    if (!(opt->constraint_tol >= 0.0) || !isfinite(opt->constraint_tol))
+        BAD("constraint_tol = %g must be finite and >= 0 (0: off)", opt->constraint_tol);
     if (!(opt->h_init >= 0.0) || !isfinite(opt->h_init))
         BAD("h_init = %g must be >= 0", opt->h_init);
     if (!(opt->h_max >= 0.0) || !isfinite(opt->h_max))

@@ -17,6 +17,7 @@
 #endif
 #include "simulate.h"
 
+#include <float.h>
 #include <math.h>
 #include <signal.h>
 #include <stdio.h>
@@ -741,7 +742,10 @@ static int cb_step(void *user, double t, const double *x, const double *xd, char
         return 1;
     }
     if (c->hooks && c->hooks->progress && t >= c->next_report) {
-        while (c->next_report <= t) c->next_report += c->hooks->progress_interval;
+        /* the next report time after t (a loop of += could run t / interval times, or
+         * forever once the interval is below the spacing of doubles near t) */
+        c->next_report += c->hooks->progress_interval * (floor((t - c->next_report) / c->hooks->progress_interval) + 1.0);
+        if (!(c->next_report > t)) c->next_report = t + fmax(c->hooks->progress_interval, fabs(t) * DBL_EPSILON);
         /* the clock is read only here, at the report times */
         if (now_seconds() - c->wall_start >= c->hooks->progress_after &&
             c->hooks->progress(c->hooks->progress_user, t)) {
@@ -867,7 +871,7 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
 {
     sim_ctx c;
     int status;
-    if (!opt) return -1;
+    if (!m || !opt || (n_out > 0 && (!t_out || !x_out || !xd_out || !y_out))) return -1;
     status = ctx_init(&c, m, p, inputs);
     if (status == 0)
         status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out, NULL);
@@ -1061,8 +1065,12 @@ static int run_in(sim_ctx *c, const bdf_options *opt, double t0, double *x, doub
     c->hooks = NULL;
     if (m->n_dep > 0)
         for (k = 0; k < *n_done; ++k) project_state(c, x_out + (size_t)k * (size_t)m->nx);
-    if (y_out && xd_out)
-        outputs_pass(c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_out, y_out, scratch);
+    if (y_out && xd_out &&
+        outputs_pass(c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_out, y_out, scratch) < 0 &&
+        status == BDF_SUCCESS) {
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "out of memory evaluating the outputs");
+        status = BDF_NO_MEMORY;
+    }
     return status;
 }
 
@@ -1073,9 +1081,14 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
 {
     sim_ctx c;
     double *xd_buf = xd_out;
-    int status;
+    int status, ignored;
+    if (!n_done) n_done = &ignored; /* (bdf.h allows NULL) */
     *n_done = 0;
     if (stats) memset(stats, 0, sizeof *stats); /* also when the work space cannot be allocated */
+    if (!m || !opt) {
+        if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "bad input: m or opt is NULL");
+        return BDF_BAD_INPUT;
+    }
     status = ctx_init(&c, m, p, inputs);
     /* the outputs need the derivatives: a buffer of its own when the caller wants none */
     if (!status && !xd_buf && y_out && n_out > 0) {

@@ -50,8 +50,10 @@ int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal
  * tolerances drive the re-solve of loop multipliers described in simulate.c). Lets a
  * caller integrate with y_out = NULL and evaluate the outputs later, or only some.
  * y_out from emdyn_simulate and from this function are the same numbers.
- * Returns the number of rows whose output function failed (set to NaN), or -1 when
- * opt is NULL or the work space could not be allocated. */
+ * x_out and xd_out are both required (the outputs depend on xd: integrate with xd_out
+ * given to call this later). Returns the number of rows whose output function failed
+ * (set to NaN), or -1 when m, opt or an array is NULL or the work space could not be
+ * allocated. */
 int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
                   const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
                   const double *xd_out, double *y_out);
