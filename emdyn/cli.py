@@ -245,7 +245,7 @@ def _cmd_modes(args) -> int:
     lm = linearize(model, x_op, u_op, params=params)
     modal = modes(lm)
     if args.at != "x0":
-        unstable = [m for m in modal.modes if m.kind != "rigid-body" and m.eigenvalue.real > 0.0]
+        unstable = [m for m in modal.modes if m.grows]
         if unstable:  # Newton finds rest points, stable or not (an inverted arm, a four-bar's toggle)
             worst = max(unstable, key=lambda m: m.eigenvalue.real)
             note = (f"note: this equilibrium is unstable: {len(unstable)} mode(s) grow, the fastest at "

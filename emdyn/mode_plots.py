@@ -24,6 +24,9 @@ DISPLAY_FRACTION = 0.15
 #: Step [rad or m per unit shape] used to measure the markers' sensitivity to a shape.
 PROBE_STEP = 1e-6
 DEFAULT_COUNT = 4
+#: Markers whose largest sensitivity to a shape is below this fraction of their extent
+#: [per rad or m of shape] do not move in it: drawn at the operating point.
+STILL_MARKERS = 1e-6
 #: Position coordinates named on the bar axis at most (the largest ones beyond that).
 MAX_LABELS = 12
 
@@ -49,7 +52,9 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
     Returns the matplotlib Figure; saves it to ``path`` if given.
     """
     lm = modal.linear_model
-    shown = [m for m in modal.modes if m.kind != "rigid-body"][:n] or list(modal.modes[:n])
+    # (numbers by position: two identical modes compare equal, and Mode's == is elementwise)
+    numbered = list(enumerate(modal.modes, start=1))
+    shown = [(k, m) for k, m in numbered if m.kind != "rigid-body"][:n] or numbered[:n]
     pos = list(lm.position_indices)
     has_markers = bool(model.forward_kinematics(lm.x_op[:model.tree.nq]))
     rows = 2 if has_markers else 1
@@ -62,7 +67,7 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         cloud = np.vstack([base, np.zeros(3)])
         spread = cloud.max(axis=0) - cloud.min(axis=0)
         extent = max(float(np.max(spread)), 1e-3)
-    for c, mode in enumerate(shown):
+    for c, (number, mode) in enumerate(shown):
         shape = np.real(mode.shape)
         ax = axes[0, c]
         ax.bar(range(len(pos)), shape, color="tab:blue")
@@ -74,14 +79,17 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         kind = "" if mode.oscillatory else "r"  # a real eigenvalue: f is its corner frequency, as in the table
         label = (f"{mode.frequency:.4g} Hz{kind}, zeta {format_zeta(mode.damping_ratio)}"
                  if mode.kind != "rigid-body" else "0 Hz")
-        ax.set_title(f"mode {modal.modes.index(mode) + 1}: {label}\n{mode.kind}", fontsize=9)
+        ax.set_title(f"mode {number}: {label}\n{mode.kind}", fontsize=9)
         if not has_markers:
             continue
         dz = np.zeros(lm.n_states)
         dz[pos] = shape
         probe = (_markers_at(model, lm, PROBE_STEP * dz) - base) / PROBE_STEP
         size = float(np.max(np.linalg.norm(probe, axis=1)))
-        s = DISPLAY_FRACTION * extent / size if size > 0 else 0.0
+        # a sensitivity of rounding size is no motion: scaled up to the display size it
+        # drew poses far off the mechanism (a four-bar's tip on its closure: 4.7e-8 m/rad,
+        # scale 1.3e6 rad, the loop then unassembled)
+        s = DISPLAY_FRACTION * extent / size if size > STILL_MARKERS * extent else 0.0
         # the two axes the shape moves the markers along most (ties: the spread)
         motion = np.abs(probe).sum(axis=0) / max(size, 1e-300)
         axes_2d = np.sort(np.argsort(-(motion + 1e-3 * spread / extent))[:2])
@@ -97,6 +105,10 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
             ax.annotate(name, (b[i], b[j]), fontsize=6, textcoords="offset points", xytext=(3, 3))
         ax.set_xlabel("xyz"[axes_2d[0]] + " [m]")
         ax.set_ylabel("xyz"[axes_2d[1]] + " [m]")
+        if s == 0.0:  # nothing to draw moving: say so, around the markers
+            ax.text(0.5, 0.9, "no marker moves in this mode", transform=ax.transAxes, ha="center", fontsize=7)
+            for set_lim, k in ((ax.set_xlim, i), (ax.set_ylim, j)):
+                set_lim(base[:, k].min() - 0.5 * extent, base[:, k].max() + 0.5 * extent)
         ax.set_aspect("equal", adjustable="datalim")
         ax.legend(fontsize=6)
     # one column is 3.6 in wide: the title then takes two lines

@@ -43,8 +43,13 @@ import numpy as np
 import scipy.linalg as sla
 
 #: Singular values of A below this fraction of ||A||_2 span its null space (the rigid
-#: modes); singular values are perturbed by eps ||A|| only, so this can be tight.
-NULL_TOL = 1e-9
+#: modes); singular values are perturbed by eps ||A|| only, so this can be tight. Each
+#: step that grows the generalized null space takes in a slow mode with |lambda| below
+#: about sqrt(NULL_TOL ||A||): at 1e-9 the antenna (||A|| = 6.7e7 1/s, from its current
+#: loops) counted its 7 s hinge drive mode (lambda = -0.14 1/s) as a 14th zero
+#: eigenvalue and dropped it from the table; every shipped spec's count of zero
+#: eigenvalues is the same from 1e-10 down to 1e-14.
+NULL_TOL = 1e-12
 #: Shares of motor-current participation from which a mode is electromechanical, and
 #: electrical (the mechanical states then take less than 1 % of it).
 ELECTROMECHANICAL_SHARE = 0.1
@@ -57,6 +62,10 @@ KINDS = ("rigid-body", "mechanical", "electromechanical", "electrical")
 
 #: Decimals of the damping ratio in :meth:`Modes.table`.
 ZETA_DIGITS = 4
+#: A mode grows when Re(lambda) exceeds this fraction of max(|lambda|, 1 1/s): an undamped
+#: mode's computed eigenvalue has a real part of rounding size (robot3 hanging without
+#: friction: 1.8e-25 1/s, which an exact test `> 0` called unstable).
+GROWTH_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -96,6 +105,12 @@ class Mode:
     vector: np.ndarray
     dominant: tuple
     oscillatory: bool
+
+    @property
+    def grows(self) -> bool:
+        """Re(lambda) > 0 beyond rounding (:data:`GROWTH_TOL`); never for a rigid-body mode."""
+        lam = self.eigenvalue
+        return self.kind != "rigid-body" and lam.real > GROWTH_TOL * max(abs(lam), 1.0)
 
 
 def format_zeta(z: float) -> str:

@@ -345,6 +345,12 @@ def test_modes_says_when_the_equilibrium_is_unstable(capsys):
     assert "note: this equilibrium is unstable: 1 mode(s) grow, the fastest at Re(lambda) = 0.003694 1/s" in out
     assert cli.main(["modes", str(SPECS / "pendulum.yaml"), "--at", "equilibrium"]) == 0
     assert "unstable" not in capsys.readouterr().out
+    # robot3 without motors or friction, hanging: undamped modes whose computed eigenvalues
+    # have Re = 1.8e-25 1/s were called growing (from the review)
+    assert cli.main(["modes", str(SPECS / "robot3.yaml"), "--at", "equilibrium", "--mode", "ideal",
+                     "--set", "gravity.x=0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "unstable" not in out and " 0.0000 " in out  # (undamped: zeta prints 0)
 
 
 def test_linearize_with_loop_parameters_assembles_the_start_again():
@@ -407,3 +413,42 @@ def test_equilibrium_from_a_point_where_newton_stalls():
     assert q[0] == 0.0
     np.testing.assert_allclose(np.abs(q[1:]), [np.pi / 2, np.pi], atol=1e-9)  # measured +pi/2, +pi
     assert np.all(np.abs(q) <= np.pi)
+
+
+def test_a_slow_mode_of_a_stiff_model_is_not_taken_for_a_zero_eigenvalue():
+    """The antenna at rest (as `emdyn modes --at equilibrium` finds it): ||A|| is 6.7e7 1/s
+    from the current loops, and the null-space tolerance scaled with it took in the 7 s
+    hinge drive mode (lambda = -0.14 1/s): 14 zero eigenvalues, that mode missing from the
+    table (from the review). 13 zeros: the free base's 6 double ones and hinge2's."""
+    model = emdyn.load(SPECS / "antenna.yaml")
+    u = np.zeros(len(model.inputs))
+    modal = modes(linearize(model, equilibrium(model, model.initial_state()[0], u), u))
+    assert modal.n_zero_eigenvalues == 13
+    slow = [m for m in modal.modes if m.kind != "rigid-body" and abs(m.eigenvalue) < 1.0]
+    assert len(slow) == 1 and slow[0].eigenvalue == pytest.approx(-0.1398, rel=1e-3)
+    assert "hinge2.qd" in slow[0].dominant
+
+
+def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path):
+    """Two identical modes (twin drives) crashed the plot: Mode's == compares arrays. A
+    marker the mode cannot move (the four-bar's tip, on its closure) was drawn at a scale
+    of 1.3e6 rad, off the mechanism (both from the review)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from emdyn.mode_plots import plot_mode_shapes
+
+    model = emdyn.load(SPECS / "pendulum.yaml")
+    modal = modes(model.linearize())
+    twin = dataclasses.replace(modal, modes=(modal.modes[0], modal.modes[0]))
+    fig = plot_mode_shapes(twin, model, None, n=2)
+    assert [ax.get_title().split(":")[0] for ax in fig.axes[:2]] == ["mode 1", "mode 2"]
+    model = emdyn.load(SPECS / "fourbar.yaml")
+    u = np.zeros(len(model.inputs))
+    lm = model.linearize(equilibrium(model, model.initial_state()[0], u), u)
+    fig = plot_mode_shapes(modes(lm), model, None, n=1)
+    shape_axes = [ax for ax in fig.axes if ax.get_xlabel().endswith("[m]")]
+    (drawn,) = shape_axes
+    points = np.vstack([np.column_stack(line.get_data()) for line in drawn.get_lines()])
+    assert np.ptp(points, axis=0).max() < 1e-9  # every drawn pose is the operating point
+    assert "no marker moves in this mode" in [t.get_text() for t in drawn.texts]
