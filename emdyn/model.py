@@ -485,14 +485,19 @@ class Model:
         u = self.input_values(0.0)
         xd = np.zeros_like(x)
         alg = np.array([s.algebraic for s in self.states])
-        scale = None
+        first = None
         for _ in range(INIT_MAX_ITERS):
             F = np.array(self.init_residual(0.0, x, xd, p, u)).ravel()
-            scale = 1.0 + np.linalg.norm(F) if scale is None else scale
-            if np.linalg.norm(F) <= INIT_TOL * scale:
-                return x, xd
             J0 = np.array(self.init_newton(0.0, x, xd, p, u, 0.0))
             J1 = np.array(self.init_newton(0.0, x, xd, p, u, 1.0))
+            first = np.linalg.norm(F) if first is None else first
+            # relative to the net static terms (F at x' = 0) and to the size of the terms
+            # |dF/dx| |x| + |dF/dx'| |x'|, whose rounding is the residual's floor: the
+            # antenna in ideal mode (M x' ~ 1e7 in its light, stiff beams) stalled at 5e-10
+            # against a bound of 1e-12 (1 + |F|)
+            terms = np.abs(J0) @ np.abs(x) + np.abs(J1 - J0) @ np.abs(xd)
+            if np.linalg.norm(F) <= INIT_TOL * (1.0 + max(first, np.linalg.norm(terms))):
+                return x, xd
             mixed = np.where(alg[None, :], J0, J1 - J0)
             step = np.linalg.solve(mixed, -F)
             xd[~alg] += step[~alg]

@@ -452,3 +452,15 @@ def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path):
     points = np.vstack([np.column_stack(line.get_data()) for line in drawn.get_lines()])
     assert np.ptp(points, axis=0).max() < 1e-9  # every drawn pose is the operating point
     assert "no marker moves in this mode" in [t.get_text() for t in drawn.texts]
+
+
+@pytest.mark.parametrize("name", ["antenna", "antenna_slew"])
+def test_a_stiff_model_in_ideal_mode_has_a_consistent_start(name):
+    """`emdyn modes --mode ideal` failed on both antennas: the start's Newton stopped at the
+    rounding floor of the beams' stiff terms (5e-10) against a bound scaled by the static
+    residual alone (from the review); linearize's own consistent point already scaled so."""
+    model = emdyn.load(SPECS / f"{name}.yaml", mode="ideal")
+    x, xd = model.initial_state()
+    F = np.array(model.init_residual(0.0, x, xd, model.parameter_vector(None), model.input_values(0.0))).ravel()
+    assert np.linalg.norm(F) < 1e-8
+    assert modes(model.linearize(x)).modes
