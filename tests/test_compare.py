@@ -398,21 +398,42 @@ def test_antenna_panel_rate_is_the_sum_of_the_planar_chain(studies):
 
 def test_body_rate_matches_differentiated_poses(studies):
     """panel2.w_axis against the animation's poses (an independent path through the
-    kinematics) differentiated along the integrator's q': vee(R^T dR/dt) about y."""
+    kinematics) differentiated along q' = G(q) v, written out here: vee(R^T dR/dt) about y.
+
+    q' is taken from the sample's v, as w_axis is, not from the dense output's x': the
+    two interpolants agree with q' = G(q) v only to the local error (2.2e-6 rad/s at
+    t = 0.385 s here, rtol 1e-6), which is not what this test is about."""
     from emdyn.animate import PoseEvaluator
 
     cmp = studies["antenna"]
     model = cmp.model
     poses = PoseEvaluator(model)
     k_body = next(k for k, lk in enumerate(model.tree.links) if lk.body.name == "panel2")
-    nq, h = model.tree.nq, 1e-6
+    nq, nv, h = model.tree.nq, model.tree.nv, 1e-6
+
+    def q_rate(q, v):
+        """G(q) v: a free joint's quaternion (w, x, y, z) turns at 0.5 quat (x) (0, w_body)
+        (its position rate does not move R and is left zero); every other joint q' = v."""
+        qd = np.zeros(nq)
+        for lk in model.tree.links:
+            if lk.joint.type == "free":
+                (a, b, c, d), (wx, wy, wz) = q[lk.q_index + 3:lk.q_index + 7], v[lk.v_index:lk.v_index + 3]
+                qd[lk.q_index + 3:lk.q_index + 7] = 0.5 * np.array([-b * wx - c * wy - d * wz, a * wx + c * wz - d * wy,
+                                                                      a * wy + d * wx - b * wz, a * wz + b * wy - c * wx])
+            elif lk.nq:
+                qd[lk.q_index] = v[lk.v_index]
+        return qd
+
+    assert sum(lk.joint.type == "free" for lk in model.tree.links) == 1
     w = cmp.signal("motor", "panel2.w_axis")
     for k in (1, 77, 400, 1333, 2000):
-        q, qd = cmp.motor.x[k, :nq], cmp.motor.xd[k, :nq]
+        q = cmp.motor.x[k, :nq]
+        qd = q_rate(q, cmp.motor.x[k, nq:nq + nv])
         R0 = poses(q)[k_body][0]
         dR = (poses(q + h * qd)[k_body][0] - poses(q - h * qd)[k_body][0]) / (2 * h)
         skew = R0.T @ dR
-        assert skew[0, 2] == pytest.approx(w[k], abs=1e-6 * max(1.0, abs(w[k])))
+        # central difference at h = 1e-6: rounding ~eps/h = 1e-10 (measured up to 1.6e-10)
+        assert skew[0, 2] == pytest.approx(w[k], abs=1e-8 * max(1.0, abs(w[k])))
 
 
 def test_antenna_animation_poses_and_shapes():
