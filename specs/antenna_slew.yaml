@@ -94,24 +94,24 @@ joints:
   panel2_e9_by: {type: revolute, parent: panel2_n8, child: panel2_n9, axis: [0, 1, 0], parent_frame: {position: [0.20444444444444446, 0, 0]}}
 
 force_elements:
-  panel1_e1_by_k: {type: spring_damper, joint: panel1_e1_by, stiffness: 79868.27191311617 N*m/rad, damping: 31.778575678169126 N*m*s/rad}
-  panel1_e2_by_k: {type: spring_damper, joint: panel1_e2_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e3_by_k: {type: spring_damper, joint: panel1_e3_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e4_by_k: {type: spring_damper, joint: panel1_e4_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e5_by_k: {type: spring_damper, joint: panel1_e5_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e6_by_k: {type: spring_damper, joint: panel1_e6_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e7_by_k: {type: spring_damper, joint: panel1_e7_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e8_by_k: {type: spring_damper, joint: panel1_e8_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel1_e9_by_k: {type: spring_damper, joint: panel1_e9_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e1_by_k: {type: spring_damper, joint: panel2_e1_by, stiffness: 79868.27191311617 N*m/rad, damping: 31.778575678169126 N*m*s/rad}
-  panel2_e2_by_k: {type: spring_damper, joint: panel2_e2_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e3_by_k: {type: spring_damper, joint: panel2_e3_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e4_by_k: {type: spring_damper, joint: panel2_e4_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e5_by_k: {type: spring_damper, joint: panel2_e5_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e6_by_k: {type: spring_damper, joint: panel2_e6_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e7_by_k: {type: spring_damper, joint: panel2_e7_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e8_by_k: {type: spring_damper, joint: panel2_e8_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
-  panel2_e9_by_k: {type: spring_damper, joint: panel2_e9_by, stiffness: 39934.135956558086 N*m/rad, damping: 15.889287839084563 N*m*s/rad}
+  panel1_e1_by_k: {type: spring_damper, joint: panel1_e1_by, stiffness: 79868.27191283583 N*m/rad, damping: 31.778575677838514 N*m*s/rad}
+  panel1_e2_by_k: {type: spring_damper, joint: panel1_e2_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e3_by_k: {type: spring_damper, joint: panel1_e3_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e4_by_k: {type: spring_damper, joint: panel1_e4_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e5_by_k: {type: spring_damper, joint: panel1_e5_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e6_by_k: {type: spring_damper, joint: panel1_e6_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e7_by_k: {type: spring_damper, joint: panel1_e7_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e8_by_k: {type: spring_damper, joint: panel1_e8_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel1_e9_by_k: {type: spring_damper, joint: panel1_e9_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e1_by_k: {type: spring_damper, joint: panel2_e1_by, stiffness: 79868.27191283583 N*m/rad, damping: 31.778575677838514 N*m*s/rad}
+  panel2_e2_by_k: {type: spring_damper, joint: panel2_e2_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e3_by_k: {type: spring_damper, joint: panel2_e3_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e4_by_k: {type: spring_damper, joint: panel2_e4_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e5_by_k: {type: spring_damper, joint: panel2_e5_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e6_by_k: {type: spring_damper, joint: panel2_e6_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e7_by_k: {type: spring_damper, joint: panel2_e7_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e8_by_k: {type: spring_damper, joint: panel2_e8_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
+  panel2_e9_by_k: {type: spring_damper, joint: panel2_e9_by, stiffness: 39934.135956417915 N*m/rad, damping: 15.889287838919257 N*m*s/rad}
 
 motors:
   m1:

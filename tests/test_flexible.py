@@ -45,6 +45,46 @@ def test_torsion_converges():
     assert abs(tors[0] / f_t - 1) < 1e-3
 
 
+
+@pytest.mark.parametrize("n", [1, 4, 9, 32])
+def test_lowest_bending_frequency_matches_lapack(n):
+    """The plain-float power iteration against LAPACK on the full coupled problem, for a
+    flap-soft and (swapped) a chord-soft section. LAPACK's relative error in the lowest
+    eigenvalue of L^-1 K L^-T grows with its spread (4e-11 at n = 32), so the reference is
+    the largest eigenvalue of K^-1/2 M K^-1/2, which is 1/w1^2 accurate to rounding; the
+    mode shapes say the lowest mode is a bending one."""
+    for stiff in ((1.0e4, 4.0e5, 1.4e4), (4.0e5, 1.0e4, 1.4e4)):
+        beam = fx.FlexibleBeam("p", elements=n, stiffness=stiff, **PANEL)
+        M, K = fx.clamped_matrices(beam, stiff)
+        # the decoupling it relies on: the cross blocks of M between the axes are exact zeros
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            assert not M[a::3, b::3].any()
+        f, shapes = fx.modal_frequencies(M, K)
+        assert (shapes[0::3, 0] ** 2).sum() < 0.5 * (shapes[:, 0] ** 2).sum()  # not torsion
+        k_half = np.diag(1 / np.sqrt(np.diag(K)))
+        w1 = 1 / np.sqrt(np.linalg.eigvalsh(k_half @ M @ k_half)[-1])
+        assert fx.lowest_bending_frequency(M, K) == pytest.approx(w1 / (2 * np.pi), rel=1e-13)
+
+
+def test_expansion_numbers_do_not_depend_on_lapack(monkeypatch):
+    """What reaches the generated C (springs, dampers, masses) must be the same on every
+    machine: with numpy's eigen-solver perturbed by 1e-9, as another LAPACK build could be
+    (by 5e-12 measured), the expansion's numbers are unchanged to the bit."""
+    beam = fx.FlexibleBeam("p", elements=9, first_frequency=4.0, damping_ratio=0.005, **PANEL)
+    reference = fx.expand(beam)
+    eigh = np.linalg.eigh
+
+    def perturbed(a, *args, **kwargs):
+        w, v = eigh(a, *args, **kwargs)
+        return w * (1 + 1e-9), v
+
+    monkeypatch.setattr(np.linalg, "eigh", perturbed)
+    again = fx.expand(beam)
+    assert again.frequencies != reference.frequencies  # the perturbation does reach numpy's path
+    assert again.springs == reference.springs and again.bodies == reference.bodies
+    assert again.stiffness == reference.stiffness and again.first_bending == reference.first_bending
+    assert reference.first_bending == pytest.approx(4.0, rel=1e-14)
+
 CLAMPED = """
 format: emdyn/1
 bodies:

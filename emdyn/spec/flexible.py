@@ -26,12 +26,16 @@ Stiffness: either given (``stiffness: {EI_y, EI_z, GJ}`` [N m^2]) or calibrated 
 lumped model's first bending frequency, the panel clamped at its root, equals
 ``first_frequency``: all three stiffnesses share one Young's modulus E (EI_y = E W D^3/12,
 EI_z = E D W^3/12, GJ = E/(2(1 + nu)) * beta W D^3 for a rectangle), and since the
-frequencies scale exactly with sqrt(E), one linear eigen-solve gives E. Pure numpy: the
+frequencies scale exactly with sqrt(E), one eigen-solve gives E. That solve, and the first
+bending frequency the damping is set at, are done in plain Python floats
+(:func:`lowest_bending_frequency`), not by LAPACK: both numbers are written into the
+generated C, which must come out byte-identical on every machine. Numpy for the rest: the
 spec layer knows nothing of CasADi.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,8 +156,14 @@ def clamped_matrices(beam: FlexibleBeam, stiffness) -> tuple:
         for i, wi, vi in cols:
             for j, wj, vj in cols:
                 M[i, j] += mb * vi @ vj + wi @ Ib @ wj
-    K = np.diag([hinge_stiffness(stiffness, ell, e)[a] for e in range(1, n + 1) for a in range(3)])
-    return M, K
+    return M, spring_matrix(beam, stiffness)
+
+
+def spring_matrix(beam: FlexibleBeam, stiffness) -> np.ndarray:
+    """The clamped chain's diagonal stiffness matrix [N m/rad], ordered as in
+    :func:`clamped_matrices`."""
+    ell = beam.length / beam.elements
+    return np.diag([hinge_stiffness(stiffness, ell, e)[a] for e in range(1, beam.elements + 1) for a in range(3)])
 
 
 #: Bending springs of the clamped root hinge are this many times EI/l (see above).
@@ -176,30 +186,71 @@ def modal_frequencies(M, K) -> tuple:
     return np.sqrt(np.maximum(w2, 0.0)) / (2 * np.pi), Li.T @ V
 
 
-def first_bending_index(shapes) -> int:
-    """Index of the lowest mode dominated by bending (by or bz) rather than torsion."""
-    for i in range(shapes.shape[1]):
-        s = shapes[:, i] ** 2
-        torsion = s[0::3].sum()
-        if torsion < 0.5 * s.sum():
-            return i
-    return 0
+#: Power iterations allowed for the lowest bending eigenvalue. Each one gains the factor
+#: (f1/f2)^2 of the block's two lowest modes (1/39 for a uniform cantilever), so ~12 reach
+#: rounding; the cap is there for a pathological mass distribution.
+POWER_MAX_ITERS = 2000
+#: The Rayleigh quotient has converged when two iterates differ by this, relative.
+POWER_RTOL = 1e-14
+
+
+def lowest_bending_frequency(M: np.ndarray, K: np.ndarray) -> float:
+    """First bending frequency [Hz] of the lumped model clamped at its root, reproducible
+    to the bit.
+
+    It calibrates E and sets the damping, and both are written into the generated C, so it
+    is computed from IEEE operations alone (``+ * /``, ``sqrt`` and exactly rounded sums by
+    ``math.fsum``) instead of LAPACK, whose ``eigh`` differs between numpy builds: by 5e-12
+    relative on the antenna's panels, which made ``generated/antenna`` stale on another
+    machine. The straight beam's bending about y, bending about z and torsion decouple
+    exactly (a rotation about y moves the nodes along z, one about z along y, and the nodes'
+    inertias are diagonal, so the mass matrix's cross blocks are exact zeros), and the
+    springs are diagonal: the lowest eigenvalue of each bending block ``K_a x = w^2 M_a x``
+    is the dominant one of ``K_a^-1 M_a``, found by power iteration with Rayleigh quotients.
+
+    Parameters
+    ----------
+    M, K : ndarray
+        :func:`clamped_matrices` of the beam [kg m^2], [N m/rad].
+    """
+    lowest = math.inf
+    for axis in (1, 2):
+        rows = range(axis, M.shape[0], 3)
+        block = [[float(M[i, j]) for j in rows] for i in rows]
+        lowest = min(lowest, _lowest_eigenvalue(block, [float(K[i, i]) for i in rows]))
+    return math.sqrt(lowest) / (2.0 * math.pi)
+
+
+def _lowest_eigenvalue(mass: list, springs: list) -> float:
+    """Lowest w^2 of ``diag(springs) x = w^2 mass x`` (mass symmetric positive definite)."""
+    n = len(springs)
+    x = [1.0] * n  # a uniform bend: every first-mode rotation has the same sign
+    previous = None
+    for _ in range(POWER_MAX_ITERS):
+        y = [math.fsum(mass[i][j] * x[j] for j in range(n)) / springs[i] for i in range(n)]
+        norm = math.sqrt(math.fsum(v * v for v in y))
+        x = [v / norm for v in y]
+        mx = [math.fsum(mass[i][j] * x[j] for j in range(n)) for i in range(n)]
+        w2 = math.fsum(springs[i] * x[i] * x[i] for i in range(n)) / math.fsum(x[i] * mx[i] for i in range(n))
+        if previous is not None and abs(w2 - previous) <= POWER_RTOL * w2:
+            return w2
+        previous = w2
+    raise ValueError(f"flexible body: the lowest bending frequency did not converge in {POWER_MAX_ITERS} "
+                     "power iterations (its two lowest bending modes are too close in frequency)")
 
 
 def expand(beam: FlexibleBeam) -> Expansion:
     """Bodies, joints and spring-dampers of a flexible beam (see the module docstring)."""
     per_E = section_constants(beam)
+    M, K = clamped_matrices(beam, per_E)  # M is the expansion's cost (n^3); K is cheap
     if beam.stiffness is not None:
         stiffness = tuple(beam.stiffness)
     else:
-        M, K = clamped_matrices(beam, per_E)
-        f, shapes = modal_frequencies(M, K)
-        f1 = f[first_bending_index(shapes)]
-        E = (beam.first_frequency / f1) ** 2  # frequencies scale with sqrt(E)
+        E = (beam.first_frequency / lowest_bending_frequency(M, K)) ** 2  # f scales with sqrt(E)
         stiffness = tuple(E * c for c in per_E)
-    M, K = clamped_matrices(beam, stiffness)
-    freqs, shapes = modal_frequencies(M, K)
-    f_bend = float(freqs[first_bending_index(shapes)])
+    K = spring_matrix(beam, stiffness)
+    freqs, _ = modal_frequencies(M, K)  # reported only
+    f_bend = lowest_bending_frequency(M, K)
     n, ell = beam.elements, beam.length / beam.elements
     W, D = beam.width, beam.thickness
     nodes = lumped_masses(beam)
