@@ -10,14 +10,14 @@ multibody formulation (Eq. 1-9, 16), integrated as a DAE by BDF + Newton (Eq. 20
 """
 
 from emdyn.errors import (
-    CompileError, EmdynError, ExpressionError, OptimizationError, SimulationError, SpecError, SpecIssue,
+    ComparisonError, CompileError, EmdynError, ExpressionError, OptimizationError, SimulationError, SpecError, SpecIssue,
 )
 from emdyn.mechanics.assembly import AssemblyError
 
 __version__ = "0.1.0"
 
 __all__ = ["load", "Model", "optimize", "linearize", "EmdynError", "SpecError", "SpecIssue", "ExpressionError", "CompileError",
-           "SimulationError", "OptimizationError", "AssemblyError", "__version__"]
+           "SimulationError", "ComparisonError", "OptimizationError", "AssemblyError", "__version__"]
 
 
 def load(path, *, mode=None, backend="auto"):

@@ -171,6 +171,18 @@ def _cmd_compare(args) -> int:
     try:
         cmp = compare(model, t_end=args.t_end, dt=args.dt, params=_parse_sets(args.set, model), rtol=args.rtol,
                       atol=args.atol, rebuild=args.rebuild)
+    except emdyn.ComparisonError as exc:
+        # no comparison without both runs; what was computed is written, not lost
+        print(f"emdyn: {exc}", file=sys.stderr)
+        from pathlib import Path
+
+        Path(out).mkdir(parents=True, exist_ok=True)
+        for run, res in exc.completed.items():
+            _write_result(res, str(Path(out) / f"{run}.csv"), f"completed {run} run")
+        if exc.result is not None and len(exc.result.t):
+            _write_result(exc.result, str(Path(out) / f"{exc.run}.partial.csv"),
+                          f"partial {exc.run} run (t = 0 .. {exc.result.t[-1]:g} s)")
+        return 1
     except ValueError as exc:  # an argument simulate() refuses (too many output times for --dt)
         raise UsageError(str(exc)) from None
     paths = write(cmp, out)

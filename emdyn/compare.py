@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emdyn.errors import EmdynError
+from emdyn.errors import ComparisonError, EmdynError, SimulationError
 
 DEFAULT_T_END = 3.0
 #: Output spacing [s]: fine enough to resolve the mechanical motion and a step's first
@@ -193,22 +193,32 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
     Returns
     -------
     Comparison
+
+    Raises
+    ------
+    ComparisonError
+        When a run fails: names the run, carries its trajectory so far and the run that
+        finished (an ideal torque with no back-EMF can spin a mechanism up without bound).
     """
     import emdyn
 
     base = spec if isinstance(spec, emdyn.Model) else emdyn.load(spec)
     if not base.spec.motors:
-        from emdyn.errors import EmdynError
-
         raise EmdynError(f"model '{base.name}' has no motors: no motor and ideal-torque runs to compare")
     motor_model = base if base.spec.mode == "motor" else base.with_mode("motor")
     ideal_model = motor_model.with_mode("ideal")
     params = dict(params or {})
     # new lengths move a loop's assembled start: assemble it again with the overrides
     x0 = motor_model.initial_state(params)[0] if params and motor_model.has_loops else motor_model.default_x0()
-    motor = motor_model.compile(rebuild=rebuild).simulate(t_end, dt, rtol=rtol, atol=atol, x0=x0, params=params)
-    ideal = ideal_model.compile(rebuild=rebuild).simulate(
-        t_end, dt, rtol=rtol, atol=atol, x0=ideal_start(motor_model, ideal_model, x0), params=params)
+    runs = {}
+    for run, model, start in (("motor", motor_model, lambda: x0),
+                              ("ideal", ideal_model, lambda: ideal_start(motor_model, ideal_model, x0))):
+        sim = model.compile(rebuild=rebuild)
+        try:
+            runs[run] = sim.simulate(t_end, dt, rtol=rtol, atol=atol, x0=start(), params=params)
+        except SimulationError as exc:  # say which run; keep the one that finished
+            raise ComparisonError(run, exc, runs) from exc
+    motor, ideal = runs["motor"], runs["ideal"]
     rates = {"motor": body_rates(motor_model, motor, params), "ideal": body_rates(ideal_model, ideal, params)}
     summary = summarize(motor_model, motor, ideal, params, rates)
     return Comparison(motor_model, motor, ideal, summary, params, rates)
@@ -384,12 +394,18 @@ def summary_text(summary: dict) -> str:
                        f"{s['start']:.4g} -> {s['end']:.4g} {unit} (peak {s['peak']:.4g} at {s['peak_at']:.3g} s)")
     for name, r in summary.get("bodies", {}).items():
         out.append(f"  {name} (absolute, about the joint axis): peak motor {r['rate_peak_motor']:.4g} rad/s, "
-                   f"ideal {r['rate_peak_ideal']:.4g} rad/s; RMS ratio motor/ideal {r['rms_ratio']:.3g}, "
-                   f"correlation {r['correlation']:.3g}")
+                   f"ideal {r['rate_peak_ideal']:.4g} rad/s; RMS ratio motor/ideal {_number(r['rms_ratio'])}, "
+                   f"correlation {_number(r['correlation'])}")
     out.append("  limits reached: " + ("; ".join(summary["limits_reached"]) or "none"))
     if summary["ideal_beyond_limits"]:
         out.append("  ideal run beyond the motors: " + "; ".join(summary["ideal_beyond_limits"]))
     return "\n".join(out)
+
+
+def _number(value, spec: str = ".3g") -> str:
+    """``value`` formatted, or ``n/a`` for a summary entry that is undefined (None: an RMS
+    ratio over a run at rest, a correlation with a constant signal)."""
+    return "n/a" if value is None else format(value, spec)
 
 
 def both_to_csv(cmp: Comparison, path) -> None:

@@ -107,5 +107,23 @@ class SimulationError(EmdynError):
         super().__init__(message)
 
 
+class ComparisonError(SimulationError):
+    """One run of a motor/ideal-torque comparison failed (``emdyn compare``).
+
+    Attributes
+    ----------
+    run : str
+        ``"motor"`` or ``"ideal"``: the run that failed; ``t``, ``reason`` and ``result``
+        (its trajectory so far) are that run's, as in :class:`SimulationError`.
+    completed : dict
+        ``{run: Result}`` of the runs that did finish (the motor run when the ideal one failed).
+    """
+
+    def __init__(self, run: str, error: SimulationError, completed=None):
+        self.run = run
+        self.completed = dict(completed or {})
+        super().__init__(f"{run} run: {error}", error.t, error.reason, error.result)
+
+
 class OptimizationError(EmdynError):
     """An optimal-input problem failed; carries the solver status and best iterate."""

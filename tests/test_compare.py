@@ -211,6 +211,38 @@ def test_compare_cli(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} == set(FILES.values()) | set(FIGURES.values())
 
 
+def test_compare_cli_says_which_run_failed_and_keeps_what_ran(tmp_path, capsys):
+    """fourbar.yaml's ideal run: its 12 V step as an ideal torque has no back-EMF to hold
+    the crank back, which spins up past 4000 rad/s until the step size collapses at
+    t = 0.18 s. The failure names the ideal run, and the motor run (complete) and the
+    ideal run's trajectory up to the failure are written."""
+    from emdyn.cli import main
+
+    out = tmp_path / "cmp"
+    assert main(["compare", str(SPECS / "fourbar.yaml"), "--t-end", "0.5", "--dt", "0.01", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("emdyn: ideal run: simulation of 'fourbar' failed: BDF_STEP_TOO_SMALL")
+    assert {p.name for p in out.iterdir()} == {"motor.csv", "ideal.partial.csv"}
+    motor = np.genfromtxt(out / "motor.csv", delimiter=",", names=True)
+    ideal = np.genfromtxt(out / "ideal.partial.csv", delimiter=",", names=True)
+    assert motor["t"][-1] == pytest.approx(0.5) and 0.1 < ideal["t"][-1] < 0.5
+    assert np.abs(ideal["j1qd"]).max() > 1000 > np.abs(motor["j1qd"]).max()
+    with pytest.raises(emdyn.ComparisonError) as info:
+        compare(SPECS / "fourbar.yaml", t_end=0.5, dt=0.01)
+    assert info.value.run == "ideal" and list(info.value.completed) == ["motor"]
+    assert 0.1 < info.value.t < 0.5 and info.value.result.t[-1] <= info.value.t
+
+
+def test_summary_text_says_n_a_for_undefined_rate_numbers(studies):
+    """A run at rest has no RMS ratio and a constant rate no correlation (None in the
+    summary): the text says n/a instead of failing to format."""
+    from emdyn.compare import summary_text
+
+    summary = json.loads(json.dumps(studies["antenna"].summary))
+    summary["bodies"]["panel2.w_axis"].update(rms_ratio=None, correlation=None)
+    line = next(s for s in summary_text(summary).splitlines() if "panel2.w_axis" in s)
+    assert line.endswith("RMS ratio motor/ideal n/a, correlation n/a")
+
 def test_compare_is_generic_voltage_driver_and_other_marker():
     """pendulum.yaml: a voltage driver (the bus limits the terminal voltage) and a marker
     not named tip; the ideal torque is N Kb V_in / Ra (stall current)."""
