@@ -78,6 +78,19 @@ EQUILIBRIUM_STALL = 1e-12
 #: Then every joint coordinate [rad or m] is moved by this, at most EQUILIBRIUM_KICKS times.
 EQUILIBRIUM_KICK = 1e-3
 EQUILIBRIUM_KICKS = 3
+#: Largest rotation [rad] one Gauss-Newton step may make in any joint angle or free
+#: joint's attitude: beyond ~1 rad the linearisation says nothing about the residual, and
+#: undamped steps from a flat guess jumped by 5e5 rad (fourbar from q = 0, motor mode).
+EQUILIBRIUM_MAX_TURN = 1.0
+#: Levenberg-Marquardt damping: a step that does not lower |F| is retried with the damping
+#: mu (relative to ||J||^2) multiplied by EQUILIBRIUM_DAMPING_GROWTH, from
+#: EQUILIBRIUM_DAMPING_START, at most EQUILIBRIUM_DAMPING_TRIES times; an accepted step
+#: divides it by EQUILIBRIUM_DAMPING_EASING, and below the start it is zero again: Newton's
+#: own step, and its quadratic convergence, near the solution.
+EQUILIBRIUM_DAMPING_START = 1e-8
+EQUILIBRIUM_DAMPING_GROWTH = 10.0
+EQUILIBRIUM_DAMPING_TRIES = 16
+EQUILIBRIUM_DAMPING_EASING = 3.0
 ROTATION_NAMES = ("rx", "ry", "rz")
 
 
@@ -433,7 +446,9 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     consistent), from ``x_guess`` (default the spec's start, velocities and currents as
     given) with inputs ``u`` (default zero: the unforced equilibrium). Where the
     equilibrium is not isolated (a free-floating body, a joint without stiffness)
-    the step is the least-norm one. The result is an equilibrium Newton reaches from
+    the step is the least-norm one. No step turns a joint by more than
+    EQUILIBRIUM_MAX_TURN, and a step that does not lower |F| is damped
+    (Levenberg-Marquardt) until it does. The result is an equilibrium Newton reaches from
     the guess: not necessarily the nearest, and possibly an unstable one (see the
     eigenvalues of :func:`linearize` there; `emdyn modes` says so). Where Newton stalls
     (a zero step while the residual is not zero: the guess is a point where the residual
@@ -446,12 +461,19 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     -------
     ndarray
         The full state.
+
+    Raises
+    ------
+    ValueError
+        ``x_guess`` or ``u`` of the wrong size or not finite.
+    EmdynError
+        No equilibrium within EQUILIBRIUM_MAX_ITERS iterations.
     """
     model.require_states("linearize")
     n = len(model.states)
     p = model.parameter_vector(params)
-    x = model.default_x0() if x_guess is None else np.asarray(x_guess, dtype=float).ravel().copy()
-    u = np.zeros(len(model.inputs)) if u is None else np.atleast_1d(np.asarray(u, dtype=float))
+    x = model.default_x0() if x_guess is None else _finite_vector(x_guess, n, "x_guess", "states", model)
+    u = np.zeros(len(model.inputs)) if u is None else _finite_vector(u, len(model.inputs), "u", "inputs", model)
     x = normalise_quaternions(model, x)
     zero = np.zeros(n)
     everything = np.ones(n, dtype=bool)
@@ -461,7 +483,21 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
 
     # the scalar joint coordinates (not quaternions), moved off a point where Newton stalls
     coordinates = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit in ("rad", "m")]
-    kicks = 0
+    angles = [i for i in coordinates if model.states[i].unit == "rad"]
+
+    def moved(x, dz, T0, quats):
+        x_new = x + T0 @ dz
+        for xi, mi in quats:  # exact Gibbs retraction keeps |quat| = 1
+            quat = quat_left(x[xi:xi + 4]) @ np.concatenate(([1.0], 0.5 * dz[mi:mi + 3]))
+            x_new[xi:xi + 4] = quat / np.linalg.norm(quat)
+        return x_new
+
+    def capped(dz, T0, quats):
+        turn = max([np.max(np.abs((T0 @ dz)[angles]), initial=0.0)]
+                   + [np.linalg.norm(dz[mi:mi + 3]) for _, mi in quats])
+        return dz * (EQUILIBRIUM_MAX_TURN / turn) if turn > EQUILIBRIUM_MAX_TURN else dz
+
+    kicks, mu = 0, 0.0
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
         if np.linalg.norm(F) <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
@@ -479,18 +515,55 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
             return x
         Jx = np.array(model.newton(t, x, zero, p, u, 0.0))
         T0, _, _, _, _, quats = _minimal_map(model, x, everything)
-        dz = np.linalg.lstsq(Jx @ T0, -F, rcond=None)[0]
-        x_new = x + T0 @ dz
-        for xi, mi in quats:  # exact Gibbs retraction keeps |quat| = 1
-            quat = quat_left(x[xi:xi + 4]) @ np.concatenate(([1.0], 0.5 * dz[mi:mi + 3]))
-            x_new[xi:xi + 4] = quat / np.linalg.norm(quat)
+        J = Jx @ T0
+        # Levenberg-Marquardt: Gauss-Newton's least-norm step where it lowers |F|, damped
+        # towards steepest descent where it does not (near a dead point J is nearly
+        # singular and Gauss-Newton's step is long and useless: slider_crank from q = 0);
+        # a step that never lowers |F| is Gauss-Newton's, taken anyway (the residual may
+        # have to rise to leave a flat region: the stall kick below)
+        scale = max(np.linalg.norm(J) ** 2, np.finfo(float).tiny)
+        steps = []
+        for trial in range(EQUILIBRIUM_DAMPING_TRIES + 1):
+            if mu == 0.0:
+                dz = np.linalg.lstsq(J, -F, rcond=None)[0]
+            else:
+                dz = np.linalg.solve(J.T @ J + mu * scale * np.eye(J.shape[1]), -J.T @ F)
+            x_new = moved(x, capped(dz, T0, quats), T0, quats)
+            steps.append(x_new)
+            if np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) < np.linalg.norm(F):
+                mu = mu / EQUILIBRIUM_DAMPING_EASING if mu > EQUILIBRIUM_DAMPING_START else 0.0
+                break
+            mu = EQUILIBRIUM_DAMPING_START if mu == 0.0 else mu * EQUILIBRIUM_DAMPING_GROWTH
+        else:
+            x_new, mu = steps[0], 0.0
         if kicks < EQUILIBRIUM_KICKS and \
                 np.max(np.abs(x_new - x)) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x))):
             kicks += 1
             x_new[coordinates] += EQUILIBRIUM_KICK
         x = x_new
     raise EmdynError(f"no static equilibrium found from the guess: residual {np.linalg.norm(F):.3g} after "
-                     f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs?)")
+                     f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs? From a guess at a dead "
+                     "point of a loop, where the Jacobian is singular, Newton leaves only slowly: try another "
+                     "x_guess)")
+
+
+def _finite_vector(value, size: int, name: str, what: str, model) -> np.ndarray:
+    """``value`` as a float vector of ``size`` finite entries, or a ValueError that says
+    which argument, what it should be and what it was."""
+    try:
+        v = np.array(value, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"equilibrium: {name} must be a vector of {size} numbers (the model's {what}); "
+                         f"got {value!r}") from None
+    if v.size != size:
+        names = model.state_names if what == "states" else [i.name for i in model.inputs]
+        listed = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+        raise ValueError(f"equilibrium: {name} has {v.size} entries; '{model.name}' has {size} {what} ({listed})")
+    bad = np.flatnonzero(~np.isfinite(v))
+    if bad.size:
+        names = model.state_names if what == "states" else [i.name for i in model.inputs]
+        raise ValueError(f"equilibrium: {name} is not finite at {', '.join(names[i] for i in bad[:6])}")
+    return v
 
 
 class _CallableModule(types.ModuleType):

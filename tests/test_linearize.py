@@ -388,31 +388,74 @@ def test_a_current_loop_mode_is_electrical():
     assert any(m.kind in ("mechanical", "electromechanical") for m in modal.modes)
 
 
+def _static_residual(model, x):
+    return np.linalg.norm(np.array(model.residual(0.0, x, np.zeros_like(x), model.parameter_vector(),
+                                                  np.zeros(len(model.inputs)))).ravel())
+
+
 def test_equilibrium_angles_within_one_turn():
-    """From robot3's horizontal start Newton wound joint 3 up by 5087 turns (31963 rad) and
-    left joint 2 at 270 deg: the same pose, hanging down, given within one turn."""
+    """robot3 starts horizontal, where gravity's torques ~ cos q have zero slope, so Gauss-
+    Newton's first step is enormous: undamped, it wound joint 3 up by 5087 turns (31963
+    rad) and only the wrap at the end hid it. Each step now turns a joint by at most
+    EQUILIBRIUM_MAX_TURN and lowers |F|: Newton walks link 2 down (-pi/2) and, the
+    direction out of the flat start being arbitrary, turns link 3 over to the upright
+    (pi: an unstable equilibrium, which `emdyn modes` reports as such)."""
     model = emdyn.load(SPECS / "robot3.yaml")
     x = equilibrium(model)
     q = x[[model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]]
-    np.testing.assert_allclose(q, [0.0, -np.pi / 2, 0.0], atol=1e-9)
-    F = np.array(model.residual(0.0, x, np.zeros_like(x), model.parameter_vector(), np.zeros(3))).ravel()
-    assert np.linalg.norm(F) < 1e-8
+    np.testing.assert_allclose(q, [0.0, -np.pi / 2, np.pi], atol=1e-9)  # measured
+    assert _static_residual(model, x) < 1e-8
 
 
 def test_equilibrium_from_a_point_where_newton_stalls():
     """robot3 in ideal mode starts horizontal, where gravity's torques ~ cos q have zero
     slope and the motors are gone: the Gauss-Newton step is exactly zero there (it used to
-    end in "no static equilibrium found"). Moved off by EQUILIBRIUM_KICK, Newton finds one:
-    link 2 up, link 3 hanging from it (unstable, as `emdyn modes` says); joint 1, about the
-    vertical, which gravity does not see, keeps its start value."""
+    end in "no static equilibrium found"). Moved off by EQUILIBRIUM_KICK, Newton finds one;
+    joint 1, about the vertical, which gravity does not see, keeps its start value."""
     model = emdyn.load(SPECS / "robot3.yaml", mode="ideal")
     x = equilibrium(model)
-    F = np.array(model.residual(0.0, x, np.zeros_like(x), model.parameter_vector(), np.zeros(3))).ravel()
-    assert np.linalg.norm(F) < 1e-8
+    assert _static_residual(model, x) < 1e-8
     q = x[[model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]]
     assert q[0] == 0.0
-    np.testing.assert_allclose(np.abs(q[1:]), [np.pi / 2, np.pi], atol=1e-9)  # measured +pi/2, +pi
+    np.testing.assert_allclose(q[1:], [np.pi / 2, 0.0], atol=1e-9)  # measured: link 2 up, link 3 on it
     assert np.all(np.abs(q) <= np.pi)
+
+
+@pytest.mark.parametrize("name", ["fourbar", "slider_crank", "robot3_parallelogram"])
+def test_equilibrium_from_a_far_guess_takes_bounded_steps(name):
+    """From q = 0 (the loops open, the slider-crank at its dead point): undamped Gauss-
+    Newton jumped fourbar's rocker to 5.2e5 rad and the slider-crank's rod to 2.9e6 rad,
+    where whole turns can no longer be taken off exactly. With the turn limit and the
+    Levenberg-Marquardt damping every angle stays within a turn; the slider-crank, which
+    leaves its dead point only at the speed its curvature allows, needs more iterations
+    than the 50 allowed and says so."""
+    from emdyn.errors import EmdynError
+
+    model = emdyn.load(SPECS / f"{name}.yaml")
+    guess = np.zeros(len(model.states))
+    if name == "slider_crank":
+        with pytest.raises(EmdynError, match="no static equilibrium found from the guess: residual .* after 50 "
+                                             "iterations .* dead point"):
+            equilibrium(model, guess)
+        return
+    x = equilibrium(model, guess)
+    assert _static_residual(model, x) < 1e-8
+    angles = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit == "rad"]
+    assert np.all(np.abs(x[angles]) <= np.pi)
+
+
+def test_equilibrium_refuses_a_guess_or_input_of_the_wrong_size_or_not_finite():
+    model = emdyn.load(SPECS / "robot3.yaml")
+    with pytest.raises(ValueError, match=r"x_guess has 3 entries; 'robot3' has 9 states \(j1.q, j2.q"):
+        equilibrium(model, np.zeros(3))
+    bad = model.default_x0()
+    bad[model.state_names.index("m2.i")] = np.nan
+    with pytest.raises(ValueError, match="x_guess is not finite at m2.i$"):
+        equilibrium(model, bad)
+    with pytest.raises(ValueError, match=r"u has 2 entries; 'robot3' has 3 inputs \(m1.vin, m2.vin, m3.vin\)"):
+        equilibrium(model, u=[1.0, 2.0])
+    with pytest.raises(ValueError, match="u must be a vector of 3 numbers"):
+        equilibrium(model, u="12 V")
 
 
 def test_a_slow_mode_of_a_stiff_model_is_not_taken_for_a_zero_eigenvalue():
