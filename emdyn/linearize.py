@@ -80,17 +80,12 @@ EQUILIBRIUM_KICK = 1e-3
 EQUILIBRIUM_KICKS = 3
 #: Largest rotation [rad] one Gauss-Newton step may make in any joint angle or free
 #: joint's attitude: beyond ~1 rad the linearisation says nothing about the residual, and
-#: undamped steps from a flat guess jumped by 5e5 rad (fourbar from q = 0, motor mode).
+#: unbounded steps from a far guess jumped by 5e5 rad (fourbar from q = 0, motor mode).
 EQUILIBRIUM_MAX_TURN = 1.0
-#: Levenberg-Marquardt damping: a step that does not lower |F| is retried with the damping
-#: mu (relative to ||J||^2) multiplied by EQUILIBRIUM_DAMPING_GROWTH, from
-#: EQUILIBRIUM_DAMPING_START, at most EQUILIBRIUM_DAMPING_TRIES times; an accepted step
-#: divides it by EQUILIBRIUM_DAMPING_EASING, and below the start it is zero again: Newton's
-#: own step, and its quadratic convergence, near the solution.
-EQUILIBRIUM_DAMPING_START = 1e-8
-EQUILIBRIUM_DAMPING_GROWTH = 10.0
-EQUILIBRIUM_DAMPING_TRIES = 16
-EQUILIBRIUM_DAMPING_EASING = 3.0
+#: A Gauss-Newton step that would turn a joint by more than this [rad] comes from a
+#: linearisation that says nothing there: the direction the potential falls in is tried
+#: first.
+EQUILIBRIUM_FLAT_TURN = 10.0
 ROTATION_NAMES = ("rx", "ry", "rz")
 
 
@@ -447,8 +442,8 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     given) with inputs ``u`` (default zero: the unforced equilibrium). Where the
     equilibrium is not isolated (a free-floating body, a joint without stiffness)
     the step is the least-norm one. No step turns a joint by more than
-    EQUILIBRIUM_MAX_TURN, and a step that does not lower |F| is damped
-    (Levenberg-Marquardt) until it does. The result is an equilibrium Newton reaches from
+    EQUILIBRIUM_MAX_TURN, and where the linearisation is flat the joints first move the way
+    the potential falls (see :func:`_equilibrium_step`). The result is an equilibrium Newton reaches from
     the guess: not necessarily the nearest, and possibly an unstable one (see the
     eigenvalues of :func:`linearize` there; `emdyn modes` says so). Where Newton stalls
     (a zero step while the residual is not zero: the guess is a point where the residual
@@ -484,26 +479,16 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     # the scalar joint coordinates (not quaternions), moved off a point where Newton stalls
     coordinates = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit in ("rad", "m")]
     angles = [i for i in coordinates if model.states[i].unit == "rad"]
-
-    def moved(x, dz, T0, quats):
-        x_new = x + T0 @ dz
-        for xi, mi in quats:  # exact Gibbs retraction keeps |quat| = 1
-            quat = quat_left(x[xi:xi + 4]) @ np.concatenate(([1.0], 0.5 * dz[mi:mi + 3]))
-            x_new[xi:xi + 4] = quat / np.linalg.norm(quat)
-        return x_new
-
-    def capped(dz, T0, quats):
-        turn = max([np.max(np.abs((T0 @ dz)[angles]), initial=0.0)]
-                   + [np.linalg.norm(dz[mi:mi + 3]) for _, mi in quats])
-        return dz * (EQUILIBRIUM_MAX_TURN / turn) if turn > EQUILIBRIUM_MAX_TURN else dz
-
-    kicks, mu = 0, 0.0
+    # (q, q') of the scalar joints: along which way the released system falls
+    names = model.state_names
+    rates = [(i, names.index(names[i] + "d")) for i in coordinates if names[i] + "d" in names]
+    kicks = 0
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
         if np.linalg.norm(F) <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
-            # an angle Newton wound up by whole turns (robot3's joint 3: 5087 of them) is the
-            # same pose within one turn, unless a spring on it counts the turns
-            for i in (i for i, s in enumerate(model.states) if s.kind == "q" and s.unit == "rad"):
+            # an angle Newton wound up by whole turns is the same pose within one turn,
+            # unless a spring on it counts the turns
+            for i in angles:
                 if abs(x[i]) > np.pi:
                     turned = x.copy()
                     turned[i] = np.mod(x[i] + np.pi, 2 * np.pi) - np.pi
@@ -513,38 +498,85 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
                 unkicked[i] -= kicks * EQUILIBRIUM_KICK
                 x = unkicked if at_rest(unkicked) else x
             return x
-        Jx = np.array(model.newton(t, x, zero, p, u, 0.0))
         T0, _, _, _, _, quats = _minimal_map(model, x, everything)
-        J = Jx @ T0
-        # Levenberg-Marquardt: Gauss-Newton's least-norm step where it lowers |F|, damped
-        # towards steepest descent where it does not (near a dead point J is nearly
-        # singular and Gauss-Newton's step is long and useless: slider_crank from q = 0);
-        # a step that never lowers |F| is Gauss-Newton's, taken anyway (the residual may
-        # have to rise to leave a flat region: the stall kick below)
-        scale = max(np.linalg.norm(J) ** 2, np.finfo(float).tiny)
-        steps = []
-        for trial in range(EQUILIBRIUM_DAMPING_TRIES + 1):
-            if mu == 0.0:
-                dz = np.linalg.lstsq(J, -F, rcond=None)[0]
-            else:
-                dz = np.linalg.solve(J.T @ J + mu * scale * np.eye(J.shape[1]), -J.T @ F)
-            x_new = moved(x, capped(dz, T0, quats), T0, quats)
-            steps.append(x_new)
-            if np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) < np.linalg.norm(F):
-                mu = mu / EQUILIBRIUM_DAMPING_EASING if mu > EQUILIBRIUM_DAMPING_START else 0.0
-                break
-            mu = EQUILIBRIUM_DAMPING_START if mu == 0.0 else mu * EQUILIBRIUM_DAMPING_GROWTH
-        else:
-            x_new, mu = steps[0], 0.0
+        J = np.array(model.newton(t, x, zero, p, u, 0.0)) @ T0
+        lowers = lambda x_new: np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) \
+            < np.linalg.norm(F)  # noqa: E731
+        x_new = _equilibrium_step(x, F, J, T0, quats, angles, lowers,
+                                  lambda: _fall_direction(model, t, x, p, u, rates, T0, params))
         if kicks < EQUILIBRIUM_KICKS and \
                 np.max(np.abs(x_new - x)) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x))):
             kicks += 1
             x_new[coordinates] += EQUILIBRIUM_KICK
         x = x_new
     raise EmdynError(f"no static equilibrium found from the guess: residual {np.linalg.norm(F):.3g} after "
-                     f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs? From a guess at a dead "
-                     "point of a loop, where the Jacobian is singular, Newton leaves only slowly: try another "
-                     "x_guess)")
+                     f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs? Another x_guess may "
+                     "reach one)")
+
+
+def _retract(x, dz, T0, quats) -> np.ndarray:
+    """x moved by the minimal-coordinate step ``dz`` (exact Gibbs retraction of each
+    quaternion, which keeps |quat| = 1)."""
+    x_new = x + T0 @ dz
+    for xi, mi in quats:
+        quat = quat_left(x[xi:xi + 4]) @ np.concatenate(([1.0], 0.5 * dz[mi:mi + 3]))
+        x_new[xi:xi + 4] = quat / np.linalg.norm(quat)
+    return x_new
+
+
+def _turn(dz, T0, quats, angles) -> float:
+    """The largest rotation [rad] the step ``dz`` makes in a joint angle or an attitude."""
+    return max([np.max(np.abs((T0 @ dz)[angles]), initial=0.0)] + [np.linalg.norm(dz[mi:mi + 3]) for _, mi in quats])
+
+
+def _fall_direction(model, t, x, p, u, rates, T0, params) -> np.ndarray:
+    """Minimal-coordinate direction of steepest descent of the potential at x, for the
+    scalar joints: the generalized force ``M(q) v'`` of the system released there at
+    rest (v' from F(t, x|v=0, x') = 0 in least squares: the multipliers' rows are singular
+    in x'; through v' a loop's constraint forces are in it). Not v' itself: a double
+    pendulum released horizontal swings its distal link up relative to the first, and
+    Newton followed that to the upright equilibrium."""
+    released = x.copy()
+    released[[j for _, j in rates]] = 0.0
+    zero = np.zeros_like(x)
+    F = np.array(model.residual(t, released, zero, p, u)).ravel()
+    Jd = np.array(model.newton(t, released, zero, p, u, 1.0)) - np.array(model.newton(t, released, zero, p, u, 0.0))
+    xd = np.linalg.lstsq(Jd, -F, rcond=None)[0]
+    nq, nv = model.tree.nq, model.tree.nv
+    force = model.mass_matrix(x[:nq], params) @ xd[nq:nq + nv]
+    dx = np.zeros_like(x)
+    for i, j in rates:
+        dx[i] = force[j - nq]
+    return T0.T @ dx  # the scalar joints' columns of T0 are unit vectors
+
+
+def _equilibrium_step(x, F, J, T0, quats, angles, lowers, fall) -> np.ndarray:
+    """One step of :func:`equilibrium`: Gauss-Newton's least-norm step, scaled down to
+    turn no joint by more than EQUILIBRIUM_MAX_TURN.
+
+    Where Gauss-Newton's step is longer than EQUILIBRIUM_FLAT_TURN or zero, its
+    linearisation says nothing (a flat start: robot3 horizontal, where gravity's cos q has
+    zero slope, gave 31963 rad with its motors and exactly zero without), and the
+    direction the potential falls in is tried first, kept if it lowers |F|: it leads to
+    the equilibrium a released system settles in rather than to whichever one the
+    rounding of a flat slope points at (robot3's upright link 3). The step is not required
+    to lower |F|: a line search or Levenberg-Marquardt damping that did crawled along the
+    residual's valleys (robot3_parallelogram, the slider-crank from its dead point) and
+    ran out of iterations where the bounded step converges.
+    """
+    def limited(dz):
+        turn = _turn(dz, T0, quats, angles)
+        return dz * (EQUILIBRIUM_MAX_TURN / turn) if turn > EQUILIBRIUM_MAX_TURN else dz
+
+    newton = np.linalg.lstsq(J, -F, rcond=None)[0]
+    stalled = np.max(np.abs(T0 @ newton), initial=0.0) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x)))
+    if stalled or _turn(newton, T0, quats, angles) > EQUILIBRIUM_FLAT_TURN:
+        direction = fall()
+        if np.any(direction):
+            x_new = _retract(x, limited(direction), T0, quats)
+            if lowers(x_new):
+                return x_new
+    return _retract(x, limited(newton), T0, quats)
 
 
 def _finite_vector(value, size: int, name: str, what: str, model) -> np.ndarray:

@@ -395,50 +395,39 @@ def _static_residual(model, x):
 
 def test_equilibrium_angles_within_one_turn():
     """robot3 starts horizontal, where gravity's torques ~ cos q have zero slope, so Gauss-
-    Newton's first step is enormous: undamped, it wound joint 3 up by 5087 turns (31963
-    rad) and only the wrap at the end hid it. Each step now turns a joint by at most
-    EQUILIBRIUM_MAX_TURN and lowers |F|: Newton walks link 2 down (-pi/2) and, the
-    direction out of the flat start being arbitrary, turns link 3 over to the upright
-    (pi: an unstable equilibrium, which `emdyn modes` reports as such)."""
+    Newton's first step is enormous: unbounded, it wound joint 3 up by 5087 turns (31963
+    rad) and only the wrap at the end hid it. Steps now turn a joint by at most
+    EQUILIBRIUM_MAX_TURN, the first along the fall of the potential: both links hang down
+    (a bounded step along Gauss-Newton's direction alone turned link 3 upright)."""
     model = emdyn.load(SPECS / "robot3.yaml")
     x = equilibrium(model)
     q = x[[model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]]
-    np.testing.assert_allclose(q, [0.0, -np.pi / 2, np.pi], atol=1e-9)  # measured
+    np.testing.assert_allclose(q, [0.0, -np.pi / 2, 0.0], atol=1e-9)
     assert _static_residual(model, x) < 1e-8
 
 
 def test_equilibrium_from_a_point_where_newton_stalls():
     """robot3 in ideal mode starts horizontal, where gravity's torques ~ cos q have zero
     slope and the motors are gone: the Gauss-Newton step is exactly zero there (it used to
-    end in "no static equilibrium found"). Moved off by EQUILIBRIUM_KICK, Newton finds one;
-    joint 1, about the vertical, which gravity does not see, keeps its start value."""
+    end in "no static equilibrium found", then in link 2 up with link 3 upright on it from
+    a kick). Along the fall of the potential both links hang; joint 1, about the
+    vertical, which gravity does not see, keeps its start value."""
     model = emdyn.load(SPECS / "robot3.yaml", mode="ideal")
     x = equilibrium(model)
     assert _static_residual(model, x) < 1e-8
     q = x[[model.state_names.index(f"j{k}.q") for k in (1, 2, 3)]]
     assert q[0] == 0.0
-    np.testing.assert_allclose(q[1:], [np.pi / 2, 0.0], atol=1e-9)  # measured: link 2 up, link 3 on it
-    assert np.all(np.abs(q) <= np.pi)
+    np.testing.assert_allclose(q[1:], [-np.pi / 2, 0.0], atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["fourbar", "slider_crank", "robot3_parallelogram"])
-def test_equilibrium_from_a_far_guess_takes_bounded_steps(name):
-    """From q = 0 (the loops open, the slider-crank at its dead point): undamped Gauss-
+@pytest.mark.parametrize("mode", ["motor", "ideal"])
+def test_equilibrium_from_a_far_guess_takes_bounded_steps(name, mode):
+    """From q = 0 (the loops open; the slider-crank at its dead point): unbounded Gauss-
     Newton jumped fourbar's rocker to 5.2e5 rad and the slider-crank's rod to 2.9e6 rad,
-    where whole turns can no longer be taken off exactly. With the turn limit and the
-    Levenberg-Marquardt damping every angle stays within a turn; the slider-crank, which
-    leaves its dead point only at the speed its curvature allows, needs more iterations
-    than the 50 allowed and says so."""
-    from emdyn.errors import EmdynError
-
-    model = emdyn.load(SPECS / f"{name}.yaml")
-    guess = np.zeros(len(model.states))
-    if name == "slider_crank":
-        with pytest.raises(EmdynError, match="no static equilibrium found from the guess: residual .* after 50 "
-                                             "iterations .* dead point"):
-            equilibrium(model, guess)
-        return
-    x = equilibrium(model, guess)
+    where whole turns no longer come off exactly. Bounded steps end within a turn."""
+    model = emdyn.load(SPECS / f"{name}.yaml", mode=mode)
+    x = equilibrium(model, np.zeros(len(model.states)))
     assert _static_residual(model, x) < 1e-8
     angles = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit == "rad"]
     assert np.all(np.abs(x[angles]) <= np.pi)
