@@ -18,11 +18,13 @@ bodies:
   coupler:
     mass: 0.35 kg
     shape: {type: rod, length: 0.35 m, axis: x, center: [0.175, 0, 0]}
+    markers:
+      # the coupler point: 0.1 m off the coupler's midpoint, it traces the mechanism's
+      # coupler curve (and is the end effector `emdyn compare` follows)
+      tip: [0.175, 0.1, 0]
   rocker:
     mass: 0.3 kg
     shape: {type: rod, length: 0.3 m, axis: x, center: [0.15, 0, 0]}
-    markers:
-      rocker_tip: [0.3, 0, 0]
 
 joints:
   j1:

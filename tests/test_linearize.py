@@ -461,10 +461,11 @@ def test_a_slow_mode_of_a_stiff_model_is_not_taken_for_a_zero_eigenvalue():
     assert "hinge2.qd" in slow[0].dominant
 
 
-def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path):
+def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path, write_spec):
     """Two identical modes (twin drives) crashed the plot: Mode's == compares arrays. A
-    marker the mode cannot move (the four-bar's tip, on its closure) was drawn at a scale
-    of 1.3e6 rad, off the mechanism (both from the review)."""
+    marker the mode cannot move (the four-bar's tip, then on its closure) was drawn at a
+    scale of 1.3e6 rad, off the mechanism (both from the review): here a marker on the
+    crank's ground pivot."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -475,7 +476,12 @@ def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path):
     twin = dataclasses.replace(modal, modes=(modal.modes[0], modal.modes[0]))
     fig = plot_mode_shapes(twin, model, None, n=2)
     assert [ax.get_title().split(":")[0] for ax in fig.axes[:2]] == ["mode 1", "mode 2"]
-    model = emdyn.load(SPECS / "fourbar.yaml")
+    text = (SPECS / "fourbar.yaml").read_text()
+    coupler_point = "      tip: [0.175, 0.1, 0]\n"
+    crank = "    shape: {type: rod, length: 0.1 m, axis: x, center: [0.05, 0, 0]}\n"
+    assert coupler_point in text and text.count(crank) == 1
+    text = text.replace(coupler_point, "      {}\n").replace(crank, crank + "    markers: {pivot: [0, 0, 0]}\n")
+    model = emdyn.load(write_spec(text))
     u = np.zeros(len(model.inputs))
     lm = model.linearize(equilibrium(model, model.initial_state()[0], u), u)
     fig = plot_mode_shapes(modes(lm), model, None, n=1)

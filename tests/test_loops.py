@@ -167,8 +167,7 @@ def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
     text = (SPECS / "fourbar.yaml").read_text()
     text = text.replace("length: 0.35 m, axis: x, center: [0.175, 0, 0]", "length: 0.4 m, axis: x, center: [0.2, 0, 0]")
     text = text.replace("length: 0.3 m, axis: x, center: [0.15, 0, 0]", "length: 0.1 m, axis: x, center: [0.05, 0, 0]")
-    text = text.replace("position: [0.35, 0, 0]", "position: [0.4, 0, 0]").replace("rocker_tip: [0.3, 0, 0]",
-                                                                                     "rocker_tip: [0.1, 0, 0]")
+    text = text.replace("position: [0.35, 0, 0]", "position: [0.4, 0, 0]")
     text = text.replace("child_frame: {position: [0.3, 0, 0]}", "child_frame: {position: [0.1, 0, 0]}")
     text = text.replace("q0: -60 deg", "q0: -90 deg").replace("q0: -100 deg", "q0: -90 deg")
     model = emdyn.load(write_spec(text))
