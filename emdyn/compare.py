@@ -266,13 +266,25 @@ def torque_summary(model, motor, ideal, name) -> dict:
     }
 
 
+def needed_voltage(model, ideal, name, params=None) -> np.ndarray:
+    """The voltage [V] motor ``name``'s driver would have to put out for the ideal run's
+    torque, to compare with its bus: the terminal voltage ``m.v = Ra I_cmd + Ka N q'``
+    for a voltage driver; for a current-feedback driver the amplifier output
+    ``m.v + R1 I_cmd`` (it drives the sense resistor R1 in series with the armature)."""
+    motor = next(m for m in model.spec.motors if m.name == name)
+    if motor.driver.type != "current_feedback":
+        return ideal[f"{name}.v"]
+    r1 = float(model.parameter_vector(params)[model.parameters.index(f"motors.{name}.driver.sense_resistance")])
+    return ideal[f"{name}.v"] + r1 * ideal[f"{name}.i"]
+
+
 def limit_summary(model, motor, ideal, name, params) -> dict:
     """Peak current and voltage of motor ``name`` against its peak current and bus voltage.
 
     The voltage that the bus limits is the amplifier output ``m.amplifier`` for a
     current-feedback driver (it saturates smoothly at +-V_bus) and the terminal voltage
-    ``m.v`` for a voltage driver. For the ideal run, ``m.v`` is the voltage the commanded
-    torque would need (``Ra I_cmd + Ka N q'``).
+    ``m.v`` for a voltage driver. For the ideal run, the same voltage as its commanded
+    torque would need it (:func:`needed_voltage`).
     """
     p = model.parameter_vector(params)
     value = lambda field: float(p[model.parameters.index(f"motors.{name}.{field}")])  # noqa: E731
@@ -288,8 +300,8 @@ def limit_summary(model, motor, ideal, name, params) -> dict:
         v_run = float(np.max(np.abs(motor[f"{name}.v"])))
         v_reached = v_run >= v_bus
         v_signal = f"{name}.v"
-    v_ideal = float(np.max(np.abs(ideal[f"{name}.v"])))
     i_ideal = float(np.max(np.abs(ideal[f"{name}.i"])))
+    v_ideal = float(np.max(np.abs(needed_voltage(model, ideal, name, params))))
     return {
         "peak_current_limit": i_peak, "current_peak": i_run, "current_limit_reached": i_run >= i_peak,
         "bus_voltage": v_bus, "voltage_signal": v_signal, "voltage_peak": v_run, "bus_voltage_reached": bool(v_reached),

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from emdyn.compare import needed_voltage
 from emdyn.plot import plt  # the Agg backend when headless
 
 FIGURES = {"torque": "torque.png", "tip": "tip_path.png", "rates": "joint_rates.png", "limits": "limits.png"}
@@ -157,10 +158,12 @@ def limits_figure(cmp, path, dpi=DEFAULT_DPI):
         ax.plot(cmp.motor.t, cmp.motor[f"{m.name}.v"], **{**MOTOR_STYLE, "label": "motor model: terminal"})
         if vsig != f"{m.name}.v":
             ax.plot(cmp.motor.t, cmp.motor[vsig], color="C2", lw=1.2, label="motor model: amplifier output")
-        ax.plot(cmp.ideal.t, cmp.ideal[f"{m.name}.v"], **{**IDEAL_STYLE, "label": "ideal: voltage needed"})
+        needed = needed_voltage(cmp.model, cmp.ideal, m.name, cmp.params)
+        what = "amplifier output" if vsig != f"{m.name}.v" else "terminal voltage"
+        ax.plot(cmp.ideal.t, needed, **{**IDEAL_STYLE, "label": f"ideal: {what} needed"})
         ax.set_title(f"{m.name} voltage")
         ax.set_ylabel("[V]")
-        data = [cmp.motor[f"{m.name}.v"], cmp.motor[vsig], cmp.ideal[f"{m.name}.v"]]
+        data = [cmp.motor[f"{m.name}.v"], cmp.motor[vsig], needed]
         _limit_lines(ax, lim["bus_voltage"], data, "V")
     flat = list(axes.flat)
     for ax in flat:

@@ -243,6 +243,23 @@ def test_summary_text_says_n_a_for_undefined_rate_numbers(studies):
     line = next(s for s in summary_text(summary).splitlines() if "panel2.w_axis" in s)
     assert line.endswith("RMS ratio motor/ideal n/a, correlation n/a")
 
+def test_ideal_voltage_needed_is_the_drivers_output():
+    """The ideal run's needed voltage is compared with the bus, as the motor run's
+    amplifier output is: for a current-feedback driver the amplifier must also drive the
+    sense resistor, (Ra + R1) I_cmd + Ka N q'; for a voltage driver it is the terminal
+    voltage Ra I_cmd + Ka N q' (it said Ra I_cmd + Ka N q' for both)."""
+    cmp = compare(SPECS / "robot3.yaml", t_end=0.3)
+    for m in cmp.model.spec.motors:
+        lim = cmp.summary["motors"][m.name]["limits"]
+        v, i = cmp.ideal[f"{m.name}.v"], cmp.ideal[f"{m.name}.i"]
+        assert m.driver.type == "current_feedback" and np.all(i != 0)
+        assert lim["ideal_voltage_needed_peak"] == pytest.approx(np.abs(v + m.driver.sense_resistance * i).max(),
+                                                                 rel=1e-12)
+        assert lim["ideal_voltage_needed_peak"] != pytest.approx(np.abs(v).max(), rel=1e-9)
+    pendulum = compare(SPECS / "pendulum.yaml", t_end=0.3)
+    lim = pendulum.summary["motors"]["m1"]["limits"]
+    assert lim["ideal_voltage_needed_peak"] == pytest.approx(np.abs(pendulum.ideal["m1.v"]).max(), rel=1e-12)
+
 def test_compare_is_generic_voltage_driver_and_other_marker():
     """pendulum.yaml: a voltage driver (the bus limits the terminal voltage) and a marker
     not named tip; the ideal torque is N Kb V_in / Ra (stall current)."""
