@@ -86,6 +86,9 @@ EQUILIBRIUM_MAX_TURN = 1.0
 #: linearisation that says nothing there: the direction the potential falls in is tried
 #: first.
 EQUILIBRIUM_FLAT_TURN = 10.0
+#: A step along the fall of the potential turns the joints by EQUILIBRIUM_MAX_TURN, halved
+#: up to this many times until it lowers |F|.
+EQUILIBRIUM_FALL_HALVINGS = 4
 ROTATION_NAMES = ("rx", "ry", "rz")
 
 
@@ -441,9 +444,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     consistent), from ``x_guess`` (default the spec's start, velocities and currents as
     given) with inputs ``u`` (default zero: the unforced equilibrium). Where the
     equilibrium is not isolated (a free-floating body, a joint without stiffness)
-    the step is the least-norm one. No step turns a joint by more than
-    EQUILIBRIUM_MAX_TURN, and where the linearisation is flat the joints first move the way
-    the potential falls (see :func:`_equilibrium_step`). The result is an equilibrium Newton reaches from
+    the step is the least-norm one. No step turns a joint by more than a trust radius
+    (EQUILIBRIUM_MAX_TURN, halved after a step that raised |F| and doubled back after one
+    that lowered it), and where the linearisation is flat the joints first turn the way
+    gravity's potential falls (see :func:`_equilibrium_step`). The result is an equilibrium Newton reaches from
     the guess: not necessarily the nearest, and possibly an unstable one (see the
     eigenvalues of :func:`linearize` there; `emdyn modes` says so). Where Newton stalls
     (a zero step while the residual is not zero: the guess is a point where the residual
@@ -482,9 +486,12 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     # (q, q') of the scalar joints: along which way the released system falls
     names = model.state_names
     rates = [(i, names.index(names[i] + "d")) for i in coordinates if names[i] + "d" in names]
-    kicks = 0
+    kicks, radius, previous = 0, EQUILIBRIUM_MAX_TURN, None
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
+        if previous is not None:  # a trust radius: halved after a step that raised |F|
+            radius = radius / 2 if np.linalg.norm(F) > previous else min(2 * radius, EQUILIBRIUM_MAX_TURN)
+        previous = np.linalg.norm(F)
         if np.linalg.norm(F) <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
             # an angle Newton wound up by whole turns is the same pose within one turn,
             # unless a spring on it counts the turns
@@ -503,7 +510,7 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
         lowers = lambda x_new: np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) \
             < np.linalg.norm(F)  # noqa: E731
         x_new = _equilibrium_step(x, F, J, T0, quats, angles, lowers,
-                                  lambda: _fall_direction(model, t, x, p, u, rates, T0, params))
+                                  lambda: _fall_direction(model, x, rates, T0, params), radius)
         if kicks < EQUILIBRIUM_KICKS and \
                 np.max(np.abs(x_new - x)) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x))):
             kicks += 1
@@ -529,53 +536,52 @@ def _turn(dz, T0, quats, angles) -> float:
     return max([np.max(np.abs((T0 @ dz)[angles]), initial=0.0)] + [np.linalg.norm(dz[mi:mi + 3]) for _, mi in quats])
 
 
-def _fall_direction(model, t, x, p, u, rates, T0, params) -> np.ndarray:
-    """Minimal-coordinate direction of steepest descent of the potential at x, for the
-    scalar joints: the generalized force ``M(q) v'`` of the system released there at
-    rest (v' from F(t, x|v=0, x') = 0 in least squares: the multipliers' rows are singular
-    in x'; through v' a loop's constraint forces are in it). Not v' itself: a double
-    pendulum released horizontal swings its distal link up relative to the first, and
-    Newton followed that to the upright equilibrium."""
-    released = x.copy()
-    released[[j for _, j in rates]] = 0.0
-    zero = np.zeros_like(x)
-    F = np.array(model.residual(t, released, zero, p, u)).ravel()
-    Jd = np.array(model.newton(t, released, zero, p, u, 1.0)) - np.array(model.newton(t, released, zero, p, u, 0.0))
-    xd = np.linalg.lstsq(Jd, -F, rcond=None)[0]
+def _fall_direction(model, x, rates, T0, params) -> np.ndarray:
+    """Minimal-coordinate direction in which gravity pulls the scalar joints at x: the
+    static joint forces ``-ID(q, 0, 0)`` of the mechanism (gravity's potential falls
+    steepest along them; springs, motors and a loop's constraint forces are left out,
+    the Newton steps that follow restore them). Not the accelerations of the released
+    system: a double pendulum released horizontal swings its distal link up relative to
+    the first, and Newton followed that to the upright equilibrium."""
     nq, nv = model.tree.nq, model.tree.nv
-    force = model.mass_matrix(x[:nq], params) @ xd[nq:nq + nv]
+    force = -model.inverse_dynamics(x[:nq], np.zeros(nv), np.zeros(nv), params)
     dx = np.zeros_like(x)
     for i, j in rates:
         dx[i] = force[j - nq]
     return T0.T @ dx  # the scalar joints' columns of T0 are unit vectors
 
 
-def _equilibrium_step(x, F, J, T0, quats, angles, lowers, fall) -> np.ndarray:
+def _equilibrium_step(x, F, J, T0, quats, angles, lowers, fall, radius: float) -> np.ndarray:
     """One step of :func:`equilibrium`: Gauss-Newton's least-norm step, scaled down to
-    turn no joint by more than EQUILIBRIUM_MAX_TURN.
+    turn no joint by more than ``radius`` [rad] (EQUILIBRIUM_MAX_TURN, halved by the
+    caller after a step that raised |F|: bounded steps alone cycled between two poses of
+    the four-bar from q = 0, |F| 0.21 and 0.24, for all 50 iterations).
 
     Where Gauss-Newton's step is longer than EQUILIBRIUM_FLAT_TURN or zero, its
     linearisation says nothing (a flat start: robot3 horizontal, where gravity's cos q has
-    zero slope, gave 31963 rad with its motors and exactly zero without), and the
-    direction the potential falls in is tried first, kept if it lowers |F|: it leads to
-    the equilibrium a released system settles in rather than to whichever one the
-    rounding of a flat slope points at (robot3's upright link 3). The step is not required
-    to lower |F|: a line search or Levenberg-Marquardt damping that did crawled along the
-    residual's valleys (robot3_parallelogram, the slider-crank from its dead point) and
-    ran out of iterations where the bounded step converges.
+    zero slope, gave 31963 rad with its motors and exactly zero without), and a turn of
+    ``radius`` along the fall of gravity's potential is tried first, kept (or halved) if
+    it lowers |F|: it leads to the equilibrium a released system settles in rather than to
+    whichever one the rounding of a flat slope points at (robot3's upright link 3).
+    Otherwise the step is not required to lower |F|: a line search or Levenberg-Marquardt
+    damping that did crawled along the residual's valleys (robot3_parallelogram, the
+    slider-crank from its dead point) and ran out of iterations where the bounded step
+    converges; the trust radius stops the cycles instead.
     """
     def limited(dz):
         turn = _turn(dz, T0, quats, angles)
-        return dz * (EQUILIBRIUM_MAX_TURN / turn) if turn > EQUILIBRIUM_MAX_TURN else dz
+        return dz * (radius / turn) if turn > radius else dz
 
     newton = np.linalg.lstsq(J, -F, rcond=None)[0]
     stalled = np.max(np.abs(T0 @ newton), initial=0.0) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x)))
     if stalled or _turn(newton, T0, quats, angles) > EQUILIBRIUM_FLAT_TURN:
         direction = fall()
-        if np.any(direction):
-            x_new = _retract(x, limited(direction), T0, quats)
-            if lowers(x_new):
-                return x_new
+        turn = _turn(direction, T0, quats, angles)
+        if turn > 0:  # a force [N m], not a step: only its direction is used
+            for halving in range(EQUILIBRIUM_FALL_HALVINGS + 1):
+                x_new = _retract(x, direction * (radius * 0.5**halving / turn), T0, quats)
+                if lowers(x_new):
+                    return x_new
     return _retract(x, limited(newton), T0, quats)
 
 

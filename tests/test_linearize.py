@@ -433,6 +433,23 @@ def test_equilibrium_from_a_far_guess_takes_bounded_steps(name, mode):
     assert np.all(np.abs(x[angles]) <= np.pi)
 
 
+@pytest.mark.parametrize("mass, length", [(1.0, 0.5), (0.001, 0.01)])
+def test_equilibrium_from_horizontal_whatever_the_size_of_the_forces(write_spec, mass, length):
+    """A rod pendulum released horizontal, a flat start: the step along gravity's fall is
+    a turn, not the force itself (a 1 g, 1 cm rod's 5e-5 N m force taken as a step in rad
+    crawled for all 50 iterations, from the review); it hangs straight down either way."""
+    model = emdyn.load(write_spec(f"""
+        format: emdyn/1
+        gravity: [0, -9.81, 0]
+        bodies:
+          rod: {{mass: {mass}, shape: {{type: rod, length: {length} m, axis: y, center: [0, {-length / 2}, 0]}}}}
+        joints:
+          pivot: {{type: revolute, parent: world, child: rod, axis: [0, 0, 1], q0: 90 deg}}
+        """))
+    x = equilibrium(model)
+    assert abs(x[model.state_names.index("pivot.q")]) < 1e-9
+    assert _static_residual(model, x) < 1e-8 * mass * length
+
 def test_equilibrium_refuses_a_guess_or_input_of_the_wrong_size_or_not_finite():
     model = emdyn.load(SPECS / "robot3.yaml")
     with pytest.raises(ValueError, match=r"x_guess has 3 entries; 'robot3' has 9 states \(j1.q, j2.q"):
