@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from pathlib import Path
 
 from emdyn.animation_options import UP_CHOICES
 from emdyn.cli_args import (animation_to_write, figure_to_write, folder_to_write, positive_integer,
@@ -112,8 +113,6 @@ def _write_result(result, path: str, what: str) -> bool:
     """Write ``result`` to ``path``: a figure for --plot's suffixes, ``.npz`` (numpy), else
     CSV. Says what it wrote, or why it could not, on stderr; False if it could not, so that
     one failed file does not keep the other from being written."""
-    from pathlib import Path
-
     suffix = Path(path).suffix.lower()
     try:
         if suffix == ".npz":
@@ -163,7 +162,8 @@ def _write_generated(generated, folder: str) -> None:
 
 def _cmd_compare(args) -> int:
     import emdyn
-    from emdyn.compare import compare, summary_text, write
+    from emdyn.compare import FILES, PREFIXES, compare, summary_text, write
+    from emdyn.compare_plots import FIGURES
 
     model = emdyn.load(args.spec)
     # the default folder gets --out's checks before the two runs, not after them
@@ -173,22 +173,33 @@ def _cmd_compare(args) -> int:
                       atol=args.atol, rebuild=args.rebuild)
     except emdyn.ComparisonError as exc:
         # no comparison without both runs; what was computed is written, not lost
-        print(f"emdyn: {exc}", file=sys.stderr)
-        from pathlib import Path
-
+        print(f"emdyn: {exc}\nemdyn: no comparison (summary, figures) written", file=sys.stderr)
         Path(out).mkdir(parents=True, exist_ok=True)
+        written = []
         for run, res in exc.completed.items():
-            _write_result(res, str(Path(out) / f"{run}.csv"), f"completed {run} run")
+            written += [run] if _write_result(res, str(Path(out) / f"{run}.csv"), f"completed {run} run") else []
         if exc.result is not None and len(exc.result.t):
             _write_result(exc.result, str(Path(out) / f"{exc.run}.partial.csv"),
                           f"partial {exc.run} run (t = 0 .. {exc.result.t[-1]:g} s)")
+        _warn_left_over(out, [*FILES.values(), *FIGURES.values(), *(f"{r}.csv" for r in PREFIXES if r not in written),
+                              *(f"{r}.partial.csv" for r in PREFIXES if r != exc.run)])
         return 1
     except ValueError as exc:  # an argument simulate() refuses (too many output times for --dt)
         raise UsageError(str(exc)) from None
     paths = write(cmp, out)
     print(summary_text(cmp.summary))
     print(f"wrote {len(paths)} files to {out.rstrip('/')}/: " + ", ".join(p.name for p in paths))
+    _warn_left_over(out, [f"{r}{end}" for r in PREFIXES for end in (".csv", ".partial.csv")])
     return 0
+
+
+def _warn_left_over(folder: str, names) -> None:
+    """Say which of ``names`` (files `emdyn compare` writes) ``folder`` holds from an
+    earlier run: they are not of this one, and are left alone (never deleted)."""
+    left = sorted(n for n in set(names) if (Path(folder) / n).exists())
+    if left:
+        print(f"emdyn: warning: {folder.rstrip('/')}/ also holds {', '.join(left)} from an earlier run, "
+              f"not of this one", file=sys.stderr)
 
 
 def _cmd_animate(args) -> int:

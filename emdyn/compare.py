@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emdyn.errors import ComparisonError, EmdynError, SimulationError
+from emdyn.errors import ComparisonError, EmdynError
 
 DEFAULT_T_END = 3.0
 #: Output spacing [s]: fine enough to resolve the mechanical motion and a step's first
@@ -216,7 +216,7 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
         sim = model.compile(rebuild=rebuild)
         try:
             runs[run] = sim.simulate(t_end, dt, rtol=rtol, atol=atol, x0=start(), params=params)
-        except SimulationError as exc:  # say which run; keep the one that finished
+        except EmdynError as exc:  # the run or its start: say which run; keep the one that finished
             raise ComparisonError(run, exc, runs) from exc
     motor, ideal = runs["motor"], runs["ideal"]
     rates = {"motor": body_rates(motor_model, motor, params), "ideal": body_rates(ideal_model, ideal, params)}

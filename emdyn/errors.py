@@ -114,15 +114,19 @@ class ComparisonError(SimulationError):
     ----------
     run : str
         ``"motor"`` or ``"ideal"``: the run that failed; ``t``, ``reason`` and ``result``
-        (its trajectory so far) are that run's, as in :class:`SimulationError`.
+        (its trajectory so far) are that run's, as in :class:`SimulationError` (t = 0 and
+        no result when it failed before integrating, at its consistent start).
     completed : dict
         ``{run: Result}`` of the runs that did finish (the motor run when the ideal one failed).
     """
 
-    def __init__(self, run: str, error: SimulationError, completed=None):
+    def __init__(self, run: str, error: EmdynError, completed=None):
         self.run = run
         self.completed = dict(completed or {})
-        super().__init__(f"{run} run: {error}", error.t, error.reason, error.result)
+        if isinstance(error, SimulationError):
+            super().__init__(f"{run} run: {error}", error.t, error.reason, error.result)
+        else:  # it failed before integrating (its consistent start): nothing computed
+            super().__init__(f"{run} run: {error}", 0.0, f"{type(error).__name__}: {error}", None)
 
 
 class OptimizationError(EmdynError):

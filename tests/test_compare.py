@@ -222,11 +222,15 @@ def test_compare_cli_says_which_run_failed_and_keeps_what_ran(tmp_path, capsys):
     assert main(["compare", str(SPECS / "fourbar.yaml"), "--t-end", "0.5", "--dt", "0.01", "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("emdyn: ideal run: simulation of 'fourbar' failed: BDF_STEP_TOO_SMALL")
+    assert "no comparison (summary, figures) written" in err and "warning" not in err
     assert {p.name for p in out.iterdir()} == {"motor.csv", "ideal.partial.csv"}
     motor = np.genfromtxt(out / "motor.csv", delimiter=",", names=True)
     ideal = np.genfromtxt(out / "ideal.partial.csv", delimiter=",", names=True)
     assert motor["t"][-1] == pytest.approx(0.5) and 0.1 < ideal["t"][-1] < 0.5
     assert np.abs(ideal["j1qd"]).max() > 1000 > np.abs(motor["j1qd"]).max()
+    # a later run that succeeds into the same folder says those two are not its own
+    assert main(["compare", str(SPECS / "fourbar.yaml"), "--t-end", "0.1", "--dt", "0.01", "--out", str(out)]) == 0
+    assert f"also holds ideal.partial.csv, motor.csv from an earlier run" in capsys.readouterr().err
     with pytest.raises(emdyn.ComparisonError) as info:
         compare(SPECS / "fourbar.yaml", t_end=0.5, dt=0.01)
     assert info.value.run == "ideal" and list(info.value.completed) == ["motor"]
@@ -246,19 +250,25 @@ def test_summary_text_says_n_a_for_undefined_rate_numbers(studies):
 def test_ideal_voltage_needed_is_the_drivers_output():
     """The ideal run's needed voltage is compared with the bus, as the motor run's
     amplifier output is: for a current-feedback driver the amplifier must also drive the
-    sense resistor, (Ra + R1) I_cmd + Ka N q'; for a voltage driver it is the terminal
-    voltage Ra I_cmd + Ka N q' (it said Ra I_cmd + Ka N q' for both)."""
+    sense resistor, (Ra + R1) I_cmd + Ka N q' with I_cmd = V_in / R1 (Eq. 24); for a
+    voltage driver it is the terminal voltage Ra I_cmd + Ka N q' with I_cmd = V_in / Ra,
+    i.e. V_in itself (it said Ra I_cmd + Ka N q' for both). Checked against those closed
+    forms from the spec's motor constants and the ideal run's joint rates."""
     cmp = compare(SPECS / "robot3.yaml", t_end=0.3)
     for m in cmp.model.spec.motors:
+        assert m.driver.type == "current_feedback"
+        r1 = m.driver.sense_resistance
+        i_cmd = cmp.ideal[f"{m.name}.vin"] / r1
+        needed = (m.Ra + r1) * i_cmd + m.Ka * m.gear * cmp.ideal[f"{m.joint}.qd"]
+        assert np.abs(r1 * i_cmd).max() > 1e-6 * np.abs(needed).max()  # R1 I_cmd is not lost in rounding
         lim = cmp.summary["motors"][m.name]["limits"]
-        v, i = cmp.ideal[f"{m.name}.v"], cmp.ideal[f"{m.name}.i"]
-        assert m.driver.type == "current_feedback" and np.all(i != 0)
-        assert lim["ideal_voltage_needed_peak"] == pytest.approx(np.abs(v + m.driver.sense_resistance * i).max(),
-                                                                 rel=1e-12)
-        assert lim["ideal_voltage_needed_peak"] != pytest.approx(np.abs(v).max(), rel=1e-9)
+        assert lim["ideal_voltage_needed_peak"] == pytest.approx(np.abs(needed).max(), rel=1e-12)
     pendulum = compare(SPECS / "pendulum.yaml", t_end=0.3)
+    (m,) = pendulum.model.spec.motors
+    needed = pendulum.ideal["m1.vin"] + m.Ka * m.gear * pendulum.ideal[f"{m.joint}.qd"]
     lim = pendulum.summary["motors"]["m1"]["limits"]
-    assert lim["ideal_voltage_needed_peak"] == pytest.approx(np.abs(pendulum.ideal["m1.v"]).max(), rel=1e-12)
+    assert m.driver.type == "voltage"
+    assert lim["ideal_voltage_needed_peak"] == pytest.approx(np.abs(needed).max(), rel=1e-12)
 
 def test_compare_is_generic_voltage_driver_and_other_marker():
     """pendulum.yaml: a voltage driver (the bus limits the terminal voltage) and a marker
