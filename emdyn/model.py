@@ -490,13 +490,14 @@ class Model:
             F = np.array(self.init_residual(0.0, x, xd, p, u)).ravel()
             J0 = np.array(self.init_newton(0.0, x, xd, p, u, 0.0))
             J1 = np.array(self.init_newton(0.0, x, xd, p, u, 1.0))
-            first = np.linalg.norm(F) if first is None else first
-            # relative to the net static terms (F at x' = 0) and to the size of the terms
-            # |dF/dx| |x| + |dF/dx'| |x'|, whose rounding is the residual's floor: the
+            first = np.abs(F) if first is None else first
+            # each row relative to its net static terms (F at x' = 0) and to the size of
+            # its terms |dF/dx| |x| + |dF/dx'| |x'|, whose rounding is the row's floor: the
             # antenna in ideal mode (M x' ~ 1e7 in its light, stiff beams) stalled at 5e-10
-            # against a bound of 1e-12 (1 + |F|)
+            # against a bound of 1e-12 (1 + |F|); row by row, so that those rows do not
+            # loosen the bound of a current's or a loop's
             terms = np.abs(J0) @ np.abs(x) + np.abs(J1 - J0) @ np.abs(xd)
-            if np.linalg.norm(F) <= INIT_TOL * (1.0 + max(first, np.linalg.norm(terms))):
+            if np.all(np.abs(F) <= INIT_TOL * (1.0 + np.maximum(first, terms))):
                 return x, xd
             mixed = np.where(alg[None, :], J0, J1 - J0)
             step = np.linalg.solve(mixed, -F)
