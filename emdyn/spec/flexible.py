@@ -112,13 +112,13 @@ def torsion_constant(width: float, thickness: float) -> float:
     b >= t): J = b t^3 (1/3 - 0.21 (t/b) (1 - (t/b)^4 / 12))."""
     b, t = max(width, thickness), min(width, thickness)
     r = t / b
-    return b * t**3 * (1.0 / 3.0 - 0.21 * r * (1.0 - r**4 / 12.0))
+    return b * (t * t * t) * (1.0 / 3.0 - 0.21 * r * (1.0 - (r * r) * (r * r) / 12.0))
 
 
 def section_constants(beam: FlexibleBeam) -> tuple:
     """(I_y, I_z, J/(2(1+nu))): stiffness per unit Young's modulus [m^4]."""
     W, D = beam.width, beam.thickness
-    return (W * D**3 / 12.0, D * W**3 / 12.0, torsion_constant(W, D) / (2.0 * (1.0 + beam.poisson)))
+    return (W * (D * D * D) / 12.0, D * (W * W * W) / 12.0, torsion_constant(W, D) / (2.0 * (1.0 + beam.poisson)))
 
 
 def lumped_masses(beam: FlexibleBeam) -> list:
@@ -129,7 +129,7 @@ def lumped_masses(beam: FlexibleBeam) -> list:
     for k in range(n + 1):
         share = 0.5 if k in (0, n) else 1.0
         mk, lk = m * share / n, ell * share
-        inertia = mk / 12.0 * np.diag([W**2 + D**2, lk**2 + D**2, lk**2 + W**2])
+        inertia = mk / 12.0 * np.diag([W * W + D * D, lk * lk + D * D, lk * lk + W * W])
         out.append((mk, inertia))
     return out
 
@@ -137,7 +137,12 @@ def lumped_masses(beam: FlexibleBeam) -> list:
 def clamped_matrices(beam: FlexibleBeam, stiffness) -> tuple:
     """Mass and stiffness matrices of the lumped chain, clamped at the root, about the
     straight configuration (small rotations): coordinates ordered element by element,
-    (tx, by, bz) each. Independent of emdyn's multibody code on purpose."""
+    (tx, by, bz) each. Independent of emdyn's multibody code on purpose.
+
+    Every numpy product below has one nonzero term (the axes are unit vectors, the node
+    offsets lie on x and the nodes' inertias are diagonal), so its value does not depend
+    on the order or fusing of BLAS's sums: M is the same to the bit on every machine,
+    which :func:`lowest_bending_frequency` relies on."""
     n = beam.elements
     ell = beam.length / n
     nodes = lumped_masses(beam)
@@ -200,7 +205,8 @@ def lowest_bending_frequency(M: np.ndarray, K: np.ndarray) -> float:
 
     It calibrates E and sets the damping, and both are written into the generated C, so it
     is computed from IEEE operations alone (``+ * /``, ``sqrt`` and exactly rounded sums by
-    ``math.fsum``) instead of LAPACK, whose ``eigh`` differs between numpy builds: by 5e-12
+    ``math.fsum``; the section constants and masses multiply out their powers, as libm's
+    ``pow`` is not correctly rounded everywhere) instead of LAPACK, whose ``eigh`` differs between numpy builds: by 5e-12
     relative on the antenna's panels, which made ``generated/antenna`` stale on another
     machine. The straight beam's bending about y, bending about z and torsion decouple
     exactly (a rotation about y moves the nodes along z, one about z along y, and the nodes'
@@ -246,7 +252,8 @@ def expand(beam: FlexibleBeam) -> Expansion:
     if beam.stiffness is not None:
         stiffness = tuple(beam.stiffness)
     else:
-        E = (beam.first_frequency / lowest_bending_frequency(M, K)) ** 2  # f scales with sqrt(E)
+        ratio = beam.first_frequency / lowest_bending_frequency(M, K)
+        E = ratio * ratio  # f scales with sqrt(E)
         stiffness = tuple(E * c for c in per_E)
     K = spring_matrix(beam, stiffness)
     freqs, _ = modal_frequencies(M, K)  # reported only
