@@ -316,7 +316,8 @@ def test_sample_times_end_at_t_end():
 def test_c_plant_behind_a_pipe_runs_the_same_loop(tmp_path, compiled):
     """hil_main.c (emdyn_advance per sample), built as documented and driven line by line
     through its pipes by the PI loop above: the exact ZOH solution again, with no Python
-    in the plant; then a malformed line is refused with its number."""
+    in the plant; then a malformed line is refused with its number, and a sample that
+    fails says the state it leaves."""
     runtime = ROOT / "emdyn" / "runtime"
     exe = tmp_path / "motor_inertia_hil"
     cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
@@ -341,6 +342,14 @@ def test_c_plant_behind_a_pipe_runs_the_same_loop(tmp_path, compiled):
     plant.stdin.close()
     assert plant.wait(timeout=30) == 2
     assert "input line 201: expected '<t_next> <m1.vin>' with t_next > 0.4" in plant.stderr.read()
+    # a sample the integrator cannot start (1e300 V: its Newton step overflows) after a
+    # good one: named, and the state it leaves, the good sample's, is said
+    failed = subprocess.run([str(exe)], input="0.002 1.0\n0.004 1e300\n", capture_output=True, text=True)
+    assert failed.returncode == 1
+    good = failed.stdout.splitlines()[-1]
+    assert good.startswith("0.002,")
+    assert "input line 2: BDF_INIT_FAILURE: at t = 0.002 s: consistent initialisation failed" in failed.stderr
+    assert failed.stderr.splitlines()[-1] == f"motor_inertia: state reached: {good}"
     refused = subprocess.run([str(exe), "inf"], capture_output=True, text=True)
     assert refused.returncode == 2 and "argument 1 ('inf') is not a finite number > 0" in refused.stderr
     data = np.array(rows)

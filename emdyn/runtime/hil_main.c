@@ -18,7 +18,8 @@
  *   out:            "<t_next>,<x(t_next)>"        (%.17g, flushed)
  * End of input ends the run (status 0). A malformed line (wrong count, not a number, a
  * time not after the last) is named on stderr with its line number, status 2; an
- * integrator failure prints its message on stderr, status 1. Each line is one
+ * integrator failure (or a non-finite input) prints its message on stderr, then
+ * "<name>: state reached: <t>,<x>" (the row format; x as the failure left it), status 1. Each line is one
  * emdyn_plant_advance (simulate.h; no allocation after the start): a restart at the
  * sample, as the held input jumps there.
  */
@@ -77,6 +78,7 @@ int main(int argc, char **argv)
     char *line;
     bdf_options opt;
     char msg[MSG_LEN];
+    bdf_stats stats;
     long line_no = 0;
     int i, status = 0;
 
@@ -123,9 +125,15 @@ int main(int argc, char **argv)
             status = 2;
             break;
         }
-        status = emdyn_plant_advance(plant, NULL, &opt, t, t_next, u, x, xd, NULL, NULL, msg, MSG_LEN);
+        status = emdyn_plant_advance(plant, NULL, &opt, t, t_next, u, x, xd, NULL, &stats, msg, MSG_LEN);
         if (status != BDF_SUCCESS) {
+            /* a refused input leaves x at t; a failed integration at the last state it
+             * reached: said, in the protocol's row format, so that it is not lost */
+            double reached = status == BDF_BAD_INPUT ? t : stats.t_reached;
             fprintf(stderr, "%s: input line %ld: %s: %s\n", m->name, line_no, bdf_status_name(status), msg);
+            fprintf(stderr, "%s: state reached: %.17g", m->name, reached);
+            for (i = 0; i < m->nx; ++i) fprintf(stderr, ",%.17g", x[i]);
+            fprintf(stderr, "\n");
             status = 1;
             break;
         }
