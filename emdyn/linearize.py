@@ -83,11 +83,9 @@ EQUILIBRIUM_KICKS = 3
 #: unbounded steps from a far guess jumped by 5e5 rad (fourbar from q = 0, motor mode).
 EQUILIBRIUM_MAX_TURN = 1.0
 #: A Gauss-Newton step that would turn a joint by more than this [rad] comes from a
-#: linearisation that says nothing there: the direction the potential falls in is tried
-#: first.
+#: linearisation that says nothing there: a turn along gravity's fall is tried first.
 EQUILIBRIUM_FLAT_TURN = 10.0
-#: A step along the fall of the potential turns the joints by EQUILIBRIUM_MAX_TURN, halved
-#: up to this many times until it lowers |F|.
+#: That turn is the trust radius, halved up to this many times until it lowers |F|.
 EQUILIBRIUM_FALL_HALVINGS = 4
 ROTATION_NAMES = ("rx", "ry", "rz")
 
@@ -447,8 +445,8 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     the step is the least-norm one. No step turns a joint by more than a trust radius
     (EQUILIBRIUM_MAX_TURN, halved after a step that raised |F| and doubled back after one
     that lowered it), and where the linearisation is flat the joints first turn the way
-    gravity's potential falls (see :func:`_equilibrium_step`). The result is an equilibrium Newton reaches from
-    the guess: not necessarily the nearest, and possibly an unstable one (see the
+    gravity's potential falls (see :func:`_equilibrium_step`). The result is an
+    equilibrium Newton reaches from the guess: not necessarily the nearest, and possibly an unstable one (see the
     eigenvalues of :func:`linearize` there; `emdyn modes` says so). Where Newton stalls
     (a zero step while the residual is not zero: the guess is a point where the residual
     is flat, as gravity's cos q at a horizontal arm) the joint coordinates are moved by
@@ -483,16 +481,17 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     # the scalar joint coordinates (not quaternions), moved off a point where Newton stalls
     coordinates = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit in ("rad", "m")]
     angles = [i for i in coordinates if model.states[i].unit == "rad"]
-    # (q, q') of the scalar joints: along which way the released system falls
+    # each scalar joint's (q, q') state indices: its q turns with its joint force
     names = model.state_names
     rates = [(i, names.index(names[i] + "d")) for i in coordinates if names[i] + "d" in names]
     kicks, radius, previous = 0, EQUILIBRIUM_MAX_TURN, None
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
+        size = np.linalg.norm(F)
         if previous is not None:  # a trust radius: halved after a step that raised |F|
-            radius = radius / 2 if np.linalg.norm(F) > previous else min(2 * radius, EQUILIBRIUM_MAX_TURN)
-        previous = np.linalg.norm(F)
-        if np.linalg.norm(F) <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
+            radius = radius / 2 if size > previous else min(2 * radius, EQUILIBRIUM_MAX_TURN)
+        previous = size
+        if size <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
             # an angle Newton wound up by whole turns is the same pose within one turn,
             # unless a spring on it counts the turns
             for i in angles:
@@ -508,7 +507,7 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
         T0, _, _, _, _, quats = _minimal_map(model, x, everything)
         J = np.array(model.newton(t, x, zero, p, u, 0.0)) @ T0
         lowers = lambda x_new: np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) \
-            < np.linalg.norm(F)  # noqa: E731
+            < size  # noqa: E731
         x_new = _equilibrium_step(x, F, J, T0, quats, angles, lowers,
                                   lambda: _fall_direction(model, x, rates, T0, params), radius)
         if kicks < EQUILIBRIUM_KICKS and \
@@ -516,7 +515,7 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
             kicks += 1
             x_new[coordinates] += EQUILIBRIUM_KICK
         x = x_new
-    raise EmdynError(f"no static equilibrium found from the guess: residual {np.linalg.norm(F):.3g} after "
+    raise EmdynError(f"no static equilibrium found from the guess: residual {size:.3g} after "
                      f"{EQUILIBRIUM_MAX_ITERS} iterations (is there one with these inputs? Another x_guess may "
                      "reach one)")
 
@@ -593,13 +592,12 @@ def _finite_vector(value, size: int, name: str, what: str, model) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError(f"equilibrium: {name} must be a vector of {size} numbers (the model's {what}); "
                          f"got {value!r}") from None
+    names = model.state_names if what == "states" else [i.name for i in model.inputs]
     if v.size != size:
-        names = model.state_names if what == "states" else [i.name for i in model.inputs]
         listed = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
         raise ValueError(f"equilibrium: {name} has {v.size} entries; '{model.name}' has {size} {what} ({listed})")
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:
-        names = model.state_names if what == "states" else [i.name for i in model.inputs]
         raise ValueError(f"equilibrium: {name} is not finite at {', '.join(names[i] for i in bad[:6])}")
     return v
 
