@@ -210,3 +210,34 @@ def test_loop_outputs_and_parameter_override_reassembles(loop_runs):
     sim = emdyn.load(SPECS / "fourbar.yaml").compile()
     longer = sim.simulate(0.2, dt=0.01, params={"joints.j4.parent_frame.position.x": 0.41})
     assert np.max(longer["j4.violation.position"]) < 1e-10
+
+
+def test_gram_determinant_is_lapacks_to_rounding():
+    from emdyn.mechanics.closure import gram_determinant
+
+    rng = np.random.default_rng(7)
+    for m, n in ((1, 3), (2, 3), (3, 6), (6, 9)):
+        J = rng.standard_normal((m, n))
+        assert gram_determinant(J) == pytest.approx(np.linalg.det(J @ J.T), rel=1e-13)
+    assert gram_determinant(np.zeros((2, 3))) == 0.0
+    assert gram_determinant(np.array([[1.0, 0, 0], [2.0, 0, 0]])) == 0.0  # rank 1: singular
+
+
+@pytest.mark.parametrize("name", LOOP_SPECS)
+def test_what_assembly_writes_into_the_c_does_not_depend_on_lapack(name, monkeypatch):
+    """The assembled q0 and the loop monitor's det(J J^T) at it are written into the
+    generated C, which must be byte-identical on every machine: with every least-squares
+    step perturbed by 1e-13 (another LAPACK build rounds differently; fourbar's q0 moved by
+    an ulp before the polish to the floating-point fixed point, and det and J J^T came
+    from LAPACK and BLAS), both come out the same to the bit."""
+    ref = emdyn.load(SPECS / f"{name}.yaml")
+    lstsq = np.linalg.lstsq
+
+    def perturbed(a, b, **kwargs):
+        step, *rest = lstsq(a, b, **kwargs)
+        return (step * (1 + 1e-13), *rest)
+
+    monkeypatch.setattr(np.linalg, "lstsq", perturbed)
+    again = emdyn.load(SPECS / f"{name}.yaml")
+    assert np.array_equal(again.loops.q0, ref.loops.q0) and np.array_equal(again.loops.v0, ref.loops.v0)
+    assert again.loops.gram0 == ref.loops.gram0 and np.array_equal(again.default_x0(), ref.default_x0())

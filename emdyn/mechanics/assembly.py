@@ -18,6 +18,11 @@ from emdyn.errors import EmdynError
 #: Converged when max |Phi| falls below this [m or rad].
 ASSEMBLY_TOL = 1e-13
 ASSEMBLY_MAX_ITER = 50
+#: Newton steps taken past convergence, until one no longer changes q: the assembled q is
+#: then the floating-point fixed point, not the last iterate of a path whose rounding
+#: (LAPACK's, which differs between builds) it would carry. fourbar's q moved by an ulp
+#: under a 1e-13 perturbation of the steps, and q0 is written into the generated C.
+ASSEMBLY_POLISH = 4
 #: Newton steps longer than this [rad or m] are scaled down (stay on the nearest branch).
 MAX_STEP = 0.5
 
@@ -76,6 +81,14 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
         q[dep_q] += step
         res = np.abs(phi(q)).max(initial=0.0)
         it += 1
+    for _ in range(ASSEMBLY_POLISH if res <= tol else 0):
+        step, *_ = np.linalg.lstsq(phi_q(q)[:, dep_q], -phi(q), rcond=None)
+        polished = q.copy()
+        polished[dep_q] += step
+        if np.array_equal(polished, q):
+            break
+        q = polished
+        res = np.abs(phi(q)).max(initial=0.0)
     if not res <= tol:
         rows = np.abs(phi(q))
         loops = sorted({row_owner[i] for i in np.flatnonzero(~(rows <= tol))})  # NaN rows included

@@ -29,6 +29,7 @@ algebraic components) non-singular.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -122,12 +123,34 @@ def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, pref
     gram0 = []
     for cut in cut_names:
         idx = [k for k, (owner, _) in enumerate(rows) if owner == cut]
-        J = jc0[idx]
-        gram0.append(float(np.linalg.det(J @ J.T)))
+        gram0.append(gram_determinant(jc0[idx]))
     return LoopClosure(rows=rows, dropped=tuple(names[k] for k in range(len(names)) if k not in kept),
                        phi_all=phi_all, phi=phi, Jc=Jc, q0=asm.q, v0=asm.v, dependent_q=dep_q, dependent_v=dep_v,
                        gram0=tuple(gram0), owners=owners, cut_names=cut_names,
                        functions={"phi": f_phi, "phi_q": f_phiq, "jc": f_jc})
+
+
+def gram_determinant(J) -> float:
+    """det(J J^T) of a cut joint's constraint rows at the start, in plain Python floats
+    (exactly rounded dot products by ``math.fsum``, Gaussian elimination with partial
+    pivoting): it scales the loop monitor and is written into the generated C, which must
+    come out byte-identical on every machine, and BLAS's products and LAPACK's LU round
+    differently between builds."""
+    rows = [[float(v) for v in r] for r in np.asarray(J, dtype=float)]
+    a = [[math.fsum(x * y for x, y in zip(ri, rj)) for rj in rows] for ri in rows]
+    det = 1.0
+    for k in range(len(a)):
+        pivot = max(range(k, len(a)), key=lambda i: abs(a[i][k]))
+        if a[pivot][k] == 0.0:
+            return 0.0
+        if pivot != k:
+            a[k], a[pivot] = a[pivot], a[k]
+            det = -det
+        det *= a[k][k]
+        for i in range(k + 1, len(a)):
+            f = a[i][k] / a[k][k]
+            a[i] = [a[i][j] - f * a[k][j] for j in range(len(a))]
+    return det
 
 
 @dataclass(frozen=True)

@@ -2252,7 +2252,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=(a06+a14);
   a04=(a04*a06);
   a26=(a26-a04);
-  a04=2.4932276773340690e-02;
+  a04=2.4932276773340728e-02;
   a26=(a26/a04);
   if (res[0]!=0) res[0][0]=a26;
   return 0;

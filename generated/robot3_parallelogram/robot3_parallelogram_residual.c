@@ -7439,7 +7439,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a01=(a01+a36);
   a00=(a00*a01);
   a66=(a66-a00);
-  a00=8.8199999999999910e-03;
+  a00=8.8199999999999997e-03;
   a66=(a66/a00);
   if (res[0]!=0) res[0][0]=a66;
   return 0;
