@@ -212,6 +212,15 @@ def test_loop_outputs_and_parameter_override_reassembles(loop_runs):
     assert np.max(longer["j4.violation.position"]) < 1e-10
 
 
+def test_fixed_point_returns_the_same_point_of_a_cycle_from_either_side():
+    from emdyn.mechanics.assembly import fixed_point
+
+    a, b = np.array([1.0, 2.0]), np.array([1.0, np.nextafter(2.0, 3.0)])
+    flip = lambda x: b if np.array_equal(x, a) else a  # noqa: E731  (a 2-cycle, as slider_crank's)
+    assert np.array_equal(fixed_point(a, flip), a) and np.array_equal(fixed_point(b, flip), a)
+    assert np.array_equal(fixed_point(b, lambda x: x), b)
+
+
 def test_gram_determinant_is_lapacks_to_rounding():
     from emdyn.mechanics.closure import gram_determinant
 
@@ -223,21 +232,28 @@ def test_gram_determinant_is_lapacks_to_rounding():
     assert gram_determinant(np.array([[1.0, 0, 0], [2.0, 0, 0]])) == 0.0  # rank 1: singular
 
 
-@pytest.mark.parametrize("name", LOOP_SPECS)
-def test_what_assembly_writes_into_the_c_does_not_depend_on_lapack(name, monkeypatch):
-    """The assembled q0 and the loop monitor's det(J J^T) at it are written into the
+@pytest.mark.parametrize("name", [*LOOP_SPECS, "fourbar turning"])
+@pytest.mark.parametrize("error", [1e-13, 1e-10])
+def test_what_assembly_writes_into_the_c_does_not_depend_on_lapack(name, error, monkeypatch, write_spec):
+    """The assembled q0, v0 and the loop monitor's det(J J^T) are written into the
     generated C, which must be byte-identical on every machine: with every least-squares
-    step perturbed by 1e-13 (another LAPACK build rounds differently; fourbar's q0 moved by
-    an ulp before the polish to the floating-point fixed point, and det and J J^T came
-    from LAPACK and BLAS), both come out the same to the bit."""
-    ref = emdyn.load(SPECS / f"{name}.yaml")
+    step perturbed (another LAPACK build rounds differently; fourbar's q0 moved by an ulp
+    before the polish to the floating-point fixed point, slider_crank's rod angle cycles
+    between two doubles, and det and J J^T came from LAPACK and BLAS), all come out the
+    same to the bit; also for a start with the crank turning (v0 from a projection)."""
+    text = (SPECS / "fourbar.yaml").read_text()
+    path = (write_spec(text.replace("    q0: 90 deg\n", "    q0: 90 deg\n    qd0: 2 rad/s\n", 1))
+            if name == "fourbar turning" else SPECS / f"{name}.yaml")
+    ref = emdyn.load(path)
     lstsq = np.linalg.lstsq
 
     def perturbed(a, b, **kwargs):
         step, *rest = lstsq(a, b, **kwargs)
-        return (step * (1 + 1e-13), *rest)
+        return (step * (1 + error), *rest)
 
     monkeypatch.setattr(np.linalg, "lstsq", perturbed)
-    again = emdyn.load(SPECS / f"{name}.yaml")
+    again = emdyn.load(path)
     assert np.array_equal(again.loops.q0, ref.loops.q0) and np.array_equal(again.loops.v0, ref.loops.v0)
     assert again.loops.gram0 == ref.loops.gram0 and np.array_equal(again.default_x0(), ref.default_x0())
+    if name == "fourbar turning":
+        assert np.abs(ref.loops.v0).max() > 1.0  # the projection did run

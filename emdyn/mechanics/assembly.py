@@ -9,6 +9,7 @@ Haug 1982) applied once, at the start.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,11 +19,13 @@ from emdyn.errors import EmdynError
 #: Converged when max |Phi| falls below this [m or rad].
 ASSEMBLY_TOL = 1e-13
 ASSEMBLY_MAX_ITER = 50
-#: Newton steps taken past convergence, until one no longer changes q: the assembled q is
-#: then the floating-point fixed point, not the last iterate of a path whose rounding
-#: (LAPACK's, which differs between builds) it would carry. fourbar's q moved by an ulp
-#: under a 1e-13 perturbation of the steps, and q0 is written into the generated C.
-ASSEMBLY_POLISH = 4
+#: Newton steps taken past convergence (on q, then on v), until the iterate repeats: the
+#: result is then the floating-point fixed point, or the smallest point of the cycle the
+#: rounding keeps it in (slider_crank's rod angle flips between two neighbouring doubles),
+#: not the last iterate of a path whose rounding (LAPACK's, which differs between builds)
+#: it would carry. fourbar's q moved by an ulp under a 1e-13 perturbation of the steps, and
+#: q0 and v0 are written into the generated C.
+ASSEMBLY_POLISH = 20
 #: Newton steps longer than this [rad or m] are scaled down (stay on the nearest branch).
 MAX_STEP = 0.5
 
@@ -81,13 +84,8 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
         q[dep_q] += step
         res = np.abs(phi(q)).max(initial=0.0)
         it += 1
-    for _ in range(ASSEMBLY_POLISH if res <= tol else 0):
-        step, *_ = np.linalg.lstsq(phi_q(q)[:, dep_q], -phi(q), rcond=None)
-        polished = q.copy()
-        polished[dep_q] += step
-        if np.array_equal(polished, q):
-            break
-        q = polished
+    if res <= tol:
+        q = fixed_point(q, lambda q: _moved(q, dep_q, np.linalg.lstsq(phi_q(q)[:, dep_q], -phi(q), rcond=None)[0]))
         res = np.abs(phi(q)).max(initial=0.0)
     if not res <= tol:
         rows = np.abs(phi(q))
@@ -99,6 +97,31 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
     v = np.array(v_guess, dtype=float)
     J = jc(q)
     if J.size and dep_v:
-        step, *_ = np.linalg.lstsq(J[:, dep_v], -(J @ v), rcond=None)
-        v[dep_v] += step
+        v = fixed_point(v, lambda v: _moved(v, dep_v, np.linalg.lstsq(J[:, dep_v], -_times(J, v), rcond=None)[0]))
     return Assembled(q, v, it, float(res))
+
+
+def _moved(x, index, step) -> np.ndarray:
+    out = x.copy()
+    out[index] += step
+    return out
+
+
+def _times(A, x) -> np.ndarray:
+    """A x with exactly rounded sums (math.fsum): the same on every BLAS."""
+    return np.array([math.fsum(a * b for a, b in zip(row, x)) for row in np.asarray(A, dtype=float)])
+
+
+def fixed_point(x, update, limit: int = ASSEMBLY_POLISH) -> np.ndarray:
+    """Iterate ``x <- update(x)`` until an iterate repeats; return the smallest (in
+    lexicographic order) point of the cycle reached, a fixed point being a cycle of one.
+    Two paths that differ only in rounding end in the same cycle, so they return the
+    same point; after ``limit`` updates without a repeat, the last iterate."""
+    seen = [np.array(x, dtype=float)]
+    for _ in range(limit):
+        nxt = update(seen[-1])
+        for k, old in enumerate(seen):
+            if np.array_equal(nxt, old):
+                return min(seen[k:], key=tuple)
+        seen.append(nxt)
+    return seen[-1]

@@ -5,6 +5,8 @@ Pure numpy; used while validating a spec, before any symbolic model exists.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from emdyn.spec.schema import Shape
@@ -12,13 +14,17 @@ from emdyn.spec.schema import Shape
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Rotation ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (URDF's fixed-axis roll-pitch-yaw) [rad]."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    # written out, with libm's sin and cos (not numpy's vectorised ones) and no BLAS
+    # product, whose sums are fused differently between builds: the frame is written into
+    # the generated C, which must come out the same on every machine
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
 
 
 def quaternion_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
@@ -54,18 +60,18 @@ def shape_mass_properties(shape: Shape, mass: float) -> tuple[np.ndarray, np.nda
     m = mass
     if shape.kind == "box":
         lx, ly, lz = shape.size
-        d = m / 12.0 * np.array([ly**2 + lz**2, lx**2 + lz**2, lx**2 + ly**2])
+        d = m / 12.0 * np.array([ly * ly + lz * lz, lx * lx + lz * lz, lx * lx + ly * ly])
     elif shape.kind == "sphere":
         (r,) = shape.size
-        d = np.full(3, 0.4 * m * r**2)
+        d = np.full(3, 0.4 * m * (r * r))
     elif shape.kind in ("cylinder", "rod"):
         if shape.kind == "cylinder":
             r, length = shape.size
         else:
             (length,) = shape.size
             r = 0.0
-        axial = 0.5 * m * r**2
-        transverse = m * (3 * r**2 + length**2) / 12.0
+        axial = 0.5 * m * (r * r)
+        transverse = m * (3 * (r * r) + length * length) / 12.0
         d = np.full(3, transverse)
         d[shape.axis] = axial
     else:  # the loader only builds the kinds above

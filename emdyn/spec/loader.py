@@ -465,7 +465,7 @@ class _SpecBuilder:
                     r.error(p + ("q0",), "the quaternion part of q0 must be non-zero")
                     q0 = None
                 else:
-                    n = math.sqrt(sum((c / scale) ** 2 for c in q0[3:]))
+                    n = math.sqrt(math.fsum((c / scale) * (c / scale) for c in q0[3:]))  # no pow: the same on every libm
                     q0 = q0[:3] + tuple(c / scale / n for c in q0[3:])
             qd0 = self._free_values(p + ("qd0",), raw, "qd0", FREE_QD0_DIMS, "[wx, wy, wz, vx, vy, vz] (body "
                                     "frame)", (0.0,) * 6)
