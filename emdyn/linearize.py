@@ -474,9 +474,16 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     x = normalise_quaternions(model, x)
     zero = np.zeros(n)
     everything = np.ones(n, dtype=bool)
-    def at_rest(x) -> bool:
-        return np.linalg.norm(np.array(model.residual(t, x, zero, p, u)).ravel()) \
-            <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x))
+    first = np.abs(np.array(model.residual(t, x, zero, p, u)).ravel())
+
+    def at_rest(x, F=None, Jx=None) -> bool:
+        """Every row at rest to EQUILIBRIUM_TOL relative to its load at the guess and to
+        the size of its terms |dF_i/dx| |x|, as in Model.initial_state (a heavy arm's
+        torques, ~1e6 N m, settle at a rounding floor of ~2e-9, which the absolute bound
+        1e-10 (1 + |x|) never admitted)."""
+        F = np.array(model.residual(t, x, zero, p, u)).ravel() if F is None else F
+        Jx = np.array(model.newton(t, x, zero, p, u, 0.0)) if Jx is None else Jx
+        return bool(np.all(np.abs(F) <= EQUILIBRIUM_TOL * (1.0 + np.maximum(first, np.abs(Jx) @ np.abs(x)))))
 
     # the scalar joint coordinates (not quaternions), moved off a point where Newton stalls
     coordinates = [i for i, s in enumerate(model.states) if s.kind == "q" and s.unit in ("rad", "m")]
@@ -484,14 +491,16 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     # each scalar joint's (q, q') state indices: its q turns with its joint force
     names = model.state_names
     rates = [(i, names.index(names[i] + "d")) for i in coordinates if names[i] + "d" in names]
-    kicks, radius, previous = 0, EQUILIBRIUM_MAX_TURN, None
+    kicks, radius, previous, falling = 0, EQUILIBRIUM_MAX_TURN, None, False
     for _ in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
+        Jx = np.array(model.newton(t, x, zero, p, u, 0.0))
         size = np.linalg.norm(F)
         if previous is not None:  # a trust radius: halved after a step that raised |F|
-            radius = radius / 2 if size > previous else min(2 * radius, EQUILIBRIUM_MAX_TURN)
+            falling = size < previous
+            radius = min(2 * radius, EQUILIBRIUM_MAX_TURN) if falling else radius / 2
         previous = size
-        if size <= EQUILIBRIUM_TOL * (1.0 + np.linalg.norm(x)):
+        if at_rest(x, F, Jx):
             # an angle Newton wound up by whole turns is the same pose within one turn,
             # unless a spring on it counts the turns
             for i in angles:
@@ -505,12 +514,13 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
                 x = unkicked if at_rest(unkicked) else x
             return x
         T0, _, _, _, _, quats = _minimal_map(model, x, everything)
-        J = np.array(model.newton(t, x, zero, p, u, 0.0)) @ T0
+        J = Jx @ T0
         lowers = lambda x_new: np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) \
             < size  # noqa: E731
         x_new = _equilibrium_step(x, F, J, T0, quats, angles, lowers,
                                   lambda: _fall_direction(model, x, rates, T0, params), radius)
-        if kicks < EQUILIBRIUM_KICKS and \
+        # a kick only where Newton is stuck, not where its tiny steps still lower |F|
+        if kicks < EQUILIBRIUM_KICKS and not falling and \
                 np.max(np.abs(x_new - x)) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x))):
             kicks += 1
             x_new[coordinates] += EQUILIBRIUM_KICK

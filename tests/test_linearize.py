@@ -450,6 +450,31 @@ def test_equilibrium_from_horizontal_whatever_the_size_of_the_forces(write_spec,
     assert abs(x[model.state_names.index("pivot.q")]) < 1e-9
     assert _static_residual(model, x) < 1e-8 * mass * length
 
+def test_equilibrium_of_a_heavy_arm_is_judged_relative_to_its_loads(write_spec):
+    """A two-link arm of 34.3 t, 19.1 m links on springs: its 1.3e7 N m of gravity torque
+    settle at a rounding floor of ~2e-9 N m, which the absolute bound 1e-10 (1 + |x|)
+    never admitted, and Newton idled for 45 iterations (from a review). Judged row by
+    row against the loads, it returns; the springs' torques then balance gravity's."""
+    mass, length = 34300.0, 19.1
+    k = 2 * mass * 9.81 * length
+    rod = f"{{mass: {mass} kg, shape: {{type: rod, length: {length} m, axis: x, center: [{length / 2}, 0, 0]}}}}"
+    model = emdyn.load(write_spec(f"""
+        format: emdyn/1
+        gravity: [0, -9.81, 0]
+        bodies: {{rod: {rod}, rod2: {rod}}}
+        joints:
+          pivot: {{type: revolute, parent: world, child: rod, axis: [0, 0, 1]}}
+          elbow: {{type: revolute, parent: rod, child: rod2, axis: [0, 0, 1], parent_frame: {{position: [{length}, 0, 0]}}}}
+        force_elements:
+          s1: {{type: spring_damper, joint: pivot, stiffness: {k} N*m/rad, damping: 0}}
+          s2: {{type: spring_damper, joint: elbow, stiffness: {k} N*m/rad, damping: 0}}
+        """))
+    x = equilibrium(model)
+    q = x[:2]
+    gravity = -model.inverse_dynamics(q, np.zeros(2), np.zeros(2))  # gravity's joint torques at q
+    np.testing.assert_allclose(k * q, gravity, rtol=1e-9)  # the springs hold it there
+    assert abs(q[0]) > 0.5  # it sagged (measured q = -0.722, -0.159 rad)
+
 def test_equilibrium_refuses_a_guess_or_input_of_the_wrong_size_or_not_finite():
     model = emdyn.load(SPECS / "robot3.yaml")
     with pytest.raises(ValueError, match=r"x_guess has 3 entries; 'robot3' has 9 states \(j1.q, j2.q"):
