@@ -177,12 +177,14 @@ def _cmd_compare(args) -> int:
         Path(out).mkdir(parents=True, exist_ok=True)
         written = []
         for run, res in exc.completed.items():
-            written += [run] if _write_result(res, str(Path(out) / f"{run}.csv"), f"completed {run} run") else []
+            name = f"{run}.csv"
+            written += [name] if _write_result(res, str(Path(out) / name), f"completed {run} run") else []
         if exc.result is not None and len(exc.result.t):
-            _write_result(exc.result, str(Path(out) / f"{exc.run}.partial.csv"),
-                          f"partial {exc.run} run (t = 0 .. {exc.result.t[-1]:g} s)")
-        _warn_left_over(out, [*FILES.values(), *FIGURES.values(), *(f"{r}.csv" for r in PREFIXES if r not in written),
-                              *(f"{r}.partial.csv" for r in PREFIXES if r != exc.run)])
+            name = f"{exc.run}.partial.csv"
+            written += [name] if _write_result(exc.result, str(Path(out) / name),
+                                               f"partial {exc.run} run (t = 0 .. {exc.result.t[-1]:g} s)") else []
+        ours = [f"{r}{end}" for r in PREFIXES for end in (".csv", ".partial.csv")]
+        _warn_left_over(out, [*FILES.values(), *FIGURES.values(), *(n for n in ours if n not in written)])
         return 1
     except ValueError as exc:  # an argument simulate() refuses (too many output times for --dt)
         raise UsageError(str(exc)) from None

@@ -208,14 +208,18 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
     motor_model = base if base.spec.mode == "motor" else base.with_mode("motor")
     ideal_model = motor_model.with_mode("ideal")
     params = dict(params or {})
-    # new lengths move a loop's assembled start: assemble it again with the overrides
-    x0 = motor_model.initial_state(params)[0] if params and motor_model.has_loops else motor_model.default_x0()
-    runs = {}
-    for run, model, start in (("motor", motor_model, lambda: x0),
-                              ("ideal", ideal_model, lambda: ideal_start(motor_model, ideal_model, x0))):
+    runs, x0 = {}, None
+    for run, model in (("motor", motor_model), ("ideal", ideal_model)):
         sim = model.compile(rebuild=rebuild)
         try:
-            runs[run] = sim.simulate(t_end, dt, rtol=rtol, atol=atol, x0=start(), params=params)
+            if run == "motor":
+                # new lengths move a loop's assembled start: assemble it again with the overrides
+                x0 = motor_model.initial_state(params)[0] if params and motor_model.has_loops \
+                    else motor_model.default_x0()
+                start = x0
+            else:
+                start = ideal_start(motor_model, ideal_model, x0)
+            runs[run] = sim.simulate(t_end, dt, rtol=rtol, atol=atol, x0=start, params=params)
         except EmdynError as exc:  # the run or its start: say which run; keep the one that finished
             raise ComparisonError(run, exc, runs) from exc
     motor, ideal = runs["motor"], runs["ideal"]

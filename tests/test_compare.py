@@ -235,6 +235,10 @@ def test_compare_cli_says_which_run_failed_and_keeps_what_ran(tmp_path, capsys):
         compare(SPECS / "fourbar.yaml", t_end=0.5, dt=0.01)
     assert info.value.run == "ideal" and list(info.value.completed) == ["motor"]
     assert 0.1 < info.value.t < 0.5 and info.value.result.t[-1] <= info.value.t
+    # the motor run's start failing (a cut joint moved out of reach) names the motor run too
+    with pytest.raises(emdyn.ComparisonError, match="^motor run: cannot assemble the loop") as info:
+        compare(SPECS / "fourbar.yaml", t_end=0.1, params={"joints.j4.parent_frame.position.x": 10.0})
+    assert info.value.run == "motor" and info.value.completed == {} and info.value.result is None
 
 
 def test_summary_text_says_n_a_for_undefined_rate_numbers(studies):
