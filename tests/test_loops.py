@@ -159,18 +159,49 @@ def test_energy_balance_multipliers_do_no_work(name):
     assert _energy_residual(res, sim.model) < 100 * 1e-8
 
 
-@pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
-def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
-    """A parallelogram four-bar (crank = rocker = 0.1 m, coupler = ground = 0.4 m) goes
-    flat when the crank reaches 0 or pi: its constraint Jacobian loses rank there. Found
-    whatever the step pattern: steps land near the singular time or straddle it."""
+def _parallelogram_text() -> str:
+    """fourbar.yaml made a parallelogram: crank = rocker = 0.1 m, coupler = ground = 0.4 m."""
     text = (SPECS / "fourbar.yaml").read_text()
     text = text.replace("length: 0.35 m, axis: x, center: [0.175, 0, 0]", "length: 0.4 m, axis: x, center: [0.2, 0, 0]")
     text = text.replace("length: 0.3 m, axis: x, center: [0.15, 0, 0]", "length: 0.1 m, axis: x, center: [0.05, 0, 0]")
     text = text.replace("position: [0.35, 0, 0]", "position: [0.4, 0, 0]")
     text = text.replace("child_frame: {position: [0.3, 0, 0]}", "child_frame: {position: [0.1, 0, 0]}")
-    text = text.replace("q0: -60 deg", "q0: -90 deg").replace("q0: -100 deg", "q0: -90 deg")
-    model = emdyn.load(write_spec(text))
+    return text.replace("q0: -60 deg", "q0: -90 deg").replace("q0: -100 deg", "q0: -90 deg")
+
+
+def test_the_c_plant_behind_a_pipe_names_a_dead_point_and_gives_no_state_past_it(write_spec, tmp_path):
+    """hil_main.c on the parallelogram, 12 V held: at its dead point the sample fails with
+    the loop named, and no state is given (x is the step past the singular time, where the
+    motion is not unique, and would be printed against that time)."""
+    import subprocess
+
+    from conftest import ROOT
+
+    from emdyn.cli import main
+
+    folder = tmp_path / "gen"
+    assert main(["compile", str(write_spec(_parallelogram_text())), "-o", str(folder)]) == 0
+    runtime = ROOT / "emdyn" / "runtime"
+    exe = tmp_path / "parallelogram_hil"
+    name = next(folder.glob("*_model.c")).name[:-len("_model.c")]
+    subprocess.run(["cc", "-O2", "-std=c99", f"-I{runtime}", f"-DEMDYN_MODEL=emdyn_{name}_model",
+                    *sorted(str(p) for p in folder.glob("*.c")),
+                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "hil_main.c")),
+                    "-lm", "-o", str(exe)], check=True, capture_output=True)
+    lines = "".join(f"{k * 0.01!r} 12\n" for k in range(1, 501))
+    run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1
+    assert "BDF_STOPPED" in run.stderr and "cut joint 'j4'" in run.stderr
+    assert "state reached: none (past t = " in run.stderr.splitlines()[-1]
+    assert 10 < len(run.stdout.splitlines()) < 502  # it ran some samples first
+
+
+@pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
+def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
+    """A parallelogram four-bar (crank = rocker = 0.1 m, coupler = ground = 0.4 m) goes
+    flat when the crank reaches 0 or pi: its constraint Jacobian loses rank there. Found
+    whatever the step pattern: steps land near the singular time or straddle it."""
+    model = emdyn.load(write_spec(_parallelogram_text()))
     sim = model.compile()
     with pytest.raises(emdyn.SimulationError) as info:
         sim.simulate(5.0, dt=0.01, rtol=rtol, atol=1e-2 * rtol)

@@ -19,7 +19,8 @@
  * End of input ends the run (status 0). A malformed line (wrong count, not a number, a
  * time not after the last) is named on stderr with its line number, status 2; an
  * integrator failure (or a non-finite input) prints its message on stderr, then
- * "<name>: state reached: <t>,<x>" (the row format; x as the failure left it), status 1. Each line is one
+ * "<name>: state reached: <t>,<x>" (the row format; x as the failure left it; none after
+ * a loop went singular, where the motion is not unique), status 1. Each line is one
  * emdyn_plant_advance (simulate.h; no allocation after the start): a restart at the
  * sample, as the held input jumps there.
  */
@@ -131,9 +132,14 @@ int main(int argc, char **argv)
              * reached: said, in the protocol's row format, so that it is not lost */
             double reached = status == BDF_BAD_INPUT ? t : stats.t_reached;
             fprintf(stderr, "%s: input line %ld: %s: %s\n", m->name, line_no, bdf_status_name(status), msg);
-            fprintf(stderr, "%s: state reached: %.17g", m->name, reached);
-            for (i = 0; i < m->nx; ++i) fprintf(stderr, ",%.17g", x[i]);
-            fprintf(stderr, "\n");
+            if (status == BDF_STOPPED) { /* x is the step past the loop's singular time t_reached */
+                fprintf(stderr, "%s: state reached: none (past t = %.17g s, where a loop went singular, the "
+                        "motion is not unique)\n", m->name, reached);
+            } else {
+                fprintf(stderr, "%s: state reached: %.17g", m->name, reached);
+                for (i = 0; i < m->nx; ++i) fprintf(stderr, ",%.17g", x[i]);
+                fprintf(stderr, "\n");
+            }
             status = 1;
             break;
         }
