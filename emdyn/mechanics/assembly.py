@@ -97,7 +97,7 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
     v = np.array(v_guess, dtype=float)
     J = jc(q)
     if J.size and dep_v:
-        v = fixed_point(v, lambda v: _moved(v, dep_v, np.linalg.lstsq(J[:, dep_v], -_times(J, v), rcond=None)[0]))
+        v = fixed_point(v, lambda v: _moved(v, dep_v, np.linalg.lstsq(J[:, dep_v], -exact_product(J, v), rcond=None)[0]))
     return Assembled(q, v, it, float(res))
 
 
@@ -107,7 +107,7 @@ def _moved(x, index, step) -> np.ndarray:
     return out
 
 
-def _times(A, x) -> np.ndarray:
+def exact_product(A, x) -> np.ndarray:
     """A x with exactly rounded sums (math.fsum): the same on every BLAS."""
     return np.array([math.fsum(a * b for a, b in zip(row, x)) for row in np.asarray(A, dtype=float)])
 

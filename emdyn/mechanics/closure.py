@@ -29,13 +29,12 @@ algebraic components) non-singular.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from emdyn.mechanics.assembly import assemble
+from emdyn.mechanics.assembly import assemble, exact_product
 from emdyn.mechanics.loops import independent_columns, independent_rows
 
 
@@ -136,8 +135,8 @@ def gram_determinant(J) -> float:
     pivoting): it scales the loop monitor and is written into the generated C, which must
     come out byte-identical on every machine, and BLAS's products and LAPACK's LU round
     differently between builds."""
-    rows = [[float(v) for v in r] for r in np.asarray(J, dtype=float)]
-    a = [[math.fsum(x * y for x, y in zip(ri, rj)) for rj in rows] for ri in rows]
+    J = np.asarray(J, dtype=float)
+    a = [[float(v) for v in exact_product(J, row)] for row in J]
     det = 1.0
     for k in range(len(a)):
         pivot = max(range(k, len(a)), key=lambda i: abs(a[i][k]))
