@@ -151,7 +151,7 @@ def main(argv=None) -> int:
     parser.add_argument("--reps", type=int, default=REPS)
     args = parser.parse_args(argv)
     model = emdyn.load(SPEC)
-    sim = model.compile()
+    sim = emdyn.compile(model)
     p, x0 = model.parameter_vector(), model.default_x0()
     problem = Problem(p, x0, np.array([0.0, T_END]), (Segment(0.0, T_END, np.zeros(3), np.array([1])),))
     forms = CasadiForms(model, problem)

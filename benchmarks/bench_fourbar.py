@@ -408,7 +408,7 @@ def main(argv=None) -> int:
     cache = tempfile.TemporaryDirectory(prefix="emdyn-bench-cache-")
     sims, compile_s = {}, {}
     for f, m in models.items():
-        sims[f] = m.compile(cache_dir=cache.name)
+        sims[f] = emdyn.compile(m, cache_dir=cache.name)
         compile_s[f] = sims[f].build.compile_seconds
     semi = {f: SemiExplicit(m) for f, m in models.items()}
     factor_cache = {f: {} for f in FORMS}

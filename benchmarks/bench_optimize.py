@@ -33,9 +33,9 @@ import numpy as np
 
 import emdyn
 from emdyn.electrical import signals as sig
-from emdyn.optimize import load_task, optimize
-from emdyn.optimize.vibration import residual_vibration
-from emdyn.optimize.verify import VERIFY_ATOL, VERIFY_RTOL
+from emdyn.optimization import load_task, optimize
+from emdyn.optimization.vibration import residual_vibration
+from emdyn.optimization.verify import VERIFY_ATOL, VERIFY_RTOL
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "benchmarks" / "README.md"
@@ -143,7 +143,7 @@ def multiple_shooting(task, n_intervals: int, max_iter: int):
     # warm start: simulation of the spec's inputs
     T0 = task.horizon.T
     times = np.linspace(0.0, T0, N + 1)
-    sim = model.compile()
+    sim = emdyn.compile(model)
     Xs = sim.simulate(T0, t_eval=times, rtol=1e-6).x.T
     Us = np.array([[model.inputs[i].signal.value(tt) for tt in times] for i in free])
     w0 = np.concatenate([Xs.ravel(order="F"), Us.ravel(order="F")] + ([[T0]] if Tfree else []))
@@ -186,7 +186,7 @@ def antenna_vibration(plan) -> list:
     """Full-antenna re-simulation of (c)'s optimized input and of the cosine baseline (the
     reduced spec's own input), V_in = 0 after T: rows of residual vibration figures."""
     full = emdyn.load(ROOT / "specs" / f"{ANTENNA_FULL}.yaml")
-    sim = full.compile()
+    sim = emdyn.compile(full)
     te = np.linspace(0.0, plan.T + SETTLE, 2001)
     k = int(np.searchsorted(te, plan.T))
     out = []

@@ -8,7 +8,7 @@ frames; off-centre, non-diagonal inertias; gravity) it measures, per evaluation:
   with emdyn's default flags (``-Os``) and with ``-O2``; and the cost of building a model
   library from its tables (``to_c`` + rbd.c compiled with emdyn's flags);
 - CasADi SX, fully expanded: ``(q, v, a, p) -> (dID/dq, dID/dv, M)`` by ``ca.jacobian`` of
-  emdyn's own ``model._id_fn``, generated C compiled with emdyn's flags and timed by a C
+  emdyn's own ``model.mechanism.inverse_dynamics``, generated C compiled with emdyn's flags and timed by a C
   loop; sizes whose compile exceeds ``SX_COMPILE_TIMEOUT`` are reported as skipped (and
   larger ones are not attempted);
 - CasADi MX of per-link SX functions (one forward and one backward step function, called
@@ -50,7 +50,7 @@ import emdyn
 from emdyn.codegen.compiler import DEFAULT_FLAGS
 from emdyn.mechanics import spatial as sp
 from emdyn.runtime.rbd_binding import RUNTIME, RbdKernel, build_library
-from emdyn.runtime.rbd_tables import tables_from_model, to_c
+from emdyn.codegen.rbd_tables import tables_from_model, to_c
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "benchmarks" / "README.md"
@@ -204,7 +204,7 @@ def sx_function(model) -> tuple:
     nq, nv, np_ = model.tree.nq, model.tree.nv, len(model.parameters)
     q, v, a, p = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv), ca.SX.sym("p", np_)
     t0 = time.perf_counter()
-    tau = model._id_fn(q, v, a, p)
+    tau = model.mechanism.inverse_dynamics(q, v, a, p)
     fn = ca.Function("sx_jac", [q, v, a, p], [ca.jacobian(tau, q), ca.jacobian(tau, v), ca.jacobian(tau, a)])
     return fn, time.perf_counter() - t0
 
@@ -401,7 +401,7 @@ def render(rows, meta) -> str:
          "- kernel: `emdyn/runtime/rbd.c` from tables (`emdyn/runtime/rbd_tables.py`), timed by a C loop "
          "(`tests/c/rbd_harness.c`); \"derivatives\" is one `rbd_id_derivatives` call giving tau, M, "
          "dID/dq and dID/dv — what the Newton matrix `dF/dx + cj dF/dx'` needs from the mechanism",
-         "- peers compute (dID/dq, dID/dv, M): CasADi SX (`ca.jacobian` of emdyn's `model._id_fn`, "
+         "- peers compute (dID/dq, dID/dv, M): CasADi SX (`ca.jacobian` of emdyn's `model.mechanism.inverse_dynamics`, "
          "expanded) and CasADi MX (per-link SX step functions called in an MX graph, MX AD), generated "
          f"C compiled with emdyn's flags `{' '.join(DEFAULT_FLAGS)}` and timed by a C loop; Pinocchio "
          "`computeRNEADerivatives` (tau derivatives and M) through Python, minus the call overhead on an "

@@ -14,7 +14,7 @@ Cases:
 
 Every (case, backend) runs in its own Python process (``--worker``) so that a build over the
 limit can be killed with its gcc. Per case: generated C bytes (``emdyn.codegen.emit.generate``;
-kernel backend: also per function), code generation time, cold ``model.compile()`` into an
+kernel backend: also per function), code generation time, cold ``emdyn.compile(model)`` into an
 empty cache with the runtime library's and the model library's gcc times separately
 (``sim.runtime.compile_seconds``, ``sim.build.compile_seconds``), and simulate wall times
 (medians) with the solver counters.
@@ -146,7 +146,7 @@ def worker(args) -> int:
     _emit({"phase": "loaded", "load_s": time.perf_counter() - t0, "backend": model.backend, "nx": len(model.states),
            "nv": model.tree.nv})
     t0 = time.perf_counter()
-    gen = generate(model)
+    gen = generate(model.dae)
     gen_s = time.perf_counter() - t0
     files = {k: len(v.encode()) for k, v in gen.files.items()}
     _emit({"phase": "generated", "gen_s": gen_s, "files": files})
@@ -161,7 +161,7 @@ def worker(args) -> int:
         cpu0, t0 = _children_cpu(), time.perf_counter()
         rt = build_runtime(cache_dir=cache)
         cpu1, t1 = _children_cpu(), time.perf_counter()
-        sim = model.compile(cache_dir=cache)
+        sim = emdyn.compile(model, cache_dir=cache)
         cpu2, t2 = _children_cpu(), time.perf_counter()
         assert not rt.cache_hit and sim.runtime.cache_hit and not sim.build.cache_hit
         cold.append(t2 - t0)
@@ -200,7 +200,7 @@ def per_function_bytes(model) -> dict:
     from emdyn.codegen.compiler import DEFAULT_FLAGS
 
     sizes, cpu = {}, {}
-    for name, fn in model.functions_named("bench_", ("residual_rest", "newton_rest", "outputs")).items():
+    for name, fn in model.dae.functions("bench_", ("residual_rest", "newton_rest", "outputs")).items():
         with tempfile.TemporaryDirectory() as d:
             cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long int"})
             cg.add(fn)
@@ -219,7 +219,7 @@ def newton_cost(model, sim, t_end, t_eval, tmp: Path) -> dict:
     import bench_rbd
     from emdyn.codegen.build import RUNTIME_FLAGS
     from emdyn.runtime.rbd_binding import RbdKernel, build_library
-    from emdyn.runtime.rbd_tables import tables_from_model
+    from emdyn.codegen.rbd_tables import tables_from_dae
 
     # derived: least squares over runs with different residual/Newton mixes
     rows, secs, runs = [], [], []
@@ -247,9 +247,9 @@ def newton_cost(model, sim, t_end, t_eval, tmp: Path) -> dict:
     nq, nv = model.tree.nq, model.tree.nv
     p, u = model.parameter_vector(), model.input_values(0.5 * t_end)
     lib = build_library(tmp / "librbd_runtime_flags.so", [bench_rbd.HARNESS], flags=RUNTIME_FLAGS)
-    kern = bench_rbd.kernel_times(lib, RbdKernel(lib, tables_from_model(model)),
+    kern = bench_rbd.kernel_times(lib, RbdKernel(lib, tables_from_dae(model.dae)),
                                   (p, x[:nq], x[nq:nq + nv], xd[nq:nq + nv]))
-    fns = model.functions_named("bench_", ("newton_rest", "residual_rest"))
+    fns = model.dae.functions("bench_", ("newton_rest", "residual_rest"))
     cj = 1.0 / 1e-3  # a typical 1/h; the cost does not depend on it
     direct = {}
     for name, fn in fns.items():
@@ -351,7 +351,7 @@ def render(args, meta, recs: list, skipped: dict) -> str:
          f"(100:1, current-feedback driver, 5 sin(2πt) V) on the first joint, over {CHAIN_T_END:g} s "
          "(`chain_spec` in the script)",
          f"- every (case, backend) in its own process; build limit {BUILD_LIMIT:.0f} s (code generation + model "
-         f"library gcc); compile into an empty cache: the runtime library (`build_runtime`), then `model.compile()`; "
+         f"library gcc); compile into an empty cache: the runtime library (`build_runtime`), then `emdyn.compile(model)`; "
          f"{args.compile_reps} repetitions (kernel) / 1 (symbolic); simulate: {N_OUTPUT} output times, "
          f"{args.sim_reps} wall times of `simulate()` plus the first read of its outputs after a warm-up; "
          "real-time factor = simulated time / wall time",

@@ -240,14 +240,14 @@ def compile_times(model, reps) -> dict:
     for _ in range(reps):
         with tempfile.TemporaryDirectory(prefix="emdyn-bench-cache-") as cache:
             started = time.perf_counter()
-            sim = model.compile(cache_dir=cache)
+            sim = emdyn.compile(model, cache_dir=cache)
             cold.append(time.perf_counter() - started)
             assert not sim.build.cache_hit and not sim.runtime.cache_hit, "cache folder was not empty"
             runtime_s.append(sim.runtime.compile_seconds)
             model_s.append(sim.build.compile_seconds)
             for _ in range(CACHE_HIT_REPS):
                 started = time.perf_counter()
-                again = model.compile(cache_dir=cache)
+                again = emdyn.compile(model, cache_dir=cache)
                 hits.append(time.perf_counter() - started)
                 assert again.build.cache_hit and again.runtime.cache_hit
     return {"cold": statistics.median(cold), "runtime": statistics.median(runtime_s),
@@ -529,10 +529,10 @@ def render_emdyn_details(comp, share, emdyn_pt, overhead, prepare, peer_build) -
     jit = {n: statistics.median(v) for n, v in prepare.items() if "jit" in n and v}
     out = ["### emdyn: where the time goes", "",
            "| quantity | value |", "|---|---:|",
-           f"| cold `model.compile()` into an empty cache (median) | {comp['cold']:.2f} s |",
+           f"| cold `emdyn.compile(model)` into an empty cache (median) | {comp['cold']:.2f} s |",
            f"| of which runtime library (`sim.runtime.compile_seconds`) | {comp['runtime']:.2f} s |",
            f"| of which model library (`sim.build.compile_seconds`) | {comp['model']:.2f} s |",
-           f"| cache hit, `model.compile()` again (median / max of {CACHE_HIT_REPS}·reps) | "
+           f"| cache hit, `emdyn.compile(model)` again (median / max of {CACHE_HIT_REPS}·reps) | "
            f"{comp['hit'] * 1e3:.1f} / {comp['hit_max'] * 1e3:.1f} ms |",
            f"| `simulate()` wall time (alone, not interleaved), rtol {RTOL_HEADLINE:g}, {N_INTERVALS + 1} output times, no `measure_time` | "
            f"{_ms(share['wall_grid_plain'])} ms |",
@@ -608,7 +608,7 @@ def main(argv=None) -> int:
     log("compile times ...")
     comp = compile_times(model, COMPILE_REPS_QUICK if args.quick else COMPILE_REPS_FULL)
     bench_cache = tempfile.TemporaryDirectory(prefix="emdyn-bench-cache-")  # private: no shared-cache races
-    sim = model.compile(cache_dir=bench_cache.name)
+    sim = emdyn.compile(model, cache_dir=bench_cache.name)
     problem = peers.make_problem(model, T_END, N_INTERVALS)
     q_rows = [k for k, s in enumerate(model.states) if s.kind == "q"]
     forms = peers.CasadiForms(model, problem)

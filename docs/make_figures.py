@@ -3,7 +3,7 @@
     python docs/make_figures.py            # all studies: PNGs, GIF, seed_studies.json
     python docs/make_figures.py --no-gif   # skip the animation (the slow part)
 
-Each study is one ``emdyn compare`` run (:func:`emdyn.compare.compare`); its figures go to
+Each study is one ``emdyn compare`` run (:func:`emdyn.studies.comparison.compare`); its figures go to
 ``docs/figures/<study>/``. Every number the document quotes is produced here by
 :func:`quoted_numbers` and stored in ``docs/seed_studies.json``; tests/test_compare.py
 recomputes them and checks both that file and the document's text, so the document
@@ -62,7 +62,7 @@ STUDIES = {
 
 def run_studies(keys=None) -> dict:
     """``{study: Comparison}`` for the studies of :data:`STUDIES`."""
-    from emdyn.compare import compare
+    from emdyn.studies.comparison import compare
 
     return {k: compare(ROOT / STUDIES[k][0], params=STUDIES[k][1], **STUDIES[k][2]) for k in (keys or STUDIES)}
 
@@ -121,7 +121,9 @@ def startup(cmp, motor: str = "m2"):
     Returns ``(t, amplifier, current)`` [s, V, A] of ``motor``.
     """
     t = np.linspace(0.0, STARTUP_SPAN, STARTUP_SAMPLES)
-    res = cmp.model.compile().simulate(STARTUP_SPAN, t_eval=t, rtol=1e-8, atol=1e-10, params=cmp.params)
+    from emdyn.sim import compile
+
+    res = compile(cmp.model).simulate(STARTUP_SPAN, t_eval=t, rtol=1e-8, atol=1e-10, params=cmp.params)
     return res.t, res[f"{motor}.amplifier"], res[f"{motor}.i"]
 
 
@@ -148,7 +150,7 @@ def startup_closed_form(model, motor: str = "m2") -> dict:
 def startup_figure(cmp, path, motor: str = "m2") -> Path:
     """The antenna's start on the fine grid: amplifier output against the bus, and the
     generated torque ``N Kb I`` against the commanded ``N Kb V_in / R1``."""
-    from emdyn.plot import plt
+    import matplotlib.pyplot as plt
 
     t, amp, cur = startup(cmp, motor)
     m = cmp.model.spec.motors[[x.name for x in cmp.model.spec.motors].index(motor)]
@@ -187,7 +189,7 @@ def antenna_numbers(cmp) -> dict:
       the t = 0 sample, where the current is still zero, is the start transient below)
       against the later periods and the last one;
     - the start transient on a fine grid: when the amplifier leaves the bus (as
-      :data:`emdyn.compare.SATURATION_WIDTHS` defines it) and when the current is within
+      :data:`emdyn.studies.comparison.SATURATION_WIDTHS` defines it) and when the current is within
       :data:`SETTLED` of its value, against :func:`startup_closed_form`;
     - panel 2's absolute angular velocity about the hinge axis (``panel2.w_axis``): peaks
       on the whole run and the last period, RMS ratio and correlation motor/ideal; the
@@ -197,7 +199,7 @@ def antenna_numbers(cmp) -> dict:
       reflected rotor inertia ``N^2 J`` and panel 2's inertia about the hinge (mass matrix
       at q0).
     """
-    from emdyn.compare import SATURATION_WIDTHS
+    from emdyn.studies.comparison import SATURATION_WIDTHS
 
     t, s = cmp.motor.t, cmp.summary
     period = ANTENNA_PERIOD
@@ -341,12 +343,13 @@ def quoted_numbers(cmps: dict) -> dict:
 
 def write_all(gif: bool = True) -> list[Path]:
     """Run every study, write its figures, the numbers and (optionally) the animation."""
-    from emdyn.compare import write
+    from emdyn.studies.comparison import write
+    from emdyn.viz.compare import write_figures
 
     cmps = run_studies()
     paths = []
     for key, cmp in cmps.items():
-        paths += write(cmp, FIGURES / key, figures=True, dpi=DOC_DPI, csv=False)
+        paths += write(cmp, FIGURES / key, csv=False) + write_figures(cmp, FIGURES / key, dpi=DOC_DPI)
     # the summaries of each run are reproducible output, not documentation: drop them
     for p in [p for p in paths if p.suffix in (".json", ".txt")]:
         p.unlink()
@@ -358,7 +361,7 @@ def write_all(gif: bool = True) -> list[Path]:
     NUMBERS.write_text(json.dumps(numbers, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     paths.append(NUMBERS)
     if gif:
-        from emdyn.animate import animate
+        from emdyn.viz.animation import animate
 
         for key, path in (("robot3", GIF), ("antenna", ANTENNA_GIF)):
             cmp = cmps[key]

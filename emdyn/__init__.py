@@ -6,61 +6,58 @@ and current-feedback drivers (Eq. 23-24) embedded in a recursive relative-coordi
 multibody formulation (Eq. 1-9, 16), integrated as a DAE by BDF + Newton (Eq. 20-21).
 
 >>> import emdyn
->>> model = emdyn.load("specs/robot3.yaml")
+>>> model = emdyn.load("specs/robot3.yaml")       # emdyn.model: spec -> symbolic DAE
+>>> sim = emdyn.compile(model)                    # emdyn.codegen + emdyn.runtime: C, cached
+>>> res = sim.simulate(3.0)                       # emdyn.sim: the whole time loop in C
+
+The stages are the packages, lowest first: ``errors``, ``spec``, ``mechanics`` and
+``electrical``, ``model``, ``runtime``, ``codegen``, ``sim``, then ``analysis``,
+``studies`` and ``optimization``, ``viz``, ``cli``. Each imports only from the stages
+before it. The names here are loaded on first use: ``import emdyn`` does not import
+CasADi or matplotlib.
 """
 
+import importlib
+
+from emdyn._version import __version__
 from emdyn.errors import (
-    ComparisonError, CompileError, EmdynError, ExpressionError, OptimizationError, SimulationError, SpecError, SpecIssue,
+    AssemblyError, ComparisonError, CompileError, EmdynError, ExpressionError, OptimizationError, SimulationError,
+    SpecError, SpecIssue,
 )
-from emdyn.mechanics.assembly import AssemblyError
 
-__version__ = "0.1.0"
+#: Public functions and classes of the stages, by name: (module, attribute).
+_PUBLIC = {
+    "load": ("emdyn.model", "load"),
+    "Model": ("emdyn.model", "Model"),
+    "compile": ("emdyn.sim", "compile"),
+    "Simulator": ("emdyn.sim", "Simulator"),
+    "Result": ("emdyn.sim", "Result"),
+    "linearize": ("emdyn.analysis", "linearize"),
+    "equilibrium": ("emdyn.analysis", "equilibrium"),
+    "modes": ("emdyn.analysis", "modes"),
+    "compare": ("emdyn.studies", "compare"),
+    "optimize": ("emdyn.optimization", "optimize"),
+}
 
-__all__ = ["load", "Model", "optimize", "linearize", "EmdynError", "SpecError", "SpecIssue", "ExpressionError", "CompileError",
-           "SimulationError", "ComparisonError", "OptimizationError", "AssemblyError", "__version__"]
+#: The stage packages, importable as attributes (``emdyn.viz.plot_result``).
+_STAGES = ("spec", "mechanics", "electrical", "model", "runtime", "codegen", "sim", "analysis", "studies",
+           "optimization", "viz", "cli")
 
-
-def load(path, *, mode=None, backend="auto"):
-    """Load a spec file and build its symbolic model.
-
-    Parameters
-    ----------
-    path : str or Path
-        YAML spec (``format: emdyn/1``).
-    mode : {"motor", "ideal"}, optional
-        Override the spec's mode: ``ideal`` replaces motors by their commanded torque.
-    backend : {"auto", "symbolic", "kernel"}
-        Code generation: all CasADi C (``symbolic``), or the mechanism evaluated by the C
-        rigid-body kernel and the rest by CasADi (``kernel``); ``auto`` takes the kernel
-        for loop-free trees of 12 or more DOF.
-
-    Returns
-    -------
-    Model
-
-    Raises
-    ------
-    SpecError
-        Every problem of the spec, with file, line and field.
-    """
-    from emdyn.model import Model
-    from emdyn.spec.loader import load_spec
-
-    return Model(load_spec(path, mode=mode), backend=backend)
+__all__ = [*_PUBLIC, "EmdynError", "SpecError", "SpecIssue", "ExpressionError", "CompileError", "SimulationError",
+           "ComparisonError", "OptimizationError", "AssemblyError", "__version__"]
 
 
 def __getattr__(name):
-    # lazy: importing emdyn must not pull in CasADi until a model is built
-    if name == "Model":
-        from emdyn.model import Model
+    if name in _STAGES:
+        return importlib.import_module(f"emdyn.{name}")  # the import sets the attribute
+    try:
+        module, attribute = _PUBLIC[name]
+    except KeyError:
+        raise AttributeError(f"module 'emdyn' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), attribute)
+    globals()[name] = value  # once loaded, an ordinary attribute
+    return value
 
-        return Model
-    if name == "optimize":
-        import emdyn.optimize as optimize_package  # the package is callable: emdyn.optimize(task) -> Plan
 
-        return optimize_package
-    if name == "linearize":
-        from emdyn.linearize import linearize
-
-        return linearize
-    raise AttributeError(f"module 'emdyn' has no attribute {name!r}")
+def __dir__():
+    return sorted(set(globals()) | set(_PUBLIC) | set(_STAGES))

@@ -7,6 +7,9 @@ Messages follow MuJoCo's and Drake's pattern: what was wrong, where, what is val
 
 from __future__ import annotations
 
+import os
+import sys
+import warnings
 from dataclasses import dataclass
 
 
@@ -73,6 +76,23 @@ class ExpressionError(EmdynError):
         super().__init__(f"{message} at column {column + 1} of '{text}'")
 
 
+class AssemblyError(EmdynError):
+    """The closure constraints of a loop cannot be satisfied near the given positions.
+
+    Attributes
+    ----------
+    loops : tuple of str
+        Cut joints whose rows remain violated.
+    residual : float
+        max |Phi| reached [m or rad].
+    """
+
+    def __init__(self, message, loops=(), residual=float("nan")):
+        self.loops = tuple(loops)
+        self.residual = residual
+        super().__init__(message)
+
+
 class CompileError(EmdynError):
     """The C compiler failed. ``stderr`` holds the compiler's own output."""
 
@@ -131,3 +151,15 @@ class ComparisonError(SimulationError):
 
 class OptimizationError(EmdynError):
     """An optimal-input problem failed; carries the solver status and best iterate."""
+
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def warn(message: str, category=UserWarning) -> None:
+    """``warnings.warn`` with the ``stacklevel`` of the first frame outside this package:
+    the user's ``emdyn.load(...)`` or ``res["m1.v"]``, not a line of emdyn."""
+    frame, level = sys._getframe(1), 2
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level)

@@ -50,7 +50,7 @@ def compiled():
     def get(name: str, mode: str = "motor"):
         key = (name, mode)
         if key not in sims:
-            sims[key] = emdyn.load(SPECS / f"{name}.yaml", mode=mode).compile()
+            sims[key] = emdyn.compile(emdyn.load(SPECS / f"{name}.yaml", mode=mode))
         return sims[key]
 
     return get

@@ -32,7 +32,7 @@ def test_kernel_backend_matches_symbolic(text, write_spec):
     """Same spec, two code paths: everything in CasADi C, or the mechanism in rbd.c."""
     path = SPECS / "robot3.yaml" if text == "robot3" else write_spec(FLOATING)
     spec = load_spec(path)
-    runs = [emdyn.Model(spec, backend=b).compile().simulate(2.0, dt=0.01, rtol=1e-10, atol=1e-12)
+    runs = [emdyn.compile(emdyn.Model(spec, backend=b)).simulate(2.0, dt=0.01, rtol=1e-10, atol=1e-12)
             for b in ("symbolic", "kernel")]
     scale = np.maximum(np.max(np.abs(runs[0].x), axis=0), 1e-3)
     assert np.max(np.abs(runs[0].x - runs[1].x) / scale) < 1e-7
@@ -41,7 +41,7 @@ def test_kernel_backend_matches_symbolic(text, write_spec):
 
 
 def test_antenna_runs_10_s(antenna):
-    sim = antenna.compile()
+    sim = emdyn.compile(antenna)
     res = sim.simulate(10.0, dt=0.01)
     assert res.t[-1] == pytest.approx(10.0) and res.complete
     # the generated torque follows the 60 N*m cosine command (15 V -> 1.5 A -> N Kb I)

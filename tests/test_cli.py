@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from conftest import SPECS
-from emdyn.cli import main
+from emdyn.cli.main import main
 
 ROBOT3 = str(SPECS / "robot3.yaml")
 
@@ -50,12 +50,12 @@ def test_compile_output_folder_must_be_makeable(capsys, tmp_path):
 def test_a_write_that_fails_late_is_one_line(capsys, tmp_path, monkeypatch):
     """A write that passes the parse-time check but fails later (here: the CSV writer
     raises as on a full disk) is reported as ``emdyn: <file>: <reason>``, status 1."""
-    import emdyn.result
+    import emdyn.sim.result
 
     def full_disk(self, path, *a, **k):
         raise OSError(28, "No space left on device", str(path))
 
-    monkeypatch.setattr(emdyn.result.Result, "to_csv", full_disk)
+    monkeypatch.setattr(emdyn.sim.result.Result, "to_csv", full_disk)
     out = tmp_path / "r.csv"
     assert main(["simulate", ROBOT3, "--t-end", "0.05", "--out", str(out)]) == 1
     err = capsys.readouterr().err
@@ -95,11 +95,11 @@ def test_a_failed_run_is_said_first_and_its_partial_result_written(capsys, tmp_p
     assert err[0].startswith("emdyn: simulation of 'pendulum' failed:") and "t = 0.0" in err[0], err
     assert err[1] == f"wrote partial result (t = 0 .. 0.04 s, the last output time reached) to {out}"
     assert out.read_text().splitlines()[-1].startswith("0.04")
-    import emdyn.cli_args
+    import emdyn.cli.args
 
     blocked = tmp_path / "f2.csv"
     blocked.mkdir()  # a folder where the file goes: stands in for a write that fails late
-    monkeypatch.setattr(emdyn.cli_args, "file_to_write", lambda text: text)  # (the parse-time check)
+    monkeypatch.setattr(emdyn.cli.args, "file_to_write", lambda text: text)  # (the parse-time check)
     assert main(["simulate", spec, "--t-end", "0.1", "--dt", "0.02", "--out", str(blocked)]) == 1
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("emdyn: simulation of 'pendulum' failed:"), err
@@ -108,12 +108,12 @@ def test_a_failed_run_is_said_first_and_its_partial_result_written(capsys, tmp_p
 
 
 def test_ctrl_c_is_one_line_and_status_130(capsys, monkeypatch):
-    import emdyn.simulate
+    import emdyn.sim.simulator
 
     def interrupted(self, *args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(emdyn.simulate.Simulator, "simulate", interrupted)
+    monkeypatch.setattr(emdyn.sim.simulator.Simulator, "simulate", interrupted)
     assert main(["simulate", ROBOT3, "--t-end", "0.01"]) == 130
     assert capsys.readouterr().err == "emdyn: interrupted (Ctrl-C); nothing written\n"
 
@@ -194,9 +194,9 @@ def test_compare_checks_its_default_folder_before_the_runs(capsys, tmp_path, mon
     """compare-<name> taken by a file: said at once (it was "File exists" after both runs)."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "compare-pendulum").write_text("a file")
-    import emdyn.compare
+    import emdyn.studies.comparison
 
-    monkeypatch.setattr(emdyn.compare, "compare", lambda *a, **k: pytest.fail("ran before the folder check"))
+    monkeypatch.setattr(emdyn.studies.comparison, "compare", lambda *a, **k: pytest.fail("ran before the folder check"))
     assert main(["compare", str(SPECS / "pendulum.yaml"), "--t-end", "0.1"]) == 2
     assert "the default output folder: 'compare-pendulum' exists and is not a folder" in capsys.readouterr().err
 

@@ -11,8 +11,9 @@ import pytest
 from scipy.integrate import simpson
 from scipy.linalg import expm
 
+import emdyn
 from conftest import ROOT
-from emdyn.closed_loop import sample_times
+from emdyn.sim.closed_loop import sample_times
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
 from test_simulate import _net_power, _stored_energy
@@ -492,8 +493,8 @@ def test_the_readme_pid_example_does_what_its_comment_says(compiled, monkeypatch
     text = (ROOT / "README.md").read_text()
     block = re.search(r"```python\n(import numpy as np\n\ntarget, integral = .*?)```", text, re.S).group(1)
     assert "# at 3 s 2.4, 2.2, 0.3 mrad off, still settling" in block
-    namespace = {"sim": compiled("robot3")}
-    monkeypatch.setattr("emdyn.result.Result.plot", lambda self, *a, **k: None)  # the figure is not the point
+    namespace = {"sim": compiled("robot3"), "emdyn": emdyn}
+    monkeypatch.setattr("emdyn.viz.plot_result", lambda *a, **k: None)  # the figure is not the point
     exec(compile(block, "README.md", "exec"), namespace)  # the repository's own text, not user input
     res, target = namespace["res"], namespace["target"]
     off = np.abs(res.x[-1, :3] - target) * 1e3

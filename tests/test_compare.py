@@ -16,8 +16,8 @@ import pytest
 
 import emdyn
 from conftest import ROOT, SPECS
-from emdyn.compare import FILES, compare, end_effector, rate_bodies, write
-from emdyn.compare_plots import FIGURES
+from emdyn.studies.comparison import FILES, compare, end_effector, rate_bodies, write
+from emdyn.viz.compare import FIGURES, write_figures
 
 DOCS = ROOT / "docs"
 #: How closely a fresh run must reproduce a stored value, per study (key prefix). The
@@ -60,7 +60,7 @@ def antenna_numbers(studies):
 
 def test_compare_writes_every_file_with_the_signal_names(studies, tmp_path):
     cmp = studies["robot3"]
-    paths = write(cmp, tmp_path / "out")
+    paths = write(cmp, tmp_path / "out") + write_figures(cmp, tmp_path / "out")
     names = {p.name for p in paths}
     assert names == set(FILES.values()) | set(FIGURES.values())
     for p in paths:
@@ -162,7 +162,7 @@ def test_doc_quotes_every_number():
 
 
 def test_body_poses_match_the_model_kinematics():
-    from emdyn.animate import PoseEvaluator, shape_faces
+    from emdyn.viz.animation import PoseEvaluator, shape_faces
 
     model = emdyn.load(SPECS / "robot3.yaml")
     poses = PoseEvaluator(model)
@@ -187,9 +187,9 @@ def test_animate_cli_writes_a_gif_from_a_compare_csv(studies, tmp_path):
     pytest.importorskip("PIL")
     from PIL import Image
 
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
-    write(studies["robot3"], tmp_path, figures=False)
+    write(studies["robot3"], tmp_path)
     out = tmp_path / "robot.gif"
     assert main(["animate", str(SPECS / "robot3.yaml"), "--result", str(tmp_path / FILES["csv"]), "--run", "both",
                  "--frames", "4", "--out", str(out)]) == 0
@@ -200,7 +200,7 @@ def test_animate_cli_writes_a_gif_from_a_compare_csv(studies, tmp_path):
 
 
 def test_compare_cli(tmp_path, capsys):
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     out = tmp_path / "cmp"
     assert main(["compare", str(SPECS / "robot3.yaml"), "--t-end", "0.4", "--set", "m2.bus_voltage=150",
@@ -216,7 +216,7 @@ def test_compare_cli_says_which_run_failed_and_keeps_what_ran(tmp_path, capsys):
     the crank back, which spins up past 4000 rad/s until the step size collapses at
     t = 0.18 s. The failure names the ideal run, and the motor run (complete) and the
     ideal run's trajectory up to the failure are written."""
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     out = tmp_path / "cmp"
     assert main(["compare", str(SPECS / "fourbar.yaml"), "--t-end", "0.5", "--dt", "0.01", "--out", str(out)]) == 1
@@ -244,7 +244,7 @@ def test_compare_cli_says_which_run_failed_and_keeps_what_ran(tmp_path, capsys):
 def test_summary_text_says_n_a_for_undefined_rate_numbers(studies):
     """A run at rest has no RMS ratio and a constant rate no correlation (None in the
     summary): the text says n/a instead of failing to format."""
-    from emdyn.compare import summary_text
+    from emdyn.studies.comparison import summary_text
 
     summary = json.loads(json.dumps(studies["antenna"].summary))
     summary["bodies"]["panel2.w_axis"].update(rms_ratio=None, correlation=None)
@@ -291,7 +291,7 @@ def test_compare_is_generic_voltage_driver_and_other_marker():
 def test_a_voltage_driver_above_its_bus_is_said_to_exceed_it():
     """A voltage driver applies V_in unlimited: 20 V on a 10 V bus exceeds it (the summary
     said it 'reached' the bus, as if limited)."""
-    from emdyn.compare import summary_text
+    from emdyn.studies.comparison import summary_text
 
     cmp = compare(SPECS / "pendulum.yaml", t_end=0.6, params={"motors.m1.bus_voltage": 10.0})
     reached = " ".join(cmp.summary["limits_reached"])
@@ -311,7 +311,7 @@ def test_a_motor_on_a_prismatic_joint_gives_a_force_in_newtons(write_spec):
     cmp = compare(model, t_end=0.05)
     assert cmp.motor.unit("m1.torque") == cmp.motor.unit("m1.shaft_torque") == "N" == cmp.ideal.unit("m1.torque")
     assert cmp.summary["motors"]["m1"]["torque_unit"] == "N"
-    from emdyn.compare import summary_text
+    from emdyn.studies.comparison import summary_text
 
     text = summary_text(cmp.summary)
     assert "generated force peak" in text and " N at " in text and "N*m" not in text
@@ -322,7 +322,7 @@ def test_a_motor_on_a_prismatic_joint_gives_a_force_in_newtons(write_spec):
 def test_animation_draws_gravity_downwards(write_spec, gravity, up):
     """The default vertical is against gravity, sign included (with gravity along +y a
     hanging pendulum was drawn pointing up), by a proper rotation of the world axes."""
-    from emdyn.animate import _display, _display_box, _display_labels, animate, default_up
+    from emdyn.viz.animation import _display, _display_box, _display_labels, animate, default_up
 
     model = emdyn.load(write_spec(f"""
         format: emdyn/1
@@ -347,8 +347,8 @@ def test_animation_draws_gravity_downwards(write_spec, gravity, up):
 
 
 def test_animation_formats_are_gif_and_mp4_only(tmp_path, capsys):
-    from emdyn.animate import pick_writer
-    from emdyn.cli import main
+    from emdyn.viz.animation import pick_writer
+    from emdyn.cli.main import main
     from emdyn.errors import EmdynError
 
     with pytest.raises(EmdynError, match=r"must end in \.gif or \.mp4"):
@@ -466,7 +466,7 @@ def test_body_rate_matches_differentiated_poses(studies):
     q' is taken from the sample's v, as w_axis is, not from the dense output's x': the
     two interpolants agree with q' = G(q) v only to the local error (2.2e-6 rad/s at
     t = 0.385 s here, rtol 1e-6), which is not what this test is about."""
-    from emdyn.animate import PoseEvaluator
+    from emdyn.viz.animation import PoseEvaluator
 
     cmp = studies["antenna"]
     model = cmp.model
@@ -500,7 +500,7 @@ def test_body_rate_matches_differentiated_poses(studies):
 
 
 def test_antenna_animation_poses_and_shapes():
-    from emdyn.animate import PoseEvaluator, shape_faces
+    from emdyn.viz.animation import PoseEvaluator, shape_faces
 
     model = emdyn.load(SPECS / "antenna.yaml")
     poses = PoseEvaluator(model)
@@ -530,7 +530,7 @@ def test_antenna_animation_poses_and_shapes():
 def test_compare_cli_antenna(studies, tmp_path, capsys):
     """`emdyn compare specs/antenna.yaml` from the command line (libraries cached by the
     session's studies): files, the derived body rate in the CSV and the summary."""
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     out = tmp_path / "ant"
     assert main(["compare", str(SPECS / "antenna.yaml"), "--t-end", "0.2", "--dt", "0.01", "--out", str(out)]) == 0

@@ -131,7 +131,7 @@ def test_structural_damping_energy_balance(write_spec):
     # grid; the in-plane and torsion modes (hundreds of Hz) would need a finer one
     x0[names.index("panel_e1_by.q")] = 0.02
     x0[names.index("panel_e2_by.q")] = -0.01
-    sim = model.compile()
+    sim = emdyn.compile(model)
     res = sim.simulate(2.0, t_eval=np.linspace(0, 2, 20001), rtol=1e-9, atol=1e-12, x0=x0)
     e = res["energy.kinetic"] + res["energy.potential"]
     assert e[-1] < 0.5 * e[0]  # damping at work
@@ -161,7 +161,7 @@ def test_floating_base_conserves_momentum(write_spec):
     """Zero gravity, only internal motor torques: linear and angular momentum of the
     whole system stay constant to 1e-9 relative over the run."""
     model = emdyn.load(write_spec(FLOATING))
-    res = model.compile().simulate(3.0, dt=0.01, rtol=1e-10, atol=1e-12)
+    res = emdyn.compile(model).simulate(3.0, dt=0.01, rtol=1e-10, atol=1e-12)
     lin = np.column_stack([res[f"momentum.linear.{c}"] for c in "xyz"])
     ang = np.column_stack([res[f"momentum.angular.{c}"] for c in "xyz"])
     # scale: the largest momentum any single part carries during the run

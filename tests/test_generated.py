@@ -23,7 +23,7 @@ REGENERATE = "regenerate with: emdyn compile specs/{0}.yaml -o generated/{0}"
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_generated_c_is_up_to_date(name):
-    gen = generate(emdyn.load(SPECS / f"{name}.yaml"))
+    gen = generate(emdyn.load(SPECS / f"{name}.yaml").dae)
     folder = ROOT / "generated" / name
     assert folder.is_dir(), f"generated/{name}/ is missing; " + REGENERATE.format(name)
     on_disk = {p.name: p.read_text() for p in folder.iterdir() if p.is_file()}
@@ -33,8 +33,8 @@ def test_generated_c_is_up_to_date(name):
 
 
 def test_codegen_is_deterministic():
-    a = generate(emdyn.load(SPECS / "robot3.yaml"))
-    b = generate(emdyn.load(SPECS / "robot3.yaml"))
+    a = generate(emdyn.load(SPECS / "robot3.yaml").dae)
+    b = generate(emdyn.load(SPECS / "robot3.yaml").dae)
     assert a.files == b.files
 
 
@@ -116,7 +116,7 @@ def test_motor_and_ideal_builds_of_one_spec_link_into_one_program(tmp_path):
     folders = []
     for mode in ("motor", "ideal"):
         folder = tmp_path / mode
-        write(generate(model.with_mode(mode)), folder)
+        write(generate(model.with_mode(mode).dae), folder)
         folders.append(folder)
     main = tmp_path / "both.c"
     main.write_text("""#include <stdio.h>
@@ -150,13 +150,13 @@ int main(void)
     (nx_motor, q_motor), (nx_ideal, q_ideal) = [line.split() for line in lines[:2]]
     assert (int(nx_motor), int(nx_ideal)) == (3, 2)  # the ideal model has no current
     for mode, q in (("motor", q_motor), ("ideal", q_ideal)):
-        res = emdyn.load(SPECS / "pendulum.yaml", mode=mode).compile().simulate(0.5, t_eval=[0.5])
+        res = emdyn.compile(emdyn.load(SPECS / "pendulum.yaml", mode=mode)).simulate(0.5, t_eval=[0.5])
         assert float(q) == pytest.approx(res.x[-1, 0], rel=1e-6, abs=1e-9)
 
 
 def test_runtime_defaults_agree_with_the_python_api():
-    """simulate.h repeats two defaults of emdyn.simulate for main.c."""
-    from emdyn import simulate
+    """simulate.h repeats two defaults of emdyn.sim.options for main.c."""
+    from emdyn.sim import options as simulate
 
     header = (ROOT / "emdyn" / "runtime" / "simulate.h").read_text()
     defines = dict(re.findall(r"#define (EMDYN_\w+) (\S+)", header))

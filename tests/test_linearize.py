@@ -10,9 +10,10 @@ import pytest
 
 import emdyn
 from conftest import SPECS
-from emdyn.linearize import equilibrium, linearize, quat_left
-from emdyn.model import Model
-from emdyn.modes import modes
+from emdyn.analysis import equilibrium, linearize
+from emdyn.analysis.point import quat_left
+from emdyn.model.model import Model
+from emdyn.analysis.modal import modes
 
 FLOATING = """
 format: emdyn/1
@@ -293,7 +294,7 @@ def test_off_constraint_point_is_refused():
 
 # -- (5) the CLI ------------------------------------------------------------------------
 def test_cli_modes_prints_and_plots(tmp_path, capsys):
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     png = tmp_path / "modes.png"
     assert main(["modes", str(SPECS / "motor_inertia.yaml"), "--plot", str(png)]) == 0
@@ -306,19 +307,19 @@ def test_cli_modes_prints_and_plots(tmp_path, capsys):
 
 
 def test_emdyn_linearize_stays_callable_after_its_module_is_imported():
-    """Importing emdyn.linearize (as Model.linearize and `emdyn modes` do) set the package
-    attribute to the module: emdyn.linearize(model) then raised 'module is not callable'."""
-    import emdyn.linearize  # noqa: F401  (what Model.linearize does)
+    """Importing the module emdyn.analysis.linear (as `emdyn modes` does) leaves
+    emdyn.linearize the function: the module has another name."""
+    import emdyn.analysis.linear  # noqa: F401
 
     model = emdyn.load(SPECS / "pendulum.yaml")
-    assert emdyn.linearize(model).A.shape == model.linearize().A.shape
+    assert emdyn.linearize(model).A.shape == linearize(model).A.shape
 
 
 @pytest.mark.parametrize("spec", ["fourbar", "slider_crank", "robot3_parallelogram"])
 def test_loop_outputs_have_finite_rows_at_rest(spec):
     """The constraint-violation outputs were norm_2, whose derivative at exactly 0 is 0/0:
     a NaN row in C for every loop model linearized at rest."""
-    lm = emdyn.load(SPECS / f"{spec}.yaml").linearize()
+    lm = emdyn.linearize(emdyn.load(SPECS / f"{spec}.yaml"))
     assert np.all(np.isfinite(lm.C)) and np.all(np.isfinite(lm.D))
 
 
@@ -332,12 +333,12 @@ def test_a_bent_flexible_panel_linearizes():
     bent = [i for i, s in enumerate(model.states) if s.kind == "q" and "_e" in s.name]
     assert len(bent) > 10
     x[bent] = rng.normal(0.0, 0.01, size=len(bent))
-    lm = model.linearize(x, [0.0, 0.0])
+    lm = emdyn.linearize(model, x, [0.0, 0.0])
     assert np.all(np.isfinite(lm.A)) and lm.A.shape[0] == lm.A.shape[1]
 
 
 def test_modes_says_when_the_equilibrium_is_unstable(capsys):
-    from emdyn import cli
+    from emdyn.cli import main as cli
 
     assert cli.main(["modes", str(SPECS / "fourbar.yaml"), "--at", "equilibrium"]) == 0
     out = capsys.readouterr().out
@@ -356,7 +357,7 @@ def test_modes_says_when_the_equilibrium_is_unstable(capsys):
 def test_linearize_with_loop_parameters_assembles_the_start_again():
     """A moved cut joint with the default x_op: 'x_op violates the loop constraints by 0.02'."""
     model = emdyn.load(SPECS / "fourbar.yaml")
-    lm = model.linearize(params={"joints.j4.parent_frame.position.x": 0.42})
+    lm = emdyn.linearize(model, params={"joints.j4.parent_frame.position.x": 0.42})
     assert np.all(np.isfinite(lm.A))
 
 
@@ -366,22 +367,22 @@ def test_mode_plot_titles(tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from emdyn.mode_plots import plot_mode_shapes
+    from emdyn.viz.modes import plot_mode_shapes
 
     model = emdyn.load(SPECS / "pendulum.yaml", mode="ideal")
-    fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
+    fig = plot_mode_shapes(modes(emdyn.linearize(model)), model, None, n=1)
     titles = [ax.get_title() for ax in fig.axes]
     assert any(t.startswith("mode 1: 0.8568 Hz, zeta 0.0000\n") for t in titles), titles  # as the table
     assert "\n(markers drawn" in fig._suptitle.get_text()
     model = emdyn.load(SPECS / "pendulum.yaml")
-    fig = plot_mode_shapes(modes(model.linearize()), model, None, n=1)
+    fig = plot_mode_shapes(modes(emdyn.linearize(model)), model, None, n=1)
     assert any("Hzr, zeta 1.0000" in ax.get_title() for ax in fig.axes), [ax.get_title() for ax in fig.axes]
 
 
 def test_a_current_loop_mode_is_electrical():
     """robot3's current-feedback loops (~10.7 kHz, the driver's 15 us) are currents alone:
     they were labelled electromechanical."""
-    modal = modes(emdyn.load(SPECS / "robot3.yaml").linearize())
+    modal = modes(emdyn.linearize(emdyn.load(SPECS / "robot3.yaml")))
     fast = [m for m in modal.modes if m.frequency > 5e3]
     assert len(fast) == 3 and all(m.kind == "electrical" and m.electrical_share > 0.99 for m in fast), \
         [(m.frequency, m.kind, m.electrical_share) for m in fast]
@@ -511,10 +512,10 @@ def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path, write_spec)
     import matplotlib
 
     matplotlib.use("Agg")
-    from emdyn.mode_plots import plot_mode_shapes
+    from emdyn.viz.modes import plot_mode_shapes
 
     model = emdyn.load(SPECS / "pendulum.yaml")
-    modal = modes(model.linearize())
+    modal = modes(emdyn.linearize(model))
     twin = dataclasses.replace(modal, modes=(modal.modes[0], modal.modes[0]))
     fig = plot_mode_shapes(twin, model, None, n=2)
     assert [ax.get_title().split(":")[0] for ax in fig.axes[:2]] == ["mode 1", "mode 2"]
@@ -525,7 +526,7 @@ def test_mode_plot_takes_identical_modes_and_still_markers(tmp_path, write_spec)
     text = text.replace(coupler_point, "      {}\n").replace(crank, crank + "    markers: {pivot: [0, 0, 0]}\n")
     model = emdyn.load(write_spec(text))
     u = np.zeros(len(model.inputs))
-    lm = model.linearize(equilibrium(model, model.initial_state()[0], u), u)
+    lm = emdyn.linearize(model, equilibrium(model, model.initial_state()[0], u), u)
     fig = plot_mode_shapes(modes(lm), model, None, n=1)
     shape_axes = [ax for ax in fig.axes if ax.get_xlabel().endswith("[m]")]
     (drawn,) = shape_axes
@@ -543,4 +544,4 @@ def test_a_stiff_model_in_ideal_mode_has_a_consistent_start(name):
     x, xd = model.initial_state()
     F = np.array(model.init_residual(0.0, x, xd, model.parameter_vector(None), model.input_values(0.0))).ravel()
     assert np.linalg.norm(F) < 1e-8
-    assert modes(model.linearize(x)).modes
+    assert modes(emdyn.linearize(model, x)).modes

@@ -10,7 +10,7 @@ import pytest
 
 import emdyn
 from conftest import SPECS
-from emdyn.mechanics.assembly import AssemblyError
+from emdyn.errors import AssemblyError
 from fourbar_reference import fourbar_solution
 
 LOOP_SPECS = ("fourbar", "slider_crank", "robot3_parallelogram")
@@ -25,7 +25,7 @@ def loop_runs():
         base = emdyn.load(SPECS / f"{name}.yaml")
         for method in ("stabilized", "tangent_space"):
             model = emdyn.Model(base.spec.with_index_reduction(method))
-            runs[name, method] = model.compile().simulate(2.0, dt=0.005, rtol=RTOL, atol=1e-10)
+            runs[name, method] = emdyn.compile(model).simulate(2.0, dt=0.005, rtol=RTOL, atol=1e-10)
     return runs
 
 
@@ -150,7 +150,7 @@ def test_energy_balance_multipliers_do_no_work(name):
     transients) so the quadrature is far more accurate than rtol."""
     from test_simulate import _energy_residual
 
-    sim = emdyn.load(SPECS / f"{name}.yaml").compile()
+    sim = emdyn.compile(emdyn.load(SPECS / f"{name}.yaml"))
     t_end = 2.0
     knots = [0.0, *sim.model.breakpoints(t_end)]
     t = np.unique(np.concatenate([k + np.geomspace(1e-8, 1e-2, 400) for k in knots]
@@ -177,7 +177,7 @@ def test_the_c_plant_behind_a_pipe_names_a_dead_point_and_gives_no_state_past_it
 
     from conftest import ROOT
 
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     folder = tmp_path / "gen"
     assert main(["compile", str(write_spec(_parallelogram_text())), "-o", str(folder)]) == 0
@@ -202,7 +202,7 @@ def test_dead_point_stops_with_the_loop_named(write_spec, rtol):
     flat when the crank reaches 0 or pi: its constraint Jacobian loses rank there. Found
     whatever the step pattern: steps land near the singular time or straddle it."""
     model = emdyn.load(write_spec(_parallelogram_text()))
-    sim = model.compile()
+    sim = emdyn.compile(model)
     with pytest.raises(emdyn.SimulationError) as info:
         sim.simulate(5.0, dt=0.01, rtol=rtol, atol=1e-2 * rtol)
     err = info.value
@@ -238,7 +238,7 @@ def test_cut_joint_validation(write_spec):
 def test_loop_outputs_and_parameter_override_reassembles(loop_runs):
     res = loop_runs["fourbar", "stabilized"]
     assert {"j4.lambda.x", "j4.lambda.y", "j4.violation.position", "j4.violation.velocity"} <= set(res.output_names)
-    sim = emdyn.load(SPECS / "fourbar.yaml").compile()
+    sim = emdyn.compile(emdyn.load(SPECS / "fourbar.yaml"))
     longer = sim.simulate(0.2, dt=0.01, params={"joints.j4.parent_frame.position.x": 0.41})
     assert np.max(longer["j4.violation.position"]) < 1e-10
 

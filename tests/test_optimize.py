@@ -16,8 +16,8 @@ from scipy.linalg import expm
 import emdyn
 from conftest import ROOT, SPECS
 from emdyn.errors import OptimizationError, SpecError
-from emdyn.optimize import is_task_file, load_task, optimize
-from emdyn.optimize.transcription import radau_scheme, vibration_energy
+from emdyn.optimization import is_task_file, load_task, optimize
+from emdyn.optimization.transcription import radau_scheme, vibration_energy
 
 DATA = ROOT / "tests" / "data" / "optimize"
 
@@ -89,7 +89,7 @@ def test_verification_resimulates_the_table_inputs(min_effort_plan, tmp_path):
         "    input: 0 V", "    input: {type: table, csv: m1_vin.csv, interpolation: linear}")
     (tmp_path / "spec.yaml").write_text(spec)
     assert "csv: m1_vin.csv" in ver.files["snippet"].read_text()
-    res = emdyn.load(tmp_path / "spec.yaml").compile().simulate(
+    res = emdyn.compile(emdyn.load(tmp_path / "spec.yaml")).simulate(
         min_effort_plan.T, t_eval=min_effort_plan.t, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(res["shaft.q"], ver.result["shaft.q"], atol=1e-9)
 
@@ -277,8 +277,8 @@ def test_misspelled_limit_keywords_and_a_bound_on_a_fixed_input(write_spec, text
 def test_a_task_name_that_is_no_identifier_is_fine(write_spec, tmp_path):
     """The task's name (its file's stem by default) named the CasADi solver, which must be
     an identifier: 'robot3-fast' was a RuntimeError from CasADi."""
-    from emdyn.optimize.solve import _Solver
-    from emdyn.optimize.transcription import Collocation
+    from emdyn.optimization.solve import _Solver
+    from emdyn.optimization.transcription import Collocation
 
     path = write_spec(f"""
         format: emdyn-task/1
@@ -321,13 +321,13 @@ def test_vibration_energy_is_elastic_plus_own_kinetic(write_spec):
 # -- command line -------------------------------------------------------------------------------
 def test_cli_optimize_writes_inputs_and_plot(tmp_path):
     fig = tmp_path / "fig.png"
-    out = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "min_effort.yaml"),
+    out = subprocess.run([sys.executable, "-m", "emdyn.cli.main", "optimize", str(DATA / "min_effort.yaml"),
                           "--out", str(tmp_path / "out"), "--plot", str(fig)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "Solve_Succeeded" in out.stdout and "max |optimizer - simulation|" in out.stdout
     assert (tmp_path / "out" / "m1_vin.csv").is_file() and (tmp_path / "out" / "inputs.yaml").is_file()
     assert fig.stat().st_size > 10000
-    bad = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "too_short.yaml")],
+    bad = subprocess.run([sys.executable, "-m", "emdyn.cli.main", "optimize", str(DATA / "too_short.yaml")],
                          capture_output=True, text=True)
     assert bad.returncode == 1 and "infeasible" in bad.stderr
 
@@ -336,7 +336,7 @@ def test_cli_optimize_exits_3_when_the_resimulation_strays(tmp_path):
     """8 implicit-Euler intervals for 2 s: IPOPT solves the NLP, but the C
     re-simulation of its inputs strays from its motion by ~0.19 rad; the inputs are still
     written."""
-    out = subprocess.run([sys.executable, "-m", "emdyn.cli", "optimize", str(DATA / "coarse_grid.yaml"),
+    out = subprocess.run([sys.executable, "-m", "emdyn.cli.main", "optimize", str(DATA / "coarse_grid.yaml"),
                           "--out", str(tmp_path / "out")], capture_output=True, text=True)
     assert out.returncode == 3, out.stderr
     assert "Solve_Succeeded" in out.stdout and "verified: NO" in out.stdout
@@ -348,10 +348,10 @@ def test_a_limit_overshot_between_collocation_points_is_backed_off():
     """On the coarse grid the active 3 A current limit is overshot by 2.4 % between the
     collocation points; the NLP's limit is tightened by 1.5x the overshoot and re-solved,
     and the re-simulation then keeps the task's limit."""
-    from emdyn.optimize.solve import BACKOFF_SAFETY
-    from emdyn.optimize.verify import BOUND_OVERSHOOT
+    from emdyn.optimization.solve import BACKOFF_SAFETY
+    from emdyn.optimization.verify import BOUND_OVERSHOOT
 
-    from emdyn.optimize.verify import fine_times
+    from emdyn.optimization.verify import fine_times
 
     plan = optimize(DATA / "coarse_grid.yaml")
     (signal, factor), = plan.report.backoff
@@ -375,7 +375,7 @@ def test_an_overshoot_of_an_inactive_limit_is_not_backed_off():
 
 
 def test_a_failed_back_off_re_solve_keeps_the_solution_before_it_and_says_so(monkeypatch):
-    import emdyn.optimize.solve as solve
+    import emdyn.optimization.solve as solve
 
     class WarmFails(solve._Solver):  # the back-off's warm re-solve ends "infeasible"
         def __init__(self, col, options, warm):
@@ -399,7 +399,7 @@ def test_a_failed_back_off_re_solve_keeps_the_solution_before_it_and_says_so(mon
 
 
 def test_bound_verdicts_between_and_at_collocation_points():
-    from emdyn.optimize.verify import BoundCheck
+    from emdyn.optimization.verify import BoundCheck
 
     between = BoundCheck("|m1.amplifier| [V]", 330.0, 330.0, 330.3, "m1.amplifier")  # 0.09 %
     assert between.ok and between.verdict() == "ok (+0.09% between collocation points, within 0.2%)"
@@ -414,7 +414,7 @@ def _check_bounds(plan, ver):
     """Bounds hold at every collocation point (to IPOPT's tolerance) and in the fine C
     re-simulation to 0.2 % -- between collocation points a limit is not imposed, and an
     active amplifier limit is overshot by the current loop's lag (measured 0.1 % on (b))."""
-    from emdyn.optimize.verify import BOUND_OVERSHOOT, BOUND_TOLERANCE
+    from emdyn.optimization.verify import BOUND_OVERSHOOT, BOUND_TOLERANCE
 
     for b in ver.bounds:
         assert b.collocation_max <= b.limit * (1 + BOUND_TOLERANCE) + 1e-7, b
@@ -448,7 +448,7 @@ def test_robot3_min_time_is_faster_and_verified():
 
 
 def test_emdyn_optimize_is_callable_as_a_function(min_effort_plan):
-    import emdyn.optimize
+    import emdyn.optimization
 
     plan = emdyn.optimize(DATA / "min_effort.yaml")
     assert plan.report.objective == pytest.approx(min_effort_plan.report.objective, rel=1e-12)
@@ -492,7 +492,7 @@ def test_qd_hold_leaves_a_static_state_that_the_last_input_holds(write_spec):
     held. ``qd: rest`` is zero rate at T only: the held input need not balance gravity and
     the pendulum moves on (measured 0.0755 deg); ``qd: hold`` adds x'(T) = 0, a static state,
     and it stays (5e-7 deg)."""
-    sim = emdyn.load(SPECS / "pendulum.yaml").compile()
+    sim = emdyn.compile(emdyn.load(SPECS / "pendulum.yaml"))
     drift = {}
     for qd in ("rest", "hold"):
         path = write_spec(f"""
@@ -529,7 +529,7 @@ def test_final_vin_must_name_a_free_input(write_spec):
 def test_rigid_relative_vibration_energy_closed_form(write_spec):
     """Hub (rigid, motor-driven) + sprung panel: E_vib = 1/2 k (q2 - rest)^2
     + 1/2 (M11 - M01^2 / M00) v2^2 -- the hub's speed does not enter."""
-    from emdyn.optimize.vibration import rigid_velocity_columns, vibration_energy_function
+    from emdyn.optimization.vibration import rigid_velocity_columns, vibration_energy_function
 
     path = write_spec("""
         format: emdyn/1
@@ -566,7 +566,7 @@ ANTENNA_SETTLE = 2.0
 def test_antenna_slew_spec_is_the_exact_in_plane_antenna(compiled):
     """specs/antenna_slew.yaml is antenna.yaml's in-plane part: its numbers are the
     flexible expansion's, and driven by its (cosine) input both models move identically."""
-    from emdyn.optimize.vibration import residual_vibration
+    from emdyn.optimization.vibration import residual_vibration
     from emdyn.spec.loader import load_spec
 
     full_spec, red = load_spec(SPECS / "antenna.yaml"), emdyn.load(SPECS / "antenna_slew.yaml")
@@ -605,7 +605,7 @@ def test_antenna_slew_leaves_far_less_vibration_than_a_cosine(compiled):
     """(c): solved on the in-plane antenna, re-simulated on the full 3-D antenna (61 DOF)
     with V_in = 0 after T. The measure is the vibration energy apart from rigid motion
     (emdyn.optimize.vibration), at T and averaged over the free vibration after it."""
-    from emdyn.optimize.vibration import residual_vibration
+    from emdyn.optimization.vibration import residual_vibration
 
     plan = optimize(SPECS / "antenna_slew_task.yaml")
     assert plan.report.success and plan.report.constraint_violation < 1e-4
@@ -670,7 +670,7 @@ def test_current_and_amplifier_bounds_are_refused_in_ideal_mode(write_spec):
 
 
 def test_the_bound_check_samples_every_interval_of_a_refined_grid():
-    from emdyn.optimize.verify import BOUND_SAMPLES_PER_INTERVAL, fine_times
+    from emdyn.optimization.verify import BOUND_SAMPLES_PER_INTERVAL, fine_times
 
     edges = np.array([0.0, 0.5, 0.5 + 1e-3, 1.0])  # a refined grid: one interval 500x shorter
     t = fine_times(edges)
@@ -682,7 +682,7 @@ def test_the_bound_check_samples_every_interval_of_a_refined_grid():
 def test_the_back_off_check_is_reused_by_verify(min_effort_plan, tmp_path):
     """optimize() re-simulates its plan once for the back-off check; plan.verify() with the
     same tolerances reuses those simulations (and still writes its files)."""
-    from emdyn.optimize.verify import VERIFY_ATOL, VERIFY_RTOL
+    from emdyn.optimization.verify import VERIFY_ATOL, VERIFY_RTOL
 
     rtol, atol, checked = min_effort_plan._checked
     assert (rtol, atol) == (VERIFY_RTOL, VERIFY_ATOL)

@@ -1,7 +1,7 @@
 """The C rigid-body kernel (emdyn/runtime/rbd.c) against emdyn's symbolic mechanics.
 
 ID, the mass matrix, the exact partials dID/dq, dID/dv (CasADi jacobians of
-``model._id_fn``), the kinematic rows and their Jacobians, marker positions and body
+``model.mechanism.inverse_dynamics``), the kinematic rows and their Jacobians, marker positions and body
 energies, at seeded random states on robot3, on the mixed tree of
 test_dynamics_pinocchio (free base, prismatic and revolute joints with rotated frames,
 a weld, a locked joint) and on random trees with free joints in mid-tree. Quaternions
@@ -21,7 +21,7 @@ import emdyn
 from conftest import ROOT, SPECS
 from emdyn.mechanics import dynamics as dyn
 from emdyn.runtime.rbd_binding import BUILD_FLAGS, RUNTIME, RbdKernel, build_library
-from emdyn.runtime.rbd_tables import derivative_pattern, tables_from_model, to_c
+from emdyn.codegen.rbd_tables import derivative_pattern, tables_from_dae, to_c
 from test_dynamics_pinocchio import MIXED_TREE
 
 N_STATES = 8
@@ -101,7 +101,7 @@ class Reference:
     def __init__(self, model):
         nq, nv, np_ = model.tree.nq, model.tree.nv, len(model.parameters)
         q, v, a, p = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("a", nv), ca.SX.sym("p", np_)
-        tau = model._id_fn(q, v, a, p)
+        tau = model.mechanism.inverse_dynamics(q, v, a, p)
         self.partials = ca.Function("partials", [q, v, a, p], [ca.jacobian(tau, q), ca.jacobian(tau, v)])
         qd = ca.SX.sym("qd", nq)
         kin = dyn.kinematic_rows(model.tree, [None] * len(model.tree.links), q, v, qd)
@@ -110,7 +110,7 @@ class Reference:
 
 def _compare(lib, model, seed):
     """Worst relative errors of the kernel against the CasADi model over N_STATES states."""
-    kern, ref = RbdKernel(lib, tables_from_model(model)), Reference(model)
+    kern, ref = RbdKernel(lib, tables_from_dae(model.dae)), Reference(model)
     rng = np.random.default_rng(seed)
     p = model.parameter_vector()
     worst = dict.fromkeys(("id", "id_deriv_pass", "M", "M_deriv_pass", "dq", "dv", "kin", "kin_dq", "kin_dv"),
@@ -176,7 +176,7 @@ def test_markers_poses_and_energy(lib, write_spec):
     n_markers = 0
     for text in (MIXED_TREE, random_tree_spec(12)):
         model = emdyn.load(write_spec(text))
-        tables = tables_from_model(model)
+        tables = tables_from_dae(model.dae)
         kern = RbdKernel(lib, tables)
         p = model.parameter_vector()
         rng = np.random.default_rng(5)
@@ -205,7 +205,7 @@ def test_parameters_are_read_from_p(lib):
     """Changing masses, inertias, frame offsets and gravity in p changes the kernel's
     result exactly as it changes the CasADi model's."""
     model = emdyn.load(SPECS / "robot3.yaml")
-    kern = RbdKernel(lib, tables_from_model(model))
+    kern = RbdKernel(lib, tables_from_dae(model.dae))
     rng = np.random.default_rng(7)
     # every entry moved on its own, into p directly: overrides would refuse the tensors that
     # are no rigid body's, which do not matter to reading p
@@ -214,7 +214,7 @@ def test_parameters_are_read_from_p(lib):
         if n.startswith(("bodies.", "joints.", "gravity")):
             p[i] = p[i] * rng.uniform(0.5, 1.5) + rng.uniform(-0.1, 0.1)
     q, v, a = random_state(model, rng)
-    tau_ref = np.array(model._id_fn(q, v, a, p)).ravel()
+    tau_ref = np.array(model.mechanism.inverse_dynamics(q, v, a, p)).ravel()
     assert _rel(kern.inverse_dynamics(p, q, v, a), tau_ref) < TOL
     assert _rel(kern.inverse_dynamics(model.parameter_vector(), q, v, a), tau_ref) > 1e-3
 
@@ -223,7 +223,7 @@ def test_leading_dimensions_and_zeros(lib, write_spec):
     """Blocks written with ld > nv land in place; padding rows stay untouched, and the
     entries off the tree's branches are exact zeros."""
     model = emdyn.load(write_spec(random_tree_spec(13)))
-    tables = tables_from_model(model)
+    tables = tables_from_dae(model.dae)
     kern = RbdKernel(lib, tables)
     nq, nv, ld = model.tree.nq, model.tree.nv, model.tree.nv + 3
     p, (q, v, a) = model.parameter_vector(), random_state(model, np.random.default_rng(3))
@@ -247,7 +247,7 @@ def test_generated_tables_compile_and_agree(lib, write_spec, tmp_path):
     """to_c's arrays compiled with rbd.c give bit-identical results to the ctypes
     tables, and a name that is not a C identifier is escaped."""
     model = emdyn.load(write_spec(MIXED_TREE))
-    tables = tables_from_model(model)
+    tables = tables_from_dae(model.dae)
     src = tmp_path / "tables.c"
     src.write_text('#include "rbd.h"\n' + to_c(tables, "my-model.") +
                    "const rbd_model *get_model(void) { return &my_model_rbd_model; }\n")
@@ -271,11 +271,11 @@ def test_generated_tables_compile_and_agree(lib, write_spec, tmp_path):
 
 def test_check_rejects_malformed_tables(lib):
     model = emdyn.load(SPECS / "robot3.yaml")
-    tables = dict(tables_from_model(model))
+    tables = dict(tables_from_dae(model.dae))
     tables["parent"] = np.array([-1, 2, 1], dtype=np.int32)  # a child before its parent
     with pytest.raises(ValueError):
         RbdKernel(lib, tables)
-    tables = dict(tables_from_model(model))
+    tables = dict(tables_from_dae(model.dae))
     tables["p_index"] = tables["p_index"].copy()
     tables["p_index"][5] = len(model.parameters)  # offset past the end of p
     with pytest.raises(ValueError):

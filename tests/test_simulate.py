@@ -148,7 +148,7 @@ def test_cache_hit_runs_no_compiler(compiled, monkeypatch):
         return real(cmd, *args, **kwargs)
 
     monkeypatch.setattr(subprocess, "run", spy)
-    sim = emdyn.load(SPECS / "pendulum.yaml").compile()
+    sim = emdyn.compile(emdyn.load(SPECS / "pendulum.yaml"))
     assert sim.build.cache_hit
     # only identity probes of the compiler (--version / -dumpmachine), never a build
     assert all(any(flag in c for flag in ("--version", "-dumpmachine")) for c in calls), calls
@@ -159,7 +159,7 @@ def test_newton_failure_reports_time_reason_and_partial_result(write_spec):
     what it computed."""
     spec = (SPECS / "pendulum.yaml").read_text().replace(
         "input: {type: sine, amplitude: 20 V, frequency: 0.5 Hz}", 'input: "1e4/(1-t)"')
-    sim = emdyn.load(write_spec(spec)).compile()
+    sim = emdyn.compile(emdyn.load(write_spec(spec)))
     with pytest.raises(emdyn.SimulationError) as info:
         sim.simulate(2.0, dt=0.01)
     err = info.value
@@ -180,7 +180,7 @@ bodies:
 joints:
   float: {type: free, parent: world, child: ghost}
 """
-    sim = emdyn.load(write_spec(spec)).compile()
+    sim = emdyn.compile(emdyn.load(write_spec(spec)))
     with pytest.raises(emdyn.SimulationError) as info:
         sim.simulate(1.0)
     assert info.value.t == 0.0 and info.value.reason.split(":")[0] in ("BDF_INIT_FAILURE", "BDF_SINGULAR")
@@ -387,7 +387,7 @@ def test_arrays_whose_dtype_or_shape_changed_in_place_are_converted_again(compil
 def test_solver_info_of_run_is_the_constructed_object():
     from dataclasses import FrozenInstanceError
 
-    from emdyn.result import SolverInfo
+    from emdyn.sim.result import SolverInfo
 
     args = ("BDF_SUCCESS", "", 1e-6, (1e-8, 1e-8), {"steps": 3}, 0.25, 0.5)
     fast, made = SolverInfo.of_run(*args), SolverInfo(*args)
@@ -439,7 +439,7 @@ def test_result_times_are_not_a_view_of_the_callers_array(compiled):
 
 
 def test_output_grid_ends_at_t_end():
-    from emdyn.simulate import output_grid
+    from emdyn.sim.simulator import output_grid
 
     np.testing.assert_allclose(output_grid(3.0, 0.7), [0.0, 0.7, 1.4, 2.1, 2.8, 3.0], rtol=0, atol=1e-15)
     assert len(output_grid(3.0, 0.01)) == 301 and output_grid(3.0, 0.01)[-1] == 3.0
@@ -513,7 +513,7 @@ def test_ctrl_c_stops_a_long_run_without_a_terminal(compiled, monkeypatch):
     import threading
     import time
 
-    import emdyn.simulate as simulate_module
+    import emdyn.sim.simulator as simulate_module
 
     monkeypatch.setattr(simulate_module, "PROGRESS_AFTER", 0.05)
     sim = compiled("robot3")
@@ -531,7 +531,7 @@ def test_ctrl_c_stops_a_long_run_without_a_terminal(compiled, monkeypatch):
 
 
 def test_a_broken_stderr_does_not_stop_a_run(compiled, monkeypatch):
-    import emdyn.simulate as simulate_module
+    import emdyn.sim.simulator as simulate_module
 
     class Closed:
         def write(self, text):
@@ -602,7 +602,7 @@ def test_runtime_entry_points_refuse_what_they_cannot_run(compiled, tmp_path):
     script = tmp_path / "progress.py"
     script.write_text(
         "import numpy as np, emdyn\n"
-        f"sim = emdyn.load({str(SPECS / 'robot3.yaml')!r}).compile()\n"
+        f"sim = emdyn.compile(emdyn.load({str(SPECS / 'robot3.yaml')!r}))\n"
         "calls = []\n"
         "run = sim._lib.run(p=sim._p_nominal, signals=sim._nominal_signals, t0=0.0, x0=sim._x0_nominal,\n"
         "                   xd0=sim._xd0_guess, t_out=np.array([0.0, 0.05]), rtol=1e-6, atol=1e-8, tstops=(),\n"
@@ -617,20 +617,24 @@ def test_runtime_entry_points_refuse_what_they_cannot_run(compiled, tmp_path):
 
 
 def test_unknown_signal_names_get_the_nearest_names(compiled, tmp_path):
+    from emdyn.viz import plot_result
+
     res = compiled("robot3").simulate(0.1, dt=0.01)
     for read in (lambda: res["m1.torqe"], lambda: res.unit("m1.torqe"),
-                 lambda: res.plot(["j2.q", "m1.torqe"], path=tmp_path / "x.png")):
+                 lambda: plot_result(res, ["j2.q", "m1.torqe"], path=tmp_path / "x.png")):
         with pytest.raises(KeyError, match=r"no signal 'm1.torqe' in the result of 'robot3'; did you mean 'm1.torque'"):
             read()
-    res.plot("m1.i", path=tmp_path / "one.png")  # one name as a string
+    plot_result(res, "m1.i", path=tmp_path / "one.png")  # one name as a string
     assert (tmp_path / "one.png").stat().st_size > 0
 
 
 def test_a_plot_of_named_signals_gives_each_unit_its_own_axis(compiled):
     import matplotlib.pyplot as plt
 
+    from emdyn.viz import plot_result
+
     res = compiled("robot3").simulate(0.1, dt=0.01)
-    fig = res.plot(["j2.q", "m2.i", "m2.torque", "j3.q"])
+    fig = plot_result(res, ["j2.q", "m2.i", "m2.torque", "j3.q"])
     labels = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
     assert labels == ["[rad]", "[A]", "[N*m]"], labels
     plt.close(fig)
@@ -720,16 +724,16 @@ def test_a_fast_floor_input_compiles_and_a_too_fast_one_is_named(write_spec, com
     text = "\n".join(line if not line.strip().startswith("input:") else line.split("input:")[0]
                      + 'input: "floor(28*t)"' for line in spec.splitlines())
     model = emdyn.load(write_spec(text, "pendulum_floor.yaml"))
-    horizon, listed = breakpoint_listing(model)
+    horizon, listed = breakpoint_listing(model.dae)
     assert 100 < horizon < 3600 and 0 < len(listed) <= MAX_LISTED_BREAKPOINTS
-    res = model.compile().simulate(0.2, rtol=1e-6)
+    res = emdyn.compile(model).simulate(0.2, rtol=1e-6)
     assert res.solver.stats["restarts"] == 5  # the jumps at k/28 s in (0, 0.2]
     with pytest.raises(ValueError, match=r"input m1\.vin: floor/ceil jumps 1000001 times"):
         compiled("pendulum").simulate(1.0, inputs={"m1": "floor(1e6*t)"})
     # faster than anything listable even over the shortest horizon: none listed (the halving
     # went on for ever, a review found)
     text = text.replace('"floor(28*t)"', '"floor(1e14*t)"')
-    assert breakpoint_listing(emdyn.load(write_spec(text, "pendulum_floor.yaml"))) == (0.0, ())
+    assert breakpoint_listing(emdyn.load(write_spec(text, "pendulum_floor.yaml")).dae) == (0.0, ())
 
 
 def test_a_foreign_signal_type_is_refused(compiled):

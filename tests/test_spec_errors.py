@@ -243,7 +243,7 @@ def test_ka_kb_mismatch_warns_with_the_power(write_spec):
 
 
 def test_cli_check_exit_status(write_spec, capsys):
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     assert main(["check", str(write_spec(GOOD))]) == 0
     out = capsys.readouterr().out
@@ -357,7 +357,7 @@ def test_an_invalid_command_or_a_missing_input_is_said_once(write_spec):
 
 def test_a_gear_on_a_prismatic_joint_is_in_rad_per_metre(write_spec, capsys):
     """A screw of lead 10 mm: 628.3 rad/m; a length is refused, and --set takes rad/m."""
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     text = """
         format: emdyn/1
@@ -636,7 +636,7 @@ def test_a_torque_command_on_a_prismatic_joint_is_a_force(write_spec):
 
 
 def test_check_names_a_cosine_input_as_the_spec_does(write_spec, capsys):
-    from emdyn.cli import main
+    from emdyn.cli.main import main
 
     spec = GOOD.replace("input: 12 V", "input: {type: cosine, amplitude: 1 V, frequency: 1 Hz}")
     assert main(["check", str(write_spec(spec))]) == 0

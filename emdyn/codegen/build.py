@@ -46,8 +46,9 @@ def build_runtime(*, rebuild="auto", cache_dir=None, flags=None, compiler=None):
                                 rebuild=rebuild, compiler=compiler, logger=log)
 
 
-def build_model(model, *, rebuild="auto", cache_dir=None, flags=None, compiler=None):
-    """Generate ``model``'s C and compile it (cached by content), with the runtime.
+def build_model(dae, *, rebuild="auto", cache_dir=None, flags=None, compiler=None):
+    """Generate the C of ``dae`` (a :class:`~emdyn.model.dae.SymbolicDAE`) and compile it
+    (cached by content), with the runtime.
 
     Returns
     -------
@@ -56,8 +57,8 @@ def build_model(model, *, rebuild="auto", cache_dir=None, flags=None, compiler=N
         The runtime's and the model's libraries.
     """
     runtime = build_runtime(rebuild=rebuild, cache_dir=cache_dir, flags=flags, compiler=compiler)
-    generated = generate(model)
+    generated = generate(dae)
     sources = {**_read(MODEL_HEADERS), **generated.files}
-    build = build_shared_library(sources, name=f"emdyn_{model.name}", flags=flags, cache_dir=cache_dir,
+    build = build_shared_library(sources, name=f"emdyn_{dae.name}", flags=flags, cache_dir=cache_dir,
                                  rebuild=rebuild, compiler=compiler, logger=log)
     return generated, runtime, build

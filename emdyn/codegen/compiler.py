@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from emdyn._version import __version__
 from emdyn.codegen import cache
 from emdyn.errors import CompileError
 
@@ -273,14 +274,6 @@ def _include_headers(include_dirs: Sequence[Path]) -> dict[str, str]:
     return headers
 
 
-def _emdyn_version() -> str:
-    # Imported at call time: emdyn/__init__ may import codegen, and a top-level
-    # import here would then see a half-initialised package.
-    import emdyn
-
-    return emdyn.__version__
-
-
 def build_shared_library(
     sources: Mapping[str, str],
     *,
@@ -353,7 +346,7 @@ def build_shared_library(
     includes = [Path(d).expanduser().absolute() for d in include_dirs]
     key = cache.compute_key(sources, compiler_id=f"{compiler_id} | {compiler_fingerprint(compiler_cmd)}",
                             flags=all_flags,
-                            emdyn_version=_emdyn_version(),
+                            emdyn_version=__version__,
                             extra_headers=_include_headers(includes))
     root = cache.resolve_cache_root(cache_dir)
     entry = cache.CacheEntry(root=root, name=name, key=key)
@@ -476,7 +469,7 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
             "sources": sorted(sources),
             "compile_seconds": round(seconds, 6),
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
-            "emdyn_version": _emdyn_version(),
+            "emdyn_version": __version__,
         })
         # Library before sources: the sources are informational, the library
         # is what matters once the manifest lands.

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import casadi as ca
 from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string
+from emdyn.codegen.rbd_tables import tables_from_dae, to_c as rbd_to_c
 from emdyn.electrical.signals import to_c
 
 CASADI_OPTIONS = {"with_header": True, "casadi_int": "long long int", "casadi_real": "double"}
@@ -75,24 +76,24 @@ class GeneratedModel:
 IDEAL_SUFFIX = "_ideal"
 
 
-def c_name(model) -> str:
-    """The C identifier of ``model``'s files and symbols: the spec name, with
+def c_name(dae) -> str:
+    """The C identifier of a DAE's files and symbols: the spec name, with
     :data:`IDEAL_SUFFIX` in ideal-torque mode."""
-    return c_identifier(model.name) + (IDEAL_SUFFIX if model.spec.mode == "ideal" else "")
+    return c_identifier(dae.name) + (IDEAL_SUFFIX if dae.mode == "ideal" else "")
 
 
 def model_prefix(name: str) -> str:
     return f"emdyn_{c_identifier(name)}_"
 
 
-def generate(model) -> GeneratedModel:
-    """Emit the C of ``model`` (an :class:`emdyn.model.Model`)."""
-    name = c_name(model)
+def generate(dae) -> GeneratedModel:
+    """Emit the C of a :class:`~emdyn.model.dae.SymbolicDAE` (a model's ``dae``)."""
+    name = c_name(dae)
     prefix = model_prefix(name)
-    kernel = model.backend == "kernel"
-    residual = ("residual_rest" if kernel else "residual",) + (LOOP_RESIDUAL_FUNCTIONS if model.has_loops else ())
-    newton = ("newton_rest" if kernel else "newton",) + (LOOP_NEWTON_FUNCTIONS if model.has_loops else ())
-    fns = model.functions_named(prefix, residual + newton + ("outputs",))
+    kernel = dae.backend == "kernel"
+    residual = ("residual_rest" if kernel else "residual",) + (LOOP_RESIDUAL_FUNCTIONS if dae.has_loops else ())
+    newton = ("newton_rest" if kernel else "newton",) + (LOOP_NEWTON_FUNCTIONS if dae.has_loops else ())
+    fns = dae.functions(prefix, residual + newton + ("outputs",))
     files = _casadi_files(f"{name}_residual", [fns[f] for f in residual])
     files.update(_casadi_files(f"{name}_newton", [fns[f] for f in newton]))
     # The named outputs are evaluated once per output time, not per step, yet they are
@@ -105,8 +106,8 @@ def generate(model) -> GeneratedModel:
     if len(out_files[out_c]) > UNOPTIMIZED_OUTPUTS_BYTES:
         out_files[out_c] = UNOPTIMIZED_PRAGMA + out_files[out_c]
     files.update(out_files)
-    files[f"{name}_model.c"] = _descriptor(model, name, prefix)
-    return GeneratedModel(model.name, prefix, files)
+    files[f"{name}_model.c"] = _descriptor(dae, name, prefix)
+    return GeneratedModel(dae.name, prefix, files)
 
 
 def _casadi_files(basename: str, functions) -> dict:
@@ -161,7 +162,7 @@ def _names(cname: str, names) -> str:
     return c_array("char *const", cname, list(names), c_string)
 
 
-def breakpoint_listing(model) -> tuple[float, tuple]:
+def breakpoint_listing(dae) -> tuple[float, tuple]:
     """The horizon [s] and the input breakpoints in (0, horizon] that the descriptor lists
     for the standalone simulators (main.c warns past the horizon; Python lists its own
     for each run): BREAKPOINT_HORIZON, halved until at most MAX_LISTED_BREAKPOINTS fit (a
@@ -169,7 +170,7 @@ def breakpoint_listing(model) -> tuple[float, tuple]:
     horizon = BREAKPOINT_HORIZON
     while horizon >= MIN_LISTED_HORIZON:
         try:
-            breakpoints = model.breakpoints(horizon * (1.0 + BREAKPOINT_SLACK))
+            breakpoints = dae.breakpoints(horizon * (1.0 + BREAKPOINT_SLACK))
         except ValueError:  # more jumps than expressions.discontinuities lists at all
             breakpoints = None
         if breakpoints is not None and len(breakpoints) <= MAX_LISTED_BREAKPOINTS:
@@ -178,16 +179,24 @@ def breakpoint_listing(model) -> tuple[float, tuple]:
     return 0.0, ()  # jumps faster than ~1e10 per second: none listed (main.c warns for any t_end)
 
 
-def _descriptor(model, name: str, prefix: str) -> str:
+def _function(prefix: str, f: str) -> str:
+    """An ``emdyn_function`` initialiser of the CasADi function ``<prefix><f>``."""
+    return f"{{.eval = {prefix}{f}, .work = {prefix}{f}_work, .sparsity_out = {prefix}{f}_sparsity_out}}"
+
+
+#: An absent ``emdyn_function`` (a model without loops has no monitor or projection).
+NO_FUNCTION = "{.eval = 0, .work = 0, .sparsity_out = 0}"
+
+
+def _descriptor(dae, name: str, prefix: str) -> str:
     # the runtime solves for the consistent derivative; xd0 is only its initial guess
-    x0 = model.default_x0()
+    x0 = list(dae.x0)
     xd0 = [0.0] * len(x0)
-    states = model.states
-    horizon, breakpoints = breakpoint_listing(model)
+    states = dae.states
+    horizon, breakpoints = breakpoint_listing(dae)
     # block structure of the kinematic rows (loops add Phi_q^T mu there: dense solve)
-    tree = model.tree
-    qblocks = [] if model.has_loops else [v for lk in tree.links if lk.nq
-                                          for v in (lk.q_index, lk.nq, tree.nq + lk.v_index, lk.nv)]
+    qblocks = [v for block in dae.joint_blocks for v in block]
+    loops = dae.loops
     lines = [
         "/* emdyn model descriptor, generated by emdyn.codegen.emit; do not edit. */",
         "#include <math.h>",
@@ -196,55 +205,54 @@ def _descriptor(model, name: str, prefix: str) -> str:
         f'#include "{name}_newton.h"',
         f'#include "{name}_outputs.h"',
         "",
-        _names("state_names", model.state_names),
-        _names("output_names", model.output_names),
-        _names("param_names", model.parameters.names),
-        _names("input_names", [i.name for i in model.inputs]),
-        c_array("double", "p_default", list(model.parameters.values), c_double),
-        c_array("double", "x0", list(x0), c_double),
-        c_array("double", "xd0", list(xd0), c_double),
+        _names("state_names", dae.state_names),
+        _names("output_names", dae.output_names),
+        _names("param_names", dae.parameters.names),
+        _names("input_names", [i.name for i in dae.inputs]),
+        c_array("double", "p_default", list(dae.parameters.values), c_double),
+        c_array("double", "x0", x0, c_double),
+        c_array("double", "xd0", xd0, c_double),
         c_array("int", "algebraic", [int(s.algebraic) for s in states], str),
         c_array("int", "error_mask", [int(s.error_test) for s in states], str),
         c_array("double", "breakpoints", list(breakpoints), c_double),
-        _names("monitor_names", list(model.loops.cut_names)),
+        _names("monitor_names", list(loops.cut_names)),
         c_array("int", "index2", [int(s.kind in ("lambda", "mu")) for s in states], str),
-        c_array("int", "constraint_rows", [int(r) for r in model.constraint_rows], str),
-        c_array("int", "dep_q", list(model.loops.dependent_q), str),
-        c_array("int", "dep_v", [model.tree.nq + i for i in model.loops.dependent_v], str),
+        c_array("int", "constraint_rows", [int(r) for r in dae.constraint_rows], str),
+        c_array("int", "dep_q", list(loops.dependent_q), str),
+        c_array("int", "dep_v", [dae.nq + i for i in loops.dependent_v], str),
         c_array("int", "qblock", qblocks, str),
     ]
-    for k, inp in enumerate(model.inputs):
+    for k, inp in enumerate(dae.inputs):
         lines.append(to_c(inp.signal, f"input_{k}").rstrip())
-    kernel = model.backend == "kernel"
+    kernel = dae.backend == "kernel"
     if kernel:
-        from emdyn.runtime.rbd_tables import tables_from_model, to_c as rbd_to_c
-
-        lines.append(rbd_to_c(tables_from_model(model), "tree_").rstrip())
-    refs = [f"&input_{k}" for k in range(len(model.inputs))]
+        lines.append(rbd_to_c(tables_from_dae(dae), "tree_").rstrip())
+    refs = [f"&input_{k}" for k in range(len(dae.inputs))]
     lines.append(f"static const emdyn_signal *const inputs[{max(len(refs), 1)}] = "
                  f"{{{', '.join(refs) if refs else '0'}}};")
-    fn = lambda f: f"{{{prefix}{f}, {prefix}{f}_work, {prefix}{f}_sparsity_out}}"  # noqa: E731
-    lines += [
-        "",
-        f"const emdyn_model {prefix}model = {{",
-        f"    {c_string(model.name)},",
-        f"    {len(states)}, {len(model.parameters)}, {len(model.inputs)}, {len(model.output_names)},",
-        f"    {fn('residual_rest' if kernel else 'residual')},",
-        f"    {fn('newton_rest' if kernel else 'newton')},",
-        f"    {fn('outputs')},",
-        "    state_names, output_names, param_names, input_names,",
-        "    p_default, x0, xd0, algebraic, error_mask, inputs,",
-        f"    {len(breakpoints)}, breakpoints, {c_double(horizon)},",
-        f"    {fn('init_residual' if model.has_loops else ('residual_rest' if kernel else 'residual'))},",
-        f"    {fn('init_newton' if model.has_loops else ('newton_rest' if kernel else 'newton'))},",
-        f"    {fn('monitor') if model.has_loops else '{0, 0, 0}'},",
-        f"    {len(model.loops.cut_names)}, monitor_names, {c_double(MONITOR_THRESHOLD)},",
-        "    index2, constraint_rows,",
-        f"    {fn('project') if model.has_loops else '{0, 0, 0}'},",
-        f"    {len(model.loops.dependent_q)}, dep_q, dep_v,",
-        f"    {'&tree_rbd_model' if kernel else '0'},",
-        f"    {model.tree.nq}, {len(qblocks) // 4}, qblock",
-        "};",
-        "",
-    ]
+    residual = "residual_rest" if kernel else "residual"
+    newton = "newton_rest" if kernel else "newton"
+    fields = {
+        "name": c_string(dae.name),
+        "nx": len(states), "np": len(dae.parameters), "nu": len(dae.inputs), "ny": len(dae.output_names),
+        "residual": _function(prefix, residual), "newton": _function(prefix, newton),
+        "outputs": _function(prefix, "outputs"),
+        "state_names": "state_names", "output_names": "output_names", "param_names": "param_names",
+        "input_names": "input_names", "p_default": "p_default", "x0": "x0", "xd0": "xd0",
+        "algebraic": "algebraic", "error_mask": "error_mask", "inputs": "inputs",
+        "n_breakpoints": len(breakpoints), "breakpoints": "breakpoints", "breakpoint_horizon": c_double(horizon),
+        "init_residual": _function(prefix, "init_residual" if dae.has_loops else residual),
+        "init_newton": _function(prefix, "init_newton" if dae.has_loops else newton),
+        "monitor": _function(prefix, "monitor") if dae.has_loops else NO_FUNCTION,
+        "n_monitor": len(loops.cut_names), "monitor_names": "monitor_names",
+        "monitor_threshold": c_double(MONITOR_THRESHOLD),
+        "index2": "index2", "constraint_rows": "constraint_rows",
+        "project": _function(prefix, "project") if dae.has_loops else NO_FUNCTION,
+        "n_dep": len(loops.dependent_q), "dep_q": "dep_q", "dep_v": "dep_v",
+        "rbd": "&tree_rbd_model" if kernel else "0",
+        "nq": dae.nq, "n_qblocks": len(qblocks) // 4, "qblock": "qblock",
+    }
+    lines += ["", f"const emdyn_model {prefix}model = {{"]
+    lines += [f"    .{field} = {value}," for field, value in fields.items()]
+    lines += ["};", ""]
     return "\n".join(lines)

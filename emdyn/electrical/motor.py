@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from emdyn.spec.loader import MOTOR_FIELDS
+from emdyn.spec.schema import MOTOR_FIELD_CHECKS
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,8 @@ def declare_motor_parameters(motor, params, *, linear: bool) -> MotorSymbols:
     """Declare ``motors.<name>.<field>`` parameters (and ``.driver.<field>``); ``linear``:
     the motor drives a prismatic joint, its gear in rad/m."""
     pre = f"motors.{motor.name}"
-    # each with the check its spec field has (the loader's MOTOR_FIELDS), for overrides
-    add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELDS[f][1])  # noqa: E731
+    # each with the check its spec field has, for overrides
+    add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELD_CHECKS[f])  # noqa: E731
     s = dict(
         Ka=add("Ka", "V*s/rad"), Kb=add("Kb", "N*m/A"), Ra=add("Ra", "ohm"),
         # La = 0 makes the current algebraic in the compiled model (model.py): keep its zero-ness

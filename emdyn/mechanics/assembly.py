@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from emdyn.errors import EmdynError
+from emdyn.errors import AssemblyError
 
 #: Converged when max |Phi| falls below this [m or rad].
 ASSEMBLY_TOL = 1e-13
@@ -28,23 +28,6 @@ ASSEMBLY_MAX_ITER = 50
 ASSEMBLY_POLISH = 20
 #: Newton steps longer than this [rad or m] are scaled down (stay on the nearest branch).
 MAX_STEP = 0.5
-
-
-class AssemblyError(EmdynError):
-    """The closure constraints of a loop cannot be satisfied near the given positions.
-
-    Attributes
-    ----------
-    loops : tuple of str
-        Cut joints whose rows remain violated.
-    residual : float
-        max |Phi| reached [m or rad].
-    """
-
-    def __init__(self, message, loops=(), residual=float("nan")):
-        self.loops = tuple(loops)
-        self.residual = residual
-        super().__init__(message)
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from emdyn.errors import AssemblyError, EmdynError
 from emdyn.mechanics.assembly import assemble, exact_product
 from emdyn.mechanics.loops import independent_columns, independent_rows
 
@@ -107,8 +108,6 @@ def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, pref
     redundant_loops = sorted({owners[0] for _ in ()} | {c.joint.name for c in cuts
                                                         if not any(owners[k] == c.joint.name for k in kept)})
     if redundant_loops:
-        from emdyn.mechanics.assembly import AssemblyError
-
         raise AssemblyError(f"cut joint(s) {redundant_loops} add no independent constraint: the loop they "
                             "close is already rigid or closed by another cut joint (redundant loop)",
                             redundant_loops, 0.0)
@@ -154,7 +153,9 @@ def gram_determinant(J) -> float:
 
 @dataclass(frozen=True)
 class Formulation:
-    """The DAE of one loop formulation (see the module docstring)."""
+    """The DAE of one loop formulation (see the module docstring). ``extra_states``: the
+    states it adds after the currents, ``(name, unit, kind)`` each, all algebraic and
+    outside the error test."""
 
     x: object
     xd: object
@@ -208,11 +209,38 @@ def _gram_monitor(loops: LoopClosure):
     return ca.vertcat(*vals)
 
 
-def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, curd, circuit_rows) -> Formulation:
+@dataclass(frozen=True)
+class Unknowns:
+    """The symbols of a model's DAE before a formulation arranges them into x and x':
+    joint coordinates ``q`` and their rates ``qd``, velocities ``v`` and their rates
+    ``vd``, the acceleration ``a`` the equations of motion were built with (a formulation
+    decides whether it is ``vd`` or a state of its own), currents ``i`` and their rates
+    ``id`` (empty in ideal mode)."""
+
+    q: object
+    v: object
+    a: object
+    qd: object
+    vd: object
+    i: object
+    id: object
+
+
+@dataclass(frozen=True)
+class ResidualParts:
+    """The residual rows a formulation starts from: the kinematic rows ``q' - G(q) v``,
+    the equations of motion ``ID(q, v, a) - Q`` and the motors' circuit rows."""
+
+    kinematic: object
+    dynamic: object
+    circuits: tuple
+
+
+def build_formulation(kind, tree, loops, s: Unknowns, parts: ResidualParts) -> Formulation:
     """x, x', F, F_init of a model without loops (``none``) or with one of the two loop
     formulations."""
-    from emdyn.model import StateInfo  # the state record type lives with the model
-
+    q, v, acc, qd, vd, cur, curd = s.q, s.v, s.a, s.qd, s.vd, s.i, s.id
+    kin, dyn_rows, circuit_rows = parts.kinematic, parts.dynamic, parts.circuits
     circuits = ca.vertcat(*circuit_rows) if circuit_rows else ca.SX(0, 1)
     G = -ca.jacobian(kin, v)
     if kind == "none":
@@ -224,8 +252,7 @@ def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, 
     Jc = loops.Jc
     Jcv = Jc @ v
     lam, lamd = ca.SX.sym("lam", m), ca.SX.sym("lamd", m)
-    lam_states = tuple(StateInfo(f"{cut}.lambda.{row}", _row_unit(row), "lambda", algebraic=True, error_test=False)
-                       for cut, row in loops.rows)
+    lam_states = tuple((f"{cut}.lambda.{row}", _row_unit(row), "lambda") for cut, row in loops.rows)
     vel_rows_init = ca.jtimes(Jcv, q, qd) + Jc @ vd
     if kind == "stabilized":
         mu, mud = ca.SX.sym("mu", m), ca.SX.sym("mud", m)
@@ -234,16 +261,13 @@ def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, 
         dyn_l = dyn_rows + Jc.T @ lam
         F = ca.vertcat(kin_rows, dyn_l, circuits, loops.phi, Jcv)
         F_init = ca.vertcat(kin_rows, dyn_l, circuits, Phi_q @ qd, vel_rows_init)
-        mu_states = tuple(StateInfo(f"{cut}.mu.{row}", "1", "mu", algebraic=True, error_test=False)
-                          for cut, row in loops.rows)
+        mu_states = tuple((f"{cut}.mu.{row}", "1", "mu") for cut, row in loops.rows)
         flags = _flags(F.shape[0] - 2 * m, 2 * m, 0)
         return Formulation(x, xd, F, F_init, vd, lam_states + mu_states, _loop_outputs(loops, lam, q, v, G),
                            _gram_monitor(loops), flags)
     if kind != "tangent_space":
         raise ValueError(f"unknown index_reduction {kind!r}")
     if any(lk.joint.type == "free" and lk.nq for lk in tree.links):
-        from emdyn.errors import EmdynError
-
         raise EmdynError("index_reduction: tangent_space partitions coordinates and does not handle a free "
                          "joint's quaternion; use index_reduction: stabilized")
     a, ad = ca.SX.sym("acc", tree.nv), ca.SX.sym("accd", tree.nv)
@@ -254,8 +278,7 @@ def build_formulation(kind, tree, loops, q, v, acc, qd, vd, kin, dyn_rows, cur, 
     acc_rows = ca.jtimes(Jcv, q, G @ v) + Jc @ a
     F = ca.vertcat(kin[ind_q], loops.phi, (vd - a)[ind_v], Jcv, dyn_l, acc_rows, circuits)
     F_init = ca.vertcat(kin[ind_q], Phi_q @ qd, (vd - a)[ind_v], vel_rows_init, dyn_l, acc_rows, circuits)
-    a_states = tuple(StateInfo(f"der({lk.joint.name}.qd)", "SI", "a", algebraic=True, error_test=False)
-                     for lk in tree.links for _ in range(lk.nv))
+    a_states = tuple((f"der({lk.joint.name}.qd)", "SI", "a") for lk in tree.links for _ in range(lk.nv))
     nqi, nvi = len(ind_q), len(ind_v)
     flags = (0,) * nqi + (1,) * m + (0,) * nvi + (1,) * m + (0,) * (F.shape[0] - nqi - nvi - 2 * m)
     return Formulation(x, xd, F, F_init, a, a_states + lam_states, _loop_outputs(loops, lam, q, v, G),

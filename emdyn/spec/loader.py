@@ -35,7 +35,7 @@ from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
 from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader, field_name, is_identifier
 from emdyn.spec.schema import (
-    DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, WORLD, Body, ConstantInput, Driver,
+    DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, MOTOR_FIELD_CHECKS, WORLD, Body, ConstantInput, Driver,
     ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
     TableInput,
 )
@@ -65,14 +65,13 @@ JOINT_KEYS = ("type", "parent", "child", "axis", "parent_frame", "child_frame", 
 FRAME_KEYS = ("position", "rpy", "quaternion")
 SHAPE_KEYS = {"box": ("size",), "cylinder": ("radius", "length", "axis"),
               "sphere": ("radius",), "rod": ("length", "axis")}
-MOTOR_FIELDS = {  # name: (dimension, check)
-    "Ka": (U.BACK_EMF, "positive"), "Kb": (U.TORQUE_CONSTANT, "positive"),
-    "Ra": (U.RESISTANCE, "positive"), "La": (U.INDUCTANCE, "nonnegative"),
-    "rotor_inertia": (U.INERTIA, "nonnegative"), "damping": (U.ROT_DAMPING, "nonnegative"),
-    "static_friction": (U.TORQUE, "nonnegative"), "friction_smoothing": (U.ANGULAR_VELOCITY, "positive"),
-    "peak_current": (U.CURRENT, "positive"), "bus_voltage": (U.VOLTAGE, "positive"),
-    "gear": (U.DIMENSIONLESS, "nonzero"),
+_MOTOR_DIMENSIONS = {
+    "Ka": U.BACK_EMF, "Kb": U.TORQUE_CONSTANT, "Ra": U.RESISTANCE, "La": U.INDUCTANCE, "rotor_inertia": U.INERTIA,
+    "damping": U.ROT_DAMPING, "static_friction": U.TORQUE, "friction_smoothing": U.ANGULAR_VELOCITY,
+    "peak_current": U.CURRENT, "bus_voltage": U.VOLTAGE, "gear": U.DIMENSIONLESS,
 }
+#: name: (dimension, check) of a motor's numeric fields, in the schema's order.
+MOTOR_FIELDS = {name: (_MOTOR_DIMENSIONS[name], check) for name, check in MOTOR_FIELD_CHECKS.items()}
 CATALOG_ONLY_KEYS = ("format", "name", "vendor", "source", "mass", "description")
 MOTOR_KEYS = tuple(MOTOR_FIELDS) + ("catalog", "joint", "driver", "input", "command", "description")
 #: Units of a free joint's q0 = [x, y, z, qw, qx, qy, qz] and qd0 = [wx, wy, wz, vx, vy, vz].

@@ -36,6 +36,13 @@ MODES = ("motor", "ideal")
 #: Loop-closure formulations: Gear-Gupta-Leimkuhler stabilized index 2 (Phi = 0 and
 #: Phi_q v = 0 with a second multiplier), or the seed's tangent-space form (Eq. 11, 21).
 INDEX_REDUCTIONS = ("stabilized", "tangent_space")
+#: A motor's numeric fields and the check each value must pass (the loader applies them to
+#: the spec, parameter overrides to the values that replace them).
+MOTOR_FIELD_CHECKS = {
+    "Ka": "positive", "Kb": "positive", "Ra": "positive", "La": "nonnegative",
+    "rotor_inertia": "nonnegative", "damping": "nonnegative", "static_friction": "nonnegative",
+    "friction_smoothing": "positive", "peak_current": "positive", "bus_voltage": "positive", "gear": "nonzero",
+}
 
 
 @dataclass(frozen=True)

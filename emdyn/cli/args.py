@@ -79,7 +79,7 @@ def figure_to_write(text: str) -> str:
 def animation_to_write(text: str) -> str:
     """A file to write (see :func:`file_to_write`) named ``.gif`` or ``.mp4``."""
     file_to_write(text)
-    from emdyn.animation_options import FORMATS
+    from emdyn.viz.options import FORMATS
 
     if Path(text).suffix.lower() not in FORMATS:
         raise argparse.ArgumentTypeError(f"cannot write an animation as '{text}': the file name must end in "

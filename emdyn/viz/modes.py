@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from emdyn import plot as _plot  # noqa: F401  (selects a headless backend before pyplot)
+import matplotlib.pyplot as plt
 
-import matplotlib.pyplot as plt  # noqa: E402
-
-from emdyn.modes import format_zeta  # noqa: E402
+from emdyn.analysis.modal import format_zeta
 
 #: Largest drawn marker displacement as a fraction of the markers' extent.
 DISPLAY_FRACTION = 0.15
@@ -36,7 +34,7 @@ def _markers_at(model, lm, dz):
     nq, nv = model.tree.nq, model.tree.nv
     q = x[:nq]
     if model.has_loops:
-        from emdyn.mechanics.assembly import AssemblyError
+        from emdyn.errors import AssemblyError
 
         try:
             q, _ = model.assemble(q, x[nq:nq + nv])

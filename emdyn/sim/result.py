@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from emdyn.warn import warn
+from emdyn.errors import warn
 
 
 @dataclass(frozen=True)
@@ -213,11 +213,3 @@ class Result:
         """Save ``t``, ``x``, ``xd``, ``y`` and the names to a numpy ``.npz``."""
         np.savez(path, t=self.t, x=self.x, xd=self.xd, y=self.y, state_names=np.array(self.state_names),
                  output_names=np.array(self.output_names), output_units=np.array(self.output_units))
-
-    def plot(self, names=None, path=None):
-        """Figure of the given signals (default: joint angles, currents, torques, voltages)."""
-        from emdyn.plot import plot_result
-
-        if isinstance(names, str):  # one name, not its letters
-            names = [names]
-        return plot_result(self, names=names, path=path, driven_joints=self.driven_joints)

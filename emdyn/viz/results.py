@@ -1,15 +1,12 @@
-"""matplotlib figures of results (headless-safe: the Agg backend when no display)."""
+"""matplotlib figures of results.
+
+Importing this module changes nothing of matplotlib's configuration: matplotlib picks its
+backend itself (Agg where there is no display), so a notebook keeps its inline figures.
+"""
 
 from __future__ import annotations
 
-import os
-
-import matplotlib
-
-if not os.environ.get("DISPLAY") and matplotlib.get_backend().lower() not in ("agg", "pdf", "svg"):
-    matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 #: Beyond this many joints (a flexible body's hinges), the position panel shows only the
 #: motor-driven joints: a legend of 56 hinges hides the plot.
@@ -49,14 +46,18 @@ def _panels_by_unit(result, names) -> list:
     return [(", ".join(group), group, unit or "-") for unit, group in groups.items()]
 
 
-def plot_result(result, names=None, path=None, driven_joints=()):
-    """One panel per group of signals; ``names`` (a list) are drawn one panel per unit, in
-    the order they come (an angle and a current never share an axis).
+def plot_result(result, names=None, path=None):
+    """Figure of a :class:`~emdyn.sim.result.Result`: one panel per group of signals.
 
-    ``driven_joints``: names of motor-driven joints, shown alone when there are too many
-    joints to plot. Returns the matplotlib Figure; saves it to ``path`` if given.
+    Default: joint angles, motor currents, torques and terminal voltages (only the
+    motor-driven joints' angles when there are too many joints to plot). ``names`` (a
+    name or a list) are drawn one panel per unit, in the order they come (an angle and a
+    current never share an axis). Returns the matplotlib Figure; saves it to ``path``
+    if given.
     """
-    panels = _panels_by_unit(result, names) if names else default_panels(result, driven_joints)
+    if isinstance(names, str):  # one name, not its letters
+        names = [names]
+    panels = _panels_by_unit(result, names) if names else default_panels(result, result.driven_joints)
     cols = 2 if len(panels) > 1 else 1
     rows = (len(panels) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 3.2 * rows), squeeze=False, sharex=True)

@@ -1,4 +1,8 @@
-"""The ``emdyn`` command line: a thin layer over the functions a user calls from Python."""
+"""The ``emdyn`` command line: a thin layer over the functions a user calls from Python.
+
+Each command imports the stages it runs when it runs, so that ``emdyn --help`` and an
+argument error cost no CasADi or matplotlib import.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +11,10 @@ import sys
 import warnings
 from pathlib import Path
 
-from emdyn.animation_options import UP_CHOICES
-from emdyn.cli_args import (animation_to_write, figure_to_write, folder_to_write, positive_integer,
+from emdyn.viz.options import UP_CHOICES
+from emdyn.cli.args import (animation_to_write, figure_to_write, folder_to_write, positive_integer,
                             positive_number, result_to_write)
-from emdyn.errors import CompileError, EmdynError, SpecError
+from emdyn.errors import ComparisonError, CompileError, EmdynError, SimulationError, SpecError
 
 #: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of
 #: its inputs breaks a limit or strays from the optimizer's motion (1: an error; 2: a spec
@@ -36,10 +40,10 @@ def folder_argument(text: str, what: str) -> str:
 
 
 def _cmd_check(args) -> int:
-    import emdyn
-    from emdyn.summary import describe
+    from emdyn.model import load
+    from emdyn.model.summary import describe
 
-    model = emdyn.load(args.spec, mode=args.mode)
+    model = load(args.spec, mode=args.mode)
     print(describe(model))
     return 0
 
@@ -79,14 +83,15 @@ def _number_or_text(text):
 
 
 def _cmd_simulate(args) -> int:
-    import emdyn
-
-    model = emdyn.load(args.spec, mode=args.mode)
+    from emdyn.model import load
+    from emdyn.sim import compile
+    
+    model = load(args.spec, mode=args.mode)
     params = _parse_sets(args.set, model)
-    sim = model.compile(rebuild=args.rebuild)
+    sim = compile(model, rebuild=args.rebuild)
     try:
         result = sim.simulate(args.t_end, args.dt, rtol=args.rtol, atol=args.atol, params=params)
-    except emdyn.SimulationError as exc:
+    except SimulationError as exc:
         # the failure is said first: a partial result that cannot be written must not hide it
         print(f"emdyn: {exc}", file=sys.stderr)
         partial = exc.result
@@ -120,7 +125,9 @@ def _write_result(result, path: str, what: str) -> bool:
         elif suffix in (".csv", ".txt", ""):
             result.to_csv(path)
         else:
-            result.plot(path=path)
+            from emdyn.viz.results import plot_result
+
+            plot_result(result, path=path)
     except OSError as exc:
         print(f"emdyn: could not write the {what} to {path}: {exc.strerror or exc}", file=sys.stderr)
         return False
@@ -130,15 +137,16 @@ def _write_result(result, path: str, what: str) -> bool:
 
 
 def _cmd_compile(args) -> int:
-    import emdyn
+    from emdyn.model import load
+    from emdyn.sim import compile
     from emdyn.codegen.emit import generate
 
-    model = emdyn.load(args.spec, mode=args.mode)
+    model = load(args.spec, mode=args.mode)
     try:
-        sim = model.compile(rebuild=args.rebuild)
+        sim = compile(model, rebuild=args.rebuild)
     except CompileError:
         if args.output:  # the C is wanted without a compiler too (to build on another machine)
-            _write_generated(generate(model), args.output)
+            _write_generated(generate(model.dae), args.output)
         raise
     if args.output:
         _write_generated(sim.generated, args.output)
@@ -161,17 +169,17 @@ def _write_generated(generated, folder: str) -> None:
 
 
 def _cmd_compare(args) -> int:
-    import emdyn
-    from emdyn.compare import FILES, PREFIXES, compare, summary_text, write
-    from emdyn.compare_plots import FIGURES
+    from emdyn.model import load
+    from emdyn.studies.comparison import FILES, PREFIXES, compare, summary_text, write
+    from emdyn.viz.compare import FIGURES, write_figures
 
-    model = emdyn.load(args.spec)
+    model = load(args.spec)
     # the default folder gets --out's checks before the two runs, not after them
     out = args.out or folder_argument(f"compare-{model.name}", "the default output folder")
     try:
         cmp = compare(model, t_end=args.t_end, dt=args.dt, params=_parse_sets(args.set, model), rtol=args.rtol,
                       atol=args.atol, rebuild=args.rebuild)
-    except emdyn.ComparisonError as exc:
+    except ComparisonError as exc:
         # no comparison without both runs; what was computed is written, not lost
         print(f"emdyn: {exc}\nemdyn: no comparison (summary, figures) written", file=sys.stderr)
         Path(out).mkdir(parents=True, exist_ok=True)
@@ -188,7 +196,7 @@ def _cmd_compare(args) -> int:
         return 1
     except ValueError as exc:  # an argument simulate() refuses (too many output times for --dt)
         raise UsageError(str(exc)) from None
-    paths = write(cmp, out)
+    paths = write(cmp, out) + write_figures(cmp, out)
     print(summary_text(cmp.summary))
     print(f"wrote {len(paths)} files to {out.rstrip('/')}/: " + ", ".join(p.name for p in paths))
     _warn_left_over(out, [f"{r}{end}" for r in PREFIXES for end in (".csv", ".partial.csv")])
@@ -205,10 +213,11 @@ def _warn_left_over(folder: str, names) -> None:
 
 
 def _cmd_animate(args) -> int:
-    import emdyn
-    from emdyn.animate import animate, joint_positions_from_result, read_result
+    from emdyn.model import load
+    from emdyn.sim import compile
+    from emdyn.viz.animation import animate, joint_positions_from_result, read_result
 
-    model = emdyn.load(args.spec)
+    model = load(args.spec)
     params = _parse_sets(args.set, model)
     if args.result:
         table = read_result(args.result)
@@ -218,7 +227,7 @@ def _cmd_animate(args) -> int:
         modes = ("motor", "ideal") if args.run == "both" else (args.run or model.spec.mode,)
         runs = {}
         for mode in modes:
-            res = model.with_mode(mode).compile().simulate(args.t_end, params=params)
+            res = compile(model.with_mode(mode)).simulate(args.t_end, params=params)
             runs[mode if len(modes) > 1 else ""] = joint_positions_from_result(model.with_mode(mode), res)
     path = animate(model, runs, args.out, fps=args.fps, frames=args.frames, up=args.up, params=params)
     print(f"wrote {path}")
@@ -226,7 +235,8 @@ def _cmd_animate(args) -> int:
 
 
 def _cmd_optimize(args) -> int:
-    from emdyn.optimize import optimize
+    from emdyn.optimization import optimize
+    from emdyn.viz.plan import plot_plan
 
     plan = optimize(args.task)
     print(f"{plan.task.name}: T = {plan.T:.6g} s; {plan.report}")
@@ -236,7 +246,7 @@ def _cmd_optimize(args) -> int:
         print(f"wrote the optimized inputs (CSV) and a spec snippet to {args.out.rstrip('/')}/: "
               + ", ".join(p.name for p in ver.files.values()))
     if args.plot:
-        ver.plot(path=args.plot)
+        plot_plan(plan, ver, args.plot)
         print(f"wrote {args.plot}")
     if not ver.ok:  # the inputs and plot are written: a failed check loses nothing
         print(f"emdyn optimize: {plan.task.name}: the C re-simulation does not verify the plan: "
@@ -248,11 +258,10 @@ def _cmd_optimize(args) -> int:
 def _cmd_modes(args) -> int:
     import numpy as np
 
-    import emdyn
-    from emdyn.linearize import equilibrium, linearize
-    from emdyn.modes import modes
+    from emdyn.analysis import equilibrium, linearize, modes
+    from emdyn.model import load
 
-    model = emdyn.load(args.spec, mode=args.mode)
+    model = load(args.spec, mode=args.mode)
     params = _parse_sets(args.set, model)
     note = ""
     if args.at == "x0":  # the spec's consistent start, inputs at t = 0
@@ -283,7 +292,7 @@ def _cmd_modes(args) -> int:
         print(note)
     print(modal.table(args.n))
     if args.plot:
-        from emdyn.mode_plots import plot_mode_shapes
+        from emdyn.viz.modes import plot_mode_shapes
 
         plot_mode_shapes(modal, model, args.plot, n=args.n_plot)
         print(f"wrote {args.plot}")
@@ -292,7 +301,7 @@ def _cmd_modes(args) -> int:
 
 def _rate_unit(model, k: int) -> str:
     """Unit of der(state k): the state's unit per second."""
-    from emdyn.result import rate_unit
+    from emdyn.sim.result import rate_unit
 
     name = model.state_names[k]
     return rate_unit(model.output_units[model.output_names.index(name)] if name in model.output_names else "")

@@ -34,9 +34,14 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from emdyn.errors import ComparisonError, EmdynError
+from emdyn.mechanics import dynamics as dyn
+from emdyn.model import Model, load
+from emdyn.model.parameters import ParameterBuilder
+from emdyn.sim import compile
 
 DEFAULT_T_END = 3.0
 #: Output spacing [s]: fine enough to resolve the mechanical motion and a step's first
@@ -136,11 +141,6 @@ def body_rate_function(model, pairs):
     sweep's ``w``, seed Eq. 1: base motion, every parent joint and, for a revolute joint
     about a fixed child axis, ``q'`` of the joint itself).
     """
-    import casadi as ca
-
-    from emdyn.mechanics import dynamics as dyn
-    from emdyn.parameters import ParameterBuilder
-
     tree = model.tree
     params = ParameterBuilder()
     links = dyn.declare_link_parameters(tree, params)
@@ -200,9 +200,7 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
         When a run fails: names the run, carries its trajectory so far and the run that
         finished (an ideal torque with no back-EMF can spin a mechanism up without bound).
     """
-    import emdyn
-
-    base = spec if isinstance(spec, emdyn.Model) else emdyn.load(spec)
+    base = spec if isinstance(spec, Model) else load(spec)
     if not base.spec.motors:
         raise EmdynError(f"model '{base.name}' has no motors: no motor and ideal-torque runs to compare")
     motor_model = base if base.spec.mode == "motor" else base.with_mode("motor")
@@ -210,7 +208,7 @@ def compare(spec, *, t_end: float = DEFAULT_T_END, dt: float = DEFAULT_DT, param
     params = dict(params or {})
     runs, x0 = {}, None
     for run, model in (("motor", motor_model), ("ideal", ideal_model)):
-        sim = model.compile(rebuild=rebuild)
+        sim = compile(model, rebuild=rebuild)
         try:
             if run == "motor":
                 # new lengths move a loop's assembled start: assemble it again with the overrides
@@ -436,10 +434,10 @@ def both_to_csv(cmp: Comparison, path) -> None:
     np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(header), comments="")
 
 
-def write(cmp: Comparison, out_dir, *, figures: bool = True, dpi: int | None = None,
-          csv: bool = True) -> list[Path]:
-    """Write the CSV (unless ``csv`` is False), ``summary.txt``, ``summary.json`` and
-    (optionally) the figures into ``out_dir`` (created). Returns the paths written."""
+def write(cmp: Comparison, out_dir, *, csv: bool = True) -> list[Path]:
+    """Write the CSV (unless ``csv`` is False), ``summary.txt`` and ``summary.json`` into
+    ``out_dir`` (created); :func:`emdyn.viz.compare.write_figures` adds the figures.
+    Returns the paths written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / FILES["text"], out / FILES["json"]]
@@ -448,8 +446,4 @@ def write(cmp: Comparison, out_dir, *, figures: bool = True, dpi: int | None = N
         both_to_csv(cmp, paths[0])
     paths[-2].write_text(summary_text(cmp.summary) + "\n", encoding="utf-8")
     paths[-1].write_text(json.dumps(cmp.summary, indent=1) + "\n", encoding="utf-8")
-    if figures:
-        from emdyn.compare_plots import write_figures
-
-        paths += write_figures(cmp, out, dpi=dpi)
     return paths

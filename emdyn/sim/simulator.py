@@ -1,13 +1,9 @@
 """The compiled simulator of a model: one C call per simulation.
 
-``sim = model.compile()`` generates the model's C, compiles it with the runtime
+``sim = emdyn.compile(model)`` generates the model's C, compiles it with the runtime
 (cached by content) and loads it; ``sim.simulate(...)`` integrates in C and returns a
-:class:`~emdyn.result.Result`. Parameters and inputs are runtime data of the compiled
-code: overriding them never recompiles.
-
-Defaults (documented, not hidden): ``rtol = 1e-6``; ``atol = DEFAULT_ATOL`` in each
-state's SI unit; 1001 equally spaced output times when neither ``dt`` nor ``t_eval`` is
-given.
+:class:`~emdyn.sim.result.Result`. Parameters and inputs are runtime data of the compiled
+code: overriding them never recompiles. Defaults are those of :mod:`emdyn.sim.options`.
 """
 
 from __future__ import annotations
@@ -18,51 +14,40 @@ from numbers import Real
 
 import numpy as np
 
+from emdyn.codegen.build import build_model
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
-from emdyn.result import Result, SolverInfo
 from emdyn.runtime.binding import STATUS_NAMES, Library, PinnedArray, per_state, pinned
-
-DEFAULT_RTOL = 1e-6
-#: bdf.h's BDF_BAD_INPUT: the C checked the arguments and did not start.
-BAD_INPUT = STATUS_NAMES.index("BDF_BAD_INPUT")
-#: Absolute tolerance [SI unit of each state: rad, m, rad/s, m/s, A].
-DEFAULT_ATOL = 1e-8
-DEFAULT_N_OUT = 1001
-#: Closed loops: the corrector iterates until every closure row (Phi = 0 [m, rad],
-#: J_c v = 0 [m/s, rad/s]) is below this, so constraints hold far below rtol.
-DEFAULT_CONSTRAINT_TOL = 1e-11
-#: Progress is reported (a terminal line, and Ctrl-C is seen) once a run has taken this long
-#: [s of wall time].
-PROGRESS_AFTER = 1.0
-PROGRESS_STEPS = 100
-#: A spacing that leaves less than this fraction of an interval before t_end divides it
-#: (round-off of t_end / dt); the same constant is EMDYN_GRID_SLACK in runtime/simulate.h.
-GRID_SLACK = 1e-9
-#: Most output times of a ``dt`` grid (10 million rows of robot3's 9 states and their
-#: derivatives are 1.4 GB); runtime/main.c has the same bound (MAX_ROWS).
-MAX_OUTPUT_TIMES = 10_000_000
-#: Output times may pass t_end by this much relative (round-off of times computed as
-#: sums, e.g. an optimiser's grid): the run then ends at the last output time.
-T_EVAL_SLACK = 1e-12
+from emdyn.sim.closed_loop import run_closed_loop
+from emdyn.sim.options import (BAD_INPUT, DEFAULT_ATOL, DEFAULT_CONSTRAINT_TOL, DEFAULT_N_OUT, DEFAULT_RTOL,
+                               PROGRESS_AFTER, PROGRESS_STEPS, T_EVAL_SLACK, output_grid)
+from emdyn.sim.result import Result, SolverInfo
 
 
-def output_grid(t_end: float, dt: float) -> np.ndarray:
-    """Output times for a spacing ``dt`` [s]: ``k dt`` below ``t_end``, then ``t_end``.
+def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None) -> "Simulator":
+    """Generate ``model``'s C, compile it with the runtime (content-hashed cache) and load it.
 
-    The last interval is shorter when ``dt`` does not divide ``t_end`` (3 s at 0.7 s:
-    0, 0.7, 1.4, 2.1, 2.8, 3); a remainder below GRID_SLACK intervals counts as none, so
-    3 s at 0.01 s gives 301 times. runtime/main.c builds the same grid from the same
-    expressions, so the standalone simulator writes the same times.
+    Parameters
+    ----------
+    model : emdyn.model.Model
+    rebuild : {"auto", "always", "never"}
+        ``auto``: reuse a cached library with the same key; ``always``: compile and replace
+        it; ``never``: fail with CompileError rather than compile.
+    cache_dir : path, optional
+        Default ``$EMDYN_CACHE``, else the platform's user cache folder.
+    flags : sequence of str, optional
+        Compile flags of the model library (default :data:`emdyn.codegen.compiler.DEFAULT_FLAGS`).
+    compiler : str, optional
+        C compiler command (default ``$CC``, else ``cc``).
+
+    Returns
+    -------
+    Simulator
     """
-    intervals = t_end / dt - GRID_SLACK
-    if not intervals < MAX_OUTPUT_TIMES:  # (inf for dt = 1e-320)
-        raise ValueError(f"`dt` = {dt!r} s over `t_end` = {t_end!r} s would give {intervals + 1:.3g} output times; "
-                         f"at most {MAX_OUTPUT_TIMES:g}: give a larger dt")
-    n_intervals = max(1, math.ceil(intervals))
-    t_out = np.arange(n_intervals + 1) * dt
-    t_out[-1] = t_end
-    return t_out
+    model.require_states("compile and simulate")
+    generated, runtime, build = build_model(model.dae, rebuild=rebuild, cache_dir=cache_dir, flags=flags,
+                                            compiler=compiler)
+    return Simulator(model, generated, build, runtime)
 
 
 def as_signal(value) -> sig.Signal:
@@ -342,8 +327,6 @@ class Simulator:
             ``__cause__``). Ctrl-C raises KeyboardInterrupt, as in :meth:`simulate`,
             without the samples so far.
         """
-        from emdyn.closed_loop import run_closed_loop  # a layer above this module
-
         model = self.model
         p, x0v = self._start(params, x0)
         return run_closed_loop(self._lib, model, p, x0v, controller, period, t_end, dt=dt, t_eval=t_eval, rtol=rtol,

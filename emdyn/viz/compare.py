@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from emdyn.compare import needed_voltage
-from emdyn.plot import plt  # the Agg backend when headless
+from emdyn.studies.comparison import needed_voltage
+import matplotlib.pyplot as plt
 
 FIGURES = {"torque": "torque.png", "tip": "tip_path.png", "rates": "joint_rates.png", "limits": "limits.png"}
 DEFAULT_DPI = 110
@@ -73,7 +73,7 @@ def torque_figure(cmp, path, dpi=DEFAULT_DPI):
 
 def tip_figure(cmp, path, dpi=DEFAULT_DPI):
     """End-effector path of both runs in 3-D, and x, y, z against time (seed Fig. 4)."""
-    from emdyn.compare import end_effector
+    from emdyn.studies.comparison import end_effector
 
     tip = end_effector(cmp.model)
     fig = plt.figure(figsize=(12, 6.2))

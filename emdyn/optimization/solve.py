@@ -52,8 +52,10 @@ import numpy as np
 
 from emdyn.electrical import signals as sig
 from emdyn.errors import CompileError, OptimizationError, SimulationError
-from emdyn.optimize.task import Task, load_task
-from emdyn.optimize.transcription import Collocation, interpolate_solution, refine_grid
+from emdyn.sim import compile
+from emdyn.optimization.task import Task, load_task
+from emdyn.optimization.transcription import Collocation, interpolate_solution, refine_grid
+from emdyn.optimization.verify import verify
 
 #: IPOPT statuses accepted as a solution (the second: within IPOPT's acceptable tolerances).
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -242,15 +244,7 @@ class Plan:
     def verify(self, **kwargs):
         """Re-simulate the optimized inputs with the C BDF integrator and compare
         (see :func:`emdyn.optimize.verify.verify`)."""
-        from emdyn.optimize.verify import verify
-
         return verify(self, **kwargs)
-
-    def plot(self, path=None):
-        """Figure of the optimizer's voltages, currents, torques and motion against bounds."""
-        from emdyn.optimize.plot import plot_plan
-
-        return plot_plan(self, None, path)
 
 
 def optimize(task, *, params=None) -> Plan:
@@ -387,8 +381,6 @@ def overshot_limits(plan, col, margins) -> dict:
     factors already applied (a limit is active when the optimizer is within
     ``BACKOFF_ACTIVE`` of the NLP's tightened value). A re-simulation that fails gives
     none: the verification then reports why."""
-    from emdyn.optimize.verify import verify
-
     adjustable = col.adjustable_limits()
     try:
         checks = verify(plan).bounds
@@ -459,7 +451,7 @@ def warm_start(col: Collocation, p) -> np.ndarray:
     model, task = col.model, col.task
     T = task.horizon.T
     times = col.unit_times() * T
-    sim = model.compile()
+    sim = compile(model)
     try:
         res = sim.simulate(T, t_eval=times, rtol=WARM_START_RTOL, params=dict(zip(model.parameters.names, p)))
         X = res.x

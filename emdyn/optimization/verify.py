@@ -2,7 +2,7 @@
 
 The optimized V_in become table inputs (``linear`` for piecewise-linear plans, ``hold``
 for piecewise-constant ones) -- exactly the functions the collocation used -- and the
-spec's model is integrated by ``model.compile().simulate(..., inputs=...)`` at tight
+spec's model is integrated by ``emdyn.compile(model).simulate(..., inputs=...)`` at tight
 tolerances, output at every collocation point. The report gives the largest difference
 per state kind (joint positions, rates, currents) and checks every bound on the
 simulated trajectory, sampled far finer than the collocation grid.
@@ -21,6 +21,8 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from emdyn.sim import compile
 
 #: Re-simulation tolerances: well below the differences being measured.
 VERIFY_RTOL = 1e-9
@@ -158,12 +160,6 @@ class Verification:
         lines.append("  verified: " + ("yes" if not problems else "NO: " + "; ".join(problems)))
         return "\n".join(lines)
 
-    def plot(self, path=None):
-        """Optimizer (markers) and re-simulation (lines) against the bounds."""
-        from emdyn.optimize.plot import plot_plan
-
-        return plot_plan(self.plan, self, path)
-
 
 def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verification:
     """Re-simulate ``plan``'s inputs in C and compare with the optimizer's trajectory.
@@ -179,7 +175,7 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
         files = plan.write_inputs(folder) if folder is not None else {}
         return dataclasses.replace(cached[2], files=files)
     model = plan.model
-    sim = model.compile()
+    sim = compile(model)
     col = plan.collocation
     params = dict(zip(model.parameters.names, col.p))
     inputs = plan.input_signals()

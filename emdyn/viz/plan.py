@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from emdyn.plot import plt  # headless-safe backend choice lives there
+import matplotlib.pyplot as plt
 
 #: A limit more than this many times the signals' largest value is named, not drawn.
 OFF_SCALE = 4.0

@@ -1,6 +1,6 @@
 """Data tables of a model's kinematic tree for the C rigid-body kernel (runtime/rbd.c).
 
-:func:`tables_from_model` reads an emdyn :class:`~emdyn.model.Model` into plain arrays
+:func:`tables_from_dae` reads an emdyn :class:`~emdyn.model.dae.SymbolicDAE` into plain arrays
 (the fields of ``rbd_model`` in rbd.h); :func:`to_c` prints them as static C arrays and
 an ``rbd_model`` initializer, so a generated model carries its mechanism as data and the
 kernel evaluates ID, M and their exact derivatives. Every physical number stays an entry
@@ -34,8 +34,8 @@ def _link_parameter_names(body: str, joint: str) -> list:
             + [f"joints.{joint}.child_frame.position.{c}" for c in "xyz"])
 
 
-def tables_from_model(model) -> dict:
-    """The ``rbd_model`` tables of ``model``'s kinematic tree (cut joints of closed loops
+def tables_from_dae(dae) -> dict:
+    """The ``rbd_model`` tables of a DAE's kinematic tree (cut joints of closed loops
     excluded: their constraint rows are not the kernel's business).
 
     Returns
@@ -47,8 +47,8 @@ def tables_from_model(model) -> dict:
         ``marker_pos`` (3 per marker); and ``link_names``, ``joint_names``,
         ``marker_names`` (tuples of str) for reports.
     """
-    tree = model.tree
-    where = {name: k for k, name in enumerate(model.parameters.names)}
+    tree = dae.tree
+    where = {name: k for k, name in enumerate(dae.parameters.names)}
     parent, types, q_index, v_index, p_index = [], [], [], [], []
     axis, R_pj, R_cj, q_lock = [], [], [], []
     marker_link, marker_pos, marker_names = [], [], []
@@ -71,7 +71,7 @@ def tables_from_model(model) -> dict:
             marker_pos += [float(x) for x in mk.position]
             marker_names.append(mk.name)
     return {
-        "n_links": len(tree.links), "nq": tree.nq, "nv": tree.nv, "np": len(model.parameters),
+        "n_links": len(tree.links), "nq": tree.nq, "nv": tree.nv, "np": len(dae.parameters),
         "parent": np.array(parent, dtype=np.int32), "type": np.array(types, dtype=np.int32),
         "q_index": np.array(q_index, dtype=np.int32), "v_index": np.array(v_index, dtype=np.int32),
         "axis": np.array(axis, dtype=float), "R_pj": np.array(R_pj, dtype=float),
@@ -86,8 +86,7 @@ def tables_from_model(model) -> dict:
     }
 
 
-#: Array members of rbd_model by element type (the initializer in :func:`to_c` lists
-#: them in struct order).
+#: Array members of rbd_model by element type.
 _INT_ARRAYS = ("parent", "type", "q_index", "v_index", "p_index", "p_gravity", "marker_link")
 _DOUBLE_ARRAYS = ("axis", "R_pj", "R_cj", "q_lock", "marker_pos")
 
@@ -105,13 +104,10 @@ def to_c(tables: dict, prefix: str) -> str:
         lines.append(c_array("int", name[f], [int(x) for x in tables[f]], str))
     for f in _DOUBLE_ARRAYS:
         lines.append(c_array("double", name[f], [float(x) for x in tables[f]], c_double))
-    fields = [
-        str(int(tables["n_links"])), str(int(tables["nq"])), str(int(tables["nv"])),
-        name["parent"], name["type"], name["q_index"], name["v_index"], name["axis"], name["R_pj"],
-        name["R_cj"], name["q_lock"], name["p_index"], name["p_gravity"], str(int(tables["n_markers"])),
-        name["marker_link"], name["marker_pos"],
-    ]
-    lines.append(f"static const rbd_model {name['model']} = {{{', '.join(fields)}}};")
+    fields = {"n_links": int(tables["n_links"]), "nq": int(tables["nq"]), "nv": int(tables["nv"]),
+              "n_markers": int(tables["n_markers"]), **{f: name[f] for f in _INT_ARRAYS + _DOUBLE_ARRAYS}}
+    body = ", ".join(f".{field} = {value}" for field, value in fields.items())
+    lines.append(f"static const rbd_model {name['model']} = {{{body}}};")
     return "\n".join(lines) + "\n"
 
 

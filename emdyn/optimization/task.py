@@ -54,6 +54,7 @@ from pathlib import Path
 
 from emdyn.electrical import signals as sig
 from emdyn.errors import ExpressionError, SpecError
+from emdyn.model import load
 from emdyn.spec import units as U
 from emdyn.spec.loader import FORMAT as SPEC_FORMAT  # the loader and this module tell tasks from specs
 from emdyn.spec.loader import TASK_FORMAT as FORMAT
@@ -219,8 +220,6 @@ class _TaskBuilder:
         self.r = Reader(doc)
 
     def build(self) -> Task:
-        import emdyn
-
         r, data = self.r, self.doc.data
         fmt = data.get("format") if isinstance(data, dict) else None
         if fmt == SPEC_FORMAT:  # not a task: say what it is, once (not one issue per spec key)
@@ -239,7 +238,7 @@ class _TaskBuilder:
         if not spec_path.is_file():
             r.error(("spec",), f"model spec '{spec_path}' does not exist")
             raise SpecError(r.issues)
-        model = emdyn.load(spec_path)  # its own SpecError, located in the spec file
+        model = load(spec_path)  # its own SpecError, located in the spec file
         self.model = model
         self.motors = {m.name: m for m in model.spec.motors}
         self.joints = {lk.joint.name: lk for lk in model.tree.links if lk.nq == 1}

@@ -21,9 +21,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from emdyn.animation_options import FORMATS, UP_CHOICES, WORLD_AXES
+from emdyn.viz.options import FORMATS, UP_CHOICES, WORLD_AXES
 from emdyn.errors import EmdynError
-from emdyn.plot import plt  # the Agg backend when headless
+import matplotlib.pyplot as plt
 
 DEFAULT_FPS = 20
 DEFAULT_FRAMES = 60
@@ -47,7 +47,7 @@ def body_pose_function(model):
     rates and accelerations: only poses are used.
     """
     from emdyn.mechanics import dynamics as dyn
-    from emdyn.parameters import ParameterBuilder
+    from emdyn.model.parameters import ParameterBuilder
 
     tree = model.tree
     params = ParameterBuilder()

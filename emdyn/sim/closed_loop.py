@@ -33,8 +33,9 @@ import numpy as np
 
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
-from emdyn.result import Result, SolverInfo
+from emdyn.sim.result import Result, SolverInfo
 from emdyn.runtime.binding import MAX_STEPS_LIMIT, STATUS_NAMES, EncodedSignals, per_state
+from emdyn.sim.options import BAD_INPUT, T_EVAL_SLACK, output_grid
 from emdyn.spec.limits import MAX_MAGNITUDE
 
 #: Counters of the C runs that add up over the samples (the others describe the last run).
@@ -91,8 +92,6 @@ class HeldInputs(EncodedSignals):
 def sample_times(t_end: float, period: float) -> np.ndarray:
     """``0, T, 2T, ...`` below ``t_end``, then ``t_end`` [s] (the last interval may be
     short): the output grid of :func:`emdyn.simulate.output_grid` with spacing T."""
-    from emdyn.simulate import output_grid  # (emdyn.simulate imports this module inside a method)
-
     return output_grid(t_end, period)
 
 
@@ -163,13 +162,9 @@ def _held_values(command, input_names: tuple, t: float) -> list:
 
 def _output_times(samples: np.ndarray, t_end: float, dt, t_eval) -> np.ndarray:
     """The output times [s]: ``t_eval`` (a copy), the grid of spacing ``dt``, or the samples."""
-    from emdyn.simulate import output_grid  # (emdyn.simulate imports this module inside a method)
-
     if t_eval is not None:
         if dt is not None:
             raise ValueError("give `dt` or `t_eval`, not both")
-        from emdyn.simulate import T_EVAL_SLACK
-
         t_out = np.array(t_eval, dtype=float).ravel()  # a copy: Result.t must not change with the caller's
         if not len(t_out) or not np.all(np.isfinite(t_out)) or np.any(np.diff(t_out) < 0) \
                 or t_out[0] < 0 or t_out[-1] > t_end + T_EVAL_SLACK * max(1.0, abs(t_end)):
@@ -218,8 +213,6 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
     """Simulate ``model`` (compiled as ``lib``, a :class:`~emdyn.runtime.binding.Library`)
     from the state ``x0`` with parameters ``p`` under a sampled controller; the arguments
     are those of :meth:`emdyn.simulate.Simulator.closed_loop`, which checks ``x0``."""
-    from emdyn.simulate import BAD_INPUT
-
     _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0,
                      constraint_tol)
     input_names = tuple(i.name for i in model.inputs)
