@@ -11,7 +11,9 @@ import pytest
 import emdyn
 from emdyn.errors import SpecError
 from conftest import SPECS
-from emdyn.spec.loader import load_spec
+from emdyn.spec.loader import load_spec, shipped_catalog
+
+CATALOG = shipped_catalog()
 
 GOOD = """
 format: emdyn/1
@@ -271,7 +273,7 @@ def test_an_error_in_a_shared_catalogue_file_is_reported_once(tmp_path):
     import shutil
 
     (tmp_path / "motors").mkdir()
-    catalogue = (SPECS / "motors" / "be343j.yaml").read_text()
+    catalogue = (CATALOG / "be343j.yaml").read_text()
     bad = catalogue.replace("Ra: ", "Ra: -", 1)
     assert bad != catalogue
     (tmp_path / "motors" / "be343j.yaml").write_text(bad)
@@ -287,7 +289,7 @@ def test_a_model_name_too_long_for_file_names(write_spec):
 
 
 @pytest.mark.parametrize("path, what", [(SPECS / "robot3_min_time.yaml", "an optimal-input task (run `emdyn optimize`"),
-                                        (SPECS / "motors" / "be343j.yaml", "a motor catalogue entry")])
+                                        (CATALOG / "be343j.yaml", "a motor catalogue entry")])
 def test_a_task_or_motor_file_given_as_a_spec_says_what_it_is(path, what):
     with pytest.raises(SpecError) as info:
         emdyn.load(path)
@@ -561,7 +563,7 @@ def test_nothing_drives_or_springs_a_cut_joint(tmp_path, what, entry):
     old, new = entry
     text = (SPECS / "fourbar.yaml").read_text()
     text = text.replace(old, new, 1) if old else text + new
-    (tmp_path / "motors").symlink_to(SPECS / "motors")
+    (tmp_path / "motors").symlink_to(CATALOG)
     path = tmp_path / "fourbar.yaml"
     path.write_text(text)
     issue = one_issue(path)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import replace
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +49,8 @@ MOTOR_FORMAT = "emdyn-motor/1"
 TASK_FORMAT = "emdyn-task/1"
 #: Longest catalogue entry name (a file name in a catalogue folder).
 MAX_CATALOG_NAME = 64
+#: The shipped catalogue's folder inside emdyn/spec/.
+CATALOG_FOLDER = "catalog"
 #: Relative smoothing width of the driver's +-bus-voltage limit (fraction of the bus).
 DEFAULT_SATURATION_FRACTION = 0.01
 #: Motor-side speed [rad/s] over which Coulomb friction's sign is smoothed (tanh).
@@ -106,7 +109,8 @@ def load_spec(path: str | Path, *, mode: str | None = None, catalog_dirs=()) -> 
         Overrides the spec's ``mode`` field.
     catalog_dirs : sequence of Path
         Extra folders searched for ``<catalog>.yaml`` motor entries, before the
-        ``motors/`` folder beside the spec and emdyn's shipped ``specs/motors``.
+        ``motors/`` folder beside the spec and emdyn's shipped catalogue
+        (:func:`shipped_catalog`).
 
     Raises
     ------
@@ -119,8 +123,9 @@ def load_spec(path: str | Path, *, mode: str | None = None, catalog_dirs=()) -> 
 
 
 def shipped_catalog() -> Path:
-    """emdyn's own ``specs/motors`` folder (beside the package in a source checkout)."""
-    return Path(__file__).resolve().parents[2] / "specs" / "motors"
+    """The folder of emdyn's own motor catalogue: package data of :mod:`emdyn.spec`, found
+    where the package is installed (a wheel or a source checkout alike)."""
+    return Path(str(resources.files(__package__).joinpath(CATALOG_FOLDER)))
 
 
 class _SpecBuilder:
