@@ -3,7 +3,12 @@ turns failures to write into one-line errors (no traceback)."""
 
 from __future__ import annotations
 
+import json
+
+import casadi
 import pytest
+
+import emdyn
 
 from conftest import SPECS
 from emdyn.cli.main import main
@@ -239,7 +244,9 @@ def test_compile_writes_the_c_without_a_compiler_and_warns_of_stale_files(tmp_pa
     captured = capsys.readouterr()
     assert sorted(p.name for p in out.glob("pendulum_*.c")) == [
         "pendulum_functions.c", "pendulum_model.c", "pendulum_newton.c", "pendulum_outputs.c", "pendulum_residual.c"]
-    assert "wrote 7 changed file(s) of 7" in captured.out
+    assert "wrote 8 changed file(s) of 8 (the C and generator.json)" in captured.out
+    record = json.loads((out / "generator.json").read_text())
+    assert record == {"casadi": casadi.__version__, "emdyn": emdyn.__version__}
     assert "its model descriptor is emdyn_pendulum_model (-DEMDYN_MODEL=emdyn_pendulum_model" in captured.out
     assert f"{out} also holds pendulum_functions.c, which this model no longer emits" in captured.err
     assert "C compiler" in captured.err and "not found" in captured.err

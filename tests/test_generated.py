@@ -3,8 +3,11 @@ now; codegen is deterministic; names never reach C unescaped."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
+
+import casadi as ca
 
 import numpy as np
 import pytest
@@ -12,7 +15,7 @@ import pytest
 import emdyn
 from conftest import ROOT, SPECS
 from emdyn.codegen.c_text import c_identifier, c_string
-from emdyn.codegen.emit import generate
+from emdyn.codegen.emit import GENERATOR_RECORD, generate
 
 # Model specs only: optimization task files (`format: emdyn-task/1`, e.g.
 # specs/robot3_rest_to_rest.yaml) name a spec and have no generated C of their own.
@@ -23,10 +26,17 @@ REGENERATE = "regenerate with: emdyn compile specs/{0}.yaml -o generated/{0}"
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_generated_c_is_up_to_date(name):
-    gen = generate(emdyn.load(SPECS / f"{name}.yaml").dae)
+    """Byte for byte, where the CasADi that wrote generated/<name> is installed (its
+    generator.json says which); elsewhere CasADi's own text may differ, and the test says
+    it skipped."""
     folder = ROOT / "generated" / name
     assert folder.is_dir(), f"generated/{name}/ is missing; " + REGENERATE.format(name)
-    on_disk = {p.name: p.read_text() for p in folder.iterdir() if p.is_file()}
+    record = json.loads((folder / GENERATOR_RECORD).read_text())
+    if record["casadi"] != ca.__version__:
+        pytest.skip(f"generated/{name} was written by CasADi {record['casadi']}, this is CasADi {ca.__version__}: "
+                    "its bytes are not compared (the C is checked by compiling and running it elsewhere)")
+    gen = generate(emdyn.load(SPECS / f"{name}.yaml").dae)
+    on_disk = {p.name: p.read_text() for p in folder.iterdir() if p.is_file() and p.name != GENERATOR_RECORD}
     assert set(on_disk) == set(gen.files), REGENERATE.format(name)
     stale = [f for f, text in gen.files.items() if on_disk[f] != text]
     assert not stale, f"stale: {stale}; " + REGENERATE.format(name)

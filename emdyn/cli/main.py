@@ -157,10 +157,11 @@ def _cmd_compile(args) -> int:
 def _write_generated(generated, folder: str) -> None:
     """Write the generated C into ``folder``, and warn of files an earlier emdyn left there
     that this model no longer emits (`cc folder/*.c` would compile them too)."""
-    from emdyn.codegen.emit import stale_files, write
+    from emdyn.codegen.emit import GENERATOR_RECORD, stale_files, write
 
     written = write(generated, folder)
-    print(f"wrote {len(written)} changed file(s) of {len(generated.files)} to {folder}; its model descriptor is "
+    print(f"wrote {len(written)} changed file(s) of {len(generated.files) + 1} (the C and {GENERATOR_RECORD}) to "
+          f"{folder}; its model descriptor is "
           f"{generated.descriptor} (-DEMDYN_MODEL={generated.descriptor} for the runtime's main.c)")
     stale = stale_files(generated, folder)
     if stale:

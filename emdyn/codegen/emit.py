@@ -20,12 +20,15 @@ numbers are printed with ``repr``, which round-trips).
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+
+from emdyn._version import __version__
 from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string
 from emdyn.codegen.rbd_tables import tables_from_dae, to_c as rbd_to_c
 from emdyn.electrical.signals import to_c
@@ -132,13 +135,24 @@ UNOPTIMIZED_PRAGMA = """/* emdyn: outputs are evaluated at output times only; co
 """
 
 
+#: The file beside a model's C that records what wrote it: CasADi's code generator decides
+#: most of the text, so a byte-for-byte check of committed C is meaningful only where the
+#: same CasADi runs.
+GENERATOR_RECORD = "generator.json"
+
+
+def generator_record() -> str:
+    """The text of :data:`GENERATOR_RECORD` for C emitted by this process."""
+    return json.dumps({"casadi": ca.__version__, "emdyn": __version__}, indent=1, sort_keys=True) + "\n"
+
+
 def write(generated: GeneratedModel, directory) -> list:
-    """Write the files into ``directory`` atomically (each via a temporary + rename);
-    files not changed are left untouched. Returns the paths written."""
+    """Write the files and :data:`GENERATOR_RECORD` into ``directory``, each atomically (a
+    temporary + rename); files not changed are left untouched. Returns the paths written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     written = []
-    for fname, text in generated.files.items():
+    for fname, text in {**generated.files, GENERATOR_RECORD: generator_record()}.items():
         target = directory / fname
         if target.exists() and target.read_text() == text:
             continue
