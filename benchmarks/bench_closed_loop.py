@@ -120,7 +120,7 @@ def build_driver(directory: Path) -> Path:
     runtime = ROOT / "emdyn" / "runtime"
     exe = directory / "advance_driver"
     cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", *sorted(str(p) for p in (ROOT / "generated" / "robot3").glob("*.c")),
-           *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c")),
+           *sorted(str(p) for p in runtime.glob("*.c")),
            str(Path(__file__).resolve().parent / "advance_driver.c"), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
     return exe

@@ -153,7 +153,7 @@ def _write_generated(generated, folder: str) -> None:
 
     written = write(generated, folder)
     print(f"wrote {len(written)} changed file(s) of {len(generated.files)} to {folder}; its model descriptor is "
-          f"{generated.descriptor} (-DEMDYN_MODEL={generated.descriptor} for the runtime's main.c)")
+          f"{generated.descriptor} (-DEMDYN_MODEL={generated.descriptor} for the runtime's programs/main.c)")
     stale = stale_files(generated, folder)
     if stale:
         print(f"emdyn: warning: {folder} also holds {', '.join(p.name for p in stale)}, which this model no "

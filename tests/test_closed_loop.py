@@ -322,7 +322,7 @@ def test_c_plant_behind_a_pipe_runs_the_same_loop(tmp_path, compiled):
     exe = tmp_path / "motor_inertia_hil"
     cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
            *sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")),
-           *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "hil_main.c")), "-lm",
+           *sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "hil_main.c"), "-lm",
            "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
     model = compiled("motor_inertia").model
@@ -454,7 +454,7 @@ def test_the_plant_advances_without_allocating_and_as_emdyn_advance_does(tmp_pat
     exe = tmp_path / "plant_check"
     subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", f"-DEMDYN_MODEL=emdyn_{name}_model",
                     *sorted(str(p) for p in (ROOT / "generated" / name).glob("*.c")),
-                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c")), str(main),
+                    *sorted(str(p) for p in runtime.glob("*.c")), str(main),
                     "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc", "-lm", "-o", str(exe)],
                    check=True, capture_output=True)
     out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split(maxsplit=4)
@@ -472,7 +472,7 @@ def test_c_plant_refuses_a_line_longer_than_its_buffer(tmp_path):
     exe = tmp_path / "motor_inertia_hil"
     subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
                     *sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")),
-                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "hil_main.c")),
+                    *sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "hil_main.c"),
                     "-lm", "-o", str(exe)], check=True, capture_output=True)
     run = subprocess.run([str(exe)], input="0.001 " + " " * 65528 + "12.5\n", capture_output=True, text=True)
     assert run.returncode == 2 and "input line 1 is longer than 65534 characters" in run.stderr, run.stderr

@@ -69,7 +69,7 @@ def test_standalone_c_matches_the_python_path(tmp_path, compiled, name, runs):
     exe = tmp_path / name
     cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", f"-DEMDYN_MODEL=emdyn_{name}_model",
            *sorted(str(p) for p in (ROOT / "generated" / name).glob("*.c")),
-           *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")), "-lm", "-o", str(exe)]
+           *sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "main.c"), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
     sim = compiled(name)
     for t_end, dt in runs:
@@ -90,7 +90,7 @@ def test_runtime_builds_without_posix_and_gives_the_same_csv(tmp_path):
     declaration) and the standalone simulator writes the same CSV as the POSIX build (the
     flag did not compile before: the SIGINT code used sigaction unconditionally)."""
     runtime = ROOT / "emdyn" / "runtime"
-    own = [str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")]
+    own = [*sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "main.c")]
     sources = [*sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")), *own]
     strict = ["cc", "-std=c99", "-DEMDYN_NO_POSIX", "-pedantic", "-Wall", "-Wextra", "-Werror", "-fsyntax-only",
               f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model"]
@@ -144,7 +144,7 @@ int main(void)
 """)
     exe = tmp_path / "both"
     subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", *(str(p) for f in folders for p in sorted(f.glob("*.c"))),
-                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c")), str(main), "-lm",
+                    *sorted(str(p) for p in runtime.glob("*.c")), str(main), "-lm",
                     "-o", str(exe)], check=True, capture_output=True)
     lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split("\n")
     (nx_motor, q_motor), (nx_ideal, q_ideal) = [line.split() for line in lines[:2]]
@@ -171,7 +171,7 @@ def test_standalone_c_refuses_arguments_it_cannot_run(tmp_path):
     exe = tmp_path / "motor_inertia"
     subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
                     *sorted(str(p) for p in (ROOT / "generated" / "motor_inertia").glob("*.c")),
-                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "main.c")), "-lm",
+                    *sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "main.c"), "-lm",
                     "-o", str(exe)], check=True, capture_output=True)
     for args, message in [(["1", "1e-300"], "t_end / dt = 1e+300 output intervals; at most 10000000"),
                           (["2147483647", "1"], "at most 10000000 (give a larger dt)"),

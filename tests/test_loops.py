@@ -186,7 +186,7 @@ def test_the_c_plant_behind_a_pipe_names_a_dead_point_and_gives_no_state_past_it
     name = next(folder.glob("*_model.c")).name[:-len("_model.c")]
     subprocess.run(["cc", "-O2", "-std=c99", f"-I{runtime}", f"-DEMDYN_MODEL=emdyn_{name}_model",
                     *sorted(str(p) for p in folder.glob("*.c")),
-                    *(str(runtime / f) for f in ("bdf.c", "signals.c", "simulate.c", "rbd.c", "hil_main.c")),
+                    *sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "hil_main.c"),
                     "-lm", "-o", str(exe)], check=True, capture_output=True)
     lines = "".join(f"{k * 0.01!r} 12\n" for k in range(1, 501))
     run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True, timeout=60)

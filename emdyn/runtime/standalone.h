@@ -1,5 +1,5 @@
 /*
- * standalone.h -- what the programs without Python (main.c, hil_main.c,
+ * standalone.h -- what the programs without Python (programs/main.c, programs/hil_main.c,
  * benchmarks/advance_driver.c) share: their command-line numbers, each a finite number
  * > 0 (rtol also < 1) or the program stops with status 2 and its usage, as it does on
  * surplus arguments, and the spec's nominal start with simulate()'s options.

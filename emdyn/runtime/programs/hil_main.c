@@ -3,11 +3,13 @@
  * external controller (a real one over a serial bridge, a controller process, a test)
  * sends the held driver inputs of each sample and reads back the state it leads to.
  *
- * Build (from a source checkout; EMDYN_MODEL names the generated descriptor):
+ * Build (from a source checkout; EMDYN_MODEL names the generated descriptor) with the
+ * runtime, every .c file directly in emdyn/runtime (the pattern ?*.c matches what *.c
+ * would; a slash followed by a star would open a comment inside this one):
  *
  *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
- *      generated/robot3/robot3_*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
- *      emdyn/runtime/simulate.c emdyn/runtime/rbd.c emdyn/runtime/hil_main.c -lm -o robot3_hil
+ *      generated/robot3/robot3_*.c emdyn/runtime/?*.c emdyn/runtime/programs/hil_main.c \
+ *      -lm -o robot3_hil
  *
  *   ./robot3_hil [rtol=1e-6] [atol=1e-8]
  *

@@ -1,11 +1,13 @@
 /*
  * main.c -- standalone simulator of one generated model, no Python.
  *
- * Build (from a source checkout; EMDYN_MODEL names the generated descriptor):
+ * Build (from a source checkout; EMDYN_MODEL names the generated descriptor) with the
+ * runtime, every .c file directly in emdyn/runtime (the pattern ?*.c matches what *.c
+ * would; a slash followed by a star would open a comment inside this one):
  *
  *   cc -O2 -std=c99 -Iemdyn/runtime -DEMDYN_MODEL=emdyn_robot3_model \
- *      generated/robot3/robot3_*.c emdyn/runtime/bdf.c emdyn/runtime/signals.c \
- *      emdyn/runtime/simulate.c emdyn/runtime/rbd.c emdyn/runtime/main.c -lm -o robot3
+ *      generated/robot3/robot3_*.c emdyn/runtime/?*.c emdyn/runtime/programs/main.c \
+ *      -lm -o robot3
  *
  *   ./robot3 [t_end=3] [dt=t_end/1000] [rtol=1e-6] [atol=1e-8] > robot3.csv
  *
