@@ -1,6 +1,6 @@
 """Model -> two cached shared libraries: the C runtime and the model's own code.
 
-The runtime (``bdf.c``, ``signals.c``, ``simulate.c``) is the same for every model, so it
+The runtime (the C files of ``emdyn/runtime``) is the same for every model, so it
 is compiled once per emdyn version, compiler and flags into ``libemdyn_runtime.so``; a
 model's library holds only its CasADi functions and descriptor. The runtime receives the
 descriptor's address at run time, so the two are never linked to each other, and a new
@@ -17,9 +17,10 @@ from emdyn.codegen.compiler import build_shared_library
 from emdyn.codegen.emit import generate
 
 RUNTIME_DIR = Path(__file__).resolve().parent.parent / "runtime"
-#: Sources of the runtime library.
-RUNTIME_FILES = ("bdf.c", "bdf.h", "signals.c", "signals.h", "simulate.c", "simulate.h", "emdyn_model.h",
-                 "rbd.c", "rbd.h")
+#: Sources of the runtime library: every .c and .h file directly in emdyn/runtime (the
+#: standalone programs, which define main, are in its programs/ folder), so a file added
+#: there is built without a list to keep in step.
+RUNTIME_FILES = tuple(sorted(p.name for p in RUNTIME_DIR.iterdir() if p.suffix in (".c", ".h") and p.is_file()))
 #: Headers a model's generated code includes.
 MODEL_HEADERS = ("emdyn_model.h", "signals.h", "rbd.h")
 
