@@ -17,6 +17,8 @@
 #endif
 #include "simulate.h"
 
+#include "arena.h"
+
 #include <float.h>
 #include <math.h>
 #include <signal.h>
@@ -477,36 +479,19 @@ static void ls_solve(void *user, double *x)
     }
 }
 
-/* Hands out aligned pieces of one block; with base NULL it only adds their sizes up, so
- * one layout function both measures a context's block and lays it out. */
-typedef struct {
-    char *base;
-    size_t used; /* [bytes] */
-} carver;
-#define PIECE_ALIGN 16
-
-static void *piece(carver *k, size_t count, size_t elem)
-{
-    void *p;
-    k->used = (k->used + PIECE_ALIGN - 1) / PIECE_ALIGN * PIECE_ALIGN;
-    p = k->base ? k->base + k->used : NULL;
-    k->used += count * elem;
-    return p;
-}
-
-static void ls_carve(sim_ctx *c, carver *k)
+static void ls_carve(sim_ctx *c, arena *k)
 {
     const emdyn_model *m = c->m;
     const size_t n = (size_t)m->nx, nq = (size_t)m->nq, nr = n - nq, nb = (size_t)m->n_qblocks;
     size_t nz = 0, b;
     for (b = 0; b < nb; ++b) nz += (size_t)(m->qblock[4 * b + 1] * m->qblock[4 * b + 3]);
-    c->ls_block = (double *)piece(k, nb * QBLOCK_MAX * QBLOCK_MAX + 1, sizeof(double));
-    c->ls_Z = (double *)piece(k, nz + 1, sizeof(double));
-    c->ls_Jrq = (double *)piece(k, nr * nq + 1, sizeof(double));
-    c->ls_S = (double *)piece(k, nr * nr + 1, sizeof(double));
-    c->ls_y = (double *)piece(k, nq + 1, sizeof(double));
-    c->ls_piv = (int *)piece(k, n + 1, sizeof(int)); /* n: the dense fallback uses it too */
-    c->ls_bpiv = (int *)piece(k, nb * QBLOCK_MAX + 1, sizeof(int));
+    c->ls_block = arena_doubles(k, nb * QBLOCK_MAX * QBLOCK_MAX + 1);
+    c->ls_Z = arena_doubles(k, nz + 1);
+    c->ls_Jrq = arena_doubles(k, nr * nq + 1);
+    c->ls_S = arena_doubles(k, nr * nr + 1);
+    c->ls_y = arena_doubles(k, nq + 1);
+    c->ls_piv = arena_ints(k, n + 1); /* n: the dense fallback uses it too */
+    c->ls_bpiv = arena_ints(k, nb * QBLOCK_MAX + 1);
 }
 
 static void cb_segment(void *user, double t_begin, double t_end)
@@ -548,23 +533,23 @@ typedef struct {
     int stack;
 } ctx_sizes;
 
-static void ctx_carve(sim_ctx *c, carver *k, const ctx_sizes *z)
+static void ctx_carve(sim_ctx *c, arena *k, const ctx_sizes *z)
 {
     const emdyn_model *m = c->m;
     const size_t nu = (size_t)(m->nu > 0 ? m->nu : 1);
-    c->u = (double *)piece(k, nu, sizeof(double));
-    c->u_seg = (double *)piece(k, nu, sizeof(double));
-    c->u_fixed = (int *)piece(k, nu, sizeof(int));
-    c->stack = (double *)piece(k, (size_t)z->stack, sizeof(double));
-    c->arg = (const double **)piece(k, (size_t)z->arg, sizeof(double *));
-    c->res = (double **)piece(k, (size_t)z->res, sizeof(double *));
-    c->iw = (emdyn_int *)piece(k, (size_t)(z->iw > 0 ? z->iw : 1), sizeof(emdyn_int));
-    c->w = (double *)piece(k, (size_t)(z->w > 0 ? z->w : 1), sizeof(double));
-    c->jac_nz = (double *)piece(k, (size_t)(z->nnz > 0 ? z->nnz : 1), sizeof(double));
-    c->mon = (double *)piece(k, (size_t)(m->n_monitor > 0 ? m->n_monitor : 1), sizeof(double));
+    c->u = arena_doubles(k, nu);
+    c->u_seg = arena_doubles(k, nu);
+    c->u_fixed = arena_ints(k, nu);
+    c->stack = arena_doubles(k, (size_t)z->stack);
+    c->arg = (const double **)arena_piece(k, (size_t)z->arg, sizeof(double *));
+    c->res = (double **)arena_piece(k, (size_t)z->res, sizeof(double *));
+    c->iw = (emdyn_int *)arena_piece(k, (size_t)(z->iw > 0 ? z->iw : 1), sizeof(emdyn_int));
+    c->w = arena_doubles(k, (size_t)(z->w > 0 ? z->w : 1));
+    c->jac_nz = arena_doubles(k, (size_t)(z->nnz > 0 ? z->nnz : 1));
+    c->mon = arena_doubles(k, (size_t)(m->n_monitor > 0 ? m->n_monitor : 1));
     if (m->rbd) {
         size_t nv = (size_t)m->rbd->nv, nq = (size_t)m->rbd->nq;
-        c->rbd_work = (double *)piece(k, rbd_work_size(m->rbd) + nv * (1 + nq + 2 * nv) + 1, sizeof(double));
+        c->rbd_work = arena_doubles(k, rbd_work_size(m->rbd) + nv * (1 + nq + 2 * nv) + 1);
         if (c->rbd_work) {
             c->rbd_tau = c->rbd_work + rbd_work_size(m->rbd);
             c->rbd_dq = c->rbd_tau + nv;
@@ -573,12 +558,12 @@ static void ctx_carve(sim_ctx *c, carver *k, const ctx_sizes *z)
         }
     }
     if (m->n_qblocks > 0) ls_carve(c, k);
-    c->mon_hist = (double *)piece(k, (size_t)(4 * m->n_monitor + 1), sizeof(double));
-    c->mon_x = (double *)piece(k, m->n_monitor > 0 ? (size_t)(6 * m->nx) : 1, sizeof(double));
-    c->mon_i = (double *)piece(k, (size_t)(m->n_monitor + 1), sizeof(double));
-    c->proj = (double *)piece(k, (size_t)(2 * m->n_dep * (m->n_dep + 1) + 1), sizeof(double));
-    c->rhs = (double *)piece(k, (size_t)(m->n_dep + 1), sizeof(double));
-    c->piv = (int *)piece(k, (size_t)(m->n_dep + 1), sizeof(int));
+    c->mon_hist = arena_doubles(k, (size_t)(4 * m->n_monitor + 1));
+    c->mon_x = arena_doubles(k, m->n_monitor > 0 ? (size_t)(6 * m->nx) : 1);
+    c->mon_i = arena_doubles(k, (size_t)(m->n_monitor + 1));
+    c->proj = arena_doubles(k, (size_t)(2 * m->n_dep * (m->n_dep + 1) + 1));
+    c->rhs = arena_doubles(k, (size_t)(m->n_dep + 1));
+    c->piv = arena_ints(k, (size_t)(m->n_dep + 1));
 }
 
 /* Sets the context up with its buffers in one zeroed block; returns 0 or BDF_NO_MEMORY
@@ -586,7 +571,7 @@ static void ctx_carve(sim_ctx *c, carver *k, const ctx_sizes *z)
 static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emdyn_signal *const *inputs)
 {
     ctx_sizes z = {N_ARGS, 1, 0, 0, 0, 1};
-    carver k = {NULL, 0};
+    arena k = arena_at(NULL, ARENA_ALIGN);
     z.nnz = sparsity_nnz(m->newton.sparsity_out(0));
     memset(c, 0, sizeof *c);
     c->m = m;
@@ -612,8 +597,7 @@ static int ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emd
     c->block = calloc(k.used, 1);
     if (!c->block) return BDF_NO_MEMORY;
     c->block_size = k.used;
-    k.base = (char *)c->block;
-    k.used = 0;
+    k = arena_at(c->block, ARENA_ALIGN);
     ctx_carve(c, &k, &z);                 /* lay out */
     return 0;
 }
@@ -902,20 +886,20 @@ struct emdyn_plant {
 /* a one-point hold table is its value at every t */
 static const double HELD_FROM = 0.0;
 
-static void plant_carve(emdyn_plant *w, carver *k)
+static void plant_carve(emdyn_plant *w, arena *k)
 {
     const emdyn_model *m = w->m;
     const size_t nu = (size_t)m->nu + 1, nx = (size_t)m->nx;
     size_t nd, ni;
     bdf_work_size(m->nx, &nd, &ni);
-    w->held = (emdyn_signal *)piece(k, nu, sizeof(emdyn_signal));
-    w->inputs = (const emdyn_signal **)piece(k, nu, sizeof(emdyn_signal *));
-    w->u = (double *)piece(k, nu, sizeof(double));
-    w->x_out = (double *)piece(k, nx, sizeof(double));
-    w->xd_out = (double *)piece(k, nx, sizeof(double));
-    w->bdf_d = (double *)piece(k, nd, sizeof(double));
-    w->bdf_i = (int *)piece(k, ni, sizeof(int));
-    w->scratch.xs = (double *)piece(k, 2 * nx, sizeof(double));
+    w->held = (emdyn_signal *)arena_piece(k, nu, sizeof(emdyn_signal));
+    w->inputs = (const emdyn_signal **)arena_piece(k, nu, sizeof(emdyn_signal *));
+    w->u = arena_doubles(k, nu);
+    w->x_out = arena_doubles(k, nx);
+    w->xd_out = arena_doubles(k, nx);
+    w->bdf_d = arena_doubles(k, nd);
+    w->bdf_i = arena_ints(k, ni);
+    w->scratch.xs = arena_doubles(k, 2 * nx);
     w->scratch.bdf_d = w->bdf_d;
     w->scratch.bdf_i = w->bdf_i;
 }
@@ -923,7 +907,7 @@ static void plant_carve(emdyn_plant *w, carver *k)
 emdyn_plant *emdyn_plant_new(const emdyn_model *m)
 {
     emdyn_plant *w;
-    carver k = {NULL, 0};
+    arena k = arena_at(NULL, ARENA_ALIGN);
     int j;
     if (!m) return NULL;
     w = (emdyn_plant *)calloc(1, sizeof *w);
@@ -935,8 +919,7 @@ emdyn_plant *emdyn_plant_new(const emdyn_model *m)
         free(w);
         return NULL;
     }
-    k.base = (char *)w->block;
-    k.used = 0;
+    k = arena_at(w->block, ARENA_ALIGN);
     plant_carve(w, &k); /* lay out */
     for (j = 0; j < m->nu; ++j) {
         w->held[j].kind = EMDYN_SIGNAL_TABLE;
