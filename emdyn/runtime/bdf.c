@@ -39,6 +39,8 @@
  */
 #include "bdf.h"
 
+#include "arena.h"
+
 #include <float.h>
 #include <math.h>
 #include <stdarg.h>
@@ -1042,45 +1044,44 @@ static int check_input(const bdf_problem *prob, const bdf_options *opt,
     return BDF_SUCCESS;
 }
 
-/* phi (MAX_ORDER + 2 columns) and the other n-vectors of a work space */
-#define WORK_VECTORS ((MAX_ORDER + 2) + 15)
-
-void bdf_work_size(int n, size_t *n_doubles, size_t *n_ints)
+/* Lay the work space of n components out in dblock and iblock (zeroed), or with both
+ * NULL only measure it; *nd, *ni (either may be NULL) get its doubles and ints. */
+static void carve_work(bdf_work *w, int n, double *dblock, int *iblock, size_t *nd, size_t *ni)
 {
-    const size_t nn = (size_t)n * (size_t)n;
-    if (n_doubles) *n_doubles = (size_t)WORK_VECTORS * (size_t)n + 2 * nn;
-    if (n_ints) *n_ints = (size_t)3 * (size_t)n;
-}
-
-/* Lay the work space of n components out in dblock and iblock (bdf_work_size, zeroed). */
-static void carve_work(bdf_work *w, int n, double *dblock, int *iblock)
-{
-    double *p = dblock;
-    const size_t nn = (size_t)n * n;
+    arena d = arena_at(dblock, sizeof(double)), i = arena_at(iblock, sizeof(int));
+    const size_t nv = (size_t)n, nn = (size_t)n * n;
     int j;
     w->dblock = dblock;
     w->iblock = iblock;
-    for (j = 0; j < MAX_ORDER + 2; j++) { w->phi[j] = p; p += n; }
-    w->yn = p; p += n;
-    w->ypn = p; p += n;
-    w->ysave = p; p += n;
-    w->ypsave = p; p += n;
-    w->ewt = p; p += n;
-    w->eewt = p; p += n;
-    w->nwt = p; p += n;
-    w->y = p; p += n;
-    w->yp = p; p += n;
-    w->ypred = p; p += n;
-    w->yppred = p; p += n;
-    w->ee = p; p += n;
-    w->delta = p; p += n;
-    w->res = p; p += n;
-    w->tmp = p; p += n;
-    w->J = p; p += nn;
-    w->J2 = p;
-    w->is_diff = iblock;
-    w->in_err = iblock + n;
-    w->piv = iblock + 2 * n;
+    for (j = 0; j < MAX_ORDER + 2; j++) w->phi[j] = arena_doubles(&d, nv);
+    w->yn = arena_doubles(&d, nv);
+    w->ypn = arena_doubles(&d, nv);
+    w->ysave = arena_doubles(&d, nv);
+    w->ypsave = arena_doubles(&d, nv);
+    w->ewt = arena_doubles(&d, nv);
+    w->eewt = arena_doubles(&d, nv);
+    w->nwt = arena_doubles(&d, nv);
+    w->y = arena_doubles(&d, nv);
+    w->yp = arena_doubles(&d, nv);
+    w->ypred = arena_doubles(&d, nv);
+    w->yppred = arena_doubles(&d, nv);
+    w->ee = arena_doubles(&d, nv);
+    w->delta = arena_doubles(&d, nv);
+    w->res = arena_doubles(&d, nv);
+    w->tmp = arena_doubles(&d, nv);
+    w->J = arena_doubles(&d, nn);
+    w->J2 = arena_doubles(&d, nn);
+    w->is_diff = arena_ints(&i, nv);
+    w->in_err = arena_ints(&i, nv);
+    w->piv = arena_ints(&i, nv);
+    if (nd) *nd = d.used / sizeof(double);
+    if (ni) *ni = i.used / sizeof(int);
+}
+
+void bdf_work_size(int n, size_t *n_doubles, size_t *n_ints)
+{
+    bdf_work w;
+    carve_work(&w, n, NULL, NULL, n_doubles, n_ints);
 }
 
 /* A zeroed work space of its own (freed by free_work); 0 when out of memory. */
@@ -1097,7 +1098,7 @@ static int alloc_work(bdf_work *w, int n)
         free(i);
         return 0;
     }
-    carve_work(w, n, d, i);
+    carve_work(w, n, d, i, NULL, NULL);
     return 1;
 }
 
@@ -1112,10 +1113,9 @@ static void free_work(bdf_work *w)
 static void reuse_work(bdf_work *w, int n, double *dwork, int *iwork)
 {
     size_t nd, ni;
-    bdf_work_size(n, &nd, &ni);
+    carve_work(w, n, dwork, iwork, &nd, &ni);
     memset(dwork, 0, nd * sizeof(double));
     memset(iwork, 0, ni * sizeof(int));
-    carve_work(w, n, dwork, iwork);
 }
 
 /* The problem and options into a fresh work space, with the component flags:
