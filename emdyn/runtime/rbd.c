@@ -37,6 +37,8 @@
  */
 #include "rbd.h"
 
+#include "arena.h"
+
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -538,26 +540,27 @@ size_t rbd_work_size(const rbd_model *m)
 static workspace carve(const rbd_model *m, double *w)
 {
     workspace ws;
+    arena a = arena_at(w, sizeof(double));
     size_t L = (size_t)m->n_links, V = (size_t)m->nv, Q = (size_t)m->nq;
-    ws.R0 = w, w += 9 * L;
-    ws.p0 = w, w += 3 * L;
-    ws.Rpc = w, w += 9 * L;
-    ws.r = w, w += 3 * L;
-    ws.vel = w, w += 6 * L;
-    ws.acc = w, w += 6 * L;
-    ws.frc = w, w += 6 * L;
-    ws.IC = w, w += 36 * L;
+    ws.R0 = arena_doubles(&a, 9 * L);
+    ws.p0 = arena_doubles(&a, 3 * L);
+    ws.Rpc = arena_doubles(&a, 9 * L);
+    ws.r = arena_doubles(&a, 3 * L);
+    ws.vel = arena_doubles(&a, 6 * L);
+    ws.acc = arena_doubles(&a, 6 * L);
+    ws.frc = arena_doubles(&a, 6 * L);
+    ws.IC = arena_doubles(&a, 36 * L);
     ws.kind = ws.IC;
     ws.hax = ws.IC + L;
-    ws.BC = w, w += 36 * L;
-    ws.s = w, w += 6 * V;
-    ws.r1 = w, w += 6 * V;
-    ws.r2 = w, w += 6 * V;
-    ws.wv = w, w += 6 * V;
-    ws.cv = w, w += 6 * V;
-    ws.dv = w, w += 6 * Q;
-    ws.da = w, w += 6 * Q;
-    ws.wq = w;
+    ws.BC = arena_doubles(&a, 36 * L);
+    ws.s = arena_doubles(&a, 6 * V);
+    ws.r1 = arena_doubles(&a, 6 * V);
+    ws.r2 = arena_doubles(&a, 6 * V);
+    ws.wv = arena_doubles(&a, 6 * V);
+    ws.cv = arena_doubles(&a, 6 * V);
+    ws.dv = arena_doubles(&a, 6 * Q);
+    ws.da = arena_doubles(&a, 6 * Q);
+    ws.wq = arena_doubles(&a, 6 * Q);
     return ws;
 }
 
