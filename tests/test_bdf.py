@@ -43,7 +43,7 @@ def _dptr(a):
 def build_library(outdir: Path) -> C.CDLL:
     so = outdir / "libbdf_harness.so"
     cmd = ["cc", "-O2", "-shared", "-fPIC", "-std=c99", "-Wall", "-Wextra", "-Werror",
-           "-pedantic", f"-I{RUNTIME}", str(HARNESS), str(RUNTIME / "bdf.c"),
+           "-pedantic", f"-I{RUNTIME}", str(HARNESS), *sorted(str(p) for p in RUNTIME.glob("bdf*.c")),
            "-lm", "-o", str(so)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:

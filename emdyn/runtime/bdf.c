@@ -35,29 +35,26 @@
  * x_n, ..., x_{n-k} (and its derivative).
  *
  * Code layout follows scipy.integrate._ivp.bdf: named constants at the top,
- * small static helpers, one driver.
+ * small static helpers, one driver. The consistent initialisation is in
+ * bdf_ic.c, the dense LU in bdf_lu.c, what the three share in bdf_impl.h.
  */
-#include "bdf.h"
+#include "bdf_impl.h"
 
 #include "arena.h"
 
 #include <float.h>
 #include <math.h>
-#include <stdarg.h>
-#include <stdint.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 /* ------------------------------------------------------------------ */
 /* Constants                                                           */
 /* ------------------------------------------------------------------ */
-#define MAX_ORDER BDF_MAX_ORDER
+/* (MAX_ORDER, NEWTON_EPS and H_INIT_FRACTION are in bdf_impl.h: bdf_ic.c uses them too) */
 #define UROUND DBL_EPSILON
 
 /* Newton corrector */
 #define NEWTON_MAXITER 4          /* corrector iterations per attempt */
-#define NEWTON_EPS 0.33           /* convergence: ss*|delta| <= NEWTON_EPS */
 #define NEWTON_RATE_MAX 0.9       /* divergence: rate > this fails */
 #define NEWTON_SS_FRESH 20.0      /* ss assumed right after a new matrix */
 #define NEWTON_ROUNDOFF 100.0     /* |delta| <= this*UROUND*|x0| converged */
@@ -81,20 +78,14 @@
 #define H_ERRFAIL_MIN 0.25
 #define H_ERRFAIL_MAX 0.9
 #define H_FAIL_FACTOR 0.25        /* later error failures, all Newton failures */
-#define H_INIT_FRACTION 1e-3      /* h0 = this * segment length ... */
-#define H_INIT_XD_FACTOR 0.5      /* ... and h0 * |xd0|_wrms <= this */
+#define H_INIT_XD_FACTOR 0.5      /* h0 = H_INIT_FRACTION * segment length, and
+                                     h0 * |xd0|_wrms <= this */
 #define H_MIN_ROUNDOFF 4.0        /* automatic h_min = this*UROUND*max|t| */
 #define H_INIT_FLOOR 100.0        /* automatic h0 >= this * h_min */
 #define STOP_STRETCH 0.1          /* adaptive: stretch by <= 10 % to land */
 #define FIXED_STOP_TOL 1e-8       /* fixed step: land if within this*h */
 
 #define FIXED_RAMP_GROWTH 1.1     /* fixed step: startup growth per step */
-
-/* Consistent initialisation (damped Newton) */
-#define INIT_MAXITER 20
-#define INIT_TOL (0.01 * NEWTON_EPS)   /* on the scaled Newton step */
-#define INIT_LINESEARCH_MAX 12
-#define INIT_ARMIJO 1e-4
 
 /* ------------------------------------------------------------------ */
 /* Status table                                                        */
@@ -151,111 +142,10 @@ void bdf_default_options(bdf_options *opt)
 }
 
 /* ------------------------------------------------------------------ */
-/* Work space                                                          */
-/* ------------------------------------------------------------------ */
-
-/* Outcome of one step attempt (or of the Newton solve inside it). */
-typedef enum {
-    TRY_OK = 0,
-    TRY_ERR_FAIL,     /* error test */
-    TRY_CONV_FAIL,    /* Newton did not converge */
-    TRY_RES_FAIL,     /* residual callback failed / non-finite */
-    TRY_JAC_FAIL,     /* newton callback failed / non-finite */
-    TRY_SINGULAR      /* zero pivot */
-} try_result;
-
-typedef struct {
-    double psi[MAX_ORDER + 1], alpha[MAX_ORDER + 1], beta[MAX_ORDER + 1];
-    double sigma[MAX_ORDER + 1], gamma[MAX_ORDER + 1];
-    double cj, ck;
-} bdf_coeffs;
-
-typedef struct {
-    int n;
-    const bdf_problem *prob;
-    const bdf_options *opt;
-    bdf_stats *st;
-
-    int *is_diff;        /* 1: differential (algebraic == 0) */
-    int *in_err;         /* 1: in error test */
-    int n_err;
-    int maxord;          /* effective max order (fixed_order if set) */
-    int fixed_order;     /* 0 or the fixed order */
-    double fixed_step;   /* 0 or H */
-    double hmax;         /* +inf if unlimited */
-
-    /* accepted history */
-    double *phi[MAX_ORDER + 2];
-    double psi[MAX_ORDER + 1];
-    double tn, hused;
-    int kused, ns, phase;
-    int nq, nq_order;    /* accepted steps in a row at order nq_order */
-    double *yn, *ypn;    /* accepted state at tn */
-    double *ysave, *ypsave;  /* state before a (re)initialisation */
-    int in_init;             /* 1 while consistent_init runs: use init callbacks */
-    double *ewt;         /* 1/(rtol |y| + atol): Newton convergence norm */
-    double *eewt;        /* ewt on the error-test components, 0 elsewhere, so the
-                            error norms need no mask test per component */
-    double *nwt;         /* Newton-test weights: ewt, times |h| for index-2 rows */
-    const double *nw;    /* the weights in use: nwt, or ewt without index-2 rows */
-    double h_try;        /* step size of the current attempt */
-    double pnorm;        /* wrms norm of the prediction in the weights nw */
-
-    /* proposal for the next attempt */
-    double h;
-    int k;
-
-    /* attempt */
-    bdf_coeffs c;
-    int ns_try;
-    double *y, *yp, *ypred, *yppred, *ee, *delta, *res, *tmp;
-
-    /* Newton matrix */
-    double *J, *J2;
-    int *piv;
-    double cj_jac, ss;
-    int jac_ok;
-    int singular_col;
-
-    /* error estimates of the last attempt */
-    double err_k, err_km1, terr_k, terr_km1, enorm_k;
-    int knew;
-
-    /* one block for all double arrays, one for ints */
-    double *dblock;
-    int *iblock;
-} bdf_work;
-
-/* ------------------------------------------------------------------ */
 /* Small pure helpers                                                  */
 /* ------------------------------------------------------------------ */
 static double dmin(double a, double b) { return a < b ? a : b; }
 static double dmax(double a, double b) { return a > b ? a : b; }
-
-static void format_msg(char *msg, int msg_len, const char *fmt, ...)
-{
-    va_list ap;
-    if (!msg || msg_len <= 0) return;
-    va_start(ap, fmt);
-    vsnprintf(msg, (size_t)msg_len, fmt, ap);
-    va_end(ap);
-}
-
-/* 1 if every v[i] is finite. Integer work on the IEEE-754 bits: the 11-bit exponent
- * plus one reaches 0x800 only for inf and nan, and an OR over the elements keeps that
- * bit; the loop vectorises (a floating-point test per element would not, and the
- * Newton matrix of the antenna has 15 625 entries). */
-static int all_finite(int n, const double *v)
-{
-    uint64_t acc = 0;
-    int i;
-    for (i = 0; i < n; i++) {
-        uint64_t bits;
-        memcpy(&bits, v + i, sizeof bits);
-        acc |= ((bits >> 52) & 0x7ffu) + 1u;
-    }
-    return (acc & 0x800u) == 0;
-}
 
 /* Largest |v[i]| over the components with mask[i]. */
 static double max_abs_masked(int n, const double *v, const int *mask)
@@ -282,80 +172,6 @@ static double wrms(int n, const double *v, const double *w, int count)
 static double rms_of(double sum, int count)
 {
     return count > 0 ? sqrt(sum / count) : 0.0;
-}
-
-/* ewt = 1/(rtol |y| + atol); eewt = ewt where in_err, else 0. */
-static void set_weights(int n, double rtol, const double *atol, const double *y,
-                        const int *in_err, double *ewt, double *eewt)
-{
-    int i;
-    for (i = 0; i < n; i++) {
-        ewt[i] = 1.0 / (rtol * fabs(y[i]) + atol[i]);
-        eewt[i] = in_err[i] ? ewt[i] : 0.0;
-    }
-}
-
-/* Dense LU with partial pivoting, column-major, in place.
- * Returns 0, or j+1 if the pivot of column j is exactly zero / non-finite. */
-static int lu_factor(int n, double *a, int *piv)
-{
-    int i, j, k, p;
-    for (k = 0; k < n; k++) {
-        double *ck = a + (size_t)k * n, amax = fabs(ck[k]), pivot;
-        p = k;
-        for (i = k + 1; i < n; i++)
-            if (fabs(ck[i]) > amax) { amax = fabs(ck[i]); p = i; }
-        piv[k] = p;
-        if (amax == 0.0 || !isfinite(amax)) return k + 1;
-        if (p != k)
-            for (j = 0; j < n; j++) {
-                double *cj = a + (size_t)j * n, t = cj[k];
-                cj[k] = cj[p];
-                cj[p] = t;
-            }
-        pivot = 1.0 / ck[k];
-        ck[k] = pivot;
-        for (i = k + 1; i < n; i++) ck[i] *= pivot;
-        for (j = k + 1; j < n; j++) {
-            double *cj = a + (size_t)j * n, akj = cj[k];
-            if (akj == 0.0) continue;
-            for (i = k + 1; i < n; i++) cj[i] -= ck[i] * akj;
-        }
-    }
-    return 0;
-}
-
-/* Solve A z = b with the factors of lu_factor; b overwritten by z. */
-static void lu_solve(int n, const double *lu, const int *piv, double *b)
-{
-    int i, k;
-    for (k = 0; k < n; k++) {
-        int p = piv[k];
-        if (p != k) { double t = b[k]; b[k] = b[p]; b[p] = t; }
-    }
-    /* L y = P b, unit diagonal, two columns a pass. One column a pass would start its
-     * update one element later each time, so every vector load of b would straddle two
-     * stores of the pass before and wait for them (store forwarding fails): lu_solve was
-     * 16 % of robot3's cycles (perf), most of it there. Pairs keep the loop's start even.
-     * Same operations in the same order as column by column, so the same numbers. */
-    for (k = 0; k + 1 < n; k += 2) {
-        const double *c0 = lu + (size_t)k * n, *c1 = c0 + n;
-        const double b0 = b[k], b1 = b[k + 1] - c0[k + 1] * b0;
-        b[k + 1] = b1;
-        if (b0 == 0.0 && b1 == 0.0) continue;
-        for (i = k + 2; i < n; i++) b[i] = (b[i] - c0[i] * b0) - c1[i] * b1;
-    }
-    /* U z = y (the diagonal holds 1/u_kk), also two columns a pass: half the passes
-     * over b, each a chain of loads and stores the next one waits for. */
-    for (k = n - 1; k >= 1; k -= 2) {
-        const double *c0 = lu + (size_t)k * n, *c1 = c0 - n;
-        const double b0 = b[k] * c0[k], b1 = (b[k - 1] - c0[k - 1] * b0) * c1[k - 1];
-        b[k] = b0;
-        b[k - 1] = b1;
-        if (b0 == 0.0 && b1 == 0.0) continue;
-        for (i = 0; i < k - 1; i++) b[i] = (b[i] - c0[i] * b0) - c1[i] * b1;
-    }
-    if (k == 0) b[0] *= lu[0];
 }
 
 /*
@@ -480,180 +296,6 @@ static int status_of(try_result r)
 }
 
 /* ------------------------------------------------------------------ */
-/* Callbacks with bookkeeping                                          */
-/* ------------------------------------------------------------------ */
-static int call_residual(bdf_work *w, double t, const double *y,
-                         const double *yp, double *F)
-{
-    int rc;
-    bdf_residual_fn fn = w->in_init && w->prob->init_residual ? w->prob->init_residual
-                                                              : w->prob->residual;
-    w->st->residual_evals++;
-    rc = fn(w->prob->user, t, y, yp, F);
-    if (rc != 0 || !all_finite(w->n, F)) return 1;
-    return 0;
-}
-
-static int call_newton(bdf_work *w, double t, const double *y,
-                       const double *yp, double cj, double *J)
-{
-    int rc;
-    bdf_newton_fn fn = w->in_init && w->prob->init_newton ? w->prob->init_newton
-                                                          : w->prob->newton;
-    w->st->newton_evals++;
-    rc = fn(w->prob->user, t, y, yp, cj, J);
-    if (rc != 0 || !all_finite(w->n * w->n, J)) return 1;
-    return 0;
-}
-
-/* ------------------------------------------------------------------ */
-/* Consistent initialisation (IDA_YA_YDP_INIT)                         */
-/* ------------------------------------------------------------------ */
-
-/* Scaled norm of an init Newton step: x units for algebraic components,
- * xd * tscale for differential ones. */
-static double init_norm(const bdf_work *w, const double *d, double tscale)
-{
-    double s = 0.0;
-    int i;
-    for (i = 0; i < w->n; i++) {
-        double v = d[i] * w->ewt[i] * (w->is_diff[i] ? tscale : 1.0);
-        s += v * v;
-    }
-    return sqrt(s / w->n);
-}
-
-/* Apply z + lam*d to (x, xd) into (xo, xdo). */
-static void init_apply(const bdf_work *w, const double *x, const double *xd,
-                       const double *d, double lam, double *xo, double *xdo)
-{
-    int i;
-    for (i = 0; i < w->n; i++) {
-        xo[i] = x[i];
-        xdo[i] = xd[i];
-        if (w->is_diff[i]) xdo[i] += lam * d[i];
-        else xo[i] += lam * d[i];
-    }
-}
-
-/* Solve F(t, x, xd) = 0 for xd (differential) and x (algebraic) in place.
- * Returns BDF_SUCCESS or BDF_INIT_FAILURE with a message. */
-static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
-                                double *xd, char *msg, int msg_len);
-
-static int consistent_init(bdf_work *w, double t, double seglen, double *x,
-                           double *xd, char *msg, int msg_len)
-{
-    int status;
-    w->in_init = 1;
-    status = consistent_init_impl(w, t, seglen, x, xd, msg, msg_len);
-    w->in_init = 0;
-    /* the factorisation held init's mixed Jacobian, not a Newton matrix */
-    w->jac_ok = 0;
-    return status;
-}
-
-static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
-                                double *xd, char *msg, int msg_len)
-{
-    const int n = w->n;
-    double *F = w->res, *d = w->delta, *dt = w->ee, *xt = w->y, *xdt = w->yp;
-    double tscale = seglen > 0.0 ? H_INIT_FRACTION * seglen : H_INIT_FRACTION;
-    double dn = 0.0, dnt = HUGE_VAL;
-    int it, i, j;
-
-    for (i = 0; i < n; i++)
-        if (!w->is_diff[i]) xd[i] = 0.0;
-    set_weights(n, w->opt->rtol, w->opt->atol, x, w->in_err, w->ewt, w->eewt);
-
-    if (call_residual(w, t, x, xd, F)) {
-        format_msg(msg, msg_len,
-                   "at t = %.10g s: consistent initialisation failed: the "
-                   "residual callback failed at the initial guess", t);
-        return BDF_INIT_FAILURE;
-    }
-    for (it = 0; it < INIT_MAXITER; it++) {
-        double lam = 1.0;
-        int ls, bad;
-        /* mixed Jacobian: dF/dxd columns (differential), dF/dx (algebraic) */
-        bad = call_newton(w, t, x, xd, 0.0, w->J);
-        if (!bad) bad = call_newton(w, t, x, xd, 1.0, w->J2);
-        if (bad) {
-            format_msg(msg, msg_len,
-                       "at t = %.10g s: consistent initialisation failed: the "
-                       "newton callback failed (iteration %d)", t, it);
-            return BDF_INIT_FAILURE;
-        }
-        for (j = 0; j < n; j++) {
-            if (!w->is_diff[j]) continue;
-            for (i = 0; i < n; i++) {
-                size_t ij = (size_t)j * n + i;
-                w->J[ij] = w->J2[ij] - w->J[ij];
-            }
-        }
-        w->st->factorizations++;
-        j = lu_factor(n, w->J, w->piv);
-        if (j) {
-            format_msg(msg, msg_len,
-                       "at t = %.10g s: consistent initialisation failed: the "
-                       "initialisation Jacobian (dF/dxd for differential, dF/dx "
-                       "for algebraic components) is singular at column %d "
-                       "(%s); index > 1 or wrong algebraic flags?",
-                       t, j - 1, w->is_diff[j - 1] ? "differential" : "algebraic");
-            w->jac_ok = 0;
-            return BDF_INIT_FAILURE;
-        }
-        w->st->newton_iters++;
-        for (i = 0; i < n; i++) d[i] = -F[i];
-        lu_solve(n, w->J, w->piv, d);
-        dn = init_norm(w, d, tscale);
-        if (!isfinite(dn)) {
-            format_msg(msg, msg_len,
-                       "at t = %.10g s: consistent initialisation failed: the scaled "
-                       "Newton step is not finite in iteration %d (atol too small "
-                       "for the state's size, or a non-finite residual)", t, it);
-            return BDF_INIT_FAILURE;
-        }
-        if (dn <= INIT_TOL) {
-            init_apply(w, x, xd, d, 1.0, x, xd);
-            return BDF_SUCCESS;
-        }
-        /* damped step: backtrack on the scaled Newton-step norm */
-        for (ls = 0; ls < INIT_LINESEARCH_MAX; ls++, lam *= 0.5) {
-            init_apply(w, x, xd, d, lam, xt, xdt);
-            if (call_residual(w, t, xt, xdt, w->tmp)) continue;
-            for (i = 0; i < n; i++) dt[i] = -w->tmp[i];
-            lu_solve(n, w->J, w->piv, dt);
-            dnt = init_norm(w, dt, tscale);
-            if (dnt <= (1.0 - INIT_ARMIJO * lam) * dn) break;
-        }
-        if (ls < INIT_LINESEARCH_MAX && lam == 1.0 && dnt <= INIT_TOL) {
-            /* the full step was taken and the next (simplified-Newton) step, already
-             * solved with this factorisation, is below tolerance: apply it and stop,
-             * without a new Jacobian (the initialisation equations are linear in the
-             * unknowns for emdyn's models: one iteration and this check suffice) */
-            init_apply(w, xt, xdt, dt, 1.0, x, xd);
-            return BDF_SUCCESS;
-        }
-        if (ls == INIT_LINESEARCH_MAX) {
-            format_msg(msg, msg_len,
-                       "at t = %.10g s: consistent initialisation failed: "
-                       "line search failed in iteration %d (scaled Newton step "
-                       "%.3g)", t, it, dn);
-            return BDF_INIT_FAILURE;
-        }
-        memcpy(x, xt, (size_t)n * sizeof *x);
-        memcpy(xd, xdt, (size_t)n * sizeof *xd);
-        memcpy(F, w->tmp, (size_t)n * sizeof *F);
-    }
-    format_msg(msg, msg_len,
-               "at t = %.10g s: consistent initialisation failed: damped Newton "
-               "did not converge in %d iterations (last scaled step %.3g)",
-               t, INIT_MAXITER, dn);
-    return BDF_INIT_FAILURE;
-}
-
-/* ------------------------------------------------------------------ */
 /* One step attempt                                                    */
 /* ------------------------------------------------------------------ */
 
@@ -667,7 +309,7 @@ static try_result newton_setup(bdf_work *w, double t)
     if (w->prob->lsetup)
         col = w->prob->lsetup(w->prob->user, w->J) ? 1 : 0;
     else
-        col = lu_factor(w->n, w->J, w->piv);
+        col = bdf_lu_factor(w->n, w->J, w->piv);
     if (col) {
         w->singular_col = col - 1;
         return TRY_SINGULAR;
@@ -706,7 +348,7 @@ static try_result newton_iterate(bdf_work *w, double t)
         if (w->prob->lsolve)
             w->prob->lsolve(w->prob->user, w->res);
         else
-            lu_solve(n, w->J, w->piv, w->res);
+            bdf_lu_solve(n, w->J, w->piv, w->res);
         delnrm = 0.0;
         for (i = 0; i < n; i++) {
             double dl = -scale * w->res[i];
@@ -1084,8 +726,8 @@ void bdf_work_size(int n, size_t *n_doubles, size_t *n_ints)
     carve_work(&w, n, NULL, NULL, n_doubles, n_ints);
 }
 
-/* A zeroed work space of its own (freed by free_work); 0 when out of memory. */
-static int alloc_work(bdf_work *w, int n)
+/* A zeroed work space of its own (freed by bdf_work_free); 0 when out of memory. */
+int bdf_work_alloc(bdf_work *w, int n)
 {
     size_t nd, ni;
     double *d;
@@ -1102,15 +744,15 @@ static int alloc_work(bdf_work *w, int n)
     return 1;
 }
 
-static void free_work(bdf_work *w)
+void bdf_work_free(bdf_work *w)
 {
     free(w->dblock);
     free(w->iblock);
 }
 
-/* The caller's work space (bdf_work_size), zeroed as alloc_work's is: a call in it
+/* The caller's work space (bdf_work_size), zeroed as bdf_work_alloc's is: a call in it
  * computes the same numbers as one in a fresh allocation. */
-static void reuse_work(bdf_work *w, int n, double *dwork, int *iwork)
+void bdf_work_reuse(bdf_work *w, int n, double *dwork, int *iwork)
 {
     size_t nd, ni;
     carve_work(w, n, dwork, iwork, &nd, &ni);
@@ -1120,7 +762,7 @@ static void reuse_work(bdf_work *w, int n, double *dwork, int *iwork)
 
 /* The problem and options into a fresh work space, with the component flags:
  * differential (algebraic == 0) and in the error test (error_mask, else differential). */
-static void attach_problem(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, bdf_stats *st)
+void bdf_work_attach(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, bdf_stats *st)
 {
     int i;
     w->n = prob->n;
@@ -1270,7 +912,7 @@ static int solve(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, d
     double t_end, a;
     int status, k_out = 0, js = 0, seg = 0;
 
-    attach_problem(w, prob, opt, stats);
+    bdf_work_attach(w, prob, opt, stats);
     w->fixed_order = opt->fixed_order;
     w->maxord = opt->fixed_order ? opt->fixed_order : opt->max_order;
     w->fixed_step = opt->fixed_step;
@@ -1289,7 +931,7 @@ static int solve(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, d
         if (seg > 0 || !opt->skip_init) {
             memcpy(w->ysave, w->yn, (size_t)n * sizeof(double));
             memcpy(w->ypsave, w->ypn, (size_t)n * sizeof(double));
-            status = consistent_init(w, a, b - a, w->yn, w->ypn, msg, msg_len);
+            status = bdf_consistent_init(w, a, b - a, w->yn, w->ypn, msg, msg_len);
             if (status != BDF_SUCCESS) {   /* hand back the state before it */
                 memcpy(w->yn, w->ysave, (size_t)n * sizeof(double));
                 memcpy(w->ypn, w->ypsave, (size_t)n * sizeof(double));
@@ -1386,46 +1028,6 @@ int bdf_solve_in(const bdf_problem *prob, const bdf_options *opt, double t0,
         return BDF_BAD_INPUT;
     }
     memset(&w, 0, sizeof w);
-    reuse_work(&w, prob->n, dwork, iwork);
+    bdf_work_reuse(&w, prob->n, dwork, iwork);
     return solve(&w, prob, opt, t0, x, xd, n_out, t_out, x_out, xd_out, n_done, stats, msg, msg_len);
 }
-
-int bdf_consistent_points(const bdf_problem *prob, const bdf_options *opt,
-                          int n_pts, const double *t, double *x, double *xd)
-{
-    return bdf_consistent_points_in(prob, opt, n_pts, t, x, xd, NULL, NULL);
-}
-
-int bdf_consistent_points_in(const bdf_problem *prob, const bdf_options *opt,
-                             int n_pts, const double *t, double *x, double *xd,
-                             double *dwork, int *iwork)
-{
-    bdf_work w;
-    bdf_stats stats;
-    char msg[8];
-    int n, k, failed = 0;
-    if (!prob || !opt || !opt->atol || n_pts <= 0) return 0;
-    n = prob->n;
-    memset(&w, 0, sizeof w);
-    memset(&stats, 0, sizeof stats);
-    if (dwork && iwork) reuse_work(&w, n, dwork, iwork);
-    else if (!alloc_work(&w, n)) return -1;
-    attach_problem(&w, prob, opt, &stats);
-    for (k = 0; k < n_pts; k++) {
-        double *xk = x + (size_t)k * n, *xdk = xd + (size_t)k * n;
-        memcpy(w.ysave, xk, (size_t)n * sizeof(double));
-        memcpy(w.ypsave, xdk, (size_t)n * sizeof(double));
-        if (consistent_init(&w, t[k], 0.0, w.ysave, w.ypsave, msg, (int)sizeof msg) == BDF_SUCCESS) {
-            memcpy(xk, w.ysave, (size_t)n * sizeof(double));
-            memcpy(xdk, w.ypsave, (size_t)n * sizeof(double));
-        } else {
-            failed++;
-        }
-    }
-    if (!(dwork && iwork)) free_work(&w);
-    return failed;
-}
-
-int bdf_lu_factor(int n, double *a, int *piv) { return lu_factor(n, a, piv); }
-
-void bdf_lu_solve(int n, const double *lu, const int *piv, double *b) { lu_solve(n, lu, piv, b); }

@@ -1,7 +1,7 @@
 /*
- * bdf_harness.c -- test problems driving bdf_solve (emdyn/runtime/bdf.c).
+ * bdf_harness.c -- test problems driving bdf_solve (emdyn/runtime/bdf*.c).
  *
- * Built by tests/test_bdf.py as a shared library together with bdf.c and
+ * Built by tests/test_bdf.py as a shared library together with bdf*.c and
  * called through ctypes (harness_solve).  Compiled with -DHARNESS_MAIN it is
  * a stand-alone program running every problem once (for valgrind).
  */
