@@ -17,6 +17,17 @@
 #include <stdio.h>
 #include <string.h>
 
+/* Functions the files share but the API does not include: hidden from the shared
+ * library's exports (GCC, Clang), so that calls between the files are direct, with no
+ * PLT indirection, and the library exports its API only. */
+#ifndef EMDYN_INTERNAL
+#if defined(__GNUC__) && !defined(_WIN32)
+#define EMDYN_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define EMDYN_INTERNAL
+#endif
+#endif
+
 /* Constants bdf.c and bdf_ic.c share (the others are at the top of each file) */
 #define MAX_ORDER BDF_MAX_ORDER
 #define NEWTON_EPS 0.33           /* corrector convergence: ss*|delta| <= NEWTON_EPS; the
@@ -173,15 +184,16 @@ static inline int call_newton(bdf_work *w, double t, const double *y,
 /* bdf.c: the work space of n components, zeroed, in an allocation of its own (0 when out
  * of memory; released by bdf_work_free) or in the caller's dwork, iwork (bdf_work_size);
  * bdf_work_attach puts the problem and options in it. */
-int bdf_work_alloc(bdf_work *w, int n);
-void bdf_work_free(bdf_work *w);
-void bdf_work_reuse(bdf_work *w, int n, double *dwork, int *iwork);
-void bdf_work_attach(bdf_work *w, const bdf_problem *prob, const bdf_options *opt, bdf_stats *st);
+EMDYN_INTERNAL int bdf_work_alloc(bdf_work *w, int n);
+EMDYN_INTERNAL void bdf_work_free(bdf_work *w);
+EMDYN_INTERNAL void bdf_work_reuse(bdf_work *w, int n, double *dwork, int *iwork);
+EMDYN_INTERNAL void bdf_work_attach(bdf_work *w, const bdf_problem *prob, const bdf_options *opt,
+                                    bdf_stats *st);
 
 /* bdf_ic.c: solve F(t, x, xd) = 0 for xd (differential) and x (algebraic) in place, with
  * the initialisation callbacks; seglen scales xd in the convergence test (0: a point,
  * not a segment). Returns BDF_SUCCESS or BDF_INIT_FAILURE with a message. */
-int bdf_consistent_init(bdf_work *w, double t, double seglen, double *x, double *xd,
-                        char *msg, int msg_len);
+EMDYN_INTERNAL int bdf_consistent_init(bdf_work *w, double t, double seglen, double *x, double *xd,
+                                       char *msg, int msg_len);
 
 #endif /* EMDYN_BDF_IMPL_H */
