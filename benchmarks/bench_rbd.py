@@ -484,7 +484,7 @@ def meta() -> dict:
 
     commit = first(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"])
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "emdyn/runtime/rbd.c",
-                            "emdyn/runtime/rbd.h", "emdyn/runtime/rbd_tables.py"],
+                            "emdyn/runtime/rbd.h", "emdyn/runtime/arena.h", "emdyn/runtime/rbd_tables.py"],
                            capture_output=True, text=True).stdout.strip()
     return {"date": datetime.date.today().isoformat(), "nproc": os.cpu_count(), "cpu": cpu,
             "gcc": first(["gcc", "--version"]), "python": platform.python_version(), "casadi": ca.__version__,
