@@ -40,7 +40,7 @@ PROGRESS_STEPS = 100
 #: (round-off of t_end / dt); the same constant is EMDYN_GRID_SLACK in runtime/simulate.h.
 GRID_SLACK = 1e-9
 #: Most output times of a ``dt`` grid (10 million rows of robot3's 9 states and their
-#: derivatives are 1.4 GB); runtime/programs/main.c has the same bound (MAX_ROWS).
+#: derivatives are 1.4 GB); runtime/main.c has the same bound (MAX_ROWS).
 MAX_OUTPUT_TIMES = 10_000_000
 #: Output times may pass t_end by this much relative (round-off of times computed as
 #: sums, e.g. an optimiser's grid): the run then ends at the last output time.
@@ -52,7 +52,7 @@ def output_grid(t_end: float, dt: float) -> np.ndarray:
 
     The last interval is shorter when ``dt`` does not divide ``t_end`` (3 s at 0.7 s:
     0, 0.7, 1.4, 2.1, 2.8, 3); a remainder below GRID_SLACK intervals counts as none, so
-    3 s at 0.01 s gives 301 times. runtime/programs/main.c builds the same grid from the same
+    3 s at 0.01 s gives 301 times. runtime/main.c builds the same grid from the same
     expressions, so the standalone simulator writes the same times.
     """
     intervals = t_end / dt - GRID_SLACK
