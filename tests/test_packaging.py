@@ -36,13 +36,22 @@ def _has(package: str, major: int) -> bool:
     return int(version(package).split(".")[0]) >= major
 
 
+def _source_copy(target: Path) -> Path:
+    """The checkout's files without what builds leave (setuptools reuses a build/ folder,
+    and a file moved since the last build would ship from it)."""
+    ignore = shutil.ignore_patterns("build", "*.egg-info", "__pycache__", ".venv", ".git", "*.so", "*.o")
+    shutil.copytree(ROOT, target, ignore=ignore)
+    return target
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    source = _source_copy(tmp_path_factory.mktemp("source") / "emdyn")
     # with the build backend at hand, this environment builds it (no download); else pip's
     # isolated build fetches it
     isolation = ["--no-build-isolation"] if _has("setuptools", 68) and _has("wheel", 0) else []
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", *isolation, "-w", str(out), str(ROOT)],
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", *isolation, "-w", str(out), str(source)],
                    check=True, capture_output=True, text=True, timeout=600)
     (path,) = out.glob("emdyn-*.whl")
     return path
