@@ -25,8 +25,9 @@ from emdyn.spec.expressions import (
     format_expression,
     kinks,
     parse_expression,
-    to_rpn,
 )
+from emdyn.runtime.signal_code import OPCODES as OP
+from emdyn.runtime.signal_code import to_rpn
 
 HEADER = Path(emdyn.runtime.__file__).parent / "signals.h"
 T = Var()
@@ -409,14 +410,14 @@ def _header_opcodes():
     return {name: int(number) for name, number in re.findall(r"EMDYN_OP_(\w+)\s*=\s*(\d+)", body)}
 
 
-def test_opcodes_match_header():
+def test_opcodes_are_the_headers_and_every_one_is_used():
+    """The opcodes come from signals.h (read by emdyn.runtime.headers; here by a regex of
+    its own), no two share a number, and the expression language uses each of them."""
     header = _header_opcodes()
-    assert header == ex.OPCODES
-    assert len(set(header.values())) == len(header)  # no two share a number
-    for name, number in ex.OPCODES.items():
-        assert getattr(ex, f"OP_{name}") == number
-    used = {fn.opcode for fn in ex.FUNCTIONS.values()} | set(ex._BINARY_OPCODES.values())
-    assert used | {ex.OP_CONST, ex.OP_VAR, ex.OP_NEG} == set(ex.OPCODES.values())
+    assert header == OP
+    assert len(set(header.values())) == len(header)
+    used = {fn.upper() for fn in ex.FUNCTIONS} | {"ADD", "SUB", "MUL", "DIV", "POW", "CONST", "VAR", "NEG"}
+    assert used == set(OP)
 
 
 def test_side_constants_match_header():
@@ -428,31 +429,32 @@ def test_side_constants_match_header():
 
 def test_to_rpn_layout():
     ops, consts, depth = to_rpn(parse_expression("2*t^2 - 1"))
-    C = ex.OP_CONST
-    assert ops == (C, 0, ex.OP_VAR, C, 0, ex.OP_POW, ex.OP_MUL, C, 1, ex.OP_SUB)
+    C = OP["CONST"]
+    assert ops == (C, 0, OP["VAR"], C, 0, OP["POW"], OP["MUL"], C, 1, OP["SUB"])
     assert consts == (2.0, 1.0)
     assert depth == 3
     ops, consts, depth = to_rpn(parse_expression("atan2(t, -t)"))
-    assert ops == (ex.OP_VAR, ex.OP_VAR, ex.OP_NEG, ex.OP_ATAN2)
+    assert ops == (OP["VAR"], OP["VAR"], OP["NEG"], OP["ATAN2"])
     assert (consts, depth) == ((), 2)
     assert to_rpn(parse_expression("pow(t, 2)"))[0] == to_rpn(parse_expression("t^2"))[0]
 
 
 def _run_rpn(ops, consts, t):
     """Minimal Python interpreter of the bytecode (checks to_rpn, not C)."""
-    kernels = {fn.opcode: fn for fn in ex.FUNCTIONS.values()}
-    binary = {code: ex._BINARY_KERNELS[op] for op, code in ex._BINARY_OPCODES.items()}
+    kernels = {OP[name.upper()]: fn for name, fn in ex.FUNCTIONS.items()}
+    binary = {OP[code]: ex._BINARY_KERNELS[op] for op, code in
+              {"+": "ADD", "-": "SUB", "*": "MUL", "/": "DIV", "^": "POW"}.items()}
     stack, k, deepest = [], 0, 0
     while k < len(ops):
         op = ops[k]
-        if op == ex.OP_CONST:
+        if op == OP["CONST"]:
             stack.append(consts[ops[k + 1]])
             k += 2
             deepest = max(deepest, len(stack))
             continue
-        if op == ex.OP_VAR:
+        if op == OP["VAR"]:
             stack.append(t)
-        elif op == ex.OP_NEG:
+        elif op == OP["NEG"]:
             stack.append(-stack.pop())
         elif op in binary:
             b, a = stack.pop(), stack.pop()

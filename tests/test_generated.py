@@ -164,16 +164,6 @@ int main(void)
         assert float(q) == pytest.approx(res.x[-1, 0], rel=1e-6, abs=1e-9)
 
 
-def test_runtime_defaults_agree_with_the_python_api():
-    """simulate.h repeats two defaults of emdyn.sim.options for main.c."""
-    from emdyn.sim import options as simulate
-
-    header = (ROOT / "emdyn" / "runtime" / "simulate.h").read_text()
-    defines = dict(re.findall(r"#define (EMDYN_\w+) (\S+)", header))
-    assert float(defines["EMDYN_DEFAULT_CONSTRAINT_TOL"]) == simulate.DEFAULT_CONSTRAINT_TOL
-    assert float(defines["EMDYN_GRID_SLACK"]) == simulate.GRID_SLACK
-
-
 def test_standalone_c_refuses_arguments_it_cannot_run(tmp_path):
     """t_end / dt beyond an int was undefined behaviour (UBSan: 1e300 into int at main.c),
     dt = inf made t_out[0] NaN, a default dt that underflowed was reported as 0 given."""

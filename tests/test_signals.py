@@ -19,7 +19,11 @@ import pytest
 
 import emdyn.runtime
 from emdyn.electrical import signals as sg
-from emdyn.electrical.signals import ExpressionSignal, TableSignal, constant, sine, step, to_c
+from emdyn.codegen.signals_c import signal_to_c as to_c
+from emdyn.electrical.signals import ExpressionSignal, TableSignal, constant, sine, step
+from emdyn.runtime import signal_code as sc
+from emdyn.runtime.binding import Signal as CSignal
+from emdyn.runtime.signal_code import encode
 from emdyn.errors import ExpressionError
 from emdyn.spec import expressions as ex
 
@@ -62,20 +66,6 @@ _DOUBLES = ctypes.POINTER(ctypes.c_double)
 _INTS = ctypes.POINTER(ctypes.c_int)
 
 
-class CSignal(ctypes.Structure):
-    _fields_ = [
-        ("kind", ctypes.c_int),
-        ("interpolation", ctypes.c_int),
-        ("n_points", ctypes.c_int),
-        ("times", _DOUBLES),
-        ("values", _DOUBLES),
-        ("n_ops", ctypes.c_int),
-        ("ops", _INTS),
-        ("consts", _DOUBLES),
-        ("max_stack", ctypes.c_int),
-    ]
-
-
 def _compile(directory: Path, sources, output: Path, extra=()):
     command = [CC, *CFLAGS, *extra, f"-I{RUNTIME}", str(RUNTIME / "signals.c"), *map(str, sources), "-o", str(output), "-lm"]
     result = subprocess.run(command, capture_output=True, text=True, cwd=directory)
@@ -109,17 +99,7 @@ def c_struct(data):
         "ops": (ctypes.c_int * max(1, len(data["ops"])))(*data["ops"]),
         "consts": (ctypes.c_double * max(1, len(data["consts"])))(*data["consts"]),
     }
-    s = CSignal(
-        data["kind"],
-        data["interpolation"],
-        data["n_points"],
-        ctypes.cast(keep["times"], _DOUBLES),
-        ctypes.cast(keep["values"], _DOUBLES),
-        data["n_ops"],
-        ctypes.cast(keep["ops"], _INTS),
-        ctypes.cast(keep["consts"], _DOUBLES),
-        data["max_stack"],
-    )
+    s = CSignal(**{**data, **{name: ctypes.addressof(array) for name, array in keep.items()}})
     return s, keep
 
 
@@ -136,7 +116,7 @@ def c_eval_data(lib, data, t, side=1):
 
 
 def c_eval(lib, signal, t, side=1):
-    return c_eval_data(lib, signal.encode(), t, side)
+    return c_eval_data(lib, encode(signal), t, side)
 
 
 def casadi_eval(signal, t, symbol=casadi.SX):
@@ -191,6 +171,7 @@ def assert_agree_expr(actual, expr, t, reference):
 
 
 def test_struct_layout_matches_ctypes(clib):
+    """The binding's emdyn_signal (read from signals.h) has the compiled offsets."""
     assert clib.emdyn_test_layout(0) == ctypes.sizeof(CSignal)
     for k, (name, _) in enumerate(CSignal._fields_, start=1):
         assert clib.emdyn_test_layout(k) == getattr(CSignal, name).offset, name
@@ -200,27 +181,27 @@ def test_kind_constants_match_header():
     text = (RUNTIME / "signals.h").read_text()
     found = dict((n, int(v)) for n, v in re.findall(r"(EMDYN_(?:SIGNAL|INTERP)_\w+)\s*=\s*(\d+)", text))
     assert found == {
-        "EMDYN_SIGNAL_TABLE": sg.SIGNAL_TABLE,
-        "EMDYN_SIGNAL_PROGRAM": sg.SIGNAL_PROGRAM,
-        "EMDYN_INTERP_HOLD": sg.INTERP_HOLD,
-        "EMDYN_INTERP_LINEAR": sg.INTERP_LINEAR,
+        "EMDYN_SIGNAL_TABLE": sc.SIGNAL_TABLE,
+        "EMDYN_SIGNAL_PROGRAM": sc.SIGNAL_PROGRAM,
+        "EMDYN_INTERP_HOLD": sc.INTERPOLATIONS["hold"],
+        "EMDYN_INTERP_LINEAR": sc.INTERPOLATIONS["linear"],
     }
     per_slot = int(re.search(r"#define\s+EMDYN_STACK_DOUBLES_PER_SLOT\s+(\d+)", text).group(1))
-    assert per_slot == sg.STACK_DOUBLES_PER_SLOT
+    assert per_slot == sc.STACK_DOUBLES_PER_SLOT
 
 
 def test_malformed_programs_give_nan(clib):
-    good = ExpressionSignal("t + 1").encode()
+    good = encode(ExpressionSignal("t + 1"))
     assert c_eval_data(clib, good, [2.0])[0] == 3.0
     for broken in (
         dict(good, ops=[99], n_ops=1),  # unknown opcode
         dict(good, max_stack=2),  # stack too small for two slots
-        dict(good, ops=[ex.OP_ADD], n_ops=1),  # stack underflow
-        dict(good, ops=[ex.OP_VAR, ex.OP_VAR], n_ops=2),  # leaves two values
-        dict(good, ops=[ex.OP_CONST], n_ops=1),  # missing operand
+        dict(good, ops=[sc.OPCODES["ADD"]], n_ops=1),  # stack underflow
+        dict(good, ops=[sc.OPCODES["VAR"], sc.OPCODES["VAR"]], n_ops=2),  # leaves two values
+        dict(good, ops=[sc.OPCODES["CONST"]], n_ops=1),  # missing operand
         dict(good, kind=7),
-        dict(TableSignal([0.0], [1.0]).encode(), n_points=0),
-        dict(TableSignal([0.0], [1.0]).encode(), interpolation=5),
+        dict(encode(TableSignal([0.0], [1.0])), n_points=0),
+        dict(encode(TableSignal([0.0], [1.0])), interpolation=5),
     ):
         assert math.isnan(c_eval_data(clib, broken, [2.0])[0])
 
@@ -300,7 +281,7 @@ def test_table_is_hashable_and_frozen():
 
 
 def test_table_encode():
-    assert TableSignal([0, 1], [2, 3], "hold").encode() == {
+    assert encode(TableSignal([0, 1], [2, 3], "hold")) == {
         "kind": 0, "interpolation": 0, "n_points": 2, "times": [0.0, 1.0], "values": [2.0, 3.0],
         "n_ops": 0, "ops": [], "consts": [], "max_stack": 0,
     }
@@ -314,7 +295,7 @@ def test_table_encode():
 def test_constant():
     c = constant(12.0)
     assert c.value(-3.0) == c.value(0.0) == c.value(1e9) == 12.0
-    assert c.encode()["n_points"] == 1
+    assert encode(c)["n_points"] == 1
 
 
 def test_step_builder(clib):
@@ -363,11 +344,11 @@ def test_expression_breakpoints():
 
 
 def test_expression_encode():
-    data = ExpressionSignal("2*t^2 - 1").encode()
-    ops, consts, depth = ex.to_rpn(ex.parse_expression("2*t^2 - 1"))
-    assert data["kind"] == sg.SIGNAL_PROGRAM
+    data = encode(ExpressionSignal("2*t^2 - 1"))
+    ops, consts, depth = sc.to_rpn(ex.parse_expression("2*t^2 - 1"))
+    assert data["kind"] == sc.SIGNAL_PROGRAM
     assert (data["ops"], data["consts"], data["n_ops"]) == (list(ops), list(consts), len(ops))
-    assert data["max_stack"] == sg.STACK_DOUBLES_PER_SLOT * depth
+    assert data["max_stack"] == sc.STACK_DOUBLES_PER_SLOT * depth
     assert data["n_points"] == 0
 
 

@@ -330,20 +330,16 @@ def test_packed_struct_layouts_match_the_ctypes_mirrors():
 
     for layout, mirror in ((B._OPTIONS_LAYOUT, B.BdfOptions), (B._STATS_LAYOUT, B.BdfStats),
                            (B._HOOKS_LAYOUT, B.Hooks)):
-        assert layout.size == C.sizeof(mirror), mirror.__name__
+        assert layout.struct.size == C.sizeof(mirror), mirror.__name__
+        assert layout.names == tuple(name for name, _ in mirror._fields_)
         # distinct values per field, of the field's type (pointers as addresses)
-        values = []
-        for k, (_, ctype) in enumerate(mirror._fields_):
-            is_float = ctype is C.c_double
-            values.append(1.5 + k if is_float else 1000 + k)
+        values = {name: 1.5 + k if ctype is C.c_double else 1000 + k
+                  for k, (name, ctype) in enumerate(mirror._fields_)}
         struct_ = mirror()
-        layout.pack_into(struct_, 0, *values)
-        for (name, ctype), value in zip(mirror._fields_, values):
-            got = getattr(struct_, name)
-            if ctype is B.PROGRESS_FN:  # a function pointer reads back as a callable
-                got = C.cast(got, C.c_void_p).value
-            assert got == value, (mirror.__name__, name, got, value)
-        assert layout.unpack_from(struct_) == tuple(values), mirror.__name__
+        layout.pack_into(struct_, values)
+        for name, value in values.items():
+            assert getattr(struct_, name) == value, (mirror.__name__, name)
+        assert layout.unpack(struct_) == values, mirror.__name__
 
 
 def test_arrays_changed_in_place_between_runs_are_read_again(compiled):
@@ -590,8 +586,8 @@ def test_runtime_entry_points_refuse_what_they_cannot_run(compiled, tmp_path):
                         y.ctypes.data) == -1  # opt NULL
     from emdyn.runtime.binding import BdfOptions
     atol = np.full(9, 1e-8)
-    opts = BdfOptions(1e-6, atol.ctypes.data, 0.0, 0.0, 0.0, 5, 0, 0.0, 1000, None, 0, 0, 0.0, 0)
-    assert lib._outputs(lib.descriptor, None, None, ctypes.byref(opts), 0.0, 1, t.ctypes.data, x.ctypes.data, None,
+    opts = BdfOptions(rtol=1e-6, atol=atol.ctypes.data, max_order=5, max_steps=1000)
+    assert lib._outputs(lib.descriptor, None, None, ctypes.addressof(opts), 0.0, 1, t.ctypes.data, x.ctypes.data, None,
                         y.ctypes.data) == -1  # xd NULL
     msg = ctypes.create_string_buffer(256)
     status = lib._simulate(lib.descriptor, None, None, None, 0.0, x.ctypes.data, x.ctypes.data, 1, t.ctypes.data,

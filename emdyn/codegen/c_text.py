@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 import re
 
+from emdyn.runtime.headers import runtime_declarations
+
 _SAFE_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 _.,:;+-=<>()[]{}|~!@#$%^&*/")
 
 
@@ -55,3 +57,19 @@ def c_array(ctype: str, name: str, items, fmt) -> str:
 
 def fmt_zero(ctype: str) -> str:
     return "0" if "char" not in ctype else "\"\""
+
+
+def initializer(struct: str, values: dict, separator: str = ", ") -> str:
+    """The C99 designated initialiser ``.field = value, ...`` of the runtime struct
+    ``struct``, members in the header's order (values are C text).
+
+    Every member must be given, and only members: a member added to the header without
+    its emitter (which C would silently zero) or an emitter's name the header lost is an
+    error here, at generation time.
+    """
+    members = runtime_declarations().struct(struct).names
+    missing = [m for m in members if m not in values]
+    unknown = [k for k in values if k not in members]
+    if missing or unknown:
+        raise ValueError(f"initialiser of {struct}: missing members {missing}, unknown members {unknown}")
+    return separator.join(f".{m} = {values[m]}" for m in members)

@@ -29,9 +29,9 @@ from pathlib import Path
 import casadi as ca
 
 from emdyn._version import __version__
-from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string
+from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string, initializer
 from emdyn.codegen.rbd_tables import tables_from_dae, to_c as rbd_to_c
-from emdyn.electrical.signals import to_c
+from emdyn.codegen.signals_c import signal_to_c
 
 CASADI_OPTIONS = {"with_header": True, "casadi_int": "long long int", "casadi_real": "double"}
 #: A loop model's extra functions, by the file they go to (see generate).
@@ -195,11 +195,12 @@ def breakpoint_listing(dae) -> tuple[float, tuple]:
 
 def _function(prefix: str, f: str) -> str:
     """An ``emdyn_function`` initialiser of the CasADi function ``<prefix><f>``."""
-    return f"{{.eval = {prefix}{f}, .work = {prefix}{f}_work, .sparsity_out = {prefix}{f}_sparsity_out}}"
+    return "{" + initializer("emdyn_function", {"eval": f"{prefix}{f}", "work": f"{prefix}{f}_work",
+                                                "sparsity_out": f"{prefix}{f}_sparsity_out"}) + "}"
 
 
 #: An absent ``emdyn_function`` (a model without loops has no monitor or projection).
-NO_FUNCTION = "{.eval = 0, .work = 0, .sparsity_out = 0}"
+NO_FUNCTION = "{" + initializer("emdyn_function", {"eval": "0", "work": "0", "sparsity_out": "0"}) + "}"
 
 
 def _descriptor(dae, name: str, prefix: str) -> str:
@@ -237,7 +238,7 @@ def _descriptor(dae, name: str, prefix: str) -> str:
         c_array("int", "qblock", qblocks, str),
     ]
     for k, inp in enumerate(dae.inputs):
-        lines.append(to_c(inp.signal, f"input_{k}").rstrip())
+        lines.append(signal_to_c(inp.signal, f"input_{k}").rstrip())
     kernel = dae.backend == "kernel"
     if kernel:
         lines.append(rbd_to_c(tables_from_dae(dae), "tree_").rstrip())
@@ -266,7 +267,6 @@ def _descriptor(dae, name: str, prefix: str) -> str:
         "rbd": "&tree_rbd_model" if kernel else "0",
         "nq": dae.nq, "n_qblocks": len(qblocks) // 4, "qblock": "qblock",
     }
-    lines += ["", f"const emdyn_model {prefix}model = {{"]
-    lines += [f"    .{field} = {value}," for field, value in fields.items()]
-    lines += ["};", ""]
+    body = initializer("emdyn_model", {k: str(v) for k, v in fields.items()}, separator=",\n    ")
+    lines += ["", f"const emdyn_model {prefix}model = {{", f"    {body},", "};", ""]
     return "\n".join(lines)

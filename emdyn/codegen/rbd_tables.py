@@ -13,25 +13,35 @@ from __future__ import annotations
 
 import numpy as np
 
-from emdyn.codegen.c_text import c_array, c_double, c_identifier
+from emdyn.codegen.c_text import c_array, c_double, c_identifier, initializer
+from emdyn.runtime.headers import runtime_declarations
 
+_H = runtime_declarations()
 #: Joint type codes, the values of the ``RBD_*`` enum of rbd.h.
-RBD_FIXED, RBD_REVOLUTE, RBD_PRISMATIC, RBD_FREE = 0, 1, 2, 3
+RBD_FIXED, RBD_REVOLUTE, RBD_PRISMATIC, RBD_FREE = (_H.constants[f"RBD_{n}"] for n in ("FIXED", "REVOLUTE",
+                                                                                     "PRISMATIC", "FREE"))
 _TYPE_CODE = {"fixed": RBD_FIXED, "revolute": RBD_REVOLUTE, "prismatic": RBD_PRISMATIC, "free": RBD_FREE}
 
-#: Number of parameter slots per link (``RBD_NPAR``) and their names, in slot order
-#: (mass, com x y z, inertia xx yy zz xy xz yz, parent_frame.position, child_frame.position).
+#: Number of parameter slots per link (``RBD_NPAR``), and the order of an inertia's entries.
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
-RBD_NPAR = 16
+RBD_NPAR = _H.constants["RBD_NPAR"]
 
 
 def _link_parameter_names(body: str, joint: str) -> list:
-    """Names in ``p`` of one link's 16 slots (dynamics.declare_link_parameters)."""
-    pre = f"bodies.{body}"
-    return ([f"{pre}.mass"] + [f"{pre}.com.{c}" for c in "xyz"]
-            + [f"{pre}.inertia.{k}" for k in INERTIA_KEYS]
-            + [f"joints.{joint}.parent_frame.position.{c}" for c in "xyz"]
-            + [f"joints.{joint}.child_frame.position.{c}" for c in "xyz"])
+    """Names in ``p`` of one link's RBD_NPAR slots (dynamics.declare_link_parameters), each
+    at the slot rbd.h's ``RBD_P_*`` gives it."""
+    pre, jpre = f"bodies.{body}", f"joints.{joint}"
+    groups = {"RBD_P_MASS": [f"{pre}.mass"], "RBD_P_COM": [f"{pre}.com.{c}" for c in "xyz"],
+              "RBD_P_INERTIA": [f"{pre}.inertia.{k}" for k in INERTIA_KEYS],
+              "RBD_P_PARENT_POS": [f"{jpre}.parent_frame.position.{c}" for c in "xyz"],
+              "RBD_P_CHILD_POS": [f"{jpre}.child_frame.position.{c}" for c in "xyz"]}
+    slots = [None] * RBD_NPAR
+    for group, names in groups.items():
+        start = _H.constants[group]
+        slots[start:start + len(names)] = names
+    if None in slots or len(slots) != RBD_NPAR:
+        raise RuntimeError(f"rbd.h's RBD_P_* slots do not lay out the {RBD_NPAR} link parameters: {slots}")
+    return slots
 
 
 def tables_from_dae(dae) -> dict:
@@ -106,7 +116,7 @@ def to_c(tables: dict, prefix: str) -> str:
         lines.append(c_array("double", name[f], [float(x) for x in tables[f]], c_double))
     fields = {"n_links": int(tables["n_links"]), "nq": int(tables["nq"]), "nv": int(tables["nv"]),
               "n_markers": int(tables["n_markers"]), **{f: name[f] for f in _INT_ARRAYS + _DOUBLE_ARRAYS}}
-    body = ", ".join(f".{field} = {value}" for field, value in fields.items())
+    body = initializer("rbd_model", {k: str(v) for k, v in fields.items()})
     lines.append(f"static const rbd_model {name['model']} = {{{body}}};")
     return "\n".join(lines) + "\n"
 

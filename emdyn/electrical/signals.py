@@ -3,8 +3,8 @@
 A signal is a frozen dataclass that can be evaluated three ways which agree to
 rounding: with numpy (:meth:`Signal.value`, vectorised over time), as a CasADi
 expression of a symbolic time (:meth:`Signal.casadi`, for generated model code
-and optimisation), and in C by ``emdyn/runtime/signals.c`` from the plain data
-returned by :meth:`Signal.encode` (or the C text of :func:`to_c`).
+and optimisation), and in C by ``emdyn/runtime/signals.c`` from the plain data of
+:func:`emdyn.runtime.signal_code.encode` (or the C text code generation makes of it).
 
 Two kinds exist:
 
@@ -42,25 +42,12 @@ __all__ = [
     "constant",
     "step",
     "sine",
-    "to_c",
     "expression_to_casadi",
-    "SIGNAL_TABLE",
-    "SIGNAL_PROGRAM",
-    "INTERP_HOLD",
-    "INTERP_LINEAR",
-    "STACK_DOUBLES_PER_SLOT",
-    "INTERPOLATIONS",
+    "INTERPOLATION_NAMES",
 ]
 
-# Must equal the enums of emdyn/runtime/signals.h (checked by the tests).
-SIGNAL_TABLE = 0
-SIGNAL_PROGRAM = 1
-INTERP_HOLD = 0
-INTERP_LINEAR = 1
-#: Doubles of C stack per program slot (value at t and at the shifted time).
-STACK_DOUBLES_PER_SLOT = 2
-#: Interpolation name -> C code.
-INTERPOLATIONS = {"hold": INTERP_HOLD, "linear": INTERP_LINEAR}
+#: How a table interpolates between its points: zero-order hold, or linear.
+INTERPOLATION_NAMES = ("hold", "linear")
 
 
 def _check_side(side) -> int:
@@ -90,27 +77,6 @@ class Signal:
     def breakpoints(self, window=None) -> tuple:
         """Times [s] of value or slope discontinuities, sorted, within ``window``."""
         raise NotImplementedError
-
-    def encode(self) -> dict:
-        """Plain data with the fields of the C struct ``emdyn_signal``."""
-        raise NotImplementedError
-
-
-def _encoded(**fields) -> dict:
-    """All ``emdyn_signal`` fields, unused ones empty, so emitters need no cases."""
-    data = {
-        "kind": SIGNAL_TABLE,
-        "interpolation": INTERP_HOLD,
-        "n_points": 0,
-        "times": [],
-        "values": [],
-        "n_ops": 0,
-        "ops": [],
-        "consts": [],
-        "max_stack": 0,
-    }
-    data.update(fields)
-    return data
 
 
 # ---------------------------------------------------------------------------
@@ -152,9 +118,9 @@ class TableSignal(Signal):
                 raise ValueError(f"table {name} must be a flat sequence of numbers, got shape {np.shape(data)}")
         times = tuple(float(x) for x in np.asarray(self.times, dtype=float).ravel())
         values = tuple(float(x) for x in np.asarray(self.values, dtype=float).ravel())
-        if self.interpolation not in INTERPOLATIONS:
+        if self.interpolation not in INTERPOLATION_NAMES:
             raise ValueError(
-                f"interpolation must be one of {sorted(INTERPOLATIONS)}, got {self.interpolation!r}"
+                f"interpolation must be one of {list(INTERPOLATION_NAMES)}, got {self.interpolation!r}"
             )
         if len(times) != len(values):
             raise ValueError(f"table has {len(times)} times but {len(values)} values")
@@ -247,16 +213,6 @@ class TableSignal(Signal):
             slopes = [0.0] + [(v[i + 1] - v[i]) / (t[i + 1] - t[i]) for i in range(n - 1)] + [0.0]
             found = [t[i] for i in range(n) if slopes[i] != slopes[i + 1]]
         return _in_window(found, window)
-
-    def encode(self) -> dict:
-        """Fields of ``emdyn_signal`` for a table (kind, interpolation, points)."""
-        return _encoded(
-            kind=SIGNAL_TABLE,
-            interpolation=INTERPOLATIONS[self.interpolation],
-            n_points=len(self.times),
-            times=list(self.times),
-            values=list(self.values),
-        )
 
 
 # ---------------------------------------------------------------------------
@@ -377,17 +333,6 @@ class ExpressionSignal(Signal):
         found = set(ex.discontinuities(self.expr, window)) | set(ex.kinks(self.expr))
         return _in_window(sorted(found), window)
 
-    def encode(self) -> dict:
-        """Fields of ``emdyn_signal`` for a program; ``max_stack`` counts doubles."""
-        ops, consts, depth = ex.to_rpn(self.expr)
-        return _encoded(
-            kind=SIGNAL_PROGRAM,
-            n_ops=len(ops),
-            ops=list(ops),
-            consts=list(consts),
-            max_stack=STACK_DOUBLES_PER_SLOT * depth,
-        )
-
 
 # ---------------------------------------------------------------------------
 # Builders
@@ -458,51 +403,3 @@ def sine(
     if float(offset) != 0.0:
         expr = ex.Bin("+", expr, ex.Num(offset))
     return ExpressionSignal.from_expr(expr)
-
-
-# ---------------------------------------------------------------------------
-# C emission
-# ---------------------------------------------------------------------------
-
-
-def _c_double(x: float) -> str:
-    # repr() is the shortest text that round-trips; C reads it identically.
-    text = repr(float(x))
-    return text if any(c in text for c in ".e") else text + ".0"
-
-
-def to_c(signal: Signal, name: str) -> str:
-    """C99 definition ``static const emdyn_signal <name>`` with its data arrays.
-
-    Parameters
-    ----------
-    signal : Signal
-    name : str
-        A C identifier; the arrays are named ``<name>_times`` etc.
-
-    Returns
-    -------
-    str
-        Source text; needs ``#include "signals.h"`` before it.
-    """
-    if not (name.isidentifier() and name.isascii()):
-        raise ValueError(f"not a C identifier: {name!r}")
-    data = signal.encode()
-    lines = []
-
-    def array(field_name: str, ctype: str, items, fmt):
-        if not items:
-            return "0"  # C99 forbids empty initialisers; a null pointer is unused
-        body = ", ".join(fmt(x) for x in items)
-        lines.append(f"static const {ctype} {name}_{field_name}[{len(items)}] = {{{body}}};")
-        return f"{name}_{field_name}"
-
-    times = array("times", "double", data["times"], _c_double)
-    values = array("values", "double", data["values"], _c_double)
-    ops = array("ops", "int", data["ops"], str)
-    consts = array("consts", "double", data["consts"], _c_double)
-    lines.append(
-        f"static const emdyn_signal {name} = {{{data['kind']}, {data['interpolation']}, "
-        f"{data['n_points']}, {times}, {values}, {data['n_ops']}, {ops}, {consts}, {data['max_stack']}}};"
-    )
-    return "\n".join(lines) + "\n"

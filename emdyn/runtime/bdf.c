@@ -90,24 +90,10 @@
 /* ------------------------------------------------------------------ */
 /* Status table                                                        */
 /* ------------------------------------------------------------------ */
-static const char *const STATUS_NAMES[BDF_N_STATUS] = {
-    "BDF_SUCCESS", "BDF_TOO_MUCH_WORK", "BDF_STEP_TOO_SMALL",
-    "BDF_ERR_TEST_FAILURE", "BDF_CONV_FAILURE", "BDF_SINGULAR",
-    "BDF_CALLBACK_FAILURE", "BDF_INIT_FAILURE", "BDF_BAD_INPUT",
-    "BDF_NO_MEMORY", "BDF_STOPPED"};
-
-static const char *const STATUS_MESSAGES[BDF_N_STATUS] = {
-    "success",
-    "too much work: max_steps reached",
-    "step size fell below h_min",
-    "local error test failed repeatedly",
-    "Newton iteration failed to converge repeatedly",
-    "Newton matrix singular",
-    "residual or newton callback failed (nonzero return or non-finite values)",
-    "consistent initialisation failed",
-    "bad input",
-    "out of memory",
-    "stopped by the monitor callback"};
+#define STATUS_NAME(name, value, message) #name,
+#define STATUS_MESSAGE(name, value, message) message,
+static const char *const STATUS_NAMES[BDF_N_STATUS] = {BDF_STATUS_LIST(STATUS_NAME)};
+static const char *const STATUS_MESSAGES[BDF_N_STATUS] = {BDF_STATUS_LIST(STATUS_MESSAGE)};
 
 const char *bdf_status_name(int status)
 {

@@ -98,25 +98,24 @@ extern "C" {
 
 #define BDF_MAX_ORDER 5
 
-/* Return codes of bdf_solve.  Values are stable (used from Python).
- * NOTE for ctypes users: bdf_problem, bdf_options and bdf_stats are mirrored
- * field by field on the Python side; never add fields without updating it. */
-typedef enum {
-    BDF_SUCCESS = 0,
-    BDF_TOO_MUCH_WORK = 1,      /* opt->max_steps steps taken */
-    BDF_STEP_TOO_SMALL = 2,     /* |h| fell below h_min after failures */
-    BDF_ERR_TEST_FAILURE = 3,   /* error test failed repeatedly in one step */
-    BDF_CONV_FAILURE = 4,       /* Newton did not converge repeatedly */
-    BDF_SINGULAR = 5,           /* Newton matrix singular repeatedly */
-    BDF_CALLBACK_FAILURE = 6,   /* residual/newton callback returned nonzero
-                                   or non-finite values repeatedly */
-    BDF_INIT_FAILURE = 7,       /* consistent initialisation failed */
-    BDF_BAD_INPUT = 8,          /* invalid arguments; nothing integrated */
-    BDF_NO_MEMORY = 9,
-    BDF_STOPPED = 10            /* the monitor callback stopped the run */
-} bdf_status;
+/* Return codes of bdf_solve: X(name, value, message) each, listed once.  The enum below,
+ * bdf_status_name and bdf_status_message are made from this list, and so are the Python
+ * binding's status names (emdyn/runtime/headers.py reads it).  Values are stable. */
+#define BDF_STATUS_LIST(X) \
+    X(BDF_SUCCESS, 0, "success") \
+    X(BDF_TOO_MUCH_WORK, 1, "too much work: max_steps reached") \
+    X(BDF_STEP_TOO_SMALL, 2, "step size fell below h_min") \
+    X(BDF_ERR_TEST_FAILURE, 3, "local error test failed repeatedly") \
+    X(BDF_CONV_FAILURE, 4, "Newton iteration failed to converge repeatedly") \
+    X(BDF_SINGULAR, 5, "Newton matrix singular") \
+    X(BDF_CALLBACK_FAILURE, 6, "residual or newton callback failed (nonzero return or non-finite values)") \
+    X(BDF_INIT_FAILURE, 7, "consistent initialisation failed") \
+    X(BDF_BAD_INPUT, 8, "bad input") \
+    X(BDF_NO_MEMORY, 9, "out of memory") \
+    X(BDF_STOPPED, 10, "stopped by the monitor callback")
 
-#define BDF_N_STATUS 11
+#define BDF_STATUS_ENUM_MEMBER(name, value, message) name = value,
+typedef enum { BDF_STATUS_LIST(BDF_STATUS_ENUM_MEMBER) BDF_N_STATUS } bdf_status;
 
 /* Residual F(t, x, xd) -> F (n entries).  Return 0 on success; nonzero means
  * a recoverable failure (e.g. NaN, domain error): the step is retried with a

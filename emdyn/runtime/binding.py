@@ -1,10 +1,10 @@
-"""ctypes mirror of the C runtime's structs and entry points (bdf.h, signals.h, simulate.h).
+"""The one binding of the C runtime: its entry points through ctypes (simulate.h).
 
 One call per simulation: :meth:`Library.run` fills numpy arrays through
 ``emdyn_simulate_ex``; :meth:`Library.outputs` evaluates the named outputs at the states
 of a run afterwards (``emdyn_outputs``), so a caller pays for them only when it reads them.
-The structs here must match the C headers field for field; ``tests/test_simulate.py``
-checks them against the compiled library's ``sizeof``.
+The structs are built from the headers themselves (:mod:`emdyn.runtime.headers`), and a
+loaded library's ``sizeof`` of each is checked against them.
 """
 
 from __future__ import annotations
@@ -19,46 +19,26 @@ from typing import NamedTuple
 import numpy as np
 
 from emdyn.errors import CompileError
+from emdyn.runtime.headers import runtime_declarations
+from emdyn.runtime.signal_code import encode
 
-_dp = C.POINTER(C.c_double)
-_ip = C.POINTER(C.c_int)
-
-#: Status codes of bdf_solve (bdf.h), stable values.
-STATUS_NAMES = ("BDF_SUCCESS", "BDF_TOO_MUCH_WORK", "BDF_STEP_TOO_SMALL", "BDF_ERR_TEST_FAILURE",
-                "BDF_CONV_FAILURE", "BDF_SINGULAR", "BDF_CALLBACK_FAILURE", "BDF_INIT_FAILURE",
-                "BDF_BAD_INPUT", "BDF_NO_MEMORY", "BDF_STOPPED")
+_H = runtime_declarations()
+#: Status names of bdf_solve by value, and what each means (BDF_STATUS_LIST of bdf.h).
+STATUS_NAMES = tuple(name for name, _, _ in _H.x_list("BDF_STATUS_LIST"))
+STATUS_MESSAGES = tuple(message for _, _, message in _H.x_list("BDF_STATUS_LIST"))
+if tuple(value for _, value, _ in _H.x_list("BDF_STATUS_LIST")) != tuple(range(len(STATUS_NAMES))):
+    raise ImportError("bdf.h's BDF_STATUS_LIST must number the statuses 0, 1, 2, ... in order")
 MSG_LEN = 1024
 
+#: The structs the binding fills and reads, as bdf.h, signals.h and simulate.h declare them
+#: (every pointer a ``c_void_p``: they are set from raw addresses).
+BdfOptions = _H.ctypes_struct("bdf_options")
+BdfStats = _H.ctypes_struct("bdf_stats")
+Signal = _H.ctypes_struct("emdyn_signal")
+Hooks = _H.ctypes_struct("emdyn_hooks")
 
-class BdfOptions(C.Structure):
-    # the pointers as c_void_p: they are set from raw addresses (binding.address, or packed)
-    _fields_ = [("rtol", C.c_double), ("atol", C.c_void_p), ("h_init", C.c_double), ("h_max", C.c_double),
-                ("h_min", C.c_double), ("max_order", C.c_int), ("fixed_order", C.c_int),
-                ("fixed_step", C.c_double), ("max_steps", C.c_long), ("tstops", C.c_void_p),
-                ("n_tstops", C.c_int), ("skip_init", C.c_int), ("constraint_tol", C.c_double),
-                ("order_wait", C.c_int)]
-
-
-class BdfStats(C.Structure):
-    _fields_ = [("steps", C.c_long), ("residual_evals", C.c_long), ("newton_evals", C.c_long),
-                ("factorizations", C.c_long), ("newton_iters", C.c_long), ("error_test_failures", C.c_long),
-                ("newton_failures", C.c_long), ("restarts", C.c_long), ("t_reached", C.c_double),
-                ("h_last", C.c_double), ("order_last", C.c_int)]
-
-
-class Signal(C.Structure):
-    _fields_ = [("kind", C.c_int), ("interpolation", C.c_int), ("n_points", C.c_int), ("times", _dp),
-                ("values", _dp), ("n_ops", C.c_int), ("ops", _ip), ("consts", _dp), ("max_stack", C.c_int)]
-
-
-#: emdyn_progress_fn: nonzero stops the run (simulate.h).
+#: emdyn_progress_fn (simulate.h): nonzero stops the run.
 PROGRESS_FN = C.CFUNCTYPE(C.c_int, C.c_void_p, C.c_double)
-
-
-class Hooks(C.Structure):
-    _fields_ = [("measure_time", C.c_int), ("model_seconds", C.c_double), ("total_seconds", C.c_double),
-                ("progress", PROGRESS_FN), ("progress_user", C.c_void_p), ("progress_interval", C.c_double),
-                ("progress_after", C.c_double), ("catch_sigint", C.c_int), ("interrupted", C.c_int)]
 
 
 def per_state(atol, nx: int) -> np.ndarray:
@@ -84,30 +64,27 @@ class EncodedSignals:
         self.structs = []
         self.values = []
         for sig in signals:
-            d = sig.encode()
-            times, values = _array(d["times"], C.c_double), _array(d["values"], C.c_double)
-            ops, consts = _array(d["ops"], C.c_int), _array(d["consts"], C.c_double)
-            s = Signal(d["kind"], d["interpolation"], d["n_points"], C.cast(times, _dp), C.cast(values, _dp),
-                       d["n_ops"], C.cast(ops, _ip), C.cast(consts, _dp), d["max_stack"])
-            self._keep += [times, ops, consts]
-            self.values.append(values)
-            self.structs.append(s)
-        self.pointers = (C.POINTER(Signal) * max(len(self.structs), 1))(*[C.pointer(s) for s in self.structs])
+            d = encode(sig)
+            arrays = {"times": _array(d["times"], C.c_double), "values": _array(d["values"], C.c_double),
+                      "ops": _array(d["ops"], C.c_int), "consts": _array(d["consts"], C.c_double)}
+            fields = {**d, **{name: C.addressof(a) for name, a in arrays.items()}}
+            self._keep += [arrays["times"], arrays["ops"], arrays["consts"]]
+            self.values.append(arrays["values"])
+            self.structs.append(Signal(**fields))
+        self.pointers = (C.c_void_p * max(len(self.structs), 1))(*[C.addressof(s) for s in self.structs])
         self.address = C.addressof(self.pointers)
 
 
 #: Field names of BdfStats, the keys of ``RunOutput.stats``.
-STAT_NAMES = tuple(name for name, _ in BdfStats._fields_)
+STAT_NAMES = _H.struct("bdf_stats").names
 
 
-#: The byte layouts of BdfOptions, BdfStats and Hooks for :mod:`struct` (native alignment;
-#: ``0l`` pads BdfOptions and BdfStats to their C sizes). One ``pack_into`` fills a struct
-#: with a single C call: measured on robot3 right after a scipy BDF run had evicted the
-#: caches, setting the 13 option and 3 hook fields one by one took ~35 us, the two packs
-#: ~10 us.
-_OPTIONS_LAYOUT = struct.Struct("@dPdddiidlPiidi0l")
-_STATS_LAYOUT = struct.Struct("@llllllllddi0l")
-_HOOKS_LAYOUT = struct.Struct("@iddPPddii")
+#: The byte layouts of BdfOptions, BdfStats and Hooks, from the headers: one ``pack_into``
+#: fills a struct with a single C call, much cheaper than setting its fields one by one
+#: (benchmarks/README.md, "Python overhead of a run").
+_OPTIONS_LAYOUT = _H.layout("bdf_options")
+_STATS_LAYOUT = _H.layout("bdf_stats")
+_HOOKS_LAYOUT = _H.layout("emdyn_hooks")
 
 
 def address(arr: np.ndarray) -> int:
@@ -275,7 +252,7 @@ class Library:
         self._frames = threading.local()
         fn = self.lib.emdyn_outputs
         fn.restype = C.c_int
-        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.POINTER(BdfOptions), C.c_double, C.c_int, C.c_void_p,
+        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.c_double, C.c_int, C.c_void_p,
                        C.c_void_p, C.c_void_p, C.c_void_p]
         self._outputs = fn
         self._encoded = ((), None)  # the last signals encoded, and their C structs
@@ -304,24 +281,25 @@ class Library:
         tstops = np.ascontiguousarray(_plain(tstops), dtype=float)
         nx = x.shape[1] if x.ndim == 2 else 0
         atol = per_state(atol, nx)
-        opt = BdfOptions(float(rtol), atol.ctypes.data, 0.0, 0.0, 0.0, 5, 0, 0.0, 1,
-                         tstops.ctypes.data if len(tstops) else None, len(tstops), 0, 0.0)
+        opt = BdfOptions(rtol=float(rtol), atol=atol.ctypes.data, max_order=5, max_steps=1,
+                         tstops=tstops.ctypes.data if len(tstops) else None, n_tstops=len(tstops))
         y = np.empty((len(t), ny))
         enc = self.encode(signals)
-        failed = self._outputs(self.descriptor, p.ctypes.data, enc.address, C.byref(opt), float(t0), len(t),
+        failed = self._outputs(self.descriptor, p.ctypes.data, enc.address, C.addressof(opt), float(t0), len(t),
                                t.ctypes.data, x.ctypes.data, xd.ctypes.data, y.ctypes.data)
         if failed < 0:
             raise MemoryError("emdyn_outputs: out of memory allocating the model work space")
         return y
 
     def _check_abi(self) -> None:
-        """The struct mirrors here must have the C sizes, or every call would be garbage."""
+        """The structs read from the headers must have the loaded library's sizes (a
+        library built from other headers would make every call garbage)."""
         sizes = (C.c_int * 4)()
         self.lib.emdyn_abi_sizes(sizes)
         mine = (C.sizeof(BdfOptions), C.sizeof(BdfStats), C.sizeof(Signal), C.sizeof(Hooks))
         if tuple(sizes) != mine:
             raise RuntimeError(f"emdyn runtime ABI mismatch in {self.path}: C sizes {tuple(sizes)}, "
-                               f"Python mirrors {mine}; rebuild with rebuild='always'")
+                               f"the headers read {mine}; rebuild with rebuild='always'")
 
     def _frame(self, nx: int) -> _CallFrame:
         """This thread's call frame, or a new one inside a progress callback of a run."""
@@ -357,9 +335,11 @@ class Library:
         opt_addr, stats_addr, nd_addr, msg_addr, hooks_addr, s_addr = frame.addr
         row = 8 * nx  # bytes (C doubles)
         try:
-            _OPTIONS_LAYOUT.pack_into(frame.opt, 0, rtol, s_addr + 2 * row, h_init, h_max, h_min, max_order, 0, 0.0,
-                                      max_steps, ts_addr, len(tstops), int(skip_init), constraint_tol,
-                                      int(order_wait))
+            _OPTIONS_LAYOUT.pack_into(frame.opt, {
+                "rtol": rtol, "atol": s_addr + 2 * row, "h_init": h_init, "h_max": h_max, "h_min": h_min,
+                "max_order": max_order, "fixed_order": 0, "fixed_step": 0.0, "max_steps": max_steps,
+                "tstops": ts_addr, "n_tstops": len(tstops), "skip_init": int(skip_init),
+                "constraint_tol": constraint_tol, "order_wait": int(order_wait)})
         except struct.error:
             raise _option_error(rtol=rtol, first_step=h_init, max_step=h_max, min_step=h_min, max_order=max_order,
                                 max_steps=max_steps, constraint_tol=constraint_tol) from None
@@ -371,10 +351,11 @@ class Library:
         catch = int(threading.current_thread() is threading.main_thread())
         if progress:
             frame.progress = progress
-            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, frame.callback_addr, 0,
-                                    progress_interval, progress_after, catch, 0)
-        else:
-            _HOOKS_LAYOUT.pack_into(frame.hooks, 0, int(measure_time), 0.0, 0.0, 0, 0, 0.0, 0.0, catch, 0)
+        _HOOKS_LAYOUT.pack_into(frame.hooks, {
+            "measure_time": int(measure_time), "model_seconds": 0.0, "total_seconds": 0.0,
+            "progress": frame.callback_addr if progress else 0, "progress_user": 0,
+            "progress_interval": progress_interval if progress else 0.0,
+            "progress_after": progress_after if progress else 0.0, "catch_sigint": catch, "interrupted": 0})
         frame.busy = True
         try:
             status = self._simulate(self.descriptor, p_addr, enc.address, opt_addr, t0, s_addr, s_addr + row, n_out,
@@ -386,12 +367,13 @@ class Library:
         if frame.raised is not None:  # (ctypes would only print it and go on)
             raised, frame.raised = frame.raised, None
             raise raised
-        _, model_seconds, total_seconds, _, _, _, _, _, interrupted = _HOOKS_LAYOUT.unpack_from(frame.hooks)
-        if interrupted:
+        hooks = _HOOKS_LAYOUT.unpack(frame.hooks)
+        model_seconds, total_seconds = hooks["model_seconds"], hooks["total_seconds"]
+        if hooks["interrupted"]:
             handler = signal.getsignal(signal.SIGINT)
             if callable(handler):
                 handler(signal.SIGINT, None)  # Python's default raises KeyboardInterrupt
             else:
                 raise KeyboardInterrupt
         return RunOutput(status, frame.msg.value.decode("utf-8", "replace"), frame.n_done.value, trajectory, y_out,
-                         dict(zip(STAT_NAMES, _STATS_LAYOUT.unpack_from(frame.stats))), model_seconds, total_seconds)
+                         _STATS_LAYOUT.unpack(frame.stats), model_seconds, total_seconds)

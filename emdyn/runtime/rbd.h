@@ -51,8 +51,8 @@
 extern "C" {
 #endif
 
-/* Joint types (stable values, mirrored in rbd_tables.py). A locked revolute or
- * prismatic joint keeps its type with q_index = -1 and its position q_lock. */
+/* Joint types (stable values; emdyn/codegen/rbd_tables.py reads them from here). A locked
+ * revolute or prismatic joint keeps its type with q_index = -1 and its position q_lock. */
 enum { RBD_FIXED = 0, RBD_REVOLUTE = 1, RBD_PRISMATIC = 2, RBD_FREE = 3 };
 
 /* Slots of a link's parameter offsets p_index[RBD_NPAR * i + slot]: which entry

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from emdyn.runtime.headers import runtime_declarations
+
 RUNTIME = Path(__file__).resolve().parent
 #: Flags of the test/benchmark build (the runtime library's optimisation level, plus
 #: warnings as errors so that the kernel stays clean C99).
@@ -24,13 +26,8 @@ _dp = C.POINTER(C.c_double)
 _ip = C.POINTER(C.c_int)
 
 
-class RbdModel(C.Structure):
-    """Mirror of ``rbd_model`` (rbd.h), field for field."""
-
-    _fields_ = [("n_links", C.c_int), ("nq", C.c_int), ("nv", C.c_int), ("parent", _ip), ("type", _ip),
-                ("q_index", _ip), ("v_index", _ip), ("axis", _dp), ("R_pj", _dp), ("R_cj", _dp),
-                ("q_lock", _dp), ("p_index", _ip), ("p_gravity", _ip), ("n_markers", C.c_int),
-                ("marker_link", _ip), ("marker_pos", _dp)]
+#: ``rbd_model`` as rbd.h declares it (its pointers set from raw addresses).
+RbdModel = runtime_declarations().ctypes_struct("rbd_model")
 
 
 _PROTOTYPES = {
@@ -79,11 +76,8 @@ class RbdKernel:
         for k in ("marker_link", "marker_pos"):  # never hand C a NULL from an empty array
             if self._keep[k].size == 0:
                 self._keep[k] = np.zeros(1, dtype=self._keep[k].dtype)
-        ptr = {k: a.ctypes.data_as(_ip if a.dtype == np.int32 else _dp) for k, a in self._keep.items()}
-        self.model = RbdModel(tables["n_links"], tables["nq"], tables["nv"], ptr["parent"], ptr["type"],
-                              ptr["q_index"], ptr["v_index"], ptr["axis"], ptr["R_pj"], ptr["R_cj"],
-                              ptr["q_lock"], ptr["p_index"], ptr["p_gravity"], tables["n_markers"],
-                              ptr["marker_link"], ptr["marker_pos"])
+        self.model = RbdModel(n_links=tables["n_links"], nq=tables["nq"], nv=tables["nv"],
+                              n_markers=tables["n_markers"], **{k: a.ctypes.data for k, a in self._keep.items()})
         self.ref = C.byref(self.model)
         if lib.rbd_check(self.ref, int(tables["np"])) != 0:
             raise ValueError("rbd_check rejected the tables")

@@ -13,13 +13,15 @@
 #include "bdf.h"
 #include "emdyn_model.h"
 
-/* Defaults shared with the Python API (emdyn/simulate.py; tests/test_generated.py checks
- * that the values agree). Closed loops: the corrector iterates until every closure row
+/* Defaults of the standalone programs and of the Python API, which reads them from this
+ * header (emdyn/sim/options.py). Closed loops: the corrector iterates until every closure row
  * is below EMDYN_DEFAULT_CONSTRAINT_TOL [m, rad, m/s, rad/s]. Output grid of a spacing
  * dt: k dt while below t_end, then t_end; a remainder under EMDYN_GRID_SLACK intervals
  * counts as none. */
 #define EMDYN_DEFAULT_CONSTRAINT_TOL 1e-11
 #define EMDYN_GRID_SLACK 1e-9
+/* Most output times of a grid (10 million rows of robot3's 45 outputs are 3.6 GB). */
+#define EMDYN_MAX_OUTPUT_TIMES 10000000
 
 #ifdef __cplusplus
 extern "C" {
@@ -119,7 +121,7 @@ int emdyn_simulate_ex(const emdyn_model *m, const double *p, const emdyn_signal 
                       int *n_done, bdf_stats *stats, char *msg, int msg_len, emdyn_hooks *hooks);
 
 /* sizeof of bdf_options, bdf_stats, emdyn_signal, emdyn_hooks (4 ints): lets the
- * Python binding check its struct mirrors against this build. */
+ * Python binding check that a loaded library was built from the headers it read. */
 void emdyn_abi_sizes(int *sizes);
 
 #ifdef __cplusplus

@@ -13,6 +13,9 @@ import math
 import numpy as np
 
 from emdyn.runtime.binding import STATUS_NAMES
+from emdyn.runtime.headers import runtime_declarations
+
+_SHARED = runtime_declarations().constants  # the values simulate.h gives the standalone programs too
 
 DEFAULT_RTOL = 1e-6
 #: bdf.h's BDF_BAD_INPUT: the C checked the arguments and did not start.
@@ -22,17 +25,17 @@ DEFAULT_ATOL = 1e-8
 DEFAULT_N_OUT = 1001
 #: Closed loops: the corrector iterates until every closure row (Phi = 0 [m, rad],
 #: J_c v = 0 [m/s, rad/s]) is below this, so constraints hold far below rtol.
-DEFAULT_CONSTRAINT_TOL = 1e-11
+DEFAULT_CONSTRAINT_TOL = float(_SHARED["EMDYN_DEFAULT_CONSTRAINT_TOL"])
 #: Progress is reported (a terminal line, and Ctrl-C is seen) once a run has taken this long
 #: [s of wall time].
 PROGRESS_AFTER = 1.0
 PROGRESS_STEPS = 100
 #: A spacing that leaves less than this fraction of an interval before t_end divides it
-#: (round-off of t_end / dt); the same constant is EMDYN_GRID_SLACK in runtime/simulate.h.
-GRID_SLACK = 1e-9
+#: (round-off of t_end / dt).
+GRID_SLACK = float(_SHARED["EMDYN_GRID_SLACK"])
 #: Most output times of a ``dt`` grid (10 million rows of robot3's 9 states and their
-#: derivatives are 1.4 GB); runtime/programs/main.c has the same bound (MAX_ROWS).
-MAX_OUTPUT_TIMES = 10_000_000
+#: derivatives are 1.4 GB).
+MAX_OUTPUT_TIMES = int(_SHARED["EMDYN_MAX_OUTPUT_TIMES"])
 #: Output times may pass t_end by this much relative (round-off of times computed as
 #: sums, e.g. an optimiser's grid): the run then ends at the last output time.
 T_EVAL_SLACK = 1e-12

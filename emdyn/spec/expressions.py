@@ -21,9 +21,9 @@ as in mathematics.
 
 The AST can be evaluated with numpy (:func:`evaluate`), inspected for jumps
 (:func:`discontinuities`) and slope kinks (:func:`kinks`), printed back to
-text (:func:`format_expression`) and compiled to the stack bytecode run by
-``emdyn/runtime/signals.c`` (:func:`to_rpn`). The spec layer does not depend
-on CasADi; the CasADi translation lives in :mod:`emdyn.electrical.signals`.
+text (:func:`format_expression`); the stack bytecode ``emdyn/runtime/signals.c``
+runs is compiled from it by :mod:`emdyn.runtime.signal_code`. The spec layer does
+not depend on CasADi; the CasADi translation lives in :mod:`emdyn.electrical.signals`.
 
 One-sided evaluation
 --------------------
@@ -68,22 +68,12 @@ __all__ = [
     "MAX_TEXT_LENGTH",
     "SIDE_SHIFT_REL",
     "SIDE_SHIFT_FLOOR",
-    "OPCODES",
-    "OP_CONST",
-    "OP_VAR",
-    "OP_ADD",
-    "OP_SUB",
-    "OP_MUL",
-    "OP_DIV",
-    "OP_POW",
-    "OP_NEG",
     "parse_expression",
     "evaluate",
     "format_expression",
     "discontinuities",
     "kinks",
     "affine_coefficients",
-    "to_rpn",
     "side_shift",
 ]
 
@@ -110,72 +100,8 @@ VARIABLE = "t"
 #: Named constants; they become :class:`Num` nodes when parsed.
 CONSTANTS = {"pi": math.pi, "e": math.e}
 
-# Bytecode of emdyn/runtime/signals.c. The numbers must equal enum emdyn_opcode
-# in signals.h (checked by tests/test_expressions.py, which parses the header).
-OP_CONST = 0  #: push consts[ops[k+1]]; the only opcode with an operand
-OP_VAR = 1  #: push t
-OP_ADD = 2
-OP_SUB = 3
-OP_MUL = 4
-OP_DIV = 5
-OP_POW = 6  #: a ^ b, a ** b and pow(a, b)
-OP_NEG = 7
-OP_SIN = 8
-OP_COS = 9
-OP_TAN = 10
-OP_ASIN = 11
-OP_ACOS = 12
-OP_ATAN = 13
-OP_ATAN2 = 14
-OP_SINH = 15
-OP_COSH = 16
-OP_TANH = 17
-OP_EXP = 18
-OP_LOG = 19
-OP_LOG10 = 20
-OP_SQRT = 21
-OP_ABS = 22
-OP_SIGN = 23
-OP_FLOOR = 24
-OP_CEIL = 25
-OP_MIN = 26
-OP_MAX = 27
-OP_STEP = 28
-
-#: Opcode name (as in signals.h without the ``EMDYN_OP_`` prefix) -> number.
-OPCODES = {
-    "CONST": OP_CONST,
-    "VAR": OP_VAR,
-    "ADD": OP_ADD,
-    "SUB": OP_SUB,
-    "MUL": OP_MUL,
-    "DIV": OP_DIV,
-    "POW": OP_POW,
-    "NEG": OP_NEG,
-    "SIN": OP_SIN,
-    "COS": OP_COS,
-    "TAN": OP_TAN,
-    "ASIN": OP_ASIN,
-    "ACOS": OP_ACOS,
-    "ATAN": OP_ATAN,
-    "ATAN2": OP_ATAN2,
-    "SINH": OP_SINH,
-    "COSH": OP_COSH,
-    "TANH": OP_TANH,
-    "EXP": OP_EXP,
-    "LOG": OP_LOG,
-    "LOG10": OP_LOG10,
-    "SQRT": OP_SQRT,
-    "ABS": OP_ABS,
-    "SIGN": OP_SIGN,
-    "FLOOR": OP_FLOOR,
-    "CEIL": OP_CEIL,
-    "MIN": OP_MIN,
-    "MAX": OP_MAX,
-    "STEP": OP_STEP,
-}
-
-_BINARY_OPCODES = {"+": OP_ADD, "-": OP_SUB, "*": OP_MUL, "/": OP_DIV, "^": OP_POW}
+#: The binary operators, in the order of precedence levels of the grammar.
+BINARY_OPERATORS = ("+", "-", "*", "/", "^")
 
 
 def _step(x):
@@ -185,11 +111,11 @@ def _step(x):
 
 @dataclass(frozen=True)
 class _Function:
-    """One whitelisted function: its arity, numpy kernel and opcode."""
+    """One whitelisted function: its arity, numpy kernel and signature text. (Its C
+    opcode is EMDYN_OP_<NAME> of signals.h: :mod:`emdyn.runtime.signal_code`.)"""
 
     arity: int
     kernel: Callable
-    opcode: int
     signature: str
     piecewise_constant: bool = False
 
@@ -197,28 +123,28 @@ class _Function:
 #: Whitelisted functions. ``log`` is the natural logarithm; ``min``/``max``
 #: ignore a NaN argument like C's fmin/fmax.
 FUNCTIONS: dict[str, _Function] = {
-    "sin": _Function(1, np.sin, OP_SIN, "sin(x)"),
-    "cos": _Function(1, np.cos, OP_COS, "cos(x)"),
-    "tan": _Function(1, np.tan, OP_TAN, "tan(x)"),
-    "asin": _Function(1, np.arcsin, OP_ASIN, "asin(x)"),
-    "acos": _Function(1, np.arccos, OP_ACOS, "acos(x)"),
-    "atan": _Function(1, np.arctan, OP_ATAN, "atan(x)"),
-    "atan2": _Function(2, np.arctan2, OP_ATAN2, "atan2(y, x)"),
-    "sinh": _Function(1, np.sinh, OP_SINH, "sinh(x)"),
-    "cosh": _Function(1, np.cosh, OP_COSH, "cosh(x)"),
-    "tanh": _Function(1, np.tanh, OP_TANH, "tanh(x)"),
-    "exp": _Function(1, np.exp, OP_EXP, "exp(x)"),
-    "log": _Function(1, np.log, OP_LOG, "log(x)"),
-    "log10": _Function(1, np.log10, OP_LOG10, "log10(x)"),
-    "sqrt": _Function(1, np.sqrt, OP_SQRT, "sqrt(x)"),
-    "abs": _Function(1, np.abs, OP_ABS, "abs(x)"),
-    "sign": _Function(1, np.sign, OP_SIGN, "sign(x)", piecewise_constant=True),
-    "floor": _Function(1, np.floor, OP_FLOOR, "floor(x)", piecewise_constant=True),
-    "ceil": _Function(1, np.ceil, OP_CEIL, "ceil(x)", piecewise_constant=True),
-    "min": _Function(2, np.fmin, OP_MIN, "min(a, b)"),
-    "max": _Function(2, np.fmax, OP_MAX, "max(a, b)"),
-    "pow": _Function(2, np.power, OP_POW, "pow(a, b)"),
-    "step": _Function(1, _step, OP_STEP, "step(x)", piecewise_constant=True),
+    "sin": _Function(1, np.sin, "sin(x)"),
+    "cos": _Function(1, np.cos, "cos(x)"),
+    "tan": _Function(1, np.tan, "tan(x)"),
+    "asin": _Function(1, np.arcsin, "asin(x)"),
+    "acos": _Function(1, np.arccos, "acos(x)"),
+    "atan": _Function(1, np.arctan, "atan(x)"),
+    "atan2": _Function(2, np.arctan2, "atan2(y, x)"),
+    "sinh": _Function(1, np.sinh, "sinh(x)"),
+    "cosh": _Function(1, np.cosh, "cosh(x)"),
+    "tanh": _Function(1, np.tanh, "tanh(x)"),
+    "exp": _Function(1, np.exp, "exp(x)"),
+    "log": _Function(1, np.log, "log(x)"),
+    "log10": _Function(1, np.log10, "log10(x)"),
+    "sqrt": _Function(1, np.sqrt, "sqrt(x)"),
+    "abs": _Function(1, np.abs, "abs(x)"),
+    "sign": _Function(1, np.sign, "sign(x)", piecewise_constant=True),
+    "floor": _Function(1, np.floor, "floor(x)", piecewise_constant=True),
+    "ceil": _Function(1, np.ceil, "ceil(x)", piecewise_constant=True),
+    "min": _Function(2, np.fmin, "min(a, b)"),
+    "max": _Function(2, np.fmax, "max(a, b)"),
+    "pow": _Function(2, np.power, "pow(a, b)"),
+    "step": _Function(1, _step, "step(x)", piecewise_constant=True),
 }
 
 # ---------------------------------------------------------------------------
@@ -269,7 +195,7 @@ class Bin:
     right: "Expr"
 
     def __post_init__(self):
-        if self.op not in _BINARY_OPCODES:
+        if self.op not in BINARY_OPERATORS:
             raise ValueError(f"unknown binary operator {self.op!r}")
 
     def __str__(self) -> str:
@@ -1015,68 +941,3 @@ def kinks(expr: Expr) -> tuple:
         if root is not None:
             times.add(root)
     return tuple(sorted(times))
-
-
-# ---------------------------------------------------------------------------
-# Bytecode
-# ---------------------------------------------------------------------------
-
-
-def to_rpn(expr: Expr):
-    """Compile to the postfix bytecode of ``emdyn/runtime/signals.c``.
-
-    Each opcode is one int; ``OP_CONST`` is followed by one more int, the
-    index into ``consts``. Operands are evaluated left to right, so the
-    C program performs exactly the floating-point operations of
-    :func:`evaluate`, in the same order.
-
-    Returns
-    -------
-    ops : tuple of int
-    consts : tuple of float
-        Deduplicated constants (bit-exact, so 0.0 and -0.0 stay distinct).
-    max_stack_depth : int
-        Most stack slots the program needs. The C evaluator keeps two doubles
-        per slot (value at ``t`` and at the side-shifted time), so it needs a
-        buffer of ``2 * max_stack_depth`` doubles; ``encode()`` in
-        :mod:`emdyn.electrical.signals` stores that number as ``max_stack``.
-    """
-    ops: list[int] = []
-    consts: list[float] = []
-    index: dict[str, int] = {}
-    depth = 0
-    max_depth = 0
-
-    def push():
-        nonlocal depth, max_depth
-        depth += 1
-        max_depth = max(max_depth, depth)
-
-    def emit(node: Expr):
-        nonlocal depth
-        if isinstance(node, Num):
-            key = node.value.hex()
-            if key not in index:
-                index[key] = len(consts)
-                consts.append(node.value)
-            ops.extend((OP_CONST, index[key]))
-            push()
-        elif isinstance(node, Var):
-            ops.append(OP_VAR)
-            push()
-        elif isinstance(node, Neg):
-            emit(node.arg)
-            ops.append(OP_NEG)
-        elif isinstance(node, Bin):
-            emit(node.left)
-            emit(node.right)
-            ops.append(_BINARY_OPCODES[node.op])
-            depth -= 1
-        else:
-            for arg in node.args:
-                emit(arg)
-            ops.append(FUNCTIONS[node.name].opcode)
-            depth -= len(node.args) - 1
-
-    emit(expr)
-    return tuple(ops), tuple(consts), max_depth

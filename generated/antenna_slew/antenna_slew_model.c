@@ -23,10 +23,10 @@ static const int dep_v[1] = {0};
 static const int qblock[88] = {0, 1, 22, 1, 1, 1, 23, 1, 2, 1, 24, 1, 3, 1, 25, 1, 4, 1, 26, 1, 5, 1, 27, 1, 6, 1, 28, 1, 7, 1, 29, 1, 8, 1, 30, 1, 9, 1, 31, 1, 10, 1, 32, 1, 11, 1, 33, 1, 12, 1, 34, 1, 13, 1, 35, 1, 14, 1, 36, 1, 15, 1, 37, 1, 16, 1, 38, 1, 17, 1, 39, 1, 18, 1, 40, 1, 19, 1, 41, 1, 20, 1, 42, 1, 21, 1, 43, 1};
 static const double input_0_times[1] = {0.0};
 static const double input_0_values[1] = {0.0};
-static const emdyn_signal input_0 = {0, 0, 1, input_0_times, input_0_values, 0, 0, 0, 0};
+static const emdyn_signal input_0 = {.kind = 0, .interpolation = 0, .n_points = 1, .times = input_0_times, .values = input_0_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
 static const int input_1_ops[20] = {0, 0, 0, 1, 1, 4, 0, 2, 5, 9, 4, 0, 3, 1, 0, 2, 3, 28, 3, 4};
 static const double input_1_consts[4] = {1.18688430085701, 3.141592653589793, 3.0, 1.0};
-static const emdyn_signal input_1 = {1, 0, 0, 0, 0, 20, input_1_ops, input_1_consts, 8};
+static const emdyn_signal input_1 = {.kind = 1, .interpolation = 0, .n_points = 0, .times = 0, .values = 0, .n_ops = 20, .ops = input_1_ops, .consts = input_1_consts, .max_stack = 8};
 static const int tree_rbd_parent[23] = {-1, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21};
 static const int tree_rbd_type[23] = {2, 2, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
 static const int tree_rbd_q_index[23] = {0, 1, 2, -1, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21};
@@ -39,7 +39,7 @@ static const double tree_rbd_R_pj[207] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0
 static const double tree_rbd_R_cj[207] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
 static const double tree_rbd_q_lock[23] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
 static const double tree_rbd_marker_pos[6] = {0.20444444444444446, 0.0, 0.0, 0.20444444444444446, 0.0, 0.0};
-static const rbd_model tree_rbd_model = {.n_links = 23, .nq = 22, .nv = 22, .n_markers = 2, .parent = tree_rbd_parent, .type = tree_rbd_type, .q_index = tree_rbd_q_index, .v_index = tree_rbd_v_index, .p_index = tree_rbd_p_index, .p_gravity = tree_rbd_p_gravity, .marker_link = tree_rbd_marker_link, .axis = tree_rbd_axis, .R_pj = tree_rbd_R_pj, .R_cj = tree_rbd_R_cj, .q_lock = tree_rbd_q_lock, .marker_pos = tree_rbd_marker_pos};
+static const rbd_model tree_rbd_model = {.n_links = 23, .nq = 22, .nv = 22, .parent = tree_rbd_parent, .type = tree_rbd_type, .q_index = tree_rbd_q_index, .v_index = tree_rbd_v_index, .axis = tree_rbd_axis, .R_pj = tree_rbd_R_pj, .R_cj = tree_rbd_R_cj, .q_lock = tree_rbd_q_lock, .p_index = tree_rbd_p_index, .p_gravity = tree_rbd_p_gravity, .n_markers = 2, .marker_link = tree_rbd_marker_link, .marker_pos = tree_rbd_marker_pos};
 static const emdyn_signal *const inputs[2] = {&input_0, &input_1};
 
 const emdyn_model emdyn_antenna_slew_model = {

@@ -23,7 +23,7 @@ static const int dep_v[1] = {0};
 static const int qblock[4] = {0, 1, 1, 1};
 static const int input_0_ops[14] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 8, 4};
 static const double input_0_consts[4] = {20.0, 2.0, 3.141592653589793, 0.5};
-static const emdyn_signal input_0 = {1, 0, 0, 0, 0, 14, input_0_ops, input_0_consts, 6};
+static const emdyn_signal input_0 = {.kind = 1, .interpolation = 0, .n_points = 0, .times = 0, .values = 0, .n_ops = 14, .ops = input_0_ops, .consts = input_0_consts, .max_stack = 6};
 static const emdyn_signal *const inputs[1] = {&input_0};
 
 const emdyn_model emdyn_pendulum_model = {

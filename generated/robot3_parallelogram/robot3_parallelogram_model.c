@@ -23,13 +23,13 @@ static const int dep_v[2] = {7, 9};
 static const int qblock[1] = {0};
 static const double input_0_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_0_values[4] = {0.0, 0.06250156253906347, -0.06250156253906347, 0.0};
-static const emdyn_signal input_0 = {0, 0, 4, input_0_times, input_0_values, 0, 0, 0, 0};
+static const emdyn_signal input_0 = {.kind = 0, .interpolation = 0, .n_points = 4, .times = input_0_times, .values = input_0_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
 static const double input_1_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_1_values[4] = {0.0, 0.06250156253906347, -0.06250156253906347, 0.0};
-static const emdyn_signal input_1 = {0, 0, 4, input_1_times, input_1_values, 0, 0, 0, 0};
+static const emdyn_signal input_1 = {.kind = 0, .interpolation = 0, .n_points = 4, .times = input_1_times, .values = input_1_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
 static const double input_2_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_2_values[4] = {0.0, 0.012500312507812694, -0.012500312507812694, 0.0};
-static const emdyn_signal input_2 = {0, 0, 4, input_2_times, input_2_values, 0, 0, 0, 0};
+static const emdyn_signal input_2 = {.kind = 0, .interpolation = 0, .n_points = 4, .times = input_2_times, .values = input_2_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
 static const emdyn_signal *const inputs[3] = {&input_0, &input_1, &input_2};
 
 const emdyn_model emdyn_robot3_parallelogram_model = {

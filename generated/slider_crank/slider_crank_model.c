@@ -23,7 +23,7 @@ static const int dep_v[2] = {4, 5};
 static const int qblock[1] = {0};
 static const double input_0_times[2] = {-1.0, 0.0};
 static const double input_0_values[2] = {0.0, 12.0};
-static const emdyn_signal input_0 = {0, 0, 2, input_0_times, input_0_values, 0, 0, 0, 0};
+static const emdyn_signal input_0 = {.kind = 0, .interpolation = 0, .n_points = 2, .times = input_0_times, .values = input_0_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
 static const emdyn_signal *const inputs[1] = {&input_0};
 
 const emdyn_model emdyn_slider_crank_model = {

@@ -15,7 +15,7 @@
  * CSV as emdyn's Result.to_csv(): header "t,<outputs>", one row per output time,
  * %.17g. Exit status 0 on success; on failure the rows computed so far are written,
  * the integrator's message goes to stderr and the status is 1. Arguments that are no
- * finite positive numbers, or more than MAX_ROWS output rows, are refused (status 2).
+ * finite positive numbers, or more than EMDYN_MAX_OUTPUT_TIMES output rows, are refused (status 2).
  */
 #include <math.h>
 #include <stdio.h>
@@ -36,7 +36,6 @@ extern const emdyn_model EMDYN_MODEL;
 #define DEFAULT_ATOL 1e-8
 #define MSG_LEN 1024
 #define USAGE "[t_end] [dt] [rtol] [atol]"
-#define MAX_ROWS 10000001 /* output rows: with 45 outputs, 3.6 GB of doubles */
 
 int main(int argc, char **argv)
 {
@@ -60,8 +59,9 @@ int main(int argc, char **argv)
     }
     /* in double first: t_end / dt can exceed any int */
     rows = ceil(t_end / dt - EMDYN_GRID_SLACK);
-    if (!(rows < MAX_ROWS)) {
-        fprintf(stderr, "t_end / dt = %g output intervals; at most %d (give a larger dt)\n", rows, MAX_ROWS - 1);
+    if (!(rows <= EMDYN_MAX_OUTPUT_TIMES)) {
+        fprintf(stderr, "t_end / dt = %g output intervals; at most %d (give a larger dt)\n", rows,
+                EMDYN_MAX_OUTPUT_TIMES);
         return 2;
     }
     if (t_end > m->breakpoint_horizon)
