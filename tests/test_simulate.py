@@ -11,6 +11,7 @@ from scipy.integrate import cumulative_simpson
 
 import emdyn
 from conftest import SPECS
+from emdyn.runtime.binding import Instrumentation, IntegratorOptions
 from test_model_physics import motor_inertia_closed_form
 
 
@@ -223,8 +224,8 @@ def test_lazy_outputs_equal_the_outputs_computed_during_the_run(compiled):
     tstops = sorted({b for s in signals for b in s.breakpoints(window=(0.0, 3.0)) if 0.0 < b < 3.0})
     assert 1.0 in tstops and 2.0 in tstops
     eager = sim._lib.run(p=model.parameter_vector(None), signals=signals, t0=0.0, x0=model.default_x0(),
-                         xd0=np.zeros(len(model.states)), t_out=t_eval, rtol=1e-6, atol=1e-8, tstops=tstops,
-                         ny=len(model.output_names), outputs=True)
+                         xd0=np.zeros(len(model.states)), t_out=t_eval, tstops=tstops,
+                         options=IntegratorOptions(rtol=1e-6, atol=1e-8), ny=len(model.output_names), outputs=True)
     np.testing.assert_array_equal(res.x, eager.x)
     np.testing.assert_array_equal(res.y, eager.y)
     # at the breakpoint the driver input is the value before the step
@@ -247,8 +248,9 @@ def test_lazy_and_eager_outputs_agree_on_a_loop_model(compiled):
     signals = sim._signals(None)
     tstops = sorted({b for s in signals for b in s.breakpoints(window=(0.0, 1.0)) if 0.0 < b < 1.0})
     eager = sim._lib.run(p=model.parameter_vector(None), signals=signals, t0=0.0, x0=model.default_x0(),
-                         xd0=np.zeros(len(model.states)), t_out=t_eval, rtol=1e-8, atol=1e-10, tstops=tstops,
-                         constraint_tol=1e-11, ny=len(model.output_names), outputs=True)
+                         xd0=np.zeros(len(model.states)), t_out=t_eval, tstops=tstops,
+                         options=IntegratorOptions(rtol=1e-8, atol=1e-10, constraint_tol=1e-11),
+                         ny=len(model.output_names), outputs=True)
     np.testing.assert_array_equal(res.x, eager.x)
     np.testing.assert_array_equal(res.y, eager.y)
     lam = [n for n in model.output_names if ".lambda." in n]
@@ -293,10 +295,9 @@ def test_reused_call_structs_survive_threads_and_reentry(compiled):
             inner.append(sim.simulate(1.0, dt=0.05, rtol=1e-4, atol=1e-6, max_steps=5000))
 
     outer = sim._lib.run(p=model.parameter_vector(None), signals=sim._signals(None), t0=0.0,
-                         x0=model.default_x0(), xd0=np.zeros(len(model.states)), t_out=tight.t, rtol=1e-9,
-                         atol=1e-11, tstops=[], ny=len(model.output_names), outputs=False,
-                         progress=progress, progress_interval=0.1,
-                         max_steps=4 * tight.solver.stats["steps"])  # fails, not hangs, if options are lost
+                         x0=model.default_x0(), xd0=np.zeros(len(model.states)), t_out=tight.t, tstops=[],
+                         options=IntegratorOptions(rtol=1e-9, atol=1e-11, max_steps=4 * tight.solver.stats["steps"]),
+                         hooks=Instrumentation(progress=progress, progress_interval=0.1))  # fails if options are lost
     assert inner and outer.status == 0
     np.testing.assert_array_equal(outer.x, tight.x)
     assert outer.stats == tight.solver.stats
@@ -491,9 +492,9 @@ def test_an_exception_in_the_progress_callback_stops_the_run_and_is_raised(compi
 
     with pytest.raises(type(error)):
         sim._lib.run(p=model.parameter_vector(None), signals=sim._signals(None), t0=0.0, x0=model.default_x0(),
-                     xd0=np.zeros(len(model.states)), t_out=np.linspace(0.0, 3.0, 31), rtol=1e-6, atol=1e-8,
-                     tstops=[1.0, 2.0], ny=len(model.output_names), outputs=False, progress=progress,
-                     progress_interval=0.1)
+                     xd0=np.zeros(len(model.states)), t_out=np.linspace(0.0, 3.0, 31), tstops=[1.0, 2.0],
+                     options=IntegratorOptions(rtol=1e-6, atol=1e-8),
+                     hooks=Instrumentation(progress=progress, progress_interval=0.1))
     assert len(seen) == 2 and seen[1] < 0.5  # stopped at the raising report, not run to the end
     after = sim.simulate(1.0, dt=0.1)  # the thread's call frame is clean again
     np.testing.assert_array_equal(after.x, sim.simulate(1.0, dt=0.1).x)
@@ -600,10 +601,11 @@ def test_runtime_entry_points_refuse_what_they_cannot_run(compiled, tmp_path):
         "import numpy as np, emdyn\n"
         f"sim = emdyn.compile(emdyn.load({str(SPECS / 'robot3.yaml')!r}))\n"
         "calls = []\n"
+        "from emdyn.runtime.binding import Instrumentation, IntegratorOptions\n"
         "run = sim._lib.run(p=sim._p_nominal, signals=sim._nominal_signals, t0=0.0, x0=sim._x0_nominal,\n"
-        "                   xd0=sim._xd0_guess, t_out=np.array([0.0, 0.05]), rtol=1e-6, atol=1e-8, tstops=(),\n"
-        "                   ny=45, outputs=False, progress=calls.append, progress_interval=1e-300,\n"
-        "                   progress_after=0.0)\n"
+        "                   xd0=sim._xd0_guess, t_out=np.array([0.0, 0.05]), tstops=(),\n"
+        "                   options=IntegratorOptions(rtol=1e-6, atol=1e-8),\n"
+        "                   hooks=Instrumentation(progress=calls.append, progress_interval=1e-300))\n"
         "print(run.status, len(calls), run.stats['steps'])\n")
     import subprocess
     import sys

@@ -14,6 +14,8 @@ import numbers
 import signal
 import struct
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -219,6 +221,42 @@ class RunOutput(NamedTuple):
         return self.trajectory[1]
 
 
+@dataclass(frozen=True)
+class IntegratorOptions:
+    """What a run asks of the integrator (the caller's part of ``bdf_options``, bdf.h).
+
+    ``atol``: a scalar or one tolerance per state, in each state's unit; ``h_init``,
+    ``h_max``, ``h_min`` [s], 0 = automatic; ``constraint_tol``: closure rows' tolerance,
+    0 = the Newton tolerance; ``order_wait``: CVODE's rule for lowering the order.
+    """
+
+    rtol: float
+    atol: object
+    h_init: float = 0.0
+    h_max: float = 0.0
+    h_min: float = 0.0
+    max_order: int = 5
+    max_steps: int = 500000
+    skip_init: bool = False
+    constraint_tol: float = 0.0
+    order_wait: bool = False
+
+
+@dataclass(frozen=True)
+class Instrumentation:
+    """What a run reports while it runs (``emdyn_hooks``, simulate.h): wall time inside the
+    generated code, and ``progress(t)`` after the step passing each ``progress_interval``
+    [s] once the run has taken ``progress_after`` [s of wall time]."""
+
+    measure_time: bool = False
+    progress: Callable[[float], None] | None = None
+    progress_interval: float = 0.0
+    progress_after: float = 0.0
+
+
+NO_INSTRUMENTATION = Instrumentation()
+
+
 def _load(path: str) -> C.CDLL:
     """``ctypes.CDLL(path)``, or CompileError saying which library could not be loaded."""
     try:
@@ -309,24 +347,28 @@ class Library:
             self._frames.frame = frame
         return frame
 
-    def run(self, *, p, signals, t0, x0, xd0, t_out, rtol, atol, tstops, h_init=0.0, h_max=0.0, h_min=0.0,
-            max_order=5, max_steps=500000, skip_init=False, constraint_tol=0.0, order_wait=False, ny, outputs=True,
-            measure_time=False, progress=None, progress_interval=0.0, progress_after=0.0) -> RunOutput:
-        """Integrate once in C; see simulate.h for the meaning of every argument.
-        ``outputs=False`` skips the output functions (``RunOutput.y`` is None).
+    def run(self, *, p, signals, t0, x0, xd0, t_out, tstops, options: "IntegratorOptions",
+            ny: int = 0, outputs: bool = False, hooks: "Instrumentation" = None) -> RunOutput:
+        """Integrate once in C (``emdyn_simulate_ex``; simulate.h has every argument's
+        meaning): from ``t0`` and the state ``x0`` (``xd0`` a guess of its derivative) over
+        the times ``t_out``, restarting at ``tstops``, with parameters ``p`` and input
+        ``signals``. ``outputs=True`` evaluates the ``ny`` outputs in the run too (else
+        ``RunOutput.y`` is None).
 
         Every line here runs once per simulation, and once the caches are cold (another
         method ran in between) each numpy or ctypes call in it costs microseconds: so the
         structs are packed in one call each and addresses are taken as few times as
         possible (see ``_CallFrame``, ``address``, ``PinnedArray``).
         """
+        hooks = hooks or NO_INSTRUMENTATION
+        progress = hooks.progress
         nx, n_out = len(x0), len(t_out)
         p, p_addr = _with_address(p)
         t_out, t_addr = _with_address(t_out)
         tstops, ts_addr = _with_address(tstops)
         frame = self._frame(nx)
         state = frame.state  # x, xd (in: initial values, out: the state reached), atol
-        state[0], state[1], state[2] = x0, xd0, atol
+        state[0], state[1], state[2] = x0, xd0, options.atol
         # the states and derivatives at t_out, in one block; not pre-filled: the C writes
         # every row up to n_done, and only those are used
         trajectory = np.empty((2, n_out, nx))
@@ -336,13 +378,15 @@ class Library:
         row = 8 * nx  # bytes (C doubles)
         try:
             _OPTIONS_LAYOUT.pack_into(frame.opt, {
-                "rtol": rtol, "atol": s_addr + 2 * row, "h_init": h_init, "h_max": h_max, "h_min": h_min,
-                "max_order": max_order, "fixed_order": 0, "fixed_step": 0.0, "max_steps": max_steps,
-                "tstops": ts_addr, "n_tstops": len(tstops), "skip_init": int(skip_init),
-                "constraint_tol": constraint_tol, "order_wait": int(order_wait)})
+                "rtol": options.rtol, "atol": s_addr + 2 * row, "h_init": options.h_init, "h_max": options.h_max,
+                "h_min": options.h_min, "max_order": options.max_order, "fixed_order": 0, "fixed_step": 0.0,
+                "max_steps": options.max_steps, "tstops": ts_addr, "n_tstops": len(tstops),
+                "skip_init": int(options.skip_init), "constraint_tol": options.constraint_tol,
+                "order_wait": int(options.order_wait)})
         except struct.error:
-            raise _option_error(rtol=rtol, first_step=h_init, max_step=h_max, min_step=h_min, max_order=max_order,
-                                max_steps=max_steps, constraint_tol=constraint_tol) from None
+            raise _option_error(rtol=options.rtol, first_step=options.h_init, max_step=options.h_max,
+                                min_step=options.h_min, max_order=options.max_order, max_steps=options.max_steps,
+                                constraint_tol=options.constraint_tol) from None
         enc = self.encode(signals)
         # Ctrl-C: on the main thread the C catches SIGINT for the run's length (a flag read
         # after every step; Python's own handler would raise KeyboardInterrupt only at the
@@ -352,10 +396,10 @@ class Library:
         if progress:
             frame.progress = progress
         _HOOKS_LAYOUT.pack_into(frame.hooks, {
-            "measure_time": int(measure_time), "model_seconds": 0.0, "total_seconds": 0.0,
+            "measure_time": int(hooks.measure_time), "model_seconds": 0.0, "total_seconds": 0.0,
             "progress": frame.callback_addr if progress else 0, "progress_user": 0,
-            "progress_interval": progress_interval if progress else 0.0,
-            "progress_after": progress_after if progress else 0.0, "catch_sigint": catch, "interrupted": 0})
+            "progress_interval": hooks.progress_interval if progress else 0.0,
+            "progress_after": hooks.progress_after if progress else 0.0, "catch_sigint": catch, "interrupted": 0})
         frame.busy = True
         try:
             status = self._simulate(self.descriptor, p_addr, enc.address, opt_addr, t0, s_addr, s_addr + row, n_out,

@@ -34,7 +34,7 @@ import numpy as np
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
 from emdyn.sim.result import Result, SolverInfo
-from emdyn.runtime.binding import MAX_STEPS_LIMIT, STATUS_NAMES, EncodedSignals, per_state
+from emdyn.runtime.binding import MAX_STEPS_LIMIT, STATUS_NAMES, EncodedSignals, IntegratorOptions, per_state
 from emdyn.sim.options import BAD_INPUT, T_EVAL_SLACK, output_grid
 from emdyn.spec.limits import MAX_MAGNITUDE
 
@@ -226,9 +226,9 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         raise ValueError(f"`atol` must be finite and > 0 for every state, got {atol!r}")
     atol_info = tuple(atol_v.tolist())
     index = {name: i for i, name in enumerate(model.state_names)}
-    ny = len(model.output_names)
-
     xd = np.zeros(nx)
+    options = IntegratorOptions(rtol=rtol, atol=atol_v, h_max=max_step, max_order=max_order,
+                                max_steps=max_steps_per_sample, constraint_tol=constraint_tol, order_wait=True)
     inputs = HeldInputs(len(input_names))
     ts, xs, xds = [], [], []   # output rows, block per sample interval
     held = []                  # the held input values, one row per sample interval
@@ -260,9 +260,7 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         wanted = len(seg_t)
         if wanted == 0 or seg_t[-1] != t1:
             seg_t = np.append(seg_t, t1)
-        run = lib.run(p=p, signals=inputs, t0=t0, x0=x, xd0=xd, t_out=seg_t, rtol=rtol, atol=atol_v, tstops=(),
-                      h_init=0.0, h_max=max_step, h_min=0.0, max_order=max_order, max_steps=max_steps_per_sample,
-                      constraint_tol=constraint_tol, order_wait=True, ny=ny, outputs=False)
+        run = lib.run(p=p, signals=inputs, t0=t0, x0=x, xd0=xd, t_out=seg_t, tstops=(), options=options)
         for name in SUMMED_STATS:
             stats[name] += run.stats[name]
         for name in ("t_reached", "h_last", "order_last"):

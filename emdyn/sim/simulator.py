@@ -17,7 +17,8 @@ import numpy as np
 from emdyn.codegen.build import build_model
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
-from emdyn.runtime.binding import STATUS_NAMES, Library, PinnedArray, per_state, pinned
+from emdyn.runtime.binding import (STATUS_NAMES, Instrumentation, IntegratorOptions, Library, PinnedArray, per_state,
+                                   pinned)
 from emdyn.sim.closed_loop import run_closed_loop
 from emdyn.sim.options import (BAD_INPUT, DEFAULT_ATOL, DEFAULT_CONSTRAINT_TOL, DEFAULT_N_OUT, DEFAULT_RTOL,
                                PROGRESS_AFTER, PROGRESS_STEPS, T_EVAL_SLACK, output_grid)
@@ -240,13 +241,14 @@ class Simulator:
         reporter = _Progress(t_last, progress)
         ny = len(output_names)
         try:
+            options = IntegratorOptions(rtol=rtol, atol=atol_v, h_init=first_step, h_max=max_step, h_min=min_step,
+                                        max_order=max_order, max_steps=max_steps,
+                                        constraint_tol=constraint_tol if model.has_loops else 0.0,
+                                        order_wait=order_wait)
+            hooks = Instrumentation(measure_time=measure_time, progress=reporter,
+                                    progress_interval=t_last / PROGRESS_STEPS, progress_after=PROGRESS_AFTER)
             run = self._lib.run(p=p, signals=signals, t0=0.0, x0=x0v, xd0=self._xd0_guess, t_out=t_out,
-                                rtol=rtol, atol=atol_v, tstops=tstops, h_init=first_step, h_max=max_step,
-                                h_min=min_step, max_order=max_order, max_steps=max_steps,
-                                constraint_tol=constraint_tol if model.has_loops else 0.0,
-                                order_wait=order_wait, ny=ny,
-                                outputs=False, measure_time=measure_time, progress=reporter,
-                                progress_interval=t_last / PROGRESS_STEPS, progress_after=PROGRESS_AFTER)
+                                tstops=tstops, options=options, hooks=hooks)
         finally:
             reporter.done()
         n = run.n_done
