@@ -40,6 +40,7 @@ import emdyn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_simulate import machine  # noqa: E402
+
 from peers import PEER_JIT_FLAGS, CasadiForms, Problem, Segment  # noqa: E402
 from readme_section import markers, write_section  # noqa: E402
 
@@ -119,7 +120,8 @@ class SundialsLoop:
 def build_driver(directory: Path) -> Path:
     runtime = ROOT / "emdyn" / "runtime"
     exe = directory / "advance_driver"
-    cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}", *sorted(str(p) for p in (ROOT / "generated" / "robot3").glob("*.c")),
+    cmd = ["cc", "-O2", "-std=c99", f"-I{runtime}",
+           *sorted(str(p) for p in (ROOT / "generated" / "robot3").glob("*.c")),
            *sorted(str(p) for p in runtime.glob("*.c")),
            str(Path(__file__).resolve().parent / "advance_driver.c"), "-lm", "-o", str(exe)]
     subprocess.run(cmd, check=True, capture_output=True)
@@ -160,7 +162,7 @@ def main(argv=None) -> int:
         exe = build_driver(Path(tmp))
         for period in PERIODS:
             ref, _ = run_emdyn(sim, period, RTOL_REF)
-            err = lambda q: float(np.max(np.abs(q - ref)))  # noqa: E731
+            err = lambda q, ref=ref: float(np.max(np.abs(q - ref)))
             q_emdyn, st_emdyn = run_emdyn(sim, period, RTOL)
             target_err = err(q_emdyn)
             peers = {}
@@ -175,7 +177,7 @@ def main(argv=None) -> int:
             drv_err = float(np.max(np.abs(drv["q_end"] - ref[-1])))
             times = {"emdyn": [], "cvodes": [], "idas": [], "driver": []}
             for _ in range(args.reps):
-                times["emdyn"].append(timed(lambda: run_emdyn(sim, period, RTOL))[0])
+                times["emdyn"].append(timed(lambda period=period: run_emdyn(sim, period, RTOL))[0])
                 for plugin, (loop, *_rest) in peers.items():
                     times[plugin].append(timed(loop.run)[0])
                 times["driver"].append(run_driver(exe, period, RTOL)["seconds"])

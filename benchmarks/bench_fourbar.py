@@ -42,7 +42,6 @@ import argparse
 import datetime
 import os
 import shlex
-import statistics
 import sys
 import tempfile
 import time
@@ -50,9 +49,10 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from bench_simulate import Point, _ms, equal_accuracy, machine, time_interleaved
 
 import emdyn
-from bench_simulate import Point, _ms, equal_accuracy, machine, time_interleaved
+
 from peers import PEER_JIT_FLAGS
 from readme_section import markers, write_section
 
@@ -360,7 +360,8 @@ def render(args, meta, forms, ref_diff, head, points, compile_s, reps, head_reps
           + "; ".join(f"{n}: {head[n].counts.get('reported_position', float('nan')):.1e} m, "
                       f"{head[n].counts.get('reported_velocity', float('nan')):.1e} m/s"
                       for n in (emdyn_name(f) for f in FORMS) if head[n].error is not None) + ".", ""]
-    per_step = [f"{n} {pt.counts['f_evals'] / pt.counts['steps']:.1f}" for n, pt in head.items() if pt.error is not None]
+    per_step = [f"{n} {pt.counts['f_evals'] / pt.counts['steps']:.1f}" for n,
+                pt in head.items() if pt.error is not None]
     L += [f"Residual evaluations per step at rtol {RTOL_HEADLINE:g}: " + ", ".join(per_step) + ".", ""]
     # equal accuracy, from the sweep
     target = next((p.error for p in points[BASE] if p.rtol == RTOL_HEADLINE), None)
@@ -413,7 +414,8 @@ def main(argv=None) -> int:
     semi = {f: SemiExplicit(m) for f, m in models.items()}
     factor_cache = {f: {} for f in FORMS}
     emdyn_runners = [EmdynRunner(f, models[f], sims[f], grid) for f in FORMS]
-    idas_runners = [IdasRunner(f, models[f], semi[f], grid, jit, factor_cache[f]) for f in FORMS for jit in (False, True)]
+    idas_runners = [IdasRunner(f, models[f], semi[f], grid, jit, factor_cache[f]) for f in FORMS for jit in (False,
+                                                                                                             True)]
     runners = emdyn_runners + idas_runners
     log("reference ...")
     x_ref, ref_diff = reference(emdyn_runners, next(r for r in idas_runners if r.form == "tangent_space"), log)

@@ -34,8 +34,8 @@ import numpy as np
 import emdyn
 from emdyn.electrical import signals as sig
 from emdyn.optimization import load_task, optimize
-from emdyn.optimization.vibration import residual_vibration
 from emdyn.optimization.verify import VERIFY_ATOL, VERIFY_RTOL
+from emdyn.optimization.vibration import residual_vibration
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "benchmarks" / "README.md"
@@ -194,7 +194,8 @@ def antenna_vibration(plan) -> list:
                          ("plain cosine 1.187 cos(pi t / 3 s) V", plan.model.inputs[1].signal)):
         res = sim.simulate(plan.T + SETTLE, t_eval=te, inputs={"m2": signal}, rtol=1e-10, atol=1e-12)
         E = residual_vibration(full, res, t_from=plan.T)[1]
-        out.append({"input": name, "q": np.degrees(res["hinge2.q"][k]), "drift": np.degrees(np.ptp(res["hinge2.q"][k:])),
+        out.append({"input": name, "q": np.degrees(res["hinge2.q"][k]),
+                    "drift": np.degrees(np.ptp(res["hinge2.q"][k:])),
                     "E_T": E[0], "E_mean": E.mean(), "vmax": float(np.max(np.abs(res["m2.vin"])))})
     return out
 
@@ -270,7 +271,8 @@ def main(argv=None):
               f"{WALL_LIMIT:g} s.\n"
               f"- antenna_slew (c) is solved on specs/antenna_slew.yaml, the exact in-plane part of the antenna "
               f"(46 states), with an unexpanded NLP (`solver: {{expand: false}}`) and without multiple shooting "
-              f"(L-BFGS, minutes on robot3's 9 states; not attempted); its re-simulation error is against that model. Below, its input and the plain cosine are "
+              f"(L-BFGS, minutes on robot3's 9 states; not attempted); its re-simulation error is against that "
+              f"model. Below, its input and the plain cosine are "
               f"re-simulated on the full specs/antenna.yaml (125 states) with V_in = 0 after T; E_vib is the "
               f"vibration energy apart from rigid motion (emdyn/optimize/vibration.py).\n")
     if not args.no_readme:

@@ -48,9 +48,9 @@ import pinocchio as pin
 
 import emdyn
 from emdyn.codegen.compiler import DEFAULT_FLAGS
+from emdyn.codegen.rbd_tables import tables_from_model, to_c
 from emdyn.mechanics import spatial as sp
 from emdyn.runtime.rbd_binding import RUNTIME, RbdKernel, build_library
-from emdyn.codegen.rbd_tables import tables_from_model, to_c
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "benchmarks" / "README.md"
@@ -444,7 +444,8 @@ def render(rows, meta) -> str:
           "", "Forward-mode alternative (dual-number RNEA, one pass per column of dID/dq and dID/dv) not "
           "implemented: a tangent pass costs at least one RNEA, so it needs ≥ (nq + nv)·t_ID = "
           + "; ".join(f"{_us((r['nq'] + r['nv']) * r['kernel_O2']['id'])} µs at n = {r['n']} "
-                      f"({(r['nq'] + r['nv']) * r['kernel_O2']['id'] / r['kernel_O2']['deriv']:.0f}x the analytic pass, -O2)"
+                      f"({(r['nq'] + r['nv']) * r['kernel_O2']['id'] / r['kernel_O2']['deriv']:.0f}x the "
+                      f"analytic pass, -O2)"
                       for r in rows) + ", so the analytic recursion is kept.",
           "", "Kernel ID against emdyn's CasADi `model.inverse_dynamics` at the timed state: "
           + ", ".join(f"{r['kernel_vs_casadi_id']:.1e} (n = {r['n']})" for r in rows)

@@ -97,7 +97,8 @@ def chain_spec(n: int) -> str:
     a BE343J through a 100:1 gear and a current-feedback driver on the first joint."""
     lines = ["format: emdyn/1", f"name: chain{n}", "gravity: [0, 0, -9.81]", "bodies:"]
     for i in range(n):
-        lines += [f"  l{i}:", "    mass: 0.1 kg", "    shape: {type: rod, length: 0.1 m, axis: x, center: [0.05, 0, 0]}"]
+        lines += [f"  l{i}:", "    mass: 0.1 kg",
+                  "    shape: {type: rod, length: 0.1 m, axis: x, center: [0.05, 0, 0]}"]
     lines.append("joints:")
     for i in range(n):
         lines += [f"  j{i}:", "    type: revolute", f"    parent: {'world' if i == 0 else f'l{i - 1}'}",
@@ -160,7 +161,7 @@ def worker(args) -> int:
         cache = tmp / f"cache-{args.case}-{args.backend}-{k}"
         cpu0, t0 = _children_cpu(), time.perf_counter()
         rt = build_runtime(cache_dir=cache)
-        cpu1, t1 = _children_cpu(), time.perf_counter()
+        cpu1 = _children_cpu()
         sim = emdyn.compile(model, cache_dir=cache)
         cpu2, t2 = _children_cpu(), time.perf_counter()
         assert not rt.cache_hit and sim.runtime.cache_hit and not sim.build.cache_hit
@@ -197,6 +198,7 @@ def per_function_bytes(model) -> dict:
     """Bytes of CasADi C of each generated function alone (the kernel backend's three), and
     the CPU seconds of gcc compiling each alone with the model's flags."""
     import casadi as ca
+
     from emdyn.codegen.compiler import DEFAULT_FLAGS
 
     sizes, cpu = {}, {}
@@ -216,10 +218,11 @@ def per_function_bytes(model) -> dict:
 def newton_cost(model, sim, t_end, t_eval, tmp: Path) -> dict:
     """Per-evaluation costs of the residual and the Newton matrix (see the module docstring)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    import bench_rbd
     from emdyn.codegen.build import RUNTIME_FLAGS
-    from emdyn.runtime.rbd_binding import RbdKernel, build_library
     from emdyn.codegen.rbd_tables import tables_from_dae
+    from emdyn.runtime.rbd_binding import RbdKernel, build_library
+
+    import bench_rbd
 
     # derived: least squares over runs with different residual/Newton mixes
     rows, secs, runs = [], [], []
@@ -346,12 +349,14 @@ def render(args, meta, recs: list, skipped: dict) -> str:
          "Produced by (do not edit by hand):", "", f"    {args.command}", "",
          f"- date: {datetime.date.today().isoformat()}; machine: {meta['nproc']} CPUs, {meta['cpu']}; `{meta['gcc']}`",
          f"- {meta['emdyn']}; Python {meta['python']}, casadi {meta['casadi']}",
-         f"- antenna: `specs/antenna.yaml` over {ANTENNA_T_END:g} s; chains: n uniform rods (0.1 m, 0.1 kg) on revolute "
+         f"- antenna: `specs/antenna.yaml` over {ANTENNA_T_END:g} s; chains: n uniform rods (0.1 m, 0.1 kg) "
+         "on revolute "
          "joints, axes alternating z/y, a spring-damper (1 N m/rad, 0.01 N m s/rad) on every joint, gravity, a BE343J "
          f"(100:1, current-feedback driver, 5 sin(2πt) V) on the first joint, over {CHAIN_T_END:g} s "
          "(`chain_spec` in the script)",
          f"- every (case, backend) in its own process; build limit {BUILD_LIMIT:.0f} s (code generation + model "
-         f"library gcc); compile into an empty cache: the runtime library (`build_runtime`), then `emdyn.compile(model)`; "
+         f"library gcc); compile into an empty cache: the runtime library (`build_runtime`), then "
+         "`emdyn.compile(model)`; "
          f"{args.compile_reps} repetitions (kernel) / 1 (symbolic); simulate: {N_OUTPUT} output times, "
          f"{args.sim_reps} wall times of `simulate()` plus the first read of its outputs after a warm-up; "
          "real-time factor = simulated time / wall time",
@@ -370,7 +375,8 @@ def render(args, meta, recs: list, skipped: dict) -> str:
             size, gen_s = (_kb(_c_bytes(rec)), f"{gen['gen_s']:.1f}") if gen else ("—", "not finished")
             why = (f"{rec['status']}: not finished after {rec.get('killed_after_s', 0):.0f} s"
                    if rec["status"] != "failed" else f"failed: {rec.get('error', '')[-120:]}")
-            L.append(f"| {name} | {be} | {rec.get('loaded', {}).get('nx', '—')} | {size} | {gen_s} | {why} | — | — | — |")
+            nx = rec.get("loaded", {}).get("nx", "—")
+            L.append(f"| {name} | {be} | {nx} | {size} | {gen_s} | {why} | — | — | — |")
             continue
         b = rec["built"]
         L.append(f"| {name} | {rec['loaded']['backend']} | {rec['loaded']['nx']} | {_kb(_c_bytes(rec))} | "
@@ -419,7 +425,7 @@ def render_newton(recs) -> list:
     if rec is None:
         return []
     nw = rec["newton"]
-    us = lambda s: "—" if s is None else f"{s * 1e6:.1f}"  # noqa: E731
+    us = lambda s: "—" if s is None else f"{s * 1e6:.1f}"
     direct = None if nw["newton_rest_s"] is None else nw["kernel_deriv_s"] + nw["newton_rest_s"]
     direct_f = None if nw["residual_rest_s"] is None else nw["kernel_id_s"] + nw["residual_rest_s"]
     L = [f"### Newton matrix at {rec['case_label']} (kernel backend, {rec['loaded']['nx']} states)", "",
@@ -454,6 +460,13 @@ def _verdict(wall: float, cpu: float, ok) -> str:
     return "by CPU time only (wall time under load: no)" if c else "by wall time only"
 
 
+def _met(direct: float, fit_hi: float) -> str:
+    """Whether the Newton-matrix target holds, by the fit's upper bound and by direct timing."""
+    if direct < TARGET_NEWTON and fit_hi < TARGET_NEWTON:
+        return "yes"
+    return "yes (direct timing)" if direct < TARGET_NEWTON else "**no**"
+
+
 def render_targets(recs) -> list:
     L = ["### Targets of the issue", "", "Compile targets are judged on the model's own build (code generation + "
          "model library gcc; the runtime library is built once per emdyn version), by the wall-time median and by "
@@ -465,20 +478,22 @@ def render_targets(recs) -> list:
         L.append(f"| antenna compiles in < {TARGET_ANTENNA_COMPILE:g} s | {wall:.1f} s wall, {cpu:.1f} s CPU (cold "
                  f"with the runtime library: {_median(b['cold_s']):.1f} s wall) | "
                  f"{_verdict(wall, cpu, lambda x: x < TARGET_ANTENNA_COMPILE)} |")
-        rtf = {s["rtol"]: (s["t_end"] / _median(s["wall_s"]), s["t_end"] / min(s["wall_s"])) for s in ant.get("sims", [])}
+        rtf = {s["rtol"]: (s["t_end"] / _median(s["wall_s"]), s["t_end"] / min(s["wall_s"])) for s in ant.get("sims",
+                                                                                                              [])}
         best = min(v[1] for v in rtf.values()) if rtf else 0.0
         L.append(f"| antenna: 10 s ≥ {TARGET_ANTENNA_RTF:g}x faster than real time | " +
                  ", ".join(f"{m:.0f}x (best {bst:.0f}x) at rtol {k:g}" for k, (m, bst) in rtf.items()) + " | " +
                  ("yes" if rtf and min(v[0] for v in rtf.values()) >= TARGET_ANTENNA_RTF else
                   ("in the best runs only" if best >= TARGET_ANTENNA_RTF else "**no**")) + " |")
-    kern = sorted(((int(r["case"]), r["generated"]["gen_s"] + _median(r["built"]["model_s"]),
+    kern = sorted((int(r["case"]), r["generated"]["gen_s"] + _median(r["built"]["model_s"]),
                     r["generated"]["gen_s"] + _median(r["built"]["model_cpu"])) for r in recs
-                   if r["case"] != "antenna" and r["backend_requested"] == "kernel" and "built" in r))
+                   if r["case"] != "antenna" and r["backend_requested"] == "kernel" and "built" in r)
     if len(kern) >= 2:
         def slopes(k):
             return [_slope(a[0], a[k], b[0], b[k]) for a, b in zip(kern, kern[1:])]
+        overall = lambda k: _slope(kern[0][0], kern[0][k], kern[-1][0], kern[-1][k])
         text = "; ".join(f"{what}: " + ", ".join(f"{row[k]:.2f} s" for row in kern) + " (slopes " +
-                         ", ".join(f"{x:.2f}" for x in slopes(k)) + f", overall {_slope(kern[0][0], kern[0][k], kern[-1][0], kern[-1][k]):.2f})"
+                         ", ".join(f"{x:.2f}" for x in slopes(k)) + f", overall {overall(k):.2f})"
                          for what, k in (("wall", 1), ("CPU", 2)))
         L.append(f"| compile time grows no faster than ~n (every log-log slope ≤ {TARGET_COMPILE_SLOPE:g}), "
                  f"n = {', '.join(str(r[0]) for r in kern)} | {text} | "
@@ -495,13 +510,12 @@ def render_targets(recs) -> list:
         L.append(f"| Newton matrix at n = 100 < {TARGET_NEWTON * 1e3:g} ms | {direct * 1e3:.3f} ms direct (kernel + "
                  f"CasADi rest); derived from the counters {nw['fit']['newton_s'] * 1e3:.3f} ± "
                  f"{nw['fit']['newton_se'] * 1e3:.3f} ms | "
-                 f"{'yes' if direct < TARGET_NEWTON and fit_hi < TARGET_NEWTON else ('yes (direct timing)' if direct < TARGET_NEWTON else '**no**')} |")
+                 f"{_met(direct, fit_hi)} |")
     return L
 
 
 def meta() -> dict:
     import casadi as ca
-
     from bench_simulate import machine
 
     m = machine()

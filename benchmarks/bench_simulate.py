@@ -29,8 +29,8 @@ Usage
 from __future__ import annotations
 
 import argparse
-import gc
 import datetime
+import gc
 import os
 import platform
 import random
@@ -49,6 +49,7 @@ import numpy as np
 import scipy
 
 import emdyn
+
 import peers
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -534,7 +535,8 @@ def render_emdyn_details(comp, share, emdyn_pt, overhead, prepare, peer_build) -
            f"| of which model library (`sim.build.compile_seconds`) | {comp['model']:.2f} s |",
            f"| cache hit, `emdyn.compile(model)` again (median / max of {CACHE_HIT_REPS}·reps) | "
            f"{comp['hit'] * 1e3:.1f} / {comp['hit_max'] * 1e3:.1f} ms |",
-           f"| `simulate()` wall time (alone, not interleaved), rtol {RTOL_HEADLINE:g}, {N_INTERVALS + 1} output times, no `measure_time` | "
+           f"| `simulate()` wall time (alone, not interleaved), rtol {RTOL_HEADLINE:g}, {N_INTERVALS + 1} output "
+           "times, no `measure_time` | "
            f"{_ms(share['wall_grid_plain'])} ms |",
            f"| C integration (`res.solver.total_seconds`), no `measure_time` | {_ms(share['total_grid_plain'])} ms |",
            f"| rest of the wall time (Python, ctypes, Result) | "

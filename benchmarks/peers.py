@@ -252,9 +252,9 @@ class ScipyRunner:
             pu = ca.DM(self.forms.parameters(prob, seg))
             t_eval = prob.t_grid[seg.rows].copy()
             t_eval[-1] = seg.t1
-            sol = solve_ivp(lambda t, y: ode(y, pu).full().ravel(), (0.0, seg.t1 - seg.t0), x,
+            sol = solve_ivp(lambda t, y, pu=pu: ode(y, pu).full().ravel(), (0.0, seg.t1 - seg.t0), x,
                             method=self.method, t_eval=t_eval - seg.t0, rtol=self.rtol, atol=self.atol,
-                            jac=lambda t, y: jac(y, pu).full(), dense_output=count)
+                            jac=lambda t, y, pu=pu: jac(y, pu).full(), dense_output=count)
             if sol.status != 0:
                 raise RuntimeError(f"{self.name} failed at rtol {self.rtol}: {sol.message}")
             out[seg.rows] = sol.y.T

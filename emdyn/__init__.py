@@ -21,8 +21,15 @@ import importlib
 
 from emdyn._version import __version__
 from emdyn.errors import (
-    AssemblyError, ComparisonError, CompileError, EmdynError, ExpressionError, OptimizationError, SimulationError,
-    SpecError, SpecIssue,
+    AssemblyError,
+    ComparisonError,
+    CompileError,
+    EmdynError,
+    ExpressionError,
+    OptimizationError,
+    SimulationError,
+    SpecError,
+    SpecIssue,
 )
 
 #: Public functions and classes of the stages, by name: (module, attribute).

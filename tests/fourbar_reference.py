@@ -13,7 +13,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 
-def _circle_intersection(A, O, r_a, r_o, sign):
+def _circle_intersection(A, O, r_a, r_o, sign):  # noqa: E741 (the centres A and O of the figure)
     d_vec = O - A
     d = ca.sqrt(ca.dot(d_vec, d_vec))
     a = (r_a**2 - r_o**2 + d**2) / (2 * d)

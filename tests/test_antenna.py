@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_flexible import FLOATING
 
 import emdyn
-from conftest import SPECS
 from emdyn.spec.loader import load_spec
-from test_flexible import FLOATING
+
+from conftest import SPECS
 
 
 @pytest.fixture(scope="session")

@@ -93,6 +93,14 @@ def test_the_folder_listing_is_the_stages_of_the_readme_layout():
     assert sorted(p.name for p in PACKAGE.glob("*.py")) == ["__init__.py", "__main__.py", "_version.py", "errors.py"]
 
 
+def test_ruff_finds_nothing():
+    """The linter configured in pyproject.toml ([tool.ruff]) is clean on the package, the
+    tests, the benchmarks and the docs scripts."""
+    out = subprocess.run([str(Path(sys.executable).parent / "ruff"), "check", "--no-cache", "."], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
 def test_import_emdyn_loads_neither_casadi_nor_matplotlib():
     """``import emdyn`` and the command line's option tables cost no CasADi or matplotlib
     import; importing the figures module leaves matplotlib's backend choice alone."""

@@ -459,10 +459,10 @@ def test_singular_newton_matrix(lib):
 
 
 @pytest.mark.parametrize("override", [
-    dict(rtol=0.0), dict(atol=0.0), dict(max_order=6), dict(fixed_order=3, max_order=2),
-    dict(tstops=[0.5, 0.5]), dict(max_steps=0), dict(h_max=-1.0)])
+    {"rtol": 0.0}, {"atol": 0.0}, {"max_order": 6}, {"fixed_order": 3, "max_order": 2},
+    {"tstops": [0.5, 0.5]}, {"max_steps": 0}, {"h_max": -1.0}])
 def test_bad_input(lib, override):
-    kw = dict(rtol=1e-6, atol=1e-10)
+    kw = {"rtol": 1e-6, "atol": 1e-10}
     kw.update(override)
     r = solve(lib, P_SCALAR, [1.0], [0.0, 1.0], par=[-1.0], **kw)
     assert r.status == BAD_INPUT, r.msg

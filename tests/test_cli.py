@@ -9,9 +9,9 @@ import casadi
 import pytest
 
 import emdyn
+from emdyn.cli.main import main
 
 from conftest import SPECS
-from emdyn.cli.main import main
 
 ROBOT3 = str(SPECS / "robot3.yaml")
 

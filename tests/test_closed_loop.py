@@ -12,10 +12,11 @@ from scipy.integrate import simpson
 from scipy.linalg import expm
 
 import emdyn
-from conftest import ROOT
-from emdyn.sim.closed_loop import sample_times
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
+from emdyn.sim.closed_loop import sample_times
+
+from conftest import ROOT
 from test_simulate import _net_power, _stored_energy
 
 
@@ -23,7 +24,7 @@ def _motor_inertia_matrices(model):
     """(A, b) of x' = A x + b V for motor_inertia's states (q, w, I), from the model's own
     parameter table (the same hand derivation as test_model_physics)."""
     p = dict(zip(model.parameters.names, model.parameters.values))
-    g = lambda k: p[f"motors.m1.{k}"]  # noqa: E731
+    g = lambda k: p[f"motors.m1.{k}"]
     N = g("gear")
     J = p["bodies.flywheel.inertia.zz"] + N**2 * g("rotor_inertia")
     A = np.array([[0, 1, 0],
@@ -42,7 +43,7 @@ def _zoh(A, b, T):
 
 #: The PI speed loop of the linear plant: period [s], speed target [rad/s], gains [V s/rad,
 #: V/rad], samples; gains of a loop that settles in 0.3 s.
-PI_LOOP = dict(T=2e-3, w_ref=4.0, kp=0.5, ki=100.0, n=200)
+PI_LOOP = {"T": 2e-3, "w_ref": 4.0, "kp": 0.5, "ki": 100.0, "n": 200}
 
 
 def _pi_command(x, integral):
@@ -281,7 +282,8 @@ def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
     ({"max_order": 9}, r"`max_order` must be a whole number in 1..5, got 9"),
     ({"max_step": -1.0}, r"`max_step` must be a finite number >= 0"),
     ({"max_steps_per_sample": 0}, r"`max_steps_per_sample` must be a whole number in 1\.\.9223372036854775807"),
-    ({"max_steps_per_sample": 2**64}, r"`max_steps_per_sample` must be a whole number in 1\.\..*got 18446744073709551616"),
+    ({"max_steps_per_sample": 2**64},
+     r"`max_steps_per_sample` must be a whole number in 1\.\..*got 18446744073709551616"),
     ({"x0": [float("nan"), 0.0, 0.0]}, r"`x0` must be finite"),
     ({"atol": -1.0}, r"`atol` must be finite and > 0 for every state"),
     ({"period": 1e-12, "t_end": 1.0}, r"t_end / period = 1e\+12 samples; at most 10000000"),
@@ -429,7 +431,8 @@ int main(void)
             printf("advance failed: %s\n", msg);
             return 1;
         }
-        differ += memcmp(x, x2, sizeof(double) * (size_t)m->nx) != 0 || memcmp(xd, xd2, sizeof(double) * (size_t)m->nx) != 0
+        differ += memcmp(x, x2, sizeof(double) * (size_t)m->nx) != 0 || memcmp(xd, xd2,
+                                                                               sizeof(double) * (size_t)m->nx) != 0
                   || memcmp(y, y2, sizeof(double) * (size_t)m->ny) != 0;
     }
     u[0] = NAN;

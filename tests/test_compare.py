@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 import emdyn
-from conftest import ROOT, SPECS
 from emdyn.studies.comparison import FILES, compare, end_effector, rate_bodies, write
 from emdyn.viz.compare import FIGURES, write_figures
+
+from conftest import ROOT, SPECS
 
 DOCS = ROOT / "docs"
 #: How closely a fresh run must reproduce a stored value, per study (key prefix). The
@@ -155,7 +156,8 @@ def test_doc_quotes_every_number():
         for fig in FIGURES.values():
             assert f"figures/{key}/{fig}" in text
             assert (DOCS / "figures" / key / fig).is_file()
-    assert f"figures/antenna/{mf.STARTUP_FIGURE}" in text and (DOCS / "figures" / "antenna" / mf.STARTUP_FIGURE).is_file()
+    assert f"figures/antenna/{mf.STARTUP_FIGURE}" in text
+    assert (DOCS / "figures" / "antenna" / mf.STARTUP_FIGURE).is_file()
     for gif in (mf.GIF, mf.ANTENNA_GIF):
         assert f"figures/{gif.name}" in text and gif.is_file()
     assert "Pending" not in text
@@ -230,7 +232,7 @@ def test_compare_cli_says_which_run_failed_and_keeps_what_ran(tmp_path, capsys):
     assert np.abs(ideal["j1qd"]).max() > 1000 > np.abs(motor["j1qd"]).max()
     # a later run that succeeds into the same folder says those two are not its own
     assert main(["compare", str(SPECS / "fourbar.yaml"), "--t-end", "0.1", "--dt", "0.01", "--out", str(out)]) == 0
-    assert f"also holds ideal.partial.csv, motor.csv from an earlier run" in capsys.readouterr().err
+    assert "also holds ideal.partial.csv, motor.csv from an earlier run" in capsys.readouterr().err
     with pytest.raises(emdyn.ComparisonError) as info:
         compare(SPECS / "fourbar.yaml", t_end=0.5, dt=0.01)
     assert info.value.run == "ideal" and list(info.value.completed) == ["motor"]
@@ -306,7 +308,8 @@ def test_a_motor_on_a_prismatic_joint_gives_a_force_in_newtons(write_spec):
         bodies: {cart: {mass: 2 kg, inertia: {xx: 1, yy: 1, zz: 1}}}
         joints: {slide: {type: prismatic, parent: world, child: cart, axis: [1, 0, 0]}}
         motors:
-          m1: {catalog: be343j, joint: slide, gear: 100, driver: voltage, input: {type: step, times: [0], levels: [5 V]}}
+          m1: {catalog: be343j, joint: slide, gear: 100, driver: voltage, input: {type: step, times: [0],
+                                                                                  levels: [5 V]}}
         """))
     cmp = compare(model, t_end=0.05)
     assert cmp.motor.unit("m1.torque") == cmp.motor.unit("m1.shaft_torque") == "N" == cmp.ideal.unit("m1.torque")
@@ -347,9 +350,9 @@ def test_animation_draws_gravity_downwards(write_spec, gravity, up):
 
 
 def test_animation_formats_are_gif_and_mp4_only(tmp_path, capsys):
-    from emdyn.viz.animation import pick_writer
     from emdyn.cli.main import main
     from emdyn.errors import EmdynError
+    from emdyn.viz.animation import pick_writer
 
     with pytest.raises(EmdynError, match=r"must end in \.gif or \.mp4"):
         pick_writer(tmp_path / "robot.avi", 10)
@@ -433,7 +436,8 @@ def test_antenna_start_saturation_matches_the_closed_form(studies, antenna_numbe
     assert abs(antenna_numbers["start_saturated"] - closed["t_sat"]) < 2 * step
     t, amp, cur = mf.startup(studies["antenna"])
     sat = t < closed["t_sat"] - 2 * step
-    np.testing.assert_allclose(cur[sat], closed["i_sat"] * (1 - np.exp(-t[sat] / closed["tau_s"])), rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(cur[sat], closed["i_sat"] * (1 - np.exp(-t[sat] / closed["tau_s"])), rtol=1e-4,
+                               atol=1e-7)
     assert antenna_numbers["start_saturated"] < antenna_numbers["start_settled"] < 1e-4
 
 
@@ -481,8 +485,9 @@ def test_body_rate_matches_differentiated_poses(studies):
         for lk in model.tree.links:
             if lk.joint.type == "free":
                 (a, b, c, d), (wx, wy, wz) = q[lk.q_index + 3:lk.q_index + 7], v[lk.v_index:lk.v_index + 3]
-                qd[lk.q_index + 3:lk.q_index + 7] = 0.5 * np.array([-b * wx - c * wy - d * wz, a * wx + c * wz - d * wy,
-                                                                      a * wy + d * wx - b * wz, a * wz + b * wy - c * wx])
+                qd[lk.q_index + 3:lk.q_index + 7] = 0.5 * np.array(
+                    [-b * wx - c * wy - d * wz, a * wx + c * wz - d * wy, a * wy + d * wx - b * wz,
+                     a * wz + b * wy - c * wx])
             elif lk.nq:
                 qd[lk.q_index] = v[lk.v_index]
         return qd

@@ -137,7 +137,7 @@ def test_compiler_identity_probed_once_per_process(counting_cc):
 
 
 def test_key_deterministic_and_sensitive():
-    base = dict(compiler_id="gcc 12 | x86_64", flags=("-O2", "-fPIC"), emdyn_version="0.1.0")
+    base = {"compiler_id": "gcc 12 | x86_64", "flags": ("-O2", "-fPIC"), "emdyn_version": "0.1.0"}
     k0 = cache.compute_key(TINY_SOURCES, **base)
     assert k0 == cache.compute_key(dict(reversed(list(TINY_SOURCES.items()))), **base)
     assert k0 == cache.compute_key(dict(TINY_SOURCES), **base)
@@ -384,7 +384,7 @@ def test_concurrent_builds_same_key(tmp_path):
     ctx = multiprocessing.get_context("spawn")
     barrier = ctx.Barrier(N_CONCURRENT)
     results = ctx.Queue()
-    kwargs = dict(name="tiny", cache_dir=str(tmp_path / "c"), compiler=str(slow_cc))
+    kwargs = {"name": "tiny", "cache_dir": str(tmp_path / "c"), "compiler": str(slow_cc)}
     procs = [ctx.Process(target=_concurrent_worker, args=(barrier, results, kwargs))
              for _ in range(N_CONCURRENT)]
     for p in procs:

@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 
 import emdyn
+
 from conftest import SPECS
 from pinocchio_ref import build, from_pin_tau, to_pin, velocity_map
 

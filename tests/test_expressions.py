@@ -13,6 +13,8 @@ import pytest
 
 import emdyn.runtime
 from emdyn.errors import EmdynError, ExpressionError
+from emdyn.runtime.signal_code import OPCODES as OP
+from emdyn.runtime.signal_code import to_rpn
 from emdyn.spec import expressions as ex
 from emdyn.spec.expressions import (
     Bin,
@@ -26,8 +28,6 @@ from emdyn.spec.expressions import (
     kinks,
     parse_expression,
 )
-from emdyn.runtime.signal_code import OPCODES as OP
-from emdyn.runtime.signal_code import to_rpn
 
 HEADER = Path(emdyn.runtime.__file__).parent / "signals.h"
 T = Var()
@@ -56,7 +56,8 @@ def value(text, t):
         ("exp(-t) * log(1 + t) / log10(10 + t)", lambda t: np.exp(-t) * np.log(1 + t) / np.log10(10 + t)),
         ("floor(t) + ceil(t) + sign(t - 1)", lambda t: np.floor(t) + np.ceil(t) + np.sign(t - 1)),
         ("sqrt(t) + tanh(t) + sinh(t) / cosh(t)", lambda t: np.sqrt(t) + np.tanh(t) + np.sinh(t) / np.cosh(t)),
-        ("asin(t/4) + acos(t/4) + atan(t) + tan(t)", lambda t: np.arcsin(t / 4) + np.arccos(t / 4) + np.arctan(t) + np.tan(t)),
+        ("asin(t/4) + acos(t/4) + atan(t) + tan(t)",
+         lambda t: np.arcsin(t / 4) + np.arccos(t / 4) + np.arctan(t) + np.tan(t)),
         ("e^t", lambda t: np.e**t),
     ],
 )

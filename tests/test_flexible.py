@@ -10,7 +10,7 @@ from emdyn.spec import flexible as fx
 
 # Euler-Bernoulli cantilever: beta_i L (clamped-free)
 BETA_L = (1.8751040687, 4.6940911330, 7.8547574382)
-PANEL = dict(length=1.84, width=0.64, thickness=0.1, mass=25.0)
+PANEL = {"length": 1.84, "width": 0.64, "thickness": 0.1, "mass": 25.0}
 
 
 def _bending_y(freqs, shapes, count=3):

@@ -4,18 +4,17 @@ now; codegen is deterministic; names never reach C unescaped."""
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 
 import casadi as ca
-
 import numpy as np
 import pytest
 
 import emdyn
-from conftest import ROOT, SPECS
 from emdyn.codegen.c_text import c_identifier, c_string
 from emdyn.codegen.emit import GENERATOR_RECORD, generate
+
+from conftest import ROOT, SPECS
 
 # Model specs only: optimization task files (`format: emdyn-task/1`, e.g.
 # specs/robot3_rest_to_rest.yaml) name a spec and have no generated C of their own.

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 import emdyn
-from conftest import SPECS
 from emdyn.analysis import equilibrium, linearize
+from emdyn.analysis.modal import modes
 from emdyn.analysis.point import quat_left
 from emdyn.model.model import Model
-from emdyn.analysis.modal import modes
+
+from conftest import SPECS
 
 FLOATING = """
 format: emdyn/1
@@ -64,7 +65,7 @@ def test_motor_inertia_matrices_and_modes():
     model = emdyn.load(SPECS / "motor_inertia.yaml")
     lm = linearize(model)
     pv = _pars(model)
-    g = lambda k: pv[f"motors.m1.{k}"]  # noqa: E731
+    g = lambda k: pv[f"motors.m1.{k}"]
     N, J_load = g("gear"), pv["bodies.flywheel.inertia.zz"]
     J = J_load + N**2 * g("rotor_inertia")
     b = g("damping")
@@ -107,7 +108,7 @@ def test_pendulum_about_hanging_equilibrium():
     lm = linearize(model, x_eq, [0.0])
     np.testing.assert_allclose(lm.xd_op, 0.0, atol=1e-12)
     pv = _pars(model)
-    g = lambda k: pv[f"motors.m1.{k}"]  # noqa: E731
+    g = lambda k: pv[f"motors.m1.{k}"]
     N, m, L, grav = g("gear"), pv["bodies.rod.mass"], 0.5, 9.81
     J = m * L**2 / 3 + N**2 * g("rotor_inertia")                 # rod about its end + reflected rotor
     k = m * grav * L / 2
@@ -225,8 +226,8 @@ def test_robot3_against_finite_differences():
     lm = linearize(model, x_op, u_op)
     assert lm.state_names == model.state_names                    # nothing to reduce
     n, m, h = len(x_op), len(u_op), 1e-6
-    f = lambda x, u: _xd_of(model, x, u, p)                        # noqa: E731
-    y = lambda x, u: np.array(model.outputs(0.0, x, f(x, u), p, u)).ravel()  # noqa: E731
+    f = lambda x, u: _xd_of(model, x, u, p)
+    y = lambda x, u: np.array(model.outputs(0.0, x, f(x, u), p, u)).ravel()
     A_fd, C_fd = np.zeros((n, n)), np.zeros((len(model.output_names), n))
     B_fd, D_fd = np.zeros((n, m)), np.zeros((len(model.output_names), m))
     for k in range(n):
@@ -269,7 +270,7 @@ def test_fourbar_reduced_against_energy_closed_form():
 
     k = (V(theta0 + h) - 2 * V(theta0) + V(theta0 - h)) / h**2
     pv = _pars(model)
-    g = lambda name: pv[f"motors.m1.{name}"]  # noqa: E731
+    g = lambda name: pv[f"motors.m1.{name}"]
     N = g("gear")
     J = s @ model.mass_matrix(x_eq[:nq]) @ s + N**2 * g("rotor_inertia")
     c = N**2 * (g("damping") + g("static_friction") / g("friction_smoothing"))
@@ -465,7 +466,8 @@ def test_equilibrium_of_a_heavy_arm_is_judged_relative_to_its_loads(write_spec):
         bodies: {{rod: {rod}, rod2: {rod}}}
         joints:
           pivot: {{type: revolute, parent: world, child: rod, axis: [0, 0, 1]}}
-          elbow: {{type: revolute, parent: rod, child: rod2, axis: [0, 0, 1], parent_frame: {{position: [{length}, 0, 0]}}}}
+          elbow: {{type: revolute, parent: rod, child: rod2, axis: [0, 0, 1], parent_frame: {{position: [{length}, 0,
+                                                                                                         0]}}}}
         force_elements:
           s1: {{type: spring_damper, joint: pivot, stiffness: {k} N*m/rad, damping: 0}}
           s2: {{type: spring_damper, joint: elbow, stiffness: {k} N*m/rad, damping: 0}}

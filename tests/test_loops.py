@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import emdyn
-from conftest import SPECS
 from emdyn.errors import AssemblyError
+
+from conftest import SPECS
 from fourbar_reference import fourbar_solution
 
 LOOP_SPECS = ("fourbar", "slider_crank", "robot3_parallelogram")
@@ -175,9 +176,9 @@ def test_the_c_plant_behind_a_pipe_names_a_dead_point_and_gives_no_state_past_it
     motion is not unique, and would be printed against that time)."""
     import subprocess
 
-    from conftest import ROOT
-
     from emdyn.cli.main import main
+
+    from conftest import ROOT
 
     folder = tmp_path / "gen"
     assert main(["compile", str(write_spec(_parallelogram_text())), "-o", str(folder)]) == 0
@@ -247,7 +248,7 @@ def test_fixed_point_returns_the_same_point_of_a_cycle_from_either_side():
     from emdyn.mechanics.assembly import fixed_point
 
     a, b = np.array([1.0, 2.0]), np.array([1.0, np.nextafter(2.0, 3.0)])
-    flip = lambda x: b if np.array_equal(x, a) else a  # noqa: E731  (a 2-cycle, as slider_crank's)
+    flip = lambda x: b if np.array_equal(x, a) else a  # (a 2-cycle, as slider_crank's)
     assert np.array_equal(fixed_point(a, flip), a) and np.array_equal(fixed_point(b, flip), a)
     assert np.array_equal(fixed_point(b, lambda x: x), b)
 

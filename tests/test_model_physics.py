@@ -8,6 +8,7 @@ import pytest
 from scipy.linalg import expm
 
 import emdyn
+
 from conftest import SPECS
 
 
@@ -18,7 +19,7 @@ def motor_inertia_closed_form(model, t):
     J = J_load + N^2 J_rotor, all from the model's own parameter table.
     """
     p = dict(zip(model.parameters.names, model.parameters.values))
-    g = lambda k: p[f"motors.m1.{k}"]  # noqa: E731
+    g = lambda k: p[f"motors.m1.{k}"]
     N = g("gear")
     J = p["bodies.flywheel.inertia.zz"] + N**2 * g("rotor_inertia")
     V = 24.0

@@ -14,10 +14,11 @@ from scipy.integrate import quad_vec
 from scipy.linalg import expm
 
 import emdyn
-from conftest import ROOT, SPECS
 from emdyn.errors import OptimizationError, SpecError
 from emdyn.optimization import is_task_file, load_task, optimize
 from emdyn.optimization.transcription import radau_scheme, vibration_energy
+
+from conftest import ROOT, SPECS
 
 DATA = ROOT / "tests" / "data" / "optimize"
 
@@ -58,8 +59,8 @@ def min_energy_optimum(A, B, T, xf):
         return quad_vec(lambda s: expm(A * s) @ B @ B.T @ expm(A.T * s), 0.0, t, epsabs=1e-14, epsrel=1e-13)[0]
 
     lam = np.linalg.solve(gramian(T), xf)
-    V = lambda t: float((B.T @ expm(A.T * (T - t)) @ lam)[0])  # noqa: E731
-    x = lambda t: gramian(t) @ expm(A.T * (T - t)) @ lam  # noqa: E731
+    V = lambda t: float((B.T @ expm(A.T * (T - t)) @ lam)[0])
+    x = lambda t: gramian(t) @ expm(A.T * (T - t)) @ lam
     return V, x, float(xf @ lam)
 
 
@@ -113,9 +114,9 @@ def test_tracking_a_reachable_reference_recovers_its_input(min_effort_plan, tmp_
     V, x, _ = min_energy_optimum(A, B, plan.T, np.array([1.0, 0.0]))
     times = np.linspace(0.0, plan.T, 81)
     q_ref = [float(x(t)[0]) for t in times]
-    task = (DATA / "min_effort.yaml").read_text().replace(
-        "    input_effort: 1", "    tracking: {weight: 1e4, signals: {shaft.q: {times: %s, values: %s}}}"
-        % ([float(t) for t in times], q_ref)).replace("spec: linear_motor.yaml", f"spec: {DATA / 'linear_motor.yaml'}")
+    tracking = f"{{weight: 1e4, signals: {{shaft.q: {{times: {[float(t) for t in times]}, values: {q_ref}}}}}}}"
+    task = (DATA / "min_effort.yaml").read_text().replace("    input_effort: 1", f"    tracking: {tracking}")
+    task = task.replace("spec: linear_motor.yaml", f"spec: {DATA / 'linear_motor.yaml'}")
     path = tmp_path / "track.yaml"
     path.write_text(task)
     tracked = optimize(path)
@@ -349,9 +350,7 @@ def test_a_limit_overshot_between_collocation_points_is_backed_off():
     collocation points; the NLP's limit is tightened by 1.5x the overshoot and re-solved,
     and the re-simulation then keeps the task's limit."""
     from emdyn.optimization.solve import BACKOFF_SAFETY
-    from emdyn.optimization.verify import BOUND_OVERSHOOT
-
-    from emdyn.optimization.verify import fine_times
+    from emdyn.optimization.verify import BOUND_OVERSHOOT, fine_times
 
     plan = optimize(DATA / "coarse_grid.yaml")
     (signal, factor), = plan.report.backoff
@@ -584,7 +583,7 @@ def test_antenna_slew_spec_is_the_exact_in_plane_antenna(compiled):
     full = emdyn.load(SPECS / "antenna.yaml")
     cosine = red.inputs[1].signal
     te = np.linspace(0.0, ANTENNA_T + ANTENNA_SETTLE, 501)
-    kw = dict(t_eval=te, rtol=1e-10, atol=1e-12)
+    kw = {"t_eval": te, "rtol": 1e-10, "atol": 1e-12}
     rf = compiled("antenna").simulate(ANTENNA_T + ANTENNA_SETTLE, inputs={"m2": cosine}, **kw)
     rr = compiled("antenna_slew").simulate(ANTENNA_T + ANTENNA_SETTLE, **kw)
     for name in ("hinge2.q", "tip.x", "tip.z", "energy.kinetic", "energy.potential"):

@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 import emdyn
-from conftest import ROOT, SPECS
+from emdyn.codegen.rbd_tables import derivative_pattern, tables_from_dae, to_c
 from emdyn.mechanics import dynamics as dyn
 from emdyn.runtime.rbd_binding import BUILD_FLAGS, RUNTIME, RbdKernel, build_library
-from emdyn.codegen.rbd_tables import derivative_pattern, tables_from_dae, to_c
+
+from conftest import ROOT, SPECS
 from test_dynamics_pinocchio import MIXED_TREE
 
 N_STATES = 8
@@ -104,7 +105,7 @@ class Reference:
         tau = model.mechanism.inverse_dynamics(q, v, a, p)
         self.partials = ca.Function("partials", [q, v, a, p], [ca.jacobian(tau, q), ca.jacobian(tau, v)])
         qd = ca.SX.sym("qd", nq)
-        kin = dyn.kinematic_rows(model.tree, [None] * len(model.tree.links), q, v, qd)
+        kin = dyn.kinematic_rows(model.tree, q, v, qd)
         self.kin = ca.Function("kin", [q, v, qd], [kin, ca.jacobian(kin, q), ca.jacobian(kin, v)])
 
 

@@ -16,10 +16,11 @@ import subprocess
 
 import pytest
 
-from conftest import ROOT
 from emdyn.codegen.c_text import initializer
 from emdyn.runtime import binding
 from emdyn.runtime.headers import PUBLIC_HEADERS, Declarations, HeaderError, header_text, runtime_declarations
+
+from conftest import ROOT
 
 RUNTIME = ROOT / "emdyn" / "runtime"
 

@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 import emdyn.runtime
-from emdyn.electrical import signals as sg
 from emdyn.codegen.signals_c import signal_to_c as to_c
+from emdyn.electrical import signals as sg
 from emdyn.electrical.signals import ExpressionSignal, TableSignal, constant, sine, step
+from emdyn.errors import ExpressionError
 from emdyn.runtime import signal_code as sc
 from emdyn.runtime.binding import Signal as CSignal
 from emdyn.runtime.signal_code import encode
-from emdyn.errors import ExpressionError
 from emdyn.spec import expressions as ex
 
 RUNTIME = Path(emdyn.runtime.__file__).parent
@@ -67,7 +67,8 @@ _INTS = ctypes.POINTER(ctypes.c_int)
 
 
 def _compile(directory: Path, sources, output: Path, extra=()):
-    command = [CC, *CFLAGS, *extra, f"-I{RUNTIME}", str(RUNTIME / "signals.c"), *map(str, sources), "-o", str(output), "-lm"]
+    command = [CC, *CFLAGS, *extra, f"-I{RUNTIME}", str(RUNTIME / "signals.c"), *map(str, sources), "-o", str(output),
+               "-lm"]
     result = subprocess.run(command, capture_output=True, text=True, cwd=directory)
     assert result.returncode == 0, result.stderr
     return output
@@ -179,7 +180,7 @@ def test_struct_layout_matches_ctypes(clib):
 
 def test_kind_constants_match_header():
     text = (RUNTIME / "signals.h").read_text()
-    found = dict((n, int(v)) for n, v in re.findall(r"(EMDYN_(?:SIGNAL|INTERP)_\w+)\s*=\s*(\d+)", text))
+    found = {n: int(v) for n, v in re.findall(r"(EMDYN_(?:SIGNAL|INTERP)_\w+)\s*=\s*(\d+)", text)}
     assert found == {
         "EMDYN_SIGNAL_TABLE": sc.SIGNAL_TABLE,
         "EMDYN_SIGNAL_PROGRAM": sc.SIGNAL_PROGRAM,
@@ -495,7 +496,8 @@ def test_to_c_compiles_and_runs(tmp_path):
     times = [0.0, 0.5, 0.75, 1.0, 1e-4]
     lines = ["#include <stdio.h>", '#include "signals.h"']
     lines += [to_c(s, name) for name, s in signals.items()]
-    lines.append("int main(void) {\n    double stack[64];\n    const double ts[] = {" + ", ".join(map(repr, times)) + "};")
+    lines.append("int main(void) {\n    double stack[64];\n    const double ts[] = {" + ", ".join(map(repr,
+                                                                                                      times)) + "};")
     lines.append("    int i, side;\n    for (side = -1; side <= 1; side += 2) for (i = 0; i < 5; i++)")
     lines.append('        printf("%.17g %.17g %.17g\\n", ' + ", ".join(
         f"emdyn_signal_eval(&{name}, ts[i], side, stack)" for name in signals) + ");")

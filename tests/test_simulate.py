@@ -10,8 +10,9 @@ import pytest
 from scipy.integrate import cumulative_simpson
 
 import emdyn
-from conftest import SPECS
 from emdyn.runtime.binding import Instrumentation, IntegratorOptions
+
+from conftest import SPECS
 from test_model_physics import motor_inertia_closed_form
 
 
@@ -662,8 +663,8 @@ def test_an_output_undefined_at_an_output_time_warns_at_the_caller(compiled):
     assert np.isnan(vin[2]) and np.all(vin[[0, 1, 3, 4]] == 12.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        res.y  # once per Result
-        sim.simulate(2.0, 0.5).y  # and none when every output is finite
+        _ = res.y  # once per Result
+        _ = sim.simulate(2.0, 0.5).y  # and none when every output is finite
 
 
 def test_outputs_at_t_end_on_an_input_step_take_the_left_limit(compiled):

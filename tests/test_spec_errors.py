@@ -10,8 +10,9 @@ import pytest
 
 import emdyn
 from emdyn.errors import SpecError
-from conftest import SPECS
 from emdyn.spec.loader import load_spec, shipped_catalog
+
+from conftest import SPECS
 
 CATALOG = shipped_catalog()
 
@@ -65,7 +66,8 @@ def test_unknown_key_suggests_nearest(write_spec):
     path = write_spec(GOOD.replace("    gear: 50", "    gearr: 50"))
     issues = issues_of(path)
     issue = issues[0]
-    assert {i.message for i in issues[1:]} == {"missing motor field 'gear' [dimensionless] (not in catalogue entry 'be343j')"}
+    assert {i.message for i in issues[1:]} == {
+        "missing motor field 'gear' [dimensionless] (not in catalogue entry 'be343j')"}
     assert issue.line == line_of(path, "gearr") and issue.field == "motors.m1.gearr"
     assert issue.message.startswith("unknown field 'gearr'; did you mean 'gear'?")
     assert issue.file.endswith("spec.yaml")
@@ -85,7 +87,8 @@ def test_misspelled_reference_suggests_nearest(write_spec):
 def test_missing_required_field(write_spec):
     path = write_spec(GOOD.replace("    type: revolute\n", ""))
     issue = one_issue(path)
-    assert (issue.line, issue.field, issue.message) == (line_of(path, "  j1:"), "joints.j1", "missing required field 'type'")
+    assert (issue.line, issue.field, issue.message) == (line_of(path, "  j1:"), "joints.j1",
+                                                        "missing required field 'type'")
 
 
 def test_unit_of_wrong_dimension(write_spec):
@@ -103,7 +106,8 @@ def test_unknown_unit(write_spec):
 def test_negative_mass(write_spec):
     path = write_spec(GOOD.replace("mass: 2 kg", "mass: -2 kg"))
     issue = one_issue(path)
-    assert (issue.line, issue.field, issue.message) == (line_of(path, "mass: -2"), "bodies.arm.mass", "must be >= 0, got '-2 kg'")
+    assert (issue.line, issue.field, issue.message) == (line_of(path, "mass: -2"), "bodies.arm.mass",
+                                                        "must be >= 0, got '-2 kg'")
 
 
 def test_inertia_not_positive_semidefinite(write_spec):
@@ -191,7 +195,8 @@ def test_duplicate_key_and_invalid_yaml(write_spec):
     path = write_spec(GOOD.replace("mass: 2 kg", "mass: [2 kg"))
     issue = one_issue(path)
     assert (issue.line, issue.field) == (line_of(path, "mass: [2 kg"), "bodies.arm.mass")
-    assert issue.message == (f"invalid YAML: expected ',' or ']', but got ':' on line {line_of(path, 'mass: [2 kg') + 1}"
+    line = line_of(path, "mass: [2 kg") + 1
+    assert issue.message == (f"invalid YAML: expected ',' or ']', but got ':' on line {line}"
                              f" (while parsing a flow sequence that starts on this line)")
     issue = one_issue(write_spec(GOOD.replace("    mass: 2 kg", "\tmass: 2 kg")))
     assert issue.field == "bodies.arm" and "'\\t'" in issue.message
@@ -485,7 +490,8 @@ def test_yaml_1_1_booleans_are_names(write_spec):
 def test_an_angle_per_time_as_a_frequency_counts_cycles(write_spec, text, hertz):
     """pint counts radians as dimensionless, so it made 30 rpm 3.14 Hz: a sine input 2 pi
     too fast. A cycle is 2 pi rad."""
-    spec = load_spec(write_spec(GOOD.replace("input: 12 V", f"input: {{type: sine, amplitude: 1 V, frequency: {text}}}")))
+    spec = load_spec(write_spec(GOOD.replace("input: 12 V",
+                                             f"input: {{type: sine, amplitude: 1 V, frequency: {text}}}")))
     assert spec.motors[0].input.frequency == pytest.approx(hertz, rel=1e-12)
 
 
@@ -579,7 +585,8 @@ def test_free_joint_start_values_have_their_own_units(write_spec):
     free = free[:free.index("motors:")]
     spec = load_spec(write_spec(free))
     joint = spec.joints[0]
-    assert joint.q0 == pytest.approx((0.1, 0, 0, 1, 0, 0, 0)) and joint.qd0 == pytest.approx((0, 0, 6.283185, 0.1, 0, 0))
+    assert joint.q0 == pytest.approx((0.1, 0, 0, 1, 0, 0, 0)) and joint.qd0 == pytest.approx((0, 0, 6.283185, 0.1, 0,
+                                                                                              0))
     issue = one_issue(write_spec(free.replace("100 mm", "10 deg")))
     assert issue.field == "joints.j1.q0[0]" and "expected length in m" in issue.message
 
@@ -630,7 +637,8 @@ def test_a_broken_catalogue_entry_does_not_hide_the_specs_own_problems(tmp_path)
 def test_a_torque_command_on_a_prismatic_joint_is_a_force(write_spec):
     """The gear is in rad/m there and the motor's "torque" outputs are forces in N, but the
     input was checked as a torque: '1 N' was refused and '1 N*m' taken as 1 N."""
-    slider = GOOD.replace("type: revolute", "type: prismatic").replace("gear: 50", "gear: 628.3 rad/m\n    command: torque")
+    slider = GOOD.replace("type: revolute", "type: prismatic").replace("gear: 50",
+                                                                       "gear: 628.3 rad/m\n    command: torque")
     spec = load_spec(write_spec(slider.replace("input: 12 V", "input: 2 N")))
     assert spec.motors[0].input.value == 2.0
     issue = one_issue(write_spec(slider.replace("input: 12 V", "input: 2 N*m")))

@@ -110,10 +110,10 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
             return x
         T0, _, _, _, _, quats = minimal_map(model, x, everything)
         J = Jx @ T0
-        lowers = lambda x_new: np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) \
-            < size  # noqa: E731
+        lowers = lambda x_new, size=size: np.linalg.norm(np.array(model.residual(t, x_new, zero, p, u)).ravel()) \
+            < size
         x_new = _equilibrium_step(x, F, J, T0, quats, angles, lowers,
-                                  lambda: _fall_direction(model, x, rates, T0, params), radius)
+                                  lambda x=x, T0=T0: _fall_direction(model, x, rates, T0, params), radius)
         # a kick only where Newton is stuck, not where its tiny steps still lower |F|
         if kicks < EQUILIBRIUM_KICKS and not falling and \
                 np.max(np.abs(x_new - x)) <= EQUILIBRIUM_STALL * (1.0 + np.max(np.abs(x))):

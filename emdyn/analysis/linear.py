@@ -56,9 +56,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from emdyn.analysis.point import (LOOP_TOL, consistent_point, evaluate, jacobian_function, loop_violation,
-                                  minimal_map, normalise_quaternions, quat_left, solve_checked)
+from emdyn.analysis.point import (
+    LOOP_TOL,
+    consistent_point,
+    evaluate,
+    jacobian_function,
+    loop_violation,
+    minimal_map,
+    normalise_quaternions,
+    quat_left,
+    solve_checked,
+)
 from emdyn.errors import EmdynError
+
 
 @dataclass(frozen=True)
 class LinearModel:

@@ -119,7 +119,7 @@ def solve_checked(M, rhs, what):
 def minimal_map(model, x_op, diff):
     """``T0``, ``L0`` between differential x entries and minimal coordinates, names,
     units, kinds, and (x index, minimal index) of each quaternion's rotation."""
-    quats = {xi: name for xi, name in free_quaternions(model)}
+    quats = dict(free_quaternions(model))
     d_idx = np.flatnonzero(diff)
     cols, names, units, kinds, quat_slots = [], [], [], [], []
     rows_L = []

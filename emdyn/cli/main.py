@@ -11,10 +11,16 @@ import sys
 import warnings
 from pathlib import Path
 
-from emdyn.viz.options import UP_CHOICES
-from emdyn.cli.args import (animation_to_write, figure_to_write, folder_to_write, positive_integer,
-                            positive_number, result_to_write)
+from emdyn.cli.args import (
+    animation_to_write,
+    figure_to_write,
+    folder_to_write,
+    positive_integer,
+    positive_number,
+    result_to_write,
+)
 from emdyn.errors import ComparisonError, CompileError, EmdynError, SimulationError, SpecError
+from emdyn.viz.options import UP_CHOICES
 
 #: Exit status of ``emdyn optimize`` when IPOPT solved the task but the C re-simulation of
 #: its inputs breaks a limit or strays from the optimizer's motion (1: an error; 2: a spec
@@ -85,7 +91,7 @@ def _number_or_text(text):
 def _cmd_simulate(args) -> int:
     from emdyn.model import load
     from emdyn.sim import compile
-    
+
     model = load(args.spec, mode=args.mode)
     params = _parse_sets(args.set, model)
     sim = compile(model, rebuild=args.rebuild)
@@ -137,9 +143,9 @@ def _write_result(result, path: str, what: str) -> bool:
 
 
 def _cmd_compile(args) -> int:
+    from emdyn.codegen.emit import generate
     from emdyn.model import load
     from emdyn.sim import compile
-    from emdyn.codegen.emit import generate
 
     model = load(args.spec, mode=args.mode)
     try:
@@ -150,7 +156,8 @@ def _cmd_compile(args) -> int:
         raise
     if args.output:
         _write_generated(sim.generated, args.output)
-    print(f"library {sim.build.path} ({'cache hit' if sim.build.cache_hit else 'compiled in %.2f s' % sim.build.compile_seconds})")
+    how = "cache hit" if sim.build.cache_hit else f"compiled in {sim.build.compile_seconds:.2f} s"
+    print(f"library {sim.build.path} ({how})")
     return 0
 
 
@@ -371,8 +378,10 @@ def build_parser() -> argparse.ArgumentParser:
                               "re-simulation breaks a limit or strays from the optimized motion (outputs still "
                               "written); 1 not solved or another error; 2 a task, spec or usage error")
     p.add_argument("task", help="task file (format: emdyn-task/1) naming a spec")
-    p.add_argument("--out", type=folder_to_write, help="folder for the optimized inputs as CSV tables and a spec snippet")
-    p.add_argument("--plot", type=figure_to_write, help="write a PNG of voltages, currents, torques and motion against bounds")
+    p.add_argument("--out", type=folder_to_write,
+                   help="folder for the optimized inputs as CSV tables and a spec snippet")
+    p.add_argument("--plot", type=figure_to_write,
+                   help="write a PNG of voltages, currents, torques and motion against bounds")
     p.set_defaults(func=_cmd_optimize)
 
     p = sub.add_parser("modes", help="linearize at a point; natural frequencies, damping, mode kinds and shapes")

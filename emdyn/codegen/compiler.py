@@ -191,7 +191,7 @@ def _run_probe(command: list[str]) -> str:
     return proc.stdout
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def compiler_identity(compiler: tuple[str, ...]) -> str:
     """Identity of a compiler: first line of ``--version`` plus ``-dumpmachine``.
 
@@ -221,7 +221,7 @@ def compiler_identity(compiler: tuple[str, ...]) -> str:
     return f"{version} | {machine}"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def compiler_fingerprint(compiler: tuple[str, ...]) -> str:
     """What of a compiler command enters the cache key besides :func:`compiler_identity`:
     the program file's content hash and every further word of the command.

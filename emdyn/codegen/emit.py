@@ -30,7 +30,8 @@ import casadi as ca
 
 from emdyn._version import __version__
 from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string, initializer
-from emdyn.codegen.rbd_tables import tables_from_dae, to_c as rbd_to_c
+from emdyn.codegen.rbd_tables import tables_from_dae
+from emdyn.codegen.rbd_tables import to_c as rbd_to_c
 from emdyn.codegen.signals_c import signal_to_c
 
 CASADI_OPTIONS = {"with_header": True, "casadi_int": "long long int", "casadi_real": "double"}

@@ -68,15 +68,16 @@ def declare_motor_parameters(motor, params, *, linear: bool) -> MotorSymbols:
     the motor drives a prismatic joint, its gear in rad/m."""
     pre = f"motors.{motor.name}"
     # each with the check its spec field has, for overrides
-    add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELD_CHECKS[f])  # noqa: E731
-    s = dict(
-        Ka=add("Ka", "V*s/rad"), Kb=add("Kb", "N*m/A"), Ra=add("Ra", "ohm"),
+    add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELD_CHECKS[f])
+    s = {
+        "Ka": add("Ka", "V*s/rad"), "Kb": add("Kb", "N*m/A"), "Ra": add("Ra", "ohm"),
         # La = 0 makes the current algebraic in the compiled model (model.py): keep its zero-ness
-        La=params.add(f"{pre}.La", motor.La, "H", "kept_positive" if motor.La > 0 else "kept_zero"),
-        J=add("rotor_inertia", "kg*m^2"), b=add("damping", "N*m*s/rad"),
-        tau_c=add("static_friction", "N*m"), w_s=add("friction_smoothing", "rad/s"),
-        N=add("gear", "rad/m" if linear else "1"), V_bus=add("bus_voltage", "V"), I_peak=add("peak_current", "A"),
-    )
+        "La": params.add(f"{pre}.La", motor.La, "H", "kept_positive" if motor.La > 0 else "kept_zero"),
+        "J": add("rotor_inertia", "kg*m^2"), "b": add("damping", "N*m*s/rad"),
+        "tau_c": add("static_friction", "N*m"), "w_s": add("friction_smoothing", "rad/s"),
+        "N": add("gear", "rad/m" if linear else "1"), "V_bus": add("bus_voltage", "V"), "I_peak": add("peak_current",
+                                                                                                      "A"),
+    }
     d = motor.driver
     if d.type == "current_feedback":
         s.update(A=params.add(f"{pre}.driver.gain", d.gain, "1", "positive"),

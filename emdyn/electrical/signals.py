@@ -311,7 +311,7 @@ class ExpressionSignal(Signal):
         object.__setattr__(self, "expr", ex.parse_expression(self.text))
 
     @classmethod
-    def from_expr(cls, expr: ex.Expr) -> "ExpressionSignal":
+    def from_expr(cls, expr: ex.Expr) -> ExpressionSignal:
         """Signal of an AST (printed and re-parsed, so ``text`` is always set)."""
         return cls(ex.format_expression(expr))
 

@@ -80,7 +80,8 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
     v = np.array(v_guess, dtype=float)
     J = jc(q)
     if J.size and dep_v:
-        v = fixed_point(v, lambda v: _moved(v, dep_v, np.linalg.lstsq(J[:, dep_v], -exact_product(J, v), rcond=None)[0]))
+        v = fixed_point(v, lambda v: _moved(v, dep_v, np.linalg.lstsq(J[:, dep_v], -exact_product(J, v),
+                                                                      rcond=None)[0]))
     return Assembled(q, v, it, float(res))
 
 

@@ -97,7 +97,7 @@ def close_loops(cuts, q, v, G, p, *, q_guess, v_guess, p_nominal, prefer_q, pref
     f_phi = ca.Function("phi", [q, p], [phi_all])
     f_phiq = ca.Function("phi_q", [q, p], [Phi_q_all])
     f_jc = ca.Function("jc", [q, p], [Phi_q_all @ G])
-    num = lambda f: (lambda qq: np.array(f(qq, p_nominal)))  # noqa: E731
+    num = lambda f: (lambda qq: np.array(f(qq, p_nominal)))
     # rows and coordinates are chosen at the guess, then confirmed at the assembled start
     kept = independent_rows(num(f_phiq)(q_guess))
     dep_q, _ = independent_columns(num(f_phiq)(q_guess)[kept], prefer=prefer_q, then_prefer=given_q)

@@ -41,9 +41,9 @@ def declare_link_parameters(tree: KinematicTree, params) -> tuple:
         pre = f"bodies.{b.name}"
         mass = params.add(f"{pre}.mass", b.mass, "kg", "nonnegative")
         com = params.vec3(f"{pre}.com", b.com, "m")
-        I = np.array(b.inertia)
+        inertia = np.array(b.inertia)
         per_mass = f"{pre}.mass" if b.inertia_from_shape else ""  # a shape's inertia scales with its mass
-        ent = {k: params.add(f"{pre}.inertia.{k}", I[i, k2], "kg*m^2", per_mass=per_mass)
+        ent = {k: params.add(f"{pre}.inertia.{k}", inertia[i, k2], "kg*m^2", per_mass=per_mass)
                for k, (i, k2) in {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2),
                                   "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}.items()}
         inertia = ca.vertcat(
@@ -179,10 +179,10 @@ def inverse_dynamics(tree: KinematicTree, links, q, v, a, gravity):
     return ca.vertcat(*tau) if tau else ca.SX(0, 1)
 
 
-def kinematic_rows(tree: KinematicTree, links, q, v, qd):
+def kinematic_rows(tree: KinematicTree, q, v, qd):
     """Residual rows ``q' - G(q) v`` (``G = I`` but for free joints' quaternions)."""
     rows = []
-    for lk, ls in zip(tree.links, links):
+    for lk in tree.links:
         if lk.nq == 0:
             continue
         if lk.joint.type == "free":

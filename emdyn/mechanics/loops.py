@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from emdyn.mechanics import spatial as sp
 from emdyn.spec.schema import WORLD
 
 #: Relative size below which a row's residual after projection on the kept rows counts

@@ -25,7 +25,7 @@ INIT_MAX_ITERS = 20
 INIT_TOL = 1e-12
 
 
-def load(path, *, mode=None, backend="auto") -> "Model":
+def load(path, *, mode=None, backend="auto") -> Model:
     """Load a spec file and build its symbolic model.
 
     Parameters
@@ -156,7 +156,7 @@ class Model:
         return self._function("init_newton")
 
     # -- user API ------------------------------------------------------------
-    def with_mode(self, mode: str) -> "Model":
+    def with_mode(self, mode: str) -> Model:
         """The same spec with motors (``"motor"``) or ideal torques (``"ideal"``)."""
         return Model(self.spec.with_mode(mode), backend=self._backend_request)
 
@@ -238,7 +238,7 @@ class Model:
         if not self.has_loops:
             return q.copy(), v.copy()
         f, pv = self.loops.functions, self.parameter_vector(params)
-        num = lambda fn: (lambda qq: np.array(fn(qq, pv)))  # noqa: E731
+        num = lambda fn: (lambda qq: np.array(fn(qq, pv)))
         asm = assemble(lambda qq: num(f["phi"])(qq).ravel(), num(f["phi_q"]), num(f["jc"]), q, v,
                        (self.loops.dependent_q, self.loops.dependent_v), self.loops.owners)
         return asm.q, asm.v

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-
 #: The value checks of a parameter and what a failing override is told. The first three
 #: are the spec loader's checks of the field; a structural zero (a motor's La: with La = 0
 #: the current is an algebraic variable of the compiled model) must keep its zero-ness.
@@ -87,7 +86,7 @@ class ParameterBuilder:
         """Three parameters ``name.x|y|z`` as a 3x1 SX column."""
         return ca.vertcat(*[self.add(f"{name}.{c}", v, unit) for c, v in zip("xyz", values)])
 
-    def freeze(self) -> tuple["ParameterTable", ca.SX]:
+    def freeze(self) -> tuple[ParameterTable, ca.SX]:
         return ParameterTable(tuple(self._entries)), (ca.vertcat(*self._symbols) if self._symbols else ca.SX(0, 1))
 
 
@@ -120,8 +119,8 @@ class ParameterTable:
         if len(matches) > 1:
             raise KeyError(f"parameter '{name}' is ambiguous: {[names[i] for i in matches]}")
         close = [f"'{c}'" for c in difflib.get_close_matches(name, names, n=3, cutoff=0.5)]
-        hint = f"; did you mean {' or '.join(close) if len(close) < 3 else ', '.join(close[:-1]) + ' or ' + close[-1]}?" \
-            if close else ""
+        listed = " or ".join(close) if len(close) < 3 else ", ".join(close[:-1]) + " or " + close[-1]
+        hint = f"; did you mean {listed}?" if close else ""
         raise KeyError(f"unknown parameter '{name}'{hint} ({len(names)} parameters; see `emdyn check`)")
 
     def check(self, index: int, value: float) -> float:

@@ -45,8 +45,16 @@ from emdyn.mechanics.loops import cut_rows
 from emdyn.mechanics.tree import KinematicTree, build_tree
 from emdyn.model.dae import Expressions, LoopStructure, SymbolicDAE
 from emdyn.model.parameters import ParameterBuilder, ParameterTable
-from emdyn.model.states import (FREE_Q_NAMES, FREE_V_NAMES, InputInfo, current_states, free_units, joint_units,
-                                loop_states, mechanism_states)
+from emdyn.model.states import (
+    FREE_Q_NAMES,
+    FREE_V_NAMES,
+    InputInfo,
+    current_states,
+    free_units,
+    joint_units,
+    loop_states,
+    mechanism_states,
+)
 from emdyn.spec.schema import Spec
 from emdyn.spec.units import joint_position_text
 
@@ -135,7 +143,7 @@ def declare_mechanism(spec: Spec, params: ParameterBuilder) -> Mechanism:
                                 id=ca.SX.sym("id", n_i))
     q, v, a = unknowns.q, unknowns.v, unknowns.a
     kinematics = tuple(dyn.forward_sweep(tree, links, q, v, a, gravity))
-    kin = dyn.kinematic_rows(tree, links, q, v, unknowns.qd)
+    kin = dyn.kinematic_rows(tree, q, v, unknowns.qd)
     return Mechanism(tree, gravity, tuple(links), unknowns, kinematics,
                      dyn.inverse_dynamics(tree, links, q, v, a, gravity), kin, -ca.jacobian(kin, v))
 
@@ -240,9 +248,9 @@ def _warn_moved_start(spec, q_given, v_given, loops, held_q, held_v) -> None:
             a, b = float(given[k]), float(got[k])
             if abs(b - a) > MOVED_START_TOL * max(1.0, abs(a)):
                 if what == "q0":
-                    show = lambda x: joint_position_text(x, lk.joint.type)  # noqa: E731
+                    show = lambda x, jtype=lk.joint.type: joint_position_text(x, jtype)
                 else:  # a rate; round-off zeros shown as 0
-                    show = lambda x: f"{0.0 if abs(x) < MOVED_START_TOL * 1e-3 else x:.6g}"  # noqa: E731
+                    show = lambda x: f"{0.0 if abs(x) < MOVED_START_TOL * 1e-3 else x:.6g}"
                 moved.append(f"joint '{lk.joint.name}' {what} {show(a)} -> {show(b)}")
     if moved:
         warn(f"'{spec.name}': closing the loop(s) {list(loops.cut_names)} moved the spec's start: "

@@ -40,7 +40,7 @@ def describe(model) -> str:
     for lk in tree.links:
         j = lk.joint
         state = "locked" if j.locked else f"{lk.nv} DOF"
-        axis = f" axis {list(round(a, 6) for a in j.axis)}" if j.type in ("revolute", "prismatic") else ""
+        axis = f" axis {[round(a, 6) for a in j.axis]}" if j.type in ("revolute", "prismatic") else ""
         out.append(f"  {j.name}: {j.type} {j.parent} -> {j.child}{axis}, {state}")
     if model.has_loops:
         lp = model.loops

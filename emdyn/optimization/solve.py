@@ -52,10 +52,10 @@ import numpy as np
 
 from emdyn.electrical import signals as sig
 from emdyn.errors import CompileError, OptimizationError, SimulationError
-from emdyn.sim import compile
 from emdyn.optimization.task import Task, load_task
 from emdyn.optimization.transcription import Collocation, interpolate_solution, refine_grid
 from emdyn.optimization.verify import verify
+from emdyn.sim import compile
 
 #: IPOPT statuses accepted as a solution (the second: within IPOPT's acceptable tolerances).
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -499,7 +499,7 @@ def _inputs_at_points(plan, col):
         for cj in c:
             t = (fr[k] + cj * (fr[k + 1] - fr[k])) * T
             u = np.zeros(len(col.motor_names))
-            for q, i in enumerate(col.free):
+            for i in col.free:
                 vals = plan.inputs[col.motor_names[i]]
                 u[i] = (1 - cj) * vals[k] + cj * vals[k + 1] if col.linear else vals[k]
             for i in col.fixed:

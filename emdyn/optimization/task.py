@@ -246,7 +246,7 @@ class _TaskBuilder:
         p = ("optimize",)
         if r.mapping(p, opt, optional=OPTIMIZE_KEYS) is None:
             raise SpecError(r.issues)
-        g = lambda key: opt.get(key, MISSING)  # noqa: E731
+        g = lambda key: opt.get(key, MISSING)
         horizon = self._horizon(p + ("horizon",), g("horizon"))
         intervals = self._integer(p + ("intervals",), g("intervals"), DEFAULT_INTERVALS, 1, 100000)
         degree = self._integer(p + ("degree",), g("degree"), DEFAULT_DEGREE, 1, MAX_DEGREE)
@@ -324,10 +324,11 @@ class _TaskBuilder:
                 out[name] = self._limit(path + (name,), raw.get(name, MISSING), dim, motor, default_fn, keyword)
             return out
         if raw is MISSING or raw is None or raw == "none" or (keyword and raw == keyword[0]):
-            return {name: self._limit(path, raw, dim, motor, default_fn, keyword) for name, motor in self.motors.items()}
+            return {name: self._limit(path, raw, dim, motor, default_fn, keyword) for name,
+                    motor in self.motors.items()}
         value = None if self._misspelled(path, raw, dim, keyword) else \
             self.r.quantity(path, raw, dim, positive=True)  # one value for every motor: checked once
-        return {name: value for name in self.motors}
+        return dict.fromkeys(self.motors, value)
 
     def _misspelled(self, path, raw, dim, keyword) -> bool:
         """True (and said at ``path``) when ``raw`` is a word but not a limit's keyword:
@@ -355,7 +356,7 @@ class _TaskBuilder:
             raw = {}
         if r.mapping(path, raw, optional=BOUND_KEYS) is None:
             raw = {}
-        g = lambda key: raw.get(key, MISSING)  # noqa: E731
+        g = lambda key: raw.get(key, MISSING)
         if isinstance(g("vin"), dict):  # a V_in bound is on a designed input: a fixed one's is ignored
             for name in g("vin"):
                 if name in self.motors and free and name not in free:
@@ -379,8 +380,8 @@ class _TaskBuilder:
                 if g(key) is not MISSING and any(v is not None for v in given.values()):
                     r.error(path + (key,), f"the spec's mode is ideal (motors replaced by the torques they "
                             f"command): no motor {key} to bound; bound 'vin', or use a spec in mode motor")
-            cur = {name: None for name in cur}
-            amp = {name: None for name in amp}
+            cur = dict.fromkeys(cur)
+            amp = dict.fromkeys(amp)
         joints = {}
         jraw = g("joints")
         if jraw is not MISSING and isinstance(r.named_mappings(path + ("joints",), jraw), dict):
@@ -404,7 +405,7 @@ class _TaskBuilder:
         x0 = dict(zip(self.model.state_names, self.model.default_x0()))
         for name, (lo, hi) in bounds.joints.items():
             jtype = self.joints[name].joint.type
-            show = lambda v: U.joint_position_text(v, jtype)  # noqa: E731
+            show = lambda v, jtype=jtype: U.joint_position_text(v, jtype)
             span = f"[{show(lo)}, {show(hi)}]"
             q0 = x0.get(f"{name}.q")
             if q0 is not None and not lo <= q0 <= hi:
@@ -432,7 +433,7 @@ class _TaskBuilder:
             if val is MISSING:
                 out.append({})
             elif key == "qd" and val in ("rest", "hold"):
-                out.append({name: 0.0 for name in self.joints})
+                out.append(dict.fromkeys(self.joints, 0.0))
             elif isinstance(val, dict):
                 d = {}
                 for name, v in val.items():
@@ -568,7 +569,7 @@ class _TaskBuilder:
             return SolverOptions()
         if r.mapping(path, raw, optional=SOLVER_KEYS) is None:
             return SolverOptions()
-        g = lambda key: raw.get(key, MISSING)  # noqa: E731
+        g = lambda key: raw.get(key, MISSING)
         tol = r.quantity(path + ("tol",), g("tol"), U.DIMENSIONLESS, default=DEFAULT_TOL, positive=True)
         return SolverOptions(
             max_iter=self._integer(path + ("max_iter",), g("max_iter"), DEFAULT_MAX_ITER, 0, 10**7),

@@ -181,7 +181,7 @@ class Collocation:
     # -- symbolic interval ---------------------------------------------------------
     def _interval_function(self):
         """SX function of one interval: residuals, path outputs, objective integrand, x'."""
-        model, task, sch = self.model, self.task, self.scheme
+        model, sch = self.model, self.scheme
         nx, d, nu = self.nx, sch.degree, len(self.motor_names)
         xs = ca.SX.sym("xs", nx)
         xc = ca.SX.sym("xc", nx, d)
@@ -192,7 +192,6 @@ class Collocation:
         p = ca.SX.sym("p", len(self.p))
         X = ca.horzcat(xs, xc)
         signals = [i.signal for i in model.inputs]
-        names = model.output_names
         res, path, integrand, xds = [], [], [], []
         for j in range(d):
             cj = float(sch.points[j])

@@ -179,7 +179,7 @@ def verify(plan, *, folder=None, rtol=VERIFY_RTOL, atol=VERIFY_ATOL) -> Verifica
     col = plan.collocation
     params = dict(zip(model.parameters.names, col.p))
     inputs = plan.input_signals()
-    kw = dict(rtol=rtol, atol=atol, params=params, inputs=inputs)
+    kw = {"rtol": rtol, "atol": atol, "params": params, "inputs": inputs}
     res = sim.simulate(plan.T, t_eval=plan.t, **kw)
     fine = sim.simulate(plan.T, t_eval=fine_times(col.fractions * plan.T), **kw)
     kinds = [s.kind for s in model.states]
@@ -234,8 +234,8 @@ def bound_checks(plan, fine) -> tuple:
         b = task.bounds
         if m.name in task.free_inputs and b.vin.get(m.name) is not None:
             checks.append(BoundCheck(f"|{m.name}.vin| [V]", b.vin[m.name],
-                                     float(np.max(np.abs(plan.inputs[m.name]))), float(np.max(np.abs(fine[f"{m.name}.vin"]))),
-                                     f"{m.name}.vin"))
+                                     float(np.max(np.abs(plan.inputs[m.name]))),
+                                     float(np.max(np.abs(fine[f"{m.name}.vin"]))), f"{m.name}.vin"))
         if b.terminal_voltage.get(m.name) is not None:
             add(f"|{m.name}.v| [V]", f"{m.name}.v", b.terminal_voltage[m.name])
         if b.current.get(m.name) is not None and f"{m.name}.i" in model.state_names:

@@ -347,8 +347,8 @@ class Library:
             self._frames.frame = frame
         return frame
 
-    def run(self, *, p, signals, t0, x0, xd0, t_out, tstops, options: "IntegratorOptions",
-            ny: int = 0, outputs: bool = False, hooks: "Instrumentation" = None) -> RunOutput:
+    def run(self, *, p, signals, t0, x0, xd0, t_out, tstops, options: IntegratorOptions,
+            ny: int = 0, outputs: bool = False, hooks: Instrumentation = None) -> RunOutput:
         """Integrate once in C (``emdyn_simulate_ex``; simulate.h has every argument's
         meaning): from ``t0`` and the state ``x0`` (``xd0`` a guess of its derivative) over
         the times ``t_out``, restarting at ``tstops``, with parameters ``p`` and input

@@ -247,7 +247,7 @@ class Declarations:
         self._ctypes[name] = cls
         return cls
 
-    def layout(self, name: str) -> "Layout":
+    def layout(self, name: str) -> Layout:
         """The :class:`Layout` of a struct of scalars and pointers, for packing it in one call."""
         return Layout(self, name)
 

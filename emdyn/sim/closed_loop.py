@@ -33,9 +33,9 @@ import numpy as np
 
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
-from emdyn.sim.result import Result, SolverInfo
 from emdyn.runtime.binding import MAX_STEPS_LIMIT, STATUS_NAMES, EncodedSignals, IntegratorOptions, per_state
 from emdyn.sim.options import BAD_INPUT, T_EVAL_SLACK, output_grid
+from emdyn.sim.result import Result, SolverInfo
 from emdyn.spec.limits import MAX_MAGNITUDE
 
 #: Counters of the C runs that add up over the samples (the others describe the last run).

@@ -27,7 +27,7 @@ class SolverInfo:
 
     @classmethod
     def of_run(cls, status: str, message: str, rtol: float, atol: tuple, stats: dict, model_seconds: float,
-               total_seconds: float) -> "SolverInfo":
+               total_seconds: float) -> SolverInfo:
         """The same object as the constructor makes, in one step: the frozen dataclass's
         ``__init__`` sets the 7 fields one ``object.__setattr__`` at a time, ~10 us of a
         0.6 ms simulation once other work has evicted the caches (one per simulation)."""

@@ -17,15 +17,31 @@ import numpy as np
 from emdyn.codegen.build import build_model
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
-from emdyn.runtime.binding import (STATUS_NAMES, Instrumentation, IntegratorOptions, Library, PinnedArray, per_state,
-                                   pinned)
+from emdyn.runtime.binding import (
+    STATUS_NAMES,
+    Instrumentation,
+    IntegratorOptions,
+    Library,
+    PinnedArray,
+    per_state,
+    pinned,
+)
 from emdyn.sim.closed_loop import run_closed_loop
-from emdyn.sim.options import (BAD_INPUT, DEFAULT_ATOL, DEFAULT_CONSTRAINT_TOL, DEFAULT_N_OUT, DEFAULT_RTOL,
-                               PROGRESS_AFTER, PROGRESS_STEPS, T_EVAL_SLACK, output_grid)
+from emdyn.sim.options import (
+    BAD_INPUT,
+    DEFAULT_ATOL,
+    DEFAULT_CONSTRAINT_TOL,
+    DEFAULT_N_OUT,
+    DEFAULT_RTOL,
+    PROGRESS_AFTER,
+    PROGRESS_STEPS,
+    T_EVAL_SLACK,
+    output_grid,
+)
 from emdyn.sim.result import Result, SolverInfo
 
 
-def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None) -> "Simulator":
+def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None) -> Simulator:
     """Generate ``model``'s C, compile it with the runtime (content-hashed cache) and load it.
 
     Parameters

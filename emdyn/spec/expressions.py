@@ -46,8 +46,8 @@ from __future__ import annotations
 import difflib
 import keyword
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Union
 
 import numpy as np
 
@@ -180,7 +180,7 @@ class Var:
 class Neg:
     """Unary minus."""
 
-    arg: "Expr"
+    arg: Expr
 
     def __str__(self) -> str:
         return format_expression(self)
@@ -191,8 +191,8 @@ class Bin:
     """Binary operation; ``op`` is one of ``+ - * / ^`` (``**`` parses as ``^``)."""
 
     op: str
-    left: "Expr"
-    right: "Expr"
+    left: Expr
+    right: Expr
 
     def __post_init__(self):
         if self.op not in BINARY_OPERATORS:
@@ -221,7 +221,7 @@ class Call:
         return format_expression(self)
 
 
-Expr = Union[Num, Var, Neg, Bin, Call]
+Expr = Num | Var | Neg | Bin | Call
 
 # ---------------------------------------------------------------------------
 # Tokenizer

@@ -206,7 +206,8 @@ def lowest_bending_frequency(M: np.ndarray, K: np.ndarray) -> float:
     It calibrates E and sets the damping, and both are written into the generated C, so it
     is computed from IEEE operations alone (``+ * /``, ``sqrt`` and exactly rounded sums by
     ``math.fsum``; the section constants and masses multiply out their powers, as libm's
-    ``pow`` is not correctly rounded everywhere) instead of LAPACK, whose ``eigh`` differs between numpy builds: by 5e-12
+    ``pow`` is not correctly rounded everywhere) instead of LAPACK, whose ``eigh`` differs
+    between numpy builds: by 5e-12
     relative on the antenna's panels, which made ``generated/antenna`` stale on another
     machine. The straight beam's bending about y, bending about z and torsion decouple
     exactly (a rotation about y moves the nodes along z, one about z along y, and the nodes'

@@ -36,8 +36,27 @@ from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
 from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader, field_name, is_identifier
 from emdyn.spec.schema import (
-    DRIVER_TYPES, INDEX_REDUCTIONS, JOINT_NQ, JOINT_NV, JOINT_TYPES, MODES, MOTOR_FIELD_CHECKS, WORLD, Body, ConstantInput, Driver,
-    ExpressionInput, Frame, Joint, Marker, Motor, Shape, SineInput, Spec, SpringDamper, StepInput,
+    DRIVER_TYPES,
+    INDEX_REDUCTIONS,
+    JOINT_NQ,
+    JOINT_NV,
+    JOINT_TYPES,
+    MODES,
+    MOTOR_FIELD_CHECKS,
+    WORLD,
+    Body,
+    ConstantInput,
+    Driver,
+    ExpressionInput,
+    Frame,
+    Joint,
+    Marker,
+    Motor,
+    Shape,
+    SineInput,
+    Spec,
+    SpringDamper,
+    StepInput,
     TableInput,
 )
 from emdyn.spec.validate import check_physics, check_tree
@@ -302,7 +321,7 @@ class _SpecBuilder:
                                 "damping_ratio", "poisson"))
         if f is None:
             return None
-        g = lambda key: f.get(key, MISSING)  # noqa: E731
+        g = lambda key: f.get(key, MISSING)
         length = r.quantity(fp + ("length",), g("length"), U.LENGTH, positive=True)
         width = r.quantity(fp + ("width",), g("width"), U.LENGTH, positive=True)
         thick = r.quantity(fp + ("thickness",), g("thickness"), U.LENGTH, positive=True)
@@ -469,7 +488,8 @@ class _SpecBuilder:
                     r.error(p + ("q0",), "the quaternion part of q0 must be non-zero")
                     q0 = None
                 else:
-                    n = math.sqrt(math.fsum((c / scale) * (c / scale) for c in q0[3:]))  # no pow: the same on every libm
+                    # no pow: the same on every libm
+                    n = math.sqrt(math.fsum((c / scale) * (c / scale) for c in q0[3:]))
                     q0 = q0[:3] + tuple(c / scale / n for c in q0[3:])
             qd0 = self._free_values(p + ("qd0",), raw, "qd0", FREE_QD0_DIMS, "[wx, wy, wz, vx, vy, vz] (body "
                                     "frame)", (0.0,) * 6)
@@ -700,7 +720,7 @@ class _SpecBuilder:
         for key in raw:
             if key != "type" and key not in INPUT_KEYS[kind]:
                 r.error(p + (key,), f"a {kind} input has no field '{key}'; it takes {list(INPUT_KEYS[kind])}")
-        g = lambda key: raw.get(key, MISSING)  # noqa: E731
+        g = lambda key: raw.get(key, MISSING)
         if kind == "constant":
             v = r.quantity(p + ("value",), g("value"), dim)
             return None if v is None else ConstantInput(v)

@@ -320,13 +320,13 @@ class Spec:
     def cut_joints(self) -> tuple:
         return tuple(j for j in self.joints if j.cut)
 
-    def with_index_reduction(self, method: str) -> "Spec":
+    def with_index_reduction(self, method: str) -> Spec:
         """The same system with another loop-closure formulation."""
         if method not in INDEX_REDUCTIONS:
             raise ValueError(f"index_reduction must be one of {INDEX_REDUCTIONS}, got {method!r}")
         return replace(self, index_reduction=method)
 
-    def with_mode(self, mode: str) -> "Spec":
+    def with_mode(self, mode: str) -> Spec:
         """The same system with motors (``"motor"``) or ideal torques (``"ideal"``)."""
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")

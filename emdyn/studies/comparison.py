@@ -289,7 +289,7 @@ def limit_summary(model, motor, ideal, name, params) -> dict:
     torque would need it (:func:`needed_voltage`).
     """
     p = model.parameter_vector(params)
-    value = lambda field: float(p[model.parameters.index(f"motors.{name}.{field}")])  # noqa: E731
+    value = lambda field: float(p[model.parameters.index(f"motors.{name}.{field}")])
     i_peak, v_bus = value("peak_current"), value("bus_voltage")
     i_run = float(np.max(np.abs(motor[f"{name}.i"])))
     amp = f"{name}.amplifier"
@@ -322,7 +322,7 @@ def tip_summary(model, motor, ideal) -> dict | None:
     pi = np.column_stack([ideal[f"{tip}.{c}"] for c in "xyz"])
     d = np.linalg.norm(pm - pi, axis=1)
     k = int(np.argmax(d))
-    travel = lambda p: float(np.max(np.linalg.norm(p - p[0], axis=1)))  # noqa: E731
+    travel = lambda p: float(np.max(np.linalg.norm(p - p[0], axis=1)))
     return {"marker": tip, "difference_peak": float(d[k]), "difference_peak_at": float(motor.t[k]),
             "difference_final": float(d[-1]), "travel_motor": travel(pm), "travel_ideal": travel(pi)}
 
@@ -334,7 +334,7 @@ def rate_summary(motor_rate, ideal_rate) -> dict:
     up to scale and offset, whatever the amplitudes); ``rms_ratio`` is motor over ideal.
     """
     a, b = np.asarray(motor_rate, dtype=float), np.asarray(ideal_rate, dtype=float)
-    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    rms = lambda x: float(np.sqrt(np.mean(x**2)))
     spread = float(np.std(a) * np.std(b))
     return {"rate_peak_motor": float(np.max(np.abs(a))), "rate_peak_ideal": float(np.max(np.abs(b))),
             "rate_rms_motor": rms(a), "rate_rms_ideal": rms(b),
@@ -361,7 +361,8 @@ def summarize(model, motor, ideal, params=None, body_rates=None) -> dict:
         motors[m.name] = {"joint": m.joint, "torque": torque_summary(model, motor, ideal, m.name), "limits": lim,
                           "torque_unit": motor.unit(f"{m.name}.torque")}  # N*m, or N on a prismatic joint
         if lim["current_limit_reached"]:
-            reached.append(f"{m.name}: current {lim['current_peak']:.4g} A reached the {lim['peak_current_limit']:.4g} A peak")
+            reached.append(f"{m.name}: current {lim['current_peak']:.4g} A reached the "
+                           f"{lim['peak_current_limit']:.4g} A peak")
         if lim["bus_voltage_reached"] and lim["voltage_peak"] > lim["bus_voltage"] and m.driver.type == "voltage":
             # a voltage driver applies its input unlimited: this run is above what the bus gives
             reached.append(f"{m.name}: {lim['voltage_signal']} {lim['voltage_peak']:.4g} V exceeds the "

@@ -19,11 +19,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import casadi as ca
+import matplotlib.pyplot as plt
 import numpy as np
 
-from emdyn.viz.options import FORMATS, UP_CHOICES, WORLD_AXES
 from emdyn.errors import EmdynError
-import matplotlib.pyplot as plt
+from emdyn.viz.options import FORMATS, UP_CHOICES, WORLD_AXES
 
 DEFAULT_FPS = 20
 DEFAULT_FRAMES = 60
@@ -102,7 +102,7 @@ def shape_faces(shape) -> list[np.ndarray]:
         (r,) = shape.size
         th = np.linspace(0, np.pi, SPHERE_FACETS + 1)
         ph = np.linspace(0, 2 * np.pi, 2 * SPHERE_FACETS + 1)
-        pt = lambda i, j: c + r * np.array([np.sin(th[i]) * np.cos(ph[j]), np.sin(th[i]) * np.sin(ph[j]),  # noqa: E731
+        pt = lambda i, j: c + r * np.array([np.sin(th[i]) * np.cos(ph[j]), np.sin(th[i]) * np.sin(ph[j]),
                                              np.cos(th[i])])
         return [np.array([pt(i, j), pt(i + 1, j), pt(i + 1, j + 1), pt(i, j + 1)])
                 for i in range(SPHERE_FACETS) for j in range(2 * SPHERE_FACETS)]

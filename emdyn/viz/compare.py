@@ -16,10 +16,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from emdyn.studies.comparison import needed_voltage
-import matplotlib.pyplot as plt
 
 FIGURES = {"torque": "torque.png", "tip": "tip_path.png", "rates": "joint_rates.png", "limits": "limits.png"}
 DEFAULT_DPI = 110
@@ -63,7 +63,8 @@ def torque_figure(cmp, path, dpi=DEFAULT_DPI):
     motors = cmp.model.spec.motors
     fig, axes = _grid(len(motors))
     for ax, m in zip(axes, motors):
-        ax.plot(cmp.motor.t, cmp.motor[f"{m.name}.torque"], **{**MOTOR_STYLE, "label": "generated N Kb I (motor model)"})
+        ax.plot(cmp.motor.t, cmp.motor[f"{m.name}.torque"], **{**MOTOR_STYLE,
+                                                               "label": "generated N Kb I (motor model)"})
         ax.plot(cmp.ideal.t, cmp.ideal[f"{m.name}.torque"], **{**IDEAL_STYLE, "label": "requested (ideal torque)"})
         ax.set_title(f"{m.name} on {m.joint}")
         unit = cmp.motor.unit(f"{m.name}.torque")

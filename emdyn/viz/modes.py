@@ -11,9 +11,8 @@ physical amplitude.
 
 from __future__ import annotations
 
-import numpy as np
-
 import matplotlib.pyplot as plt
+import numpy as np
 
 from emdyn.analysis.modal import format_zeta
 

@@ -6,9 +6,8 @@ inputs (when a verification is given) is drawn as lines; limits are dashed.
 
 from __future__ import annotations
 
-import numpy as np
-
 import matplotlib.pyplot as plt
+import numpy as np
 
 #: A limit more than this many times the signals' largest value is named, not drawn.
 OFF_SCALE = 4.0
@@ -27,7 +26,7 @@ def plot_plan(plan, verification=None, path=None):
     """Six panels over time; returns the matplotlib Figure (saved to ``path`` if given)."""
     task, model = plan.task, plan.model
     motors = [m.name for m in model.spec.motors]
-    joints = [j for j in (lk.joint.name for lk in model.tree.links if lk.nq == 1)]
+    joints = [lk.joint.name for lk in model.tree.links if lk.nq == 1]
     fig, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     sim = verification.fine if verification is not None else None
