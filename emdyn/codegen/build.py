@@ -4,8 +4,8 @@ The runtime (the C files of ``emdyn/runtime``) is the same for every model, so i
 is compiled once per emdyn version, compiler and flags into ``libemdyn_runtime.so``; a
 model's library holds only its CasADi functions and descriptor. The runtime receives the
 descriptor's address at run time, so the two are never linked to each other, and a new
-model costs only its own compile (measured on robot3: 0.6 s of a 1.5 s single build was
-the runtime's).
+model costs only its own compile: the runtime is a large share of a single build
+(benchmarks/README.md, "Design measurements: Runtime library build").
 """
 
 from __future__ import annotations
@@ -27,11 +27,10 @@ RUNTIME_FILES = tuple(sorted(p.name for p in RUNTIME_DIR.iterdir() if p.suffix i
 MODEL_HEADERS = ("emdyn_model.h", "signals.h", "rbd.h")
 
 #: The runtime is loop code, not CasADi's straight-line blocks: -O2/-O3 beat the model's -Os
-#: there. Measured on robot3 (3 s, rtol 1e-6, median of 40 C integrations): -Os 0.719 ms,
-#: -O2 0.639 ms, -O3 0.636 ms, -O2 -march=native 0.648 ms. On the antenna (125 states,
-#: 10 s, best of 5, same machine load) -O3 took 84.7 ms against 97.9 ms at -O2: its
-#: vectoriser handles the Schur-complement and rigid-body loops (no FP reassociation, so
-#: the same steps and the same numbers); the library compiles in the same ~2.3 s.
+#: there, and -O3 beats -O2 on a large model, whose Schur-complement and rigid-body loops
+#: its vectoriser handles (no FP reassociation, so the same steps and the same numbers), at
+#: no extra compile time; -march=native gains nothing and would make the cached library
+#: non-portable (benchmarks/README.md, "Design measurements: Runtime optimisation level").
 RUNTIME_FLAGS = ("-std=c99", "-fPIC", "-shared", "-O3")
 
 log = logging.getLogger("emdyn.codegen")

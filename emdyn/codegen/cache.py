@@ -202,8 +202,8 @@ class CacheEntry:
         Valid means: manifest present and parseable, same format version and
         key, library present with the digest the manifest records. The digest
         check catches a truncated or foreign ``.so`` that a size or existence
-        check would let through; hashing a model library takes well under a
-        millisecond, negligible next to loading it.
+        check would let through; hashing a model library costs little next to
+        loading it (benchmarks/README.md, "Design measurements: Cache hashing cost").
         """
         if not self.folder.is_dir():
             return None, NO_ENTRY

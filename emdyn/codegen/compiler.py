@@ -44,29 +44,27 @@ COMPILER_ENV_VAR = "CC"
 REQUIRED_FLAGS = ("-shared", "-fPIC")
 
 #: Default compile flags, chosen by measurement: benchmarks/bench_compile_flags.py,
-#: table in benchmarks/compile_flags.md (gcc 12.2, x86-64; CasADi RNEA inverse
-#: dynamics + Jacobian of 3-, 6- and 10-link chains; medians of 3 builds, calls
-#: timed in C). CasADi emits one huge branch-free basic block whose machine code
-#: (80-220 KiB at 6-10 links) overflows the L1 instruction cache, so a call is
-#: front-end bound and the smallest code tends to run fastest:
-#:   - -Os ran fastest of the portable levels: 0.61x (6 links) and 0.87x
-#:     (10 links) the per-call time of -O2; -O3 was no better than -O2.
-#:   - -Os compiled in 0.72-0.76x the time of -O2 (-O3: 1.13-1.15x). Register
-#:     allocation of the huge block dominates compile time at every level >= -O1.
-#:   - -O1 compiled ~15% faster than -Os but its calls were 1.3-1.8x slower; -O0
-#:     compiled 4-5x faster but calls were 2-4x slower than -Os. A model is
-#:     compiled once and called ~1e5-1e7 times, so runtime outweighs that.
-#:   - At 3 links every level >= -O1 was within noise (0.14-0.15 us/call).
-#:   - -march=native helped -O2 at 10 links (0.69x) but barely helped -Os, and it
-#:     makes the cached library non-portable: a cache folder shared over NFS or
-#:     baked into a container would crash with SIGILL on an older CPU, and the
-#:     key holds flags, not the CPU. Users who want it pass ``flags=``.
+#: table in benchmarks/compile_flags.md (CasADi RNEA inverse dynamics + Jacobian of 3-, 6-
+#: and 10-link chains, calls timed in C). CasADi emits one huge branch-free basic block
+#: whose machine code overflows the L1 instruction cache, so a call is front-end bound and
+#: the smallest code tends to run fastest:
+#:   - -Os runs fastest of the portable levels; -O3 is no better than -O2.
+#:   - -Os also compiles faster than -O2 (-O3 slower): register allocation of the huge
+#:     block dominates compile time at every level >= -O1.
+#:   - -O1 and -O0 compile faster than -Os but their calls are slower; a model is compiled
+#:     once and called many times, so runtime outweighs that.
+#:   - On small models every level >= -O1 is within noise.
+#:   - -march=native helps -O2 on large models but barely helps -Os, and it makes the
+#:     cached library non-portable: a cache folder shared over NFS or baked into a
+#:     container would crash with SIGILL on an older CPU, and the key holds flags, not
+#:     the CPU. Users who want it pass ``flags=``.
+#: (benchmarks/README.md, "Design measurements: Model compile flags")
 #: -fno-semantic-interposition: CasADi's helpers (casadi_sq, casadi_fmax, casadi_fabs,
 #: casadi_log1p) are global functions, and in -fPIC code gcc must assume another library
-#: may replace them, so every use was a call through the PLT, never inlined. Nothing
-#: interposes them; with the flag they inline. Measured on robot3 (3 s, rtol 1e-6, C
-#: integration, A/B interleaved, 180 runs each): 0.93x the time, bitwise the same states;
-#: fourbar 0.95x, antenna 0.96x. clang accepts the flag too.
+#: may replace them, so without the flag every use is a call through the PLT, never
+#: inlined. Nothing interposes them; with the flag they inline, which makes a simulation
+#: faster with bitwise the same states (benchmarks/README.md, "Design measurements: No
+#: semantic interposition"). clang accepts the flag too.
 #: No -ffast-math: it changes NaN/Inf semantics the integrator's checks rely on.
 DEFAULT_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os", "-fno-semantic-interposition")
 
@@ -77,8 +75,9 @@ LINK_LIBS = ("-lm",)
 REBUILD_MODES = ("auto", "always", "never")
 
 #: A compiler command that runs longer than this [s] is stopped and the build fails, so
-#: a hung compiler does not also hang every process waiting for this key's lock. The
-#: largest shipped model (the antenna, 125 states) compiles in ~1.5 s; override with
+#: a hung compiler does not also hang every process waiting for this key's lock. It is
+#: far above the compile time of the largest shipped model, the antenna
+#: (benchmarks/README.md, "Design measurements: Compile timeout"); override with
 #: $EMDYN_COMPILE_TIMEOUT.
 COMPILE_TIMEOUT_S = 600.0
 #: The largest $EMDYN_COMPILE_TIMEOUT accepted [s]: a day.
@@ -213,7 +212,8 @@ def compiler_identity(compiler: tuple[str, ...]) -> str:
     version_lines = _run_probe([*compiler, "--version"]).strip().splitlines()
     version = version_lines[0].strip() if version_lines else ""
     # gcc starts the line with the name it was called by, "cc (Debian 12.2.0-14) 12.2.0":
-    # cc, gcc and gcc-12, one program (the fingerprint hashes its file), were three keys
+    # with it, cc, gcc and gcc-12, one program (the fingerprint hashes its file), would be
+    # three keys
     version = re.sub(r"^\S+ (?=\()", "", version)
     machine = _run_probe([*compiler, "-dumpmachine"]).strip()
     if not version:
@@ -227,8 +227,9 @@ def compiler_fingerprint(compiler: tuple[str, ...]) -> str:
     the program file's content hash and every further word of the command.
 
     The version line alone does not tell ``CC="gcc -m32"`` from ``gcc``, nor a wrapper
-    script that adds flags and passes ``--version`` through. Hashed once per process
-    (~2 ms for a 1 MB compiler driver).
+    script that adds flags and passes ``--version`` through. Hashed once per process, at a
+    cost negligible next to a compile (benchmarks/README.md, "Design measurements: Cache
+    hashing cost").
     """
     program = Path(compiler[0]).resolve()
     try:
@@ -421,9 +422,9 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
             command = [*compiler_cmd, *flags, *include_flags, "-o", lib_name, *c_files, *LINK_LIBS]
         else:
             # One object per file, compiled side by side, then one link (gcc compiles the
-            # files of one command one after another). robot3's model library: 0.32-0.47 s
-            # wall on 2 cores in three cold builds, against 0.78-1.03 s in one command; the
-            # runtime library 1.2-1.4 s against ~3 s.
+            # files of one command one after another): on several cores a cold build of a
+            # model or of the runtime takes much less wall time
+            # (benchmarks/README.md, "Design measurements: Parallel compile").
             objects = [_object_name(f) for f in c_files]
             compile_commands = [[*compiler_cmd, *flags, *include_flags, "-c", f, "-o", o]
                                 for f, o in zip(c_files, objects)]
@@ -511,7 +512,7 @@ def compile_timeout() -> float:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not 0 < value <= MAX_COMPILE_TIMEOUT_S:  # (inf and 1e300 overflowed the wait)
+    if not 0 < value <= MAX_COMPILE_TIMEOUT_S:  # (inf or 1e300 would overflow the wait)
         raise CompileError(f"${COMPILE_TIMEOUT_ENV_VAR} = {text!r} must be a number of seconds in "
                            f"(0, {MAX_COMPILE_TIMEOUT_S:g}]")
     return value

@@ -8,8 +8,13 @@ For a model named ``robot3`` the emitted files are::
     robot3_outputs.c/.h     CasADi C of emdyn_robot3_outputs
     robot3_model.c          const emdyn_model emdyn_robot3_model = {...}
 
+With the kernel backend the residual and Newton functions are ``residual_rest`` and
+``newton_rest``, without the mechanism's ID(q, v, a): the C kernel (runtime/rbd.c)
+evaluates it from the rigid-body tables in the descriptor.
+
 The Newton matrices are most of a model's C; in their own file they compile beside the
-rest on a second core (robot3: 0.49 s for the Newton file, 0.56 s for the other three).
+rest on a second core, in a wall time close to that of the other three files
+(benchmarks/README.md, "Design measurements: Parallel compile").
 
 Every exported symbol carries the model prefix ``emdyn_<name>_`` so several models link
 into one program (``<name>_ideal`` for a model in ideal-torque mode, so one spec's two modes
@@ -76,7 +81,7 @@ class GeneratedModel:
 
 
 #: Appended to the C name of a model in ideal-torque mode: its motor and ideal builds
-#: then link into one program (one spec's two modes had the same symbols).
+#: then link into one program (without it, one spec's two modes would have the same symbols).
 IDEAL_SUFFIX = "_ideal"
 
 
@@ -101,10 +106,11 @@ def generate(dae) -> GeneratedModel:
     files = _casadi_files(f"{name}_residual", [fns[f] for f in residual])
     files.update(_casadi_files(f"{name}_newton", [fns[f] for f in newton]))
     # The named outputs are evaluated once per output time, not per step, yet they are
-    # most of the C of a large model (the antenna: 412 of 538 kB; at n = 100 links 7.8 s
-    # of gcc): their own file, compiled without optimisation once it is large (antenna:
-    # 1.4 s against 9.6 s at -Os). Small ones keep the flags: robot3's 19 kB at -O0 made
-    # 1201 outputs cost 0.63 ms instead of ~0.3 ms, with nothing to gain at compile time.
+    # most of the C of a large model and of its compile time: their own file, compiled
+    # without optimisation once it is large, where that cuts the compile time most.
+    # Small ones keep the flags: unoptimised they would evaluate markedly slower, with
+    # nothing to gain at compile time (benchmarks/README.md, "Design measurements:
+    # Unoptimised outputs file").
     out_files = _casadi_files(f"{name}_outputs", [fns["outputs"]])
     out_c = f"{name}_outputs.c"
     if len(out_files[out_c]) > UNOPTIMIZED_OUTPUTS_BYTES:
