@@ -13,14 +13,14 @@ integrator restarts there with a consistent derivative, exactly as ``simulate`` 
 at a declared input step. The controller is called once per sample, never per
 integrator step.
 
-The runs use the integrator's ``order_wait`` (bdf.h, "Order selection"): the order is
-lowered only after k + 1 steps at order k, as CVODE does. With the DASSL/IDA rule that
-``simulate`` keeps, the order fell to 1-2 as each sample's current transient ended and
-had no constant steps to climb back before the next sample: robot3 under a 1 kHz PID
-loop was 2.54e-5 rad off at rtol 1e-6 and 8.2e-8 at 1e-8; with the wait 3.2e-6 and
-3.4e-9, for 4.5 % and 2 % more steps (benchmarks/README.md, closed-loop notes). The
-open-loop run does not gain from it (at rtol 1e-4 its error grew 1.3x for 8 % more
-steps), so ``simulate`` does not use it.
+The runs use the integrator's ``order_wait`` (runtime/bdf.h, "Order selection"): the
+order is lowered only after k + 1 steps at order k, as CVODE does. With the DASSL/IDA
+rule that ``simulate`` keeps, the order falls to 1-2 as each sample's current transient
+ends and has no constant steps to climb back before the next sample; with the wait the
+closed loop is several times more accurate at the same rtol for a few percent more steps.
+The open-loop run does not gain from it (its error grows, for more steps), so
+``simulate`` does not use it (benchmarks/README.md, "Design measurements: Order wait in
+the closed loop").
 """
 
 from __future__ import annotations
@@ -42,7 +42,8 @@ from emdyn.spec.limits import MAX_MAGNITUDE
 SUMMED_STATS = ("steps", "residual_evals", "newton_evals", "factorizations", "newton_iters",
                 "error_test_failures", "newton_failures", "restarts")
 #: Most samples of one run: t_end / period beyond this is a mistake (1e-9 s for 1e3 s
-#: would allocate 1e12 sample times), and would take hours at ~70 us a sample.
+#: would allocate 1e12 sample times), and would take hours at the cost of a sample
+#: (benchmarks/README.md, "Design measurements: Cost of a closed-loop sample").
 MAX_SAMPLES = 10_000_000
 #: ``Result.solver.status`` of a run the controller ended (raised, or returned no valid
 #: inputs); an integrator failure keeps the integrator's status name.
@@ -78,8 +79,9 @@ class StateView(Mapping):
 
 class HeldInputs(EncodedSignals):
     """One constant input per driver, encoded once; :meth:`hold` writes the next sample's
-    values into the C structs in place (new signal objects each sample would cost
-    ~100 us of encoding, three times the C run of a robot3 sample)."""
+    values into the C structs in place (encoding new signal objects each sample would
+    cost more than the C run of a sample: benchmarks/README.md, "Design measurements:
+    Cost of a closed-loop sample")."""
 
     def __init__(self, n: int):
         super().__init__([sig.constant(0.0) for _ in range(n)])

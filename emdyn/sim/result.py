@@ -29,8 +29,9 @@ class SolverInfo:
     def of_run(cls, status: str, message: str, rtol: float, atol: tuple, stats: dict, model_seconds: float,
                total_seconds: float) -> SolverInfo:
         """The same object as the constructor makes, in one step: the frozen dataclass's
-        ``__init__`` sets the 7 fields one ``object.__setattr__`` at a time, ~10 us of a
-        0.6 ms simulation once other work has evicted the caches (one per simulation)."""
+        ``__init__`` sets the 7 fields one ``object.__setattr__`` at a time, a visible share
+        of a short simulation, and every simulation makes one (benchmarks/README.md,
+        "Design measurements: Python overhead of a simulation")."""
         info = object.__new__(cls)
         info.__dict__.update(status=status, message=message, rtol=rtol, atol=atol, stats=stats,
                              model_seconds=model_seconds, total_seconds=total_seconds)
@@ -82,8 +83,9 @@ class Result:
 
     The outputs ``y`` may be given as a function that computes them from the states:
     it runs once, when an output is first read (a simulation then costs only the
-    integration, as for an integrator that returns states; on robot3 the 45 outputs
-    at 1201 times cost about as much as a third of the integration).
+    integration, as for an integrator that returns states; evaluating every output at
+    every output time is a sizeable fraction of the integration: benchmarks/README.md,
+    "Design measurements: Lazy outputs").
 
     Attributes
     ----------

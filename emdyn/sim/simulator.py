@@ -108,7 +108,8 @@ class Simulator:
         self.runtime = runtime
         self._lib = Library(runtime.path, build.path, generated.descriptor)
         # per-call constants of the nominal case (private arrays, never handed out) and of
-        # the model: each line of Python costs ~3 us once another method has evicted the caches
+        # the model: every line of Python per call is a visible share of a short simulation
+        # (benchmarks/README.md, "Design measurements: Python overhead of a simulation")
         self._p_nominal = pinned(model.parameter_vector(None))
         self._x0_nominal = model.default_x0()
         self._xd0_guess = np.zeros_like(self._x0_nominal)
@@ -212,8 +213,9 @@ class Simulator:
             Lower the BDF order only after k + 1 steps at order k (CVODE's rule; default:
             the DASSL/IDA rule, which lowers it as soon as the error estimates say so). For
             inputs that jump every few milliseconds, as :meth:`closed_loop` (which always
-            uses it) plays them: each restart's transient then ends at order 3-5 rather
-            than 1-2 (runtime/bdf.h, "Order selection").
+            uses it) plays them: each restart's transient then ends at a high order rather
+            than at 1-2 (runtime/bdf.h, "Order selection"; benchmarks/README.md, "Design
+            measurements: Order wait in the closed loop").
 
         Raises
         ------
@@ -321,9 +323,9 @@ class Simulator:
             Default: outputs at the sample times.
         rtol, atol, x0, params, max_step, max_order, constraint_tol
             As for :meth:`simulate` (with ``order_wait``, see there). Every sample
-            restarts the integrator, which costs accuracy at a given rtol: robot3 under
-            a 1 kHz PID is 3.2e-6 rad off at rtol 1e-6 and 3.4e-9 at 1e-8, where CVODES
-            is 10x closer at the same rtol (benchmarks/README.md, closed-loop notes).
+            restarts the integrator, which costs accuracy at a given rtol: CVODES, run
+            sample by sample, is closer to the reference at the same rtol
+            (benchmarks/README.md, "Design measurements: Order wait in the closed loop").
         max_steps_per_sample : int
             Budget of integrator steps in one sample interval.
 
