@@ -205,10 +205,11 @@ class Model:
             J1 = np.array(self.init_newton(0.0, x, xd, p, u, 1.0))
             first = np.abs(F) if first is None else first
             # each row relative to its net static terms (F at x' = 0) and to the size of
-            # its terms |dF/dx| |x| + |dF/dx'| |x'|, whose rounding is the row's floor: the
-            # antenna in ideal mode (M x' ~ 1e7 in its light, stiff beams) stalled at 5e-10
-            # against a bound of 1e-12 (1 + |F|); row by row, so that those rows do not
-            # loosen the bound of a current's or a loop's
+            # its terms |dF/dx| |x| + |dF/dx'| |x'|, whose rounding is the row's floor: in
+            # light, stiff bodies M x' is large, and a bound relative to 1 + |F| alone is
+            # below that rounding, so Newton stalls short of it (benchmarks/README.md,
+            # "Design measurements: Consistent start tolerance"); row by row, so that those
+            # rows do not loosen the bound of a current's or a loop's
             terms = np.abs(J0) @ np.abs(x) + np.abs(J1 - J0) @ np.abs(xd)
             if np.all(np.abs(F) <= INIT_TOL * (1.0 + np.maximum(first, terms))):
                 return x, xd
