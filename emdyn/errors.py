@@ -117,7 +117,7 @@ class SimulationError(EmdynError):
     reason : str
         Status name and message from the integrator.
     result : object or None
-        The :class:`emdyn.simulate.Result` up to ``t``.
+        The :class:`emdyn.sim.Result` up to ``t``.
     """
 
     def __init__(self, message: str, t: float, reason: str, result=None):

@@ -93,7 +93,7 @@ class HeldInputs(EncodedSignals):
 
 def sample_times(t_end: float, period: float) -> np.ndarray:
     """``0, T, 2T, ...`` below ``t_end``, then ``t_end`` [s] (the last interval may be
-    short): the output grid of :func:`emdyn.simulate.output_grid` with spacing T."""
+    short): the output grid of :func:`emdyn.sim.options.output_grid` with spacing T."""
     return output_grid(t_end, period)
 
 
@@ -214,7 +214,7 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
                     constraint_tol: float) -> Result:
     """Simulate ``model`` (compiled as ``lib``, a :class:`~emdyn.runtime.binding.Library`)
     from the state ``x0`` with parameters ``p`` under a sampled controller; the arguments
-    are those of :meth:`emdyn.simulate.Simulator.closed_loop`, which checks ``x0``."""
+    are those of :meth:`emdyn.sim.simulator.Simulator.closed_loop`, which checks ``x0``."""
     _check_arguments(model, controller, period, t_end, rtol, max_order, max_steps_per_sample, max_step, x0,
                      constraint_tol)
     input_names = tuple(i.name for i in model.inputs)

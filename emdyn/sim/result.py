@@ -1,4 +1,4 @@
-"""Result of one simulation: named signals in SI units (DESIGN.md's results contract)."""
+"""Result of one simulation: named signals in SI units (their names: README.md, "Use from Python")."""
 
 from __future__ import annotations
 

@@ -122,7 +122,8 @@ class Simulator:
     def _breakpoints(self, signals, t_end: float) -> PinnedArray:
         """Sorted input breakpoints in (0, t_end] [s]: the integrator restarts there; one at
         t_end itself makes the outputs there take the inputs' left limit, as the state
-        reached was integrated with it (main.c lists every breakpoint, so does the same)."""
+        reached was integrated with it (runtime/programs/main.c lists every breakpoint, so does
+        the same)."""
         last_signals, last_end, last = self._tstops_last
         if last_end == t_end and (last_signals is signals or (
                 last_signals is not None and len(last_signals) == len(signals) and all(
