@@ -50,7 +50,8 @@ def build_runtime(*, rebuild="auto", cache_dir=None, flags=None, compiler=None):
 
 def build_model(dae, *, rebuild="auto", cache_dir=None, flags=None, compiler=None):
     """Generate the C of ``dae`` (a :class:`~emdyn.model.dae.SymbolicDAE`) and compile it
-    (cached by content), with the runtime.
+    (cached by content), with the runtime. ``flags``, when given, replace the flags of both
+    libraries (:data:`RUNTIME_FLAGS` and the compiler's ``DEFAULT_FLAGS``).
 
     Returns
     -------

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-#: The value checks of a parameter and what a failing override is told. The first three
-#: are the spec loader's checks of the field; a structural zero (a motor's La: with La = 0
-#: the current is an algebraic variable of the compiled model) must keep its zero-ness.
+#: The value checks of a parameter and what a failing override is told. ``positive``,
+#: ``nonnegative`` and ``nonzero`` are the spec loader's checks of the field; a structural
+#: zero (a motor's La: with La = 0 the current is an algebraic variable of the compiled
+#: model) must keep its zero-ness (``kept_positive``, ``kept_zero``).
 BOUNDS = {
     "": None,
     "positive": "must be > 0, as in the spec",

@@ -18,7 +18,8 @@ def _input_kind(inp) -> str:
 
 
 def describe(model) -> str:
-    """Bodies, joints, DOF, motors, states, inputs, parameters (with units), defaults, warnings."""
+    """Bodies (flexible ones too), joints, DOF, loops, force elements, motors, states, inputs,
+    parameters (with units), outputs, defaults applied and warnings."""
     spec, tree = model.spec, model.tree
     dof = tree.nv - len(model.loops.rows)  # each independent closure row removes one
     out = [f"{spec.name} ({spec.file}): {len(spec.bodies)} bodies, {len(spec.joints)} joints, "

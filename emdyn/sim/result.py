@@ -199,8 +199,9 @@ class Result:
         return ""
 
     def to_csv(self, path=None) -> str:
-        """CSV with header ``t,<outputs...>`` (outputs cover every state); written to
-        ``path`` if given. Returns the text."""
+        """CSV with header ``t,<outputs...>`` (the outputs cover every state but those a
+        closed loop's formulation adds: the multipliers ``mu``, the tangent-space form's
+        accelerations); written to ``path`` if given. Returns the text."""
         buf = io.StringIO()
         buf.write(",".join(["t", *self.output_names]) + "\n")
         data = np.column_stack([self.t, self.y]) if len(self.t) else np.zeros((0, 1 + len(self.output_names)))

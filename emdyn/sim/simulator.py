@@ -53,7 +53,9 @@ def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compile
     cache_dir : path, optional
         Default ``$EMDYN_CACHE``, else the platform's user cache folder.
     flags : sequence of str, optional
-        Compile flags of the model library (default :data:`emdyn.codegen.compiler.DEFAULT_FLAGS`).
+        Compile flags of the model library and of the runtime library (default: the model's
+        :data:`emdyn.codegen.compiler.DEFAULT_FLAGS`, the runtime's
+        :data:`emdyn.codegen.build.RUNTIME_FLAGS`).
     compiler : str, optional
         C compiler command (default ``$CC``, else ``cc``).
 
