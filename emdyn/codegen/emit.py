@@ -185,9 +185,10 @@ def _names(cname: str, names) -> str:
 
 def breakpoint_listing(dae) -> tuple[float, tuple]:
     """The horizon [s] and the input breakpoints in (0, horizon] that the descriptor lists
-    for the standalone simulators (main.c warns past the horizon; Python lists its own
-    for each run): BREAKPOINT_HORIZON, halved until at most MAX_LISTED_BREAKPOINTS fit (a
-    floor(100 t) input jumps 360 000 times in an hour: it would not compile, or not soon)."""
+    for the standalone simulator (runtime/programs/main.c warns past the horizon; Python
+    lists its own for each run): BREAKPOINT_HORIZON, halved until at most
+    MAX_LISTED_BREAKPOINTS fit (a floor(100 t) input jumps 360 000 times in an hour: it
+    would not compile, or not soon)."""
     horizon = BREAKPOINT_HORIZON
     while horizon >= MIN_LISTED_HORIZON:
         try:
