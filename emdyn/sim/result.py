@@ -1,4 +1,4 @@
-"""Result of one simulation: named signals in SI units (DESIGN.md's results contract)."""
+"""Result of one simulation: named signals in SI units (their names: README.md, "Use from Python")."""
 
 from __future__ import annotations
 
@@ -29,8 +29,9 @@ class SolverInfo:
     def of_run(cls, status: str, message: str, rtol: float, atol: tuple, stats: dict, model_seconds: float,
                total_seconds: float) -> SolverInfo:
         """The same object as the constructor makes, in one step: the frozen dataclass's
-        ``__init__`` sets the 7 fields one ``object.__setattr__`` at a time, ~10 us of a
-        0.6 ms simulation once other work has evicted the caches (one per simulation)."""
+        ``__init__`` sets the 7 fields one ``object.__setattr__`` at a time, a visible share
+        of a short simulation, and every simulation makes one (benchmarks/README.md,
+        "Design measurements: Python overhead of a simulation")."""
         info = object.__new__(cls)
         info.__dict__.update(status=status, message=message, rtol=rtol, atol=atol, stats=stats,
                              model_seconds=model_seconds, total_seconds=total_seconds)
@@ -82,8 +83,9 @@ class Result:
 
     The outputs ``y`` may be given as a function that computes them from the states:
     it runs once, when an output is first read (a simulation then costs only the
-    integration, as for an integrator that returns states; on robot3 the 45 outputs
-    at 1201 times cost about as much as a third of the integration).
+    integration, as for an integrator that returns states; evaluating every output at
+    every output time is a sizeable fraction of the integration: benchmarks/README.md,
+    "Design measurements: Lazy outputs").
 
     Attributes
     ----------
@@ -197,8 +199,9 @@ class Result:
         return ""
 
     def to_csv(self, path=None) -> str:
-        """CSV with header ``t,<outputs...>`` (outputs cover every state); written to
-        ``path`` if given. Returns the text."""
+        """CSV with header ``t,<outputs...>`` (the outputs cover every state but those a
+        closed loop's formulation adds: the multipliers ``mu``, the tangent-space form's
+        accelerations); written to ``path`` if given. Returns the text."""
         buf = io.StringIO()
         buf.write(",".join(["t", *self.output_names]) + "\n")
         data = np.column_stack([self.t, self.y]) if len(self.t) else np.zeros((0, 1 + len(self.output_names)))
