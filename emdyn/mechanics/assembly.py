@@ -21,10 +21,11 @@ ASSEMBLY_TOL = 1e-13
 ASSEMBLY_MAX_ITER = 50
 #: Newton steps taken past convergence (on q, then on v), until the iterate repeats: the
 #: result is then the floating-point fixed point, or the smallest point of the cycle the
-#: rounding keeps it in (slider_crank's rod angle flips between two neighbouring doubles),
-#: not the last iterate of a path whose rounding (LAPACK's, which differs between builds)
-#: it would carry. fourbar's q moved by an ulp under a 1e-13 perturbation of the steps, and
-#: q0 and v0 are written into the generated C.
+#: rounding keeps it in (a coordinate can flip between two neighbouring doubles), not the
+#: last iterate of a path whose rounding (LAPACK's, which differs between builds) it would
+#: carry. q0 and v0 are written into the generated C, which must come out the same on every
+#: machine, and a perturbation of the steps far below the tolerance moves the plain last
+#: iterate (benchmarks/README.md, "Design measurements: Reproducible generated C").
 ASSEMBLY_POLISH = 20
 #: Newton steps longer than this [rad or m] are scaled down (stay on the nearest branch).
 MAX_STEP = 0.5

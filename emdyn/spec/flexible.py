@@ -11,9 +11,9 @@ rectangular width x thickness cross-section, mass m) expands into ``n`` elements
   springs ``GJ/l``, ``EI_y/l``, ``EI_z/l`` (l = L/n) and optional stiffness-proportional
   structural damping. This is Hencky's bar-chain discretisation of the Euler-Bernoulli
   beam. At the clamped root the bending hinge carries only half an element's curvature,
-  so its springs are ``2 EI/l`` (measured: the first bending frequency then converges as
-  ~1/n^2, -1.6 % at n = 8 and -0.16 % at 32, against -12 % and -3 % with ``EI/l``);
-  torsion is a plain spring chain and keeps ``GJ/l`` there (-0.16 % at n = 8).
+  so its springs are ``2 EI/l``: the first bending frequency then converges as ~1/n^2,
+  much faster than with ``EI/l``; torsion is a plain spring chain and keeps ``GJ/l``
+  there (benchmarks/README.md, "Design measurements: Flexible beam discretisation").
 
 Why these relative coordinates: with massless elements only the nodes' relative
 *rotations* store elastic energy in pure bending and torsion; axial and shear
@@ -43,8 +43,9 @@ import numpy as np
 from emdyn.spec.schema import Body, Frame, Joint, Shape, SpringDamper
 
 DEFAULT_ELEMENTS = 9
-#: Most elements of one beam: the expansion's cost grows as n^3 (20: 0.35 s, 40: 3.6 s,
-#: 80: 24 s to load), and the model's states as 6 n; 1000 would hang `emdyn check` for hours.
+#: Most elements of one beam: the expansion's cost grows as n^3 and the model's states as
+#: 6 n, so a count far above this would keep `emdyn check` busy for hours
+#: (benchmarks/README.md, "Design measurements: Flexible beam expansion cost").
 MAX_ELEMENTS = 100
 DEFAULT_POISSON = 0.3
 AXES = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
@@ -207,13 +208,15 @@ def lowest_bending_frequency(M: np.ndarray, K: np.ndarray) -> float:
     is computed from IEEE operations alone (``+ * /``, ``sqrt`` and exactly rounded sums by
     ``math.fsum``; the section constants and masses multiply out their powers, as libm's
     ``pow`` is not correctly rounded everywhere) instead of LAPACK, whose ``eigh`` differs
-    between numpy builds: by 5e-12
-    relative on the antenna's panels, which made ``generated/antenna`` stale on another
-    machine. The straight beam's bending about y, bending about z and torsion decouple
-    exactly (a rotation about y moves the nodes along z, one about z along y, and the nodes'
-    inertias are diagonal, so the mass matrix's cross blocks are exact zeros), and the
-    springs are diagonal: the lowest eigenvalue of each bending block ``K_a x = w^2 M_a x``
-    is the dominant one of ``K_a^-1 M_a``, found by power iteration with Rayleigh quotients.
+    between numpy builds in the last digits, enough to change the generated C from one
+    machine to another
+    (benchmarks/README.md, "Design measurements: Reproducible generated C").
+
+    The straight beam's bending about y, bending about z and torsion decouple exactly (a
+    rotation about y moves the nodes along z, one about z along y, and the nodes' inertias
+    are diagonal, so the mass matrix's cross blocks are exact zeros), and the springs are
+    diagonal: the lowest eigenvalue of each bending block ``K_a x = w^2 M_a x`` is the
+    dominant one of ``K_a^-1 M_a``, found by power iteration with Rayleigh quotients.
 
     Parameters
     ----------

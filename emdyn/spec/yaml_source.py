@@ -91,8 +91,9 @@ SpecLoader.add_constructor("tag:yaml.org,2002:int", _decimal_int)
 _PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
 #: Most values a document may expand to, each use of an alias counted anew. Aliases are
 #: expanded where they are used, so a few hundred bytes of nested aliases can stand for
-#: billions of values (a "billion laughs"): a shipped spec has a few hundred, an inline
-#: table of 100 000 points 200 000 (a measured input belongs in a CSV file anyway).
+#: billions of values (a "billion laughs"). The cap is far above what a spec holds, even
+#: one with an inline table of 100 000 points (200 000 values; a measured input belongs in
+#: a CSV file anyway) (benchmarks/README.md, "Design measurements: Spec sizes").
 MAX_NODES = 1_000_000
 
 
