@@ -114,7 +114,7 @@ class TableSignal(Signal):
 
     def __post_init__(self):
         for name, data in (("times", self.times), ("values", self.values)):
-            if np.ndim(data) > 1:  # (a nested list was flattened into one table)
+            if np.ndim(data) > 1:  # (ravel() below would flatten a nested list into one table)
                 raise ValueError(f"table {name} must be a flat sequence of numbers, got shape {np.shape(data)}")
         times = tuple(float(x) for x in np.asarray(self.times, dtype=float).ravel())
         values = tuple(float(x) for x in np.asarray(self.values, dtype=float).ravel())
@@ -131,7 +131,7 @@ class TableSignal(Signal):
             if bad:
                 raise ValueError(f"table {name}[{bad[0]}] is {data[bad[0]]!r}; all must be finite")
             big = [i for i, x in enumerate(data) if abs(x) > MAX_MAGNITUDE]
-            if big:  # (interpolating across +-1e308 overflowed to NaN, silently)
+            if big:  # (interpolating across +-1e308 would overflow to NaN, silently)
                 raise ValueError(f"table {name}[{big[0]}] is {data[big[0]]!r}; |value| <= {MAX_MAGNITUDE:g}, as in "
                                  f"a spec")
         for i in range(1, len(times)):

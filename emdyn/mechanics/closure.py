@@ -189,8 +189,8 @@ def _loop_outputs(loops: LoopClosure, lam, q, v, G):
 
 
 #: |v| is taken as sqrt(v.v + NORM_FLOOR^2) - NORM_FLOOR: the same number wherever v is
-#: not ~1e-150, and a zero derivative at v = 0, where the norm's own is 0/0 (the C matrix
-#: of a linearization at rest had NaN rows for these outputs).
+#: not ~1e-150, and a zero derivative at v = 0, where the norm's own is 0/0 (which would
+#: put NaN rows into the C matrix of a linearization at rest for these outputs).
 NORM_FLOOR = 1e-150
 
 

@@ -760,8 +760,8 @@ class _SpecBuilder:
         with np.errstate(all="ignore"):  # the value is the message; numpy's warning is not
             start = float(np.asarray(evaluate(expr, np.array([0.0]), 1)).ravel()[0])
         if not math.isfinite(start):
-            # (an input that is NaN everywhere, 'sqrt(-1)', passed check and failed the run
-            # as a residual failure naming no input)
+            # refused here, where its field can be named: an input that is NaN everywhere
+            # ('sqrt(-1)') would otherwise fail the run as a residual failure naming no input
             self.r.error(p, f"the input is {start} at t = 0 s; it must be a finite number of t")
             return None
         return ExpressionInput(text)

@@ -154,7 +154,7 @@ def to_si(value, dim: Dimension) -> float:
         )
     if dim is FREQUENCY and _radian_power(quantity) == 1:
         # an angle per time (30 rpm, 1 cycle/s, pi rad/s) as a frequency: cycles per second,
-        # one cycle being 2 pi rad (pint, counting angles as dimensionless, gave 2 pi Hz)
+        # one cycle being 2 pi rad (pint, counting angles as dimensionless, would give 2 pi Hz)
         return float(quantity.to_root_units().magnitude / (2 * math.pi))
     _check_angles(value, quantity, target, dim)
     return float(quantity.to(target).magnitude)
