@@ -71,7 +71,7 @@ def declare_motor_parameters(motor, params, *, linear: bool) -> MotorSymbols:
     add = lambda f, unit: params.add(f"{pre}.{f}", getattr(motor, f), unit, MOTOR_FIELD_CHECKS[f])
     s = {
         "Ka": add("Ka", "V*s/rad"), "Kb": add("Kb", "N*m/A"), "Ra": add("Ra", "ohm"),
-        # La = 0 makes the current algebraic in the compiled model (model.py): keep its zero-ness
+        # La = 0 makes the current algebraic in the compiled model (emdyn.model.states): keep its zero-ness
         "La": params.add(f"{pre}.La", motor.La, "H", "kept_positive" if motor.La > 0 else "kept_zero"),
         "J": add("rotor_inertia", "kg*m^2"), "b": add("damping", "N*m*s/rad"),
         "tau_c": add("static_friction", "N*m"), "w_s": add("friction_smoothing", "rad/s"),

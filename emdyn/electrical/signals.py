@@ -2,9 +2,12 @@
 
 A signal is a frozen dataclass that can be evaluated three ways which agree to
 rounding: with numpy (:meth:`Signal.value`, vectorised over time), as a CasADi
-expression of a symbolic time (:meth:`Signal.casadi`, for generated model code
-and optimisation), and in C by ``emdyn/runtime/signals.c`` from the plain data of
-:func:`emdyn.runtime.signal_code.encode` (or the C text code generation makes of it).
+expression of a symbolic time (:meth:`Signal.casadi`, for the optimal-input
+transcription, :mod:`emdyn.optimization.transcription`), and in C by
+``emdyn/runtime/signals.c`` from the plain data of
+:func:`emdyn.runtime.signal_code.encode` (or the C text :mod:`emdyn.codegen.signals_c`
+makes of it). A compiled model takes its inputs as the argument ``u``, which the C
+runtime fills from those data during a simulation.
 
 Two kinds exist:
 

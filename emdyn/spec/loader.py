@@ -64,7 +64,7 @@ from emdyn.spec.yaml_source import Document, load_document
 
 FORMAT = "emdyn/1"
 MOTOR_FORMAT = "emdyn-motor/1"
-#: The optimal-input task format (emdyn/optimize/task.py), told apart from specs.
+#: The optimal-input task format (:mod:`emdyn.optimization.task`), told apart from specs.
 TASK_FORMAT = "emdyn-task/1"
 #: Longest catalogue entry name (a file name in a catalogue folder).
 MAX_CATALOG_NAME = 64

@@ -2,7 +2,7 @@
 
 The loader asks a :class:`Reader` for fields by path; each failed check records a
 :class:`~emdyn.errors.SpecIssue` with file, line and field path and returns ``None``, so
-one pass reports every problem at once (sympy's ``validate_system`` style).
+one pass reports every problem at once instead of stopping at the first.
 """
 
 from __future__ import annotations
