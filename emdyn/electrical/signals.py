@@ -22,10 +22,14 @@ One-sided values
 ``value(t, side=+1)`` is the right limit at a jump and ``side=-1`` the left
 limit (``side=0``: the pointwise value). For an integration segment
 ``[tb_k, tb_k+1]`` between consecutive :meth:`Signal.breakpoints`, evaluate
-with ``side=+1`` at the segment start and ``side=-1`` at later times (BDF
-evaluates at step ends), so the whole closed segment sees one smooth piece.
-Tables are exact; expressions use a tiny time shift, see
-:mod:`emdyn.spec.expressions`.
+toward the segment's interior: ``side=+1`` in its first half (the right limit
+at its start) and ``side=-1`` in its second half (the left limit at its end),
+as the C runtime does (``sim_input_side`` in ``emdyn/runtime/sim_impl.h``), so
+the whole closed segment sees one smooth piece. Tables are exact; expressions
+use a tiny time shift (see :mod:`emdyn.spec.expressions`), which is why the
+side flips at the middle: with ``side=-1`` right after the start, the first
+short steps after a restart would lie within the shift of the jump and see
+the value from before it.
 """
 
 from __future__ import annotations
