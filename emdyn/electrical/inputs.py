@@ -1,9 +1,10 @@
 """A motor's spec input -> the driver-input signal ``V_in(t)`` [V].
 
 Torque commands (``command: torque``) are scaled to volts here by the driver's ideal gain
-(seed Eq. 15 with Eq. 24: ``V_in = T R1 / (N Kb)``), with the spec's own numbers: the
-voltage is what the hardware receives, so a later parameter override of the gear changes
-the torque, not the voltage.
+(:func:`~emdyn.electrical.motor.command_gain`: with current feedback seed Eq. 15 with
+Eq. 24, ``V_in = T R1 / (N Kb)``; with a voltage driver the stall current's
+``T Ra / (N Kb)``), with the spec's own numbers: the voltage is what the hardware
+receives, so a later parameter override of the gear changes the torque, not the voltage.
 """
 
 from __future__ import annotations

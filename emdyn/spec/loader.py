@@ -6,10 +6,12 @@ Format (``format: emdyn/1``)::
     name: robot3                 # optional; default: the file name
     gravity: [0, -9.81, 0]       # optional; default [0, 0, 0] m/s^2
     mode: motor                  # or ideal; default motor
+    index_reduction: stabilized  # or tangent_space: how loops close; default stabilized
     bodies:
       <name>: {mass, com, inertia | shape, markers}
+      <name>: {flexible: {length, width, thickness, mass, stiffness | first_frequency, ...}, markers}
     joints:
-      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked}
+      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked, cut}
     force_elements:
       <name>: {type: spring_damper, joint, stiffness, damping, rest}
     motors:

@@ -251,10 +251,12 @@ class Motor:
     bus_voltage : float
         [V], the driver's output limit.
     gear : float
-        Ratio N: motor speed = N * joint rate; joint torque = N * motor torque.
+        Ratio N: motor speed = N * joint rate; joint torque = N * motor torque (on a
+        prismatic joint N is in rad/m and the joint effort a force).
     command : {"voltage", "torque"}
-        ``torque``: the input's values are joint torques [N m] converted to V_in by the
-        driver's ideal gain (seed Eq. 24) with this spec's numbers.
+        ``torque``: the input's values are joint torques [N m] (forces [N] on a prismatic
+        joint) converted to V_in by the driver's ideal gain (seed Eq. 24) with this spec's
+        numbers.
     """
 
     name: str
