@@ -327,7 +327,9 @@ class ExpressionSignal(Signal):
         return ex.evaluate(self.expr, t, _check_side(side))
 
     def casadi(self, t):
-        """CasADi expression (pointwise value; jumps are right-continuous)."""
+        """CasADi expression of the pointwise value, ``value(t, side=0)``: at a jump
+        ``step`` and ``floor`` take the right limit, ``ceil`` the left one and ``sign``
+        is 0."""
         return expression_to_casadi(self.expr, t)
 
     def breakpoints(self, window=None) -> tuple:
