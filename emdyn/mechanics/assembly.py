@@ -46,14 +46,24 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
     Parameters
     ----------
     phi, phi_q : callable q -> ndarray
-        Closure rows and their Jacobian in q (all rows, redundant ones included).
+        Closure rows [m or rad] and their Jacobian in q (all rows, redundant ones included).
     jc : callable q -> ndarray
-        Velocity-constraint matrix ``J_c(q)`` (``J_c v = 0``) and its dependent columns
-        are ``dependent_v`` -- passed as ``dependent`` pairs (q columns, v columns).
+        Velocity-constraint matrix ``J_c(q)`` (``J_c v = 0``).
+    q_guess, v_guess : array_like
+        Approximate positions [rad or m] and velocities [rad/s or m/s]; the independent
+        entries are kept as given.
     dependent : (tuple of int, tuple of int)
-        Dependent q coordinates and dependent v coordinates.
+        Dependent q coordinates (columns of ``phi_q``) and dependent v coordinates
+        (columns of ``jc``): the only ones moved.
     row_owner : sequence of str
         Cut joint of each row, for messages.
+    tol, max_iter : float, int
+        Convergence threshold on max |Phi| [m or rad] and most Newton iterations.
+
+    Raises
+    ------
+    AssemblyError
+        When the loops cannot be closed from ``q_guess``.
     """
     dep_q, dep_v = (list(d) for d in dependent)
     q = np.array(q_guess, dtype=float)
