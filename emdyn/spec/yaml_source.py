@@ -93,7 +93,7 @@ _PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "ta
 #: expanded where they are used, so a few hundred bytes of nested aliases can stand for
 #: billions of values (a "billion laughs"). The cap is far above what a spec holds, even
 #: one with an inline table of 100 000 points (200 000 values; a measured input belongs in
-#: a CSV file anyway) (benchmarks/README.md, "Design measurements: Spec sizes").
+#: a CSV file anyway). (benchmarks/README.md, "Design measurements: Spec sizes")
 MAX_NODES = 1_000_000
 
 
