@@ -2,9 +2,12 @@
 
 A signal is a frozen dataclass that can be evaluated three ways which agree to
 rounding: with numpy (:meth:`Signal.value`, vectorised over time), as a CasADi
-expression of a symbolic time (:meth:`Signal.casadi`, for generated model code
-and optimisation), and in C by ``emdyn/runtime/signals.c`` from the plain data of
-:func:`emdyn.runtime.signal_code.encode` (or the C text code generation makes of it).
+expression of a symbolic time (:meth:`Signal.casadi`, for the optimal-input
+transcription, :mod:`emdyn.optimization.transcription`), and in C by
+``emdyn/runtime/signals.c`` from the plain data of
+:func:`emdyn.runtime.signal_code.encode` (or the C text :mod:`emdyn.codegen.signals_c`
+makes of it). A compiled model takes its inputs as the argument ``u``, which the C
+runtime fills from those data during a simulation.
 
 Two kinds exist:
 
@@ -19,10 +22,14 @@ One-sided values
 ``value(t, side=+1)`` is the right limit at a jump and ``side=-1`` the left
 limit (``side=0``: the pointwise value). For an integration segment
 ``[tb_k, tb_k+1]`` between consecutive :meth:`Signal.breakpoints`, evaluate
-with ``side=+1`` at the segment start and ``side=-1`` at later times (BDF
-evaluates at step ends), so the whole closed segment sees one smooth piece.
-Tables are exact; expressions use a tiny time shift, see
-:mod:`emdyn.spec.expressions`.
+toward the segment's interior: ``side=+1`` in its first half (the right limit
+at its start) and ``side=-1`` in its second half (the left limit at its end),
+as the C runtime does (``sim_input_side`` in ``emdyn/runtime/sim_impl.h``), so
+the whole closed segment sees one smooth piece. Tables are exact; expressions
+use a tiny time shift (see :mod:`emdyn.spec.expressions`), which is why the
+side flips at the middle: with ``side=-1`` right after the start, the first
+short steps after a restart would lie within the shift of the jump and see
+the value from before it.
 """
 
 from __future__ import annotations
@@ -114,7 +121,7 @@ class TableSignal(Signal):
 
     def __post_init__(self):
         for name, data in (("times", self.times), ("values", self.values)):
-            if np.ndim(data) > 1:  # (a nested list was flattened into one table)
+            if np.ndim(data) > 1:  # (ravel() below would flatten a nested list into one table)
                 raise ValueError(f"table {name} must be a flat sequence of numbers, got shape {np.shape(data)}")
         times = tuple(float(x) for x in np.asarray(self.times, dtype=float).ravel())
         values = tuple(float(x) for x in np.asarray(self.values, dtype=float).ravel())
@@ -131,7 +138,7 @@ class TableSignal(Signal):
             if bad:
                 raise ValueError(f"table {name}[{bad[0]}] is {data[bad[0]]!r}; all must be finite")
             big = [i for i, x in enumerate(data) if abs(x) > MAX_MAGNITUDE]
-            if big:  # (interpolating across +-1e308 overflowed to NaN, silently)
+            if big:  # (interpolating across +-1e308 would overflow to NaN, silently)
                 raise ValueError(f"table {name}[{big[0]}] is {data[big[0]]!r}; |value| <= {MAX_MAGNITUDE:g}, as in "
                                  f"a spec")
         for i in range(1, len(times)):
@@ -320,7 +327,9 @@ class ExpressionSignal(Signal):
         return ex.evaluate(self.expr, t, _check_side(side))
 
     def casadi(self, t):
-        """CasADi expression (pointwise value; jumps are right-continuous)."""
+        """CasADi expression of the pointwise value, ``value(t, side=0)``: at a jump
+        ``step`` and ``floor`` take the right limit, ``ceil`` the left one and ``sign``
+        is 0."""
         return expression_to_casadi(self.expr, t)
 
     def breakpoints(self, window=None) -> tuple:

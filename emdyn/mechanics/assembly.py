@@ -21,10 +21,11 @@ ASSEMBLY_TOL = 1e-13
 ASSEMBLY_MAX_ITER = 50
 #: Newton steps taken past convergence (on q, then on v), until the iterate repeats: the
 #: result is then the floating-point fixed point, or the smallest point of the cycle the
-#: rounding keeps it in (slider_crank's rod angle flips between two neighbouring doubles),
-#: not the last iterate of a path whose rounding (LAPACK's, which differs between builds)
-#: it would carry. fourbar's q moved by an ulp under a 1e-13 perturbation of the steps, and
-#: q0 and v0 are written into the generated C.
+#: rounding keeps it in (a coordinate can flip between two neighbouring doubles), not the
+#: last iterate of a path whose rounding (LAPACK's, which differs between builds) it would
+#: carry. q0 and v0 are written into the generated C, which must come out the same on every
+#: machine, and a perturbation of the steps far below the tolerance moves the plain last
+#: iterate (benchmarks/README.md, "Design measurements: Reproducible generated C").
 ASSEMBLY_POLISH = 20
 #: Newton steps longer than this [rad or m] are scaled down (stay on the nearest branch).
 MAX_STEP = 0.5
@@ -45,14 +46,24 @@ def assemble(phi, phi_q, jc, q_guess, v_guess, dependent, row_owner, *, tol=ASSE
     Parameters
     ----------
     phi, phi_q : callable q -> ndarray
-        Closure rows and their Jacobian in q (all rows, redundant ones included).
+        Closure rows [m or rad] and their Jacobian in q (all rows, redundant ones included).
     jc : callable q -> ndarray
-        Velocity-constraint matrix ``J_c(q)`` (``J_c v = 0``) and its dependent columns
-        are ``dependent_v`` -- passed as ``dependent`` pairs (q columns, v columns).
+        Velocity-constraint matrix ``J_c(q)`` (``J_c v = 0``).
+    q_guess, v_guess : array_like
+        Approximate positions [rad or m] and velocities [rad/s or m/s]; the independent
+        entries are kept as given.
     dependent : (tuple of int, tuple of int)
-        Dependent q coordinates and dependent v coordinates.
+        Dependent q coordinates (columns of ``phi_q``) and dependent v coordinates
+        (columns of ``jc``): the only ones moved.
     row_owner : sequence of str
         Cut joint of each row, for messages.
+    tol, max_iter : float, int
+        Convergence threshold on max |Phi| [m or rad] and most Newton iterations.
+
+    Raises
+    ------
+    AssemblyError
+        When the loops cannot be closed from ``q_guess``.
     """
     dep_q, dep_v = (list(d) for d in dependent)
     q = np.array(q_guess, dtype=float)

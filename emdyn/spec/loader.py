@@ -6,10 +6,12 @@ Format (``format: emdyn/1``)::
     name: robot3                 # optional; default: the file name
     gravity: [0, -9.81, 0]       # optional; default [0, 0, 0] m/s^2
     mode: motor                  # or ideal; default motor
+    index_reduction: stabilized  # or tangent_space: how loops close; default stabilized
     bodies:
       <name>: {mass, com, inertia | shape, markers}
+      <name>: {flexible: {length, width, thickness, mass, stiffness | first_frequency, ...}, markers}
     joints:
-      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked}
+      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked, cut}
     force_elements:
       <name>: {type: spring_damper, joint, stiffness, damping, rest}
     motors:
@@ -64,7 +66,7 @@ from emdyn.spec.yaml_source import Document, load_document
 
 FORMAT = "emdyn/1"
 MOTOR_FORMAT = "emdyn-motor/1"
-#: The optimal-input task format (emdyn/optimize/task.py), told apart from specs.
+#: The optimal-input task format (:mod:`emdyn.optimization.task`), told apart from specs.
 TASK_FORMAT = "emdyn-task/1"
 #: Longest catalogue entry name (a file name in a catalogue folder).
 MAX_CATALOG_NAME = 64
@@ -760,8 +762,8 @@ class _SpecBuilder:
         with np.errstate(all="ignore"):  # the value is the message; numpy's warning is not
             start = float(np.asarray(evaluate(expr, np.array([0.0]), 1)).ravel()[0])
         if not math.isfinite(start):
-            # (an input that is NaN everywhere, 'sqrt(-1)', passed check and failed the run
-            # as a residual failure naming no input)
+            # refused here, where its field can be named: an input that is NaN everywhere
+            # ('sqrt(-1)') would otherwise fail the run as a residual failure naming no input
             self.r.error(p, f"the input is {start} at t = 0 s; it must be a finite number of t")
             return None
         return ExpressionInput(text)
