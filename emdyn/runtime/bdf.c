@@ -225,7 +225,8 @@ static double bdf_predict(int n, int k, double *const *phi, const bdf_coeffs *c,
 /* Interpolating polynomial through the last kord+1 solution points. The outputs
  * never overlap the history (restrict), and the ypout test is outside the loops: so
  * each column pass vectorises, with the same operations in the same order as element
- * by element (dense output was 8 % of robot3's instructions at 1201 output times). */
+ * by element. Dense output runs once per output time, a sizeable share of a run with
+ * many of them (benchmarks/README.md, "Design measurements: Dense output"). */
 static void bdf_interpolate(int n, int kord, double tn, const double *psi,
                             double *const *phi, double t, double *restrict yout,
                             double *restrict ypout)

@@ -125,8 +125,9 @@ static inline void format_msg(char *msg, int msg_len, const char *fmt, ...)
 
 /* 1 if every v[i] is finite. Integer work on the IEEE-754 bits: the 11-bit exponent
  * plus one reaches 0x800 only for inf and nan, and an OR over the elements keeps that
- * bit; the loop vectorises (a floating-point test per element would not, and the
- * Newton matrix of the antenna has 15 625 entries). */
+ * bit; the loop vectorises, which a floating-point test per element would not, and
+ * every Newton matrix (n^2 entries) is checked (benchmarks/README.md, "Design
+ * measurements: Finite check"). */
 static inline int all_finite(int n, const double *v)
 {
     uint64_t acc = 0;

@@ -49,9 +49,11 @@ void bdf_lu_solve(int n, const double *lu, const int *piv, double *b)
     }
     /* L y = P b, unit diagonal, two columns a pass. One column a pass would start its
      * update one element later each time, so every vector load of b would straddle two
-     * stores of the pass before and wait for them (store forwarding fails): this solve was
-     * 16 % of robot3's cycles (perf), most of it there. Pairs keep the loop's start even.
-     * Same operations in the same order as column by column, so the same numbers. */
+     * stores of the pass before and wait for them (store forwarding fails); this solve,
+     * run in every Newton iteration, is a large share of a small model's cycles
+     * (benchmarks/README.md, "Design measurements: Dense LU solve"). Pairs keep the loop's
+     * start even. Same operations in the same order as column by column, so the same
+     * numbers. */
     for (k = 0; k + 1 < n; k += 2) {
         const double *c0 = lu + (size_t)k * n, *c1 = c0 + n;
         const double b0 = b[k], b1 = b[k + 1] - c0[k + 1] * b0;
