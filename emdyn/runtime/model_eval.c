@@ -4,8 +4,9 @@
  * backend's terms, and the simulation context that holds their work space.
  *
  * Inputs: inside the segment [a, b] the integrator is on (bdf.h's contract), u(t)
- * is evaluated with side = +1 at t == a and side = -1 for t > a, so the whole closed
- * segment sees one smooth branch of every input, including its left limit at b.
+ * is evaluated with side = +1 in the first half of the segment and side = -1 in its
+ * second half (sim_input_side, sim_impl.h), so the whole closed segment sees one smooth
+ * branch of every input: its right limit at a, its left limit at b.
  *
  * Newton matrix: CasADi returns it in compressed-column form; it is scattered into
  * the integrator's dense column-major matrix (zeros written once per call).
@@ -54,9 +55,10 @@ static void eval_inputs(sim_ctx *c, double t, int side)
 }
 
 /* 1 if signal s is a hold table with no step strictly inside (a, b): then it is constant
- * on the closed segment as the integrator sees it (right limit at a, left limits
- * after, see the top of this file). Steps (piecewise-constant voltages or torques) are
- * the commonest inputs, and a table lookup per residual costs ~80 instructions. */
+ * on the closed segment as the integrator sees it (right limit at a, left limit at b,
+ * see the top of this file). Steps (piecewise-constant voltages or torques) are the
+ * commonest inputs, and a table lookup in every residual call is not free
+ * (benchmarks/README.md, "Design measurements: Constant inputs on a segment"). */
 static int constant_on(const emdyn_signal *s, double a, double b)
 {
     int i;

@@ -78,9 +78,10 @@ typedef struct {
 /* The side the inputs are evaluated from at t in the segment: toward its interior, so
  * every point of [seg_begin, seg_end] sees the one smooth branch of every input (the
  * right limit at seg_begin, the left at seg_end). A step inside an expression is taken
- * at t shifted by 2^-32 |t| toward that side (signals.c); side -1 everywhere past
- * seg_begin made the first steps after a restart, ~1e-11 s long, see the input from
- * before its jump (24 V step at 1000 s: 3.7e-4 A off, 13 error-test failures). */
+ * at t shifted by 2^-32 max(|t|, 1 s) toward that side (signals.c). The first steps
+ * after a restart can be shorter than that shift (it grows with |t|): with side -1
+ * everywhere past seg_begin they would see the input from before its jump
+ * (benchmarks/README.md, "Design measurements: Input side after a restart"). */
 static inline int sim_input_side(const sim_ctx *c, double t)
 {
     return t - c->seg_begin <= c->seg_end - t ? 1 : -1;
