@@ -5,8 +5,9 @@
  *   residual -> F (nx)          the DAE F(t, x, xd, p, u) = 0
  *   newton   -> J (nx x nx)     dF/dx + cj dF/dxd (extra input cj), CasADi sparse
  *   outputs  -> y (ny)          named signals
- * plus a descriptor (emdyn_model) with sizes, names, defaults and the spec's own
- * input signals, emitted beside it by emdyn.codegen.
+ * (closed loops add the initialisation, monitor and projection functions below) plus
+ * a descriptor (emdyn_model) with sizes, names, defaults and the spec's own input
+ * signals, emitted beside it by emdyn.codegen.
  *
  * C99. The typedefs below match CasADi's generated interface with
  * casadi_real = double and casadi_int = long long int.
@@ -75,7 +76,8 @@ typedef struct {
      * kinematic rows q' - G(q) v; each joint's block couples only its own q and v:
      * qblock[4k..4k+3] = q start, q size, v start, v size of joint k (indices into x).
      * The runtime eliminates q block by block and factors the (nx - nq) Schur
-     * complement: for the antenna 63 instead of 125 unknowns, ~8x less LU work. */
+     * complement, whose LU work is a fraction of the whole matrix's for a large tree
+     * (benchmarks/README.md, "Design measurements: Structured Newton solve"). */
     int nq, n_qblocks;
     const int *qblock;
 } emdyn_model;

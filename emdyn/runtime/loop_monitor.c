@@ -62,9 +62,10 @@ static int ratio_between(sim_ctx *c, int k, const double *tt, const double *x, c
  * any Newton trouble), so besides r < threshold at a step, a local minimum of r over
  * three accepted steps is located by successive parabolas through the ratio at states
  * interpolated between the steps: a value below the threshold there is a crossing.
- * (The vertex of the first parabola alone is not enough: r is a parabola only to
- * O((t - t*)^3); on a parallelogram four-bar with steps of 0.06 s it read 1.7e-6 where
- * the interpolated ratio is 4e-9.) */
+ * The vertex of the first parabola alone is not enough: r is a parabola only to
+ * O((t - t*)^3), so over long steps the vertex can read the minimum orders of magnitude
+ * too high and miss the crossing (benchmarks/README.md, "Design measurements: Loop
+ * singularity monitor"). */
 int sim_loop_monitor(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
 {
     sim_ctx *c = (sim_ctx *)user;

@@ -21,8 +21,8 @@
 #include <string.h>
 
 /* Models with at least this many states use the structured Newton solve; below it the
- * dense LU is cheaper (robot3, 9 states: 1068 instructions per structured solve against
- * ~870 dense, callgrind). */
+ * dense LU is cheaper (benchmarks/README.md, "Design measurements: Structured Newton
+ * solve"). */
 #define STRUCTURED_MIN_NX 24
 
 /* Put an interpolated output state back on the loop constraints: Newton on the
@@ -115,7 +115,8 @@ static void sigint_restore(sigint_catch *g)
     sigint_seen = g->outer_seen || sigint_seen; /* the outer run sees it too */
 }
 
-/* The integrator's view of the model (callbacks on c). */
+/* The integrator's view of the model: the bdf_problem of fill_problem below, with the
+ * callbacks of model_eval.c, schur.c and this one on the context c. */
 /* After every accepted step: SIGINT, the progress report (either may stop the run) and
  * the loop-singularity monitor. */
 static int cb_step(void *user, double t, const double *x, const double *xd, char *msg, int msg_len)
@@ -173,14 +174,13 @@ static void fill_problem(sim_ctx *c, bdf_problem *prob)
  * breakpoint from the left before it restarts).
  *
  * Loop multipliers: BDF's values of index-2 variables carry O(1) errors for some steps
- * after a step-size change (robot3_parallelogram, stabilized, rtol 1e-8: |d lambda| up
- * to 3 N for 0.1 s after the restart at 1 s, against 2e-3 N elsewhere). For models with
- * index-2 variables the outputs are therefore evaluated at a copy of each point whose
+ * after a step-size change, far above their error elsewhere. For models with index-2
+ * variables the outputs are therefore evaluated at a copy of each point whose
  * algebraic variables and xd are solved again from its q, v by the initialisation
  * equations (bdf_consistent_points, tolerances opt): the multipliers the state
- * determines (then 6e-6 N from a tight reference). The states themselves stay as the
- * integrator left them: the solve costs about twice a run's integration on
- * robot3_parallelogram, paid only when outputs are read.
+ * determines. The states themselves stay as the integrator left them: the solve costs
+ * more than the run's integration, so it is paid only when outputs are read
+ * (benchmarks/README.md, "Design measurements: Loop multipliers in the outputs").
  * scratch: NULL, or the work space of a caller that allocates once (emdyn_plant): 2 n_out
  * nx doubles for the copies, and bdf_work_size(nx) for the solve.
  * Returns the number of failed rows, or -1 when out of memory. */
@@ -221,7 +221,7 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
         const double t = t_out[k];
         double *xk = xs ? xs + (size_t)k * nx : NULL, *xdk = xs ? xs + nxo + (size_t)k * nx : NULL;
         /* both sorted: one walk (a closed loop has a breakpoint per sample, and one scan
-         * of them per output row was quadratic); t's segment is the one the state was
+         * of them per output row would be quadratic); t's segment is the one the state was
          * integrated on: at a breakpoint after t0 the one ending there (the left limit) */
         while (b < n_tstops && tstops[b] < t) ++b;
         c->seg_begin = b > 0 && tstops[b - 1] > t0 ? tstops[b - 1] : t0;

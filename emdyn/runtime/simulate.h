@@ -5,7 +5,8 @@
  * u(t) from signals on the current segment's smooth branch, calls the CasADi
  * residual, scatters the sparse Newton matrix into the integrator's dense one, and
  * after integration evaluates the named outputs at every output time. Python calls
- * emdyn_simulate once per simulation; so does the standalone programs/main.c.
+ * emdyn_simulate_ex once per simulation (once per sample in a closed loop); the
+ * standalone programs/main.c calls emdyn_simulate.
  */
 #ifndef EMDYN_SIMULATE_H
 #define EMDYN_SIMULATE_H
@@ -68,7 +69,8 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
  *   p        np parameters (NULL: m->p_default)
  *   opt      integrator options; its tstops are ignored (the inputs are constant);
  *            order_wait = 1 suits a restart every sample (bdf.h, "Order selection":
- *            what emdyn.closed_loop and programs/hil_main.c use)
+ *            what Simulator.closed_loop, emdyn/sim/closed_loop.py, and
+ *            programs/hil_main.c use)
  *   x, xd    in: the state at t (xd: the derivative the last call left, or any guess);
  *            out: the state reached, t_next on success
  *   y        ny outputs at t_next (the left limit: u still held), or NULL
