@@ -624,10 +624,6 @@ static inline int massless(const rbd_model *m, const double *p, int i)
     return (u & RBD_NOSIGN) == 0;
 }
 
-/* Body-frame velocities (and accelerations if a != NULL) of every link into
- * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s; with
- * a != NULL also each body's own force I a + v x* I v into ws.frc, formed as
- * soon as the body's motion is known (it is still in cache). */
 /* Motion mp of the parent in child coordinates: (E w, E (v + w x r)), E = Rpc^T. */
 static inline void motion_to_child(const double *Rpc, int kind, const double *r, const double *mp,
                             double *mc)
@@ -722,7 +718,11 @@ static inline void body_force_row(const int *ix, const double *p, const double *
         f[k] = ia[k] + cf[k];
 }
 
-/* Per link, body_sweep leaves in the IC space (unused by rbd_id / rbd_energy):
+/* Body-frame velocities (and accelerations if a != NULL) of every link into
+ * ws.vel / ws.acc, poses into ws.Rpc / ws.r, body columns into ws.s; with
+ * a != NULL also each body's own force I a + v x* I v into ws.frc, formed as
+ * soon as the body's motion is known (it is still in cache).
+ * Per link, body_sweep also leaves in the IC space (unused by rbd_id / rbd_energy):
  * kind[i] = a0 (0..2) for a coordinate-axis hinge, whose Rpc then holds only
  * cm, s (Rpc[0], Rpc[1]), else 3 + rot_kind(Rpc) with the full Rpc;
  * hax[i] = a0 for such a hinge with a velocity, else -1; rz[i] = 1 if the

@@ -5,10 +5,10 @@
  *
  * It evaluates exactly the mechanics emdyn builds symbolically in
  * emdyn/mechanics/dynamics.py (same frames, coordinates and parameters), so a
- * model's generated C can carry the tree as tables (emdyn/runtime/rbd_tables.py)
+ * model's generated C can carry the tree as tables (emdyn/codegen/rbd_tables.py)
  * instead of expanded CasADi expressions whose size grows with n^2..n^3.
  *
- * Conventions (those of dynamics.py / spatial.py):
+ * Conventions (those of emdyn/mechanics/dynamics.py and spatial.py):
  *   - links ordered parents-first; parent[i] < i, -1 for world;
  *   - joint i: parent_frame (R_pj, p_pj in the parent body frame), child_frame
  *     (R_cj, p_cj in the child body frame), axis in the joint frame;
@@ -39,8 +39,9 @@
  * takes a caller-owned workspace of rbd_work_size(model) doubles.
  * The evaluation functions return RBD_OK and do not validate the tables:
  * call rbd_check once per model (it returns RBD_BAD_INPUT for malformed ones).
- * Compile with -O2: at -Os the derivative pass ran up to ~2x slower on small
- * trees (benchmarks/bench_rbd.py).
+ * Compile with -O2 or higher (the runtime library is built at -O3, emdyn/codegen/build.py):
+ * -Os makes the derivative pass markedly slower on small trees (benchmarks/README.md,
+ * "Design measurements: Kernel optimisation level").
  */
 #ifndef EMDYN_RBD_H
 #define EMDYN_RBD_H

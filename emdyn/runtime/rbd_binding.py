@@ -4,7 +4,7 @@
 harness of tests/c/rbd_harness.c) into a shared library; :class:`RbdKernel` holds one
 model's tables in C layout and calls the kernel with numpy arrays. The generated model
 code does not use this module: it links rbd.c with tables from
-:func:`emdyn.runtime.rbd_tables.to_c`.
+:func:`emdyn.codegen.rbd_tables.to_c`.
 """
 
 from __future__ import annotations
