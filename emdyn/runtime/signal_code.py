@@ -4,7 +4,8 @@ A table becomes its points; an expression of ``t`` becomes a postfix program of 
 opcodes of ``enum emdyn_opcode``, whose numbers are read from signals.h (one source of
 truth: a new or renumbered opcode there is a new or renumbered one here). The program
 performs exactly the floating-point operations of :func:`emdyn.spec.expressions.evaluate`,
-in the same order, so C and numpy agree to the last bit.
+in the same order, so C and numpy agree to the last bit except where their elementary
+functions differ (signals.c lists where).
 """
 
 from __future__ import annotations

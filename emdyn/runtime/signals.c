@@ -4,10 +4,11 @@
  * emdyn/electrical/signals.py (tables); every formula below performs the same
  * floating-point operations in the same order. Tables agree to the last bit;
  * programs too, except where the elementary functions differ: numpy has its own
- * vectorised exp, sinh, cosh, tanh, log10, asin, acos (the last digit differs in
- * 5-27 % of random arguments, measured, and ill-conditioned formulas such as
- * tan(cosh(t)) amplify that), x^0.5 is sqrt in numpy but pow here (-inf^0.5:
- * +inf here, -inf in numpy), and fmin/fmax pick either zero of min(-0, +0).
+ * vectorised exp, sinh, cosh, tanh, log10, asin, acos, whose last digit often
+ * differs from libm's (benchmarks/README.md, "Design measurements: Signal functions
+ * against numpy"), and ill-conditioned formulas such as tan(cosh(t)) amplify that;
+ * x^0.5 is sqrt in numpy but pow here (-inf^0.5: +inf here, -inf in numpy), and
+ * fmin/fmax pick either zero of min(-0, +0).
  */
 #include "signals.h"
 
