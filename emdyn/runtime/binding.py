@@ -83,7 +83,7 @@ STAT_NAMES = _H.struct("bdf_stats").names
 
 #: The byte layouts of BdfOptions, BdfStats and Hooks, from the headers: one ``pack_into``
 #: fills a struct with a single C call, much cheaper than setting its fields one by one
-#: (benchmarks/README.md, "Python overhead of a run").
+#: (benchmarks/README.md, "Design measurements: Python overhead of a run").
 _OPTIONS_LAYOUT = _H.layout("bdf_options")
 _STATS_LAYOUT = _H.layout("bdf_stats")
 _HOOKS_LAYOUT = _H.layout("emdyn_hooks")
@@ -92,9 +92,10 @@ _HOOKS_LAYOUT = _H.layout("emdyn_hooks")
 def address(arr: np.ndarray) -> int:
     """The data address of a C-contiguous array (0 for an empty one).
 
-    Through the buffer protocol when the array is writable: ``ndarray.ctypes.data`` costs
-    ~37 us and ``__array_interface__`` ~27 us once other work has evicted the caches,
-    ``ctypes.c_char.from_buffer`` about a third of that.
+    Through the buffer protocol when the array is writable: ``ctypes.c_char.from_buffer``
+    costs a fraction of ``ndarray.ctypes.data`` or ``__array_interface__`` once other work
+    has evicted the caches (benchmarks/README.md, "Design measurements: Python overhead of
+    a run").
     """
     try:
         return C.addressof(C.c_char.from_buffer(arr))
@@ -108,9 +109,10 @@ class PinnedArray(NamedTuple):
     """A private read-only copy of some doubles and its data address, taken once.
 
     For arrays the caller owns and keeps for many runs (a Simulator's nominal parameters
-    and input breakpoints): :meth:`Library.run` then skips taking the address (~20 us once
-    other work has evicted the caches). Addresses of a user's arrays are taken afresh on
-    every call: ``ndarray.resize`` can move their data without any other change to see.
+    and input breakpoints): :meth:`Library.run` then skips taking the address, which is
+    not free once other work has evicted the caches (benchmarks/README.md, "Design
+    measurements: Python overhead of a run"). Addresses of a user's arrays are taken afresh
+    on every call: ``ndarray.resize`` can move their data without any other change to see.
     """
 
     array: np.ndarray
@@ -181,7 +183,8 @@ class _CallFrame:
         self.state = np.zeros((3, nx))  # x0 (the C writes the state reached), xd0, atol
         self.progress = None  # the Python progress function of the running call
         self.raised = None  # what it raised: re-raised after the C returns
-        # one C callback for the frame's life (making a CFUNCTYPE costs ~10 us cold)
+        # one C callback for the frame's life: making a CFUNCTYPE is costly when the caches
+        # are cold (benchmarks/README.md, "Design measurements: Python overhead of a run")
         self.callback = PROGRESS_FN(self._report)
         self.callback_addr = C.cast(self.callback, C.c_void_p).value
         self.addr = tuple(C.addressof(o) for o in (self.opt, self.stats, self.n_done, self.msg, self.hooks)) + (
@@ -278,8 +281,9 @@ class Library:
         self.lib = _load(self.path)
         self.model_lib = _load(str(model_path))
         self.descriptor = C.addressof(C.c_byte.in_dll(self.model_lib, descriptor))
-        # arrays travel as raw addresses (c_void_p): data_as(POINTER(c_double)) costs
-        # ~3 us per array, a tenth of a whole small simulation's Python side
+        # arrays travel as raw addresses (c_void_p): data_as(POINTER(c_double)) for every
+        # array would be a sizeable part of a small simulation's Python side
+        # (benchmarks/README.md, "Design measurements: Python overhead of a run")
         fn = self.lib.emdyn_simulate_ex
         fn.restype = C.c_int
         # the structs too, by address (see _CallFrame)
@@ -299,8 +303,9 @@ class Library:
     def encode(self, signals) -> EncodedSignals:
         """The C structs of ``signals`` (an :class:`EncodedSignals` as it is); the last
         encoding is reused while the same signal objects come again (signals are
-        immutable), which saves ~20 us per run."""
-        if isinstance(signals, EncodedSignals):  # encoded by the caller (emdyn.closed_loop.HeldInputs)
+        immutable), which saves encoding them on every run (benchmarks/README.md, "Design
+        measurements: Python overhead of a run")."""
+        if isinstance(signals, EncodedSignals):  # encoded by the caller (emdyn.sim.closed_loop.HeldInputs)
             return signals
         last, enc = self._encoded
         if enc is None or len(last) != len(signals) or any(a is not b for a, b in zip(last, signals)):
