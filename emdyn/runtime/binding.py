@@ -315,8 +315,9 @@ class Library:
 
     def outputs(self, *, p, signals, t0, tstops, t, x, xd, ny, rtol, atol) -> np.ndarray:
         """The outputs (len(t), ny) at the states ``x``, ``xd`` of a run started at ``t0``
-        with the breakpoints ``tstops`` and tolerances ``rtol``, ``atol`` (used to re-solve
-        loop multipliers, see simulate.c); rows where the output function fails are NaN."""
+        with the breakpoints ``tstops`` and tolerances ``rtol``, ``atol`` (those of the
+        re-solve of loop multipliers, see simulate.c); rows where the output function fails
+        are NaN."""
         p = np.ascontiguousarray(_plain(p), dtype=float)
         t = np.ascontiguousarray(t, dtype=float)
         x = np.ascontiguousarray(x, dtype=float)

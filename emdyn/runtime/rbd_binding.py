@@ -18,8 +18,9 @@ import numpy as np
 from emdyn.runtime.headers import runtime_declarations
 
 RUNTIME = Path(__file__).resolve().parent
-#: Flags of the test/benchmark build (the runtime library's optimisation level, plus
-#: warnings as errors so that the kernel stays clean C99).
+#: Flags of the test/benchmark build: -O2, the least rbd.h asks for (the runtime library
+#: itself is built at -O3, emdyn/codegen/build.py), plus warnings as errors so that the
+#: kernel stays clean C99.
 BUILD_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-pedantic")
 
 _dp = C.POINTER(C.c_double)

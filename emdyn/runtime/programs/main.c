@@ -67,7 +67,7 @@ int main(int argc, char **argv)
     if (t_end > m->breakpoint_horizon)
         fprintf(stderr, "warning: input breakpoints are listed up to %g s only; restarts past it are missed\n",
                 m->breakpoint_horizon);
-    /* the grid of emdyn.simulate.output_grid, from the same expressions */
+    /* the grid of emdyn.sim.options.output_grid, from the same expressions */
     n_out = (rows > 1.0 ? (int)rows : 1) + 1;
     t_out = (double *)malloc(sizeof(double) * (size_t)n_out);
     x_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->nx);
