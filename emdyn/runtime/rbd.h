@@ -35,8 +35,8 @@
  *                     coordinates as stored (a free joint's 7, quaternion
  *                     included, through its normalised rotation matrix).
  *
- * C99, libm only, no global state, no allocation: every evaluation function
- * takes a caller-owned workspace of rbd_work_size(model) doubles.
+ * C99, libm only, no global state, no allocation: every function with a work
+ * argument takes a caller-owned workspace of rbd_work_size(model) doubles.
  * The evaluation functions return RBD_OK and do not validate the tables:
  * call rbd_check once per model (it returns RBD_BAD_INPUT for malformed ones).
  * Compile with -O2 or higher (the runtime library is built at -O3, emdyn/codegen/build.py):
@@ -86,7 +86,8 @@ typedef struct {
     const double *marker_pos; /* 3 n_markers: position in the body frame [m] */
 } rbd_model;
 
-/* Doubles of workspace every function below needs (the same for all). */
+/* Doubles of workspace every function below with a work argument needs (the same
+ * for all). */
 size_t rbd_work_size(const rbd_model *m);
 
 /* 0 if the tables are consistent (parents-first, coordinate slices in range,

@@ -84,7 +84,8 @@ int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt,
 
 /*
  * emdyn_advance without allocation, for real-time loops: emdyn_plant_new allocates for
- * model m everything the advances need, in two blocks (NULL when out of memory);
+ * model m everything the advances need, in two blocks besides the plant itself (NULL
+ * when out of memory);
  * emdyn_plant_advance is emdyn_advance in that plant -- the same arguments, checks and
  * numbers, and no heap allocation; emdyn_plant_free releases it (NULL is fine). A plant
  * serves one caller at a time: one per thread.
@@ -101,8 +102,8 @@ void emdyn_plant_free(emdyn_plant *plant);
 typedef int (*emdyn_progress_fn)(void *user, double t);
 
 typedef struct {
-    int measure_time;          /* 1: fill model_seconds / total_seconds (two clock reads
-                                  per model call; for benchmarks) */
+    int measure_time;          /* 1: fill model_seconds (two clock reads per model call;
+                                  for benchmarks); total_seconds is filled in any case */
     double model_seconds;      /* out: wall time inside generated residual/Newton code */
     double total_seconds;      /* out: wall time of the whole integration */
     emdyn_progress_fn progress;/* may be NULL: see emdyn_progress_fn */
