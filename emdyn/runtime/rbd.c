@@ -13,7 +13,7 @@
  *     tau_c = s_c . F_i,   F_i = sum of f_k over the subtree of link i.
  * Changing a position coordinate j of link J (parent P) by dq moves the whole
  * subtree of J rigidly by a twist t_j dq (t_j = s_j for 1-DOF joints; for a
- * free joint's 7 stored coordinates see q_twists()).  Seen from the moving
+ * free joint's 7 stored coordinates see free_twists()).  Seen from the moving
  * subtree this is a change of the velocity and acceleration flowing in from P:
  *     dv = -t_j x v_P,   da = -t_j x a_P,
  * under which, for every k in the subtree (relative velocities are fixed),

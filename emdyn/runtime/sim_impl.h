@@ -67,7 +67,7 @@ typedef struct {
     emdyn_hooks *hooks; /* NULL or instrumentation */
     double next_report; /* next progress time */
     double t_stop;      /* the loop monitor's singular time, when it lies before the step that found it */
-    double wall_start;  /* [s] now_seconds() when the run began (progress_after) */
+    double wall_start;  /* [s] sim_now_seconds() when the run began (progress_after) */
     int bad_input;      /* the last input found non-finite (-1: none), at bad_input_t: a */
     double bad_input_t; /* failed run names it, as the residual failure alone would not */
     double bad_input_value;
