@@ -83,7 +83,7 @@ STAT_NAMES = _H.struct("bdf_stats").names
 
 #: The byte layouts of BdfOptions, BdfStats and Hooks, from the headers: one ``pack_into``
 #: fills a struct with a single C call, much cheaper than setting its fields one by one
-#: (benchmarks/README.md, "Design measurements: Python overhead of a run").
+#: (benchmarks/README.md, "Design measurements: Python overhead of a simulation").
 _OPTIONS_LAYOUT = _H.layout("bdf_options")
 _STATS_LAYOUT = _H.layout("bdf_stats")
 _HOOKS_LAYOUT = _H.layout("emdyn_hooks")
@@ -95,7 +95,7 @@ def address(arr: np.ndarray) -> int:
     Through the buffer protocol when the array is writable: ``ctypes.c_char.from_buffer``
     costs a fraction of ``ndarray.ctypes.data`` or ``__array_interface__`` once other work
     has evicted the caches (benchmarks/README.md, "Design measurements: Python overhead of
-    a run").
+    a simulation").
     """
     try:
         return C.addressof(C.c_char.from_buffer(arr))
@@ -111,8 +111,9 @@ class PinnedArray(NamedTuple):
     For arrays the caller owns and keeps for many runs (a Simulator's nominal parameters
     and input breakpoints): :meth:`Library.run` then skips taking the address, which is
     not free once other work has evicted the caches (benchmarks/README.md, "Design
-    measurements: Python overhead of a run"). Addresses of a user's arrays are taken afresh
-    on every call: ``ndarray.resize`` can move their data without any other change to see.
+    measurements: Python overhead of a simulation"). Addresses of a user's arrays are
+    taken afresh on every call: ``ndarray.resize`` can move their data without any other
+    change to see.
     """
 
     array: np.ndarray
@@ -184,7 +185,8 @@ class _CallFrame:
         self.progress = None  # the Python progress function of the running call
         self.raised = None  # what it raised: re-raised after the C returns
         # one C callback for the frame's life: making a CFUNCTYPE is costly when the caches
-        # are cold (benchmarks/README.md, "Design measurements: Python overhead of a run")
+        # are cold (benchmarks/README.md, "Design measurements: Python overhead of a
+        # simulation")
         self.callback = PROGRESS_FN(self._report)
         self.callback_addr = C.cast(self.callback, C.c_void_p).value
         self.addr = tuple(C.addressof(o) for o in (self.opt, self.stats, self.n_done, self.msg, self.hooks)) + (
@@ -283,7 +285,7 @@ class Library:
         self.descriptor = C.addressof(C.c_byte.in_dll(self.model_lib, descriptor))
         # arrays travel as raw addresses (c_void_p): data_as(POINTER(c_double)) for every
         # array would be a sizeable part of a small simulation's Python side
-        # (benchmarks/README.md, "Design measurements: Python overhead of a run")
+        # (benchmarks/README.md, "Design measurements: Python overhead of a simulation")
         fn = self.lib.emdyn_simulate_ex
         fn.restype = C.c_int
         # the structs too, by address (see _CallFrame)
@@ -304,7 +306,7 @@ class Library:
         """The C structs of ``signals`` (an :class:`EncodedSignals` as it is); the last
         encoding is reused while the same signal objects come again (signals are
         immutable), which saves encoding them on every run (benchmarks/README.md, "Design
-        measurements: Python overhead of a run")."""
+        measurements: Python overhead of a simulation")."""
         if isinstance(signals, EncodedSignals):  # encoded by the caller (emdyn.sim.closed_loop.HeldInputs)
             return signals
         last, enc = self._encoded
