@@ -21,7 +21,9 @@
  * counts as none. */
 #define EMDYN_DEFAULT_CONSTRAINT_TOL 1e-11
 #define EMDYN_GRID_SLACK 1e-9
-/* Most output times of a grid (10 million rows of robot3's 45 outputs are 3.6 GB). */
+/* Most output intervals of a grid, which then has one time more (programs/main.c and
+ * emdyn/sim/options.py both count intervals; 10 million rows of robot3's 45 outputs
+ * are 3.6 GB). */
 #define EMDYN_MAX_OUTPUT_TIMES 10000000
 
 #ifdef __cplusplus

@@ -15,7 +15,8 @@
  * CSV as emdyn's Result.to_csv(): header "t,<outputs>", one row per output time,
  * %.17g. Exit status 0 on success; on failure the rows computed so far are written,
  * the integrator's message goes to stderr and the status is 1. Arguments that are no
- * finite positive numbers, or more than EMDYN_MAX_OUTPUT_TIMES output rows, are refused (status 2).
+ * finite positive numbers, or more than EMDYN_MAX_OUTPUT_TIMES output intervals, are
+ * refused (status 2).
  */
 #include <math.h>
 #include <stdio.h>
