@@ -5,10 +5,10 @@
  *
  * It evaluates exactly the mechanics emdyn builds symbolically in
  * emdyn/mechanics/dynamics.py (same frames, coordinates and parameters), so a
- * model's generated C can carry the tree as tables (emdyn/runtime/rbd_tables.py)
+ * model's generated C can carry the tree as tables (emdyn/codegen/rbd_tables.py)
  * instead of expanded CasADi expressions whose size grows with n^2..n^3.
  *
- * Conventions (those of dynamics.py / spatial.py):
+ * Conventions (those of emdyn/mechanics/dynamics.py and spatial.py):
  *   - links ordered parents-first; parent[i] < i, -1 for world;
  *   - joint i: parent_frame (R_pj, p_pj in the parent body frame), child_frame
  *     (R_cj, p_cj in the child body frame), axis in the joint frame;
@@ -35,12 +35,13 @@
  *                     coordinates as stored (a free joint's 7, quaternion
  *                     included, through its normalised rotation matrix).
  *
- * C99, libm only, no global state, no allocation: every evaluation function
- * takes a caller-owned workspace of rbd_work_size(model) doubles.
+ * C99, libm only, no global state, no allocation: every function with a work
+ * argument takes a caller-owned workspace of rbd_work_size(model) doubles.
  * The evaluation functions return RBD_OK and do not validate the tables:
  * call rbd_check once per model (it returns RBD_BAD_INPUT for malformed ones).
- * Compile with -O2: at -Os the derivative pass ran up to ~2x slower on small
- * trees (benchmarks/bench_rbd.py).
+ * Compile with -O2 or higher (the runtime library is built at -O3, emdyn/codegen/build.py):
+ * -Os makes the derivative pass markedly slower on small trees (benchmarks/README.md,
+ * "Design measurements: Kernel optimisation level").
  */
 #ifndef EMDYN_RBD_H
 #define EMDYN_RBD_H
@@ -85,7 +86,8 @@ typedef struct {
     const double *marker_pos; /* 3 n_markers: position in the body frame [m] */
 } rbd_model;
 
-/* Doubles of workspace every function below needs (the same for all). */
+/* Doubles of workspace every function below with a work argument needs (the same
+ * for all). */
 size_t rbd_work_size(const rbd_model *m);
 
 /* 0 if the tables are consistent (parents-first, coordinate slices in range,

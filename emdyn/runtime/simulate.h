@@ -5,7 +5,8 @@
  * u(t) from signals on the current segment's smooth branch, calls the CasADi
  * residual, scatters the sparse Newton matrix into the integrator's dense one, and
  * after integration evaluates the named outputs at every output time. Python calls
- * emdyn_simulate once per simulation; so does the standalone programs/main.c.
+ * emdyn_simulate_ex once per simulation (once per sample in a closed loop); the
+ * standalone programs/main.c calls emdyn_simulate.
  */
 #ifndef EMDYN_SIMULATE_H
 #define EMDYN_SIMULATE_H
@@ -20,7 +21,9 @@
  * counts as none. */
 #define EMDYN_DEFAULT_CONSTRAINT_TOL 1e-11
 #define EMDYN_GRID_SLACK 1e-9
-/* Most output times of a grid (10 million rows of robot3's 45 outputs are 3.6 GB). */
+/* Most output intervals of a grid, which then has one time more (programs/main.c and
+ * emdyn/sim/options.py both count intervals; 10 million rows of robot3's 45 outputs
+ * are 3.6 GB). */
 #define EMDYN_MAX_OUTPUT_TIMES 10000000
 
 #ifdef __cplusplus
@@ -68,7 +71,8 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
  *   p        np parameters (NULL: m->p_default)
  *   opt      integrator options; its tstops are ignored (the inputs are constant);
  *            order_wait = 1 suits a restart every sample (bdf.h, "Order selection":
- *            what emdyn.closed_loop and programs/hil_main.c use)
+ *            what Simulator.closed_loop, emdyn/sim/closed_loop.py, and
+ *            programs/hil_main.c use)
  *   x, xd    in: the state at t (xd: the derivative the last call left, or any guess);
  *            out: the state reached, t_next on success
  *   y        ny outputs at t_next (the left limit: u still held), or NULL
@@ -82,7 +86,8 @@ int emdyn_advance(const emdyn_model *m, const double *p, const bdf_options *opt,
 
 /*
  * emdyn_advance without allocation, for real-time loops: emdyn_plant_new allocates for
- * model m everything the advances need, in two blocks (NULL when out of memory);
+ * model m everything the advances need, in two blocks besides the plant itself (NULL
+ * when out of memory);
  * emdyn_plant_advance is emdyn_advance in that plant -- the same arguments, checks and
  * numbers, and no heap allocation; emdyn_plant_free releases it (NULL is fine). A plant
  * serves one caller at a time: one per thread.
@@ -99,8 +104,8 @@ void emdyn_plant_free(emdyn_plant *plant);
 typedef int (*emdyn_progress_fn)(void *user, double t);
 
 typedef struct {
-    int measure_time;          /* 1: fill model_seconds / total_seconds (two clock reads
-                                  per model call; for benchmarks) */
+    int measure_time;          /* 1: fill model_seconds (two clock reads per model call;
+                                  for benchmarks); total_seconds is filled in any case */
     double model_seconds;      /* out: wall time inside generated residual/Newton code */
     double total_seconds;      /* out: wall time of the whole integration */
     emdyn_progress_fn progress;/* may be NULL: see emdyn_progress_fn */

@@ -15,7 +15,8 @@
  * CSV as emdyn's Result.to_csv(): header "t,<outputs>", one row per output time,
  * %.17g. Exit status 0 on success; on failure the rows computed so far are written,
  * the integrator's message goes to stderr and the status is 1. Arguments that are no
- * finite positive numbers, or more than EMDYN_MAX_OUTPUT_TIMES output rows, are refused (status 2).
+ * finite positive numbers, or more than EMDYN_MAX_OUTPUT_TIMES output intervals, are
+ * refused (status 2).
  */
 #include <math.h>
 #include <stdio.h>
@@ -67,7 +68,7 @@ int main(int argc, char **argv)
     if (t_end > m->breakpoint_horizon)
         fprintf(stderr, "warning: input breakpoints are listed up to %g s only; restarts past it are missed\n",
                 m->breakpoint_horizon);
-    /* the grid of emdyn.simulate.output_grid, from the same expressions */
+    /* the grid of emdyn.sim.options.output_grid, from the same expressions */
     n_out = (rows > 1.0 ? (int)rows : 1) + 1;
     t_out = (double *)malloc(sizeof(double) * (size_t)n_out);
     x_out = (double *)malloc(sizeof(double) * (size_t)n_out * (size_t)m->nx);
