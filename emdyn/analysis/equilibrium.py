@@ -20,7 +20,8 @@ EQUILIBRIUM_KICK = 1e-3
 EQUILIBRIUM_KICKS = 3
 #: Largest rotation [rad] one Gauss-Newton step may make in any joint angle or free
 #: joint's attitude: beyond ~1 rad the linearisation says nothing about the residual, and
-#: unbounded steps from a far guess jumped by 5e5 rad (fourbar from q = 0, motor mode).
+#: unbounded steps from a far guess jump by huge angles (benchmarks/README.md, "Design
+#: measurements: Equilibrium steps").
 EQUILIBRIUM_MAX_TURN = 1.0
 #: A Gauss-Newton step that would turn a joint by more than this [rad] comes from a
 #: linearisation that says nothing there: a turn along gravity's fall is tried first.
@@ -46,8 +47,9 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     (a zero step while the residual is not zero: the guess is a point where the residual
     is flat, as gravity's cos q at a horizontal arm) the joint coordinates are moved by
     EQUILIBRIUM_KICK and Newton goes on. Angles are returned
-    within (-pi, pi] where whole turns do not change the residual (from robot3's
-    horizontal start Newton winds joint 3 up by thousands of turns: an equivalent pose).
+    within (-pi, pi] where whole turns do not change the residual: from a flat start
+    Newton can wind a joint up by many whole turns, an equivalent pose (benchmarks/README.md,
+    "Design measurements: Equilibrium steps").
 
     Returns
     -------
@@ -73,9 +75,9 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
 
     def at_rest(x, F=None, Jx=None) -> bool:
         """Every row at rest to EQUILIBRIUM_TOL relative to its load at the guess and to
-        the size of its terms |dF_i/dx| |x|, as in Model.initial_state (a heavy arm's
-        torques, ~1e6 N m, settle at a rounding floor of ~2e-9, which the absolute bound
-        1e-10 (1 + |x|) never admitted)."""
+        the size of its terms |dF_i/dx| |x|, as in Model.initial_state: a heavy arm's large
+        torques settle at a rounding floor that an absolute bound 1e-10 (1 + |x|) never
+        admits (benchmarks/README.md, "Design measurements: Equilibrium tolerance")."""
         F = np.array(model.residual(t, x, zero, p, u)).ravel() if F is None else F
         Jx = np.array(model.newton(t, x, zero, p, u, 0.0)) if Jx is None else Jx
         return bool(np.all(np.abs(F) <= EQUILIBRIUM_TOL * (1.0 + np.maximum(first, np.abs(Jx) @ np.abs(x)))))
@@ -146,7 +148,7 @@ def _fall_direction(model, x, rates, T0, params) -> np.ndarray:
     steepest along them; springs, motors and a loop's constraint forces are left out,
     the Newton steps that follow restore them). Not the accelerations of the released
     system: a double pendulum released horizontal swings its distal link up relative to
-    the first, and Newton followed that to the upright equilibrium."""
+    the first, and Newton would follow that to the upright equilibrium."""
     nq, nv = model.tree.nq, model.tree.nv
     force = -model.inverse_dynamics(x[:nq], np.zeros(nv), np.zeros(nv), params)
     dx = np.zeros_like(x)
@@ -158,19 +160,19 @@ def _fall_direction(model, x, rates, T0, params) -> np.ndarray:
 def _equilibrium_step(x, F, J, T0, quats, angles, lowers, fall, radius: float) -> np.ndarray:
     """One step of :func:`equilibrium`: Gauss-Newton's least-norm step, scaled down to
     turn no joint by more than ``radius`` [rad] (EQUILIBRIUM_MAX_TURN, halved by the
-    caller after a step that raised |F|: bounded steps alone cycled between two poses of
-    the four-bar from q = 0, |F| 0.21 and 0.24, for all 50 iterations).
+    caller after a step that raised |F|: with a fixed bound alone the steps can cycle
+    between two poses until the iterations run out).
 
     Where Gauss-Newton's step is longer than EQUILIBRIUM_FLAT_TURN or zero, its
-    linearisation says nothing (a flat start: robot3 horizontal, where gravity's cos q has
-    zero slope, gave 31963 rad with its motors and exactly zero without), and a turn of
-    ``radius`` along the fall of gravity's potential is tried first, kept (or halved) if
-    it lowers |F|: it leads to the equilibrium a released system settles in rather than to
-    whichever one the rounding of a flat slope points at (robot3's upright link 3).
-    Otherwise the step is not required to lower |F|: a line search or Levenberg-Marquardt
-    damping that did crawled along the residual's valleys (robot3_parallelogram, the
-    slider-crank from its dead point) and ran out of iterations where the bounded step
-    converges; the trust radius stops the cycles instead.
+    linearisation says nothing (a flat start, such as robot3 horizontal, where gravity's
+    cos q has zero slope: the step is then huge with motors and exactly zero without), and
+    a turn of ``radius`` along the fall of gravity's potential is tried first, kept (or
+    halved) if it lowers |F|: it leads to the equilibrium a released system settles in
+    rather than to whichever one the rounding of a flat slope points at (robot3's upright
+    link 3). Otherwise the step is not required to lower |F|: a line search or
+    Levenberg-Marquardt damping that requires it crawls along the residual's valleys and
+    runs out of iterations where the bounded step converges; the trust radius stops the
+    cycles instead (benchmarks/README.md, "Design measurements: Equilibrium steps").
     """
     def limited(dz):
         turn = _turn(dz, T0, quats, angles)

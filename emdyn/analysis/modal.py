@@ -1,6 +1,6 @@
 """Modes of a linearized model: frequencies, damping, kind and shape of each eigenvalue of A.
 
-For each eigenvalue ``lambda`` of ``A`` (:mod:`emdyn.linearize`)::
+For each eigenvalue ``lambda`` of ``A`` (:mod:`emdyn.analysis.linear`)::
 
     natural frequency  f = |lambda| / (2 pi)  [Hz]
     damping ratio      zeta = -Re(lambda) / |lambda|
@@ -14,10 +14,11 @@ Kind:
   ||A||_2``): a free base's 6 translations and rotations, a joint without stiffness. A
   rigid mode is usually a Jordan block of the zero eigenvalue (position and velocity:
   two zero eigenvalues, one eigenvector), whose computed eigenvalues scatter by up to
-  ``sqrt(eps) ||A||`` -- in a stiff model (a flexible antenna: ||A|| ~ 1e8 /s) that is
-  more than its slowest structural modes, so no threshold on |lambda| can tell them
-  apart. The generalized null space ``ker A^k`` (grown by projections, each step an SVD
-  with the same tolerance) gives the algebraic multiplicity ``n0`` of the zero
+  ``sqrt(eps) ||A||`` -- in a stiff model (a flexible antenna, whose current loops make
+  ||A|| large) that is more than its slowest structural modes, so no threshold on
+  |lambda| can tell them apart (benchmarks/README.md, "Design measurements: Rigid-mode
+  null space"). The generalized null space ``ker A^k`` (grown by projections, each step
+  an SVD with the same tolerance) gives the algebraic multiplicity ``n0`` of the zero
   eigenvalue instead, and the ``n0`` eigenvalues nearest 0 are the rigid modes' ones.
 - ``electrical``: the motor currents' share of the mode's participation is at least
   ``ELECTRICAL_SHARE`` (a current-feedback driver's loop, a locked rotor's La/Ra pole);
@@ -45,10 +46,10 @@ import scipy.linalg as sla
 #: Singular values of A below this fraction of ||A||_2 span its null space (the rigid
 #: modes); singular values are perturbed by eps ||A|| only, so this can be tight. Each
 #: step that grows the generalized null space takes in a slow mode with |lambda| below
-#: about sqrt(NULL_TOL ||A||): at 1e-9 the antenna (||A|| = 6.7e7 1/s, from its current
-#: loops) counted its 7 s hinge drive mode (lambda = -0.14 1/s) as a 14th zero
-#: eigenvalue and dropped it from the table; every shipped spec's count of zero
-#: eigenvalues is the same from 1e-10 down to 1e-14.
+#: about sqrt(NULL_TOL ||A||): a looser value counts a stiff model's slow drive mode as
+#: one more zero eigenvalue and drops it from the table, and the shipped specs' counts
+#: of zero eigenvalues do not depend on the value well around this one
+#: (benchmarks/README.md, "Design measurements: Rigid-mode null space").
 NULL_TOL = 1e-12
 #: Shares of motor-current participation from which a mode is electromechanical, and
 #: electrical (the mechanical states then take less than 1 % of it).
@@ -60,11 +61,12 @@ DOMINANT_FRACTION = 0.3
 MAX_DOMINANT = 4
 KINDS = ("rigid-body", "mechanical", "electromechanical", "electrical")
 
-#: Decimals of the damping ratio in :meth:`Modes.table`.
+#: Decimals of the damping ratio in :meth:`ModalResult.table`.
 ZETA_DIGITS = 4
 #: A mode grows when Re(lambda) exceeds this fraction of max(|lambda|, 1 1/s): an undamped
-#: mode's computed eigenvalue has a real part of rounding size (robot3 hanging without
-#: friction: 1.8e-25 1/s, which an exact test `> 0` called unstable).
+#: mode's computed eigenvalue has a real part of rounding size, of either sign, which an
+#: exact test `> 0` would call unstable (benchmarks/README.md, "Design measurements:
+#: Mode growth test").
 GROWTH_TOL = 1e-9
 
 
@@ -123,7 +125,7 @@ def format_zeta(z: float) -> str:
 
 @dataclass(frozen=True)
 class ModalResult:
-    """The modes of a :class:`~emdyn.linearize.LinearModel`, rigid-body modes first,
+    """The modes of a :class:`~emdyn.analysis.linear.LinearModel`, rigid-body modes first,
     then by increasing frequency.
 
     Attributes

@@ -15,9 +15,12 @@ from emdyn.errors import EmdynError
 #: Newton iterations allowed for the consistent x' (and algebraic x) at the point.
 CONSISTENT_MAX_ITERS = 20
 #: Residual norm accepted as consistent, relative to 1 + the size of the residual's terms
-#: at x' = 0 (the larger of its norm and of |F_x| |x|: a bent flexible panel's are ~1e5 N m,
-#: and the residual then stalls at ~1e-8 in round-off), and as on the loop constraints [m, rad].
+#: at x' = 0 (the larger of its norm and of |F_x| |x|): a bent flexible panel's static
+#: terms are large, and its residual stalls in round-off far above an absolute 1e-10
+#: (benchmarks/README.md, "Design measurements: Consistent-point tolerance").
 CONSISTENT_TOL = 1e-10
+#: Largest violation of the loop constraints (Phi = 0, J_c v = 0) accepted at a given
+#: operating point [m, rad, m/s, rad/s]; beyond it ``linearize`` asks for an assembled point.
 LOOP_TOL = 1e-8
 ROTATION_NAMES = ("rx", "ry", "rz")
 
