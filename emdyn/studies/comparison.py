@@ -13,8 +13,8 @@ peak), and the motor limits (peak current, bus voltage through the amplifier out
 for a voltage driver, the terminal voltage) with whether each was reached. In ideal mode
 ``m.v`` is the quasi-static voltage the commanded torque would need, so the summary also
 says when the ideal run asks for more than the bus can give. :func:`write` saves a CSV of
-both runs (columns ``motor.<signal>`` and ``ideal.<signal>``), the summary as text and
-JSON, and the figures of :mod:`emdyn.compare_plots`.
+both runs (columns ``motor.<signal>`` and ``ideal.<signal>``) and the summary as text and
+JSON; :func:`emdyn.viz.compare.write_figures` draws the figures.
 
 Nothing here knows a particular mechanism: the end-effector is the marker named ``tip``
 if there is one, else the last marker of the last body that has one.
@@ -45,7 +45,8 @@ from emdyn.sim import compile
 
 DEFAULT_T_END = 3.0
 #: Output spacing [s]: fine enough to resolve the mechanical motion and a step's first
-#: millisecond; the current's own rise (La / (Ra + (1 + A) R1) ~ 15 us) is faster still.
+#: millisecond; the current's own rise (La / (Ra + (1 + A) R1): ~15 us for robot3's
+#: BE343J drivers) is faster still.
 DEFAULT_DT = 1e-3
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-8
@@ -70,7 +71,7 @@ class Comparison:
     ----------
     model : emdyn.Model
         The spec in motor mode.
-    motor, ideal : emdyn.result.Result
+    motor, ideal : emdyn.sim.Result
         The two runs, on the same output times.
     summary : dict
         JSON-ready numbers, see :func:`summarize`.
