@@ -8,25 +8,27 @@ Choices:
   Newton (``solver: {hessian: limited-memory}``) is available but needs many more
   iterations on these stiff, strongly coupled constraints.
 - **Warm start** from a simulation of the spec's own inputs with the C integrator, sampled
-  at every collocation point (the issue's requirement: the first iterate satisfies the
-  dynamics, only the boundary conditions and limits are violated). A simulation that
-  fails part way keeps its last state for the rest of the horizon.
+  at every collocation point, so that the first iterate satisfies the dynamics and only
+  the boundary conditions and limits are violated. A simulation that fails part way
+  keeps its last state for the rest of the horizon.
 - **Continuation in Coulomb friction** (``solver: {continuation: friction}``, the default
   when a motor has static friction). The model's friction ``tau_c tanh(N q' / w_s)``
   changes sign within ~0.005 rad/s of joint speed (w_s = 1 rad/s at the motor, gear 199):
   a step on the collocation grid. Solved directly, IPOPT wanders between local optima
-  that differ in how the joints pass through that band (robot3 (a): 260-360 iterations,
-  objectives 0.604-1.01 J depending on options). The problem is first solved without
-  static friction (smooth, ~30 iterations), then re-solved with the nominal model from
-  that point. Only the last stage's model is the spec's; the verification uses it.
+  that differ in how the joints pass through that band, with many iterations and an
+  objective that depends on the options. The problem is first solved without static
+  friction (smooth, and quick to solve), then re-solved with the nominal model from that
+  point (benchmarks/README.md, "Design measurements: Friction continuation"). Only the
+  last stage's model is the spec's; the verification uses it.
 - **Grid refinement** (``solver: {refine: 3}`` passes): intervals where a motor's friction
   switches sign are split and the problem re-solved from the interpolated solution
-  (:func:`~emdyn.optimize.transcription.refine_grid`).
+  (:func:`~emdyn.optimization.transcription.refine_grid`).
 - **Back-off of limits** overshot between collocation points: collocation imposes a
   limit only at its points, and an active one is overshot between them in the C
-  re-simulation (robot3_min_time: its amplifier limit by 0.6 % within ~15 us current-loop
-  transients). When an active limit's overshoot exceeds the verification's tolerance
-  (:data:`~emdyn.optimize.verify.BOUND_OVERSHOOT`) but not ``BACKOFF_MAX_OVERSHOOT`` (more
+  re-simulation, within the current loop's transients, which no practical grid resolves
+  (benchmarks/README.md, "Design measurements: Limit overshoot between collocation
+  points"). When an active limit's overshoot exceeds the verification's tolerance
+  (:data:`~emdyn.optimization.verify.BOUND_OVERSHOOT`) but not ``BACKOFF_MAX_OVERSHOOT`` (more
   means a grid too coarse), the NLP's limit is tightened by ``BACKOFF_SAFETY`` times the
   overshoot and the problem re-solved warm, while the overshoot shrinks, at most
   ``BACKOFF_PASSES`` times (:func:`back_off_limits`); the task's own limits are what the
@@ -66,12 +68,14 @@ FEASIBLE_VIOLATION = 1e-6
 #: Barrier parameter and bound push of warm re-solves.
 WARM_MU = 1e-4
 WARM_PUSH = 1e-6
-#: Steps of the warm-start simulation per collocation point (accuracy is not critical).
+#: Relative tolerance of the warm-start simulation (sampled at every collocation point;
+#: it only seeds IPOPT, so its accuracy is not critical).
 WARM_START_RTOL = 1e-5
 #: Limit back-off. A pass tightens a limit by BACKOFF_SAFETY times its relative overshoot:
 #: the overshoot of a limit the optimizer rides scales with the limit, so 1x would just
-#: reach it, and the half more covers its change with the re-solved motion (robot3_min_time:
-#: one pass). Three passes at most: a limit still overshot after two is not converging.
+#: reach it, and the half more covers its change with the re-solved motion
+#: (benchmarks/README.md, "Design measurements: Limit overshoot between collocation
+#: points"). Three passes at most: a limit still overshot after two is not converging.
 BACKOFF_PASSES = 3
 BACKOFF_SAFETY = 1.5
 #: Largest relative overshoot backed off: more means a grid too coarse for the motion
@@ -103,7 +107,7 @@ class SolveReport:
     intervals : int
         Collocation intervals of the final grid.
     refinements : int
-        Grid refinement passes done (:func:`~emdyn.optimize.transcription.refine_grid`).
+        Grid refinement passes done (:func:`~emdyn.optimization.transcription.refine_grid`).
     backoff : tuple of (str, float)
         Limits the NLP imposed tightened, as (signal, factor on the task's limit), after
         the C re-simulation overshot them between collocation points.
@@ -243,7 +247,7 @@ class Plan:
 
     def verify(self, **kwargs):
         """Re-simulate the optimized inputs with the C BDF integrator and compare
-        (see :func:`emdyn.optimize.verify.verify`)."""
+        (see :func:`emdyn.optimization.verify.verify`)."""
         return verify(self, **kwargs)
 
 
@@ -425,9 +429,10 @@ class _Solver:
 def solver_options(options, warm=False) -> dict:
     """nlpsol options of IPOPT from the task's solver section.
 
-    ``warm``: a re-solve from a nearby solution (continuation stage, refined grid): start
-    with a small barrier parameter and the given multipliers, so IPOPT stays at the
-    local optimum it was handed instead of re-centring and wandering off to another.
+    ``warm``: a re-solve from a nearby solution (continuation stage, refined grid, limit
+    back-off): start with a small barrier parameter and the given multipliers, so IPOPT
+    stays at the local optimum it was handed instead of re-centring and wandering off to
+    another.
     """
     extra = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": WARM_MU,
              "ipopt.warm_start_bound_push": WARM_PUSH, "ipopt.warm_start_mult_bound_push": WARM_PUSH} \
@@ -440,8 +445,9 @@ def solver_options(options, warm=False) -> dict:
         "ipopt.sb": "yes",
         "print_time": False,
         # The MX graph over the mapped SX interval function: expanding it to one SX graph
-        # evaluates ~1.5x faster but takes 4-8 s to build per grid (robot3, 60-120 intervals);
-        # for the 22-DOF antenna slew, 0.7 s and ~45 MB per interval (solver: {expand: false})
+        # evaluates faster but takes seconds to build per grid, and time and memory per
+        # interval grow with the model (a large one sets solver: {expand: false})
+        # (benchmarks/README.md, "Design measurements: NLP expansion")
         "expand": options.expand,
     }
 

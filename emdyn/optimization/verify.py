@@ -29,8 +29,8 @@ VERIFY_RTOL = 1e-9
 VERIFY_ATOL = 1e-11
 #: Samples per collocation interval for the bound check of the simulation.
 BOUND_SAMPLES_PER_INTERVAL = 20
-#: Largest |q_optimizer - q_simulation| [rad or m] a verified plan may have (issue 6's
-#: criterion): the re-simulation then also meets the final positions to this.
+#: Largest |q_optimizer - q_simulation| [rad or m] a verified plan may have: the
+#: re-simulation then also meets the final positions to this.
 POSITION_TOLERANCE = 1e-3
 #: A ``qd: hold`` plan is also simulated on for this fraction of its horizon past T with the
 #: last input held; its joints must stay within POSITION_TOLERANCE of their state at T.
@@ -40,9 +40,10 @@ HOLD_CHECK_FRACTION = 0.5
 BOUND_TOLERANCE = 1e-6
 #: Relative overshoot of a limit allowed between collocation points, in the fine
 #: re-simulation. Collocation imposes limits only at its points, and an active amplifier
-#: limit is overshot by the current loop's lag (robot3_min_time: 0.6 %, until
-#: :func:`~emdyn.optimize.solve.optimize` backs the limit off). 0.2 % is below the
-#: precision of a datasheet limit (330 V given to 3 digits).
+#: limit is overshot by the current loop's lag until :func:`~emdyn.optimization.solve.optimize`
+#: backs the limit off (benchmarks/README.md, "Design measurements: Limit overshoot between
+#: collocation points"). 0.2 % is below the precision of a datasheet limit (330 V given to
+#: 3 digits).
 BOUND_OVERSHOOT = 2e-3
 
 
@@ -89,9 +90,9 @@ class Verification:
     Attributes
     ----------
     plan : Plan
-    result : emdyn.result.Result
+    result : emdyn.sim.Result
         The re-simulation at the plan's collocation times.
-    fine : emdyn.result.Result
+    fine : emdyn.sim.Result
         The re-simulation at ``BOUND_SAMPLES_PER_INTERVAL`` times per collocation
         interval (bound checks, plots).
     max_error : dict kind -> float
@@ -118,7 +119,7 @@ class Verification:
 
     @property
     def position_error(self) -> float:
-        """Largest joint-position difference [rad or m] (the issue's 1e-3 rad criterion)."""
+        """Largest joint-position difference [rad or m], checked against :data:`POSITION_TOLERANCE`."""
         return self.max_error.get("q", 0.0)
 
     @property
