@@ -332,7 +332,7 @@ class _TaskBuilder:
 
     def _misspelled(self, path, raw, dim, keyword) -> bool:
         """True (and said at ``path``) when ``raw`` is a word but not a limit's keyword:
-        'peek' for 'peak' got "is not '<number> <unit>'"."""
+        'peek' for 'peak' is told so, with a suggestion, rather than "is not '<number> <unit>'"."""
         if not (isinstance(raw, str) and raw.isidentifier()):
             return False
         words = ["none"] + ([keyword[0]] if keyword else [])
@@ -374,8 +374,8 @@ class _TaskBuilder:
                         "output to bound")
         if self.model.spec.mode == "ideal":
             # ideal torques: no motor current state and no driver amplifier to bound (the
-            # transcription bounds states and outputs of the model; the current bound was
-            # dropped silently and an amplifier bound raised deep inside it)
+            # transcription bounds states and outputs of the model: it would drop a current
+            # bound silently and fail deep inside on an amplifier bound)
             for key, given in (("current", cur), ("amplifier", amp)):
                 if g(key) is not MISSING and any(v is not None for v in given.values()):
                     r.error(path + (key,), f"the spec's mode is ideal (motors replaced by the torques they "

@@ -30,10 +30,11 @@ Radau's last point is the interval's end, so interval k+1 starts at interval k's
 point: continuity holds by construction. Inputs are piecewise linear (nodes at the
 interval boundaries, continuous) or piecewise constant (one value per interval).
 
-Index-reduced constraints: a model with kinematic loops will add position/velocity
-invariants ``g(q) = 0``, ``G(q) v = 0`` as path constraints at every collocation point;
-:func:`model_invariants` is where they enter (empty for tree-structured models, which
-are all emdyn builds today).
+Closed kinematic loops need no extra path constraints: a loop model's residual holds its
+closure rows ``Phi(q) = 0`` and ``J_c v = 0`` (:mod:`emdyn.mechanics.closure`), so
+collocating ``F`` imposes them at every collocation point with the rest of the dynamics.
+:func:`model_invariants` is where invariants that the residual lacks would enter as
+equality path constraints; it returns none.
 """
 
 from __future__ import annotations
@@ -90,11 +91,11 @@ def radau_scheme(degree: int) -> RadauScheme:
 
 
 def model_invariants(model, x):
-    """Index-reduced constraints of closed kinematic loops at state ``x`` (SX column).
+    """Invariants at state ``x`` (SX column) imposed as equality path constraints at
+    every collocation point, beyond the residual.
 
-    emdyn's models are kinematic trees, so there are none yet; a loop-closing model would
-    return its position and velocity constraints here and they become equality path
-    constraints at every collocation point.
+    None: a loop's position and velocity constraints are rows of the residual itself
+    (see the module docstring), which collocation already imposes at every point.
     """
     return ca.SX(0, 1)
 
@@ -113,7 +114,7 @@ class Collocation:
 
     Parameters
     ----------
-    task : emdyn.optimize.task.Task
+    task : emdyn.optimization.task.Task
     params : ndarray
         Numeric parameter vector of the model.
     fractions : array, optional
@@ -304,7 +305,7 @@ class Collocation:
 
         ``margins``: ``{signal: factor}`` scales the limit of a motor current (``m1.i``)
         or path output (``m1.amplifier``, ``m1.v``) by ``factor`` <= 1 (the back-off of
-        :func:`emdyn.optimize.solve.optimize`).
+        :func:`emdyn.optimization.solve.optimize`).
         """
         margins = margins or {}
         if any(not 0.0 < f <= 1.0 for f in margins.values()):
@@ -352,7 +353,7 @@ class Collocation:
             ubx[sl["T"]] = task.horizon.upper
         lim = np.array([pl.limit * margins.get(pl.name, 1.0) for pl in self.path_limits]
                        + [0.0] * (self.n_path - len(self.path_limits)))
-        is_eq = np.arange(self.n_path) >= len(self.path_limits)  # loop invariants: = 0
+        is_eq = np.arange(self.n_path) >= len(self.path_limits)  # model_invariants rows: = 0
         lo_p = np.where(is_eq, 0.0, -lim)
         rest = np.zeros(self.n_start + self.n_hold)
         lbg = np.concatenate([np.zeros(self.n_residual), np.tile(lo_p, self.n_points), rest])
@@ -422,8 +423,9 @@ def refine_grid(col: Collocation, X, p) -> np.ndarray | None:
     The spec's Coulomb friction turns over within ``|N q'| < w_s`` (1 rad/s motor side,
     i.e. 0.005 rad/s of joint speed through a 199:1 gear) -- far below what a uniform grid
     resolves -- at starts, stops and reversals. Uniform grids put their error there
-    (robot3 (a), 60 intervals: 2.4e-3 rad, all gained where joint 3 reverses). Those
-    intervals are split into :data:`SPLIT` parts; the rest of the grid is kept.
+    (benchmarks/README.md, "Design measurements: Grid refinement at friction sign
+    changes"). Those intervals are split into :data:`SPLIT` parts; the rest of the grid
+    is kept.
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Residual vibration energy of a flexible mechanism, for judging a plan on any model of it.
 
-The optimizer's ``residual_vibration`` term (:func:`~emdyn.optimize.transcription.vibration_energy`)
+The optimizer's ``residual_vibration`` term (:func:`~emdyn.optimization.transcription.vibration_energy`)
 is a per-element measure of the model it solves on. Comparing inputs on another model --
 the full 3-D antenna when the task used its in-plane reduction -- needs a measure that
 separates vibration from rigid motion whatever the coordinates::
