@@ -6,12 +6,14 @@ links' geometric parameters and returns each body's rotation and origin; it is e
 numerically per frame. The shapes (``Body.shape``: box, cylinder, sphere, rod with size,
 axis and centre in the body frame) become polygons in world coordinates.
 
-Any result with joint positions works: a :class:`~emdyn.result.Result`, the CSV of
-``emdyn simulate --out``, or the CSV of ``emdyn compare`` (columns ``motor.<name>`` and
-``ideal.<name>``; both runs can be drawn together, the ideal one translucent).
+Any result with joint positions works: a :class:`~emdyn.sim.result.Result`, the CSV or
+``.npz`` of ``emdyn simulate --out``, or the CSV of ``emdyn compare`` (columns
+``motor.<name>`` and ``ideal.<name>``; both runs can be drawn together, the ideal one
+translucent).
 
-Writers: GIF through matplotlib's PillowWriter when pillow is installed, else MP4 through
-ffmpeg when it is on the path, else :class:`~emdyn.errors.EmdynError` saying so.
+Writers, by the file's suffix: GIF through matplotlib's PillowWriter (needs pillow), MP4
+through its FFMpegWriter (needs ffmpeg on the path). Another suffix or a missing writer is
+an :class:`~emdyn.errors.EmdynError` saying so, never a file in another format.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ DEFAULT_DPI = 80
 #: Facets of a cylinder's side and of a sphere's latitude/longitude grid.
 CYLINDER_FACETS = 16
 SPHERE_FACETS = 8
-#: Radius [m] of the dot drawn for a body without a shape, as a fraction of the scene.
+#: Size of the markers' dots as a fraction of the scene's span (scaled to a scatter
+#: size of at least 8 points^2 in :func:`animate`).
 DOT_FRACTION = 0.02
 RUN_STYLES = {"motor": {"face": "C0", "alpha": 0.85, "edge": "k"},
               "ideal": {"face": "C3", "alpha": 0.25, "edge": "C3"},

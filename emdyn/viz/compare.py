@@ -1,11 +1,11 @@
-"""Figures of a motor/ideal comparison (:mod:`emdyn.compare`), after the seed's Fig. 3-7.
+"""Figures of a motor/ideal comparison (:mod:`emdyn.studies.comparison`), after the seed's Fig. 3-7.
 
 - ``torque.png``: commanded (ideal run) against generated (motor run) joint torque per
   motor, ``N Kb I`` (seed Fig. 3 and 6);
 - ``tip_path.png``: the end-effector path of both runs in 3-D and per axis (Fig. 4);
 - ``joint_rates.png``: joint rates of both runs and, on a floating base or below a
   flexible body, the absolute angular velocity of each driven joint's child body about
-  the joint axis (``<body>.w_axis``, :func:`emdyn.compare.body_rates`) (Fig. 7);
+  the joint axis (``<body>.w_axis``, :func:`emdyn.studies.comparison.body_rates`) (Fig. 7);
 - ``limits.png``: motor currents and voltages of both runs against the peak current and
   the bus voltage.
 

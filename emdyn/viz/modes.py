@@ -3,7 +3,7 @@
 Each column is one mode (rigid-body modes skipped unless nothing else is left): on top
 the real part of the shape in the position coordinates (largest = 1); below, when the
 spec has markers, the markers at the operating point and at ``q_op (+) +-s * shape``
-(:meth:`emdyn.linearize.LinearModel.retract`, loops re-assembled), drawn in the two
+(:meth:`emdyn.analysis.linear.LinearModel.retract`, loops re-assembled), drawn in the two
 world axes the markers spread over most. ``s`` makes the largest marker displacement
 ``DISPLAY_FRACTION`` of the mechanism's size, so the picture shows a shape, not a
 physical amplitude.
@@ -84,8 +84,8 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         probe = (_markers_at(model, lm, PROBE_STEP * dz) - base) / PROBE_STEP
         size = float(np.max(np.linalg.norm(probe, axis=1)))
         # a sensitivity of rounding size is no motion: scaled up to the display size it
-        # drew poses far off the mechanism (a four-bar's tip on its closure: 4.7e-8 m/rad,
-        # scale 1.3e6 rad, the loop then unassembled)
+        # would draw poses far off the mechanism, with the loop unassembled
+        # (benchmarks/README.md, "Design measurements: Still markers in mode shapes")
         s = DISPLAY_FRACTION * extent / size if size > STILL_MARKERS * extent else 0.0
         # the two axes the shape moves the markers along most (ties: the spread)
         motion = np.abs(probe).sum(axis=0) / max(size, 1e-300)
