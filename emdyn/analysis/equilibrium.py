@@ -20,8 +20,8 @@ EQUILIBRIUM_KICK = 1e-3
 EQUILIBRIUM_KICKS = 3
 #: Largest rotation [rad] one Gauss-Newton step may make in any joint angle or free
 #: joint's attitude: beyond ~1 rad the linearisation says nothing about the residual, and
-#: unbounded steps from a far guess jump by huge angles (benchmarks/README.md, "Design
-#: measurements: Equilibrium steps").
+#: unbounded steps from a far guess jump by huge angles
+#: (benchmarks/README.md, "Design measurements: Equilibrium steps").
 EQUILIBRIUM_MAX_TURN = 1.0
 #: A Gauss-Newton step that would turn a joint by more than this [rad] comes from a
 #: linearisation that says nothing there: a turn along gravity's fall is tried first.
@@ -48,8 +48,8 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     is flat, as gravity's cos q at a horizontal arm) the joint coordinates are moved by
     EQUILIBRIUM_KICK and Newton goes on. Angles are returned
     within (-pi, pi] where whole turns do not change the residual: from a flat start
-    Newton can wind a joint up by many whole turns, an equivalent pose (benchmarks/README.md,
-    "Design measurements: Equilibrium steps").
+    Newton can wind a joint up by many whole turns, an equivalent pose
+    (benchmarks/README.md, "Design measurements: Equilibrium steps").
 
     Returns
     -------

@@ -16,10 +16,11 @@ Kind:
   two zero eigenvalues, one eigenvector), whose computed eigenvalues scatter by up to
   ``sqrt(eps) ||A||`` -- in a stiff model (a flexible antenna, whose current loops make
   ||A|| large) that is more than its slowest structural modes, so no threshold on
-  |lambda| can tell them apart (benchmarks/README.md, "Design measurements: Rigid-mode
-  null space"). The generalized null space ``ker A^k`` (grown by projections, each step
-  an SVD with the same tolerance) gives the algebraic multiplicity ``n0`` of the zero
-  eigenvalue instead, and the ``n0`` eigenvalues nearest 0 are the rigid modes' ones.
+  |lambda| can tell them apart
+  (benchmarks/README.md, "Design measurements: Rigid-mode null space").
+  The generalized null space ``ker A^k`` (grown by projections, each step an SVD with
+  the same tolerance) gives the algebraic multiplicity ``n0`` of the zero eigenvalue
+  instead, and the ``n0`` eigenvalues nearest 0 are the rigid modes' ones.
 - ``electrical``: the motor currents' share of the mode's participation is at least
   ``ELECTRICAL_SHARE`` (a current-feedback driver's loop, a locked rotor's La/Ra pole);
 - ``electromechanical``: the currents' share is at least ``ELECTROMECHANICAL_SHARE``;
@@ -65,8 +66,8 @@ KINDS = ("rigid-body", "mechanical", "electromechanical", "electrical")
 ZETA_DIGITS = 4
 #: A mode grows when Re(lambda) exceeds this fraction of max(|lambda|, 1 1/s): an undamped
 #: mode's computed eigenvalue has a real part of rounding size, of either sign, which an
-#: exact test `> 0` would call unstable (benchmarks/README.md, "Design measurements:
-#: Mode growth test").
+#: exact test `> 0` would call unstable
+#: (benchmarks/README.md, "Design measurements: Mode growth test").
 GROWTH_TOL = 1e-9
 
 

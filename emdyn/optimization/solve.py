@@ -26,13 +26,13 @@ Choices:
 - **Back-off of limits** overshot between collocation points: collocation imposes a
   limit only at its points, and an active one is overshot between them in the C
   re-simulation, within the current loop's transients, which no practical grid resolves
-  (benchmarks/README.md, "Design measurements: Limit overshoot between collocation
-  points"). When an active limit's overshoot exceeds the verification's tolerance
-  (:data:`~emdyn.optimization.verify.BOUND_OVERSHOOT`) but not ``BACKOFF_MAX_OVERSHOOT`` (more
-  means a grid too coarse), the NLP's limit is tightened by ``BACKOFF_SAFETY`` times the
-  overshoot and the problem re-solved warm, while the overshoot shrinks, at most
-  ``BACKOFF_PASSES`` times (:func:`back_off_limits`); the task's own limits are what the
-  verification checks.
+  (benchmarks/README.md, "Design measurements: Limit back-off"). When an active limit's
+  overshoot exceeds the verification's tolerance
+  (:data:`~emdyn.optimization.verify.BOUND_OVERSHOOT`) but not ``BACKOFF_MAX_OVERSHOOT``
+  (more means a grid too coarse), the NLP's limit is tightened by ``BACKOFF_SAFETY``
+  times the overshoot and the problem re-solved warm, while the overshoot shrinks, at
+  most ``BACKOFF_PASSES`` times (:func:`back_off_limits`); the task's own limits are what
+  the verification checks.
 - IPOPT's own gradient-based scaling; tolerances from the task.
 
 Failures raise :class:`~emdyn.errors.OptimizationError` with attributes ``status``
@@ -74,8 +74,8 @@ WARM_START_RTOL = 1e-5
 #: Limit back-off. A pass tightens a limit by BACKOFF_SAFETY times its relative overshoot:
 #: the overshoot of a limit the optimizer rides scales with the limit, so 1x would just
 #: reach it, and the half more covers its change with the re-solved motion
-#: (benchmarks/README.md, "Design measurements: Limit overshoot between collocation
-#: points"). Three passes at most: a limit still overshot after two is not converging.
+#: (benchmarks/README.md, "Design measurements: Limit back-off").
+#: Three passes at most: a limit still overshot after two is not converging.
 BACKOFF_PASSES = 3
 BACKOFF_SAFETY = 1.5
 #: Largest relative overshoot backed off: more means a grid too coarse for the motion

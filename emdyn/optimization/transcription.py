@@ -423,9 +423,8 @@ def refine_grid(col: Collocation, X, p) -> np.ndarray | None:
     The spec's Coulomb friction turns over within ``|N q'| < w_s`` (1 rad/s motor side,
     i.e. 0.005 rad/s of joint speed through a 199:1 gear) -- far below what a uniform grid
     resolves -- at starts, stops and reversals. Uniform grids put their error there
-    (benchmarks/README.md, "Design measurements: Grid refinement at friction sign
-    changes"). Those intervals are split into :data:`SPLIT` parts; the rest of the grid
-    is kept.
+    (benchmarks/README.md, "Design measurements: Friction grid refinement"). Those
+    intervals are split into :data:`SPLIT` parts; the rest of the grid is kept.
 
     Parameters
     ----------

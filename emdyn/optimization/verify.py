@@ -41,9 +41,8 @@ BOUND_TOLERANCE = 1e-6
 #: Relative overshoot of a limit allowed between collocation points, in the fine
 #: re-simulation. Collocation imposes limits only at its points, and an active amplifier
 #: limit is overshot by the current loop's lag until :func:`~emdyn.optimization.solve.optimize`
-#: backs the limit off (benchmarks/README.md, "Design measurements: Limit overshoot between
-#: collocation points"). 0.2 % is below the precision of a datasheet limit (330 V given to
-#: 3 digits).
+#: backs the limit off (benchmarks/README.md, "Design measurements: Limit back-off").
+#: 0.2 % is below the precision of a datasheet limit (330 V given to 3 digits).
 BOUND_OVERSHOOT = 2e-3
 
 

@@ -85,7 +85,7 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
         size = float(np.max(np.linalg.norm(probe, axis=1)))
         # a sensitivity of rounding size is no motion: scaled up to the display size it
         # would draw poses far off the mechanism, with the loop unassembled
-        # (benchmarks/README.md, "Design measurements: Still markers in mode shapes")
+        # (benchmarks/README.md, "Design measurements: Still markers")
         s = DISPLAY_FRACTION * extent / size if size > STILL_MARKERS * extent else 0.0
         # the two axes the shape moves the markers along most (ties: the spread)
         motion = np.abs(probe).sum(axis=0) / max(size, 1e-300)
