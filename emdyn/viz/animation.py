@@ -113,8 +113,8 @@ def shape_faces(shape) -> list[np.ndarray]:
 
 
 def joint_positions_from_result(model, result, run: str = "") -> tuple[np.ndarray, np.ndarray]:
-    """``(t, q)`` from a Result, or from a mapping of columns (a CSV read by
-    :func:`read_csv`); ``run`` selects the prefixed columns of a comparison CSV."""
+    """``(t, q)`` from a Result, or from a mapping of columns (a CSV or ``.npz`` read by
+    :func:`read_result`); ``run`` selects the prefixed columns of a comparison CSV."""
     names = model.state_names[:model.tree.nq]
     pre = f"{run}." if run else ""
     if hasattr(result, "state_names") and not run:
