@@ -1,4 +1,4 @@
-# Issue 6 (c), the model the optimizer works on: the in-plane (x-z) part of specs/antenna.yaml.
+# The model the antenna slew task (antenna_slew_task.yaml) optimizes: the in-plane (x-z) part of specs/antenna.yaml.
 #
 # Why this reduction is exact for the slew task (specs/antenna_slew_task.yaml): the
 # antenna is symmetric about its x-z plane (panels centred on y = 0, diagonal lumped

@@ -1,4 +1,4 @@
-# Issue 6 (c): slew the antenna's panel 2 by 30 deg in 3 s and leave it with minimal
+# An optimal-input task: slew the antenna's panel 2 by 30 deg in 3 s and leave it with minimal
 # residual vibration. Solved on specs/antenna_slew.yaml, the exact in-plane reduction of
 # specs/antenna.yaml (22 of 61 DOF, 46 of 125 states; see its header); tests and
 # benchmarks/bench_optimize.py re-simulate the input on the full antenna.

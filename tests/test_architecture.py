@@ -90,7 +90,8 @@ def test_the_folder_listing_is_the_stages_of_the_readme_layout():
     order = [name.strip() for layer in reversed(layers) for name in layer.split("|")]
     stage_order = [n for n in order if n in named]
     assert named == stage_order, "README's Layout lists the stages out of their import order"
-    assert sorted(p.name for p in PACKAGE.glob("*.py")) == ["__init__.py", "__main__.py", "_version.py", "errors.py"]
+    assert sorted(p.name for p in PACKAGE.glob("*.py")) == ["__init__.py", "__main__.py", "_version.py", "errors.py",
+                                                           "files.py"]
 
 
 def test_ruff_finds_nothing():
