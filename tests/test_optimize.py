@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import shutil
 import subprocess
 import sys
 
@@ -363,10 +364,13 @@ def test_a_limit_overshot_between_collocation_points_is_backed_off():
     np.testing.assert_array_equal(ver.fine.t, fine_times(plan.collocation.fractions * plan.T))
 
 
-def test_an_overshoot_of_an_inactive_limit_is_not_backed_off():
+def test_an_overshoot_of_an_inactive_limit_is_not_backed_off(tmp_path):
     """The optimizer's current stays at 1.9 A of 5 A; the simulation's 5.26 A comes from a
     grid too coarse for the motion: no back-off (it cannot help), the verification says it."""
-    plan = optimize(DATA / "coarse_inactive_limit.yaml")
+    task = tmp_path / "coarse_inactive_limit.yaml"  # beside its spec: a task names files in its folder
+    task.write_text((DATA / "coarse_inactive_limit.yaml").read_text())
+    shutil.copy(SPECS / "motor_inertia.yaml", tmp_path / "motor_inertia.yaml")
+    plan = optimize(task)
     assert plan.report.backoff == () and len(plan.report.stage_iterations) == 1
     ver = plan.verify()
     check, = [b for b in ver.bounds if b.signal == "m1.i"]

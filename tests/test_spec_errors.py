@@ -316,7 +316,7 @@ def _mutated(tmp_path, spec: str, path: tuple, value):
 
 
 @pytest.mark.parametrize("spec, path, value, message", [
-    ("robot3", ("format",), [], "format: unsupported format '[]'"),
+    ("robot3", ("format",), [], "format: not an emdyn model spec: a spec starts with 'format: emdyn/1'"),
     ("pendulum", ("bodies", "rod", "markers"), 5, "bodies.rod.markers: expected a mapping of marker name"),
     ("pendulum", ("bodies", "rod", "markers"), "bob", "bodies.rod.markers: expected a mapping of marker name"),
     ("robot3", ("motors", "m1", "catalog"), "x" * 300, "catalog entry name is 300 characters long; at most 64"),
@@ -402,7 +402,7 @@ def test_a_marker_name_must_be_a_name(tmp_path, name):
 @pytest.mark.parametrize("text, message", [
     ("a0: &a0 [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n"
      + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 7)) + "bodies: *a6\n",
-     "the document has more than 1000000 values, each use of an alias counted (aliases nested in aliases?)"),
+     "the document has more than 1000000 values, each use of an alias counted; a spec is far smaller"),
     ("format: emdyn/1\nbodies: &a {b: *a}\n", "bodies.b: this alias refers to a value that contains it (a cycle)"),
 ])
 def test_yaml_aliases_cannot_blow_up_or_loop(write_spec, text, message):
@@ -421,16 +421,23 @@ def test_yaml_aliases_still_share_values(write_spec):
 
 @pytest.mark.parametrize("content, message", [
     ("t,v\n", "has no data rows"),
-    ("0,1\n1,nan\n", "line 2: 1, nan must be finite numbers within 1e+50"),
-    ("0,1\n1,2,3\n", "line 2: expected two numbers (t [s], value [SI]), got '1,2,3'"),
+    ("0,1\n1,nan\n", "line 2: cell 2 is not a decimal number"),
+    ("0,1\n1,2,3\n", "line 2: expected two numbers (t [s], value [SI]), got 3 cells"),
     ("0,1\n1\n", "line 2: expected two numbers"),
     ("t,v\n0,1\n1,1e60\n", "line 3: 1, 1e60 must be finite numbers within 1e+50"),
-    ("0,1\n1,x\n", "line 2: expected two numbers"),
+    ("0,1\n1,x\n", "line 2: cell 2 is not a decimal number"),
     (b"0,1\n1,\xff\n", "line 2: not UTF-8 text"),
+    # a first row that is neither a header of names nor numbers is an error, not a header
+    ("0x1,1\n2,2\n", "line 1: cell 1 is not a decimal number"),
+    ("t,v\n1_0,1\n", "line 2: cell 1 is not a decimal number"),  # not Python's 10
+    # what is not a table is not quoted back (a wrong path could name any file)
+    ("root:x:0:0:root:/root:/bin/bash\n", "line 1: expected two numbers (t [s], value [SI]), got 1 cells"),
 ])
 def test_a_table_file_is_checked_like_an_inline_table(write_spec, tmp_path, content, message):
     """A NaN or an empty table file gave a traceback from the signal, a non-UTF-8 one a
-    UnicodeDecodeError, an extra column was ignored and 1e60 passed (fuzzer)."""
+    UnicodeDecodeError, an extra column was ignored and 1e60 passed (fuzzer); a bad first
+    row was taken for a header (0x1,1 loaded as one row), 1_0 read as 10, and a line of a
+    file that is no table was quoted in the error."""
     table = tmp_path / "vin.csv"
     (table.write_bytes if isinstance(content, bytes) else table.write_text)(content)
     spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: vin.csv}"))
@@ -510,12 +517,20 @@ def test_angles_are_not_dimensionless_where_it_matters(write_spec, field, old, n
 
 
 @pytest.mark.parametrize("unit, message", [
-    ("V/(rad/s", "malformed unit 'V/(rad/s' (TokenError)"), ("m^0", "malformed unit 'm^0' (KeyError)"),
+    ("V/(rad/s", "malformed unit 'V/(rad/s' (a '(' is not closed)"),
+    ("m^0", "'2 m^0' has dimension dimensionless; expected mass in kg or a compatible unit"),
     ("kgg", "unknown unit 'kgg'; did you mean 'kg'?"), ("KG", "unknown unit 'KG'; did you mean 'kg'?"),
+    # pint evaluated a unit's numbers: 'V/0' divided by zero, a tower of powers of 1 never ended
+    ("kg/0", "malformed unit 'kg/0' (unexpected '0')"),
+    ("kg*1^400^400^400", "malformed unit 'kg*1^400^400^400' (unexpected '1')"),
+    ("kg^2^2", "malformed unit 'kg^2^2' (a power of a power: write one exponent)"),
+    ("kg^400", "the unit 'kg^400' has the power 400; at most 12"),
+    ("kg" + "*kg" * 40, f"the unit '{('kg' + '*kg' * 40)[:40]}...' is 122 characters long; at most 100"),
 ])
 def test_malformed_and_misspelled_units(write_spec, unit, message):
-    """pint's parser raised raw TokenError and KeyError; an unknown name gets the nearest
-    common unit."""
+    """A unit is read by emdyn's own small grammar (pint only names the units): malformed text
+    is named, an unknown name gets the nearest common unit, and no text makes pint evaluate
+    numbers (a division by zero, an unbounded power)."""
     issue = one_issue(write_spec(GOOD.replace("mass: 2 kg", f"mass: 2 {unit}")))
     assert issue.field == "bodies.arm.mass" and issue.message == message
 
@@ -660,3 +675,67 @@ def test_a_misspelled_required_field_is_one_problem(write_spec):
     assert issue.field == "bodies.arm.maas" and "did you mean 'mass'?" in issue.message
     issue = one_issue(write_spec(GOOD.replace("    mass: 2 kg\n", "")))
     assert (issue.field, issue.message) == ("bodies.arm", "missing required field 'mass'")
+
+
+@pytest.mark.parametrize("value, message", [
+    ("!!float fifty", "'fifty' cannot be read as a number (its tag 'float' says it is one)"),
+    ("!!float ''", "'' cannot be read as a number"),
+    ("!!float 0x10", "'0x10' cannot be read as a number"),
+    ("!!bool maybe", "'maybe' cannot be read as true or false"),
+    ("!!timestamp fifty", "unsupported YAML tag 'tag:yaml.org,2002:timestamp'"),
+    ("!!timestamp 2001-13-45", "unsupported YAML tag 'tag:yaml.org,2002:timestamp'"),
+    ("!!binary eA==", "unsupported YAML tag 'tag:yaml.org,2002:binary'"),
+    ("9" * 400, "is beyond the range of numbers"),
+    ("1e400", "'1e400' is beyond the range of numbers"),
+    ("0.468 V/0", "malformed unit 'V/0' (unexpected '0')"),
+])
+def test_wrong_tags_huge_numbers_and_zero_divisions_are_spec_errors(write_spec, value, message):
+    """PyYAML's constructors raised ValueError, IndexError or AttributeError on a tag that
+    cannot read its text, a 400-digit integer overflowed float(), and pint divided 'V/0'
+    by zero: each is one located issue of the field."""
+    issue = one_issue(write_spec(GOOD.replace("gear: 50", f"gear: {value}")))
+    assert issue.field == "motors.m1.gear" and issue.line, issue
+    assert message in issue.message, issue.message
+
+
+@pytest.mark.parametrize("char", ["\u2028", "\u2029", "\u0085"])
+def test_a_line_break_editors_do_not_show_is_refused(write_spec, char):
+    """PyYAML breaks lines at U+2028, U+2029 and U+0085: a field hidden after one in a
+    comment was applied although grep and editors show one commented line."""
+    path = write_spec(GOOD.replace("axis: [0, 0, 1]", f"axis: [0, 0, 1]   # old: qd0 was{char}    qd0: 5 rad/s"))
+    issue = one_issue(path)
+    assert issue.line == line_of(path, "# old: qd0 was") and "YAML reads it as a line break" in issue.message
+
+
+def test_a_spec_file_is_bounded_and_regular(tmp_path, write_spec):
+    """/dev/zero was read until memory ran out; 16 MB of inline table took 108 s and 1.9 GB
+    and then blamed aliases. Devices and files over 2 MiB are refused before parsing."""
+    from emdyn.spec.yaml_source import MAX_FILE_BYTES
+
+    with pytest.raises(SpecError, match="not a regular file"):
+        load_spec("/dev/zero")
+    big = write_spec(GOOD + "# " + "x" * MAX_FILE_BYTES + "\n")
+    with pytest.raises(SpecError, match=r"larger than 2 MiB; a spec is far smaller \(a long table"):
+        load_spec(big)
+
+
+def test_relative_files_stay_in_the_spec_folder_and_foreign_files_are_not_quoted(tmp_path, write_spec):
+    """A table CSV or a task's spec named with ../ out of the folder is refused (as catalogue
+    names are plain names); a file that is no spec (a task naming /etc/passwd) is refused by
+    its missing format, quoting none of its lines."""
+    spec = write_spec(GOOD.replace("input: 12 V", "input: {type: table, csv: ../../vin.csv}"))
+    issue = one_issue(spec)
+    assert issue.field == "motors.m1.input.csv" and "leaves the folder of spec.yaml" in issue.message
+    secret = tmp_path / "secret.yaml"
+    secret.write_text("root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n")
+    with pytest.raises(SpecError) as info:
+        load_spec(secret)
+    assert len(info.value.issues) == 1 and "root" not in str(info.value).replace(str(tmp_path), "")
+    assert "not an emdyn model spec: a spec starts with 'format: emdyn/1'" in str(info.value)
+    task = tmp_path / "sub" / "task.yaml"
+    task.parent.mkdir()
+    task.write_text("format: emdyn-task/1\nspec: ../secret.yaml\noptimize: {horizon: 1 s}\n")
+    from emdyn.optimization import load_task
+
+    with pytest.raises(SpecError, match="'../secret.yaml' leaves the folder of task.yaml"):
+        load_task(task)

@@ -52,6 +52,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from emdyn.electrical import signals as sig
 from emdyn.errors import ExpressionError, SpecError
 from emdyn.model import load
@@ -87,6 +89,8 @@ MAX_DEGREE = 9
 DEFAULT_MAX_ITER = 3000
 #: IPOPT's tolerance on the scaled NLP error; objectives are O(1) J, residuals O(1) SI.
 DEFAULT_TOL = 1e-6
+#: Times at which a tracking reference is checked to be finite, over the (largest) horizon.
+REFERENCE_SAMPLES = 2001
 #: Free horizon without explicit limits: [guess / FREE_T_RANGE, guess * FREE_T_RANGE].
 FREE_T_RANGE = 20.0
 
@@ -218,6 +222,7 @@ class _TaskBuilder:
     def __init__(self, doc):
         self.doc = doc
         self.r = Reader(doc)
+        self.horizon = None  # read before the objective, whose references are checked over it
 
     def build(self) -> Task:
         r, data = self.r, self.doc.data
@@ -226,15 +231,15 @@ class _TaskBuilder:
             r.error(("format",), f"this file is a model spec (run `emdyn simulate` on it, or name it in a task's "
                     f"`spec:`), not an optimal-input task (format '{FORMAT}')")
             raise SpecError(r.issues)
+        if fmt != FORMAT:  # one issue, quoting nothing of a file that may be any file
+            given = "" if not isinstance(fmt, str) else f" (it says format '{fmt[:40]}')"
+            r.error(("format",), f"not an optimal-input task{given}: a task file starts with 'format: {FORMAT}'")
+            raise SpecError(r.issues)
         if r.mapping((), data, required=("format", "spec", "optimize"), optional=TOP_KEYS) is None:
             raise SpecError(r.issues)
-        fmt = data.get("format", MISSING)
-        if fmt is not MISSING and fmt != FORMAT:
-            r.error(("format",), f"unsupported format '{fmt}'; a task file has format '{FORMAT}'")
-        spec_text = r.string(("spec",), data.get("spec", MISSING))
-        if r.issues or spec_text is None:
+        spec_path = r.local_file(("spec",), data.get("spec", MISSING), "the model spec")
+        if r.issues or spec_path is None:
             raise SpecError(r.issues)
-        spec_path = Path(self.doc.file).parent / spec_text
         if not spec_path.is_file():
             r.error(("spec",), f"model spec '{spec_path}' does not exist")
             raise SpecError(r.issues)
@@ -247,7 +252,7 @@ class _TaskBuilder:
         if r.mapping(p, opt, optional=OPTIMIZE_KEYS) is None:
             raise SpecError(r.issues)
         g = lambda key: opt.get(key, MISSING)
-        horizon = self._horizon(p + ("horizon",), g("horizon"))
+        horizon = self.horizon = self._horizon(p + ("horizon",), g("horizon"))
         intervals = self._integer(p + ("intervals",), g("intervals"), DEFAULT_INTERVALS, 1, 100000)
         degree = self._integer(p + ("degree",), g("degree"), DEFAULT_DEGREE, 1, MAX_DEGREE)
         free = self._free_inputs(p + ("free_inputs",), g("free_inputs"))
@@ -384,8 +389,9 @@ class _TaskBuilder:
             amp = dict.fromkeys(amp)
         joints = {}
         jraw = g("joints")
-        if jraw is not MISSING and isinstance(r.named_mappings(path + ("joints",), jraw), dict):
-            for name, rng in jraw.items():
+        if jraw is not MISSING:
+            r.named_mappings(path + ("joints",), jraw)  # the issue when it is no mapping of names
+            for name, rng in (jraw.items() if isinstance(jraw, dict) else ()):
                 jp = path + ("joints", name)
                 if r.reference(jp, name, list(self.joints), "joint") is None:
                     continue
@@ -487,7 +493,8 @@ class _TaskBuilder:
             tp = path + (kind,)
             opts = {}
             if isinstance(val, dict):
-                if r.mapping(tp, val, required=TERMS[kind], optional=("weight",) + TERMS[kind]) is None:
+                if r.mapping(tp, val, required=TERMS[kind], optional=("weight",) + TERMS[kind]) is None \
+                        or any(key not in val for key in TERMS[kind]):  # (the missing key is reported)
                     continue
                 weight = r.quantity(tp + ("weight",), val.get("weight", MISSING), U.DIMENSIONLESS, default=1.0,
                                     nonnegative=True)
@@ -520,9 +527,24 @@ class _TaskBuilder:
             unit = self.model.output_units[names.index(name)]
             dim = U.dimension_of(unit)
             signal = self._reference_signal(sp, ref, dim)
-            if signal is not None:
+            if signal is not None and self._finite_over_horizon(sp, signal):
                 out.append((name, signal))
         return tuple(out)
+
+    def _finite_over_horizon(self, path, signal) -> bool:
+        """A reference that is not a finite number somewhere in the horizon (``1/0``,
+        ``log(t)`` at 0) is refused at its field; IPOPT would only call it infeasible."""
+        horizon = self.horizon
+        span = (horizon.upper if horizon.free else horizon.T) if horizon is not None else 1.0
+        times = np.linspace(0.0, span, REFERENCE_SAMPLES)
+        with np.errstate(all="ignore"):
+            values = np.broadcast_to(np.asarray(signal.value(times), dtype=float), times.shape)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            self.r.error(path, f"the reference is {values[bad[0]]} at t = {times[bad[0]]:.6g} s; it must be a "
+                         f"finite number over the horizon [0, {span:g}] s")
+            return False
+        return True
 
     def _reference_signal(self, path, ref, dim):
         r = self.r

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
@@ -167,12 +168,15 @@ class _SpecBuilder:
         if isinstance(fmt, str) and fmt in other:  # not a spec: say what it is, once
             r.error(("format",), f"this file is {other[fmt]}, not a model spec (format '{FORMAT}')")
             raise SpecError(r.issues)
+        if fmt != FORMAT:
+            # one issue, quoting nothing of the file: a wrong path may name any file (a
+            # password file read as YAML would list its lines as unknown keys)
+            given = "" if not isinstance(fmt, str) else f" (it says format '{fmt[:40]}')"
+            r.error(("format",), f"not an emdyn model spec{given}: a spec starts with 'format: {FORMAT}'")
+            raise SpecError(r.issues)
         top = r.mapping((), data, required=("format", "bodies", "joints"), optional=TOP_KEYS)
         if top is None:
             raise SpecError(r.issues)
-        fmt = data.get("format", MISSING)
-        if fmt is not MISSING and fmt != FORMAT:
-            r.error(("format",), f"unsupported format '{fmt}'; this emdyn reads '{FORMAT}'")
         name = r.string(("name",), data.get("name", MISSING), default=Path(self.doc.file).stem)
         if name is not None and not is_identifier(name):
             given = "name" in data if isinstance(data, dict) else False
@@ -776,7 +780,9 @@ class _SpecBuilder:
             if "times" in raw or "values" in raw:
                 r.error(p, "give either 'csv' or inline 'times'/'values', not both")
                 return None
-            csv_path = Path(self.doc.file).parent / str(raw["csv"])
+            csv_path = r.local_file(p + ("csv",), raw["csv"], "the table file")
+            if csv_path is None:
+                return None
             try:
                 times, values = read_table_csv(csv_path)
             except TableFileError as exc:
@@ -836,16 +842,20 @@ def read_table_csv(path: Path) -> tuple[tuple, tuple]:
         raise TableFileError(f"'{path}' line {line}: not UTF-8 text") from None
     rows = [(k, row) for k, row in enumerate(csv.reader(text.splitlines()), start=1)
             if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
-    if rows and not _is_number(rows[0][1][0]):
-        rows = rows[1:]  # header line
+    if rows and all(_HEADER_CELL.fullmatch(cell.strip()) for cell in rows[0][1]):
+        rows = rows[1:]  # a header line: names, not numbers (0x1 is neither, and is refused)
     if not rows:
         raise TableFileError(f"'{path}' has no data rows (t [s], value [SI])")
     times, values = [], []
     for k, row in rows:
         cells = [cell.strip() for cell in row]
-        if len(cells) != 2 or not all(_is_number(c) for c in cells):
+        # the cells are not quoted back: the file may be anything (a wrong path, a secret)
+        if len(cells) != 2:
             raise TableFileError(f"'{path}' line {k}: expected two numbers (t [s], value [SI]), got "
-                                 f"{','.join(row)[:60]!r}")
+                                 f"{len(cells)} cells")
+        bad = [i + 1 for i, c in enumerate(cells) if not _is_number(c)]
+        if bad:
+            raise TableFileError(f"'{path}' line {k}: cell {bad[0]} is not a decimal number (t [s], value [SI])")
         t, v = float(cells[0]), float(cells[1])
         if not (math.isfinite(t) and math.isfinite(v)) or max(abs(t), abs(v)) > MAX_MAGNITUDE:
             raise TableFileError(f"'{path}' line {k}: {cells[0]}, {cells[1]} must be finite numbers within "
@@ -855,9 +865,12 @@ def read_table_csv(path: Path) -> tuple[tuple, tuple]:
     return tuple(times), tuple(values)
 
 
+#: A CSV cell that is a number: decimal digits, an optional exponent (no hexadecimal, no
+#: digit-group underscores, which Python's float() would take: '1_0' is 10).
+_NUMBER_CELL = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+#: A header cell: a name, such as t, time, "m1.vin [V]".
+_HEADER_CELL = re.compile(r"[A-Za-z_][\w .\[\]()/*^-]*")
+
+
 def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    return _NUMBER_CELL.fullmatch(text) is not None

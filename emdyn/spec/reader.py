@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
+from pathlib import Path
 
 from emdyn.errors import SpecIssue
 from emdyn.spec import units
@@ -194,6 +196,30 @@ class Reader:
             return None
         return value
 
+    def local_file(self, path, value, what: str):
+        """The file ``value`` names, relative to the folder of the document (or absolute).
+
+        A relative path must stay inside that folder (``../`` out of it is refused, as a
+        catalogue entry is a plain name): a spec or task handed on to others then names
+        only its own files. Returns the path, or None with the issue recorded.
+        """
+        text = self.string(path, value)
+        if text is None:
+            return None
+        if not text.strip() or "\x00" in text or len(text) > MAX_PATH_LENGTH:
+            self.error(path, f"expected the path of {what} (at most {MAX_PATH_LENGTH} characters)")
+            return None
+        base = Path(os.path.abspath(Path(self.doc.file).parent))
+        given = Path(text).expanduser()
+        if given.is_absolute():
+            return given
+        resolved = Path(os.path.normpath(base / given))
+        if resolved != base and base not in resolved.parents:
+            self.error(path, f"'{text}' leaves the folder of {Path(self.doc.file).name}; name {what} inside it, "
+                       f"or by an absolute path")
+            return None
+        return resolved
+
     def reference(self, path, value, valid, what: str):
         """A name that must be one of ``valid`` (a body, a joint, ...)."""
         if value is MISSING:
@@ -203,6 +229,10 @@ class Reader:
             self.error(path, f"unknown {what} '{value}'{suggestion(value, valid)}")
             return None
         return value
+
+
+#: Longest file path a spec or task may give.
+MAX_PATH_LENGTH = 1024
 
 
 def is_identifier(name) -> bool:

@@ -16,7 +16,6 @@ import difflib
 import functools
 import math
 import re
-import tokenize
 from dataclasses import dataclass
 
 import pint
@@ -129,13 +128,13 @@ def to_si(value, dim: Dimension) -> float:
     if isinstance(value, bool):
         raise UnitError(f"expected {_a(dim.name)} (number or '<number> <unit>'), got a boolean")
     if isinstance(value, (int, float)):
-        return float(value)
+        return _finite(value, value)
     if not isinstance(value, str):
         raise UnitError(f"expected {_a(dim.name)} (number or '<number> <unit>'), got {type(value).__name__}")
     m = _QUANTITY_RE.match(value)
     if m is None:
         raise UnitError(f"'{value}' is not '<number> <unit>' (e.g. '15.09 mH')")
-    number = float(m.group("num"))
+    number = _finite(float(m.group("num")), value)
     unit_text = (m.group("unit") or "").strip()
     if not unit_text:
         return number
@@ -145,19 +144,38 @@ def to_si(value, dim: Dimension) -> float:
     ureg = registry()
     unit = _parse_unit(ureg, unit_text)
     target = ureg.parse_units(dim.si)
-    quantity = number * unit
-    if quantity.dimensionality != target.dimensionality:
-        hint = " ('Nm' is not newton metres to pint: write N*m)" if "Nm" in unit_text else ""
-        raise UnitError(
-            f"'{value}' has dimension {quantity.dimensionality}; expected {dim.name} "
-            f"in {dim.si} or a compatible unit{hint}"
-        )
-    if dim is FREQUENCY and _radian_power(quantity) == 1:
-        # an angle per time (30 rpm, 1 cycle/s, pi rad/s) as a frequency: cycles per second,
-        # one cycle being 2 pi rad (pint, counting angles as dimensionless, would give 2 pi Hz)
-        return float(quantity.to_root_units().magnitude / (2 * math.pi))
-    _check_angles(value, quantity, target, dim)
-    return float(quantity.to(target).magnitude)
+    try:
+        quantity = number * unit
+        if quantity.dimensionality != target.dimensionality:
+            hint = " ('Nm' is not newton metres to pint: write N*m)" if "Nm" in unit_text else ""
+            raise UnitError(
+                f"'{value}' has dimension {quantity.dimensionality}; expected {dim.name} "
+                f"in {dim.si} or a compatible unit{hint}"
+            )
+        if dim is FREQUENCY and _radian_power(quantity) == 1:
+            # an angle per time (30 rpm, 1 cycle/s, pi rad/s) as a frequency: cycles per second,
+            # one cycle being 2 pi rad (pint, counting angles as dimensionless, would give 2 pi Hz)
+            return _finite(quantity.to_root_units().magnitude / (2 * math.pi), value)
+        _check_angles(value, quantity, target, dim)
+        return _finite(quantity.to(target).magnitude, value)
+    except ZeroDivisionError:  # a unit with a zero factor in a denominator: 'V/0', 'm/m/0'
+        raise UnitError(f"'{value}' divides by zero") from None
+    except OverflowError:  # a power or a conversion beyond the doubles: '1e300 mm^-2'
+        raise UnitError(f"'{value}' is beyond the range of numbers") from None
+
+
+def _finite(value, given) -> float:
+    """``value`` as a finite float, or a UnitError naming ``given`` (an integer of 400
+    digits, 1e400, .nan or 1e308 km are no quantity of a mechanism)."""
+    try:
+        x = float(value)
+    except OverflowError:
+        raise UnitError(f"{str(given)[:40]}{'...' if len(str(given)) > 40 else ''} is beyond the range of "
+                        "numbers") from None
+    if not math.isfinite(x):
+        raise UnitError(f"{given!r} is not a finite number" if isinstance(given, float) else
+                        f"'{given}' is not a finite number")
+    return x
 
 
 def unit_text(text: str) -> str | None:
@@ -183,24 +201,96 @@ def is_quantity_text(text: str, dim: Dimension | None = None) -> bool:
     return dim is None or parsed.dimensionality == ureg.parse_units(dim.si).dimensionality
 
 
+#: A unit's grammar, read here rather than by pint (whose parser evaluates the text's numbers
+#: with Python integers, so that '1^400^400^400' would not finish)::
+#:
+#:     unit     := factor (('*' | '/' | '.' | ' ') factor)*
+#:     factor   := (NAME | '(' unit ')') (('^' | '**') EXPONENT)?
+#:
+#: with EXPONENT a signed number of at most MAX_EXPONENT, and at most MAX_UNIT_LENGTH
+#: characters and MAX_UNIT_DEPTH nested parentheses in all.
+MAX_UNIT_LENGTH = 100
+MAX_EXPONENT = 12
+MAX_UNIT_DEPTH = 8
+_UNIT_TOKENS = re.compile(r"\s*(?:(?P<name>[A-Za-zµμΩ°][A-Za-z0-9_µμΩ°]*)"
+                          r"|(?P<power>\*\*|\^)\s*(?P<exp>\(\s*[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?\s*\)"
+                          r"|[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)|(?P<op>[*/.()])|(?P<other>\S))")
+
+
 def _parse_unit(ureg, unit_text: str):
-    """The pint unit of ``unit_text``, or a UnitError naming what is wrong with it (and,
-    for an unknown name, the nearest common unit)."""
+    """The pint unit of ``unit_text`` (see the grammar above), or a UnitError naming what
+    is wrong with it (and, for an unknown name, the nearest common unit)."""
+    if len(unit_text) > MAX_UNIT_LENGTH:
+        raise UnitError(f"the unit '{unit_text[:40]}...' is {len(unit_text)} characters long; at most "
+                        f"{MAX_UNIT_LENGTH}")
+    tokens = []
+    for m in _UNIT_TOKENS.finditer(unit_text):
+        if m.group("other"):
+            raise UnitError(f"malformed unit '{unit_text}' (unexpected '{m.group('other')}')")
+        tokens.append(m)
+    position = 0
+
+    def peek(kind):
+        return position < len(tokens) and tokens[position].group(kind) is not None
+
+    def factor(depth):
+        nonlocal position
+        if position >= len(tokens):
+            raise UnitError(f"malformed unit '{unit_text}' (it ends where a unit name should be)")
+        m = tokens[position]
+        if m.group("name"):
+            position += 1
+            base = _unit_name(ureg, m.group("name"), unit_text)
+        elif m.group("op") == "(":
+            if depth >= MAX_UNIT_DEPTH:
+                raise UnitError(f"malformed unit '{unit_text}' (parentheses nested too deeply)")
+            position += 1
+            base = product(depth + 1)
+            if not (position < len(tokens) and tokens[position].group("op") == ")"):
+                raise UnitError(f"malformed unit '{unit_text}' (a '(' is not closed)")
+            position += 1
+        else:
+            raise UnitError(f"malformed unit '{unit_text}' (expected a unit name, got "
+                            f"'{m.group(0).strip()}')")
+        if peek("power"):
+            exponent = float(tokens[position].group("exp").strip("() "))
+            position += 1
+            if not abs(exponent) <= MAX_EXPONENT:
+                raise UnitError(f"the unit '{unit_text}' has the power {exponent:g}; at most {MAX_EXPONENT}")
+            if peek("power"):
+                raise UnitError(f"malformed unit '{unit_text}' (a power of a power: write one exponent)")
+            base = base**exponent
+        return base
+
+    def product(depth):
+        nonlocal position
+        value = factor(depth)
+        while position < len(tokens) and tokens[position].group("op") != ")":
+            op = tokens[position].group("op")
+            if op in ("*", "/", "."):
+                position += 1
+            elif not tokens[position].group("name") and op != "(":
+                raise UnitError(f"malformed unit '{unit_text}' (unexpected '{tokens[position].group(0).strip()}')")
+            value = value / factor(depth) if op == "/" else value * factor(depth)
+        return value
+
+    unit = product(0)
+    if position != len(tokens):  # a ')' without its '('
+        raise UnitError(f"malformed unit '{unit_text}' (a ')' without its '(')")
+    return unit
+
+
+def _unit_name(ureg, name: str, unit_text: str):
+    """The pint unit of one name (no arithmetic reaches pint), or a UnitError with the
+    nearest common unit."""
     try:
-        return ureg.parse_units(unit_text)
-    except pint.errors.UndefinedUnitError as exc:
-        given = exc.unit_names if isinstance(exc.unit_names, (list, tuple)) else [exc.unit_names]
-        name = str(given[0]) if given else unit_text
+        return ureg.Unit(name)
+    except (pint.errors.UndefinedUnitError, ValueError, AttributeError, TypeError):
         near = [u for u in _COMMON_UNITS if u.lower() == name.lower()][:1] or \
             difflib.get_close_matches(name, _COMMON_UNITS, n=1, cutoff=0.6)
         hint = f"; did you mean '{near[0]}'?" if near else ""
         where = f" in '{unit_text}'" if name != unit_text else ""
         raise UnitError(f"unknown unit '{name}'{where}{hint}") from None
-    # pint's parser is Python's tokenizer and a recursive evaluator: a missing ')' raises
-    # tokenize.TokenError, 'm^0' a KeyError, thousands of factors a RecursionError
-    except (pint.errors.PintError, AssertionError, ValueError, TypeError, AttributeError, SyntaxError, KeyError,
-            IndexError, RecursionError, tokenize.TokenError) as exc:
-        raise UnitError(f"malformed unit '{unit_text}' ({exc.__class__.__name__})") from None
 
 
 def _radian_power(quantity) -> float:

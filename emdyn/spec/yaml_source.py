@@ -10,7 +10,10 @@ it reads by YAML 1.2) and converted here into plain data plus a table
 
 from __future__ import annotations
 
+import math
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,6 +91,21 @@ def _decimal_int(loader, node):
 
 SpecLoader.add_constructor("tag:yaml.org,2002:int", _decimal_int)
 
+#: The scalar tags a spec may write explicitly (``!!float 5``); every other tag (``!!binary``,
+#: ``!!timestamp``, ``!!python/...``) is refused with its line.
+SCALAR_TAGS = {"tag:yaml.org,2002:str": "text", "tag:yaml.org,2002:int": "an integer",
+               "tag:yaml.org,2002:float": "a number", "tag:yaml.org,2002:bool": "true or false",
+               "tag:yaml.org,2002:null": "null"}
+#: Largest spec, task or catalogue file read [bytes]. The largest shipped spec is ~12 kB; a
+#: long measured input belongs in a CSV table file (``type: table, csv: ...``), which has a
+#: limit of its own. Parsing is ~7 us per byte in PyYAML, so a file at the limit loads in
+#: seconds, not minutes.
+MAX_FILE_BYTES = 2 * 2**20
+#: Characters YAML takes as line breaks that editors and grep show as none: a key after
+#: one would be read as a line of its own ('# old: qd0 was<U+2028>qd0: 5' sets qd0).
+HIDDEN_LINE_BREAKS = {"\u0085": "NEXT LINE (U+0085)", "\u2028": "LINE SEPARATOR (U+2028)",
+                      "\u2029": "PARAGRAPH SEPARATOR (U+2029)"}
+
 _PLAIN_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map", yaml.SequenceNode: "tag:yaml.org,2002:seq"}
 #: Most values a document may expand to, each use of an alias counted anew. Aliases are
 #: expanded where they are used, so a few hundred bytes of nested aliases can stand for
@@ -112,7 +130,8 @@ def _convert(node, loader, path, lines, issues, file, seen=None):
     if seen.count > MAX_NODES:
         raise SpecError([SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
                                    f"the document has more than {MAX_NODES} values, each use of an alias "
-                                   f"counted (aliases nested in aliases?); a spec is far smaller")])
+                                   f"counted; a spec is far smaller (aliases nested in aliases expand to "
+                                   f"more than they look; a long table belongs in a CSV file)")])
     if id(node) in seen.open:
         issues.append(SpecIssue(file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>",
                                 "this alias refers to a value that contains it (a cycle)"))
@@ -130,7 +149,28 @@ def _convert(node, loader, path, lines, issues, file, seen=None):
             return _convert_collection(node, loader, path, lines, issues, file, seen)
         finally:
             seen.open.discard(id(node))
-    return loader.construct_object(node, deep=True)
+    return _scalar(node, loader, path, issues, file)
+
+
+def _scalar(node, loader, path, issues, file):
+    """A scalar node's value; a tag the spec language does not take, or text its tag cannot
+    read (``!!float fifty``, ``!!bool maybe``), is an issue at its line, not a traceback."""
+    where = (file, node.start_mark.line + 1, ".".join(map(str, path)) or "<root>")
+    if node.tag not in SCALAR_TAGS:
+        issues.append(SpecIssue(*where, f"unsupported YAML tag '{node.tag}'; a value is written plain "
+                                f"(a number, text, true/false)"))
+        return None
+    try:
+        value = loader.construct_object(node, deep=True)
+    except (yaml.YAMLError, ValueError, TypeError, IndexError, KeyError, AttributeError, OverflowError):
+        issues.append(SpecIssue(*where, f"'{str(node.value)[:40]}' cannot be read as {SCALAR_TAGS[node.tag]} "
+                                f"(its tag {node.tag.rsplit(':', 1)[-1]!r} says it is one)"))
+        return None
+    if isinstance(value, float) and not math.isfinite(value) and node.style is None and node.tag.endswith("float") \
+            and node.value.lstrip("+-").lower() not in (".inf", ".nan"):
+        issues.append(SpecIssue(*where, f"'{node.value[:40]}' is beyond the range of numbers"))
+        return None
+    return value
 
 
 def _convert_collection(node, loader, path, lines, issues, file, seen):
@@ -165,9 +205,18 @@ def load_document(path: str | Path) -> Document:
     """
     file = str(path)
     try:
-        data = Path(path).read_bytes()
+        with open(path, "rb") as fh:
+            mode = os.fstat(fh.fileno()).st_mode
+            if not stat.S_ISREG(mode):  # a device (/dev/zero), a FIFO, a folder: no end to read
+                raise SpecError([SpecIssue(file, None, "<file>", "not a regular file (a device, a pipe or a "
+                                           "folder?); give the path of a YAML file")])
+            data = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise SpecError([SpecIssue(file, None, "<file>", f"cannot read: {exc.strerror}")]) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise SpecError([SpecIssue(file, None, "<file>", f"larger than {MAX_FILE_BYTES // 2**20} MiB; a spec is far "
+                                   f"smaller (a long table of times and values belongs in a CSV file: "
+                                   f"type: table, csv: <file>)")])
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -201,6 +250,15 @@ def _field_at(text: str, line_index: int) -> str:
 def parse_document(text: str, file: str = "<string>") -> Document:
     """Parse YAML text (see :func:`load_document`)."""
     issues: list[SpecIssue] = []
+    hidden = [(i, c) for i, c in enumerate(text) if c in HIDDEN_LINE_BREAKS]
+    if hidden:  # refused, not read: what a reader sees as one line would be two
+        for i, c in hidden[:20]:
+            line = text.count("\n", 0, i) + 1
+            column = i - (text.rfind("\n", 0, i) + 1) + 1
+            issues.append(SpecIssue(file, line, _field_at(text, line - 1),
+                                    f"character {HIDDEN_LINE_BREAKS[c]} at column {column}: YAML reads it as a line "
+                                    f"break, editors show none; replace it by a newline or delete it"))
+        raise SpecError(issues)
     try:
         loader = SpecLoader(text)  # checks the characters: a NUL or other control byte
     except yaml.reader.ReaderError as exc:

@@ -3,7 +3,7 @@
 # inputs reaches 5.26 A between the collocation points (a grid too coarse for the motion,
 # not a limit to back off; tests/test_optimize.py).
 format: emdyn-task/1
-spec: ../../../specs/motor_inertia.yaml
+spec: motor_inertia.yaml              # specs/motor_inertia.yaml, copied beside it by the test
 optimize:
   horizon: 0.3 s
   intervals: 14
