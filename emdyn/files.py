@@ -49,6 +49,28 @@ def replace_atomically(path, mode: str = "w") -> Iterator:
         raise
 
 
+@contextlib.contextmanager
+def replaced_path(path) -> Iterator[Path]:
+    """A temporary path beside ``path``, with its suffix, for writers that want a file name
+    (matplotlib's animation writers, ``savefig`` by suffix); renamed over ``path`` on a clean
+    exit, removed on any exception."""
+    target = Path(path)
+    fd, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}.", suffix=target.suffix)
+    os.close(fd)
+    try:
+        yield Path(temporary)
+        try:
+            permissions = os.stat(target).st_mode & 0o7777
+        except FileNotFoundError:
+            permissions = 0o666 & ~_umask()
+        os.chmod(temporary, permissions)
+        os.replace(temporary, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temporary)
+        raise
+
+
 def write_text(path, text: str) -> None:
     """``path`` replaced by ``text`` (UTF-8), atomically."""
     with replace_atomically(path) as fh:

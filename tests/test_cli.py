@@ -222,7 +222,7 @@ def test_a_dt_that_makes_too_many_output_times_is_one_line(command, dt, capsys, 
     assert main([command, ROBOT3, "--t-end", "1", "--dt", dt, *out]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"emdyn: `dt` = {float(dt)!r} s over `t_end` = 1.0 s would give ") and \
-        err.rstrip().endswith("output times; at most 1e+07: give a larger dt"), err
+        err.rstrip().endswith("output intervals; at most 1e+07: give a larger dt"), err
 
 
 def test_animate_reads_the_npz_that_simulate_writes(tmp_path, capsys):

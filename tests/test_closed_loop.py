@@ -274,7 +274,7 @@ def test_integrator_failure_says_when_and_keeps_the_samples_before(compiled):
     ({"t_end": -1.0}, r"`t_end` must be a finite number > 0"),
     ({"dt": 0.0}, r"`dt` must be a finite number > 0"),
     ({"x0": [0.0, 0.0]}, r"`x0` must have 3 entries"),
-    ({"t_eval": [0.0, 0.02]}, r"`t_eval` must be non-decreasing finite times in \[0, t_end = 0.01\]"),
+    ({"t_eval": [0.0, 0.02]}, r"`t_eval` runs to 0.02 s, past `t_end` = 0.01 s"),
     ({"t_eval": [0.005, 0.001]}, r"`t_eval` must be non-decreasing"),
     ({"t_eval": [0.0], "dt": 1e-3}, r"give `dt` or `t_eval`, not both"),
     ({"rtol": 0.0}, r"`rtol` must be a number in \(0, 1\), got 0.0"),

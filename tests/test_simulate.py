@@ -198,7 +198,9 @@ def test_result_contract(compiled, tmp_path):
     assert res.unit("m1.i") == "A" and res.unit("tip.x") == "m"
     with pytest.raises(KeyError, match="did you mean"):
         res["m1.ii"]
-    text = res.to_csv(tmp_path / "r.csv")
+    assert res.to_csv(tmp_path / "r.csv") is None
+    text = (tmp_path / "r.csv").read_text()
+    assert res.to_csv() == text
     header = text.splitlines()[0].split(",")
     assert header[0] == "t" and header[1:] == list(res.output_names)
     data = np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=1)
@@ -307,7 +309,7 @@ def test_reused_call_structs_survive_threads_and_reentry(compiled):
 
 def test_bad_arguments_are_clear(compiled):
     sim = compiled("robot3")
-    with pytest.raises(ValueError, match="`t_end` must be > 0"):
+    with pytest.raises(ValueError, match="`t_end` must be a finite number > 0"):
         sim.simulate(0.0)
     with pytest.raises(KeyError, match="unknown input 'm9'"):
         sim.simulate(1.0, inputs={"m9": 1.0})
@@ -558,11 +560,11 @@ def test_arguments_the_c_refuses_are_value_errors(compiled):
         sim.simulate(0.1, rtol=3.0)  # t_end typed for rtol
     with pytest.raises(ValueError, match=r"bad input: atol\[0\] = -1e-08 must be finite and > 0"):
         sim.simulate(0.1, atol=-1e-8)
-    with pytest.raises(ValueError, match="t_out not non-decreasing"):
+    with pytest.raises(ValueError, match=r"`t_eval` must be non-decreasing: t_eval\[2\] = 0.02 < t_eval\[1\] = 0.05"):
         sim.simulate(0.1, t_eval=[0.0, 0.05, 0.02])
     with pytest.raises(ValueError, match="initial x has non-finite entries"):
         sim.simulate(0.1, x0=[np.nan] + [0.0] * 8)
-    with pytest.raises(ValueError, match="`t_end` must be finite"):
+    with pytest.raises(ValueError, match="`t_end` must be a finite number > 0"):
         sim.simulate(float("inf"))
 
 

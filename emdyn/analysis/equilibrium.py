@@ -7,6 +7,7 @@ import numpy as np
 
 from emdyn.analysis.point import minimal_map, normalise_quaternions, quat_left
 from emdyn.errors import EmdynError
+from emdyn.spec.limits import MAX_MAGNITUDE
 
 #: Gauss-Newton iterations and tolerance of :func:`equilibrium`.
 EQUILIBRIUM_MAX_ITERS = 50
@@ -63,7 +64,7 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     EmdynError
         No equilibrium within EQUILIBRIUM_MAX_ITERS iterations.
     """
-    model.require_states("linearize")
+    model.require_states("find an equilibrium of")
     n = len(model.states)
     p = model.parameter_vector(params)
     x = model.default_x0() if x_guess is None else _finite_vector(x_guess, n, "x_guess", "states", model)
@@ -89,9 +90,13 @@ def equilibrium(model, x_guess=None, u=None, *, t=0.0, params=None) -> np.ndarra
     names = model.state_names
     rates = [(i, names.index(names[i] + "d")) for i in coordinates if names[i] + "d" in names]
     kicks, radius, previous, falling = 0, EQUILIBRIUM_MAX_TURN, None, False
-    for _ in range(EQUILIBRIUM_MAX_ITERS):
+    for iteration in range(EQUILIBRIUM_MAX_ITERS):
         F = np.array(model.residual(t, x, zero, p, u)).ravel()
         Jx = np.array(model.newton(t, x, zero, p, u, 0.0))
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(Jx))):  # not for LAPACK to find
+            raise EmdynError("no static equilibrium found from the guess: the residual or its Jacobian is not "
+                             f"finite at iteration {iteration + 1} (the guess or a step went beyond the model's "
+                             "range; try another x_guess)")
         size = np.linalg.norm(F)
         if previous is not None:  # a trust radius: halved after a step that raised |F|
             falling = size < previous
@@ -206,4 +211,8 @@ def _finite_vector(value, size: int, name: str, what: str, model) -> np.ndarray:
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:
         raise ValueError(f"equilibrium: {name} is not finite at {', '.join(names[i] for i in bad[:6])}")
+    far = np.flatnonzero(np.abs(v) > MAX_MAGNITUDE)  # (1e300 overflowed the Jacobians into LAPACK)
+    if far.size:
+        raise ValueError(f"equilibrium: {name} is beyond any mechanism at {', '.join(names[i] for i in far[:6])} "
+                         f"(|value| <= {MAX_MAGNITUDE:g})")
     return v

@@ -67,11 +67,13 @@ def _parse_sets(items, model):
             index = model.parameters.index(name.strip())
         except KeyError as exc:
             raise UsageError(f"--set {item}: {exc.args[0]}") from None
+        full = model.parameters.names[index]
+        if full in out:
+            raise UsageError(f"--set {item}: {full} is set twice")
         unit = model.parameters.entries[index].unit
         dim = DIMENSIONLESS if unit == "SI" else dimension_of(unit)
         try:
-            out[model.parameters.names[index]] = model.parameters.check(index, to_si(_number_or_text(value.strip()),
-                                                                                    dim))
+            out[full] = model.parameters.check(index, to_si(value.strip(), dim))
         except (UnitError, ValueError) as exc:
             raise UsageError(f"--set {item}: {exc}") from None
     try:  # the checks of the values together (a body's mass and inertia tensor)
@@ -79,13 +81,6 @@ def _parse_sets(items, model):
     except ValueError as exc:
         raise UsageError(f"--set: {exc}") from None
     return out
-
-
-def _number_or_text(text):
-    try:
-        return float(text)
-    except ValueError:
-        return text
 
 
 def _cmd_simulate(args) -> int:
@@ -437,6 +432,9 @@ def _run(args) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"emdyn: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # during a compile, a load or a write: files are replaced whole or not at all
+        print("emdyn: interrupted (Ctrl-C); no file half written", file=sys.stderr)
+        return INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -194,7 +194,7 @@ class Model:
                 nq, nv = self.tree.nq, self.tree.nv
                 x[:nq], x[nq:nq + nv] = self.assemble(params=params)
         else:
-            x = np.asarray(x0, dtype=float).copy()
+            x = self.vector_of("x0", x0, "states").copy()
         u = self.input_values(0.0)
         xd = np.zeros_like(x)
         alg = np.array([s.algebraic for s in self.states])
@@ -234,8 +234,8 @@ class Model:
         """
         nq = self.tree.nq
         guess = spec_start(self.tree)
-        q = guess[:nq] if q is None else np.asarray(q, dtype=float)
-        v = guess[nq:] if v is None else np.asarray(v, dtype=float)
+        q = guess[:nq] if q is None else self.vector_of("q", q, "joint coordinates")
+        v = guess[nq:] if v is None else self.vector_of("v", v, "joint velocities")
         if not self.has_loops:
             return q.copy(), v.copy()
         f, pv = self.loops.functions, self.parameter_vector(params)
@@ -246,17 +246,42 @@ class Model:
 
     def inverse_dynamics(self, q, v, a, params=None) -> np.ndarray:
         """Mechanism joint forces ``ID(q, v, a)`` [N m or N], gravity included, no motors."""
+        q, v = self.vector_of("q", q, "joint coordinates"), self.vector_of("v", v, "joint velocities")
+        a = self.vector_of("a", a, "joint velocities")
         return np.array(self.mechanism.inverse_dynamics(q, v, a, self.parameter_vector(params))).ravel()
 
     def mass_matrix(self, q, params=None) -> np.ndarray:
         """Mechanism mass matrix ``M(q) = dID/da`` (seed Eq. 16's ``B^T M B``)."""
+        q = self.vector_of("q", q, "joint coordinates")
         return np.array(self.mechanism.mass_matrix(q, self.parameter_vector(params)))
 
     def forward_kinematics(self, q, params=None) -> dict:
         """World positions [m] of every marker at configuration ``q``."""
         names = self.mechanism.marker_names
+        q = self.vector_of("q", q, "joint coordinates")
         if not names:
             return {}
         res = self.mechanism.forward_kinematics(q, self.parameter_vector(params))
         res = res if isinstance(res, (list, tuple)) else [res]
         return {n: np.array(r).ravel() for n, r in zip(names, res)}
+
+    def vector_of(self, name: str, value, what: str) -> np.ndarray:
+        """``value`` as a float vector of the model's ``what`` ("states", "joint
+        coordinates", "joint velocities"), or the ValueError naming the argument, the size
+        and the first names (a wrong length reached CasADi as a shape error, an empty one
+        was taken for zeros)."""
+        names = {"states": self.state_names,
+                 "joint coordinates": tuple(s.name for s in self.states if s.kind == "q"),
+                 "joint velocities": tuple(s.name for s in self.states if s.kind == "v")}[what]
+        try:
+            v = np.array(value, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise TypeError(f"`{name}` must be a vector of {len(names)} numbers ({what} of '{self.name}'), got "
+                            f"{type(value).__name__}") from None
+        if v.size != len(names):
+            listed = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+            raise ValueError(f"`{name}` has {v.size} entries; '{self.name}' has {len(names)} {what} ({listed})")
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise ValueError(f"`{name}` is not finite at {names[bad[0]]} ({v[bad[0]]})")
+        return v

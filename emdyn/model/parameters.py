@@ -11,7 +11,9 @@ from __future__ import annotations
 import difflib
 import functools
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
+from numbers import Real
 
 import casadi as ca
 import numpy as np
@@ -147,11 +149,17 @@ class ParameterTable:
         p = self.values
         if not overrides:
             return p
-        touched = set()
+        if not isinstance(overrides, Mapping):
+            raise TypeError(f"parameter overrides are a mapping {{name: SI value}}, got {type(overrides).__name__}")
+        touched = {}
         for name, value in overrides.items():
+            if not isinstance(name, str):
+                raise TypeError(f"a parameter is named by text ('motors.m1.gear' or 'm1.gear'), got {name!r}")
             i = self.index(name)
-            p[i] = self.check(i, float(value))
-            touched.add(i)
+            if i in touched:  # two names of one parameter: which one was meant is not ours to guess
+                raise ValueError(f"parameter '{self.names[i]}' is given twice, as '{touched[i]}' and as '{name}'")
+            p[i] = self.check(i, _number(name, value))
+            touched[i] = name
         for m in touched:
             nominal = self.entries[m].value
             for i in self._scaled_by.get(m, ()):
@@ -186,3 +194,13 @@ class ParameterTable:
         problem = inertia_problem(p[names.index(f"{body}.mass")], inertia)
         if problem is not None:
             raise ValueError(f"parameters of '{body}' after the overrides: {problem}")
+
+
+def _number(name: str, value) -> float:
+    """An override's value as a float, or the TypeError / ValueError naming the parameter."""
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise TypeError(f"parameter '{name}' must be a number [SI], got {type(value).__name__}")
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond any double
+        raise ValueError(f"parameter '{name}' = {value!r} is beyond the range of numbers") from None

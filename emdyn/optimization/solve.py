@@ -54,6 +54,7 @@ import numpy as np
 
 from emdyn.electrical import signals as sig
 from emdyn.errors import CompileError, OptimizationError, SimulationError
+from emdyn.files import replace_atomically, write_text
 from emdyn.optimization.task import Task, load_task
 from emdyn.optimization.transcription import Collocation, interpolate_solution, refine_grid
 from emdyn.optimization.verify import verify
@@ -232,7 +233,7 @@ class Plan:
                  "motors:"]
         for m, values in self.inputs.items():
             path = folder / f"{m}_vin.csv"
-            with open(path, "w", newline="", encoding="utf-8") as fh:
+            with replace_atomically(path) as fh:
                 out = csv.writer(fh)
                 out.writerow(["t", f"{m}.vin"])
                 for t, v in zip(self.input_times, values):
@@ -241,7 +242,7 @@ class Plan:
             lines += [f"  {m}:", "    command: voltage",
                       f"    input: {{type: table, csv: {path.name}, interpolation: {self.interpolation}}}"]
         snippet = folder / "inputs.yaml"
-        snippet.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_text(snippet, "\n".join(lines) + "\n")
         written["snippet"] = snippet
         return written
 

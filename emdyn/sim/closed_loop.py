@@ -34,7 +34,7 @@ import numpy as np
 from emdyn.electrical import signals as sig
 from emdyn.errors import SimulationError
 from emdyn.runtime.binding import MAX_STEPS_LIMIT, STATUS_NAMES, EncodedSignals, IntegratorOptions, per_state
-from emdyn.sim.options import BAD_INPUT, T_EVAL_SLACK, output_grid
+from emdyn.sim.options import BAD_INPUT, output_grid, output_times
 from emdyn.sim.result import Result, SolverInfo
 from emdyn.spec.limits import MAX_MAGNITUDE
 
@@ -163,19 +163,14 @@ def _held_values(command, input_names: tuple, t: float) -> list:
 
 
 def _output_times(samples: np.ndarray, t_end: float, dt, t_eval) -> np.ndarray:
-    """The output times [s]: ``t_eval`` (a copy), the grid of spacing ``dt``, or the samples."""
+    """The output times [s]: ``t_eval`` (checked, a copy), the grid of spacing ``dt``, or the
+    samples."""
     if t_eval is not None:
         if dt is not None:
             raise ValueError("give `dt` or `t_eval`, not both")
-        t_out = np.array(t_eval, dtype=float).ravel()  # a copy: Result.t must not change with the caller's
-        if not len(t_out) or not np.all(np.isfinite(t_out)) or np.any(np.diff(t_out) < 0) \
-                or t_out[0] < 0 or t_out[-1] > t_end + T_EVAL_SLACK * max(1.0, abs(t_end)):
-            raise ValueError(f"`t_eval` must be non-decreasing finite times in [0, t_end = {t_end!r}] s")
-        return t_out
+        return output_times(t_eval, t_end)
     if dt is not None:
-        if not (isinstance(dt, Real) and dt > 0 and math.isfinite(dt)):
-            raise ValueError(f"`dt` must be a finite number > 0 [s], got {dt!r}")
-        return output_grid(float(t_end), float(dt))
+        return output_grid(t_end, dt)
     return samples
 
 

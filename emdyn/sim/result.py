@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from emdyn.errors import warn
+from emdyn.files import replace_atomically
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,8 @@ class SolverInfo:
 
 #: The name of the times in ``result[...]`` and in the first CSV column.
 TIME = "t"
+#: Rows formatted at a time by :meth:`Result.to_csv` (a few MB of text).
+CSV_BLOCK_ROWS = 10_000
 
 
 def rate_unit(unit: str) -> str:
@@ -73,6 +76,16 @@ def _warn_non_finite(model: str, t, output_names, y) -> None:
     warn(f"'{model}': {int(bad.sum())} output values are not finite, in {names}; the first, "
          f"'{output_names[cols[0]]}' = {y[first, cols[0]]}, at t = {t[first]:.10g} s (an input or "
          "expression undefined there?)", RuntimeWarning)
+
+
+def _read_only(a) -> np.ndarray:
+    """``a`` as an array no one can write through (a view, made read-only: editing a
+    result's states would change the outputs computed from them later)."""
+    a = np.asarray(a)
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
 
 
 class Result:
@@ -110,6 +123,7 @@ class Result:
                  driven_joints: tuple = ()):
         put = object.__setattr__  # the class is read-only; __init__ alone writes
         state_names, output_names = tuple(state_names), tuple(output_names)
+        t, x, xd = (_read_only(a) for a in (t, x, xd))  # the outputs are computed from them later
         put(self, "model", model)
         put(self, "mode", mode)
         put(self, "t", t)
@@ -122,7 +136,7 @@ class Result:
         put(self, "complete", complete)
         put(self, "driven_joints", tuple(driven_joints))
         lazy = callable(y)
-        put(self, "_y", None if lazy else y)
+        put(self, "_y", None if lazy else _read_only(y))
         put(self, "_y_source", y if lazy else None)
         put(self, "_index", _signal_index(output_names, state_names))
 
@@ -149,7 +163,7 @@ class Result:
             if y.shape != (len(self.t), len(self.output_names)):
                 raise ValueError(f"the outputs of '{self.model}' came back with shape {y.shape}, expected "
                                  f"{(len(self.t), len(self.output_names))}")
-            object.__setattr__(self, "_y", y)
+            object.__setattr__(self, "_y", _read_only(y))
             object.__setattr__(self, "_y_source", None)
             _warn_non_finite(self.model, self.t, self.output_names, y)
         return self._y
@@ -198,21 +212,34 @@ class Result:
             return rate_unit(self.unit(state)) if state in self._index else ""
         return ""
 
-    def to_csv(self, path=None) -> str:
+    def to_csv(self, path=None) -> str | None:
         """CSV with header ``t,<outputs...>`` (the outputs cover every state but those a
         closed loop's formulation adds: the multipliers ``mu``, the tangent-space form's
-        accelerations); written to ``path`` if given. Returns the text."""
-        buf = io.StringIO()
-        buf.write(",".join(["t", *self.output_names]) + "\n")
-        data = np.column_stack([self.t, self.y]) if len(self.t) else np.zeros((0, 1 + len(self.output_names)))
-        np.savetxt(buf, data, delimiter=",", fmt="%.17g")
-        text = buf.getvalue()
-        if path is not None:
-            with open(path, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        return text
+        accelerations), every number with 17 significant digits.
+
+        With ``path``, the file is written in blocks of CSV_BLOCK_ROWS rows (memory stays
+        proportional to a block, not to the result) and replaces ``path`` only once whole:
+        a failed write leaves an earlier file as it was. Returns None then; without
+        ``path``, returns the text.
+        """
+        if path is None:
+            buf = io.StringIO()
+            self._write_csv(buf)
+            return buf.getvalue()
+        with replace_atomically(path) as fh:
+            self._write_csv(fh)
+        return None
+
+    def _write_csv(self, fh) -> None:
+        fh.write(",".join(["t", *self.output_names]) + "\n")
+        y = self.y
+        for start in range(0, len(self.t), CSV_BLOCK_ROWS):
+            block = np.column_stack([self.t[start:start + CSV_BLOCK_ROWS], y[start:start + CSV_BLOCK_ROWS]])
+            np.savetxt(fh, block, delimiter=",", fmt="%.17g")
 
     def to_npz(self, path) -> None:
-        """Save ``t``, ``x``, ``xd``, ``y`` and the names to a numpy ``.npz``."""
-        np.savez(path, t=self.t, x=self.x, xd=self.xd, y=self.y, state_names=np.array(self.state_names),
-                 output_names=np.array(self.output_names), output_units=np.array(self.output_units))
+        """Save ``t``, ``x``, ``xd``, ``y`` and the names to a numpy ``.npz`` (replaced only
+        once whole, as :meth:`to_csv`)."""
+        with replace_atomically(path, "wb") as fh:
+            np.savez(fh, t=self.t, x=self.x, xd=self.xd, y=self.y, state_names=np.array(self.state_names),
+                     output_names=np.array(self.output_names), output_units=np.array(self.output_units))

@@ -35,8 +35,9 @@ from emdyn.sim.options import (
     DEFAULT_RTOL,
     PROGRESS_AFTER,
     PROGRESS_STEPS,
-    T_EVAL_SLACK,
     output_grid,
+    output_times,
+    positive_time,
 )
 from emdyn.sim.result import Result, SolverInfo
 
@@ -142,13 +143,6 @@ class Simulator:
         self._tstops_last = (tuple(signals), t_end, tstops)
         return tstops
 
-    @staticmethod
-    def _output_times(t_eval) -> np.ndarray:
-        """``t_eval`` as a flat array of doubles [s], always a copy: ``Result.t`` must not
-        change when the caller reuses the array."""
-        t_out = np.array(t_eval, dtype=float)
-        return t_out if t_out.ndim == 1 else t_out.ravel()
-
     def _start(self, params, x0) -> tuple:
         """The parameter vector and the initial state of a run: the nominal ones, or with
         ``params`` overridden (closed loops then assembled again), or ``x0`` as given."""
@@ -227,15 +221,12 @@ class Simulator:
             trajectory up to then.
         """
         model = self.model
-        if not t_end > 0:
-            raise ValueError(f"`t_end` must be > 0, got {t_end!r}")
-        if not math.isfinite(t_end):
-            raise ValueError(f"`t_end` must be finite, got {t_end!r}")
+        t_end = positive_time("t_end", t_end)
         if t_eval is not None:
-            t_out = self._output_times(t_eval)
+            if dt is not None:
+                raise ValueError("give `dt` or `t_eval`, not both")
+            t_out = output_times(t_eval, t_end)
         elif dt is not None:
-            if not (dt > 0 and math.isfinite(dt)):
-                raise ValueError(f"`dt` must be a finite number > 0, got {dt!r}")
             t_out = output_grid(t_end, dt)
         else:
             t_out = np.linspace(0.0, t_end, DEFAULT_N_OUT)
@@ -245,17 +236,12 @@ class Simulator:
         signals = self._signals(inputs)
         state_names, output_names, output_units, driven_joints = self._names
         nx = len(x0v)
-        if isinstance(atol, (float, int)):  # the usual case, kept a number (the C block takes it)
+        if isinstance(atol, (float, int)) and not isinstance(atol, bool):  # kept a number (the C block takes it)
             atol_v, atol_info = float(atol), (float(atol),) * nx
         else:
             atol_v = per_state(atol, nx)
             atol_info = tuple(atol_v.tolist())
-        if not len(t_out):
-            raise ValueError("`t_eval` is empty; give at least one output time in [0, t_end]")
         t_last = float(t_out[-1])
-        if t_last > t_end + T_EVAL_SLACK * max(1.0, abs(t_end)):  # else the C would run on past t_end
-            raise ValueError(f"`t_eval` runs to {t_last!r} s, past `t_end` = {t_end!r} s; output times must "
-                             f"lie in [0, t_end]")
         tstops = self._breakpoints(signals, t_last)
         # always installed, so that Ctrl-C stops a long run (Python sees the signal only in
         # Python code); the C calls it only once the run has taken PROGRESS_AFTER of wall time
@@ -348,9 +334,13 @@ class Simulator:
             that is not one finite value per input: says at which sample and why, with
             the trajectory up to then as ``.result`` (and the controller's exception as
             ``__cause__``). Ctrl-C raises KeyboardInterrupt, as in :meth:`simulate`,
-            without the samples so far.
+            without the samples so far; so does a controller that raises KeyboardInterrupt,
+            SystemExit or GeneratorExit (requests to stop, not failures of the controller:
+            they propagate unchanged).
         """
         model = self.model
+        if not (isinstance(constraint_tol, Real) and constraint_tol >= 0 and math.isfinite(constraint_tol)):
+            raise ValueError(f"`constraint_tol` must be a finite number >= 0 (0: off), got {constraint_tol!r}")
         p, x0v = self._start(params, x0)
         return run_closed_loop(self._lib, model, p, x0v, controller, period, t_end, dt=dt, t_eval=t_eval, rtol=rtol,
                                atol=atol, max_step=max_step, max_order=max_order,

@@ -38,6 +38,7 @@ import casadi as ca
 import numpy as np
 
 from emdyn.errors import ComparisonError, EmdynError
+from emdyn.files import replace_atomically, write_text
 from emdyn.mechanics import dynamics as dyn
 from emdyn.model import Model, load
 from emdyn.model.parameters import ParameterBuilder
@@ -433,7 +434,8 @@ def both_to_csv(cmp: Comparison, path) -> None:
         header += [f"{run}.{n}" for n in (*res.output_names, *derived)]
         columns += [res.y, *(v[:, None] for v in derived.values())]
     data = np.column_stack(columns)
-    np.savetxt(path, data, delimiter=",", fmt="%.17g", header=",".join(header), comments="")
+    with replace_atomically(path) as fh:
+        np.savetxt(fh, data, delimiter=",", fmt="%.17g", header=",".join(header), comments="")
 
 
 def write(cmp: Comparison, out_dir, *, csv: bool = True) -> list[Path]:
@@ -446,6 +448,6 @@ def write(cmp: Comparison, out_dir, *, csv: bool = True) -> list[Path]:
     if csv:
         paths.insert(0, out / FILES["csv"])
         both_to_csv(cmp, paths[0])
-    paths[-2].write_text(summary_text(cmp.summary) + "\n", encoding="utf-8")
-    paths[-1].write_text(json.dumps(cmp.summary, indent=1) + "\n", encoding="utf-8")
+    write_text(paths[-2], summary_text(cmp.summary) + "\n")
+    write_text(paths[-1], json.dumps(cmp.summary, indent=1) + "\n")
     return paths

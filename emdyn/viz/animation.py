@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from emdyn.errors import EmdynError
+from emdyn.files import replaced_path
 from emdyn.viz.options import FORMATS, UP_CHOICES, WORLD_AXES
 
 DEFAULT_FPS = 20
@@ -312,6 +313,7 @@ def animate(model, runs: dict, out, *, fps: int = DEFAULT_FPS, frames: int = DEF
     writer, path = pick_writer(Path(out), fps)
     anim = animation.FuncAnimation(fig, draw, frames=len(t_frames))
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(str(path), writer=writer, dpi=dpi)
+    with replaced_path(path) as temporary:  # a failed or interrupted write keeps an earlier file
+        anim.save(str(temporary), writer=writer, dpi=dpi)
     plt.close(fig)
     return path

@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from emdyn.studies.comparison import needed_voltage
+from emdyn.viz.results import save_figure
 
 FIGURES = {"torque": "torque.png", "tip": "tip_path.png", "rates": "joint_rates.png", "limits": "limits.png"}
 DEFAULT_DPI = 110
@@ -53,7 +54,7 @@ def _finish(fig, axes, title, path, dpi):
     axes[0].legend(fontsize="small")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi)
     plt.close(fig)
     return Path(path)
 
@@ -80,7 +81,7 @@ def tip_figure(cmp, path, dpi=DEFAULT_DPI):
     fig = plt.figure(figsize=(12, 6.2))
     if tip is None:
         fig.text(0.5, 0.5, "no marker in this spec", ha="center")
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi)
         plt.close(fig)
         return Path(path)
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
@@ -107,7 +108,7 @@ def tip_figure(cmp, path, dpi=DEFAULT_DPI):
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(_title(cmp))
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi)
     plt.close(fig)
     return Path(path)
 
@@ -174,7 +175,7 @@ def limits_figure(cmp, path, dpi=DEFAULT_DPI):
         ax.set_xlabel("t [s]")
     fig.suptitle(_title(cmp))
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi)
     plt.close(fig)
     return Path(path)
 

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from emdyn.analysis.modal import format_zeta
+from emdyn.viz.results import save_figure
 
 #: Largest drawn marker displacement as a fraction of the markers' extent.
 DISPLAY_FRACTION = 0.15
@@ -114,6 +115,6 @@ def plot_mode_shapes(modal, model, path=None, n=DEFAULT_COUNT):
                  fontsize=10)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path, 110)
         plt.close(fig)
     return fig

@@ -9,6 +9,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
+from emdyn.viz.results import save_figure
+
 #: A limit more than this many times the signals' largest value is named, not drawn.
 OFF_SCALE = 4.0
 #: (title, signal suffix, unit, bound kind) of each panel.
@@ -60,7 +62,7 @@ def plot_plan(plan, verification=None, path=None):
     fig.suptitle(head + "  (dashed: limits)")
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path, 110)
         plt.close(fig)
     return fig
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 
+from emdyn.files import replaced_path
+
 #: Beyond this many joints (a flexible body's hinges), the position panel shows only the
 #: motor-driven joints: a legend of 56 hinges hides the plot.
 MAX_JOINT_CURVES = 8
@@ -46,6 +48,13 @@ def _panels_by_unit(result, names) -> list:
     return [(", ".join(group), group, unit or "-") for unit, group in groups.items()]
 
 
+def save_figure(fig, path, dpi: int) -> None:
+    """``fig`` written to ``path`` (its format by the suffix) whole or not at all: a
+    failed write leaves an earlier file as it was."""
+    with replaced_path(path) as temporary:
+        fig.savefig(temporary, dpi=dpi)
+
+
 def plot_result(result, names=None, path=None):
     """Figure of a :class:`~emdyn.sim.result.Result`: one panel per group of signals.
 
@@ -77,6 +86,6 @@ def plot_result(result, names=None, path=None):
     fig.suptitle(f"{result.model} ({result.mode} mode)")
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path, 110)
         plt.close(fig)
     return fig

@@ -1,0 +1,176 @@
+"""Faults an adversarial review found in running and writing results (issue 18), each with
+the test that shows it fixed: silent wrong grids, lost files, writable results, conflicting
+overrides, raw errors of the numeric helpers, unbounded arguments."""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import emdyn
+from emdyn.cli.main import main
+
+from conftest import SPECS
+
+
+def test_an_integer_dt_gives_the_times_asked_for(compiled):
+    """simulate(2.5, dt=1) returned t = [0 1 2 2] (int64) and stopped at 2 s with
+    BDF_SUCCESS; dt=True gave [0 0]."""
+    sim = compiled("pendulum")
+    res = sim.simulate(2.5, dt=1)
+    assert res.t.dtype == float and list(res.t) == [0.0, 1.0, 2.0, 2.5]
+    assert res.solver.stats["t_reached"] == 2.5
+    assert list(sim.simulate(3, dt=1).t) == [0.0, 1.0, 2.0, 3.0]
+    for bad in (True, "1", None.__class__):
+        with pytest.raises(TypeError, match="`dt` must be a number of seconds"):
+            sim.simulate(2.5, dt=bad)
+    with pytest.raises(TypeError, match="`t_end` must be a number of seconds"):
+        sim.simulate(True)
+
+
+def test_t_eval_is_checked_and_bounded(compiled, monkeypatch):
+    """t_eval = [0, nan] blamed an input's window; t_eval had no size cap (20 M times were
+    accepted, 1.3 GB) while a dt grid was capped."""
+    import emdyn.sim.options as options
+
+    sim = compiled("pendulum")
+    with pytest.raises(ValueError, match=r"`t_eval`\[1\] = nan is not a finite time"):
+        sim.simulate(1.0, t_eval=[0.0, float("nan")])
+    with pytest.raises(ValueError, match="`t_eval` starts at -1.0 s"):
+        sim.simulate(1.0, t_eval=[-1.0, 0.5])
+    with pytest.raises(ValueError, match="give `dt` or `t_eval`, not both"):
+        sim.simulate(1.0, dt=0.1, t_eval=[0.5])
+    monkeypatch.setattr(options, "MAX_OUTPUT_TIMES", 100)
+    with pytest.raises(ValueError, match="`t_eval` has 102 output times; at most 101"):
+        sim.simulate(1.0, t_eval=np.linspace(0, 1, 102))
+    with pytest.raises(ValueError, match="`t_eval` has 102 output times; at most 101"):
+        sim.closed_loop(lambda t, s: [0.0], 0.1, 1.0, t_eval=np.linspace(0, 1, 102))
+
+
+def test_result_arrays_are_read_only(compiled):
+    """res.x was writable, and the outputs are computed from it on their first read: an
+    edit changed the outputs."""
+    res = compiled("pendulum").simulate(0.2, dt=0.05)
+    for name in ("t", "x", "xd"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(res, name)[0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        res.y[0, 0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        res["pivot.q"][0] = 1.0
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"m1.gear": 60, "motors.m1.gear": 70}, "parameter 'motors.m1.gear' is given twice, as 'm1.gear' and as "
+                                             "'motors.m1.gear'"),
+    ({1: 2}, r"a parameter is named by text \('motors.m1.gear' or 'm1.gear'\), got 1"),
+    ({"m1.gear": "60"}, "parameter 'm1.gear' must be a number"),
+    ({"m1.gear": 10**400}, "parameter 'm1.gear' = 1000.* is beyond the range of numbers"),
+])
+def test_overrides_are_one_value_per_parameter(compiled, params, message):
+    """Two names of one parameter took the last silently; a non-text key was a str-concat
+    TypeError, a 400-digit int an OverflowError."""
+    with pytest.raises((ValueError, TypeError), match=message):
+        compiled("pendulum").simulate(0.1, params=params)
+
+
+def test_conflicting_sets_on_the_command_line_are_refused(capsys):
+    assert main(["simulate", str(SPECS / "pendulum.yaml"), "--t-end", "0.1", "--set", "m1.gear=60",
+                 "--set", "motors.m1.gear=70"]) == 2
+    assert "--set motors.m1.gear=70: motors.m1.gear is set twice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda m: m.inverse_dynamics([0.0, 0.0], [0.0] * 3, [0.0] * 3),
+     r"`q` has 2 entries; 'robot3' has 3 joint coordinates \(j1.q, j2.q, j3.q\)"),
+    (lambda m: m.mass_matrix([1.0]), "`q` has 1 entries"),
+    (lambda m: m.initial_state(x0=[1, 2]), "`x0` has 2 entries; 'robot3' has 9 states"),
+    (lambda m: m.forward_kinematics([]), "`q` has 0 entries"),
+    (lambda m: m.inverse_dynamics([0.0, 0.0, np.nan], [0.0] * 3, [0.0] * 3), r"`q` is not finite at j3.q \(nan\)"),
+    (lambda m: emdyn.equilibrium(m, np.full(9, 1e300)), "x_guess is beyond any mechanism at j1.q"),
+])
+def test_the_numeric_helpers_name_a_wrong_argument(call, message):
+    """A wrong length reached CasADi as a RuntimeError, an empty q gave the q = 0 pose, and
+    equilibrium() from 1e300 printed LAPACK's DLASCL message and raised LinAlgError."""
+    model = emdyn.load(SPECS / "robot3.yaml")
+    with pytest.raises(ValueError, match=message):
+        call(model)
+
+
+def test_a_negative_constraint_tolerance_is_refused_by_the_closed_loop_too(compiled):
+    """simulate() refused it; closed_loop() dropped it on a loop-free model."""
+    with pytest.raises(ValueError, match="`constraint_tol` must be a finite number >= 0"):
+        compiled("pendulum").closed_loop(lambda t, s: [0.0], 0.01, 0.1, constraint_tol=-1.0)
+
+
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, SystemExit, GeneratorExit])
+def test_a_controller_that_asks_to_stop_stops_the_loop(compiled, stop):
+    """A request to stop (not a failure of the controller) propagates unchanged."""
+    def controller(t, state):
+        if t > 0.02:
+            raise stop
+        return [1.0]
+
+    with pytest.raises(stop):
+        compiled("pendulum").closed_loop(controller, 0.01, 0.1)
+
+
+def _limited_write(code: str, path, limit_bytes: int) -> subprocess.CompletedProcess:
+    """Run ``code`` in a child whose files may not grow past ``limit_bytes`` (ulimit -f)."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return subprocess.run([sys.executable, "-c", code], preexec_fn=limit, capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "PATH": "/usr/bin:/bin"})
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz", ".png"])
+def test_a_failed_write_leaves_the_earlier_file_whole(tmp_path, suffix):
+    """CSV, NPZ and PNG were written in place: a write that failed partway (a full disk,
+    ulimit -f) left a truncated file where the good result was (361 kB -> 102 kB CSV, a
+    BadZipFile NPZ). Now each is written beside and renamed, and a failure leaves nothing."""
+    out = tmp_path / f"result{suffix}"
+    code = (f"import emdyn\nfrom emdyn.viz import plot_result\n"
+            f"res = emdyn.compile(emdyn.load({str(SPECS / 'robot3.yaml')!r})).simulate(3.0, dt=0.001)\n"
+            f"path = {str(out)!r}\n"
+            f"res.to_csv(path) if path.endswith('.csv') else res.to_npz(path) if path.endswith('.npz') else "
+            f"plot_result(res, path=path)\n")
+    good = _limited_write(code, out, 1 << 30)
+    assert good.returncode == 0, good.stderr
+    before = out.read_bytes()
+    assert len(before) > 20_000
+    failed = _limited_write(code.replace("dt=0.001", "dt=0.0005"), out, len(before) // 2)
+    assert failed.returncode != 0  # the limit stopped the bigger write (SIGXFSZ or an OSError)
+    assert out.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # no temporary left behind
+
+
+def test_a_csv_is_written_in_blocks(compiled, tmp_path, monkeypatch):
+    """to_csv built the whole text in memory (4 M rows: a 1.46 GB file at 4.2 GB peak); it
+    formats CSV_BLOCK_ROWS rows at a time, and the file is the same as the text."""
+    import emdyn.sim.result as result_module
+
+    res = compiled("pendulum").simulate(1.0, dt=0.001)
+    monkeypatch.setattr(result_module, "CSV_BLOCK_ROWS", 7)  # many blocks, one short
+    res.to_csv(tmp_path / "blocks.csv")
+    monkeypatch.setattr(result_module, "CSV_BLOCK_ROWS", 10**6)
+    assert (tmp_path / "blocks.csv").read_text() == res.to_csv()
+
+
+@pytest.mark.parametrize("where", ["emdyn.sim.simulator.build_model", "emdyn.sim.result.Result.to_csv"])
+def test_ctrl_c_while_compiling_or_writing_is_one_line_and_status_130(where, monkeypatch, capsys, tmp_path):
+    """Ctrl-C during a compile or a CSV write was a traceback and death by SIGINT (during
+    the integration it was already clean); the output file is left as it was."""
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(where, interrupted)
+    out = tmp_path / "r.csv"
+    out.write_text("earlier\n")
+    assert main(["simulate", str(SPECS / "pendulum.yaml"), "--t-end", "0.1", "--out", str(out)]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "emdyn: interrupted (Ctrl-C); no file half written"
+    assert out.read_text() == "earlier\n"
