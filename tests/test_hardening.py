@@ -4,6 +4,7 @@ overrides, raw errors of the numeric helpers, unbounded arguments."""
 
 from __future__ import annotations
 
+import json
 import os
 import resource
 import subprocess
@@ -174,3 +175,62 @@ def test_ctrl_c_while_compiling_or_writing_is_one_line_and_status_130(where, mon
     assert main(["simulate", str(SPECS / "pendulum.yaml"), "--t-end", "0.1", "--out", str(out)]) == 130
     assert capsys.readouterr().err.strip().splitlines()[-1] == "emdyn: interrupted (Ctrl-C); no file half written"
     assert out.read_text() == "earlier\n"
+
+
+def _tamper_library(entry_folder, how: str, tmp_path):
+    """Tamper with a cache entry's library or manifest (``how``)."""
+    import json
+
+    lib = next(entry_folder.glob("lib*.so"))
+    manifest = entry_folder / "manifest.json"
+    if how == "fifo":
+        lib.unlink()
+        os.mkfifo(lib)
+    elif how == "symlink":
+        lib.unlink()
+        lib.symlink_to("/dev/zero")
+    elif how == "library folder":
+        lib.unlink()
+        lib.mkdir()
+    elif how == "manifest folder":
+        manifest.unlink()
+        manifest.mkdir()
+    elif how == "command":
+        data = json.loads(manifest.read_text())
+        data["command"] = 5
+        manifest.write_text(json.dumps(data))
+    elif how == "foreign":  # a valid library of another program, its digest forged into the manifest
+        from emdyn.codegen.cache import file_sha256
+
+        source = tmp_path / "foreign.c"
+        source.write_text("int foreign_function(void) { return 42; }\n")
+        subprocess.run(["cc", "-shared", "-fPIC", "-o", str(lib), str(source)], check=True)
+        data = json.loads(manifest.read_text())
+        data["library_sha256"] = file_sha256(lib)
+        manifest.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize("how", ["fifo", "symlink", "library folder", "manifest folder", "command", "foreign"])
+def test_a_tampered_cache_entry_is_rebuilt(tmp_path, how):
+    """A .so replaced by a FIFO or a symlink to /dev/zero hung the checksum; a manifest with
+    "command": 5 was a TypeError; a foreign library with a matching checksum a raw
+    ValueError/AttributeError on a missing symbol; an entry whose manifest or .so was a
+    folder was never repaired. Each is now found invalid (or fails to load as emdyn's), and
+    compiled again in place: the next simulation runs."""
+    cache = tmp_path / "cache"
+    model = emdyn.load(SPECS / "pendulum.yaml")
+    first = emdyn.compile(model, cache_dir=cache)
+    expected = first.simulate(0.2, dt=0.1).x
+    _tamper_library(first.build.path.parent, how, tmp_path)
+    # in another process, as a later run would meet it (this one has the real library open)
+    code = ("import emdyn, json\n"
+            f"m = emdyn.load({str(SPECS / 'pendulum.yaml')!r})\n"
+            f"s = emdyn.compile(m, cache_dir={str(cache)!r})\n"
+            "print(s.build.cache_hit, json.dumps(s.simulate(0.2, dt=0.1).x.tolist()))\n"
+            f"print(emdyn.compile(m, cache_dir={str(cache)!r}).build.cache_hit)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    first_line, second_line = out.stdout.splitlines()
+    hit, x = first_line.split(" ", 1)
+    assert hit == "False" and second_line == "True"  # compiled again, then a valid entry for the next one
+    np.testing.assert_array_equal(np.array(json.loads(x)), expected)

@@ -25,6 +25,8 @@ import hashlib
 import json
 import os
 import re
+import shutil
+import stat
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -207,14 +209,21 @@ class CacheEntry:
         """
         if not self.folder.is_dir():
             return None, NO_ENTRY
+        # a tampered entry (a FIFO, a symlink to /dev/zero, a folder in a file's place) would
+        # hang the read or never be repaired: only regular files count, and are read
+        for path, what in ((self.manifest, "manifest"), (self.library, "library")):
+            problem = _not_a_regular_file(path)
+            if problem:
+                return None, f"{what} {path} {problem}"
         try:
             manifest = json.loads(self.manifest.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            return None, f"manifest {self.manifest} missing"
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             return None, f"manifest {self.manifest} unreadable ({exc})"
         if not isinstance(manifest, dict):
             return None, f"manifest {self.manifest} is not a JSON object"
+        shape = _manifest_shape_problem(manifest)
+        if shape:
+            return None, f"manifest {self.manifest} {shape}"
         if manifest.get("format_version") != FORMAT_VERSION:
             return None, (f"manifest format version {manifest.get('format_version')!r} "
                           f"!= {FORMAT_VERSION}")
@@ -222,13 +231,56 @@ class CacheEntry:
             return None, f"manifest key {manifest.get('key')!r} does not match {self.key}"
         try:
             digest = file_sha256(self.library)
-        except FileNotFoundError:
-            return None, f"library {self.library} missing"
         except OSError as exc:
             return None, f"library {self.library} unreadable ({exc})"
         if digest != manifest.get("library_sha256"):
             return None, f"library {self.library} does not match the digest in the manifest"
         return manifest, ""
+
+
+#: The manifest's fields a hit reads, and their JSON types.
+_MANIFEST_FIELDS = {"format_version": int, "key": str, "library_sha256": str, "command": list,
+                    "compile_commands": list}
+
+
+def _manifest_shape_problem(manifest: dict) -> str:
+    """What is wrong with the types of the fields a hit reads ("" if nothing): a manifest
+    with ``"command": 5`` was a TypeError in the middle of a hit."""
+    for field, kind in _MANIFEST_FIELDS.items():
+        if not isinstance(manifest.get(field), kind) or isinstance(manifest.get(field), bool):
+            return f"has no {kind.__name__} '{field}'"
+    commands = [manifest["command"], *manifest["compile_commands"]]
+    if not all(isinstance(c, list) and all(isinstance(w, str) for w in c) for c in commands):
+        return "has commands that are not lists of text"
+    return ""
+
+
+def _not_a_regular_file(path: Path) -> str:
+    """Why ``path`` is not a regular file of its own ("" if it is one)."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return "missing"
+    except OSError as exc:
+        return f"unreadable ({exc.strerror})"
+    if stat.S_ISLNK(mode):
+        return "is a symbolic link"
+    if not stat.S_ISREG(mode):
+        return "is not a regular file"
+    return ""
+
+
+def clear_for_install(entry: CacheEntry, file_names) -> None:
+    """Remove what stands where ``install`` puts a file of ``entry`` but is no regular file
+    (a folder, a FIFO, a symbolic link): os.replace cannot replace a folder, and the entry
+    would never be repaired. Called with the entry's lock held."""
+    for name in (*file_names, MANIFEST_NAME):
+        path = entry.folder / name
+        if _not_a_regular_file(path) not in ("", "missing"):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
 
 
 def library_file_name(name: str) -> str:

@@ -474,6 +474,7 @@ def _compile_and_install(entry: cache.CacheEntry, sources: Mapping[str, str],
         })
         # Library before sources: the sources are informational, the library
         # is what matters once the manifest lands.
+        cache.clear_for_install(entry, [lib_name, *sorted(sources)])
         cache.install(build_dir, entry, [lib_name, *sorted(sources)])
     except OSError as exc:  # writing the sources, the manifest or the install: a full disk, say
         raise CompileError(f"cannot write the build of {entry.name!r} in the cache {entry.root}: "

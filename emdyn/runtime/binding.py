@@ -271,6 +271,14 @@ def _load(path: str) -> C.CDLL:
                            f"rebuild='always'") from None
 
 
+def _unload(lib: C.CDLL) -> None:
+    """Close a library ctypes opened (the dynamic loader would otherwise hand back this
+    very object when the same path is opened again, whatever file is there by then)."""
+    import _ctypes  # ctypes' own C module: dlclose is not exported by ctypes itself
+
+    _ctypes.dlclose(lib._handle)
+
+
 class Library:
     """The runtime library and one model library: the descriptor and simulate entry point.
 
@@ -280,8 +288,28 @@ class Library:
 
     def __init__(self, runtime_path, model_path, descriptor: str):
         self.path = str(runtime_path)
+        self.model_path = str(model_path)
         self.lib = _load(self.path)
-        self.model_lib = _load(str(model_path))
+        try:
+            self.model_lib = _load(self.model_path)
+        except CompileError:
+            _unload(self.lib)
+            raise
+        try:
+            self._bind(descriptor)
+        except (AttributeError, ValueError, CompileError) as exc:
+            # not the libraries they should be (a foreign library in a cache entry whose
+            # manifest was forged to match it): unloaded, so that a rebuild at the same path
+            # is loaded afresh, not found already open
+            _unload(self.model_lib)
+            _unload(self.lib)
+            if isinstance(exc, CompileError):
+                raise
+            raise CompileError(f"{self.path} and {self.model_path} are not an emdyn runtime and model library "
+                               f"with descriptor {descriptor!r} ({exc}); build them again with rebuild='always'") \
+                from None
+
+    def _bind(self, descriptor: str) -> None:
         self.descriptor = C.addressof(C.c_byte.in_dll(self.model_lib, descriptor))
         # arrays travel as raw addresses (c_void_p): data_as(POINTER(c_double)) for every
         # array would be a sizeable part of a small simulation's Python side
@@ -344,7 +372,7 @@ class Library:
         self.lib.emdyn_abi_sizes(sizes)
         mine = (C.sizeof(BdfOptions), C.sizeof(BdfStats), C.sizeof(Signal), C.sizeof(Hooks))
         if tuple(sizes) != mine:
-            raise RuntimeError(f"emdyn runtime ABI mismatch in {self.path}: C sizes {tuple(sizes)}, "
+            raise CompileError(f"emdyn runtime ABI mismatch in {self.path}: C sizes {tuple(sizes)}, "
                                f"the headers read {mine}; rebuild with rebuild='always'")
 
     def _frame(self, nx: int) -> _CallFrame:

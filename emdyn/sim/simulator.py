@@ -8,6 +8,7 @@ code: overriding them never recompiles. Defaults are those of :mod:`emdyn.sim.op
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 from numbers import Real
@@ -16,7 +17,7 @@ import numpy as np
 
 from emdyn.codegen.build import build_model
 from emdyn.electrical import signals as sig
-from emdyn.errors import SimulationError
+from emdyn.errors import CompileError, SimulationError
 from emdyn.runtime.binding import (
     STATUS_NAMES,
     Instrumentation,
@@ -40,6 +41,8 @@ from emdyn.sim.options import (
     positive_time,
 )
 from emdyn.sim.result import Result, SolverInfo
+
+log = logging.getLogger("emdyn.codegen")
 
 
 def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compiler=None) -> Simulator:
@@ -67,7 +70,17 @@ def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compile
     model.require_states("compile and simulate")
     generated, runtime, build = build_model(model.dae, rebuild=rebuild, cache_dir=cache_dir, flags=flags,
                                             compiler=compiler)
-    return Simulator(model, generated, build, runtime)
+    try:
+        return Simulator(model, generated, build, runtime)
+    except CompileError as exc:
+        if rebuild == "never" or not (build.cache_hit or runtime.cache_hit):
+            raise
+        # a cached library that does not load as one of ours (an entry tampered with to pass
+        # its digest check): built again in its place, once
+        log.warning("%s; compiling again", exc)
+        generated, runtime, build = build_model(model.dae, rebuild="always", cache_dir=cache_dir, flags=flags,
+                                                compiler=compiler)
+        return Simulator(model, generated, build, runtime)
 
 
 def as_signal(value) -> sig.Signal:
