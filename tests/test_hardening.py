@@ -234,3 +234,13 @@ def test_a_tampered_cache_entry_is_rebuilt(tmp_path, how):
     hit, x = first_line.split(" ", 1)
     assert hit == "False" and second_line == "True"  # compiled again, then a valid entry for the next one
     np.testing.assert_array_equal(np.array(json.loads(x)), expected)
+
+
+def test_the_step_floor_follows_the_time_not_the_horizon(compiled):
+    """h_min was 4 eps max(|t|, |t_end|): a run to 1e8 s had h_min = 8.9e-8 s everywhere and
+    failed at robot3's input step at 2 s (BDF_STEP_TOO_SMALL). It is 4 eps |t| at the step."""
+    sim = compiled("robot3")
+    long = sim.simulate(1e8, t_eval=[0.0, 2.5, 3.0, 1e8], max_steps=10**7)
+    short = sim.simulate(3.0, t_eval=[0.0, 2.5, 3.0])
+    np.testing.assert_allclose(long.x[1:3], short.x[1:3], rtol=1e-6, atol=1e-6)
+    assert long.t[-1] == 1e8 and long.complete

@@ -80,7 +80,9 @@
 #define H_FAIL_FACTOR 0.25        /* later error failures, all Newton failures */
 #define H_INIT_XD_FACTOR 0.5      /* h0 = H_INIT_FRACTION * segment length, and
                                      h0 * |xd0|_wrms <= this */
-#define H_MIN_ROUNDOFF 4.0        /* automatic h_min = this*UROUND*max|t| */
+#define H_MIN_ROUNDOFF 4.0        /* automatic h_min = this*UROUND*|t| at the step: the spacing
+                                     of doubles where the step is, not at the segment's end
+                                     (a run to 1e8 s could not resolve an input step at 2 s) */
 #define H_INIT_FLOOR 100.0        /* automatic h0 >= this * h_min */
 #define STOP_STRETCH 0.1          /* adaptive: stretch by <= 10 % to land */
 #define FIXED_STOP_TOL 1e-8       /* fixed step: land if within this*h */
@@ -792,8 +794,7 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
     const int fixed = w->fixed_step > 0.0;
     int nef = 0, ncf = 0;
 
-    start_history(w, a, b - a,
-                  dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(a), fabs(b))));
+    start_history(w, a, b - a, dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * fabs(a)));
     while (w->tn < b) {
         double h = dmin(w->h, w->hmax), t_new, hmin;
         int landing = 0;
@@ -806,7 +807,7 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
                        w->tn, opt->max_steps, b, w->hused, w->kused);
             return BDF_TOO_MUCH_WORK;
         }
-        hmin = dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(w->tn), fabs(b)));
+        hmin = dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(w->tn), fabs(w->tn + h)));
         if (b - w->tn <= w->hmax &&
             (fixed ? (w->tn + h * (1.0 + FIXED_STOP_TOL) >= b)
                    : (w->tn + h * (1.0 + STOP_STRETCH) >= b))) {

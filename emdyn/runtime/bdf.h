@@ -181,7 +181,7 @@ typedef struct {
     const double *atol;     /* n entries, each > 0 */
     double h_init;          /* 0 = automatic (per segment) */
     double h_max;           /* 0 = unlimited */
-    double h_min;           /* 0 = automatic (roundoff bound 4 eps max|t|) */
+    double h_min;           /* 0 = automatic (roundoff bound 4 eps |t| at the step) */
     int max_order;          /* 1..5 */
     int fixed_order;        /* 0 = variable order; else 1..max_order */
     double fixed_step;      /* 0 = adaptive; > 0: see "Fixed order" above */
