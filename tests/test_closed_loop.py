@@ -471,7 +471,8 @@ def test_the_plant_advances_without_allocating_and_as_emdyn_advance_does(tmp_pat
 
 def test_c_plant_refuses_a_line_longer_than_its_buffer(tmp_path):
     """A line past 65535 characters was cut by fgets and each piece taken as a line: a
-    sample at 1 V from "12.5" cut after its "1" (review)."""
+    sample at 1 V from "12.5" cut after its "1" (review); a NUL byte in a line was said to
+    make it too long."""
     runtime = ROOT / "emdyn" / "runtime"
     exe = tmp_path / "motor_inertia_hil"
     subprocess.run(["cc", "-O1", "-std=c99", f"-I{runtime}", "-DEMDYN_MODEL=emdyn_motor_inertia_model",
@@ -479,8 +480,12 @@ def test_c_plant_refuses_a_line_longer_than_its_buffer(tmp_path):
                     *sorted(str(p) for p in runtime.glob("*.c")), str(runtime / "programs" / "hil_main.c"),
                     "-lm", "-o", str(exe)], check=True, capture_output=True)
     run = subprocess.run([str(exe)], input="0.001 " + " " * 65528 + "12.5\n", capture_output=True, text=True)
-    assert run.returncode == 2 and "input line 1 is longer than 65534 characters" in run.stderr, run.stderr
+    assert run.returncode == 2 and "input line 1 is longer than 65535 characters" in run.stderr, run.stderr
     assert len(run.stdout.splitlines()) == 2  # the header and the start: no sample ran
+    # a NUL byte was reported as a line too long (fgets cannot see past it)
+    run = subprocess.run([str(exe)], input=b"0.001 12.5\n0.002 1\x002.5\n", capture_output=True)
+    assert run.returncode == 2 and b"input line 2 contains a NUL byte; a line is text" in run.stderr, run.stderr
+    assert len(run.stdout.splitlines()) == 3  # the first sample ran
     # main.c's "t_end dt" given to the plant were taken as rtol = 3, atol = 0.01 (review)
     for args, message in [(["3", "0.01"], "argument 1 ('3') is rtol, which must be < 1; usage: "),
                           (["1e-6", "1e-8", "x"], "3 arguments, at most 2; usage: ")]:

@@ -56,6 +56,23 @@ static void print_state(double t, const emdyn_model *m, const double *x)
 }
 
 /* "<t_next> <u_1> ... <u_nu>" into t_next, u; 0 on success, else the count of numbers read. */
+/* One input line into buf (at most LINE_MAX_CHARS - 1 characters, then a NUL): returns 1
+ * while there is a line, 0 at the end of the input; *too_long and *has_nul say what made it
+ * no text line (fgets cannot tell a NUL byte inside a line from the line's end). */
+static int read_line(FILE *in, char *buf, int *too_long, int *has_nul)
+{
+    int c, n = 0;
+    *too_long = *has_nul = 0;
+    while ((c = getc(in)) != EOF) {
+        if (c == '\n') break;
+        if (c == '\0') *has_nul = 1;
+        if (n < LINE_MAX_CHARS - 1) buf[n++] = (char)(c ? c : ' ');
+        else *too_long = 1;
+    }
+    buf[n] = '\0';
+    return c != EOF || n > 0;
+}
+
 static int parse_line(const char *line, int nu, double *t_next, double *u)
 {
     const char *s = line;
@@ -83,7 +100,7 @@ int main(int argc, char **argv)
     char msg[MSG_LEN];
     bdf_stats stats;
     long line_no = 0;
-    int i, status = 0;
+    int i, status = 0, too_long, has_nul;
 
     emdyn_arg_count(argc, argv, 2, USAGE);
     rtol = emdyn_rtol_arg(argc, argv, 1, DEFAULT_RTOL, USAGE);
@@ -106,12 +123,17 @@ int main(int argc, char **argv)
     for (i = 0; i < m->nx; ++i) printf(",%s", m->state_names[i]);
     printf("\n");
     print_state(t, m, x);
-    while (fgets(line, LINE_MAX_CHARS, stdin)) {
+    while (read_line(stdin, line, &too_long, &has_nul)) {
         int bad;
         ++line_no;
-        if (!strchr(line, '\n') && !feof(stdin)) { /* fgets stopped at the buffer: the rest would be a line */
+        if (too_long) {
             fprintf(stderr, "%s: input line %ld is longer than %d characters\n", m->name, line_no,
-                    LINE_MAX_CHARS - 2);
+                    LINE_MAX_CHARS - 1);
+            status = 2;
+            break;
+        }
+        if (has_nul) {
+            fprintf(stderr, "%s: input line %ld contains a NUL byte; a line is text\n", m->name, line_no);
             status = 2;
             break;
         }
@@ -122,7 +144,7 @@ int main(int argc, char **argv)
                     m->nu > 0 ? m->input_names[0] : "");
             for (i = 1; i < m->nu; ++i) fprintf(stderr, " <%s>", m->input_names[i]);
             if (bad != 0)
-                fprintf(stderr, "' (%d numbers), with t_next > %.17g s; got: %s", m->nu + 1, t, line);
+                fprintf(stderr, "' (%d numbers), with t_next > %.17g s; got: %s\n", m->nu + 1, t, line);
             else
                 fprintf(stderr, "' with t_next > %.17g s (the last time); got t_next = %.17g\n", t, t_next);
             status = 2;
