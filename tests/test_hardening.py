@@ -244,3 +244,22 @@ def test_the_step_floor_follows_the_time_not_the_horizon(compiled):
     short = sim.simulate(3.0, t_eval=[0.0, 2.5, 3.0])
     np.testing.assert_allclose(long.x[1:3], short.x[1:3], rtol=1e-6, atol=1e-6)
     assert long.t[-1] == 1e8 and long.complete
+
+
+def test_the_closed_loop_keeps_no_memory_per_sample_beyond_its_result(compiled):
+    """closed_loop kept ~1.2 KB per sample (a list of small arrays per interval, and the
+    held inputs as step tables of Python floats: 2 M samples took 2.3 GB). The rows are
+    written into arrays allocated once, and the output signals are made when read."""
+    import tracemalloc
+
+    sim = compiled("motor_inertia")
+    sim.closed_loop(lambda t, s: [1.0], 1e-3, 0.01)  # warm: the first call's one-time allocations
+    tracemalloc.start()
+    try:
+        res = sim.closed_loop(lambda t, s: [1.0], 1e-4, 2.0)  # 20 000 samples
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    per_sample = peak / (len(res.t) - 1)
+    result = (res.t.nbytes + res.x.nbytes + res.xd.nbytes) / (len(res.t) - 1) + 8  # + the held input
+    assert per_sample < 1.5 * result, (per_sample, result)

@@ -227,14 +227,17 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
     options = IntegratorOptions(rtol=rtol, atol=atol_v, h_max=max_step, max_order=max_order,
                                 max_steps=max_steps_per_sample, constraint_tol=constraint_tol, order_wait=True)
     inputs = HeldInputs(len(input_names))
-    ts, xs, xds = [], [], []   # output rows, block per sample interval
-    held = []                  # the held input values, one row per sample interval
+    # the output rows and the held inputs, allocated once: memory in proportion to the
+    # result, not a list of small arrays per sample
+    x_rows, xd_rows = np.empty((len(t_out), nx)), np.empty((len(t_out), nx))
+    held = np.empty((len(samples) - 1, len(input_names)))  # one row per sample interval
+    n_held = 0
     stats = dict.fromkeys(SUMMED_STATS, 0)
     stats.update(t_reached=float(samples[0]), h_last=0.0, order_last=0)  # as a run that took no step
     model_seconds = total_seconds = 0.0
     failure = None
     sample = 0  # 1-based number of the sample being run
-    j = 0  # next output time
+    j = rows = 0  # next output time, output rows written
     for k in range(len(samples) - 1):
         t0, t1 = float(samples[k]), float(samples[k + 1])
         sample = k + 1
@@ -248,7 +251,8 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         except ValueError as exc:
             failure = (t0, CONTROLLER_FAILED, str(exc), None)
             break
-        held.append(u)
+        held[n_held] = u
+        n_held += 1
         inputs.hold(u)
         # output times of this interval: (t0, t1] (and t = 0 in the first), then t1 itself,
         # which gives the state the next sample reads
@@ -265,9 +269,9 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         model_seconds += run.model_seconds
         total_seconds += run.total_seconds
         n = min(run.n_done, wanted)
-        ts.append(seg_t[:n])
-        xs.append(run.trajectory[0, :n])
-        xds.append(run.trajectory[1, :n])
+        x_rows[j:j + n] = run.trajectory[0, :n]
+        xd_rows[j:j + n] = run.trajectory[1, :n]
+        rows = j + n
         if run.status == BAD_INPUT:  # an argument the C refused (rtol = 0...): the first run tells
             raise ValueError(f"closed-loop simulation of '{model.name}' not started: {run.message}")
         if run.status != 0:
@@ -277,11 +281,12 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
         x = run.trajectory[0, len(seg_t) - 1].copy()
         xd = run.trajectory[1, len(seg_t) - 1].copy()
         j = j_end
-    stats["restarts"] += max(len(held) - 1, 0)  # every sample after the first restarts the integrator
+    stats["restarts"] += max(n_held - 1, 0)  # every sample after the first restarts the integrator
 
-    status, message = ("BDF_SUCCESS", f"success: {_count(len(held), 'sample')}") if failure is None else failure[1:3]
+    status, message = ("BDF_SUCCESS", f"success: {_count(n_held, 'sample')}") if failure is None else failure[1:3]
     info = SolverInfo.of_run(status, message, float(rtol), atol_info, stats, model_seconds, total_seconds)
-    result = _result(lib, model, p, (ts, xs, xds), held, samples, info, failure is None, rtol, atol_v)
+    result = _result(lib, model, p, (t_out[:rows], x_rows[:rows], xd_rows[:rows]), held[:n_held], samples, info,
+                     failure is None, rtol, atol_v)
     if failure is not None:
         t_fail, _, reason, cause = failure
         raise SimulationError(f"closed-loop simulation of '{model.name}' failed at t = {t_fail:.6g} s "
@@ -294,21 +299,15 @@ def run_closed_loop(lib, model, p, x0, controller, period: float, t_end: float, 
 def _result(lib, model, p, blocks, held, samples, info, complete: bool, rtol, atol_v) -> Result:
     """The Result of the samples run: the output rows of every interval, and outputs computed
     on first read with each input as the step signal of its held values."""
-    ts, xs, xds = blocks
-    nx, nu = len(model.state_names), len(model.inputs)
-    t_done = np.concatenate(ts) if ts else np.empty(0)
-    x_done = np.concatenate(xs) if xs else np.empty((0, nx))
-    xd_done = np.concatenate(xds) if xds else np.empty((0, nx))
-    held_arr = np.array(held).reshape(len(held), nu)
+    t_done, x_done, xd_done = blocks
     sample_t = samples[:len(held)]
-    signals = [sig.step(sample_t, held_arr[:, i], initial=held_arr[0, i]) if len(held) else sig.constant(0.0)
-               for i in range(nu)]
-    tstops = sample_t[1:]
     ny = len(model.output_names)
 
-    def outputs():  # on the first read of an output (Result.y)
-        return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny,
-                           rtol=rtol, atol=atol_v)
+    def outputs():  # on the first read of an output (Result.y); the step tables only then
+        signals = [sig.step(sample_t, held[:, i], initial=held[0, i]) if len(held) else sig.constant(0.0)
+                   for i in range(len(model.inputs))]
+        return lib.outputs(p=p, signals=signals, t0=0.0, tstops=sample_t[1:], t=t_done, x=x_done, xd=xd_done,
+                           ny=ny, rtol=rtol, atol=atol_v)
 
     return Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done, model.output_names,
                   model.output_units, outputs, info, complete=complete,
