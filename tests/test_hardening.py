@@ -263,3 +263,26 @@ def test_the_closed_loop_keeps_no_memory_per_sample_beyond_its_result(compiled):
     per_sample = peak / (len(res.t) - 1)
     result = (res.t.nbytes + res.x.nbytes + res.xd.nbytes) / (len(res.t) - 1) + 8  # + the held input
     assert per_sample < 1.5 * result, (per_sample, result)
+
+
+def test_a_measured_input_logged_at_10_khz_runs_like_its_formula(tmp_path, compiled):
+    """A 0.5 Hz sine logged at 10 kHz for 10 s as a table (100 001 rows) stopped with
+    BDF_TOO_MUCH_WORK at 4.98 s: every point of a linear table was a restart. Only jumps are
+    restarts now; the table takes about the sine's steps and gives its motion."""
+    t = np.arange(0.0, 10.0 + 1e-9, 1e-4)
+    np.savetxt(tmp_path / "vin.csv", np.column_stack([t, 20 * np.sin(np.pi * t)]), delimiter=",", header="t,vin",
+               comments="")
+    text = (SPECS / "pendulum.yaml").read_text()
+    assert "input: {type: sine, amplitude: 20 V, frequency: 0.5 Hz}" in text
+    spec = tmp_path / "logged.yaml"
+    spec.write_text(text.replace("input: {type: sine, amplitude: 20 V, frequency: 0.5 Hz}",
+                                 "input: {type: table, csv: vin.csv}").replace("name: pendulum", "name: logged"))
+    logged = emdyn.compile(emdyn.load(spec)).simulate(10.0, dt=0.01)
+    sine = compiled("pendulum").simulate(10.0, dt=0.01)
+    assert logged.solver.stats["restarts"] == 0
+    assert logged.solver.stats["steps"] < 1.5 * sine.solver.stats["steps"]
+    np.testing.assert_allclose(logged["pivot.q"], sine["pivot.q"], atol=2e-5)
+    # and the command line can raise the budget when a run needs more
+    out = tmp_path / "r.csv"
+    assert main(["simulate", str(spec), "--t-end", "10", "--max-steps", "100", "--out", str(out)]) == 1
+    assert main(["simulate", str(spec), "--t-end", "10", "--max-steps", "20000", "--out", str(out)]) == 0

@@ -271,6 +271,9 @@ def test_table_breakpoints():
     assert TableSignal([0.0, 1.0], [3.0, 1.0]).breakpoints() == (0.0, 1.0)
     assert linear.breakpoints(window=(0.5, 5.0)) == (2.0,)
     assert constant(4.0).breakpoints() == ()
+    # the integrator restarts at jumps only: a hold table's steps, none of a linear table
+    assert hold.jumps() == (1.0, 3.0) and hold.jumps(window=(2.0, 5.0)) == (3.0,)
+    assert linear.jumps() == ()
 
 
 def test_table_is_hashable_and_frozen():
@@ -342,6 +345,8 @@ def test_expression_breakpoints():
     assert s.breakpoints() == (0.5, 1.0, 2.0)
     assert s.breakpoints(window=(0.0, 9.0)) == (0.0, 0.5, 1.0, 2.0, 4.0, 8.0)
     assert sine(1.0, 3.0).breakpoints() == ()
+    assert s.jumps() == (1.0, 2.0)  # the steps; abs's kink at 0.5 is no restart
+    assert s.jumps(window=(0.0, 9.0)) == (0.0, 1.0, 2.0, 4.0, 8.0)  # floor(t/4) jumps too
 
 
 def test_expression_encode():

@@ -91,7 +91,8 @@ def _cmd_simulate(args) -> int:
     params = _parse_sets(args.set, model)
     sim = compile(model, rebuild=args.rebuild)
     try:
-        result = sim.simulate(args.t_end, args.dt, rtol=args.rtol, atol=args.atol, params=params)
+        budget = {} if args.max_steps is None else {"max_steps": args.max_steps}
+        result = sim.simulate(args.t_end, args.dt, rtol=args.rtol, atol=args.atol, params=params, **budget)
     except SimulationError as exc:
         # the failure is said first: a partial result that cannot be written must not hide it
         print(f"emdyn: {exc}", file=sys.stderr)
@@ -334,6 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=positive_number, default=None, help="output spacing [s] (default t_end/1000)")
     p.add_argument("--rtol", type=positive_number, default=1e-6)
     p.add_argument("--atol", type=positive_number, default=1e-8)
+    p.add_argument("--max-steps", type=positive_integer, default=None,
+                   help="budget of integrator steps (default: simulate()'s; a long run or a measured input may need "
+                        "more)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="override a parameter, e.g. motors.m1.gear=150 or m1.La='10 mH' (repeatable)")
     p.add_argument("--mode", choices=("motor", "ideal"), help="motors, or ideal torques (seed's comparison)")

@@ -85,6 +85,13 @@ class Signal:
         """Times [s] of value or slope discontinuities, sorted, within ``window``."""
         raise NotImplementedError
 
+    def jumps(self, window=None) -> tuple:
+        """Times [s] where the value itself is discontinuous, sorted, within ``window``: the
+        times the integrator restarts at. A kink (a slope change: a linear table's points,
+        abs(t - 1)) needs no restart; BDF's error control steps across it, so a measured input
+        logged at 10 kHz is no restart every 0.1 ms."""
+        raise NotImplementedError
+
 
 # ---------------------------------------------------------------------------
 # Tables
@@ -221,6 +228,12 @@ class TableSignal(Signal):
             found = [t[i] for i in range(n) if slopes[i] != slopes[i + 1]]
         return _in_window(found, window)
 
+    def jumps(self, window=None) -> tuple:
+        """A hold table's value changes; none for a linear one (it is continuous)."""
+        if self.interpolation != "hold":
+            return ()
+        return self.breakpoints(window)
+
 
 # ---------------------------------------------------------------------------
 # Expressions
@@ -341,6 +354,10 @@ class ExpressionSignal(Signal):
         """
         found = set(ex.discontinuities(self.expr, window)) | set(ex.kinks(self.expr))
         return _in_window(sorted(found), window)
+
+    def jumps(self, window=None) -> tuple:
+        """The formula's static jumps [s] (step, sign, floor, ceil of affine arguments)."""
+        return _in_window(sorted(set(ex.discontinuities(self.expr, window))), window)
 
 
 # ---------------------------------------------------------------------------

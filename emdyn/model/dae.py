@@ -128,8 +128,8 @@ class SymbolicDAE:
         return tuple(s.name for s in self.states)
 
     def breakpoints(self, t_end: float) -> tuple:
-        """Sorted input discontinuity times in (0, t_end) [s] the integrator restarts at."""
-        times = {float(b) for i in self.inputs for b in i.signal.breakpoints(window=(0.0, t_end))}
+        """Sorted input jump times in (0, t_end) [s] the integrator restarts at."""
+        times = {float(b) for i in self.inputs for b in i.signal.jumps(window=(0.0, t_end))}
         return tuple(sorted(b for b in times if 0 < b < t_end))
 
     def functions(self, prefix: str, which) -> dict:

@@ -794,7 +794,10 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
     const int fixed = w->fixed_step > 0.0;
     int nef = 0, ncf = 0;
 
-    start_history(w, a, b - a, dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * fabs(a)));
+    /* the first step's floor keeps the segment's scale (start_history); the floor of every
+     * step is the rounding at that step (below) */
+    start_history(w, a, b - a,
+                  dmax(opt->h_min, H_MIN_ROUNDOFF * UROUND * dmax(fabs(a), fabs(b))));
     while (w->tn < b) {
         double h = dmin(w->h, w->hmax), t_new, hmin;
         int landing = 0;

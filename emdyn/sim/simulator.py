@@ -148,7 +148,7 @@ class Simulator:
         times = set()
         for name, s in zip(self._input_names, signals):
             try:
-                times.update(float(b) for b in s.breakpoints(window=(0.0, t_end)) if 0.0 < b <= t_end)
+                times.update(float(b) for b in s.jumps(window=(0.0, t_end)) if 0.0 < b <= t_end)
             except ValueError as exc:  # a floor/ceil of t jumping too often to restart at each jump
                 raise ValueError(f"input {name}: {exc}; a restart at each jump would be too many: use a hold table "
                                  f"or a shorter run") from None
