@@ -286,3 +286,26 @@ def test_a_measured_input_logged_at_10_khz_runs_like_its_formula(tmp_path, compi
     out = tmp_path / "r.csv"
     assert main(["simulate", str(spec), "--t-end", "10", "--max-steps", "100", "--out", str(out)]) == 1
     assert main(["simulate", str(spec), "--t-end", "10", "--max-steps", "20000", "--out", str(out)]) == 0
+
+
+def test_a_model_builds_what_it_is_asked_for_and_its_size_is_bounded(tmp_path):
+    """emdyn check on a 1000-link chain took 49 s and 2.4 GB, nearly all in the mass matrix's
+    Jacobian (O(n^2) entries) built with every model; it is built on first use now (the
+    chain's check: 8.8 s, 142 MB). A spec of more than MAX_BODIES bodies is refused."""
+    import sys
+
+    sys.path.insert(0, str(SPECS.parent / "benchmarks"))
+    from bench_scale import chain_spec
+
+    from emdyn.spec.loader import MAX_BODIES
+
+    spec = tmp_path / "chain.yaml"
+    spec.write_text(chain_spec(30))
+    model = emdyn.load(spec)
+    assert "mass_matrix" not in vars(model.mechanism)
+    M = model.mass_matrix(np.zeros(30))
+    assert "mass_matrix" in vars(model.mechanism) and M.shape == (30, 30)
+    np.testing.assert_allclose(M, M.T, atol=1e-15)
+    spec.write_text(chain_spec(MAX_BODIES + 1))
+    with pytest.raises(emdyn.SpecError, match=f"bodies: {MAX_BODIES + 1} bodies; at most {MAX_BODIES}"):
+        emdyn.load(spec)

@@ -31,6 +31,7 @@ Decisions where the seed is silent:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -106,15 +107,33 @@ class Drives:
     potential: object
 
 
-@dataclass(frozen=True)
 class MechanismFunctions:
     """Mechanics-only numeric helpers (no motors): ``inverse_dynamics(q, v, a, p)``,
-    ``mass_matrix(q, p)``, ``forward_kinematics(q, p)`` (the markers' world positions)."""
+    ``mass_matrix(q, p)``, ``forward_kinematics(q, p)`` (the markers' world positions).
 
-    inverse_dynamics: ca.Function
-    mass_matrix: ca.Function
-    forward_kinematics: ca.Function
-    marker_names: tuple
+    Each CasADi Function is built on first use: the mass matrix is the Jacobian of
+    ``ID(q, v, a)`` in ``a``, O(n^2) entries, which a model that never asks for it (the
+    simulator, ``emdyn check``) should not pay for on a chain of hundreds of links.
+    """
+
+    def __init__(self, unknowns, p, inverse_dynamics, markers):
+        self._s, self._p, self._id, self._markers = unknowns, p, inverse_dynamics, markers
+        self.marker_names = tuple(name for name, _ in markers)
+
+    @functools.cached_property
+    def inverse_dynamics(self) -> ca.Function:
+        s = self._s
+        return ca.Function("inverse_dynamics", [s.q, s.v, s.a, self._p], [self._id])
+
+    @functools.cached_property
+    def mass_matrix(self) -> ca.Function:
+        s = self._s
+        return ca.Function("mass_matrix", [s.q, self._p], [ca.jacobian(self._id, s.a)])
+
+    @functools.cached_property
+    def forward_kinematics(self) -> ca.Function:
+        positions = [pos for _, pos in self._markers] or [ca.SX(0, 1)]
+        return ca.Function("forward_kinematics", [self._s.q, self._p], positions)
 
 
 @dataclass(frozen=True)
@@ -380,11 +399,5 @@ def build(spec: Spec, backend: str = "auto") -> Built:
         symbols={"t": ca.SX.sym("t"), "x": form.x, "xd": form.xd, "p": p, "u": drives.u, "cj": ca.SX.sym("cj")},
         expressions=Expressions(F=F, F_init=sub(form.F_init), F_rest=F_rest, y=y, monitor=form.monitor,
                                 project=_projection(loops, s.q, s.v)))
-    markers = _marker_positions(mech)
-    mechanism = MechanismFunctions(
-        inverse_dynamics=ca.Function("inverse_dynamics", [s.q, s.v, s.a, p], [mech.inverse_dynamics]),
-        mass_matrix=ca.Function("mass_matrix", [s.q, p], [ca.jacobian(mech.inverse_dynamics, s.a)]),
-        forward_kinematics=ca.Function("forward_kinematics", [s.q, p],
-                                       [pos for _, pos in markers] if markers else [ca.SX(0, 1)]),
-        marker_names=tuple(name for name, _ in markers))
+    mechanism = MechanismFunctions(s, p, mech.inverse_dynamics, _marker_positions(mech))
     return Built(dae, tree, loops, mechanism)

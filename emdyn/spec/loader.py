@@ -69,6 +69,9 @@ FORMAT = "emdyn/1"
 MOTOR_FORMAT = "emdyn-motor/1"
 #: The optimal-input task format (:mod:`emdyn.optimization.task`), told apart from specs.
 TASK_FORMAT = "emdyn-task/1"
+#: Most bodies (and joints) of a spec: a chain of this many links builds its model in ~25 s
+#: and 230 MB (emdyn check), and its named outputs' C compiles for many minutes.
+MAX_BODIES = 2000
 #: Longest catalogue entry name (a file name in a catalogue folder).
 MAX_CATALOG_NAME = 64
 #: The shipped catalogue's folder inside emdyn/spec/.
@@ -195,6 +198,10 @@ class _SpecBuilder:
 
         body_entries = r.named_mappings(("bodies",), data.get("bodies", MISSING))
         joint_entries = r.named_mappings(("joints",), data.get("joints", MISSING))
+        for key, entries in (("bodies", body_entries), ("joints", joint_entries)):
+            if len(entries) > MAX_BODIES:
+                r.error((key,), f"{len(entries)} {key}; at most {MAX_BODIES} (README.md, 'Limits')")
+                raise SpecError(r.issues)
         self.flexible = {}
         bodies = self._bodies(body_entries)
         # references resolve against every declared name, so one broken entry does not
