@@ -53,7 +53,7 @@ from bench_simulate import Point, _ms, equal_accuracy, machine, time_interleaved
 
 import emdyn
 
-from peers import PEER_JIT_FLAGS
+from peers import PEER_JIT_FLAGS, SemiExplicit
 from readme_section import markers, write_section
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -111,41 +111,6 @@ class EmdynRunner:
 
     def counts(self) -> dict:
         return dict(self._counts)
-
-
-class SemiExplicit:
-    """``model.residual`` as CasADi's semi-explicit DAE (see the module docstring).
-
-    Attributes
-    ----------
-    diff, alg : ndarray of int
-        Indices into emdyn's x of the differential and the algebraic components.
-    dae : dict
-        The integrator's ``t, x, z, p, ode, alg``; ``p = [model parameters; u]``.
-    """
-
-    def __init__(self, model):
-        nx = len(model.states)
-        t = ca.SX.sym("t")
-        p, u = ca.SX.sym("p", len(model.parameters)), ca.SX.sym("u", len(model.inputs))
-        sx, sxd = ca.SX.sym("x", nx), ca.SX.sym("xd", nx)
-        # a component is differential when its x' enters F (structural nonzeros of dF/dx')
-        pattern = ca.jacobian(model.residual(t, sx, sxd, p, u), sxd).sparsity()
-        colind = pattern.colind()
-        has = np.array([colind[k + 1] > colind[k] for k in range(nx)])
-        self.diff, self.alg = np.flatnonzero(has), np.flatnonzero(~has)
-        xd_, zd_, xa_ = (ca.SX.sym(n, len(i)) for n, i in (("xd", self.diff), ("zd", self.diff), ("xa", self.alg)))
-        x_full, xd_full = ca.SX.zeros(nx), ca.SX.zeros(nx)
-        for k, i in enumerate(self.diff):
-            x_full[int(i)], xd_full[int(i)] = xd_[k], zd_[k]
-        for k, i in enumerate(self.alg):
-            x_full[int(i)] = xa_[k]
-        self.dae = {"t": t, "x": xd_, "z": ca.vertcat(zd_, xa_), "p": ca.vertcat(p, u), "ode": zd_,
-                    "alg": model.residual(t, x_full, xd_full, p, u)}
-        self.nx = nx
-
-    def state_names(self, model) -> tuple:
-        return tuple(model.state_names[i] for i in self.diff), tuple(model.state_names[i] for i in self.alg)
 
 
 class IdasRunner:

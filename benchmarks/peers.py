@@ -95,15 +95,31 @@ class CasadiForms:
 
     ``t_shift`` is the segment's start time: the integrators run each segment from their
     local time 0, and the model sees ``t + t_shift`` (so time-dependent models stay right).
+
+    Parameters
+    ----------
+    model : emdyn.model.Model
+    problem : Problem
+    inputs : {"held", "signals"}
+        ``held``: the driver inputs are the ``u`` of ``pu``, a segment's held value (or what a
+        closed loop sets); ``signals``: the model's input signals as CasADi functions of
+        ``t + t_shift`` (sines, tables, expressions exactly), for a problem of one segment
+        (at a jump the right-continuous value would be used at a segment's end).
     """
 
-    def __init__(self, model, problem: Problem):
+    def __init__(self, model, problem: Problem, inputs: str = "held"):
+        if inputs not in ("held", "signals"):
+            raise ValueError(f"inputs must be 'held' or 'signals', got {inputs!r}")
+        if inputs == "signals" and len(problem.segments) > 1:
+            raise ValueError("inputs='signals' needs a problem of one input-continuous segment")
         nx, npar, nu = problem.nx, len(problem.p), len(problem.segments[0].u)
         self.t = ca.SX.sym("t")
         self.x = ca.SX.sym("x", nx)
         self.z = ca.SX.sym("z", nx)
         self.pu = ca.SX.sym("pu", npar + nu + 1)
         p, u, t_shift = self.pu[:npar], self.pu[npar:npar + nu], self.pu[npar + nu]
+        if inputs == "signals":
+            u = ca.vertcat(*[i.signal.casadi(self.t + t_shift) for i in model.inputs])
         started = time.perf_counter()
         self.residual = model.residual(self.t + t_shift, self.x, self.z, p, u)
         mass = ca.jacobian(self.residual, self.z)  # dF/dx': F is affine in x'
@@ -144,6 +160,9 @@ class SundialsRunner:
         self.name = f"{'IDAS' if plugin == 'idas' else 'CVODES'} ({'jit C' if jit else 'SX VM'})"
         self._integrators = []
         self._counts = {}
+        # IDAS's IDACalcIC starts from the consistent z = x' of each segment's start (the
+        # explicit ODE there); from z = 0 its line search fails at rtol 1e-12
+        self._consistent_z = ca.Function("consistent_z", [forms.t, forms.x, forms.pu], [forms.ode])
 
     def _dae(self) -> dict:
         f = self.forms
@@ -181,12 +200,11 @@ class SundialsRunner:
         prob = self.problem
         out = np.empty((len(prob.t_grid), prob.nx))
         out[0] = x = prob.x0
-        z0 = np.zeros(prob.nx)  # as emdyn starts from x' = 0 and solves for a consistent x'
         totals = {"steps": 0, "f_evals": 0, "jac_evals": 0}
         for seg, integ in zip(prob.segments, self._integrators):
             args = {"x0": x, "p": self.forms.parameters(prob, seg)}
             if self.plugin == "idas":
-                args["z0"] = z0
+                args["z0"] = self._consistent_z(0.0, x, args["p"])
             xf = np.array(integ(**args)["xf"])
             out[seg.rows] = xf.T
             x = xf[:, -1]
@@ -198,6 +216,118 @@ class SundialsRunner:
         if count:
             self._counts = totals
         return out
+
+    def counts(self) -> dict:
+        return dict(self._counts)
+
+
+class SemiExplicit:
+    """``model.residual`` as CasADi's semi-explicit DAE: a component is differential when its
+    x' enters F (structural nonzeros of dF/dx'), ``x_d' = z_d``; every other component
+    (multipliers, mu, accelerations, dependent coordinates) is algebraic with z_d;
+    ``0 = F(t, [x_d, x_a], [z_d, 0])``.
+
+    Parameters
+    ----------
+    model : emdyn.model.Model
+    inputs : {"held", "signals"}
+        As :class:`CasadiForms`: ``u`` a parameter, or the input signals of ``t``.
+
+    Attributes
+    ----------
+    diff, alg : ndarray of int
+        Indices into emdyn's x of the differential and the algebraic components.
+    dae : dict
+        The integrator's ``t, x, z, p, ode, alg``; ``p = [model parameters; u]``.
+    """
+
+    def __init__(self, model, inputs: str = "held"):
+        if inputs not in ("held", "signals"):
+            raise ValueError(f"inputs must be 'held' or 'signals', got {inputs!r}")
+        nx = len(model.states)
+        t = ca.SX.sym("t")
+        p, u = ca.SX.sym("p", len(model.parameters)), ca.SX.sym("u", len(model.inputs))
+        u_model = ca.vertcat(*[i.signal.casadi(t) for i in model.inputs]) if inputs == "signals" else u
+        sx, sxd = ca.SX.sym("x", nx), ca.SX.sym("xd", nx)
+        pattern = ca.jacobian(model.residual(t, sx, sxd, p, u_model), sxd).sparsity()
+        colind = pattern.colind()
+        has = np.array([colind[k + 1] > colind[k] for k in range(nx)])
+        self.diff, self.alg = np.flatnonzero(has), np.flatnonzero(~has)
+        xd_, zd_, xa_ = (ca.SX.sym(n, len(i)) for n, i in (("xd", self.diff), ("zd", self.diff), ("xa", self.alg)))
+        x_full, xd_full = ca.SX.zeros(nx), ca.SX.zeros(nx)
+        for k, i in enumerate(self.diff):
+            x_full[int(i)], xd_full[int(i)] = xd_[k], zd_[k]
+        for k, i in enumerate(self.alg):
+            x_full[int(i)] = xa_[k]
+        self.dae = {"t": t, "x": xd_, "z": ca.vertcat(zd_, xa_), "p": ca.vertcat(p, u), "ode": zd_,
+                    "alg": model.residual(t, x_full, xd_full, p, u_model)}
+        self.nx = nx
+
+    def state_names(self, model) -> tuple:
+        return tuple(model.state_names[i] for i in self.diff), tuple(model.state_names[i] for i in self.alg)
+
+
+class SemiExplicitIdas:
+    """CasADi IDAS on a :class:`SemiExplicit` form over one input-continuous run from t = 0,
+    started from emdyn's consistent ``model.initial_state()`` (``calc_ic`` off), the algebraic
+    components out of the error test (``suppress_algebraic``).
+
+    ``alg_atol_factors``: factors on atol for the algebraic components, tried in turn until
+    IDAS gets through (an index-2 form such as GGL needs more than 1: its Newton test weighs
+    the multipliers with the positions' atol); the one used is in :attr:`note`.
+    """
+
+    def __init__(self, name: str, model, forms: SemiExplicit, grid, jit: bool = False, alg_atol_factors=(1.0,)):
+        self.name, self.model, self.forms, self.grid, self.jit = name, model, forms, np.asarray(grid), jit
+        self.factors = tuple(alg_atol_factors)
+        self.x0, self.xd0 = model.initial_state()
+        self.pu = np.concatenate([model.parameter_vector(), model.input_values(0.0)])
+        self._integ = None
+        self._counts: dict = {}
+        self.note = ""
+
+    def _options(self, rtol: float, atol: float, factor: float) -> dict:
+        nd, nz = len(self.forms.diff), len(self.forms.diff) + len(self.forms.alg)
+        opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 10**7, "suppress_algebraic": True,
+                "calc_ic": False, "init_xdot": [float(v) for v in self.xd0[self.forms.diff]],
+                "abstolv": [atol] * nd + [atol * factor] * nz}
+        if self.jit:
+            opts.update(jit=True, compiler="shell", jit_options={"compiler": "gcc", "flags": list(PEER_JIT_FLAGS)})
+        return opts
+
+    def _args(self) -> dict:
+        d, a = self.forms.diff, self.forms.alg
+        return {"x0": self.x0[d], "z0": np.concatenate([self.xd0[d], self.x0[a]]), "p": self.pu}
+
+    def prepare(self, rtol: float, atol: float) -> float:
+        started = time.perf_counter()
+        self._integ = None
+        for factor in self.factors:
+            integ = ca.integrator("idas_semi", "idas", self.forms.dae, 0.0, self.grid[1:],
+                                  self._options(rtol, atol, factor))
+            try:
+                integ(**self._args())
+            except RuntimeError:
+                continue
+            self._integ = integ
+            self.note = "" if factor == 1.0 else f"algebraic atol x{factor:.0e}"
+            return time.perf_counter() - started
+        raise RuntimeError(f"IDAS failed at rtol {rtol:g} with every algebraic atol factor {self.factors}")
+
+    def run(self, count: bool = False) -> np.ndarray:
+        if self._integ is None:
+            raise RuntimeError("IDAS could not run at this tolerance")
+        out = self._integ(**self._args())
+        xf, zf = np.array(out["xf"]), np.array(out["zf"])
+        d, a = self.forms.diff, self.forms.alg
+        x = np.empty((len(self.grid), self.forms.nx))
+        x[0] = self.x0
+        x[1:, d] = xf.T
+        x[1:, a] = zf[len(d):].T
+        if count:
+            st = self._integ.stats()
+            self._counts = {"steps": st["nsteps"], "f_evals": st["nfevals"], "jac_evals": st["n_call_jacF"]}
+        return x
 
     def counts(self) -> dict:
         return dict(self._counts)

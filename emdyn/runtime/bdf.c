@@ -24,7 +24,19 @@
  * Corrector   xd  = xd0 + cj (x - x0),  cj = -alpha_s/h,  alpha_s = -sum_{j=1..k} 1/j
  *             (the corrector polynomial interpolates the predictor on the
  *             uniform grid t_{n+1} - j h, j = 1..k: "fixed leading
- *             coefficient"), solved by modified Newton, J = F_x + cj F_xd.
+ *             coefficient"), solved by modified Newton, J = F_x + cj F_xd,
+ *             converged when ss |delta| <= NEWTON_EPS with ss = rate/(1 - rate)
+ *             [BCP 5.2.2]. A rate measured at an earlier step is not the rate
+ *             now: the true Newton matrix drifts from the stored one (on a UR5
+ *             with 100:1 gears, by a contraction of 0.03 in 10 ms). So ss is
+ *             reset when cj changes [IDA], is made more pessimistic at every
+ *             step it is carried over (rate -> rate^NEWTON_RATE_AGING), and a
+ *             measured rate above NEWTON_RATE_REFRESH refreshes the matrix at
+ *             the next step. Without this, steps at constant h were accepted
+ *             after one iteration on a rate measured with a fresh matrix many
+ *             steps earlier, and the unconverged corrections built up an
+ *             error growing by ~10 % per step (benchmarks/README.md,
+ *             "Work-precision").
  * Error test  ck * ||x - x0|| <= 1, ck = max(alpha_k, |alpha_k + alpha_s - alpha_0|),
  *             alpha_0 = -sum_{j<k} alpha_j   [BCP 5.2, IDA].
  * Order/step selection from the estimates of the local error at orders
@@ -57,6 +69,9 @@
 #define NEWTON_MAXITER 4          /* corrector iterations per attempt */
 #define NEWTON_RATE_MAX 0.9       /* divergence: rate > this fails */
 #define NEWTON_SS_FRESH 20.0      /* ss assumed right after a new matrix */
+#define NEWTON_SS_CJ_CHANGED 100.0 /* ss assumed when cj differs from the last step's */
+#define NEWTON_RATE_AGING 0.5     /* a rate carried to the next step: rate^this */
+#define NEWTON_RATE_REFRESH 0.25  /* a measured rate above this: new matrix next step */
 #define NEWTON_ROUNDOFF 100.0     /* |delta| <= this*UROUND*|x0| converged */
 #define CONSTRAINT_EXTRA_ITERS 3  /* more corrector iterations allowed to meet
                                      opt->constraint_tol on constraint rows */
@@ -356,6 +371,7 @@ static try_result newton_iterate(bdf_work *w, double t)
             double rate = m == 1 ? q : m == 2 ? sqrt(q) : pow(q, 1.0 / m);
             if (rate > NEWTON_RATE_MAX) return TRY_CONV_FAIL;
             w->ss = rate / (1.0 - rate);
+            if (rate > NEWTON_RATE_REFRESH) w->jac_slow = 1;
         }
         if (converged || w->ss * delnrm <= NEWTON_EPS) {
             if (!check_c) return TRY_OK;
@@ -371,16 +387,26 @@ static try_result newton_iterate(bdf_work *w, double t)
     return TRY_CONV_FAIL;
 }
 
-/* Corrector with the matrix-refresh rule: refresh if no valid matrix or cj
- * moved outside [CJ_RATIO_MIN, CJ_RATIO_MAX] times the matrix's cj; if the
- * iteration fails with an old matrix, refresh once and retry. */
+/* Corrector with the matrix-refresh rule: refresh if no valid matrix, if cj
+ * moved outside [CJ_RATIO_MIN, CJ_RATIO_MAX] times the matrix's cj, or if the
+ * last measured rate was above NEWTON_RATE_REFRESH; if the iteration fails
+ * with an old matrix, refresh once and retry. The rate estimate ss carried
+ * from the last step is reset (cj changed) or aged (see the file comment). */
 static try_result corrector(bdf_work *w, double t)
 {
     int fresh = 0;
     try_result r;
     if (w->jac_ok) {
         double ratio = w->c.cj / w->cj_jac;
-        if (ratio < CJ_RATIO_MIN || ratio > CJ_RATIO_MAX) w->jac_ok = 0;
+        if (ratio < CJ_RATIO_MIN || ratio > CJ_RATIO_MAX || w->jac_slow) w->jac_ok = 0;
+    }
+    w->jac_slow = 0;
+    if (w->c.cj != w->cj_last) {
+        w->ss = NEWTON_SS_CJ_CHANGED;
+    } else {
+        double rate = w->ss / (1.0 + w->ss);
+        rate = pow(dmax(rate, UROUND), NEWTON_RATE_AGING);
+        w->ss = rate / (1.0 - rate);
     }
     for (;;) {
         if (!w->jac_ok) {
@@ -536,6 +562,12 @@ static void complete_step(bdf_work *w, double t_new, double h)
         }
     }
 
+    /* no growth on the step after an error-test failure (CVODE's rule): the
+     * estimate that just failed was made at a larger h; without this an order-1
+     * run on the pendulum at rtol 1e-4 alternated double / fail for 0.7 s */
+    if (!w->grow_ok && hnext > h) hnext = h;
+    w->grow_ok = 1;
+
     /* divided differences: phi_j <- beta_j phi_j, then add the correction
      * (phi_{k+1} = ee, phi_j = beta_j phi_j + phi_{j+1} downwards) */
     memcpy(w->phi[k + 1], w->ee, (size_t)n * sizeof(double));
@@ -550,6 +582,7 @@ static void complete_step(bdf_work *w, double t_new, double h)
     w->ns = w->ns_try;
     w->kused = k;
     w->hused = h;
+    w->cj_last = w->c.cj;
     w->tn = t_new;
     { double *s = w->yn; w->yn = w->y; w->y = s; }
     { double *s = w->ypn; w->ypn = w->yp; w->yp = s; }
@@ -602,7 +635,10 @@ static void start_history(bdf_work *w, double t, double seglen, double hmin)
     w->k = 1;
     w->h = h0;
     w->jac_ok = 0;
+    w->jac_slow = 0;
     w->ss = NEWTON_SS_FRESH;
+    w->cj_last = 0.0;
+    w->grow_ok = 1;
 }
 
 /* ------------------------------------------------------------------ */
@@ -848,6 +884,7 @@ static int integrate_segment(bdf_work *w, double a, double b, int n_out,
             double rr;
             nef++;
             w->st->error_test_failures++;
+            w->grow_ok = 0;
             if (nef >= MAX_ERR_FAILS) {
                 format_msg(msg, msg_len,
                            "at t = %.10g s: error test failed %d times in one "

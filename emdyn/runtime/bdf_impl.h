@@ -99,7 +99,10 @@ typedef struct {
     double *J, *J2;
     int *piv;
     double cj_jac, ss;
+    double cj_last;           /* cj of the last accepted step (0: none yet in this segment) */
     int jac_ok;
+    int jac_slow;             /* the last measured rate asks for a new matrix */
+    int grow_ok;              /* 0 after an error-test failure: the next step keeps h */
     int singular_col;
 
     /* error estimates of the last attempt */
