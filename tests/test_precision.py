@@ -117,3 +117,14 @@ def test_a_drifting_newton_matrix_does_not_stall_the_error_on_the_ur5():
     assert ratio.max() <= MAX_RATIO_TO_IDAS, dict(zip(sweep.rtols, ratio.round(2)))
     # and the error keeps falling with rtol (it plateaued at 2-4e-6 rad)
     assert np.all(np.diff(sweep.emdyn_errors) < 0), sweep.emdyn_errors
+
+
+@pytest.mark.parametrize("spec", ["fourbar", "slider_crank"])
+def test_a_loop_model_starts_at_the_tightest_reference_tolerance(spec):
+    """At rtol 1e-12, atol 1e-14 the consistent initialisation's line search failed on the
+    four-bar (scaled step 0.017: the multipliers' round-off); a step at the round-off of the
+    unknowns is converged now."""
+    res = emdyn.compile(emdyn.load(ROOT / "specs" / f"{spec}.yaml")).simulate(
+        0.02, dt=0.01, rtol=RTOL_REF, atol=ATOL_PER_RTOL * RTOL_REF, max_steps=10**6)
+    assert res.solver.stats["t_reached"] == 0.02
+    assert np.isfinite(res.x).all()

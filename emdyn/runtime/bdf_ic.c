@@ -9,6 +9,7 @@
  */
 #include "bdf_impl.h"
 
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -17,6 +18,10 @@
 #define INIT_TOL (0.01 * NEWTON_EPS)   /* on the scaled Newton step */
 #define INIT_LINESEARCH_MAX 12
 #define INIT_ARMIJO 1e-4
+/* A step this many units in the last place of the unknowns is converged: at rtol 1e-12 and
+ * atol 1e-14 the four-bar's multipliers (~10 N, weight ~1e11) cannot be solved closer than
+ * their round-off, and the line search failed on a step of 0.017 */
+#define INIT_ROUNDOFF 100.0
 
 /* Scaled norm of an init Newton step: x units for algebraic components,
  * xd * tscale for differential ones. */
@@ -26,6 +31,19 @@ static double init_norm(const bdf_work *w, const double *d, double tscale)
     int i;
     for (i = 0; i < w->n; i++) {
         double v = d[i] * w->ewt[i] * (w->is_diff[i] ? tscale : 1.0);
+        s += v * v;
+    }
+    return sqrt(s / w->n);
+}
+
+/* init_norm of the unknowns themselves: xd of the differential components, x of the
+ * algebraic ones (the round-off floor of a step). */
+static double init_unknowns_norm(const bdf_work *w, const double *x, const double *xd, double tscale)
+{
+    double s = 0.0;
+    int i;
+    for (i = 0; i < w->n; i++) {
+        double v = (w->is_diff[i] ? xd[i] * tscale : x[i]) * w->ewt[i];
         s += v * v;
     }
     return sqrt(s / w->n);
@@ -121,7 +139,7 @@ static int consistent_init_impl(bdf_work *w, double t, double seglen, double *x,
                        "for the state's size, or a non-finite residual)", t, it);
             return BDF_INIT_FAILURE;
         }
-        if (dn <= INIT_TOL) {
+        if (dn <= INIT_TOL || dn <= INIT_ROUNDOFF * DBL_EPSILON * init_unknowns_norm(w, x, xd, tscale)) {
             init_apply(w, x, xd, d, 1.0, x, xd);
             return BDF_SUCCESS;
         }
