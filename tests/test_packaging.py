@@ -85,10 +85,12 @@ def test_an_installed_wheel_runs_a_catalogue_spec_from_a_users_folder(wheel, tmp
     assert "catalog: be343j" in (user / "my_robot.yaml").read_text()
     env = {"PATH": f"{venv / 'bin'}{os.pathsep}/usr/bin:/bin", "HOME": str(tmp_path),
            "EMDYN_CACHE": str(tmp_path / "cache")}
-    where = subprocess.run([str(python), "-c", "import emdyn, sys; print(emdyn.__file__); print(sys.path)"],
-                           cwd=user, env=env, check=True, capture_output=True, text=True).stdout
-    assert where.startswith(site), where
-    assert str(ROOT) not in where, where
+    where = subprocess.run([str(python), "-c", "import emdyn, sys; print(emdyn.__file__); print(*sys.path, sep='\\n')"],
+                           cwd=user, env=env, check=True, capture_output=True, text=True).stdout.splitlines()
+    assert where[0].startswith(site), where
+    # the checkout itself must not be importable (its dependencies' venv may live inside it,
+    # as CI's .venv does, so only the checkout's own folder is checked, not every path under it)
+    assert str(ROOT) not in {str(Path(p).resolve()) for p in where[1:] if p}, where
     run = subprocess.run([str(venv / "bin" / "emdyn"), "simulate", "my_robot.yaml", "--t-end", "0.2",
                           "--out", "robot.csv"], cwd=user, env=env, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout + run.stderr
