@@ -65,8 +65,13 @@ REQUIRED_FLAGS = ("-shared", "-fPIC")
 #: inlined. Nothing interposes them; with the flag they inline, which makes a simulation
 #: faster with bitwise the same states (benchmarks/README.md, "Design measurements: No
 #: semantic interposition"). clang accepts the flag too.
+#: -fno-thread-jumps: CasADi reads every input as ``arg[i] ? arg[i][k] : 0``, one branch per
+#: read, and gcc's jump threading over thousands of them in one function is superlinear: the
+#: residual of a 1000-link chain (408 kB of C) took 281 s at -Os, 10 s without it, with
+#: robot3's and the UR5's simulations as fast as before (benchmarks/README.md, "Design
+#: measurements: No jump threading"). A gcc flag; compilers without it may warn.
 #: No -ffast-math: it changes NaN/Inf semantics the integrator's checks rely on.
-DEFAULT_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os", "-fno-semantic-interposition")
+DEFAULT_FLAGS = ("-std=c99", "-fPIC", "-shared", "-Os", "-fno-semantic-interposition", "-fno-thread-jumps")
 
 #: Libraries linked into every build: CasADi code calls sin, cos, sqrt, ...
 LINK_LIBS = ("-lm",)
