@@ -110,3 +110,50 @@ def velocity_map(model):
             row[lk.v_index] = 1.0
             rows.append(row)
     return np.array(rows)
+
+
+class UrdfMap:
+    """emdyn (q, v, a) <-> the coordinates of Pinocchio's model of the same URDF, by joint
+    name (Pinocchio merges fixed joints too; its continuous joints hold (cos, sin); its
+    free-flyer root is the emdyn free joint ``root_joint``; its mimic joints have no
+    coordinates of their own)."""
+
+    def __init__(self, model, pm):
+        self.model, self.pm = model, pm
+        names = model.state_names
+        self.pairs = []  # (pin joint, emdyn q index, emdyn v index)
+        for jid in range(1, pm.njoints):
+            jm, name = pm.joints[jid], pm.names[jid]
+            if jm.nv == 0:  # a mimic joint: its leader's coordinate moves it
+                continue
+            if jm.nv == 6:
+                lk = model.tree.link_of_joint(name)
+                self.pairs.append((jm, lk.q_index, lk.v_index))
+            else:
+                self.pairs.append((jm, names.index(f"{name}.q"), names.index(f"{name}.qd") - model.tree.nq))
+        self.P = np.zeros((pm.nv, model.tree.nv))
+        for jm, _, vi in self.pairs:
+            if jm.nv == 6:
+                for r, c in enumerate([3, 4, 5, 0, 1, 2]):
+                    self.P[jm.idx_v + r, vi + c] = 1.0
+            else:
+                self.P[jm.idx_v, vi] = 1.0
+
+    def q(self, q):
+        qp = np.zeros(self.pm.nq)
+        for jm, qi, _ in self.pairs:
+            if jm.nv == 6:
+                x = q[qi:qi + 7]
+                quat = x[3:7] / np.linalg.norm(x[3:7])
+                qp[jm.idx_q:jm.idx_q + 7] = list(x[0:3]) + [quat[1], quat[2], quat[3], quat[0]]
+            elif jm.nq == 2:
+                qp[jm.idx_q:jm.idx_q + 2] = np.cos(q[qi]), np.sin(q[qi])
+            else:
+                qp[jm.idx_q] = q[qi]
+        return qp
+
+    def v(self, v):
+        return self.P @ v
+
+    def tau(self, tau_pin):
+        return self.P.T @ tau_pin

@@ -231,7 +231,7 @@ def test_names_must_be_identifiers_and_unique(write_spec):
     issues = issues_of(write_spec(GOOD.replace("  m1:", "  arm:")))
     assert any(i.field == "motors.arm" and "already used in bodies" in i.message for i in issues)
     issues = issues_of(write_spec(GOOD.replace("  m1:", '  "m1*/":')))
-    assert any("must start with a letter" in i.message for i in issues)
+    assert any("must start with an ASCII letter or '_'" in i.message for i in issues)
 
 
 def test_many_problems_reported_together(write_spec):
@@ -386,7 +386,7 @@ def test_a_gear_on_a_prismatic_joint_is_in_rad_per_metre(write_spec, capsys):
     assert "--set m1.gear=300 m: '300 m' has dimension" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name", ["a,b", "a\nb", "", "1", "tip.x", "tip x", "spitze\u00e4"])
+@pytest.mark.parametrize("name", ["a,b", "a\nb", "", "1", "-tip", "tip x", "tip*/", "spitze\u00e4"])
 def test_a_marker_name_must_be_a_name(tmp_path, name):
     """Marker names become output names and CSV columns ('<marker>.x'): 'a,b' gave a
     header of 22 columns over 19 of data, a newline split the header line (fuzzer)."""
@@ -395,8 +395,8 @@ def test_a_marker_name_must_be_a_name(tmp_path, name):
     assert len(info.value.issues) == 1
     issue = info.value.issues[0]
     assert issue.field.startswith("bodies.rod.markers") and issue.line, issue
-    assert f"marker name {name!r} must start with a letter and contain only ASCII letters, digits and '_'" \
-        in issue.message
+    assert f"marker name {name!r} must start with an ASCII letter or '_' and hold only ASCII letters, digits, " \
+        "'_', '-', '.' and '/'" in issue.message
 
 
 @pytest.mark.parametrize("text, message", [

@@ -54,6 +54,21 @@ def _cmd_check(args) -> int:
     return 0
 
 
+def _cmd_import(args) -> int:
+    from emdyn.files import write_text
+    from emdyn.spec.urdf import read_urdf, spec_text
+
+    robot = read_urdf(args.urdf, floating=args.floating, package_dirs=args.package_path or ())
+    text = spec_text(robot)
+    if args.output is None:
+        sys.stdout.write(text)
+        return 0
+    write_text(args.output, text)
+    print(f"wrote {args.output}: {len(robot.bodies)} bodies, {len(robot.joints)} joints, "
+          f"{len(robot.dropped)} URDF elements not kept (listed at its top)")
+    return 0
+
+
 def _parse_sets(items, model):
     """``--set motors.m1.gear=150`` -> {name: SI value} (values may carry units)."""
     from emdyn.spec.units import DIMENSIONLESS, UnitError, dimension_of, to_si
@@ -321,6 +336,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("spec", help="YAML spec file")
     p.add_argument("--mode", choices=("motor", "ideal"), help="override the spec's mode")
     p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("import", help="write the emdyn spec (YAML) of a URDF robot, to edit and add motors to")
+    p.add_argument("urdf", help="URDF file (xacro expanded)")
+    p.add_argument("-o", "--output", help="the spec to write (replaced atomically); default: standard output")
+    p.add_argument("--floating", action="store_true", help="the root link moves freely (a free joint)")
+    p.add_argument("--package-path", action="append", metavar="DIR",
+                   help="a folder package:// URIs resolve against (repeatable)")
+    p.set_defaults(func=_cmd_import)
 
     p = sub.add_parser("compile", help="generate C for a spec and build its library")
     p.add_argument("spec")

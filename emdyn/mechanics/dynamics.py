@@ -67,6 +67,9 @@ class JointKinematics:
     S : tuple of (s_w, s_v)
         Motion-subspace columns, one per joint velocity coordinate (constant in the child
         frame for every joint type used here, so no ``S'`` term arises).
+    columns : tuple of (int, float)
+        For each column of ``S``: the entry of v it multiplies and the factor (1, or a
+        mimic joint's multiplier on the coordinate of the joint it mimics).
     wj, vj, aw, av : the joint's velocity ``S v_j`` and acceleration ``S a_j``
     R_motion : the joint's own rotation J -> J'
     """
@@ -74,6 +77,7 @@ class JointKinematics:
     E: object
     r: object
     S: tuple
+    columns: tuple
     wj: object
     vj: object
     aw: object
@@ -89,7 +93,19 @@ def joint_kinematics(lk: TreeLink, ls: LinkSymbols, q, v, a) -> JointKinematics:
     axis = np.array(j.axis, dtype=float)
     zero = ca.DM.zeros(3, 1)
     S: tuple = ()
-    if lk.nq == 0:  # fixed, or locked at q0
+    columns: tuple = ()
+    if lk.mimic is not None:  # q = multiplier * q_leader + offset: the leader's coordinate moves it
+        q_lead, v_lead, mult, offset = lk.mimic
+        qj = mult * q[q_lead] + offset
+        a_c = Rcj @ ca.DM(axis)
+        if j.type == "revolute":
+            Rm, pm = sp.axis_angle(axis, qj), zero
+            S = ((a_c, sp.cross(ls.child_offset, a_c)),)
+        else:
+            Rm, pm = ca.DM.eye(3), ca.DM(axis) * qj
+            S = ((zero, a_c),)
+        columns = ((v_lead, mult),)
+    elif lk.nq == 0:  # fixed, or locked at q0
         qj = j.q0[0] if j.q0 else 0.0
         if j.type == "revolute":
             Rm, pm = sp.axis_angle(axis, qj), zero
@@ -112,13 +128,17 @@ def joint_kinematics(lk: TreeLink, ls: LinkSymbols, q, v, a) -> JointKinematics:
         Rm, pm = sp.quat_matrix(qs[3], qs[4], qs[5], qs[6]), qs[0:3]
         e = [ca.DM([1.0 if i == k else 0.0 for i in range(3)]) for k in range(3)]
         S = tuple((e[k], zero) for k in range(3)) + tuple((zero, e[k]) for k in range(3))
+    if not columns:
+        columns = tuple((lk.v_index + k, 1.0) for k in range(len(S)))
     wj = vj = aw = av = zero
-    for k, (s_w, s_v) in enumerate(S):
-        vk, ak = v[lk.v_index + k], a[lk.v_index + k]
+    for (s_w, s_v), (index, scale) in zip(S, columns):
+        vk, ak = v[index], a[index]
+        if scale != 1.0:
+            vk, ak = scale * vk, scale * ak
         wj, vj, aw, av = wj + s_w * vk, vj + s_v * vk, aw + s_w * ak, av + s_v * ak
     R_pc = Rpj @ Rm @ Rcj.T
     r = ls.parent_offset + Rpj @ (pm - Rm @ (Rcj.T @ ls.child_offset))
-    return JointKinematics(R_pc.T, r, S, wj, vj, aw, av, Rm)
+    return JointKinematics(R_pc.T, r, S, columns, wj, vj, aw, av, Rm)
 
 
 @dataclass(frozen=True)
@@ -170,8 +190,11 @@ def inverse_dynamics(tree: KinematicTree, links, q, v, a, gravity):
     for i in reversed(range(len(tree.links))):
         lk, st = tree.links[i], states[i]
         n, f = n_f[i]
-        for k, (s_w, s_v) in enumerate(st.joint.S):  # B^T: project on the joint's axes
-            tau[lk.v_index + k] = ca.dot(s_w, n) + ca.dot(s_v, f)
+        for (s_w, s_v), (index, scale) in zip(st.joint.S, st.joint.columns):  # B^T: project on the axes
+            term = ca.dot(s_w, n) + ca.dot(s_v, f)
+            if scale != 1.0:  # a mimic joint's share of its leader's generalized force
+                term = scale * term
+            tau[index] = term if tau[index] is None else tau[index] + term
         if lk.parent >= 0:
             pn, pf = sp.force_to_parent(st.joint.E, st.joint.r, n, f)
             on, of = n_f[lk.parent]

@@ -7,7 +7,7 @@ recursive structure of the seed's Eq. 1-4).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from emdyn.spec.schema import JOINT_NQ, JOINT_NV, WORLD
 
@@ -24,7 +24,10 @@ class TreeLink:
     q_index, v_index : int
         Start of this joint's coordinates in q and v (-1 when it has none).
     nq, nv : int
-        Sizes (0 for fixed and locked joints).
+        Sizes (0 for fixed, locked and mimic joints).
+    mimic : tuple or None
+        A mimic joint's coupling ``(q_index, v_index, multiplier, offset)``: its position
+        is ``multiplier * q[q_index] + offset`` and its rate ``multiplier * v[v_index]``.
     """
 
     body: object
@@ -34,6 +37,7 @@ class TreeLink:
     v_index: int
     nq: int
     nv: int
+    mimic: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -70,12 +74,17 @@ def build_tree(spec) -> KinematicTree:
     links = []
     qi = vi = 0
     for j in order:
-        active = not j.locked and j.type != "fixed"
+        active = not j.locked and j.type != "fixed" and j.mimic is None
         nq, nv = (JOINT_NQ[j.type], JOINT_NV[j.type]) if active else (0, 0)
         links.append(TreeLink(spec.body(j.child), j, index.get(j.parent, -1),
                               qi if nq else -1, vi if nv else -1, nq, nv))
         index[j.child] = len(links) - 1
         qi += nq
         vi += nv
+    by_joint = {lk.joint.name: lk for lk in links}
+    links = [lk if lk.joint.mimic is None else
+             replace(lk, mimic=(by_joint[lk.joint.mimic.joint].q_index, by_joint[lk.joint.mimic.joint].v_index,
+                                lk.joint.mimic.multiplier, lk.joint.mimic.offset))
+             for lk in links]
     assert all(b.name in joint_of for b in spec.bodies)
     return KinematicTree(tuple(links), qi, vi)

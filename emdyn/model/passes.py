@@ -56,7 +56,7 @@ from emdyn.model.states import (
     loop_states,
     mechanism_states,
 )
-from emdyn.spec.schema import Spec
+from emdyn.spec.schema import JointFriction, Spec
 from emdyn.spec.units import joint_position_text
 
 #: Code-generation backends: CasADi C for everything (``symbolic``), or the C kernel
@@ -195,6 +195,13 @@ def apply_drives(spec: Spec, mech: Mechanism, params: ParameterBuilder) -> Drive
         lk = tree.link_of_joint(f.joint)
         rot = lk.joint.type == "revolute"
         pre = f"force_elements.{f.name}"
+        if isinstance(f, JointFriction):
+            force, loss = _joint_friction(f, params, pre, rot, None if lk.nv == 0 else s.v[lk.v_index])
+            if force is not None:
+                applied[lk.v_index] = applied[lk.v_index] + force
+                outputs[f"{f.name}.force"] = (force, "N*m" if rot else "N")
+                outputs[f"{f.name}.loss"] = (loss, "W")
+            continue
         stiffness = params.add(f"{pre}.stiffness", f.stiffness, "N*m/rad" if rot else "N/m", "nonnegative")
         damping = params.add(f"{pre}.damping", f.damping, "N*m*s/rad" if rot else "N*s/m", "nonnegative")
         rest = params.add(f"{pre}.rest", f.rest, "rad" if rot else "m")
@@ -208,6 +215,17 @@ def apply_drives(spec: Spec, mech: Mechanism, params: ParameterBuilder) -> Drive
         outputs[f"{f.name}.loss"] = (damping * vj**2, "W")
     inputs = tuple(InputInfo(f"{m.name}.vin", "V", input_signal(m)) for m in spec.motors)
     return Drives(inputs, u, tuple(applied), tuple(circuits), outputs, kinetic, magnetic, potential)
+
+
+def _joint_friction(f, params, pre, rot, vj):
+    """Generalized force and dissipated power of a joint_friction element:
+    ``-viscous vj - coulomb tanh(vj / smoothing)`` (None on a joint without a rate)."""
+    viscous = params.add(f"{pre}.viscous", f.viscous, "N*m*s/rad" if rot else "N*s/m", "nonnegative")
+    coulomb = params.add(f"{pre}.coulomb", f.coulomb, "N*m" if rot else "N", "nonnegative")
+    if vj is None:
+        return None, None
+    force = -viscous * vj - coulomb * ca.tanh(vj / f.smoothing)
+    return force, -force * vj
 
 
 def spec_start(tree: KinematicTree) -> np.ndarray:
@@ -298,8 +316,15 @@ def collect_outputs(mech: Mechanism, drives: Drives, form: closure.Formulation) 
             energy[f"momentum.linear.{c}"] = (lin[k], "kg*m/s")
         for k, c in enumerate("xyz"):
             energy[f"momentum.angular.{c}"] = (ang[k], "kg*m^2/s")
-    return {**_joint_outputs(tree, s.q, s.v, drives.applied), **drives.outputs, **_marker_outputs(mech),
-            **form.outputs, **energy}
+    groups = (_joint_outputs(tree, s.q, s.v, drives.applied), drives.outputs, _marker_outputs(mech), form.outputs,
+              energy)
+    out: dict = {}
+    for group in groups:
+        for name, value in group.items():
+            if name in out:  # e.g. a URDF link 'momentum.linear' kept as a marker: say so, lose nothing
+                raise EmdynError(f"two outputs are both named '{name}': rename the element whose name makes it")
+            out[name] = value
+    return out
 
 
 def _joint_outputs(tree, q, v, applied) -> dict:
@@ -320,6 +345,10 @@ def _joint_outputs(tree, q, v, applied) -> dict:
             out[f"{j.name}.q"] = (q[lk.q_index], q_unit)
             out[f"{j.name}.qd"] = (v[lk.v_index], v_unit)
             out[f"{j.name}.torque"] = (applied[lk.v_index] + 0 * q[lk.q_index], "N*m" if j.type == "revolute" else "N")
+        elif lk.mimic is not None:  # follows its leader's coordinate
+            q_lead, v_lead, mult, offset = lk.mimic
+            out[f"{j.name}.q"] = (mult * q[q_lead] + offset, q_unit)
+            out[f"{j.name}.qd"] = (mult * v[v_lead], v_unit)
         else:  # locked: constant position, no motion
             out[f"{j.name}.q"] = (ca.SX(j.q0[0]), q_unit)
             out[f"{j.name}.qd"] = (ca.SX(0.0), v_unit)
@@ -342,8 +371,12 @@ def choose_backend(requested: str, tree: KinematicTree, loops: closure.LoopClosu
         raise ValueError(f"backend must be one of {BACKENDS}, got {requested!r}")
     if requested == "kernel" and loops.rows:
         raise EmdynError("backend='kernel' does not handle closed loops yet; use backend='symbolic'")
+    mimics = [lk.joint.name for lk in tree.links if lk.mimic is not None]
+    if requested == "kernel" and mimics:
+        raise EmdynError(f"backend='kernel' does not handle mimic joints yet ({', '.join(mimics)}); use "
+                         "backend='symbolic'")
     if requested == "auto":
-        return "kernel" if not loops.rows and tree.nv >= KERNEL_MIN_DOF else "symbolic"
+        return "kernel" if not loops.rows and not mimics and tree.nv >= KERNEL_MIN_DOF else "symbolic"
     return requested
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from emdyn.spec.schema import JointFriction
+
 
 def _vector(values) -> str:
     """``[0.102222, 0.05, 0]``: six significant digits, as a spec would give them."""
@@ -41,8 +43,10 @@ def describe(model) -> str:
     for lk in tree.links:
         j = lk.joint
         state = "locked" if j.locked else f"{lk.nv} DOF"
+        if j.mimic is not None:
+            state = f"mimics {j.mimic.joint} (x {j.mimic.multiplier:g} {j.mimic.offset:+g})"
         axis = f" axis {[round(a, 6) for a in j.axis]}" if j.type in ("revolute", "prismatic") else ""
-        out.append(f"  {j.name}: {j.type} {j.parent} -> {j.child}{axis}, {state}")
+        out.append(f"  {j.name}: {j.type} {j.parent} -> {j.child}{axis}, {state}{_limits(j.limits)}")
     if model.has_loops:
         lp = model.loops
         names = model.state_names
@@ -57,7 +61,10 @@ def describe(model) -> str:
     if spec.force_elements:
         out.append("force elements:")
         for f in spec.force_elements:
-            out.append(f"  {f.name}: spring_damper on {f.joint}, k {f.stiffness:g}, c {f.damping:g}")
+            if isinstance(f, JointFriction):
+                out.append(f"  {f.name}: joint_friction on {f.joint}, viscous {f.viscous:g}, coulomb {f.coulomb:g}")
+            else:
+                out.append(f"  {f.name}: spring_damper on {f.joint}, k {f.stiffness:g}, c {f.damping:g}")
     if spec.motors:
         out.append("motors:")
         for m in spec.motors:
@@ -77,7 +84,23 @@ def describe(model) -> str:
     if spec.defaults:
         out.append("defaults applied:")
         out += [f"  {d}" for d in spec.defaults]
+    if spec.dropped:
+        out.append(f"not kept ({len(spec.dropped)}):")
+        out += [f"  {d}" for d in spec.dropped]
     if spec.warnings:
         out.append("warnings:")
         out += [f"  {w}" for w in spec.warnings]
     return "\n".join(out)
+
+
+def _limits(limits) -> str:
+    if limits is None:
+        return ""
+    parts = []
+    if limits.position is not None:
+        parts.append(f"position [{limits.position[0]:g}, {limits.position[1]:g}]")
+    if limits.velocity is not None:
+        parts.append(f"velocity {limits.velocity:g}")
+    if limits.effort is not None:
+        parts.append(f"effort {limits.effort:g}")
+    return f", limits {', '.join(parts)}" if parts else ""

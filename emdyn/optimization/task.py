@@ -61,6 +61,7 @@ from emdyn.spec import units as U
 from emdyn.spec.loader import FORMAT as SPEC_FORMAT  # the loader and this module tell tasks from specs
 from emdyn.spec.loader import TASK_FORMAT as FORMAT
 from emdyn.spec.reader import MISSING, Reader, suggestion
+from emdyn.spec.schema import SpringDamper
 from emdyn.spec.yaml_source import load_document
 
 TOP_KEYS = ("format", "name", "description", "spec", "optimize")
@@ -579,7 +580,7 @@ class _TaskBuilder:
         return None
 
     def _elements(self, path, raw):
-        valid = [f.name for f in self.model.spec.force_elements]
+        valid = [f.name for f in self.model.spec.force_elements if isinstance(f, SpringDamper)]
         if not isinstance(raw, list) or not raw:
             self.r.error(path, "expected a list of spring_damper element names")
             return ()

@@ -23,11 +23,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from emdyn.spec.schema import SpringDamper
+
 
 def rigid_velocity_columns(model) -> list:
     """Velocity coordinates of joints that carry no spring element (sorted)."""
     tree = model.tree
-    sprung = {f.joint for f in model.spec.force_elements}
+    sprung = {f.joint for f in model.spec.force_elements if isinstance(f, SpringDamper)}
     return sorted(lk.v_index + k for lk in tree.links if lk.nv and lk.joint.name not in sprung for k in range(lk.nv))
 
 
@@ -49,7 +51,7 @@ def vibration_energy_function(model) -> ca.Function:
     names = model.parameters.names
     for f in model.spec.force_elements:
         lk = tree.link_of_joint(f.joint)
-        if lk.nv == 0:
+        if lk.nv == 0 or not isinstance(f, SpringDamper):
             continue
         k = p[names.index(f"force_elements.{f.name}.stiffness")]
         rest = p[names.index(f"force_elements.{f.name}.rest")]

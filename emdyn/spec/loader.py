@@ -7,15 +7,22 @@ Format (``format: emdyn/1``)::
     gravity: [0, -9.81, 0]       # optional; default [0, 0, 0] m/s^2
     mode: motor                  # or ideal; default motor
     index_reduction: stabilized  # or tangent_space: how loops close; default stabilized
+    mechanism: {urdf: robot.urdf, floating: false, package_paths: [..], nonphysical_inertia: error}
+    merge_fixed: true            # bodies welded by fixed joints lumped into their parents
     bodies:
       <name>: {mass, com, inertia | shape, markers}
       <name>: {flexible: {length, width, thickness, mass, stiffness | first_frequency, ...}, markers}
     joints:
-      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked, cut}
+      <name>: {type, parent, child, axis, parent_frame, child_frame, q0, qd0, locked, cut, limits, mimic}
     force_elements:
       <name>: {type: spring_damper, joint, stiffness, damping, rest}
+      <name>: {type: joint_friction, joint, viscous, coulomb, smoothing}
     motors:
       <name>: {catalog, joint, gear, Ka, Kb, Ra, La, ..., driver, input, command}
+
+With ``mechanism: {urdf: ...}`` the bodies, joints and joint friction come from a URDF
+(:mod:`emdyn.spec.urdf`); the spec's own ``bodies`` and ``joints`` may add markers to its
+links and initial states to its joints, or add bodies and joints of their own.
 
 Every problem is collected and raised together as one :class:`~emdyn.errors.SpecError`.
 Fields left out that have documented defaults are listed in ``Spec.defaults`` (and by
@@ -34,10 +41,18 @@ from pathlib import Path
 import numpy as np
 
 from emdyn.errors import ExpressionError, SpecError
-from emdyn.spec import flexible
+from emdyn.spec import flexible, merge
 from emdyn.spec import units as U
 from emdyn.spec.geometry import quaternion_matrix, rpy_matrix, shape_mass_properties
-from emdyn.spec.reader import MAX_MAGNITUDE, MISSING, Reader, field_name, is_identifier
+from emdyn.spec.reader import (
+    ELEMENT_NAME_RULE,
+    MAX_MAGNITUDE,
+    MISSING,
+    Reader,
+    field_name,
+    is_element_name,
+    is_identifier,
+)
 from emdyn.spec.schema import (
     DRIVER_TYPES,
     INDEX_REDUCTIONS,
@@ -53,7 +68,10 @@ from emdyn.spec.schema import (
     ExpressionInput,
     Frame,
     Joint,
+    JointFriction,
+    JointLimits,
     Marker,
+    Mimic,
     Motor,
     Shape,
     SineInput,
@@ -85,11 +103,20 @@ DEFAULT_FRICTION_SMOOTHING = 1.0
 #: folder <name>-<key>), and most file systems allow 255 bytes per name.
 MAX_NAME_LENGTH = 64
 
-TOP_KEYS = ("format", "name", "description", "gravity", "mode", "index_reduction", "bodies", "joints",
-            "force_elements", "motors")
+TOP_KEYS = ("format", "name", "description", "gravity", "mode", "index_reduction", "mechanism", "merge_fixed",
+            "bodies", "joints", "force_elements", "motors")
+MECHANISM_KEYS = ("urdf", "floating", "package_paths", "nonphysical_inertia")
+#: What a spec may say about a link of its URDF, and about a joint of it.
+URDF_BODY_OVERLAY = ("markers", "description")
+URDF_JOINT_OVERLAY = ("q0", "qd0", "locked", "limits", "description")
+#: Joint rate [rad/s or m/s] over which a joint_friction's Coulomb sign is smoothed (tanh):
+#: a hundredth of the motor-side default through a 100:1 gear.
+DEFAULT_JOINT_FRICTION_SMOOTHING = 0.01
 BODY_KEYS = ("mass", "com", "inertia", "shape", "markers", "description")
 JOINT_KEYS = ("type", "parent", "child", "axis", "parent_frame", "child_frame", "q0", "qd0",
-              "locked", "cut", "description")
+              "locked", "cut", "limits", "mimic", "description")
+LIMIT_KEYS = ("position", "velocity", "effort")
+MIMIC_KEYS = ("joint", "multiplier", "offset")
 FRAME_KEYS = ("position", "rpy", "quaternion")
 SHAPE_KEYS = {"box": ("size",), "cylinder": ("radius", "length", "axis"),
               "sphere": ("radius",), "rod": ("length", "axis")}
@@ -105,8 +132,9 @@ MOTOR_KEYS = tuple(MOTOR_FIELDS) + ("catalog", "joint", "driver", "input", "comm
 #: Units of a free joint's q0 = [x, y, z, qw, qx, qy, qz] and qd0 = [wx, wy, wz, vx, vy, vz].
 FREE_Q0_DIMS = (U.LENGTH,) * 3 + (U.DIMENSIONLESS,) * 4
 FREE_QD0_DIMS = (U.ANGULAR_VELOCITY,) * 3 + (U.VELOCITY,) * 3
-#: The type a loader check sees for a joint with ``cut: true``.
+#: The type a loader check sees for a joint with ``cut: true``, and for a mimic joint.
 CUT_JOINT = "cut"
+MIMIC_JOINT = "mimic"
 
 
 def _cut_joint_message(what: str, joint: str, joint_types: dict) -> str:
@@ -177,7 +205,9 @@ class _SpecBuilder:
             given = "" if not isinstance(fmt, str) else f" (it says format '{fmt[:40]}')"
             r.error(("format",), f"not an emdyn model spec{given}: a spec starts with 'format: {FORMAT}'")
             raise SpecError(r.issues)
-        top = r.mapping((), data, required=("format", "bodies", "joints"), optional=TOP_KEYS)
+        # with a URDF mechanism, the bodies and joints come from it
+        needed = ("format",) if isinstance(data, dict) and "mechanism" in data else ("format", "bodies", "joints")
+        top = r.mapping((), data, required=needed, optional=TOP_KEYS)
         if top is None:
             raise SpecError(r.issues)
         name = r.string(("name",), data.get("name", MISSING), default=Path(self.doc.file).stem)
@@ -198,6 +228,11 @@ class _SpecBuilder:
 
         body_entries = r.named_mappings(("bodies",), data.get("bodies", MISSING))
         joint_entries = r.named_mappings(("joints",), data.get("joints", MISSING))
+        force_entries = r.named_mappings(("force_elements",), data.get("force_elements", MISSING))
+        self.urdf = self._mechanism(data.get("mechanism", MISSING))
+        if self.urdf is not None:
+            body_entries, joint_entries, force_entries = self._overlay(body_entries, joint_entries, force_entries)
+        merge_fixed = r.boolean(("merge_fixed",), data.get("merge_fixed", MISSING), default=True)
         for key, entries in (("bodies", body_entries), ("joints", joint_entries)):
             if len(entries) > MAX_BODIES:
                 r.error((key,), f"{len(entries)} {key}; at most {MAX_BODIES} (README.md, 'Limits')")
@@ -209,28 +244,116 @@ class _SpecBuilder:
         joints = [self._attach_to_flexible(j) for j in
                   self._joints(joint_entries, [n for n in body_entries if n != WORLD])]
         joint_types = {n: (e.get("type") if isinstance(e, dict) else None) for n, e in joint_entries.items()}
-        # a cut joint (a loop's closure) has no coordinate: nothing drives or springs it
+        # a cut joint (a loop's closure) has no coordinate: nothing drives or springs it, and
+        # neither a mimic joint (its coordinate is another joint's)
         cut = [n for n, e in joint_entries.items() if isinstance(e, dict) and e.get("cut") is True]
         joint_types.update({n: CUT_JOINT for n in cut if joint_types[n] in JOINT_TYPES})
-        forces = self._forces(r.named_mappings(("force_elements",), data.get("force_elements", MISSING)),
-                              joint_types)
+        mimics = [n for n, e in joint_entries.items() if isinstance(e, dict) and e.get("mimic") is not None]
+        joint_types.update({n: MIMIC_JOINT for n in mimics if joint_types[n] in JOINT_TYPES})
+        self._check_mimics(joints, joint_entries)
+        forces = self._forces(force_entries, joint_types)
         for exp in self.flexible.values():  # the elements a flexible body expanded into
             bodies += list(exp.bodies[1:])
             joints += list(exp.joints)
             forces += list(exp.springs)
-        self._check_generated_names(data)
+        sections = {"bodies": body_entries, "joints": joint_entries, "force_elements": force_entries,
+                    "motors": data.get("motors")}
+        self._check_generated_names(sections)
         motors = self._motors(r.named_mappings(("motors",), data.get("motors", MISSING)), joint_types)
-        self._unique_names(data)
+        self._unique_names(sections)
+        dropped = [f"{self.urdf.file}: {d}" for d in self.urdf.dropped] if self.urdf else []
         if not r.issues:
             check_tree(r, bodies, joints)
+        if not r.issues:
             generated = {b.name for e in self.flexible.values() for b in e.bodies[1:]}
-            check_physics(r, bodies, joints, motors, generated=generated)
+            flexible_names = generated | set(self.flexible)
+            weld = merge.welded(bodies, joints, keep=flexible_names) if merge_fixed else {}
+            accept = self.nonphysical_inertia == "warn"
+            check_physics(r, bodies, joints, motors, generated=generated, welded=set(weld), accept_nonphysical=accept)
+            if weld and not r.issues:
+                bodies, joints = merge.merge_fixed(bodies, joints, weld)
+                dropped += [f"body '{child}' merged into '{parent}' (welded by fixed joint '{j}'; its frame is "
+                            f"marker '{child}')" for child, (parent, j) in weld.items()]
         if r.issues:
             raise SpecError(r.issues)
         return Spec(name=name, file=self.doc.file, format=FORMAT, gravity=gravity, bodies=tuple(bodies),
                     joints=tuple(joints), force_elements=tuple(forces), motors=tuple(motors), mode=mode,
                     index_reduction=index_reduction, flexible=tuple(self.flexible.values()),
-                    defaults=tuple(r.defaults), warnings=tuple(r.warnings))
+                    defaults=tuple(r.defaults), dropped=tuple(dropped), warnings=tuple(r.warnings))
+
+    # -- a mechanism from a URDF -----------------------------------------------
+    def _mechanism(self, raw):
+        """``mechanism: {urdf: ..., floating, package_paths, nonphysical_inertia}`` -> the
+        URDF robot (its problems joined to the spec's), or None."""
+        from emdyn.spec.urdf import read_urdf
+
+        r = self.r
+        self.nonphysical_inertia = "error"
+        if raw is MISSING:
+            return None
+        p = ("mechanism",)
+        if r.mapping(p, raw, required=("urdf",), optional=MECHANISM_KEYS) is None:
+            return None
+        path = r.local_file(p + ("urdf",), raw.get("urdf", MISSING), "the URDF")
+        floating = r.boolean(p + ("floating",), raw.get("floating", MISSING), default=False)
+        self.nonphysical_inertia = r.choice(p + ("nonphysical_inertia",), raw.get("nonphysical_inertia", MISSING),
+                                            ("error", "warn"), default="error")
+        dirs = raw.get("package_paths", [])
+        if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
+            r.error(p + ("package_paths",), "expected a list of folders that package:// URIs resolve against")
+            dirs = []
+        base = Path(self.doc.file).resolve().parent
+        if path is None:
+            return None
+        try:
+            robot = read_urdf(path, floating=bool(floating), package_dirs=[base / d for d in dirs])
+        except SpecError as exc:
+            r.issues.extend(exc.issues)
+            return None
+        return robot
+
+    def _overlay(self, bodies, joints, forces):
+        """The URDF's entries with the spec's additions: markers on its links, initial
+        states and limits on its joints; the spec's other entries join as they are."""
+        r, u = self.r, self.urdf
+        self.doc.splice(u.file, u.lines)
+        out_b, out_j, out_f = dict(u.bodies), dict(u.joints), dict(u.force_elements)
+        for section, own, merged, allowed in (("bodies", bodies, out_b, URDF_BODY_OVERLAY),
+                                              ("joints", joints, out_j, URDF_JOINT_OVERLAY)):
+            for name, entry in own.items():
+                if name not in merged:
+                    merged[name] = entry
+                    continue
+                if not isinstance(entry, dict):
+                    r.error((section, name), "expected a mapping")
+                    continue
+                what = "link" if section == "bodies" else "joint"
+                for key in entry:
+                    if key not in allowed:
+                        r.error((section, name, key), f"'{name}' is a {what} of {Path(u.file).name}, which gives "
+                                f"its '{key}'; a spec adds only {list(allowed)} to it (edit the URDF, or "
+                                f"`emdyn import` it into YAML to change anything)")
+                merged[name] = {**merged[name], **{k: v for k, v in entry.items() if k in allowed}}
+        out_f.update(forces)  # a force element of the spec's own replaces the URDF's of that name
+        return out_b, out_j, out_f
+
+    def _check_mimics(self, joints, entries):
+        """A mimic joint follows a revolute or prismatic joint of its own type that has a
+        coordinate (not locked, cut or itself a mimic)."""
+        by_name = {j.name: j for j in joints}
+        for j in joints:
+            if j.mimic is None:
+                continue
+            p = ("joints", j.name, "mimic", "joint")
+            leader = by_name.get(j.mimic.joint)
+            if leader is None:
+                if j.mimic.joint not in entries:
+                    r_valid = [n for n, k in by_name.items() if k.type in ("revolute", "prismatic")]
+                    self.r.reference(p, j.mimic.joint, r_valid, "joint")
+                continue
+            if leader.mimic is not None or leader.cut or leader.locked or leader.type != j.type:
+                self.r.error(p, f"'{j.name}' mimics '{leader.name}', which must be a {j.type} joint with a "
+                             "coordinate of its own (not locked, cut or a mimic itself)")
 
     def _check_generated_names(self, data):
         declared = {n for sec in ("bodies", "joints", "force_elements", "motors")
@@ -259,6 +382,8 @@ class _SpecBuilder:
             if not isinstance(entries, dict):
                 continue
             for name, entry in entries.items():
+                if name in seen and self._shared_urdf_name(section, name, seen[name][0]):
+                    continue
                 if name in seen:
                     self.r.error((section, name), f"name '{name}' is already used in {seen[name][0]}; "
                                  "bodies, joints, markers, force elements and motors need distinct names")
@@ -267,15 +392,20 @@ class _SpecBuilder:
                 markers = entry.get("markers") if isinstance(entry, dict) and section == "bodies" else None
                 # (a markers field that is no mapping is reported where it is read)
                 for marker in markers if isinstance(markers, dict) else ():
-                    if not is_identifier(marker):  # it names outputs and CSV columns: '<marker>.x'
-                        self.r.error((section, name, "markers", marker),
-                                     f"marker name {marker!r} must start with a letter and contain only ASCII "
-                                     f"letters, digits and '_'")
+                    if not is_element_name(marker):  # it names outputs and CSV columns: '<marker>.x'
+                        self.r.error((section, name, "markers", marker), f"marker name {marker!r} {ELEMENT_NAME_RULE}")
                     elif marker in seen:
                         self.r.error((section, name, "markers", marker),
                                      f"name '{marker}' is already used in {seen[marker][0]}")
                     else:
                         seen[marker] = (section,)
+
+    def _shared_urdf_name(self, section, name, first) -> bool:
+        """A URDF link and joint may share a name: a body names no signal of its own, so
+        the joint's signals '<name>.q', ... stay unambiguous."""
+        u = self.urdf
+        return u is not None and first == "bodies" and section == "joints" and name in u.bodies \
+            and name in u.joints
 
     # -- bodies ----------------------------------------------------------------
     def _bodies(self, entries):
@@ -473,14 +603,61 @@ class _SpecBuilder:
             if cut and ("q0" in raw or "qd0" in raw):
                 r.error(p + ("q0" if "q0" in raw else "qd0",),
                         "a cut joint has no coordinates of its own: its motion follows from the loop")
-            if None in (parent, child, axis, pf, cf, q0, qd0):
+            limits = self._limits(p + ("limits",), raw["limits"], jtype) if "limits" in raw else None
+            mimic = self._mimic(p + ("mimic",), raw["mimic"], jtype, raw) if "mimic" in raw else None
+            if None in (parent, child, axis, pf, cf, q0, qd0) or ("limits" in raw and limits is None) or \
+                    ("mimic" in raw and mimic is None):
                 continue
             if jtype == "free" and cf != Frame():
                 r.error(p + ("child_frame",), "a free joint moves the child's own frame: give only parent_frame")
             if locked and any(qd0):
                 r.error(p + ("qd0",), "a locked joint cannot have an initial velocity")
-            out.append(Joint(name, jtype, parent, child, axis, pf, cf, q0, qd0, locked, cut))
+            out.append(Joint(name, jtype, parent, child, axis, pf, cf, q0, qd0, locked, cut, limits, mimic))
         return out
+
+    def _limits(self, p, raw, jtype):
+        """``limits: {position: [lower, upper], velocity, effort}`` of a revolute or prismatic joint."""
+        r = self.r
+        if r.mapping(p, raw, optional=LIMIT_KEYS) is None:
+            return None
+        if jtype not in ("revolute", "prismatic"):
+            r.error(p, f"a {jtype} joint has no limits (they bound a revolute or prismatic coordinate)")
+            return None
+        rot = jtype == "revolute"
+        position = None
+        if "position" in raw:
+            position = r.vector(p + ("position",), raw["position"], U.ANGLE if rot else U.LENGTH, n=2)
+            if position is not None and position[0] > position[1]:
+                r.error(p + ("position",), f"lower limit {position[0]:g} is above the upper {position[1]:g}")
+                return None
+        velocity = r.quantity(p + ("velocity",), raw["velocity"], U.ANGULAR_VELOCITY if rot else U.VELOCITY,
+                              positive=True) if "velocity" in raw else None
+        effort = r.quantity(p + ("effort",), raw["effort"], U.TORQUE if rot else U.FORCE,
+                            positive=True) if "effort" in raw else None
+        if ("position" in raw and position is None) or ("velocity" in raw and velocity is None) or \
+                ("effort" in raw and effort is None):
+            return None
+        return JointLimits(position, velocity, effort)
+
+    def _mimic(self, p, raw, jtype, joint_raw):
+        """``mimic: {joint, multiplier, offset}``: q = multiplier q_joint + offset, no coordinate."""
+        r = self.r
+        if r.mapping(p, raw, required=("joint",), optional=MIMIC_KEYS) is None:
+            return None
+        if jtype not in ("revolute", "prismatic"):
+            r.error(p, f"a {jtype} joint cannot mimic another (only revolute and prismatic joints)")
+            return None
+        for key in ("q0", "qd0", "locked", "cut"):
+            if key in joint_raw:
+                r.error(p, f"a mimic joint follows its joint's coordinate; it has no '{key}' of its own")
+                return None
+        leader = r.string(p + ("joint",), raw.get("joint", MISSING))
+        mult = r.quantity(p + ("multiplier",), raw.get("multiplier", MISSING), U.DIMENSIONLESS, default=1.0)
+        offset = r.quantity(p + ("offset",), raw.get("offset", MISSING), U.ANGLE if jtype == "revolute" else U.LENGTH,
+                            default=0.0)
+        if None in (leader, mult, offset):
+            return None
+        return Mimic(leader, mult, offset)
 
     def _joint_initial(self, p, jtype, raw):
         r = self.r
@@ -555,25 +732,45 @@ class _SpecBuilder:
     # -- force elements --------------------------------------------------------
     def _forces(self, entries, joint_types):
         r, out = self.r, []
+        keys = {"spring_damper": ("stiffness", "damping", "rest"),
+                "joint_friction": ("viscous", "coulomb", "smoothing")}
         for name, raw in entries.items():
             p = ("force_elements", name)
-            if r.mapping(p, raw, required=("type", "joint"),
-                         optional=("type", "joint", "stiffness", "damping", "rest", "description")) is None:
+            kind = raw.get("type") if isinstance(raw, dict) else None
+            own = keys.get(kind, keys["spring_damper"])
+            if r.mapping(p, raw, required=("type", "joint"), optional=("type", "joint", "description") + own) is None:
                 continue
-            r.choice(p + ("type",), raw.get("type", MISSING), ("spring_damper",), reported=True)
+            kind = r.choice(p + ("type",), raw.get("type", MISSING), tuple(keys), reported=True)
             joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
             if joint is None:
                 continue
             jt = joint_types[joint]
             if jt == CUT_JOINT:
-                r.error(p + ("joint",), _cut_joint_message("a spring_damper", joint, joint_types))
+                r.error(p + ("joint",), _cut_joint_message(f"a {kind}", joint, joint_types))
+                continue
+            if jt == MIMIC_JOINT:
+                r.error(p + ("joint",), f"'{joint}' is a mimic joint (its coordinate is another joint's): put the "
+                        f"{kind} on the joint it mimics")
                 continue
             if jt not in JOINT_TYPES:
                 continue  # that joint's own entry is already reported
             if jt not in ("revolute", "prismatic"):
-                r.error(p + ("joint",), f"a spring_damper acts on a revolute or prismatic joint; '{joint}' is {jt}")
+                r.error(p + ("joint",), f"a {kind} acts on a revolute or prismatic joint; '{joint}' is {jt}")
                 continue
             rot = jt == "revolute"
+            if kind == "joint_friction":
+                c = r.quantity(p + ("viscous",), raw.get("viscous", MISSING), U.ROT_DAMPING if rot else U.LIN_DAMPING,
+                               default=0.0, nonnegative=True)
+                mu = r.quantity(p + ("coulomb",), raw.get("coulomb", MISSING), U.TORQUE if rot else U.FORCE,
+                                default=0.0, nonnegative=True)
+                width = r.quantity(p + ("smoothing",), raw.get("smoothing", MISSING),
+                                   U.ANGULAR_VELOCITY if rot else U.VELOCITY,
+                                   default=DEFAULT_JOINT_FRICTION_SMOOTHING, positive=True)
+                if None not in (c, mu, width):
+                    out.append(JointFriction(name, joint, c, mu, width))
+                continue
+            if kind is None:
+                continue
             k = r.quantity(p + ("stiffness",), raw.get("stiffness", MISSING),
                            U.ROT_STIFFNESS if rot else U.LIN_STIFFNESS, default=0.0, nonnegative=True)
             c = r.quantity(p + ("damping",), raw.get("damping", MISSING),
@@ -635,6 +832,9 @@ class _SpecBuilder:
             joint = r.reference(p + ("joint",), raw.get("joint", MISSING), list(joint_types), "joint")
             if joint is not None and joint_types[joint] == CUT_JOINT:
                 r.error(p + ("joint",), _cut_joint_message("a motor", joint, joint_types))
+            elif joint is not None and joint_types[joint] == MIMIC_JOINT:
+                r.error(p + ("joint",), f"'{joint}' is a mimic joint (its coordinate is another joint's): drive the "
+                        "joint it mimics")
             elif joint is not None and joint_types[joint] in JOINT_TYPES:
                 if joint_types[joint] not in ("revolute", "prismatic"):
                     r.error(p + ("joint",), f"a motor drives a revolute or prismatic joint; '{joint}' is "
@@ -651,6 +851,9 @@ class _SpecBuilder:
                     dim = U.LINEAR_GEAR
                 if key in raw:
                     vals[key] = r.quantity(p + (key,), raw[key], dim, **kw)
+                elif key == "gear" and self.urdf is not None and joint in self.urdf.reductions:
+                    # the URDF's <transmission> says the reduction (recorded among the defaults)
+                    vals[key] = r.quantity(p + (key,), MISSING, dim, default=self.urdf.reductions[joint])
                 elif cat_doc is not None and key in cat_doc.data:
                     sub = Reader(cat_doc)
                     vals[key] = sub.quantity((key,), cat_doc.data[key], dim, **kw)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 from pathlib import Path
 
 from emdyn.errors import SpecIssue
@@ -62,11 +63,12 @@ class Reader:
 
     # -- reporting ---------------------------------------------------------
     def error(self, path, message: str) -> None:
-        self.issues.append(SpecIssue(self.doc.file, self.doc.line(path), field_name(path), message))
+        file, line = self.doc.where(path)
+        self.issues.append(SpecIssue(file, line, field_name(path), message))
 
     def warn(self, path, message: str) -> None:
-        line = self.doc.line(path)
-        where = f"{self.doc.file}:{line}" if line else self.doc.file
+        file, line = self.doc.where(path)
+        where = f"{file}:{line}" if line else file
         self.warnings.append(f"{where}: {field_name(path)}: {message}")
 
     # -- structure ---------------------------------------------------------
@@ -88,16 +90,16 @@ class Reader:
         return value
 
     def named_mappings(self, path, value) -> dict:
-        """A mapping of name -> mapping (bodies, joints, motors); names must be identifiers."""
+        """A mapping of name -> mapping (bodies, joints, motors); names must be element
+        names (:func:`is_element_name`)."""
         if value is MISSING or value is None:
             return {}
         if not isinstance(value, dict):
             self.error(path, f"expected a mapping of names to entries, got {_kind(value)}")
             return {}
         for name in value:
-            if not is_identifier(name):
-                self.error(tuple(path) + (name,),
-                           f"name '{name}' must start with a letter and contain only letters, digits and '_'")
+            if not is_element_name(name):
+                self.error(tuple(path) + (name,), f"name {name!r} {ELEMENT_NAME_RULE}")
         return value
 
     # -- scalars -----------------------------------------------------------
@@ -233,6 +235,19 @@ class Reader:
 
 #: Longest file path a spec or task may give.
 MAX_PATH_LENGTH = 1024
+
+
+#: An element name (body, joint, marker, force element, motor): it prefixes signal names
+#: ('<name>.q') and URDF names keep theirs, ROS namespaces and all ('arm/link_1.0').
+_ELEMENT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_./-]*")
+ELEMENT_NAME_RULE = "must start with an ASCII letter or '_' and hold only ASCII letters, digits, '_', '-', '.' and '/'"
+#: Longest element name.
+MAX_ELEMENT_NAME = 128
+
+
+def is_element_name(name) -> bool:
+    """A name of a body, joint, marker, force element or motor (see ``_ELEMENT_NAME``)."""
+    return isinstance(name, str) and len(name) <= MAX_ELEMENT_NAME and _ELEMENT_NAME.fullmatch(name) is not None
 
 
 def is_identifier(name) -> bool:

@@ -114,6 +114,36 @@ class Body:
 
 
 @dataclass(frozen=True)
+class JointLimits:
+    """Limits of a joint (URDF ``<limit>``): reported, used as bounds, never a model clamp.
+
+    Attributes
+    ----------
+    position : tuple of float or None
+        (lower, upper) [rad or m].
+    velocity : float or None
+        Largest |qd| [rad/s or m/s].
+    effort : float or None
+        Largest |joint torque| [N m] or |force| [N].
+    """
+
+    position: tuple | None = None
+    velocity: float | None = None
+    effort: float | None = None
+
+
+@dataclass(frozen=True)
+class Mimic:
+    """An exact coupling to another joint (URDF ``<mimic>``): ``q = multiplier * q_joint +
+    offset``. The mimic joint adds no coordinate; its motion subspace acts through the
+    coordinate of ``joint``."""
+
+    joint: str
+    multiplier: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
 class Joint:
     """A joint of the kinematic tree (seed Eq. 1-3: relative coordinates).
 
@@ -143,6 +173,8 @@ class Joint:
     qd0: tuple
     locked: bool = False
     cut: bool = False
+    limits: JointLimits | None = None
+    mimic: Mimic | None = None
 
 
 @dataclass(frozen=True)
@@ -157,6 +189,29 @@ class SpringDamper:
     stiffness: float
     damping: float
     rest: float
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """Joint-side viscous and Coulomb friction (URDF ``<dynamics damping friction>``).
+
+    Generalized force ``-viscous qd - coulomb tanh(qd / smoothing)`` [N m or N].
+
+    Attributes
+    ----------
+    viscous : float
+        [N m s/rad or N s/m].
+    coulomb : float
+        [N m or N].
+    smoothing : float
+        Joint rate [rad/s or m/s] over which the Coulomb term's sign is smoothed.
+    """
+
+    name: str
+    joint: str
+    viscous: float
+    coulomb: float
+    smoothing: float
 
 
 @dataclass(frozen=True)
@@ -305,6 +360,9 @@ class Spec:
     index_reduction: str = "stabilized"
     flexible: tuple = ()      # emdyn.spec.flexible.Expansion of each flexible body
     defaults: tuple = ()
+    #: What the spec's sources said that the model does not keep (a URDF's visuals, ...),
+    #: and the bodies merged into their parents: "<where>: <what>".
+    dropped: tuple = ()
     warnings: tuple = field(default=(), compare=False)
 
     def body(self, name: str) -> Body:

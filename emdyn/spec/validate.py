@@ -54,11 +54,14 @@ def check_tree(r, bodies, joints) -> None:
             seen.append(node)
 
 
-def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
+def check_physics(r, bodies, joints, motors, generated=frozenset(), welded=frozenset(),
+                  accept_nonphysical=False) -> None:
     """Mass, inertia (positive semidefinite, triangle inequality) and motor constants.
 
     ``generated``: bodies a flexible body expanded into (their massless hinge bodies are
-    by construction, not worth a warning)."""
+    by construction, not worth a warning). ``welded``: bodies that will be merged into
+    their parents (a massless one is harmless). ``accept_nonphysical``: an inertia no rigid
+    body has is warned about instead of refused (a URDF's ``nonphysical_inertia: warn``)."""
     for b in bodies:
         if b.name in generated:
             continue
@@ -66,7 +69,12 @@ def check_physics(r, bodies, joints, motors, generated=frozenset()) -> None:
         inertia = np.array(b.inertia)
         problem = inertia_problem(b.mass, inertia)
         if problem is not None:
-            r.error(p + ("inertia",), problem)
+            if accept_nonphysical:
+                r.warn(p + ("inertia",), problem + " (accepted: nonphysical_inertia: warn)")
+            else:
+                r.error(p + ("inertia",), problem)
+            continue
+        if b.name in welded:
             continue
         if b.mass == 0:
             r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")

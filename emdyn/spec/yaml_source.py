@@ -41,15 +41,29 @@ class Document:
     file: str
     data: object
     lines: dict = field(default_factory=dict)
+    #: Field paths whose line is in another file (a URDF the spec takes its mechanism
+    #: from) -> that file's path.
+    files: dict = field(default_factory=dict)
 
     def line(self, path: Path_) -> int | None:
         """Line of ``path``, or of its nearest ancestor that has one."""
+        return self.where(path)[1]
+
+    def where(self, path: Path_) -> tuple:
+        """(file, line) of ``path``, or of its nearest ancestor that has a line."""
         path = tuple(path)
         while path:
             if path in self.lines:
-                return self.lines[path]
+                return self.files.get(path, self.file), self.lines[path]
             path = path[:-1]
-        return self.lines.get((), None)
+        return self.file, self.lines.get((), None)
+
+    def splice(self, file: str, lines: dict) -> None:
+        """Take the lines of another file's fields (those this document has no line for)."""
+        for path, line in lines.items():
+            if path not in self.lines:
+                self.lines[path] = line
+                self.files[path] = file
 
 
 class SpecLoader(yaml.SafeLoader):
