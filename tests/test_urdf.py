@@ -337,3 +337,15 @@ def test_transmission_reduction_is_the_default_gear(tmp_path, write_spec):
                                   "value: 0.1}}\n"))
     assert model.spec.motors[0].gear == 160.0
     assert any(d.startswith("motors.m.gear = 160") for d in model.spec.defaults)
+
+
+def test_one_ka_kb_warning_for_a_catalogue_entry_on_many_joints():
+    warnings = [w for w in emdyn.load(SPECS / "solo12.yaml").spec.warnings if "differs from Kb" in w]
+    assert len(warnings) == 1 and "(so do m_FL_HFE, m_FL_KFE," in warnings[0], warnings
+
+
+def test_urdf_joint_type_names_point_at_emdyns(write_spec):
+    spec = ("format: emdyn/1\nbodies: {a: {mass: 1, inertia: {xx: 1, yy: 1, zz: 1}}}\n"
+            "joints: {j: {type: continuous, parent: world, child: a, axis: [0, 0, 1]}}\n")
+    with pytest.raises(SpecError, match="'continuous' is URDF's name; emdyn's joint is type: revolute"):
+        emdyn.load(write_spec(spec))

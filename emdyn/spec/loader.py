@@ -116,6 +116,8 @@ BODY_KEYS = ("mass", "com", "inertia", "shape", "markers", "description")
 JOINT_KEYS = ("type", "parent", "child", "axis", "parent_frame", "child_frame", "q0", "qd0",
               "locked", "cut", "limits", "mimic", "description")
 LIMIT_KEYS = ("position", "velocity", "effort")
+#: URDF joint types a hand-written spec may reach for, and emdyn's joint for each.
+URDF_TYPE_NAMES = {"continuous": "revolute (a revolute joint without position limits)", "floating": "free"}
 MIMIC_KEYS = ("joint", "multiplier", "offset")
 FRAME_KEYS = ("position", "rpy", "quaternion")
 SHAPE_KEYS = {"box": ("size",), "cylinder": ("radius", "length", "axis"),
@@ -571,6 +573,10 @@ class _SpecBuilder:
         for name, raw in entries.items():
             p = ("joints", name)
             if r.mapping(p, raw, required=("type", "parent", "child"), optional=JOINT_KEYS) is None:
+                continue
+            if raw.get("type") in URDF_TYPE_NAMES:  # URDF's names for emdyn's joints
+                r.error(p + ("type",), f"'{raw['type']}' is URDF's name; emdyn's joint is "
+                        f"type: {URDF_TYPE_NAMES[raw['type']]}")
                 continue
             jtype = r.choice(p + ("type",), raw.get("type", MISSING), JOINT_TYPES, reported=True)
             parent = r.reference(p + ("parent",), raw.get("parent", MISSING), valid_parents, "body")

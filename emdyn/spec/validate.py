@@ -87,14 +87,19 @@ def check_physics(r, bodies, joints, motors, generated=frozenset(), welded=froze
             # singular there (the integrator then fails with that reason)
             r.warn(p + ("inertia",), f"singular inertia (principal moments {_fmt(eig)} kg*m^2: a point mass "
                    "or a thin rod): fine unless a joint turns this body alone about an axis of zero moment")
+    # once per set of motor constants (a catalogue entry on 32 joints is one finding, not 32)
+    same: dict = {}
     for m in motors:
         if m.Ka != m.Kb:
-            w = m.bus_voltage / m.Ka  # no-load motor speed at bus voltage [rad/s]
-            loss = (m.Ka - m.Kb) * w * m.peak_current
-            r.warn(("motors", m.name, "Ka"),
-                   f"Ka = {m.Ka:g} V*s/rad differs from Kb = {m.Kb:g} N*m/A: the motor does not conserve "
-                   f"energy, (Ka - Kb)*w*i = {m.Ka - m.Kb:+.4g}*w*i W (e.g. {loss:+.4g} W at the no-load speed "
-                   f"{w:.4g} rad/s and peak current {m.peak_current:g} A)")
+            same.setdefault((m.Ka, m.Kb, m.bus_voltage, m.peak_current), []).append(m.name)
+    for (Ka, Kb, bus, peak), names in same.items():
+        w = bus / Ka  # no-load motor speed at bus voltage [rad/s]
+        loss = (Ka - Kb) * w * peak
+        also = f" (so do {', '.join(names[1:])})" if len(names) > 1 else ""
+        r.warn(("motors", names[0], "Ka"),
+               f"Ka = {Ka:g} V*s/rad differs from Kb = {Kb:g} N*m/A: the motor does not conserve "
+               f"energy, (Ka - Kb)*w*i = {Ka - Kb:+.4g}*w*i W (e.g. {loss:+.4g} W at the no-load speed "
+               f"{w:.4g} rad/s and peak current {peak:g} A){also}")
 
 
 def inertia_problem(mass: float, inertia) -> str | None:
