@@ -175,14 +175,21 @@ def test_newton_failure_reports_time_reason_and_partial_result(write_spec):
 
 
 def test_singular_mass_matrix_fails_at_start(write_spec):
+    # a point mass on the axis of its joint: it has mass (so the spec check cannot tell that
+    # the joint moves no inertia) and the mass matrix is zero
     spec = """
 format: emdyn/1
 bodies:
-  ghost: {mass: 0, inertia: {xx: 0, yy: 0, zz: 0}}
+  bead: {mass: 1, inertia: {xx: 0, yy: 0, zz: 0}}
 joints:
-  float: {type: free, parent: world, child: ghost}
+  spin: {type: revolute, parent: world, child: bead, axis: [0, 0, 1]}
+force_elements:
+  twist: {type: spring_damper, joint: spin, stiffness: 1, rest: 0.5}
 """
-    sim = emdyn.compile(emdyn.load(write_spec(spec)))
+    model = emdyn.load(write_spec(spec))
+    with pytest.raises(emdyn.EmdynError, match=r"do not determine the rates of spin\.qd"):
+        model.initial_state()
+    sim = emdyn.compile(model)
     with pytest.raises(emdyn.SimulationError) as info:
         sim.simulate(1.0)
     assert info.value.t == 0.0 and info.value.reason.split(":")[0] in ("BDF_INIT_FAILURE", "BDF_SINGULAR")

@@ -349,3 +349,22 @@ def test_urdf_joint_type_names_point_at_emdyns(write_spec):
             "joints: {j: {type: continuous, parent: world, child: a, axis: [0, 0, 1]}}\n")
     with pytest.raises(SpecError, match="'continuous' is URDF's name; emdyn's joint is type: revolute"):
         emdyn.load(write_spec(spec))
+
+
+def test_a_joint_that_moves_no_mass_is_named_at_check_time(tmp_path, write_spec):
+    """UR5's wrist_3 link massless (and its tool frames welded to it): in ideal mode no
+    rotor inertia sits on wrist_3_joint, so the spec check names the joint, its state and
+    the URDF line (a warning: M and ID still exist; no simulation can start)."""
+    text = (URDFS / "ur5_robot.urdf").read_text()
+    start = text.index('<link name="wrist_3_link">')
+    inertial = text.index("<inertial>", start)
+    end = text.index("</inertial>", inertial) + len("</inertial>")
+    urdf = tmp_path / "ur5_massless_wrist.urdf"
+    urdf.write_text(text[:inertial] + text[end:])
+    spec = f"format: emdyn/1\nmode: ideal\nmechanism: {{urdf: {urdf}}}\n"
+    (warning,) = [w for w in emdyn.load(write_spec(spec)).spec.warnings if "moves no mass" in w]
+    assert warning.startswith(f"{urdf}:") and ": joints.wrist_3_joint: " in warning and "wrist_3_joint.qd" in warning
+    # in motor mode the motor's rotor inertia moves with the joint: nothing to warn about
+    motors = ("motors:\n  m: {catalog: be343j, joint: wrist_3_joint, gear: 100, driver: voltage, input: 0.1}\n")
+    model = emdyn.load(write_spec(spec.replace("mode: ideal", "mode: motor") + motors, name="motor.yaml"))
+    assert not [w for w in model.spec.warnings if "moves no mass" in w]

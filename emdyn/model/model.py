@@ -214,11 +214,24 @@ class Model:
             if np.all(np.abs(F) <= INIT_TOL * (1.0 + np.maximum(first, terms))):
                 return x, xd
             mixed = np.where(alg[None, :], J0, J1 - J0)
-            step = np.linalg.solve(mixed, -F)
+            try:
+                step = np.linalg.solve(mixed, -F)
+            except np.linalg.LinAlgError:
+                raise EmdynError(self._singular_start(mixed)) from None
             xd[~alg] += step[~alg]
             x[alg] += step[alg]
         raise EmdynError(f"'{self.name}': no consistent x' at t = 0: initialisation residual "
                          f"{np.linalg.norm(F):.3g} after {INIT_MAX_ITERS} Newton iterations")
+
+    def _singular_start(self, mixed) -> str:
+        """Why the initialisation matrix is singular: the states of its null space."""
+        _, sv, vt = np.linalg.svd(mixed)
+        null = vt[-1]
+        names = [self.state_names[k] for k in np.flatnonzero(np.abs(null) > 1e-3 * np.abs(null).max())]
+        return (f"'{self.name}': no consistent x' at t = 0: the equations do not determine the rates of "
+                f"{', '.join(names)} (smallest singular value {sv[-1]:.3g} of {sv[0]:.3g}); a joint that moves no "
+                "mass or inertia has an undetermined acceleration: give the bodies beyond it mass, drive it by a "
+                "motor with rotor inertia, or lock it")
 
     def default_x0(self) -> np.ndarray:
         """x at t = 0: the spec's q0, qd0 (assembled onto the loops' constraints, at the

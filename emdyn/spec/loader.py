@@ -271,7 +271,8 @@ class _SpecBuilder:
             flexible_names = generated | set(self.flexible)
             weld = merge.welded(bodies, joints, keep=flexible_names) if merge_fixed else {}
             accept = self.nonphysical_inertia == "warn"
-            check_physics(r, bodies, joints, motors, generated=generated, welded=set(weld), accept_nonphysical=accept)
+            check_physics(r, bodies, joints, motors, generated=generated, welded=set(weld), accept_nonphysical=accept,
+                          mode=mode)
             if weld and not r.issues:
                 bodies, joints = merge.merge_fixed(bodies, joints, weld)
                 dropped += [f"body '{child}' merged into '{parent}' (welded by fixed joint '{j}'; its frame is "

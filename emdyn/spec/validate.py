@@ -55,7 +55,7 @@ def check_tree(r, bodies, joints) -> None:
 
 
 def check_physics(r, bodies, joints, motors, generated=frozenset(), welded=frozenset(),
-                  accept_nonphysical=False) -> None:
+                  accept_nonphysical=False, mode="motor") -> None:
     """Mass, inertia (positive semidefinite, triangle inequality) and motor constants.
 
     ``generated``: bodies a flexible body expanded into (their massless hinge bodies are
@@ -87,6 +87,7 @@ def check_physics(r, bodies, joints, motors, generated=frozenset(), welded=froze
             # singular there (the integrator then fails with that reason)
             r.warn(p + ("inertia",), f"singular inertia (principal moments {_fmt(eig)} kg*m^2: a point mass "
                    "or a thin rod): fine unless a joint turns this body alone about an axis of zero moment")
+    _check_massless_joints(r, bodies, joints, motors, mode)
     # once per set of motor constants (a catalogue entry on 32 joints is one finding, not 32)
     same: dict = {}
     for m in motors:
@@ -100,6 +101,32 @@ def check_physics(r, bodies, joints, motors, generated=frozenset(), welded=froze
                f"Ka = {Ka:g} V*s/rad differs from Kb = {Kb:g} N*m/A: the motor does not conserve "
                f"energy, (Ka - Kb)*w*i = {Ka - Kb:+.4g}*w*i W (e.g. {loss:+.4g} W at the no-load speed "
                f"{w:.4g} rad/s and peak current {peak:g} A){also}")
+
+
+def _check_massless_joints(r, bodies, joints, motors, mode) -> None:
+    """A joint with a coordinate whose every body beyond it is massless and without
+    inertia moves nothing: its acceleration is undetermined (a zero row of the mass
+    matrix), unless a motor's rotor inertia sits on it. Warned about here, with its state:
+    the model still gives M and ID (Pinocchio's do too), but no simulation starts."""
+    empty = {b.name for b in bodies if b.mass == 0 and not np.any(np.array(b.inertia))}
+    children: dict = {}
+    for j in joints:
+        if not j.cut:
+            children.setdefault(j.parent, []).append(j.child)
+
+    def moves_nothing(body) -> bool:
+        return body in empty and all(moves_nothing(c) for c in children.get(body, ()))
+
+    rotor = {m.joint for m in motors if mode == "motor" and m.rotor_inertia > 0}
+    for j in joints:
+        if j.cut or j.locked or j.mimic is not None or j.type in ("fixed",) or j.name in rotor:
+            continue
+        if moves_nothing(j.child):
+            state = f"{j.name}.qd" if j.type != "free" else f"{j.name}.w*, {j.name}.v*"
+            r.warn(("joints", j.name), f"joint '{j.name}' moves no mass: every body beyond it ('{j.child}' ...) is "
+                   f"massless, so the rate of {state} has no inertia to determine it (a singular mass matrix: no "
+                   "simulation starts); give a body beyond it mass or inertia, drive it by a motor with rotor "
+                   "inertia, or lock it")
 
 
 def inertia_problem(mass: float, inertia) -> str | None:
