@@ -368,3 +368,62 @@ def test_a_joint_that_moves_no_mass_is_named_at_check_time(tmp_path, write_spec)
     motors = ("motors:\n  m: {catalog: be343j, joint: wrist_3_joint, gear: 100, driver: voltage, input: 0.1}\n")
     model = emdyn.load(write_spec(spec.replace("mode: ideal", "mode: motor") + motors, name="motor.yaml"))
     assert not [w for w in model.spec.warnings if "moves no mass" in w]
+
+
+def test_mimic_joint_in_the_kernel_backend_matches_the_symbolic_one():
+    """The kernel sees the mimic finger as a coordinate of its own and the runtime maps it
+    (q_full = S q + offset): the same trajectory as the symbolic backend, step for step."""
+    runs = {}
+    for backend in ("symbolic", "kernel"):
+        model = emdyn.load(SPECS / "panda.yaml", backend=backend)
+        assert model.backend == backend
+        runs[backend] = emdyn.compile(model).simulate(0.5, dt=0.01, rtol=1e-10, atol=1e-12)
+    s, k = runs["symbolic"], runs["kernel"]
+    assert s.solver.stats["steps"] == k.solver.stats["steps"]
+    for name in ("panda_joint2.q", "panda_finger_joint1.q", "panda_finger_joint2.q", "m_finger.i"):
+        assert np.abs(s[name] - k[name]).max() <= 1e-12 * max(1.0, np.abs(s[name]).max()), name
+    np.testing.assert_array_equal(k["panda_finger_joint2.q"], k["panda_finger_joint1.q"])
+
+
+def test_joint_limits_exceeded_by_a_run_are_reported(tmp_path, write_spec):
+    """A pendulum released from 1 rad swings to -1 rad: a position limit of [-0.5, 3] and a
+    velocity limit below its peak rate are reported with their times; the CLI prints them."""
+    from emdyn.analysis.limits import limit_violations
+
+    urdf = _urdf(tmp_path, LINK.format(n="base") +
+                 '<link name="rod"><inertial><origin xyz="0 0 -0.5"/><mass value="2"/>'
+                 '<inertia ixx="0.02" iyy="0.02" izz="0.001"/></inertial></link>'
+                 '<joint name="hinge" type="revolute"><parent link="base"/><child link="rod"/><axis xyz="1 0 0"/>'
+                 '<limit lower="-0.5" upper="3" effort="10" velocity="3"/></joint>')
+    spec = write_spec(f"format: emdyn/1\ngravity: [0, 0, -9.81]\nmechanism: {{urdf: {urdf}}}\n"
+                      "joints: {hinge: {q0: 1.0}}\n")
+    model = emdyn.load(spec)
+    res = emdyn.compile(model).simulate(1.0, dt=1e-3)
+    found = {v.quantity: v for v in limit_violations(model, res)}
+    assert set(found) == {"position", "velocity"}  # no effort acts: nothing drives the joint
+    pos, vel = found["position"], found["velocity"]
+    q, qd = res["hinge.q"], res["hinge.qd"]
+    assert pos.bound == -0.5 and pos.worst == q.min() and pos.t_first == res.t[np.argmax(q < -0.5)]
+    assert abs(vel.worst) == np.abs(qd).max() > 3 and vel.bound == np.copysign(3.0, vel.worst)
+    run = subprocess.run([sys.executable, "-m", "emdyn", "simulate", str(spec), "--t-end", "1"],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "limit exceeded: hinge.q" in run.stdout and "beyond its position limit -0.5" in run.stdout
+
+
+def test_an_optimization_task_bounds_joints_by_the_spec_limits(tmp_path):
+    """UR5's URDF limits its elbow to [-pi, pi]: a task that gives the elbow no range of its
+    own is bounded by it; one it gives keeps its own."""
+    from emdyn.optimization.task import load_task
+
+    spec = tmp_path / "ur5.yaml"
+    spec.write_text((SPECS / "ur5.yaml").read_text().replace("urdf: urdf/ur5_robot.urdf",
+                                                             f"urdf: {URDFS / 'ur5_robot.urdf'}"))
+    task = tmp_path / "task.yaml"
+    task.write_text("format: emdyn-task/1\nspec: ur5.yaml\noptimize:\n  horizon: 1 s\n  intervals: 10\n"
+                    "  free_inputs: [m1, m2, m3, m4, m5, m6]\n  bounds: {joints: {shoulder_pan_joint: [-1, 1]}}\n"
+                    "  final: {q: {elbow_joint: 0.5}, qd: rest}\n  objective: {resistive_energy: 1}\n")
+    bounds = load_task(task).bounds.joints
+    assert bounds["shoulder_pan_joint"] == (-1.0, 1.0)
+    assert bounds["elbow_joint"] == (-np.pi, np.pi) or np.allclose(bounds["elbow_joint"], (-3.14159265359,
+                                                                                           3.14159265359))

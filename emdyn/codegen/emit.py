@@ -35,7 +35,7 @@ import casadi as ca
 
 from emdyn._version import __version__
 from emdyn.codegen.c_text import c_array, c_double, c_identifier, c_string, initializer
-from emdyn.codegen.rbd_tables import tables_from_dae
+from emdyn.codegen.rbd_tables import coupling_name, tables_from_dae
 from emdyn.codegen.rbd_tables import to_c as rbd_to_c
 from emdyn.codegen.signals_c import signal_to_c
 
@@ -248,8 +248,9 @@ def _descriptor(dae, name: str, prefix: str) -> str:
     for k, inp in enumerate(dae.inputs):
         lines.append(signal_to_c(inp.signal, f"input_{k}").rstrip())
     kernel = dae.backend == "kernel"
+    tables = tables_from_dae(dae) if kernel else None
     if kernel:
-        lines.append(rbd_to_c(tables_from_dae(dae), "tree_").rstrip())
+        lines.append(rbd_to_c(tables, "tree_").rstrip())
     refs = [f"&input_{k}" for k in range(len(dae.inputs))]
     lines.append(f"static const emdyn_signal *const inputs[{max(len(refs), 1)}] = "
                  f"{{{', '.join(refs) if refs else '0'}}};")
@@ -273,6 +274,7 @@ def _descriptor(dae, name: str, prefix: str) -> str:
         "project": _function(prefix, "project") if dae.has_loops else NO_FUNCTION,
         "n_dep": len(loops.dependent_q), "dep_q": "dep_q", "dep_v": "dep_v",
         "rbd": "&tree_rbd_model" if kernel else "0",
+        "coupling": f"&{coupling_name('tree_')}" if kernel and tables["coupling"] is not None else "0",
         "nq": dae.nq, "n_qblocks": len(qblocks) // 4, "qblock": "qblock",
     }
     body = initializer("emdyn_model", {k: str(v) for k, v in fields.items()}, separator=",\n    ")

@@ -62,16 +62,33 @@ def tables_from_dae(dae) -> dict:
     parent, types, q_index, v_index, p_index = [], [], [], [], []
     axis, R_pj, R_cj, q_lock = [], [], [], []
     marker_link, marker_pos, marker_names = [], [], []
+    # the kernel's coordinates: the model's, plus one of its own for each mimic joint
+    # (the coupling maps the model's onto them; identity without mimic joints)
+    q_of, q_scale, q_offset, v_of, v_scale = [], [], [], [], []
     for i, lk in enumerate(tree.links):
         j = lk.joint
         parent.append(lk.parent)
-        if lk.nq:
+        if lk.mimic is not None:
             types.append(_TYPE_CODE[j.type])
+            q_index.append(len(q_of))
+            v_index.append(len(v_of))
+            lead_q, lead_v, mult, offset = lk.mimic
+            q_of.append(lead_q), q_scale.append(float(mult)), q_offset.append(float(offset))
+            v_of.append(lead_v), v_scale.append(float(mult))
+        elif lk.nq:
+            types.append(_TYPE_CODE[j.type])
+            q_index.append(len(q_of))
+            v_index.append(len(v_of))
+            q_of += range(lk.q_index, lk.q_index + lk.nq)
+            q_scale += [1.0] * lk.nq
+            q_offset += [0.0] * lk.nq
+            v_of += range(lk.v_index, lk.v_index + lk.nv)
+            v_scale += [1.0] * lk.nv
         else:  # fixed or locked: only a locked revolute/prismatic has a motion (at q0)
             types.append(_TYPE_CODE[j.type] if j.type in ("revolute", "prismatic") else RBD_FIXED)
-        q_index.append(lk.q_index if lk.nq else -1)
-        v_index.append(lk.v_index if lk.nv else -1)
-        q_lock.append(float(j.q0[0]) if (not lk.nq and j.q0) else 0.0)
+            q_index.append(-1)
+            v_index.append(-1)
+        q_lock.append(float(j.q0[0]) if (not lk.nq and lk.mimic is None and j.q0) else 0.0)
         axis += [float(x) for x in j.axis]
         R_pj += [float(x) for x in np.asarray(j.parent_frame.rotation, dtype=float).ravel()]
         R_cj += [float(x) for x in np.asarray(j.child_frame.rotation, dtype=float).ravel()]
@@ -80,8 +97,13 @@ def tables_from_dae(dae) -> dict:
             marker_link.append(i)
             marker_pos += [float(x) for x in mk.position]
             marker_names.append(mk.name)
+    coupled = any(lk.mimic is not None for lk in tree.links)
+    coupling = None if not coupled else {
+        "nq": tree.nq, "nv": tree.nv, "q_of": np.array(q_of, dtype=np.int32), "q_scale": np.array(q_scale),
+        "q_offset": np.array(q_offset), "v_of": np.array(v_of, dtype=np.int32), "v_scale": np.array(v_scale)}
     return {
-        "n_links": len(tree.links), "nq": tree.nq, "nv": tree.nv, "np": len(dae.parameters),
+        "n_links": len(tree.links), "nq": len(q_of), "nv": len(v_of), "np": len(dae.parameters),
+        "coupling": coupling,
         "parent": np.array(parent, dtype=np.int32), "type": np.array(types, dtype=np.int32),
         "q_index": np.array(q_index, dtype=np.int32), "v_index": np.array(v_index, dtype=np.int32),
         "axis": np.array(axis, dtype=float), "R_pj": np.array(R_pj, dtype=float),
@@ -118,7 +140,27 @@ def to_c(tables: dict, prefix: str) -> str:
               "n_markers": int(tables["n_markers"]), **{f: name[f] for f in _INT_ARRAYS + _DOUBLE_ARRAYS}}
     body = initializer("rbd_model", {k: str(v) for k, v in fields.items()})
     lines.append(f"static const rbd_model {name['model']} = {{{body}}};")
+    coupling = tables.get("coupling")
+    if coupling is not None:
+        cname = {f: c_identifier(f"{prefix}coupling_{f}") for f in _COUPLING_INT + _COUPLING_DOUBLE + ("map",)}
+        for f in _COUPLING_INT:
+            lines.append(c_array("int", cname[f], [int(x) for x in coupling[f]], str))
+        for f in _COUPLING_DOUBLE:
+            lines.append(c_array("double", cname[f], [float(x) for x in coupling[f]], c_double))
+        cfields = {"nq": str(int(coupling["nq"])), "nv": str(int(coupling["nv"])),
+                   **{f: cname[f] for f in _COUPLING_INT + _COUPLING_DOUBLE}}
+        lines.append(f"static const emdyn_coupling {cname['map']} = {{{initializer('emdyn_coupling', cfields)}}};")
     return "\n".join(lines) + "\n"
+
+
+#: Array members of emdyn_coupling (emdyn_model.h) by element type.
+_COUPLING_INT = ("q_of", "v_of")
+_COUPLING_DOUBLE = ("q_scale", "q_offset", "v_scale")
+
+
+def coupling_name(prefix: str) -> str:
+    """The C name :func:`to_c` gives a coupled model's ``emdyn_coupling``."""
+    return c_identifier(f"{prefix}coupling_map")
 
 
 def derivative_pattern(tables: dict) -> tuple:

@@ -61,11 +61,13 @@ from emdyn.spec.units import joint_position_text
 
 #: Code-generation backends: CasADi C for everything (``symbolic``), or the C kernel
 #: runtime/rbd.c for the mechanism plus CasADi C for the rest (``kernel``). ``auto``
-#: picks the kernel for loop-free trees of at least KERNEL_MIN_DOF joint velocities, where
-#: the expanded symbolic Newton matrix grows too large to compile (benchmarks/README.md,
-#: "Scale").
+#: picks the kernel for loop-free trees of at least KERNEL_MIN_DOF joint velocities. From
+#: 5 DOF on, the symbolic Newton matrix compiles 2.5x (5 DOF) to 21x slower than the
+#: kernel's, while the kernel runs 0-27 % slower below ~8 DOF and faster above; at 2-3 DOF
+#: the symbolic backend compiles within 1.6x and runs 20-35 % faster (benchmarks/README.md,
+#: "Backend choice").
 BACKENDS = ("auto", "symbolic", "kernel")
-KERNEL_MIN_DOF = 12
+KERNEL_MIN_DOF = 5
 #: A start the loop closure changed by more than this (relative, at least absolute) is
 #: warned about: well above the assembly's Newton tolerance, far below any intent.
 MOVED_START_TOL = 1e-9
@@ -371,12 +373,8 @@ def choose_backend(requested: str, tree: KinematicTree, loops: closure.LoopClosu
         raise ValueError(f"backend must be one of {BACKENDS}, got {requested!r}")
     if requested == "kernel" and loops.rows:
         raise EmdynError("backend='kernel' does not handle closed loops yet; use backend='symbolic'")
-    mimics = [lk.joint.name for lk in tree.links if lk.mimic is not None]
-    if requested == "kernel" and mimics:
-        raise EmdynError(f"backend='kernel' does not handle mimic joints yet ({', '.join(mimics)}); use "
-                         "backend='symbolic'")
     if requested == "auto":
-        return "kernel" if not loops.rows and not mimics and tree.nv >= KERNEL_MIN_DOF else "symbolic"
+        return "kernel" if not loops.rows and tree.nv >= KERNEL_MIN_DOF else "symbolic"
     return requested
 
 

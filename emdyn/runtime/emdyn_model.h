@@ -28,6 +28,20 @@ typedef int (*emdyn_eval_fn)(const double **arg, double **res, emdyn_int *iw, do
 typedef int (*emdyn_work_fn)(emdyn_int *sz_arg, emdyn_int *sz_res, emdyn_int *sz_iw, emdyn_int *sz_w);
 typedef const emdyn_int *(*emdyn_sparsity_fn)(emdyn_int i);
 
+/* Kernel backend with mimic joints: rbd.c sees one coordinate per moving joint (the
+ * "full" ones, rbd->nq and rbd->nv of them); the model's own q and v (nq, nv) map onto
+ * them as q_full[f] = q_scale[f] q[q_of[f]] + q_offset[f] and v_full[f] = v_scale[f]
+ * v[v_of[f]], so ID and its derivatives come back by the chain rule:
+ * tau[v_of[f]] += v_scale[f] tau_full[f], and likewise for each matrix entry. */
+typedef struct {
+    int nq, nv;                 /* the model's coordinates */
+    const int *q_of;            /* rbd->nq */
+    const double *q_scale;      /* rbd->nq */
+    const double *q_offset;     /* rbd->nq */
+    const int *v_of;            /* rbd->nv */
+    const double *v_scale;      /* rbd->nv */
+} emdyn_coupling;
+
 /* One CasADi-generated function: evaluation, work sizes, output sparsity. */
 typedef struct {
     emdyn_eval_fn eval;
@@ -72,6 +86,7 @@ typedef struct {
      * then leave out the mechanism's ID(q, v, a) = rows nq..nq+nv-1 with a = xd[nq..],
      * which the runtime adds from rbd.c, with dID/dq, dID/dv + cj M in the Newton matrix. */
     const rbd_model *rbd;
+    const emdyn_coupling *coupling;   /* NULL: rbd's coordinates are the model's */
     /* Structured Newton solve (n_qblocks = 0: dense LU).  Rows 0..nq-1 of F are the
      * kinematic rows q' - G(q) v; each joint's block couples only its own q and v:
      * qblock[4k..4k+3] = q start, q size, v start, v size of joint k (indices into x).

@@ -94,16 +94,39 @@ int sim_call(sim_ctx *c, const emdyn_function *f, double t, const double *x, con
     return status;
 }
 
+/* Coupled (mimic) models: the full coordinates of rbd.c from the model's q, v and a. */
+static void expand_coupled(const sim_ctx *c, const double *q, const double *v, const double *a)
+{
+    const emdyn_coupling *k = c->m->coupling;
+    int f;
+    for (f = 0; f < c->m->rbd->nq; ++f) c->rbd_q[f] = k->q_scale[f] * q[k->q_of[f]] + k->q_offset[f];
+    for (f = 0; f < c->m->rbd->nv; ++f) {
+        c->rbd_v[f] = k->v_scale[f] * v[k->v_of[f]];
+        c->rbd_a[f] = k->v_scale[f] * a[k->v_of[f]];
+    }
+}
+
 /* Kernel backend: add the mechanism's ID(q, v, a) to the dynamic rows. */
 static int add_kernel_residual(sim_ctx *c, const double *x, const double *xd, double *F)
 {
     const emdyn_model *m = c->m;
-    const int nq = m->rbd->nq, nv = m->rbd->nv;
+    const emdyn_coupling *k = m->coupling;
+    const int nq = k ? k->nq : m->rbd->nq, nv = m->rbd->nv;
+    const double *q = x, *v = x + nq, *a = xd + nq;
     int i;
     double t0 = 0.0;
     if (c->hooks && c->hooks->measure_time) t0 = sim_now_seconds();
-    if (rbd_id(m->rbd, c->p, x, x + nq, xd + nq, c->rbd_tau, c->rbd_work)) return 1;
-    for (i = 0; i < nv; ++i) F[nq + i] += c->rbd_tau[i];
+    if (k) {
+        expand_coupled(c, q, v, a);
+        q = c->rbd_q, v = c->rbd_v, a = c->rbd_a;
+    }
+    if (rbd_id(m->rbd, c->p, q, v, a, c->rbd_tau, c->rbd_work)) return 1;
+    for (i = 0; i < nv; ++i) {
+        if (k)
+            F[nq + k->v_of[i]] += k->v_scale[i] * c->rbd_tau[i];
+        else
+            F[nq + i] += c->rbd_tau[i];
+    }
     if (c->hooks && c->hooks->measure_time) c->hooks->model_seconds += sim_now_seconds() - t0;
     return 0;
 }
@@ -112,10 +135,29 @@ static int add_kernel_residual(sim_ctx *c, const double *x, const double *xd, do
 static int add_kernel_newton(sim_ctx *c, const double *x, const double *xd, double cj, double *J)
 {
     const emdyn_model *m = c->m;
+    const emdyn_coupling *k = m->coupling;
     const int n = m->nx, nq = m->rbd->nq, nv = m->rbd->nv;
     int r, col;
     double t0 = 0.0;
     if (c->hooks && c->hooks->measure_time) t0 = sim_now_seconds();
+    if (k) {
+        const int nqr = k->nq;
+        expand_coupled(c, x, x + nqr, xd + nqr);
+        if (rbd_id_derivatives(m->rbd, c->p, c->rbd_q, c->rbd_v, c->rbd_a, NULL, c->rbd_dq, nv, c->rbd_dv, nv,
+                               c->rbd_M, nv, c->rbd_work))
+            return 1;
+        /* the chain rule through q_full = S q + offset, v_full = S v: S^T D S */
+        for (col = 0; col < nq; ++col)
+            for (r = 0; r < nv; ++r)
+                J[(size_t)(nqr + k->v_of[r]) + (size_t)k->q_of[col] * (size_t)n] +=
+                    k->v_scale[r] * k->q_scale[col] * c->rbd_dq[r + col * nv];
+        for (col = 0; col < nv; ++col)
+            for (r = 0; r < nv; ++r)
+                J[(size_t)(nqr + k->v_of[r]) + (size_t)(nqr + k->v_of[col]) * (size_t)n] +=
+                    k->v_scale[r] * k->v_scale[col] * (c->rbd_dv[r + col * nv] + cj * c->rbd_M[r + col * nv]);
+        if (c->hooks && c->hooks->measure_time) c->hooks->model_seconds += sim_now_seconds() - t0;
+        return 0;
+    }
     if (rbd_id_derivatives(m->rbd, c->p, x, x + nq, xd + nq, NULL, c->rbd_dq, nv, c->rbd_dv, nv, c->rbd_M, nv,
                            c->rbd_work))
         return 1;
@@ -255,6 +297,12 @@ static void ctx_carve(sim_ctx *c, arena *k, const ctx_sizes *z)
             c->rbd_dq = c->rbd_tau + nv;
             c->rbd_dv = c->rbd_dq + nv * nq;
             c->rbd_M = c->rbd_dv + nv * nv;
+        }
+        c->rbd_q = c->rbd_v = c->rbd_a = NULL;
+        if (m->coupling) {
+            c->rbd_q = arena_doubles(k, nq + 1);
+            c->rbd_v = arena_doubles(k, nv + 1);
+            c->rbd_a = arena_doubles(k, nv + 1);
         }
     }
     if (m->n_qblocks > 0) sim_ls_carve(c, k);

@@ -54,6 +54,7 @@ typedef struct {
     double *mon_i;      /* n_monitor ratios at an interpolated state */
     double *rbd_work;   /* kernel backend: rbd.c workspace, tau, dID/dq, dID/dv, M */
     double *rbd_tau, *rbd_dq, *rbd_dv, *rbd_M;
+    double *rbd_q, *rbd_v, *rbd_a;   /* coupled models: the full coordinates (else NULL) */
     /* structured Newton solve: per q block the LU of J_qq and Z = J_qq^-1 J_qv; the
      * rows of the rest against q, J_rq (nr x nq); the Schur complement S (nr x nr) */
     double *ls_block, *ls_Z, *ls_Jrq, *ls_S, *ls_y;

@@ -77,6 +77,7 @@ const emdyn_model emdyn_antenna_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = &tree_rbd_model,
+    .coupling = 0,
     .nq = 62,
     .n_qblocks = 56,
     .qblock = qblock,

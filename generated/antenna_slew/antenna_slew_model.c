@@ -77,6 +77,7 @@ const emdyn_model emdyn_antenna_slew_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = &tree_rbd_model,
+    .coupling = 0,
     .nq = 22,
     .n_qblocks = 22,
     .qblock = qblock,

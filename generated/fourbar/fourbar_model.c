@@ -61,6 +61,7 @@ const emdyn_model emdyn_fourbar_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = 0,
+    .coupling = 0,
     .nq = 3,
     .n_qblocks = 0,
     .qblock = qblock,

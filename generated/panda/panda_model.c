@@ -45,6 +45,25 @@ static const emdyn_signal input_6 = {.kind = 1, .interpolation = 0, .n_points = 
 static const int input_7_ops[14] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 8, 4};
 static const double input_7_consts[4] = {0.05, 2.0, 3.141592653589793, 1.0};
 static const emdyn_signal input_7 = {.kind = 1, .interpolation = 0, .n_points = 0, .times = 0, .values = 0, .n_ops = 14, .ops = input_7_ops, .consts = input_7_consts, .max_stack = 6};
+static const int tree_rbd_parent[10] = {-1, 0, 1, 2, 3, 4, 5, 6, 7, 7};
+static const int tree_rbd_type[10] = {0, 1, 1, 1, 1, 1, 1, 1, 2, 2};
+static const int tree_rbd_q_index[10] = {-1, 0, 1, 2, 3, 4, 5, 6, 7, 8};
+static const int tree_rbd_v_index[10] = {-1, 0, 1, 2, 3, 4, 5, 6, 7, 8};
+static const int tree_rbd_p_index[160] = {3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65, 66, 67, 68, 69, 70, 71, 72, 73, 74, 75, 76, 77, 78, 79, 80, 81, 82, 83, 84, 85, 86, 87, 88, 89, 90, 91, 92, 93, 94, 95, 96, 97, 98, 99, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 112, 113, 114, 115, 116, 117, 118, 119, 120, 121, 122, 123, 124, 125, 126, 127, 128, 129, 130, 131, 132, 133, 134, 135, 136, 137, 138, 139, 140, 141, 142, 143, 144, 145, 146, 147, 148, 149, 150, 151, 152, 153, 154, 155, 156, 157, 158, 159, 160, 161, 162};
+static const int tree_rbd_p_gravity[3] = {0, 1, 2};
+static const int tree_rbd_marker_link[3] = {7, 7, 7};
+static const double tree_rbd_axis[30] = {1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0};
+static const double tree_rbd_R_pj[90] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, -0.0, 0.0, 0.0, 6.123233995736766e-17, 1.0, -0.0, -1.0, 6.123233995736766e-17, 1.0, 0.0, 0.0, 0.0, 6.123233995736766e-17, -1.0, -0.0, 1.0, 6.123233995736766e-17, 1.0, 0.0, 0.0, 0.0, 6.123233995736766e-17, -1.0, -0.0, 1.0, 6.123233995736766e-17, 1.0, -0.0, 0.0, 0.0, 6.123233995736766e-17, 1.0, -0.0, -1.0, 6.123233995736766e-17, 1.0, 0.0, 0.0, 0.0, 6.123233995736766e-17, -1.0, -0.0, 1.0, 6.123233995736766e-17, 1.0, 0.0, 0.0, 0.0, 6.123233995736766e-17, -1.0, -0.0, 1.0, 6.123233995736766e-17, 0.7071067811865476, 0.7071067811865475, 0.0, -0.7071067811865475, 0.7071067811865476, 0.0, 0.0, 0.0, 1.0, 0.7071067811865476, 0.7071067811865475, 0.0, -0.7071067811865475, 0.7071067811865476, 0.0, 0.0, 0.0, 1.0};
+static const double tree_rbd_R_cj[90] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
+static const double tree_rbd_q_lock[10] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+static const double tree_rbd_marker_pos[9] = {0.0, 0.0, 0.107, 0.0, 0.0, 0.107, 0.0, 0.0, 0.2104};
+static const rbd_model tree_rbd_model = {.n_links = 10, .nq = 9, .nv = 9, .parent = tree_rbd_parent, .type = tree_rbd_type, .q_index = tree_rbd_q_index, .v_index = tree_rbd_v_index, .axis = tree_rbd_axis, .R_pj = tree_rbd_R_pj, .R_cj = tree_rbd_R_cj, .q_lock = tree_rbd_q_lock, .p_index = tree_rbd_p_index, .p_gravity = tree_rbd_p_gravity, .n_markers = 3, .marker_link = tree_rbd_marker_link, .marker_pos = tree_rbd_marker_pos};
+static const int tree_coupling_q_of[9] = {0, 1, 2, 3, 4, 5, 6, 7, 7};
+static const int tree_coupling_v_of[9] = {0, 1, 2, 3, 4, 5, 6, 7, 7};
+static const double tree_coupling_q_scale[9] = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
+static const double tree_coupling_q_offset[9] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+static const double tree_coupling_v_scale[9] = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
+static const emdyn_coupling tree_coupling_map = {.nq = 8, .nv = 8, .q_of = tree_coupling_q_of, .q_scale = tree_coupling_q_scale, .q_offset = tree_coupling_q_offset, .v_of = tree_coupling_v_of, .v_scale = tree_coupling_v_scale};
 static const emdyn_signal *const inputs[8] = {&input_0, &input_1, &input_2, &input_3, &input_4, &input_5, &input_6, &input_7};
 
 const emdyn_model emdyn_panda_model = {
@@ -53,8 +72,8 @@ const emdyn_model emdyn_panda_model = {
     .np = 291,
     .nu = 8,
     .ny = 134,
-    .residual = {.eval = emdyn_panda_residual, .work = emdyn_panda_residual_work, .sparsity_out = emdyn_panda_residual_sparsity_out},
-    .newton = {.eval = emdyn_panda_newton, .work = emdyn_panda_newton_work, .sparsity_out = emdyn_panda_newton_sparsity_out},
+    .residual = {.eval = emdyn_panda_residual_rest, .work = emdyn_panda_residual_rest_work, .sparsity_out = emdyn_panda_residual_rest_sparsity_out},
+    .newton = {.eval = emdyn_panda_newton_rest, .work = emdyn_panda_newton_rest_work, .sparsity_out = emdyn_panda_newton_rest_sparsity_out},
     .outputs = {.eval = emdyn_panda_outputs, .work = emdyn_panda_outputs_work, .sparsity_out = emdyn_panda_outputs_sparsity_out},
     .state_names = state_names,
     .output_names = output_names,
@@ -69,8 +88,8 @@ const emdyn_model emdyn_panda_model = {
     .n_breakpoints = 0,
     .breakpoints = breakpoints,
     .breakpoint_horizon = 3600.0,
-    .init_residual = {.eval = emdyn_panda_residual, .work = emdyn_panda_residual_work, .sparsity_out = emdyn_panda_residual_sparsity_out},
-    .init_newton = {.eval = emdyn_panda_newton, .work = emdyn_panda_newton_work, .sparsity_out = emdyn_panda_newton_sparsity_out},
+    .init_residual = {.eval = emdyn_panda_residual_rest, .work = emdyn_panda_residual_rest_work, .sparsity_out = emdyn_panda_residual_rest_sparsity_out},
+    .init_newton = {.eval = emdyn_panda_newton_rest, .work = emdyn_panda_newton_rest_work, .sparsity_out = emdyn_panda_newton_rest_sparsity_out},
     .monitor = {.eval = 0, .work = 0, .sparsity_out = 0},
     .n_monitor = 0,
     .monitor_names = monitor_names,
@@ -81,7 +100,8 @@ const emdyn_model emdyn_panda_model = {
     .n_dep = 0,
     .dep_q = dep_q,
     .dep_v = dep_v,
-    .rbd = 0,
+    .rbd = &tree_rbd_model,
+    .coupling = &tree_coupling_map,
     .nq = 8,
     .n_qblocks = 8,
     .qblock = qblock,

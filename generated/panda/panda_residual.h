@@ -17,24 +17,24 @@ extern "C" {
 #define casadi_int long long int
 #endif
 
-int emdyn_panda_residual(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_panda_residual_checkout(void);
-void emdyn_panda_residual_release(int mem);
-void emdyn_panda_residual_incref(void);
-void emdyn_panda_residual_decref(void);
-casadi_int emdyn_panda_residual_n_in(void);
-casadi_int emdyn_panda_residual_n_out(void);
-casadi_real emdyn_panda_residual_default_in(casadi_int i);
-const char* emdyn_panda_residual_name_in(casadi_int i);
-const char* emdyn_panda_residual_name_out(casadi_int i);
-const casadi_int* emdyn_panda_residual_sparsity_in(casadi_int i);
-const casadi_int* emdyn_panda_residual_sparsity_out(casadi_int i);
-int emdyn_panda_residual_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_panda_residual_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_panda_residual_SZ_ARG 5
-#define emdyn_panda_residual_SZ_RES 1
-#define emdyn_panda_residual_SZ_IW 0
-#define emdyn_panda_residual_SZ_W 0
+int emdyn_panda_residual_rest(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int emdyn_panda_residual_rest_checkout(void);
+void emdyn_panda_residual_rest_release(int mem);
+void emdyn_panda_residual_rest_incref(void);
+void emdyn_panda_residual_rest_decref(void);
+casadi_int emdyn_panda_residual_rest_n_in(void);
+casadi_int emdyn_panda_residual_rest_n_out(void);
+casadi_real emdyn_panda_residual_rest_default_in(casadi_int i);
+const char* emdyn_panda_residual_rest_name_in(casadi_int i);
+const char* emdyn_panda_residual_rest_name_out(casadi_int i);
+const casadi_int* emdyn_panda_residual_rest_sparsity_in(casadi_int i);
+const casadi_int* emdyn_panda_residual_rest_sparsity_out(casadi_int i);
+int emdyn_panda_residual_rest_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int emdyn_panda_residual_rest_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define emdyn_panda_residual_rest_SZ_ARG 5
+#define emdyn_panda_residual_rest_SZ_RES 1
+#define emdyn_panda_residual_rest_SZ_IW 0
+#define emdyn_panda_residual_rest_SZ_W 0
 void panda_residual_casadi_version(int* major, int* minor, int* patch);
 int panda_residual_casadi_int_size(void);
 int panda_residual_casadi_real_size(void);

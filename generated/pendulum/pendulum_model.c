@@ -61,6 +61,7 @@ const emdyn_model emdyn_pendulum_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = 0,
+    .coupling = 0,
     .nq = 1,
     .n_qblocks = 1,
     .qblock = qblock,

@@ -67,6 +67,7 @@ const emdyn_model emdyn_robot3_nogravity_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = 0,
+    .coupling = 0,
     .nq = 3,
     .n_qblocks = 3,
     .qblock = qblock,

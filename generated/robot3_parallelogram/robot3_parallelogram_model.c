@@ -67,6 +67,7 @@ const emdyn_model emdyn_robot3_parallelogram_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = 0,
+    .coupling = 0,
     .nq = 5,
     .n_qblocks = 0,
     .qblock = qblock,

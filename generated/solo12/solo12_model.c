@@ -107,6 +107,7 @@ const emdyn_model emdyn_solo12_model = {
     .dep_q = dep_q,
     .dep_v = dep_v,
     .rbd = &tree_rbd_model,
+    .coupling = 0,
     .nq = 19,
     .n_qblocks = 13,
     .qblock = qblock,

@@ -39,6 +39,19 @@ static const emdyn_signal input_4 = {.kind = 1, .interpolation = 0, .n_points = 
 static const int input_5_ops[17] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 0, 4, 2, 8, 4};
 static const double input_5_consts[5] = {0.05, 2.0, 3.141592653589793, 0.5, 3.5};
 static const emdyn_signal input_5 = {.kind = 1, .interpolation = 0, .n_points = 0, .times = 0, .values = 0, .n_ops = 17, .ops = input_5_ops, .consts = input_5_consts, .max_stack = 6};
+static const int tree_rbd_parent[7] = {-1, 0, 1, 2, 3, 4, 5};
+static const int tree_rbd_type[7] = {0, 1, 1, 1, 1, 1, 1};
+static const int tree_rbd_q_index[7] = {-1, 0, 1, 2, 3, 4, 5};
+static const int tree_rbd_v_index[7] = {-1, 0, 1, 2, 3, 4, 5};
+static const int tree_rbd_p_index[112] = {3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65, 66, 67, 68, 69, 70, 71, 72, 73, 74, 75, 76, 77, 78, 79, 80, 81, 82, 83, 84, 85, 86, 87, 88, 89, 90, 91, 92, 93, 94, 95, 96, 97, 98, 99, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 112, 113, 114};
+static const int tree_rbd_p_gravity[3] = {0, 1, 2};
+static const int tree_rbd_marker_link[4] = {0, 6, 6, 6};
+static const double tree_rbd_axis[21] = {1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0};
+static const double tree_rbd_R_pj[63] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 4.8965888601467475e-12, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 4.8965888601467475e-12, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 4.8965888601467475e-12, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 4.8965888601467475e-12, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
+static const double tree_rbd_R_cj[63] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0};
+static const double tree_rbd_q_lock[7] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+static const double tree_rbd_marker_pos[12] = {0.0, 0.0, 0.0, 0.0, 0.0823, 0.0, 0.0, 0.0823, 0.0, 0.0, 0.0823, 0.0};
+static const rbd_model tree_rbd_model = {.n_links = 7, .nq = 6, .nv = 6, .parent = tree_rbd_parent, .type = tree_rbd_type, .q_index = tree_rbd_q_index, .v_index = tree_rbd_v_index, .axis = tree_rbd_axis, .R_pj = tree_rbd_R_pj, .R_cj = tree_rbd_R_cj, .q_lock = tree_rbd_q_lock, .p_index = tree_rbd_p_index, .p_gravity = tree_rbd_p_gravity, .n_markers = 4, .marker_link = tree_rbd_marker_link, .marker_pos = tree_rbd_marker_pos};
 static const emdyn_signal *const inputs[6] = {&input_0, &input_1, &input_2, &input_3, &input_4, &input_5};
 
 const emdyn_model emdyn_ur5_model = {
@@ -47,8 +60,8 @@ const emdyn_model emdyn_ur5_model = {
     .np = 199,
     .nu = 6,
     .ny = 93,
-    .residual = {.eval = emdyn_ur5_residual, .work = emdyn_ur5_residual_work, .sparsity_out = emdyn_ur5_residual_sparsity_out},
-    .newton = {.eval = emdyn_ur5_newton, .work = emdyn_ur5_newton_work, .sparsity_out = emdyn_ur5_newton_sparsity_out},
+    .residual = {.eval = emdyn_ur5_residual_rest, .work = emdyn_ur5_residual_rest_work, .sparsity_out = emdyn_ur5_residual_rest_sparsity_out},
+    .newton = {.eval = emdyn_ur5_newton_rest, .work = emdyn_ur5_newton_rest_work, .sparsity_out = emdyn_ur5_newton_rest_sparsity_out},
     .outputs = {.eval = emdyn_ur5_outputs, .work = emdyn_ur5_outputs_work, .sparsity_out = emdyn_ur5_outputs_sparsity_out},
     .state_names = state_names,
     .output_names = output_names,
@@ -63,8 +76,8 @@ const emdyn_model emdyn_ur5_model = {
     .n_breakpoints = 0,
     .breakpoints = breakpoints,
     .breakpoint_horizon = 3600.0,
-    .init_residual = {.eval = emdyn_ur5_residual, .work = emdyn_ur5_residual_work, .sparsity_out = emdyn_ur5_residual_sparsity_out},
-    .init_newton = {.eval = emdyn_ur5_newton, .work = emdyn_ur5_newton_work, .sparsity_out = emdyn_ur5_newton_sparsity_out},
+    .init_residual = {.eval = emdyn_ur5_residual_rest, .work = emdyn_ur5_residual_rest_work, .sparsity_out = emdyn_ur5_residual_rest_sparsity_out},
+    .init_newton = {.eval = emdyn_ur5_newton_rest, .work = emdyn_ur5_newton_rest_work, .sparsity_out = emdyn_ur5_newton_rest_sparsity_out},
     .monitor = {.eval = 0, .work = 0, .sparsity_out = 0},
     .n_monitor = 0,
     .monitor_names = monitor_names,
@@ -75,7 +88,8 @@ const emdyn_model emdyn_ur5_model = {
     .n_dep = 0,
     .dep_q = dep_q,
     .dep_v = dep_v,
-    .rbd = 0,
+    .rbd = &tree_rbd_model,
+    .coupling = 0,
     .nq = 6,
     .n_qblocks = 6,
     .qblock = qblock,

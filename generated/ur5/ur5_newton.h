@@ -17,24 +17,24 @@ extern "C" {
 #define casadi_int long long int
 #endif
 
-int emdyn_ur5_newton(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_ur5_newton_checkout(void);
-void emdyn_ur5_newton_release(int mem);
-void emdyn_ur5_newton_incref(void);
-void emdyn_ur5_newton_decref(void);
-casadi_int emdyn_ur5_newton_n_in(void);
-casadi_int emdyn_ur5_newton_n_out(void);
-casadi_real emdyn_ur5_newton_default_in(casadi_int i);
-const char* emdyn_ur5_newton_name_in(casadi_int i);
-const char* emdyn_ur5_newton_name_out(casadi_int i);
-const casadi_int* emdyn_ur5_newton_sparsity_in(casadi_int i);
-const casadi_int* emdyn_ur5_newton_sparsity_out(casadi_int i);
-int emdyn_ur5_newton_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_ur5_newton_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_ur5_newton_SZ_ARG 6
-#define emdyn_ur5_newton_SZ_RES 1
-#define emdyn_ur5_newton_SZ_IW 0
-#define emdyn_ur5_newton_SZ_W 0
+int emdyn_ur5_newton_rest(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int emdyn_ur5_newton_rest_checkout(void);
+void emdyn_ur5_newton_rest_release(int mem);
+void emdyn_ur5_newton_rest_incref(void);
+void emdyn_ur5_newton_rest_decref(void);
+casadi_int emdyn_ur5_newton_rest_n_in(void);
+casadi_int emdyn_ur5_newton_rest_n_out(void);
+casadi_real emdyn_ur5_newton_rest_default_in(casadi_int i);
+const char* emdyn_ur5_newton_rest_name_in(casadi_int i);
+const char* emdyn_ur5_newton_rest_name_out(casadi_int i);
+const casadi_int* emdyn_ur5_newton_rest_sparsity_in(casadi_int i);
+const casadi_int* emdyn_ur5_newton_rest_sparsity_out(casadi_int i);
+int emdyn_ur5_newton_rest_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int emdyn_ur5_newton_rest_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define emdyn_ur5_newton_rest_SZ_ARG 6
+#define emdyn_ur5_newton_rest_SZ_RES 1
+#define emdyn_ur5_newton_rest_SZ_IW 0
+#define emdyn_ur5_newton_rest_SZ_W 0
 void ur5_newton_casadi_version(int* major, int* minor, int* patch);
 int ur5_newton_casadi_int_size(void);
 int ur5_newton_casadi_real_size(void);
