@@ -127,6 +127,10 @@ def _cmd_simulate(args) -> int:
           f"{s['residual_evals']} residuals, {s['newton_evals']} Newton matrices, "
           f"{result.solver.total_seconds * 1e3:.3g} ms in C"
           f" ({'cache hit' if sim.build.cache_hit else f'compiled in {sim.build.compile_seconds:.2f} s'})")
+    from emdyn.analysis.limits import limit_violations
+
+    for violation in limit_violations(model, result):
+        print(f"limit exceeded: {violation}")
     failed = [path for path in (args.out, args.plot) if path and not _write_result(result, path, "result")]
     return 1 if failed else 0
 

@@ -20,7 +20,7 @@ A task names a model spec and says what its motors should do::
         current: peak                  # |m.i| <= peak current (default); a current; or none
                                        # (no current or amplifier bound in mode ideal)
         amplifier: none                # |m.amplifier| (driver output) limit; default none
-        joints: {j1: [-170 deg, 170 deg]}   # joint ranges (default: unbounded)
+        joints: {j1: [-170 deg, 170 deg]}   # joint ranges (default: the spec's limits, else unbounded)
       final:                           # boundary conditions at T (initial state: the spec's)
         q: {j1: 60 deg}
         qd: rest                       # all joint rates zero at T, or {j1: 0, ...}; only at T:
@@ -60,7 +60,7 @@ from emdyn.model import load
 from emdyn.spec import units as U
 from emdyn.spec.loader import FORMAT as SPEC_FORMAT  # the loader and this module tell tasks from specs
 from emdyn.spec.loader import TASK_FORMAT as FORMAT
-from emdyn.spec.reader import MISSING, Reader, suggestion
+from emdyn.spec.reader import MISSING, Reader, field_name, suggestion
 from emdyn.spec.schema import SpringDamper
 from emdyn.spec.yaml_source import load_document
 
@@ -403,6 +403,13 @@ class _TaskBuilder:
                         r.error(jp, f"range [{vals[0]:g}, {vals[1]:g}] must have lower < upper")
                     else:
                         joints[name] = vals
+        # a joint the task gives no range keeps the spec's position limits (a URDF's <limit>)
+        for name, lk in self.joints.items():
+            lim = lk.joint.limits
+            if name not in joints and lim is not None and lim.position is not None:
+                joints[name] = tuple(lim.position)
+                r.defaults.append(f"{field_name(path + ('joints', name))} = [{lim.position[0]:g}, "
+                                  f"{lim.position[1]:g}] (the spec's limits)")
         return Bounds(vin, vt, cur, amp, joints)
 
     def _consistent(self, path, bounds, final_q, final_vin):
