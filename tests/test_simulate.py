@@ -156,6 +156,32 @@ def test_cache_hit_runs_no_compiler(compiled, monkeypatch):
     assert all(any(flag in c for flag in ("--version", "-dumpmachine")) for c in calls), calls
 
 
+def test_cache_hit_generates_no_c_and_a_changed_spec_misses(compiled, monkeypatch, write_spec):
+    """The model library is keyed by what its C is made from (emdyn's code, the spec, the
+    model's numbers): a hit emits no C (Talos: ~5 ms instead of seconds), the C is made
+    when asked for and is the C a miss compiles; one changed number of the spec misses."""
+    from emdyn.codegen import build as codegen_build
+    from emdyn.codegen import emit
+
+    first = compiled("pendulum")
+    made = emit.generate(first.model.dae)
+    real = emit.generate
+
+    def forbidden(dae):
+        raise AssertionError("a cache hit generated C")
+
+    monkeypatch.setattr(codegen_build, "generate", forbidden)
+    sim = emdyn.compile(emdyn.load(SPECS / "pendulum.yaml"))
+    assert sim.build.cache_hit and sim.build.key == first.build.key
+    monkeypatch.setattr(codegen_build, "generate", real)
+    assert sim.generated.files == made.files
+    np.testing.assert_array_equal(sim.simulate(1.0).x, first.simulate(1.0).x)
+    text = (SPECS / "pendulum.yaml").read_text()
+    assert "mass: 1 kg" in text
+    changed = emdyn.compile(emdyn.load(write_spec(text.replace("mass: 1 kg", "mass: 1.0000001 kg"), name="p.yaml")))
+    assert not changed.build.cache_hit and changed.build.key != first.build.key
+
+
 def test_newton_failure_reports_time_reason_and_partial_result(write_spec):
     """V_in = 1/(1 - t): the drive blows up at t = 1 s; the run must stop there and keep
     what it computed."""

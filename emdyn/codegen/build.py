@@ -10,9 +10,15 @@ model costs only its own compile: the runtime is a large share of a single build
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import hashlib
 import logging
 from importlib import resources
 from pathlib import Path
+
+import casadi
+import numpy as np
 
 from emdyn.codegen.compiler import build_shared_library
 from emdyn.codegen.emit import generate
@@ -48,20 +54,102 @@ def build_runtime(*, rebuild="auto", cache_dir=None, flags=None, compiler=None):
                                 rebuild=rebuild, compiler=compiler, logger=log)
 
 
-def build_model(dae, *, rebuild="auto", cache_dir=None, flags=None, compiler=None):
-    """Generate the C of ``dae`` (a :class:`~emdyn.model.dae.SymbolicDAE`) and compile it
-    (cached by content), with the runtime. ``flags``, when given, replace the flags of both
-    libraries (:data:`RUNTIME_FLAGS` and the compiler's ``DEFAULT_FLAGS``).
+def build_model(dae, spec=None, *, rebuild="auto", cache_dir=None, flags=None, compiler=None):
+    """Compile the C of ``dae`` (a :class:`~emdyn.model.dae.SymbolicDAE`) with the runtime,
+    or find both in the cache. ``flags``, when given, replace the flags of both libraries
+    (:data:`RUNTIME_FLAGS` and the compiler's ``DEFAULT_FLAGS``).
+
+    With the ``spec`` the DAE was built from, the model library is keyed by what its C is
+    made from (:func:`model_inputs_digest`) and a cache hit generates no C; without it, by
+    the generated C's text.
 
     Returns
     -------
-    generated : GeneratedModel
+    generated : GeneratedModel or None
+        The emitted C; None on a cache hit keyed by the inputs (:func:`generate` makes it).
     runtime, build : BuildResult
         The runtime's and the model's libraries.
     """
     runtime = build_runtime(rebuild=rebuild, cache_dir=cache_dir, flags=flags, compiler=compiler)
-    generated = generate(dae)
-    sources = {**_read(MODEL_HEADERS), **generated.files}
-    build = build_shared_library(sources, name=f"emdyn_{dae.name}", flags=flags, cache_dir=cache_dir,
-                                 rebuild=rebuild, compiler=compiler, logger=log)
-    return generated, runtime, build
+    made = []
+
+    def sources():
+        made.append(generate(dae))
+        return {**_read(MODEL_HEADERS), **made[0].files}
+
+    key = None if spec is None else model_inputs_digest(dae, spec)
+    build = build_shared_library(sources, name=f"emdyn_{dae.name}", inputs_key=key, flags=flags,
+                                 cache_dir=cache_dir, rebuild=rebuild, compiler=compiler, logger=log)
+    return (made[0] if made else None), runtime, build
+
+
+#: Spec fields that never reach the generated C: where it was read, what was reported.
+_NOT_IN_C = ("file", "warnings", "defaults", "dropped")
+
+
+def model_inputs_digest(dae, spec) -> str:
+    """sha256 of everything a model's generated C is made from: emdyn's own code (every
+    module of the package and the headers the C includes), the CasADi and numpy versions,
+    the spec (every field that reaches the model) and the numbers the model computed from
+    it (start state, parameter values: the loop assembly's are numerical), the backend and
+    the mode. Two models with one digest emit the same C."""
+    h = hashlib.sha256()
+    _feed(h, f"emdyn-model-inputs-1|{code_digest()}|casadi {casadi.__version__}|numpy {np.__version__}")
+    _canonical(h, {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name not in _NOT_IN_C})
+    _canonical(h, (dae.name, dae.mode, dae.backend, dae.states, dae.inputs, dae.parameters.names,
+                   np.asarray(dae.parameters.values, dtype=float), dae.output_names, dae.output_units, dae.x0,
+                   dae.constraint_rows, dae.loops, dae.nq, dae.joint_blocks))
+    return h.hexdigest()
+
+
+@functools.cache
+def code_digest() -> str:
+    """sha256 of emdyn's Python modules and the runtime headers a model includes (once per
+    process: an installed package does not change under a running program)."""
+    package = Path(str(resources.files("emdyn")))
+    h = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        _feed(h, path.relative_to(package).as_posix())
+        _feed(h, path.read_bytes().decode("utf-8"))
+    for name in MODEL_HEADERS:
+        _feed(h, name)
+        _feed(h, (RUNTIME_DIR / name).read_text())
+    return h.hexdigest()
+
+
+def _feed(h, text: str) -> None:
+    data = text.encode("utf-8")
+    h.update(len(data).to_bytes(8, "little"))
+    h.update(data)
+
+
+def _canonical(h, obj) -> None:
+    """Feed ``obj`` to ``h`` unambiguously: its type and every value exactly (floats by
+    their hex form, arrays by their bytes). A type not listed is an error, not a guess."""
+    if obj is None or isinstance(obj, (bool, int, str)):
+        _feed(h, f"{type(obj).__name__}:{obj!r}")
+    elif isinstance(obj, float):
+        _feed(h, f"float:{obj.hex()}")
+    elif isinstance(obj, np.ndarray):
+        a = np.ascontiguousarray(obj)
+        _feed(h, f"ndarray:{a.dtype.str}:{a.shape}")
+        h.update(a.tobytes())
+    elif isinstance(obj, np.generic):
+        _canonical(h, obj.item())
+    elif isinstance(obj, (tuple, list)):
+        _feed(h, f"{type(obj).__name__}:{len(obj)}")
+        for item in obj:
+            _canonical(h, item)
+    elif isinstance(obj, dict):
+        _feed(h, f"dict:{len(obj)}")
+        for key in sorted(obj, key=repr):
+            _canonical(h, key)
+            _canonical(h, obj[key])
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        fields = dataclasses.fields(obj)
+        _feed(h, f"{type(obj).__module__}.{type(obj).__qualname__}:{len(fields)}")
+        for f in fields:
+            _feed(h, f.name)
+            _canonical(h, getattr(obj, f.name))
+    else:
+        raise TypeError(f"internal: no canonical form for a {type(obj).__name__} in a model's inputs")

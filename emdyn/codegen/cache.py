@@ -1,6 +1,9 @@
 """Content-addressed cache of compiled model libraries.
 
-Layout of one entry (``key`` is a sha256 hex digest)::
+An entry's key digests what the library is built from: the sources' text, or, for a
+model, what its sources are made from (:func:`emdyn.codegen.build.model_inputs_digest`:
+emdyn's code and the model), so that a hit needs no code generation. Layout of one entry
+(``key`` is a sha256 hex digest)::
 
     <cache root>/<name>-<key[:16]>/
         lib<name>.so      the library
@@ -37,7 +40,7 @@ from emdyn.errors import CompileError
 
 #: Bumped whenever the key recipe, the layout or the manifest schema changes,
 #: so libraries cached by an older emdyn are rebuilt instead of misread.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 #: Environment variable overriding the per-user cache folder.
 CACHE_ENV_VAR = "EMDYN_CACHE"

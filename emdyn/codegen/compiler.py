@@ -22,7 +22,7 @@ import signal
 import subprocess
 import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -281,9 +281,10 @@ def _include_headers(include_dirs: Sequence[Path]) -> dict[str, str]:
 
 
 def build_shared_library(
-    sources: Mapping[str, str],
+    sources: Mapping[str, str] | Callable[[], Mapping[str, str]],
     *,
     name: str,
+    inputs_key: str | None = None,
     include_dirs: Sequence[str | os.PathLike] = (),
     flags: Sequence[str] | None = None,
     cache_dir: Path | str | None = None,
@@ -295,12 +296,17 @@ def build_shared_library(
 
     Parameters
     ----------
-    sources : mapping of str to str
+    sources : mapping of str to str, or a function returning one
         File name (``"model.c"``, ``"bdf.h"``, ...) to text. All are written
         into one folder; files ending in ``.c`` are compiled, the rest (headers)
-        are only there to be included. All of them enter the cache key.
+        are only there to be included. All of them enter the cache key, unless
+        ``inputs_key`` is given: then a function is called only to compile.
     name : str
         Library name; the file is ``lib<name>.so``.
+    inputs_key : str, optional
+        A digest of everything the sources are made from (emdyn's code and the model,
+        :func:`emdyn.codegen.build.model_inputs_digest`): it keys the cache instead
+        of the sources' text, so a cache hit needs no sources at all.
     include_dirs : sequence of path-like
         Extra ``-I`` folders. Headers directly inside them enter the key.
     flags : sequence of str, optional
@@ -340,17 +346,17 @@ def build_shared_library(
         raise ValueError(f"rebuild={rebuild!r} is invalid; valid values are "
                          + ", ".join(repr(m) for m in REBUILD_MODES))
     cache.validate_name(name)
-    cache.validate_source_names(sources)
-    c_files = sorted(n for n in sources if n.endswith(C_SUFFIXES))
-    if not c_files:
-        raise ValueError(f"no C source among {sorted(sources)}; at least one name must end "
-                         "in '.c'")
+    if inputs_key is None:
+        sources = _checked_sources(sources() if callable(sources) else sources)
+    elif not callable(sources):
+        sources = _checked_sources(sources)
 
     compiler_cmd = resolve_compiler(compiler)
     compiler_id = compiler_identity(compiler_cmd)
     all_flags = resolve_flags(flags)
     includes = [Path(d).expanduser().absolute() for d in include_dirs]
-    key = cache.compute_key(sources, compiler_id=f"{compiler_id} | {compiler_fingerprint(compiler_cmd)}",
+    keyed = {"<inputs>": inputs_key} if inputs_key is not None else sources
+    key = cache.compute_key(keyed, compiler_id=f"{compiler_id} | {compiler_fingerprint(compiler_cmd)}",
                             flags=all_flags,
                             emdyn_version=__version__,
                             extra_headers=_include_headers(includes))
@@ -388,8 +394,19 @@ def build_shared_library(
                          entry.folder)
             else:
                 log.warning("cache entry %s is invalid (%s): rebuilding", entry.folder, reason)
+        if callable(sources):  # keyed by its inputs: the sources are made only now, to compile
+            sources = _checked_sources(sources())
+        c_files = sorted(n for n in sources if n.endswith(C_SUFFIXES))
         return _compile_and_install(entry, sources, c_files, compiler_cmd, compiler_id,
                                     all_flags, includes, log)
+
+
+def _checked_sources(sources: Mapping[str, str]) -> Mapping[str, str]:
+    cache.validate_source_names(sources)
+    if not any(n.endswith(C_SUFFIXES) for n in sources):
+        raise ValueError(f"no C source among {sorted(sources)}; at least one name must end "
+                         "in '.c'")
+    return sources
 
 
 def _hit(entry: cache.CacheEntry, manifest: dict, compiler_id: str, log: logging.Logger,

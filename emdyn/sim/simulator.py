@@ -16,6 +16,7 @@ from numbers import Real
 import numpy as np
 
 from emdyn.codegen.build import build_model
+from emdyn.codegen.emit import c_name, generate, model_prefix
 from emdyn.electrical import signals as sig
 from emdyn.errors import CompileError, SimulationError
 from emdyn.runtime.binding import (
@@ -68,8 +69,8 @@ def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compile
     Simulator
     """
     model.require_states("compile and simulate")
-    generated, runtime, build = build_model(model.dae, rebuild=rebuild, cache_dir=cache_dir, flags=flags,
-                                            compiler=compiler)
+    generated, runtime, build = build_model(model.dae, model.spec, rebuild=rebuild, cache_dir=cache_dir,
+                                            flags=flags, compiler=compiler)
     try:
         return Simulator(model, generated, build, runtime)
     except CompileError as exc:
@@ -78,8 +79,8 @@ def compile(model, *, rebuild: str = "auto", cache_dir=None, flags=None, compile
         # a cached library that does not load as one of ours (an entry tampered with to pass
         # its digest check): built again in its place, once
         log.warning("%s; compiling again", exc)
-        generated, runtime, build = build_model(model.dae, rebuild="always", cache_dir=cache_dir, flags=flags,
-                                                compiler=compiler)
+        generated, runtime, build = build_model(model.dae, model.spec, rebuild="always", cache_dir=cache_dir,
+                                                flags=flags, compiler=compiler)
         return Simulator(model, generated, build, runtime)
 
 
@@ -110,7 +111,7 @@ class Simulator:
     ----------
     model : emdyn.model.Model
     generated : GeneratedModel
-        The emitted C (file name -> text).
+        The emitted C (file name -> text); on a cache hit made when first read.
     build : BuildResult
         The model library: path, cache key, whether it was a cache hit, compile time.
     runtime : BuildResult
@@ -119,10 +120,10 @@ class Simulator:
 
     def __init__(self, model, generated, build, runtime):
         self.model = model
-        self.generated = generated
+        self._generated = generated
         self.build = build
         self.runtime = runtime
-        self._lib = Library(runtime.path, build.path, generated.descriptor)
+        self._lib = Library(runtime.path, build.path, model_prefix(c_name(model.dae)) + "model")
         # per-call constants of the nominal case (private arrays, never handed out) and of
         # the model: every line of Python per call is a visible share of a short simulation
         # (benchmarks/README.md, "Design measurements: Python overhead of a simulation")
@@ -182,6 +183,13 @@ class Simulator:
                 raise KeyError(f"unknown input '{key}'; inputs are {names}")
             signals[names.index(name)] = as_signal(value)
         return signals
+
+    @property
+    def generated(self):
+        """The model's generated C (:class:`~emdyn.codegen.emit.GeneratedModel`)."""
+        if self._generated is None:  # a cache hit keyed by the model's inputs made none
+            self._generated = generate(self.model.dae)
+        return self._generated
 
     def simulate(self, t_end: float, dt: float | None = None, *, t_eval=None, rtol: float = DEFAULT_RTOL,
                  atol=DEFAULT_ATOL, x0=None, params=None, inputs=None, max_step: float = 0.0,
