@@ -51,6 +51,9 @@ IMPORTED = {  # name: (path under example-robot-data's robots/, floating base)
 }
 QUICK = ("robot3", "ur5", "kinova")
 BUILD_LIMIT = 300.0  # [s]
+#: Above this many DOF the symbolic backend is not attempted: its Newton matrix grows with
+#: n^2..n^3 terms (a 30-link chain's compiles for minutes: the "Scale" section).
+SYMBOLIC_MAX_DOF = 20
 T_END, RTOL, REPS = 2.0, 1e-6, 7
 
 
@@ -104,11 +107,14 @@ def run_one(spec: Path, backend: str, reps: int) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(spec), backend, str(reps)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        out, err = proc.communicate(timeout=BUILD_LIMIT + 60 * reps)
+        out, err = proc.communicate(timeout=BUILD_LIMIT + 10 * reps)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
         return {"error": f"over {BUILD_LIMIT:.0f} s"}
+    except BaseException:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise
     if proc.returncode != 0:
         return {"error": (err.strip().splitlines() or ["failed"])[-1][:120]}
     return json.loads(out.strip().splitlines()[-1])
@@ -174,7 +180,10 @@ def main() -> int:
         for name, spec in specs:
             if (args.quick and name not in QUICK) or (args.only and name not in args.only):
                 continue
-            res = {b: run_one(spec, b, args.reps) for b in ("kernel", "symbolic")}
+            res = {"kernel": run_one(spec, "kernel", args.reps)}
+            nv = res["kernel"].get("nv", 0)
+            res["symbolic"] = run_one(spec, "symbolic", args.reps) if nv <= SYMBOLIC_MAX_DOF else \
+                {"error": f"not attempted (> {SYMBOLIC_MAX_DOF} DOF)", "auto": res["kernel"].get("auto")}
             print(name, json.dumps(res), flush=True)
             rows.append((name, res))
     text = render(rows, args)
