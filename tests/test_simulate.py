@@ -796,3 +796,17 @@ def test_result_indexing_by_time_lists_and_the_units_of_derivatives(compiled):
     with pytest.raises(TypeError, match=r"a Result is indexed by signal name, result\['m1.i'\], or a list of names, "
                                         r"not by slice"):
         res[0:2]
+
+
+def test_reading_a_state_signal_evaluates_no_output(compiled):
+    """A loop-free model's ``j1.q`` is its state: read without evaluating the outputs, and
+    bitwise what the outputs say; a loop model's outputs are projected, so they are read."""
+    res = compiled("robot3").simulate(1.0, dt=0.01)
+    assert res.states_exact
+    q = res["j1.q"]
+    assert res._y is None  # no output evaluated
+    np.testing.assert_array_equal(q, res.y[:, res.output_names.index("j1.q")])
+    loop = compiled("fourbar").simulate(0.5, dt=0.01)
+    assert not loop.states_exact
+    name = next(n for n in loop.state_names if n in loop.output_names)
+    np.testing.assert_array_equal(loop[name], loop.y[:, loop.output_names.index(name)])

@@ -311,4 +311,4 @@ def _result(lib, model, p, blocks, held, samples, info, complete: bool, rtol, at
 
     return Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done, model.output_names,
                   model.output_units, outputs, info, complete=complete,
-                  driven_joints=tuple(m.joint for m in model.spec.motors))
+                  driven_joints=tuple(m.joint for m in model.spec.motors), states_exact=not model.has_loops)

@@ -53,11 +53,16 @@ def rate_unit(unit: str) -> str:
 
 
 @functools.lru_cache(maxsize=64)
-def _signal_index(output_names: tuple, state_names: tuple) -> dict:
-    """name -> (array, column) of a result; shared by all results of one model (read only)."""
+def _signal_index(output_names: tuple, state_names: tuple, states_first: bool = False) -> dict:
+    """name -> (array, column) of a result; shared by all results of one model (read only).
+    ``states_first``: a name that is a state and an output reads the state (the same numbers,
+    without evaluating every output)."""
     index = {n: ("y", i) for i, n in enumerate(output_names)}
     for i, n in enumerate(state_names):
-        index.setdefault(n, ("x", i))
+        if states_first:
+            index[n] = ("x", i)
+        else:
+            index.setdefault(n, ("x", i))
         index[f"der({n})"] = ("xd", i)
     return index
 
@@ -113,14 +118,18 @@ class Result:
     solver : SolverInfo
     complete : bool
         False for the partial result of a failed run.
+    states_exact : bool
+        The outputs named like a state equal that state bitwise (a loop-free model: no output
+        projection), so reading one (``result["j1.q"]``) reads the state and evaluates no
+        output.
     """
 
     __slots__ = ("model", "mode", "t", "state_names", "x", "xd", "output_names", "output_units", "_y",
-                 "_y_source", "solver", "complete", "driven_joints", "_index")
+                 "_y_source", "solver", "complete", "driven_joints", "_index", "states_exact")
 
     def __init__(self, model: str, mode: str, t, state_names, x, xd, output_names, output_units,
                  y: np.ndarray | Callable[[], np.ndarray], solver: SolverInfo, complete: bool = True,
-                 driven_joints: tuple = ()):
+                 driven_joints: tuple = (), states_exact: bool = False):
         put = object.__setattr__  # the class is read-only; __init__ alone writes
         state_names, output_names = tuple(state_names), tuple(output_names)
         t, x, xd = (_read_only(a) for a in (t, x, xd))  # the outputs are computed from them later
@@ -138,7 +147,8 @@ class Result:
         lazy = callable(y)
         put(self, "_y", None if lazy else _read_only(y))
         put(self, "_y_source", y if lazy else None)
-        put(self, "_index", _signal_index(output_names, state_names))
+        put(self, "states_exact", bool(states_exact))
+        put(self, "_index", _signal_index(output_names, state_names, bool(states_exact)))
 
     def __setattr__(self, name, value):
         raise AttributeError(f"Result is read-only (tried to set '{name}')")
@@ -148,7 +158,8 @@ class Result:
         lazy output function holds the compiled library, which cannot travel (results of
         a sweep run in worker processes come back this way)."""
         return (Result, (self.model, self.mode, self.t, self.state_names, self.x, self.xd, self.output_names,
-                         self.output_units, self.y, self.solver, self.complete, self.driven_joints))
+                         self.output_units, self.y, self.solver, self.complete, self.driven_joints,
+                         self.states_exact))
 
     def __repr__(self) -> str:
         return (f"Result(model={self.model!r}, mode={self.mode!r}, {len(self.t)} times "
@@ -207,6 +218,8 @@ class Result:
         where, i = self._where(name)
         if where == "y":
             return self.output_units[i]
+        if where == "x" and name in self.output_names:  # a state read as itself (states_exact)
+            return self.output_units[self.output_names.index(name)]
         if where == "xd":
             state = self.state_names[i]
             return rate_unit(self.unit(state)) if state in self._index else ""

@@ -293,7 +293,7 @@ class Simulator:
 
         result = Result(model.name, model.spec.mode, t_done, state_names, x_done, xd_done,
                         output_names, output_units, outputs, info, complete=run.status == 0,
-                        driven_joints=driven_joints)
+                        driven_joints=driven_joints, states_exact=not model.has_loops)
         if run.status == BAD_INPUT:  # an argument the C refused (rtol = 0, a NaN in x0...): no run to keep
             raise ValueError(f"simulation of '{model.name}' not started: {run.message}")
         if run.status != 0:
