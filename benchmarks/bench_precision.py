@@ -64,6 +64,9 @@ SWEEP_QUICK = (1e-4, 1e-6, 1e-8)
 SLOPE_RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
 ATOL_PER_RTOL = 1e-2
 RTOL_REF = 1e-12
+#: IDAS's cross-check of the reference: the first of these it runs at (on the four-bar's GGL
+#: form it fails below 1e-8 with every algebraic atol factor).
+REF_CHECK_RTOLS = (1e-12, 1e-11, 1e-10, 1e-9, 1e-8)
 #: The error-against-time curves and the equal-accuracy speed comparison are at this rtol.
 RTOL_TIME = 1e-6
 SLOPE_RANGE, MAX_RATIO = (0.8, 1.2), 2.0
@@ -152,16 +155,20 @@ def run_case(case: Case, rtols, reps: int, log) -> dict:
     sim = emdyn.compile(model)
     q = [k for k, s in enumerate(model.states) if s.kind == "q"]
     runners = [EmdynRunner(sim, case.t_end, grid), *peer_runners(case, model, grid)]
-    x_ref = None
+    runners[0].prepare(RTOL_REF, ATOL_PER_RTOL * RTOL_REF)
+    x_ref = runners[0].run()
     ref_diff = {}
-    for r in runners[:2]:  # emdyn, then IDAS, at RTOL_REF
-        r.prepare(RTOL_REF, ATOL_PER_RTOL * RTOL_REF)
-        x = r.run()
-        if x_ref is None:
-            x_ref = x
-        else:
-            ref_diff[r.name] = float(np.abs(x[:, q] - x_ref[:, q]).max())
-    log(f"{case.name}: reference, IDAS differs by {ref_diff[IDAS]:.2e}")
+    for rtol in REF_CHECK_RTOLS:  # IDAS at the tightest of these it gets through
+        try:
+            runners[1].prepare(rtol, ATOL_PER_RTOL * rtol)
+            x = runners[1].run()
+        except RuntimeError:
+            continue
+        ref_diff[IDAS] = (rtol, float(np.abs(x[:, q] - x_ref[:, q]).max()))
+        break
+    else:
+        raise RuntimeError(f"{case.name}: IDAS ran at none of {REF_CHECK_RTOLS}")
+    log(f"{case.name}: reference; IDAS at rtol {ref_diff[IDAS][0]:g} differs by {ref_diff[IDAS][1]:.2e}")
     points = {r.name: [] for r in runners}
     curves = {}
     for rtol in rtols:
@@ -279,7 +286,7 @@ def render(args, results, speed) -> str:
            f"Slope: least-squares slope of log10(error) against log10(rtol) over rtol "
            f"{max(SLOPE_RTOLS):g}..{min(SLOPE_RTOLS):g} (target {SLOPE_RANGE[0]}..{SLOPE_RANGE[1]}); ratio: emdyn's "
            f"error / IDAS's at the same (rtol, atol) (target <= {MAX_RATIO:g} at every rtol).", "",
-           "| case | reference vs IDAS at rtol 1e-12 | slope emdyn | slope IDAS | slope CVODES | ratio to IDAS: max "
+           "| case | reference vs IDAS (at rtol) | slope emdyn | slope IDAS | slope CVODES | ratio to IDAS: max "
            "(at rtol) | ratios 1e-4 .. 1e-10 | met |",
            "|---|---:|---:|---:|---:|---:|---|---|"]
     for res in results:
@@ -290,7 +297,8 @@ def render(args, results, speed) -> str:
         worst = max(rat, key=rat.get) if rat else None
         met = (s_em is not None and SLOPE_RANGE[0] <= s_em <= SLOPE_RANGE[1]) and bool(rat) and \
             max(rat.values()) <= MAX_RATIO
-        out.append(f"| {res['case'].name} | {res['ref_diff'][IDAS]:.1e} | {_f(s_em)} | {_f(s_id)} | {_f(s_cv)} | "
+        ref_rtol, ref_d = res["ref_diff"][IDAS]
+        out.append(f"| {res['case'].name} | {ref_d:.1e} ({ref_rtol:.0e}) | {_f(s_em)} | {_f(s_id)} | {_f(s_cv)} | "
                    + (f"{rat[worst]:.2f} ({worst:.0e})" if worst else "-") + " | "
                    + " ".join(f"{rat[r]:.2f}" for r in sorted(rat, reverse=True)) + f" | {'yes' if met else 'no'} |")
     out += ["", "### Sweep", "",
