@@ -312,8 +312,13 @@ def main() -> int:
                 if args.quick and name not in QUICK:
                     continue
                 urdf = urdf or robots / IMPORTED[name][0]
-                args.mujoco_rows.append(measure_mujoco(name, mujoco_spec(name, urdf, Path(folder)), urdf, args.reps,
-                                                       log))
+                here = os.getcwd()
+                os.chdir(folder)  # MuJoCo writes its warnings (an unstable step size) to ./MUJOCO_LOG.TXT
+                try:
+                    args.mujoco_rows.append(measure_mujoco(name, mujoco_spec(name, urdf, Path(folder)), urdf,
+                                                           args.reps, log))
+                finally:
+                    os.chdir(here)
     text = render(rows, args)
     if args.no_write:
         print(text)
