@@ -277,8 +277,6 @@ def test_a_joint_friction_dissipates_what_the_energy_loses(write_spec, tmp_path)
 
 @pytest.mark.parametrize(("body", "where", "message"), [
     ("<link name='a'>", None, "not well-formed XML"),
-    (LINK.format(n="a") + LINK.format(n="b") + '<joint name="j" type="planar"><parent link="a"/><child link="b"/>'
-     '</joint>', 4, "a planar joint has no emdyn joint yet"),
     (LINK.format(n="a") + LINK.format(n="b") + '<joint name="j" type="hinge"><parent link="a"/><child link="b"/>'
      '</joint>', 4, "is not a URDF joint type"),
     (LINK.format(n="a") + LINK.format(n="b b"), 4, "rename it in the URDF"),
@@ -427,3 +425,45 @@ def test_an_optimization_task_bounds_joints_by_the_spec_limits(tmp_path):
     assert bounds["shoulder_pan_joint"] == (-1.0, 1.0)
     assert bounds["elbow_joint"] == (-np.pi, np.pi) or np.allclose(bounds["elbow_joint"], (-3.14159265359,
                                                                                            3.14159265359))
+
+
+PLANAR = ('<link name="ground"/>'
+          '<link name="cart"><inertial><origin xyz="0.1 -0.05 0.02" rpy="0.3 0.1 -0.2"/><mass value="3"/>'
+          '<inertia ixx="0.2" iyy="0.3" izz="0.25" ixy="0.01" ixz="-0.02" iyz="0.015"/></inertial></link>'
+          '<link name="arm"><inertial><origin xyz="0.3 0 0"/><mass value="1.2"/>'
+          '<inertia ixx="0.01" iyy="0.04" izz="0.045" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+          '<joint name="base" type="planar"><parent link="ground"/><child link="cart"/>'
+          '<origin xyz="0.2 0.1 0.3" rpy="0 0 0.4"/><axis xyz="0 0 1"/></joint>'
+          '<joint name="shoulder" type="revolute"><parent link="cart"/><child link="arm"/><axis xyz="0 1 0"/>'
+          '<origin xyz="0.1 0 0.2"/><limit lower="-2" upper="2" effort="10" velocity="3"/></joint>')
+
+
+def test_a_planar_joint_matches_pinocchios(tmp_path, write_spec):
+    """A planar base (x, y in the plane, rotation about its normal) under an arm: emdyn's
+    three joints against Pinocchio's JointModelPlanar of the same URDF. Pinocchio's planar
+    velocity is in the moving frame, v_pin = J(theta) v with J = diag(R(theta)^T, 1), so
+    M = J^T M_pin J and ID = J^T ID_pin(q, J v, J a + J' v)."""
+    urdf = _urdf(tmp_path, PLANAR)
+    model = emdyn.load(write_spec(f"format: emdyn/1\ngravity: [0.3, -0.2, -9.81]\nmechanism: {{urdf: {urdf}}}\n"))
+    names = model.state_names
+    assert names[:4] == ("base_x.q", "base_y.q", "base.q", "shoulder.q")
+    assert not [w for w in model.spec.warnings if "massless" in w]
+    pm = _pinocchio(urdf, False, model.spec.gravity)
+    assert [pm.joints[i].shortname() for i in range(1, pm.njoints)] == ["JointModelPlanar", "JointModelRY"]
+    data = pm.createData()
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q, v, a = _random_state(model, rng)
+        x, y, th, phi = q
+        c, s_ = np.cos(th), np.sin(th)
+        Rt = np.array([[c, s_], [-s_, c]])
+        J = np.zeros((4, 4))
+        J[:2, :2], J[2, 2], J[3, 3] = Rt, 1.0, 1.0
+        Jdot_v = np.zeros(4)
+        Jdot_v[:2] = v[2] * np.array([[-s_, c], [-c, -s_]]) @ v[:2]
+        qp = np.array([x, y, c, s_, phi])
+        M_pin = pin.crba(pm, data, qp)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        np.testing.assert_allclose(model.mass_matrix(q), J.T @ M_pin @ J, rtol=0, atol=1e-12)
+        tau_pin = pin.rnea(pm, data, qp, J @ v, J @ a + Jdot_v)
+        np.testing.assert_allclose(model.inverse_dynamics(q, v, a), J.T @ tau_pin, rtol=0, atol=1e-12)

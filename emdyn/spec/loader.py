@@ -268,6 +268,7 @@ class _SpecBuilder:
             check_tree(r, bodies, joints)
         if not r.issues:
             generated = {b.name for e in self.flexible.values() for b in e.bodies[1:]}
+            generated |= set(self.urdf.generated) if self.urdf else set()
             flexible_names = generated | set(self.flexible)
             weld = merge.welded(bodies, joints, keep=flexible_names) if merge_fixed else {}
             accept = self.nonphysical_inertia == "warn"

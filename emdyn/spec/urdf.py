@@ -13,7 +13,11 @@ Mapping (URDF -> emdyn; names are kept verbatim):
 - ``<joint>`` -> joint: ``<origin>`` -> ``parent_frame`` (the URDF child link frame is the
   joint frame, so ``child_frame`` is the identity); ``<axis>`` (default ``1 0 0``) ->
   ``axis``; ``revolute`` and ``continuous`` -> revolute, ``prismatic``, ``fixed``,
-  ``floating`` -> free. ``planar`` has no emdyn joint yet and is refused.
+  ``floating`` -> free. ``planar`` (motion in the plane normal to ``axis``) becomes three
+  joints through two massless bodies: prismatic ``<joint>_x`` and ``<joint>_y`` along
+  in-plane axes e1, e2 (e1 the joint frame's x axis, or its y axis when x is within 26 deg
+  of ``axis``, made normal to it; e2 = axis x e1), then the revolute ``<joint>`` about
+  ``axis``; the bodies are ``<joint>_x_link`` and ``<joint>_y_link``.
 - ``<limit lower upper velocity effort>`` -> ``limits`` (a continuous joint's position
   limits are dropped: it has none); ``<mimic joint multiplier offset>`` -> ``mimic``, an
   exact coupling ``q = multiplier q_joint + offset`` that adds no coordinate;
@@ -83,6 +87,8 @@ class UrdfRobot:
         Joint -> mechanical reduction of its ``<transmission>``.
     dropped : tuple of str
         ``"line N: what"`` for each element emdyn does not keep.
+    generated : tuple of str
+        The massless bodies emdyn made (a planar joint's two).
     """
 
     file: str
@@ -93,6 +99,7 @@ class UrdfRobot:
     lines: dict
     reductions: dict = field(default_factory=dict)
     dropped: tuple = ()
+    generated: tuple = ()
 
 
 def read_urdf(path, *, floating: bool = False, package_dirs=()) -> UrdfRobot:
@@ -161,6 +168,8 @@ class _Converter:
         self.issues: list = []
         self.lines: dict = {}
         self.dropped: list = []
+        self.generated: list = []     # bodies a planar joint's expansion made
+        self.made_joints: list = []
 
     def error(self, element, fieldpath, message):
         self.issues.append(SpecIssue(self.file, getattr(element, "sourceline", None), fieldpath, message))
@@ -235,8 +244,11 @@ class _Converter:
                                f"{seen_joints[name]})")
                     continue
                 seen_joints[name] = el.sourceline
+                planar = el.get("type") == "planar"
                 joint, friction = self.joint(el, name)
-                if joint is not None:
+                if joint is not None and planar:
+                    self.planar(el, name, joint, bodies, joints)
+                elif joint is not None:
                     joints[name] = joint
                 if friction is not None:
                     forces[f"{name}_friction"] = friction
@@ -245,12 +257,40 @@ class _Converter:
                 continue  # read below, once every joint is known
             else:
                 self.drop(el, f"<{el.tag}>")
+        clash = sorted(set(self.generated) & set(seen_links) | set(self.made_joints) & set(seen_joints))
+        if clash:
+            self.error(root, "<robot>", f"the URDF already has {clash}, names emdyn gives the parts of a planar joint")
         reductions = self.transmissions(root, joints)
         self.root_joint(root, bodies, joints)
         if self.issues:
             raise SpecError(self.issues)
         return UrdfRobot(self.file, root.get("name", Path(self.file).stem), bodies, joints, forces, self.lines,
-                         reductions, tuple(self.dropped))
+                         reductions, tuple(self.dropped), tuple(self.generated))
+
+    def planar(self, el, name, rotation, bodies, joints):
+        """A planar joint as prismatic ``<name>_x``, prismatic ``<name>_y`` and revolute
+        ``<name>`` through the massless bodies ``<name>_x_link`` and ``<name>_y_link``."""
+        n = np.array(rotation["axis"], dtype=float)
+        n = n / np.linalg.norm(n)
+        base = np.eye(3)[0] if abs(n[0]) < 0.9 else np.eye(3)[1]
+        e1 = base - (base @ n) * n
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        bx, by = f"{name}_x_link", f"{name}_y_link"
+        massless = {"mass": 0.0, "com": [0.0, 0.0, 0.0], "inertia": [[0.0] * 3 for _ in range(3)]}
+        bodies[bx], bodies[by] = dict(massless), dict(massless)
+        first = {"type": "prismatic", "parent": rotation["parent"], "child": bx, "axis": [float(v) for v in e1]}
+        if "parent_frame" in rotation:
+            first["parent_frame"] = rotation.pop("parent_frame")
+        joints[f"{name}_x"] = first
+        joints[f"{name}_y"] = {"type": "prismatic", "parent": bx, "child": by, "axis": [float(v) for v in e2]}
+        joints[name] = {**rotation, "parent": by}
+        for made in (f"{name}_x", f"{name}_y"):
+            self.lines[("joints", made)] = el.sourceline
+        for made in (bx, by):
+            self.lines[("bodies", made)] = el.sourceline
+        self.generated += [bx, by]
+        self.made_joints += [f"{name}_x", f"{name}_y"]
 
     def link(self, el, name):
         p = ("bodies", name)
@@ -312,10 +352,13 @@ class _Converter:
             if el.find(child) is not None:
                 self.drop(el.find(child), f"<{child}> of joint '{name}'")
         utype = el.get("type")
-        if utype == "planar":
-            self.error(el, f + ".type", "a planar joint has no emdyn joint yet; model it as two prismatic joints "
-                       "and a revolute one with massless bodies between them")
-            return None, None
+        planar = utype == "planar"
+        if planar:  # expanded by convert(): its rotation part here
+            utype = "revolute"
+            for tag in ("limit", "dynamics", "mimic"):
+                if el.find(tag) is not None:
+                    self.drop(el.find(tag), f"<{tag}> of planar joint '{name}'")
+                    el.remove(el.find(tag))
         if utype not in JOINT_TYPES:
             self.error(el, f + ".type", f"type=\"{utype}\" is not a URDF joint type; URDF has {list(JOINT_TYPES)} "
                        "and planar")

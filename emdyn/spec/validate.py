@@ -76,8 +76,7 @@ def check_physics(r, bodies, joints, motors, generated=frozenset(), welded=froze
             continue
         if b.name in welded:
             continue
-        if b.mass == 0:
-            r.warn(p + ("mass",), "massless body: fine between two joints, singular as a leaf of the tree")
+        if b.mass == 0:  # harmless unless a joint moves nothing but such bodies: checked below
             continue
         eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
         thin_rod = b.shape is not None and b.shape.kind == "rod" and "inertia" not in _given(r, p)
