@@ -549,6 +549,9 @@ def test_ctrl_c_stops_a_long_run_without_a_terminal(compiled, monkeypatch):
     import emdyn.sim.simulator as simulate_module
 
     monkeypatch.setattr(simulate_module, "PROGRESS_AFTER", 0.05)
+    # a process started in the background by a shell ignores SIGINT, and so does the C then
+    # (a process that ignores SIGINT goes on ignoring it): Python's own handler for this test
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     sim = compiled("robot3")
     timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
     started = time.monotonic()
@@ -559,6 +562,7 @@ def test_ctrl_c_stops_a_long_run_without_a_terminal(compiled, monkeypatch):
                          progress=False)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert time.monotonic() - started < 2.0
     assert sim.simulate(0.5, dt=0.1).complete  # and the next run is normal
 
