@@ -10,8 +10,10 @@ of the installed program.
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -97,3 +99,22 @@ def test_an_installed_wheel_runs_a_catalogue_spec_from_a_users_folder(wheel, tmp
     assert run.stdout.startswith("robot3 (motor): t = 0 .. 0.2 s"), run.stdout
     header = (user / "robot.csv").read_text().splitlines()[0].split(",")
     assert header[:2] == ["t", "j1.q"] and "m2.i" in header
+
+
+def test_the_main_job_imports_nothing_of_the_test_extras(tmp_path):
+    """The README's first command installs emdyn without the test extras: what `emdyn
+    simulate --plot` imports must come from the core dependencies (scipy, imported through
+    emdyn.analysis once simulate reported limit violations, was a test extra then)."""
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
+    import_names = {"pin": "pinocchio", "import-linter": "importlinter", "example-robot-data": "example_robot_data"}
+    forbidden = {import_names.get(n, n).replace("-", "_") for n in (re.split(r"[<>=\[ ]", e)[0] for e in extras)}
+    assert {"pinocchio", "pytest", "hypothesis"} <= forbidden
+    code = ("import sys; from emdyn.cli.main import main; "
+            f"main(['simulate', {str(SPECS / 'robot3.yaml')!r}, '--t-end', '0.1', '--plot', "
+            f"{str(tmp_path / 'r.png')!r}]); print(sorted({{m.split('.')[0] for m in sys.modules}}))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    imported = set(ast.literal_eval(run.stdout.strip().splitlines()[-1]))
+    assert not imported & forbidden, imported & forbidden
