@@ -467,3 +467,45 @@ def test_a_planar_joint_matches_pinocchios(tmp_path, write_spec):
         np.testing.assert_allclose(model.mass_matrix(q), J.T @ M_pin @ J, rtol=0, atol=1e-12)
         tau_pin = pin.rnea(pm, data, qp, J @ v, J @ a + Jdot_v)
         np.testing.assert_allclose(model.inverse_dynamics(q, v, a), J.T @ tau_pin, rtol=0, atol=1e-12)
+
+
+def test_review_findings_stay_fixed(tmp_path, write_spec):
+    """A dotted body name's inertia override is checked whole; a newline in a robot's name
+    stays in the imported spec's comment; a spec's velocity limit keeps the URDF's position
+    limit; a <mass/> without value is named; a FIFO is refused without blocking."""
+    import os
+
+    from emdyn.spec.urdf import spec_text
+
+    urdf = _urdf(tmp_path, LINK.format(n="base") + LINK.format(n="link_8.0") +
+                 '<joint name="j" type="revolute"><parent link="base"/><child link="link_8.0"/><axis xyz="0 0 1"/>'
+                 '<limit lower="-1" upper="1" effort="5" velocity="2"/></joint>')
+    overlay = "joints: {j: {limits: {velocity: 1}}}\n"
+    model = emdyn.load(write_spec(f"format: emdyn/1\nmechanism: {{urdf: {urdf}}}\n{overlay}"))
+    with pytest.raises(ValueError, match="triangle inequality"):
+        model.parameter_vector({"bodies.link_8.0.inertia.xx": 5.0})
+    assert model.spec.joint("j").limits == type(model.spec.joint("j").limits)((-1.0, 1.0), 1.0, 5.0)
+    evil = _urdf(tmp_path, LINK.format(n="a"), name="evil.urdf")
+    evil.write_text(evil.read_text().replace('name="r"', 'name="r&#10;mode: ideal&#10;#"'))
+    text = spec_text(read_urdf(evil))
+    assert "\nmode: ideal" not in text and "robot 'r?mode: ideal?#'" in text
+    nomass = _urdf(tmp_path, '<link name="a"><inertial><mass/><inertia ixx="1" iyy="1" izz="1"/></inertial></link>',
+                   name="nomass.urdf")
+    with pytest.raises(SpecError, match="<mass> has no value attribute"):
+        read_urdf(nomass)
+    fifo = tmp_path / "pipe.urdf"
+    os.mkfifo(fifo)
+    with pytest.raises(SpecError, match="not a regular file"):
+        read_urdf(fifo)
+
+
+def test_a_mimic_leader_on_a_massless_link_moves_its_followers_mass(tmp_path, write_spec):
+    """The leader's coordinate also moves what its mimic joints carry: no 'moves no mass'
+    warning, and the model starts (the mass matrix is not singular)."""
+    urdf = _urdf(tmp_path, '<link name="base"/><link name="dummy"/>' + LINK.format(n="finger") +
+                 '<joint name="lead" type="prismatic"><parent link="base"/><child link="dummy"/><axis xyz="1 0 0"/>'
+                 '</joint><joint name="follow" type="prismatic"><parent link="base"/><child link="finger"/>'
+                 '<axis xyz="0 1 0"/><mimic joint="lead" multiplier="-1"/></joint>')
+    model = emdyn.load(write_spec(f"format: emdyn/1\nmode: ideal\nmechanism: {{urdf: {urdf}}}\n"))
+    assert not [w for w in model.spec.warnings if "moves no mass" in w]
+    assert model.mass_matrix(np.zeros(1))[0, 0] == pytest.approx(1.0)

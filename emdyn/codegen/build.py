@@ -102,18 +102,25 @@ def model_inputs_digest(dae, spec) -> str:
     return h.hexdigest()
 
 
-@functools.cache
 def code_digest() -> str:
-    """sha256 of emdyn's Python modules and the runtime headers a model includes (once per
-    process: an installed package does not change under a running program)."""
+    """sha256 of emdyn's Python modules and the runtime headers a model includes.
+
+    Read again whenever one of those files changed (its size or modification time): an
+    editable install edited in a running session (a notebook) must not reuse the libraries
+    of the code before the edit. The files are only stat'ed otherwise."""
     package = Path(str(resources.files("emdyn")))
+    files = sorted(package.rglob("*.py")) + [RUNTIME_DIR / name for name in MODEL_HEADERS]
+    signature = tuple((str(f), st.st_mtime_ns, st.st_size) for f, st in ((f, f.stat()) for f in files))
+    return _digest_of(package, signature)
+
+
+@functools.lru_cache(maxsize=4)
+def _digest_of(package: Path, signature: tuple) -> str:
     h = hashlib.sha256()
-    for path in sorted(package.rglob("*.py")):
-        _feed(h, path.relative_to(package).as_posix())
+    for path, _, _ in signature:
+        path = Path(path)
+        _feed(h, path.relative_to(package).as_posix() if path.is_relative_to(package) else path.name)
         _feed(h, path.read_bytes().decode("utf-8"))
-    for name in MODEL_HEADERS:
-        _feed(h, name)
-        _feed(h, (RUNTIME_DIR / name).read_text())
     return h.hexdigest()
 
 

@@ -36,7 +36,7 @@ BOUNDS = {
 
 #: A body's mass and inertia entries, ``bodies.<name>.mass`` and ``...inertia.xx`` etc.:
 #: an override of any of them is checked with the whole tensor (a rigid body's, as the spec's).
-_BODY_ENTRY = re.compile(r"^(bodies\.[^.]+)\.(mass|inertia\.(?:xx|yy|zz|xy|xz|yz))$")
+_BODY_ENTRY = re.compile(r"^(bodies\..+)\.(mass|inertia\.(?:xx|yy|zz|xy|xz|yz))$")  # names may hold '.
 _INERTIA_KEYS = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 
 

@@ -337,7 +337,11 @@ class _SpecBuilder:
                         r.error((section, name, key), f"'{name}' is a {what} of {Path(u.file).name}, which gives "
                                 f"its '{key}'; a spec adds only {list(allowed)} to it (edit the URDF, or "
                                 f"`emdyn import` it into YAML to change anything)")
-                merged[name] = {**merged[name], **{k: v for k, v in entry.items() if k in allowed}}
+                given = {k: v for k, v in entry.items() if k in allowed}
+                if isinstance(given.get("limits"), dict) and isinstance(merged[name].get("limits"), dict):
+                    # per limit: the spec's velocity limit leaves the URDF's position and effort ones
+                    given["limits"] = {**merged[name]["limits"], **given["limits"]}
+                merged[name] = {**merged[name], **given}
         out_f.update(forces)  # a force element of the spec's own replaces the URDF's of that name
         return out_b, out_j, out_f
 

@@ -128,6 +128,9 @@ def read_urdf(path, *, floating: bool = False, package_dirs=()) -> UrdfRobot:
 
 def _read_bounded(file: str) -> bytes:
     try:
+        # before opening: opening a FIFO for reading blocks until something writes to it
+        if not stat.S_ISREG(os.stat(file).st_mode):
+            raise SpecError([SpecIssue(file, None, "<urdf>", "not a regular file; give the path of a URDF")])
         with open(file, "rb") as fh:
             if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
                 raise SpecError([SpecIssue(file, None, "<urdf>", "not a regular file; give the path of a URDF")])
@@ -305,7 +308,10 @@ class _Converter:
         self.lines[p + ("inertia",)] = inertial.sourceline
         self.lines[p + ("com",)] = inertial.sourceline
         mass_el = inertial.find("mass")
-        mass = self.number(mass_el, "value", 0.0 if mass_el is None else None, f"bodies.{name}.mass")
+        if mass_el is not None and mass_el.get("value") is None:
+            self.error(mass_el, f"bodies.{name}.mass", "<mass> has no value attribute")
+            return None
+        mass = self.number(mass_el, "value", 0.0, f"bodies.{name}.mass")
         xyz, rpy = self.origin(inertial, f"bodies.{name}.com")
         i_el = inertial.find("inertia")
         keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
@@ -511,15 +517,18 @@ def spec_text(robot: UrdfRobot, *, name: str | None = None, gravity=(0.0, 0.0, -
     import yaml  # the spec stage's own YAML library
 
     model_name = name or re.sub(r"[^A-Za-z0-9_]", "_", robot.name)
+    printable = lambda text: "".join(c if c.isprintable() else "?" for c in text[:200])
     if not model_name[:1].isalpha():
         model_name = "robot_" + model_name
     data = {"format": "emdyn/1", "name": model_name,
-            "description": f"imported from {Path(robot.file).name} by emdyn import",
+            "description": f"imported from {printable(Path(robot.file).name)} by emdyn import",
             "gravity": [float(g) for g in gravity],
             "bodies": robot.bodies, "joints": robot.joints}
     if robot.force_elements:
         data["force_elements"] = robot.force_elements
-    head = [f"# {Path(robot.file).name}, robot '{robot.name}', imported by `emdyn import`: "
+    # comments hold printable text only: a newline in the robot's name (&#10;) would start a
+    # YAML line of its own
+    head = [f"# {printable(Path(robot.file).name)}, robot '{printable(robot.name)}', imported by `emdyn import`: "
             f"{len(robot.bodies)} links, {len(robot.joints)} joints.",
             "# Add motors: {<name>: {catalog: ..., joint: <joint>, gear: ..., driver: ..., input: ...}}."]
     if robot.reductions:

@@ -116,11 +116,17 @@ def _check_massless_joints(r, bodies, joints, motors, mode) -> None:
     def moves_nothing(body) -> bool:
         return body in empty and all(moves_nothing(c) for c in children.get(body, ()))
 
+    # a leader's coordinate also moves what its mimic joints carry
+    followers: dict = {}
+    for j in joints:
+        if j.mimic is not None:
+            followers.setdefault(j.mimic.joint, []).append(j.child)
+
     rotor = {m.joint for m in motors if mode == "motor" and m.rotor_inertia > 0}
     for j in joints:
         if j.cut or j.locked or j.mimic is not None or j.type in ("fixed",) or j.name in rotor:
             continue
-        if moves_nothing(j.child):
+        if moves_nothing(j.child) and all(moves_nothing(c) for c in followers.get(j.name, ())):
             state = f"{j.name}.qd" if j.type != "free" else f"{j.name}.w*, {j.name}.v*"
             r.warn(("joints", j.name), f"joint '{j.name}' moves no mass: every body beyond it ('{j.child}' ...) is "
                    f"massless, so the rate of {state} has no inertia to determine it (a singular mass matrix: no "
