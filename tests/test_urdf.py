@@ -509,3 +509,21 @@ def test_a_mimic_leader_on_a_massless_link_moves_its_followers_mass(tmp_path, wr
     model = emdyn.load(write_spec(f"format: emdyn/1\nmode: ideal\nmechanism: {{urdf: {urdf}}}\n"))
     assert not [w for w in model.spec.warnings if "moves no mass" in w]
     assert model.mass_matrix(np.zeros(1))[0, 0] == pytest.approx(1.0)
+
+
+def test_your_robot_in_three_commands(tmp_path):
+    """README, "Your robot": import, check and simulate with a plot, as a user types them; a
+    start outside a joint's limits is warned about at check time."""
+    spec, png = tmp_path / "my_robot.yaml", tmp_path / "my_robot.png"
+    cmds = [["import", str(URDFS / "ur5_robot.urdf"), "-o", str(spec)], ["check", str(spec)],
+            ["simulate", str(spec), "--t-end", "0.5", "--plot", str(png)]]
+    runs = [subprocess.run([sys.executable, "-m", "emdyn", *c], capture_output=True, text=True, timeout=300)
+            for c in cmds]
+    assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
+    assert "7 bodies, 7 joints, 6 DOF" in runs[1].stdout and png.stat().st_size > 10_000
+    text = spec.read_text().replace("elbow_joint:\n", "elbow_joint:\n    q0: 4.0\n", 1)
+    assert "q0: 4.0" in text
+    spec.write_text(text)
+    warnings = emdyn.load(spec).spec.warnings
+    assert any("joints.elbow_joint.q0" in w and "outside the joint's position limits [-3.14159, 3.14159]" in w
+               for w in warnings), warnings

@@ -624,6 +624,11 @@ class _SpecBuilder:
                 r.error(p + ("child_frame",), "a free joint moves the child's own frame: give only parent_frame")
             if locked and any(qd0):
                 r.error(p + ("qd0",), "a locked joint cannot have an initial velocity")
+            if limits is not None and limits.position is not None and q0 and \
+                    not limits.position[0] <= q0[0] <= limits.position[1]:
+                lo, hi = limits.position
+                r.warn(p + ("q0",), f"the initial position {q0[0]:g} lies outside the joint's position limits "
+                       f"[{lo:g}, {hi:g}] (limits are reported, never enforced: give q0 inside them)")
             out.append(Joint(name, jtype, parent, child, axis, pf, cf, q0, qd0, locked, cut, limits, mimic))
         return out
 
