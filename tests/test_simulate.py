@@ -623,13 +623,13 @@ def test_runtime_entry_points_refuse_what_they_cannot_run(compiled, tmp_path):
     t = np.zeros(1)
     x = np.zeros(9)
     y = np.zeros(45)
-    assert lib._outputs(lib.descriptor, None, None, None, 0.0, 1, t.ctypes.data, x.ctypes.data, x.ctypes.data,
-                        y.ctypes.data) == -1  # opt NULL
+    assert lib._outputs(lib.descriptor, None, None, None, 0.0, -1, 1, t.ctypes.data, x.ctypes.data, x.ctypes.data,
+                        y.ctypes.data) == -1  # opt NULL (group -1: all outputs)
     from emdyn.runtime.binding import BdfOptions
     atol = np.full(9, 1e-8)
     opts = BdfOptions(rtol=1e-6, atol=atol.ctypes.data, max_order=5, max_steps=1000)
-    assert lib._outputs(lib.descriptor, None, None, ctypes.addressof(opts), 0.0, 1, t.ctypes.data, x.ctypes.data, None,
-                        y.ctypes.data) == -1  # xd NULL
+    assert lib._outputs(lib.descriptor, None, None, ctypes.addressof(opts), 0.0, -1, 1, t.ctypes.data, x.ctypes.data,
+                        None, y.ctypes.data) == -1  # xd NULL
     msg = ctypes.create_string_buffer(256)
     status = lib._simulate(lib.descriptor, None, None, None, 0.0, x.ctypes.data, x.ctypes.data, 1, t.ctypes.data,
                            None, None, None, None, None, ctypes.addressof(msg), 256, None)
@@ -814,3 +814,20 @@ def test_reading_a_state_signal_evaluates_no_output(compiled):
     assert not loop.states_exact
     name = next(n for n in loop.state_names if n in loop.output_names)
     np.testing.assert_array_equal(loop[name], loop.y[:, loop.output_names.index(name)])
+
+
+def test_reading_one_output_evaluates_its_group_only(compiled):
+    """A loop-free model's outputs are three C functions (joints; motors and force elements;
+    markers and energies): result['m1.torque'] evaluates the motors' group alone, and the
+    whole y, read afterwards, holds the same numbers in every column."""
+    sim = compiled("robot3")
+    groups = sim.model.dae.output_groups
+    assert [sim.model.output_names[a] for a, _ in groups] == ["j1.q", "m1.i", "tip.x"]
+    res = sim.simulate(1.0, dt=0.01)
+    torque = res["m1.torque"]
+    assert list(res._y_blocks) == [1] and res._y is None
+    np.testing.assert_array_equal(torque, res.y[:, res.output_names.index("m1.torque")])
+    again = sim.simulate(1.0, dt=0.01)
+    np.testing.assert_array_equal(again.y, res.y)  # all groups at once, as one read of y
+    energy = again["energy.kinetic"] + again["energy.potential"] + again["energy.magnetic"]
+    assert np.all(np.isfinite(energy)) and np.ptp(energy) > 0

@@ -102,7 +102,8 @@ def generate(dae) -> GeneratedModel:
     kernel = dae.backend == "kernel"
     residual = ("residual_rest" if kernel else "residual",) + (LOOP_RESIDUAL_FUNCTIONS if dae.has_loops else ())
     newton = ("newton_rest" if kernel else "newton",) + (LOOP_NEWTON_FUNCTIONS if dae.has_loops else ())
-    fns = dae.functions(prefix, residual + newton + ("outputs",))
+    groups = tuple(f"outputs_{k}" for k in range(len(dae.output_groups)))
+    fns = dae.functions(prefix, residual + newton + (groups or ("outputs",)))
     files = _casadi_files(f"{name}_residual", [fns[f] for f in residual])
     files.update(_casadi_files(f"{name}_newton", [fns[f] for f in newton]))
     # The named outputs are evaluated once per output time, not per step, yet they are
@@ -111,7 +112,8 @@ def generate(dae) -> GeneratedModel:
     # Small ones keep the flags: unoptimised they would evaluate markedly slower, with
     # nothing to gain at compile time (benchmarks/README.md, "Design measurements:
     # Unoptimised outputs file").
-    out_files = _casadi_files(f"{name}_outputs", [fns["outputs"]])
+    # (a loop-free model's outputs as groups: one signal is read without the others)
+    out_files = _casadi_files(f"{name}_outputs", [fns[f] for f in (groups or ("outputs",))])
     out_c = f"{name}_outputs.c"
     if len(out_files[out_c]) > UNOPTIMIZED_OUTPUTS_BYTES:
         out_files[out_c] = UNOPTIMIZED_PRAGMA + out_files[out_c]
@@ -251,6 +253,11 @@ def _descriptor(dae, name: str, prefix: str) -> str:
     tables = tables_from_dae(dae) if kernel else None
     if kernel:
         lines.append(rbd_to_c(tables, "tree_").rstrip())
+    if dae.output_groups:
+        starts = [a for a, _ in dae.output_groups] + [dae.output_groups[-1][1]]
+        lines.append(c_array("int", "output_group_start", starts, str))
+        fns = ", ".join(_function(prefix, f"outputs_{k}") for k in range(len(dae.output_groups)))
+        lines.append(f"static const emdyn_function output_groups[{len(dae.output_groups)}] = {{{fns}}};")
     refs = [f"&input_{k}" for k in range(len(dae.inputs))]
     lines.append(f"static const emdyn_signal *const inputs[{max(len(refs), 1)}] = "
                  f"{{{', '.join(refs) if refs else '0'}}};")
@@ -260,7 +267,10 @@ def _descriptor(dae, name: str, prefix: str) -> str:
         "name": c_string(dae.name),
         "nx": len(states), "np": len(dae.parameters), "nu": len(dae.inputs), "ny": len(dae.output_names),
         "residual": _function(prefix, residual), "newton": _function(prefix, newton),
-        "outputs": _function(prefix, "outputs"),
+        "outputs": NO_FUNCTION if dae.output_groups else _function(prefix, "outputs"),
+        "n_output_groups": len(dae.output_groups),
+        "output_groups": "output_groups" if dae.output_groups else "0",
+        "output_group_start": "output_group_start" if dae.output_groups else "0",
         "state_names": "state_names", "output_names": "output_names", "param_names": "param_names",
         "input_names": "input_names", "p_default": "p_default", "x0": "x0", "xd0": "xd0",
         "algebraic": "algebraic", "error_mask": "error_mask", "inputs": "inputs",

@@ -97,6 +97,11 @@ class SymbolicDAE:
         couples them).
     tree : emdyn.mechanics.tree.KinematicTree
         The mechanism, for the kernel backend's tables.
+    output_groups : tuple of (int, int)
+        Consecutive ranges of the outputs, each emitted as a C function of its own so that
+        reading one signal evaluates its group only (joints; motors and force elements;
+        markers and energies); empty: one function for all (closed loops, whose outputs the
+        runtime evaluates at re-solved multipliers).
     symbols : dict of str -> SX
         ``t, x, xd, p, u, cj``.
     expressions : Expressions
@@ -118,6 +123,7 @@ class SymbolicDAE:
     tree: object
     symbols: dict
     expressions: Expressions
+    output_groups: tuple = ()
 
     @property
     def has_loops(self) -> bool:
@@ -158,6 +164,9 @@ class SymbolicDAE:
             "residual_rest": lambda n: ca.Function(n, args, [e.F_rest], names, ["F"]),
             "newton_rest": lambda n: ca.Function(n, args + [s["cj"]], [newton(e.F_rest)], names + ["cj"], ["J"]),
         }
+        groups = {f"outputs_{k}": (lambda n, a=a, b=b: ca.Function(n, args, [e.y[a:b]], names, ["y"]))
+                  for k, (a, b) in enumerate(self.output_groups)}
+        build.update(groups)
         unknown = [w for w in which if w not in build]
         if unknown:
             raise ValueError(f"unknown DAE functions {unknown}; valid: {list(FUNCTION_NAMES)}")

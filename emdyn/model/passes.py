@@ -305,9 +305,10 @@ def formulate(spec: Spec, mech: Mechanism, drives: Drives, loops: closure.LoopCl
     return closure.build_formulation(kind, mech.tree, loops, mech.unknowns, parts)
 
 
-def collect_outputs(mech: Mechanism, drives: Drives, form: closure.Formulation) -> dict:
+def collect_outputs(mech: Mechanism, drives: Drives, form: closure.Formulation) -> tuple:
     """Pass 5: every named output, name -> (SX, unit), in the order of the results: joints,
-    motors and springs, markers, loops, energies (and a floating base's momenta)."""
+    motors and springs, markers, loops, energies (and a floating base's momenta); and the
+    (start, stop) ranges of its groups."""
     tree, s = mech.tree, mech.unknowns
     ke, pe = dyn.energies(tree, mech.links, mech.kinematics, mech.gravity)
     energy = {"energy.kinetic": (ke + drives.kinetic, "J"), "energy.potential": (pe + drives.potential, "J"),
@@ -318,15 +319,23 @@ def collect_outputs(mech: Mechanism, drives: Drives, form: closure.Formulation) 
             energy[f"momentum.linear.{c}"] = (lin[k], "kg*m/s")
         for k, c in enumerate("xyz"):
             energy[f"momentum.angular.{c}"] = (ang[k], "kg*m^2/s")
-    groups = (_joint_outputs(tree, s.q, s.v, drives.applied), drives.outputs, _marker_outputs(mech), form.outputs,
-              energy)
+    # three groups, each a C function of its own (SymbolicDAE.output_groups): the joints', the
+    # drives', and the kinematic ones, which share the link poses
+    groups = ((_joint_outputs(tree, s.q, s.v, drives.applied),), (drives.outputs,),
+              (_marker_outputs(mech), form.outputs, energy))
     out: dict = {}
-    for group in groups:
-        for name, value in group.items():
-            if name in out:  # e.g. a URDF link 'momentum.linear' kept as a marker: say so, lose nothing
-                raise EmdynError(f"two outputs are both named '{name}': rename the element whose name makes it")
-            out[name] = value
-    return out
+    ranges = []
+    for parts in groups:
+        start = len(out)
+        for part in parts:
+            for name, value in part.items():
+                if name in out:  # e.g. a URDF link 'momentum.linear' kept as a marker: say so, lose nothing
+                    raise EmdynError(f"two outputs are both named '{name}': rename the element whose name makes "
+                                     "it")
+                out[name] = value
+        if len(out) > start:
+            ranges.append((start, len(out)))
+    return out, tuple(ranges)
 
 
 def _joint_outputs(tree, q, v, applied) -> dict:
@@ -398,7 +407,7 @@ def build(spec: Spec, backend: str = "auto") -> Built:
     table, p = params.freeze()
     loops = close_loops(spec, mech, cuts, p, table)
     form = formulate(spec, mech, drives, loops)
-    outputs = collect_outputs(mech, drives, form)
+    outputs, output_groups = collect_outputs(mech, drives, form)
     chosen = choose_backend(backend, mech.tree, loops)
 
     tree, s = mech.tree, mech.unknowns
@@ -424,6 +433,7 @@ def build(spec: Spec, backend: str = "auto") -> Built:
     dae = SymbolicDAE(
         name=spec.name, mode=spec.mode, backend=chosen, states=states, inputs=drives.inputs, parameters=table,
         output_names=tuple(outputs), output_units=tuple(unit for _, unit in outputs.values()),
+        output_groups=() if loops.rows else output_groups,
         x0=tuple(float(v) for v in x0), constraint_rows=tuple(form.constraint_rows),
         loops=LoopStructure(tuple(loops.cut_names), tuple(loops.dependent_q), tuple(loops.dependent_v)),
         nq=tree.nq, joint_blocks=joint_blocks, tree=tree,

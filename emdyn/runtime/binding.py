@@ -322,9 +322,9 @@ class Library:
                        C.c_void_p, C.c_void_p, C.c_int, C.c_void_p]
         self._simulate = fn
         self._frames = threading.local()
-        fn = self.lib.emdyn_outputs
+        fn = self.lib.emdyn_outputs_group
         fn.restype = C.c_int
-        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.c_double, C.c_int, C.c_void_p,
+        fn.argtypes = [C.c_void_p, C.c_void_p, C.c_void_p, C.c_void_p, C.c_double, C.c_int, C.c_int, C.c_void_p,
                        C.c_void_p, C.c_void_p, C.c_void_p]
         self._outputs = fn
         self._encoded = ((), None)  # the last signals encoded, and their C structs
@@ -343,11 +343,12 @@ class Library:
             self._encoded = (tuple(signals), enc)
         return enc
 
-    def outputs(self, *, p, signals, t0, tstops, t, x, xd, ny, rtol, atol) -> np.ndarray:
+    def outputs(self, *, p, signals, t0, tstops, t, x, xd, ny, rtol, atol, group: int = -1) -> np.ndarray:
         """The outputs (len(t), ny) at the states ``x``, ``xd`` of a run started at ``t0``
         with the breakpoints ``tstops`` and tolerances ``rtol``, ``atol`` (those of the
         re-solve of loop multipliers, see simulate.c); rows where the output function fails
-        are NaN."""
+        are NaN. ``group`` >= 0: only that output group's ``ny`` columns
+        (emdyn_model.output_groups)."""
         p = np.ascontiguousarray(_plain(p), dtype=float)
         t = np.ascontiguousarray(t, dtype=float)
         x = np.ascontiguousarray(x, dtype=float)
@@ -359,8 +360,8 @@ class Library:
                          tstops=tstops.ctypes.data if len(tstops) else None, n_tstops=len(tstops))
         y = np.empty((len(t), ny))
         enc = self.encode(signals)
-        failed = self._outputs(self.descriptor, p.ctypes.data, enc.address, C.addressof(opt), float(t0), len(t),
-                               t.ctypes.data, x.ctypes.data, xd.ctypes.data, y.ctypes.data)
+        failed = self._outputs(self.descriptor, p.ctypes.data, enc.address, C.addressof(opt), float(t0), int(group),
+                               len(t), t.ctypes.data, x.ctypes.data, xd.ctypes.data, y.ctypes.data)
         if failed < 0:
             raise MemoryError("emdyn_outputs: out of memory allocating the model work space")
         return y

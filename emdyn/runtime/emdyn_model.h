@@ -87,6 +87,13 @@ typedef struct {
      * which the runtime adds from rbd.c, with dID/dq, dID/dv + cj M in the Newton matrix. */
     const rbd_model *rbd;
     const emdyn_coupling *coupling;   /* NULL: rbd's coordinates are the model's */
+    /* Outputs by group (a loop-free model): output_groups[g] writes the outputs
+     * output_group_start[g] .. output_group_start[g + 1] - 1, so one signal can be read
+     * without evaluating the others; `outputs` is then unused (eval NULL). 0 groups:
+     * `outputs` writes all ny. */
+    int n_output_groups;
+    const emdyn_function *output_groups;   /* n_output_groups */
+    const int *output_group_start;         /* n_output_groups + 1 */
     /* Structured Newton solve (n_qblocks = 0: dense LU).  Rows 0..nq-1 of F are the
      * kinematic rows q' - G(q) v; each joint's block couples only its own q and v:
      * qblock[4k..4k+3] = q start, q size, v start, v size of joint k (indices into x).

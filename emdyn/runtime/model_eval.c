@@ -329,7 +329,12 @@ int sim_ctx_init(sim_ctx *c, const emdyn_model *m, const double *p, const emdyn_
     c->inputs = inputs ? inputs : m->inputs;
     work_size(&m->residual, &z.arg, &z.res, &z.iw, &z.w);
     work_size(&m->newton, &z.arg, &z.res, &z.iw, &z.w);
-    work_size(&m->outputs, &z.arg, &z.res, &z.iw, &z.w);
+    if (m->n_output_groups > 0) {
+        int g;
+        for (g = 0; g < m->n_output_groups; ++g) work_size(&m->output_groups[g], &z.arg, &z.res, &z.iw, &z.w);
+    } else {
+        work_size(&m->outputs, &z.arg, &z.res, &z.iw, &z.w);
+    }
     work_size(&m->init_residual, &z.arg, &z.res, &z.iw, &z.w);
     work_size(&m->init_newton, &z.arg, &z.res, &z.iw, &z.w);
     if (m->n_monitor > 0) work_size(&m->monitor, &z.arg, &z.res, &z.iw, &z.w);
@@ -356,8 +361,20 @@ void sim_ctx_free(sim_ctx *c)
 
 int sim_outputs_at(sim_ctx *c, double t, int side, const double *x, const double *xd, double *y)
 {
+    const emdyn_model *m = c->m;
+    int g;
     eval_inputs(c, t, side);
-    return sim_call(c, &c->m->outputs, t, x, xd, NULL, y);
+    if (m->n_output_groups == 0) return sim_call(c, &m->outputs, t, x, xd, NULL, y);
+    for (g = 0; g < m->n_output_groups; ++g)
+        if (sim_call(c, &m->output_groups[g], t, x, xd, NULL, y + m->output_group_start[g])) return 1;
+    return 0;
+}
+
+int sim_output_group_at(sim_ctx *c, double t, int side, const double *x, const double *xd, int group, double *y)
+{
+    if (group < 0 || group >= c->m->n_output_groups) return sim_outputs_at(c, t, side, x, xd, y);
+    eval_inputs(c, t, side);
+    return sim_call(c, &c->m->output_groups[group], t, x, xd, NULL, y);
 }
 
 int emdyn_eval_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,

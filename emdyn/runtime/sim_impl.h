@@ -111,6 +111,10 @@ EMDYN_INTERNAL int sim_call(sim_ctx *c, const emdyn_function *f, double t, const
 EMDYN_INTERNAL void sim_clear_fixed_inputs(sim_ctx *c);
 /* The outputs y at (t, x, xd), the inputs taken from side. */
 EMDYN_INTERNAL int sim_outputs_at(sim_ctx *c, double t, int side, const double *x, const double *xd, double *y);
+/* One group's outputs (emdyn_model.output_groups) into y; group < 0 or a model without
+ * groups: all outputs (sim_outputs_at). */
+EMDYN_INTERNAL int sim_output_group_at(sim_ctx *c, double t, int side, const double *x, const double *xd, int group,
+                                       double *y);
 /* The bdf_problem callbacks (user: the context). */
 EMDYN_INTERNAL int sim_cb_residual(void *user, double t, const double *x, const double *xd, double *F);
 EMDYN_INTERNAL int sim_cb_newton(void *user, double t, const double *x, const double *xd, double cj, double *J);

@@ -186,10 +186,13 @@ static void fill_problem(sim_ctx *c, bdf_problem *prob)
  * Returns the number of failed rows, or -1 when out of memory. */
 static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tstops, const double *tstops,
                         int n_out, const double *t_out, const double *x_out, const double *xd_out,
-                        double *y_out, const outputs_scratch *scratch)
+                        double *y_out, const outputs_scratch *scratch, int group)
 {
     const emdyn_model *m = c->m;
     const size_t nx = (size_t)m->nx, nxo = (size_t)n_out * nx;
+    /* a row of y_out: all ny outputs, or one group's */
+    const int grouped = group >= 0 && group < m->n_output_groups;
+    const int width = grouped ? m->output_group_start[group + 1] - m->output_group_start[group] : m->ny;
     bdf_problem prob;
     double *xs = NULL, *bdf_d = NULL;
     int *bdf_i = NULL;
@@ -229,10 +232,11 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
         if (xs) { /* the multipliers the point's q, v determine, on its own segment's inputs */
             bdf_consistent_points_in(&prob, opt, 1, &t_out[k], xk, xdk, bdf_d, bdf_i);
         }
-        if (sim_outputs_at(c, t, sim_input_side(c, t), xs ? xk : x_out + (size_t)k * nx,
-                           xs ? xdk : xd_out + (size_t)k * nx, y_out + (size_t)k * (size_t)m->ny)) {
+        if (sim_output_group_at(c, t, sim_input_side(c, t), xs ? xk : x_out + (size_t)k * nx,
+                                xs ? xdk : xd_out + (size_t)k * nx, grouped ? group : -1,
+                                y_out + (size_t)k * (size_t)width)) {
             int i;
-            for (i = 0; i < m->ny; ++i) y_out[(size_t)k * (size_t)m->ny + (size_t)i] = NAN;
+            for (i = 0; i < width; ++i) y_out[(size_t)k * (size_t)width + (size_t)i] = NAN;
             failed++;
         }
     }
@@ -244,19 +248,27 @@ static int outputs_pass(sim_ctx *c, const bdf_options *opt, double t0, int n_tst
     return failed;
 }
 
-int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
-                  const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
-                  const double *xd_out, double *y_out)
+int emdyn_outputs_group(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                        const bdf_options *opt, double t0, int group, int n_out, const double *t_out,
+                        const double *x_out, const double *xd_out, double *y_out)
 {
     sim_ctx c;
     int status;
     if (!m || !opt || (n_out > 0 && (!t_out || !x_out || !xd_out || !y_out))) return -1;
     status = sim_ctx_init(&c, m, p, inputs);
     if (status == 0)
-        status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out, NULL);
+        status = outputs_pass(&c, opt, t0, opt->n_tstops, opt->tstops, n_out, t_out, x_out, xd_out, y_out, NULL,
+                              group);
     else status = -1;
     sim_ctx_free(&c);
     return status;
+}
+
+int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                  const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
+                  const double *xd_out, double *y_out)
+{
+    return emdyn_outputs_group(m, p, inputs, opt, t0, -1, n_out, t_out, x_out, xd_out, y_out);
 }
 
 int sim_run_in(sim_ctx *c, const bdf_options *opt, double t0, double *x, double *xd, int n_out,
@@ -306,7 +318,7 @@ int sim_run_in(sim_ctx *c, const bdf_options *opt, double t0, double *x, double 
     if (m->n_dep > 0)
         for (k = 0; k < *n_done; ++k) project_state(c, x_out + (size_t)k * (size_t)m->nx);
     if (y_out && xd_out &&
-        outputs_pass(c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_out, y_out, scratch) < 0 &&
+        outputs_pass(c, opt, t0, opt->n_tstops, opt->tstops, *n_done, t_out, x_out, xd_out, y_out, scratch, -1) < 0 &&
         status == BDF_SUCCESS) {
         if (msg && msg_len > 0) snprintf(msg, (size_t)msg_len, "out of memory evaluating the outputs");
         status = BDF_NO_MEMORY;

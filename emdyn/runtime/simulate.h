@@ -63,6 +63,13 @@ int emdyn_outputs(const emdyn_model *m, const double *p, const emdyn_signal *con
                   const bdf_options *opt, double t0, int n_out, const double *t_out, const double *x_out,
                   const double *xd_out, double *y_out);
 
+/* emdyn_outputs of one output group only (emdyn_model.output_groups): y_out holds n_out rows
+ * of that group's outputs; group < 0, or a model without groups, is emdyn_outputs. The
+ * numbers are those emdyn_outputs writes for the group's columns. */
+int emdyn_outputs_group(const emdyn_model *m, const double *p, const emdyn_signal *const *inputs,
+                        const bdf_options *opt, double t0, int group, int n_out, const double *t_out,
+                        const double *x_out, const double *xd_out, double *y_out);
+
 /*
  * One sample interval of a digital controller (hardware in the loop, embedded use):
  * advance the model from t to t_next with the nu driver inputs held at u (zero-order

@@ -303,12 +303,16 @@ def _result(lib, model, p, blocks, held, samples, info, complete: bool, rtol, at
     sample_t = samples[:len(held)]
     ny = len(model.output_names)
 
-    def outputs():  # on the first read of an output (Result.y); the step tables only then
+    groups = model.dae.output_groups
+
+    def outputs(group=-1):  # on the first read of an output (Result.y); the step tables only then
         signals = [sig.step(sample_t, held[:, i], initial=held[0, i]) if len(held) else sig.constant(0.0)
                    for i in range(len(model.inputs))]
+        width = ny if group < 0 else groups[group][1] - groups[group][0]
         return lib.outputs(p=p, signals=signals, t0=0.0, tstops=sample_t[1:], t=t_done, x=x_done, xd=xd_done,
-                           ny=ny, rtol=rtol, atol=atol_v)
+                           ny=width, rtol=rtol, atol=atol_v, group=group)
 
     return Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done, model.output_names,
                   model.output_units, outputs, info, complete=complete,
-                  driven_joints=tuple(m.joint for m in model.spec.motors), states_exact=not model.has_loops)
+                  driven_joints=tuple(m.joint for m in model.spec.motors), states_exact=not model.has_loops,
+                  output_groups=groups)

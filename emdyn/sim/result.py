@@ -122,14 +122,19 @@ class Result:
         The outputs named like a state equal that state bitwise (a loop-free model: no output
         projection), so reading one (``result["j1.q"]``) reads the state and evaluates no
         output.
+    output_groups : tuple of (int, int)
+        Column ranges of ``y`` a lazy ``y`` function computes one at a time (called with the
+        group's index): reading ``result["m1.torque"]`` evaluates only its group. Empty: the
+        function computes all outputs.
     """
 
     __slots__ = ("model", "mode", "t", "state_names", "x", "xd", "output_names", "output_units", "_y",
-                 "_y_source", "solver", "complete", "driven_joints", "_index", "states_exact")
+                 "_y_source", "solver", "complete", "driven_joints", "_index", "states_exact", "output_groups",
+                 "_y_blocks")
 
     def __init__(self, model: str, mode: str, t, state_names, x, xd, output_names, output_units,
                  y: np.ndarray | Callable[[], np.ndarray], solver: SolverInfo, complete: bool = True,
-                 driven_joints: tuple = (), states_exact: bool = False):
+                 driven_joints: tuple = (), states_exact: bool = False, output_groups: tuple = ()):
         put = object.__setattr__  # the class is read-only; __init__ alone writes
         state_names, output_names = tuple(state_names), tuple(output_names)
         t, x, xd = (_read_only(a) for a in (t, x, xd))  # the outputs are computed from them later
@@ -148,6 +153,8 @@ class Result:
         put(self, "_y", None if lazy else _read_only(y))
         put(self, "_y_source", y if lazy else None)
         put(self, "states_exact", bool(states_exact))
+        put(self, "output_groups", tuple(output_groups) if callable(y) else ())
+        put(self, "_y_blocks", {})
         put(self, "_index", _signal_index(output_names, state_names, bool(states_exact)))
 
     def __setattr__(self, name, value):
@@ -170,14 +177,32 @@ class Result:
     def y(self) -> np.ndarray:
         """Outputs, shape (len(t), ny), columns ``output_names`` (computed on first use)."""
         if self._y is None:
-            y = np.asarray(self._y_source(), dtype=float)
+            if self.output_groups:
+                y = np.hstack([self._block(g) for g in range(len(self.output_groups))]) if self.output_names \
+                    else np.zeros((len(self.t), 0))
+            else:
+                y = np.asarray(self._y_source(), dtype=float)
             if y.shape != (len(self.t), len(self.output_names)):
                 raise ValueError(f"the outputs of '{self.model}' came back with shape {y.shape}, expected "
                                  f"{(len(self.t), len(self.output_names))}")
             object.__setattr__(self, "_y", _read_only(y))
             object.__setattr__(self, "_y_source", None)
-            _warn_non_finite(self.model, self.t, self.output_names, y)
+            if not self.output_groups:  # (a group is checked when it is computed)
+                _warn_non_finite(self.model, self.t, self.output_names, y)
+            self._y_blocks.clear()
         return self._y
+
+    def _block(self, g: int) -> np.ndarray:
+        """The outputs of group ``g`` (computed on its first read)."""
+        if g not in self._y_blocks:
+            a, b = self.output_groups[g]
+            block = np.asarray(self._y_source(g), dtype=float)
+            if block.shape != (len(self.t), b - a):
+                raise ValueError(f"the outputs {a}..{b - 1} of '{self.model}' came back with shape {block.shape}, "
+                                 f"expected {(len(self.t), b - a)}")
+            self._y_blocks[g] = _read_only(block)
+            _warn_non_finite(self.model, self.t, self.output_names[a:b], block)
+        return self._y_blocks[g]
 
     @property
     def names(self) -> tuple:
@@ -208,6 +233,9 @@ class Result:
         if name == TIME:
             return self.t
         where, i = self._where(name)
+        if where == "y" and self._y is None and self.output_groups:  # its group only
+            g = next(k for k, (a, b) in enumerate(self.output_groups) if a <= i < b)
+            return self._block(g)[:, i - self.output_groups[g][0]]
         return getattr(self, where)[:, i]
 
     def unit(self, name: str) -> str:

@@ -287,13 +287,16 @@ class Simulator:
         t_done, x_done, xd_done = t_out[:n], trajectory[0, :n], trajectory[1, :n]
         lib = self._lib
 
-        def outputs():  # on the first read of an output (Result.y)
-            return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done, ny=ny,
-                               rtol=rtol, atol=atol_v)
+        groups = model.dae.output_groups
+
+        def outputs(group=-1):  # on the first read of an output (Result.y), or of one group's
+            width = ny if group < 0 else groups[group][1] - groups[group][0]
+            return lib.outputs(p=p, signals=signals, t0=0.0, tstops=tstops, t=t_done, x=x_done, xd=xd_done,
+                               ny=width, rtol=rtol, atol=atol_v, group=group)
 
         result = Result(model.name, model.spec.mode, t_done, state_names, x_done, xd_done,
                         output_names, output_units, outputs, info, complete=run.status == 0,
-                        driven_joints=driven_joints, states_exact=not model.has_loops)
+                        driven_joints=driven_joints, states_exact=not model.has_loops, output_groups=groups)
         if run.status == BAD_INPUT:  # an argument the C refused (rtol = 0, a NaN in x0...): no run to keep
             raise ValueError(f"simulation of '{model.name}' not started: {run.message}")
         if run.status != 0:

@@ -40,6 +40,8 @@ static const double tree_rbd_R_cj[513] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0
 static const double tree_rbd_q_lock[57] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
 static const double tree_rbd_marker_pos[6] = {0.20444444444444443, 0.0, 0.0, 0.20444444444444443, 0.0, 0.0};
 static const rbd_model tree_rbd_model = {.n_links = 57, .nq = 62, .nv = 61, .parent = tree_rbd_parent, .type = tree_rbd_type, .q_index = tree_rbd_q_index, .v_index = tree_rbd_v_index, .axis = tree_rbd_axis, .R_pj = tree_rbd_R_pj, .R_cj = tree_rbd_R_cj, .q_lock = tree_rbd_q_lock, .p_index = tree_rbd_p_index, .p_gravity = tree_rbd_p_gravity, .n_markers = 2, .marker_link = tree_rbd_marker_link, .marker_pos = tree_rbd_marker_pos};
+static const int output_group_start[4] = {0, 180, 308, 323};
+static const emdyn_function output_groups[3] = {{.eval = emdyn_antenna_outputs_0, .work = emdyn_antenna_outputs_0_work, .sparsity_out = emdyn_antenna_outputs_0_sparsity_out}, {.eval = emdyn_antenna_outputs_1, .work = emdyn_antenna_outputs_1_work, .sparsity_out = emdyn_antenna_outputs_1_sparsity_out}, {.eval = emdyn_antenna_outputs_2, .work = emdyn_antenna_outputs_2_work, .sparsity_out = emdyn_antenna_outputs_2_sparsity_out}};
 static const emdyn_signal *const inputs[2] = {&input_0, &input_1};
 
 const emdyn_model emdyn_antenna_model = {
@@ -50,7 +52,7 @@ const emdyn_model emdyn_antenna_model = {
     .ny = 323,
     .residual = {.eval = emdyn_antenna_residual_rest, .work = emdyn_antenna_residual_rest_work, .sparsity_out = emdyn_antenna_residual_rest_sparsity_out},
     .newton = {.eval = emdyn_antenna_newton_rest, .work = emdyn_antenna_newton_rest_work, .sparsity_out = emdyn_antenna_newton_rest_sparsity_out},
-    .outputs = {.eval = emdyn_antenna_outputs, .work = emdyn_antenna_outputs_work, .sparsity_out = emdyn_antenna_outputs_sparsity_out},
+    .outputs = {.eval = 0, .work = 0, .sparsity_out = 0},
     .state_names = state_names,
     .output_names = output_names,
     .param_names = param_names,
@@ -78,6 +80,9 @@ const emdyn_model emdyn_antenna_model = {
     .dep_v = dep_v,
     .rbd = &tree_rbd_model,
     .coupling = 0,
+    .n_output_groups = 3,
+    .output_groups = output_groups,
+    .output_group_start = output_group_start,
     .nq = 62,
     .n_qblocks = 56,
     .qblock = qblock,

@@ -24,6 +24,8 @@ static const int qblock[4] = {0, 1, 1, 1};
 static const double input_0_times[2] = {-1.0, 0.0};
 static const double input_0_values[2] = {0.0, 24.0};
 static const emdyn_signal input_0 = {.kind = 0, .interpolation = 0, .n_points = 2, .times = input_0_times, .values = input_0_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
+static const int output_group_start[4] = {0, 3, 12, 15};
+static const emdyn_function output_groups[3] = {{.eval = emdyn_motor_inertia_outputs_0, .work = emdyn_motor_inertia_outputs_0_work, .sparsity_out = emdyn_motor_inertia_outputs_0_sparsity_out}, {.eval = emdyn_motor_inertia_outputs_1, .work = emdyn_motor_inertia_outputs_1_work, .sparsity_out = emdyn_motor_inertia_outputs_1_sparsity_out}, {.eval = emdyn_motor_inertia_outputs_2, .work = emdyn_motor_inertia_outputs_2_work, .sparsity_out = emdyn_motor_inertia_outputs_2_sparsity_out}};
 static const emdyn_signal *const inputs[1] = {&input_0};
 
 const emdyn_model emdyn_motor_inertia_model = {
@@ -34,7 +36,7 @@ const emdyn_model emdyn_motor_inertia_model = {
     .ny = 15,
     .residual = {.eval = emdyn_motor_inertia_residual, .work = emdyn_motor_inertia_residual_work, .sparsity_out = emdyn_motor_inertia_residual_sparsity_out},
     .newton = {.eval = emdyn_motor_inertia_newton, .work = emdyn_motor_inertia_newton_work, .sparsity_out = emdyn_motor_inertia_newton_sparsity_out},
-    .outputs = {.eval = emdyn_motor_inertia_outputs, .work = emdyn_motor_inertia_outputs_work, .sparsity_out = emdyn_motor_inertia_outputs_sparsity_out},
+    .outputs = {.eval = 0, .work = 0, .sparsity_out = 0},
     .state_names = state_names,
     .output_names = output_names,
     .param_names = param_names,
@@ -62,6 +64,9 @@ const emdyn_model emdyn_motor_inertia_model = {
     .dep_v = dep_v,
     .rbd = 0,
     .coupling = 0,
+    .n_output_groups = 3,
+    .output_groups = output_groups,
+    .output_group_start = output_group_start,
     .nq = 1,
     .n_qblocks = 1,
     .qblock = qblock,

@@ -64,6 +64,8 @@ static const double tree_coupling_q_scale[9] = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.
 static const double tree_coupling_q_offset[9] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
 static const double tree_coupling_v_scale[9] = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
 static const emdyn_coupling tree_coupling_map = {.nq = 8, .nv = 8, .q_of = tree_coupling_q_of, .q_scale = tree_coupling_q_scale, .q_offset = tree_coupling_q_offset, .v_of = tree_coupling_v_of, .v_scale = tree_coupling_v_scale};
+static const int output_group_start[4] = {0, 26, 122, 134};
+static const emdyn_function output_groups[3] = {{.eval = emdyn_panda_outputs_0, .work = emdyn_panda_outputs_0_work, .sparsity_out = emdyn_panda_outputs_0_sparsity_out}, {.eval = emdyn_panda_outputs_1, .work = emdyn_panda_outputs_1_work, .sparsity_out = emdyn_panda_outputs_1_sparsity_out}, {.eval = emdyn_panda_outputs_2, .work = emdyn_panda_outputs_2_work, .sparsity_out = emdyn_panda_outputs_2_sparsity_out}};
 static const emdyn_signal *const inputs[8] = {&input_0, &input_1, &input_2, &input_3, &input_4, &input_5, &input_6, &input_7};
 
 const emdyn_model emdyn_panda_model = {
@@ -74,7 +76,7 @@ const emdyn_model emdyn_panda_model = {
     .ny = 134,
     .residual = {.eval = emdyn_panda_residual_rest, .work = emdyn_panda_residual_rest_work, .sparsity_out = emdyn_panda_residual_rest_sparsity_out},
     .newton = {.eval = emdyn_panda_newton_rest, .work = emdyn_panda_newton_rest_work, .sparsity_out = emdyn_panda_newton_rest_sparsity_out},
-    .outputs = {.eval = emdyn_panda_outputs, .work = emdyn_panda_outputs_work, .sparsity_out = emdyn_panda_outputs_sparsity_out},
+    .outputs = {.eval = 0, .work = 0, .sparsity_out = 0},
     .state_names = state_names,
     .output_names = output_names,
     .param_names = param_names,
@@ -102,6 +104,9 @@ const emdyn_model emdyn_panda_model = {
     .dep_v = dep_v,
     .rbd = &tree_rbd_model,
     .coupling = &tree_coupling_map,
+    .n_output_groups = 3,
+    .output_groups = output_groups,
+    .output_group_start = output_group_start,
     .nq = 8,
     .n_qblocks = 8,
     .qblock = qblock,

@@ -24,6 +24,8 @@ static const int qblock[4] = {0, 1, 1, 1};
 static const int input_0_ops[14] = {0, 0, 0, 1, 0, 2, 4, 0, 3, 4, 1, 4, 8, 4};
 static const double input_0_consts[4] = {20.0, 2.0, 3.141592653589793, 0.5};
 static const emdyn_signal input_0 = {.kind = 1, .interpolation = 0, .n_points = 0, .times = 0, .values = 0, .n_ops = 14, .ops = input_0_ops, .consts = input_0_consts, .max_stack = 6};
+static const int output_group_start[4] = {0, 3, 12, 18};
+static const emdyn_function output_groups[3] = {{.eval = emdyn_pendulum_outputs_0, .work = emdyn_pendulum_outputs_0_work, .sparsity_out = emdyn_pendulum_outputs_0_sparsity_out}, {.eval = emdyn_pendulum_outputs_1, .work = emdyn_pendulum_outputs_1_work, .sparsity_out = emdyn_pendulum_outputs_1_sparsity_out}, {.eval = emdyn_pendulum_outputs_2, .work = emdyn_pendulum_outputs_2_work, .sparsity_out = emdyn_pendulum_outputs_2_sparsity_out}};
 static const emdyn_signal *const inputs[1] = {&input_0};
 
 const emdyn_model emdyn_pendulum_model = {
@@ -34,7 +36,7 @@ const emdyn_model emdyn_pendulum_model = {
     .ny = 18,
     .residual = {.eval = emdyn_pendulum_residual, .work = emdyn_pendulum_residual_work, .sparsity_out = emdyn_pendulum_residual_sparsity_out},
     .newton = {.eval = emdyn_pendulum_newton, .work = emdyn_pendulum_newton_work, .sparsity_out = emdyn_pendulum_newton_sparsity_out},
-    .outputs = {.eval = emdyn_pendulum_outputs, .work = emdyn_pendulum_outputs_work, .sparsity_out = emdyn_pendulum_outputs_sparsity_out},
+    .outputs = {.eval = 0, .work = 0, .sparsity_out = 0},
     .state_names = state_names,
     .output_names = output_names,
     .param_names = param_names,
@@ -62,6 +64,9 @@ const emdyn_model emdyn_pendulum_model = {
     .dep_v = dep_v,
     .rbd = 0,
     .coupling = 0,
+    .n_output_groups = 3,
+    .output_groups = output_groups,
+    .output_group_start = output_group_start,
     .nq = 1,
     .n_qblocks = 1,
     .qblock = qblock,

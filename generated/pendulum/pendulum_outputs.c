@@ -30,10 +30,13 @@ extern "C" {
 
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
+#define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -65,173 +68,70 @@ CASADI_SYMBOL_EXPORT int pendulum_outputs_casadi_real_size(void) { return (int) 
 static const casadi_int casadi_s0[3] = {1, 1, 1};
 static const casadi_int casadi_s1[3] = {3, 1, 1};
 static const casadi_int casadi_s2[3] = {30, 1, 1};
-static const casadi_int casadi_s3[3] = {18, 1, 1};
+static const casadi_int casadi_s3[3] = {9, 1, 1};
+static const casadi_int casadi_s4[3] = {6, 1, 1};
 
-/* emdyn_pendulum_outputs:(t,x[3],xd[3],p[30],u)->(y[18]) */
+/* emdyn_pendulum_outputs_0:(t,x[3],xd[3],p[30],u)->(y[3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
-  a00=arg[1]? arg[1][0] : 0;
-  if (res[0]!=0) res[0][0]=a00;
-  a01=arg[1]? arg[1][1] : 0;
-  if (res[0]!=0) res[0][1]=a01;
-  a02=arg[3]? arg[3][27] : 0;
-  a03=arg[3]? arg[3][20] : 0;
-  a04=(a02*a03);
-  a05=arg[1]? arg[1][2] : 0;
-  a04=(a04*a05);
-  a06=arg[3]? arg[3][24] : 0;
-  a07=(a02*a01);
-  a06=(a06*a07);
-  a08=arg[3]? arg[3][25] : 0;
-  a09=arg[3]? arg[3][26] : 0;
-  a09=(a07/a09);
-  a09=tanh(a09);
-  a08=(a08*a09);
-  a06=(a06+a08);
-  a08=(a02*a06);
-  a08=(a04-a08);
-  a02=casadi_sq(a02);
-  a09=arg[3]? arg[3][23] : 0;
-  a02=(a02*a09);
-  a10=arg[2]? arg[2][1] : 0;
-  a02=(a02*a10);
-  a08=(a08-a02);
-  if (res[0]!=0) res[0][2]=a08;
-  if (res[0]!=0) res[0][3]=a05;
-  a02=arg[4]? arg[4][0] : 0;
-  if (res[0]!=0) res[0][4]=a02;
-  if (res[0]!=0) res[0][5]=a02;
-  if (res[0]!=0) res[0][6]=a04;
-  if (res[0]!=0) res[0][7]=a08;
-  a02=(a02*a05);
-  if (res[0]!=0) res[0][8]=a02;
-  a02=arg[3]? arg[3][21] : 0;
-  a08=casadi_sq(a05);
-  a02=(a02*a08);
-  if (res[0]!=0) res[0][9]=a02;
-  a06=(a06*a07);
-  if (res[0]!=0) res[0][10]=a06;
-  a06=arg[3]? arg[3][19] : 0;
-  a06=(a06-a03);
-  a06=(a06*a07);
-  a06=(a06*a05);
-  if (res[0]!=0) res[0][11]=a06;
-  a06=arg[3]? arg[3][13] : 0;
-  a03=1.;
-  a02=cos(a00);
-  a02=(a03-a02);
-  a08=(a03-a02);
-  a04=arg[3]? arg[3][16] : 0;
-  a10=(a08*a04);
-  a00=sin(a00);
-  a11=arg[3]? arg[3][17] : 0;
-  a12=(a00*a11);
-  a10=(a10-a12);
-  a06=(a06-a10);
-  a10=-5.0000000000000000e-01;
-  a12=(a10*a00);
-  a12=(a06-a12);
-  if (res[0]!=0) res[0][12]=a12;
-  a12=arg[3]? arg[3][14] : 0;
-  a13=(a00*a04);
-  a03=(a03-a02);
-  a02=(a03*a11);
-  a13=(a13+a02);
-  a12=(a12-a13);
-  a10=(a10*a03);
-  a10=(a12+a10);
-  if (res[0]!=0) res[0][13]=a10;
-  a10=arg[3]? arg[3][15] : 0;
-  a13=arg[3]? arg[3][18] : 0;
-  a10=(a10-a13);
-  if (res[0]!=0) res[0][14]=a10;
-  a13=5.0000000000000000e-01;
-  a02=arg[3]? arg[3][9] : 0;
-  a02=(a02*a01);
-  a14=arg[3]? arg[3][4] : 0;
-  a15=arg[3]? arg[3][3] : 0;
-  a16=(a01*a14);
-  a04=(a04*a01);
-  a16=(a16-a04);
-  a16=(a15*a16);
-  a17=(a14*a16);
-  a18=arg[3]? arg[3][5] : 0;
-  a11=(a11*a01);
-  a19=(a01*a18);
-  a19=(a11-a19);
-  a19=(a15*a19);
-  a20=(a18*a19);
-  a17=(a17-a20);
-  a02=(a02+a17);
-  a01=(a01*a02);
-  a11=(a11*a19);
-  a04=(a04*a16);
-  a11=(a11-a04);
-  a01=(a01+a11);
-  a01=(a13*a01);
-  a09=(a13*a09);
-  a07=casadi_sq(a07);
-  a09=(a09*a07);
-  a01=(a01+a09);
-  if (res[0]!=0) res[0][15]=a01;
-  a01=arg[3]? arg[3][0] : 0;
-  a08=(a08*a14);
-  a09=(a00*a18);
-  a08=(a08-a09);
-  a06=(a06+a08);
-  a01=(a01*a06);
-  a06=arg[3]? arg[3][1] : 0;
-  a00=(a00*a14);
-  a03=(a03*a18);
-  a00=(a00+a03);
-  a12=(a12+a00);
-  a06=(a06*a12);
-  a01=(a01+a06);
-  a06=arg[3]? arg[3][2] : 0;
-  a12=arg[3]? arg[3][6] : 0;
-  a10=(a10+a12);
-  a06=(a06*a10);
-  a01=(a01+a06);
-  a15=(a15*a01);
-  a15=(-a15);
-  if (res[0]!=0) res[0][16]=a15;
-  a15=arg[3]? arg[3][22] : 0;
-  a13=(a13*a15);
-  a05=casadi_sq(a05);
-  a13=(a13*a05);
-  if (res[0]!=0) res[0][17]=a13;
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[1]? arg[1][1] : 0;
+  if (res[0]!=0) res[0][1]=a0;
+  a1=arg[3]? arg[3][27] : 0;
+  a2=arg[3]? arg[3][20] : 0;
+  a2=(a1*a2);
+  a3=arg[1]? arg[1][2] : 0;
+  a2=(a2*a3);
+  a3=arg[3]? arg[3][24] : 0;
+  a0=(a1*a0);
+  a3=(a3*a0);
+  a4=arg[3]? arg[3][25] : 0;
+  a5=arg[3]? arg[3][26] : 0;
+  a0=(a0/a5);
+  a0=tanh(a0);
+  a4=(a4*a0);
+  a3=(a3+a4);
+  a3=(a1*a3);
+  a2=(a2-a3);
+  a1=casadi_sq(a1);
+  a3=arg[3]? arg[3][23] : 0;
+  a1=(a1*a3);
+  a3=arg[2]? arg[2][1] : 0;
+  a1=(a1*a3);
+  a2=(a2-a1);
+  if (res[0]!=0) res[0][2]=a2;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f0(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_checkout(void) {
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_0_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_release(int mem) {
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_0_release(int mem) {
 }
 
-CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_incref(void) {
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_0_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_decref(void) {
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_0_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_0_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_0_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real emdyn_pendulum_outputs_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real emdyn_pendulum_outputs_0_default_in(casadi_int i) {
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_0_name_in(casadi_int i) {
   switch (i) {
     case 0: return "t";
     case 1: return "x";
@@ -242,14 +142,14 @@ CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_name_in(casadi_int i) {
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_0_name_out(casadi_int i) {
   switch (i) {
     case 0: return "y";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_0_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
@@ -260,14 +160,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_sparsity_in(casadi
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_0_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s1;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_0_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -275,7 +175,310 @@ CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_work(casadi_int *sz_arg, casadi_
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_0_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* emdyn_pendulum_outputs_1:(t,x[3],xd[3],p[30],u)->(y[9]) */
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=arg[1]? arg[1][2] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=arg[4]? arg[4][0] : 0;
+  if (res[0]!=0) res[0][1]=a1;
+  if (res[0]!=0) res[0][2]=a1;
+  a2=arg[3]? arg[3][27] : 0;
+  a3=arg[3]? arg[3][20] : 0;
+  a4=(a2*a3);
+  a4=(a4*a0);
+  if (res[0]!=0) res[0][3]=a4;
+  a5=arg[3]? arg[3][24] : 0;
+  a6=arg[1]? arg[1][1] : 0;
+  a6=(a2*a6);
+  a5=(a5*a6);
+  a7=arg[3]? arg[3][25] : 0;
+  a8=arg[3]? arg[3][26] : 0;
+  a8=(a6/a8);
+  a8=tanh(a8);
+  a7=(a7*a8);
+  a5=(a5+a7);
+  a7=(a2*a5);
+  a4=(a4-a7);
+  a2=casadi_sq(a2);
+  a7=arg[3]? arg[3][23] : 0;
+  a2=(a2*a7);
+  a7=arg[2]? arg[2][1] : 0;
+  a2=(a2*a7);
+  a4=(a4-a2);
+  if (res[0]!=0) res[0][4]=a4;
+  a1=(a1*a0);
+  if (res[0]!=0) res[0][5]=a1;
+  a1=arg[3]? arg[3][21] : 0;
+  a4=casadi_sq(a0);
+  a1=(a1*a4);
+  if (res[0]!=0) res[0][6]=a1;
+  a5=(a5*a6);
+  if (res[0]!=0) res[0][7]=a5;
+  a5=arg[3]? arg[3][19] : 0;
+  a5=(a5-a3);
+  a5=(a5*a6);
+  a5=(a5*a0);
+  if (res[0]!=0) res[0][8]=a5;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f1(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_1_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_1_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_1_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_1_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_1_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_1_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real emdyn_pendulum_outputs_1_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_1_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "xd";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_1_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_1_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s1;
+    case 3: return casadi_s2;
+    case 4: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_1_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* emdyn_pendulum_outputs_2:(t,x[3],xd[3],p[30],u)->(y[6]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17;
+  a00=arg[3]? arg[3][13] : 0;
+  a01=1.;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=cos(a02);
+  a03=(a01-a03);
+  a04=(a01-a03);
+  a05=arg[3]? arg[3][16] : 0;
+  a06=(a04*a05);
+  a02=sin(a02);
+  a07=arg[3]? arg[3][17] : 0;
+  a08=(a02*a07);
+  a06=(a06-a08);
+  a00=(a00-a06);
+  a06=-5.0000000000000000e-01;
+  a08=(a06*a02);
+  a08=(a00-a08);
+  if (res[0]!=0) res[0][0]=a08;
+  a08=arg[3]? arg[3][14] : 0;
+  a09=(a02*a05);
+  a01=(a01-a03);
+  a03=(a01*a07);
+  a09=(a09+a03);
+  a08=(a08-a09);
+  a06=(a06*a01);
+  a06=(a08+a06);
+  if (res[0]!=0) res[0][1]=a06;
+  a06=arg[3]? arg[3][15] : 0;
+  a09=arg[3]? arg[3][18] : 0;
+  a06=(a06-a09);
+  if (res[0]!=0) res[0][2]=a06;
+  a09=5.0000000000000000e-01;
+  a03=arg[1]? arg[1][1] : 0;
+  a10=arg[3]? arg[3][9] : 0;
+  a10=(a10*a03);
+  a11=arg[3]? arg[3][4] : 0;
+  a12=arg[3]? arg[3][3] : 0;
+  a13=(a03*a11);
+  a05=(a05*a03);
+  a13=(a13-a05);
+  a13=(a12*a13);
+  a14=(a11*a13);
+  a15=arg[3]? arg[3][5] : 0;
+  a07=(a07*a03);
+  a16=(a03*a15);
+  a16=(a07-a16);
+  a16=(a12*a16);
+  a17=(a15*a16);
+  a14=(a14-a17);
+  a10=(a10+a14);
+  a10=(a03*a10);
+  a07=(a07*a16);
+  a05=(a05*a13);
+  a07=(a07-a05);
+  a10=(a10+a07);
+  a10=(a09*a10);
+  a07=arg[3]? arg[3][23] : 0;
+  a07=(a09*a07);
+  a05=arg[3]? arg[3][27] : 0;
+  a05=(a05*a03);
+  a05=casadi_sq(a05);
+  a07=(a07*a05);
+  a10=(a10+a07);
+  if (res[0]!=0) res[0][3]=a10;
+  a10=arg[3]? arg[3][0] : 0;
+  a04=(a04*a11);
+  a07=(a02*a15);
+  a04=(a04-a07);
+  a00=(a00+a04);
+  a10=(a10*a00);
+  a00=arg[3]? arg[3][1] : 0;
+  a02=(a02*a11);
+  a01=(a01*a15);
+  a02=(a02+a01);
+  a08=(a08+a02);
+  a00=(a00*a08);
+  a10=(a10+a00);
+  a00=arg[3]? arg[3][2] : 0;
+  a08=arg[3]? arg[3][6] : 0;
+  a06=(a06+a08);
+  a00=(a00*a06);
+  a10=(a10+a00);
+  a12=(a12*a10);
+  a12=(-a12);
+  if (res[0]!=0) res[0][4]=a12;
+  a12=arg[3]? arg[3][22] : 0;
+  a09=(a09*a12);
+  a12=arg[1]? arg[1][2] : 0;
+  a12=casadi_sq(a12);
+  a09=(a09*a12);
+  if (res[0]!=0) res[0][5]=a09;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_2_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_2_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_2_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_pendulum_outputs_2_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_2_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_pendulum_outputs_2_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real emdyn_pendulum_outputs_2_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_2_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "xd";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_pendulum_outputs_2_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_2_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s1;
+    case 3: return casadi_s2;
+    case 4: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_pendulum_outputs_2_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_pendulum_outputs_2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

@@ -30,6 +30,8 @@ static const emdyn_signal input_1 = {.kind = 0, .interpolation = 0, .n_points = 
 static const double input_2_times[4] = {-1.0, 0.0, 1.0, 2.0};
 static const double input_2_values[4] = {0.0, 0.012500312507812694, -0.012500312507812694, 0.0};
 static const emdyn_signal input_2 = {.kind = 0, .interpolation = 0, .n_points = 4, .times = input_2_times, .values = input_2_values, .n_ops = 0, .ops = 0, .consts = 0, .max_stack = 0};
+static const int output_group_start[4] = {0, 9, 39, 45};
+static const emdyn_function output_groups[3] = {{.eval = emdyn_robot3_nogravity_outputs_0, .work = emdyn_robot3_nogravity_outputs_0_work, .sparsity_out = emdyn_robot3_nogravity_outputs_0_sparsity_out}, {.eval = emdyn_robot3_nogravity_outputs_1, .work = emdyn_robot3_nogravity_outputs_1_work, .sparsity_out = emdyn_robot3_nogravity_outputs_1_sparsity_out}, {.eval = emdyn_robot3_nogravity_outputs_2, .work = emdyn_robot3_nogravity_outputs_2_work, .sparsity_out = emdyn_robot3_nogravity_outputs_2_sparsity_out}};
 static const emdyn_signal *const inputs[3] = {&input_0, &input_1, &input_2};
 
 const emdyn_model emdyn_robot3_nogravity_model = {
@@ -40,7 +42,7 @@ const emdyn_model emdyn_robot3_nogravity_model = {
     .ny = 45,
     .residual = {.eval = emdyn_robot3_nogravity_residual, .work = emdyn_robot3_nogravity_residual_work, .sparsity_out = emdyn_robot3_nogravity_residual_sparsity_out},
     .newton = {.eval = emdyn_robot3_nogravity_newton, .work = emdyn_robot3_nogravity_newton_work, .sparsity_out = emdyn_robot3_nogravity_newton_sparsity_out},
-    .outputs = {.eval = emdyn_robot3_nogravity_outputs, .work = emdyn_robot3_nogravity_outputs_work, .sparsity_out = emdyn_robot3_nogravity_outputs_sparsity_out},
+    .outputs = {.eval = 0, .work = 0, .sparsity_out = 0},
     .state_names = state_names,
     .output_names = output_names,
     .param_names = param_names,
@@ -68,6 +70,9 @@ const emdyn_model emdyn_robot3_nogravity_model = {
     .dep_v = dep_v,
     .rbd = 0,
     .coupling = 0,
+    .n_output_groups = 3,
+    .output_groups = output_groups,
+    .output_group_start = output_group_start,
     .nq = 3,
     .n_qblocks = 3,
     .qblock = qblock,

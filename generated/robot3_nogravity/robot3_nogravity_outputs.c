@@ -30,6 +30,8 @@ extern "C" {
 
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
+#define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_log1p CASADI_PREFIX(log1p)
@@ -38,6 +40,7 @@ extern "C" {
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
+#define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -97,687 +100,124 @@ static const casadi_int casadi_s0[3] = {1, 1, 1};
 static const casadi_int casadi_s1[3] = {9, 1, 1};
 static const casadi_int casadi_s2[3] = {93, 1, 1};
 static const casadi_int casadi_s3[3] = {3, 1, 1};
-static const casadi_int casadi_s4[3] = {45, 1, 1};
+static const casadi_int casadi_s4[3] = {30, 1, 1};
+static const casadi_int casadi_s5[3] = {6, 1, 1};
 
-/* emdyn_robot3_nogravity_outputs:(t,x[9],xd[9],p[93],u[3])->(y[45]) */
+/* emdyn_robot3_nogravity_outputs_0:(t,x[9],xd[9],p[93],u[3])->(y[9]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
-  casadi_real a60, a61, a62, a63;
-  a00=arg[1]? arg[1][0] : 0;
-  if (res[0]!=0) res[0][0]=a00;
-  a01=arg[1]? arg[1][3] : 0;
-  if (res[0]!=0) res[0][1]=a01;
-  a02=arg[3]? arg[3][59] : 0;
-  a03=arg[3]? arg[3][52] : 0;
-  a04=(a02*a03);
-  a05=arg[1]? arg[1][6] : 0;
-  a04=(a04*a05);
-  a06=arg[3]? arg[3][56] : 0;
-  a07=(a02*a01);
-  a06=(a06*a07);
-  a08=arg[3]? arg[3][57] : 0;
-  a09=arg[3]? arg[3][58] : 0;
-  a09=(a07/a09);
-  a09=tanh(a09);
-  a08=(a08*a09);
-  a06=(a06+a08);
-  a08=(a02*a06);
-  a08=(a04-a08);
-  a02=casadi_sq(a02);
-  a09=arg[3]? arg[3][55] : 0;
-  a02=(a02*a09);
-  a10=arg[2]? arg[2][3] : 0;
-  a02=(a02*a10);
-  a08=(a08-a02);
-  if (res[0]!=0) res[0][2]=a08;
-  a02=arg[1]? arg[1][1] : 0;
-  if (res[0]!=0) res[0][3]=a02;
-  a10=arg[1]? arg[1][4] : 0;
-  if (res[0]!=0) res[0][4]=a10;
-  a11=arg[3]? arg[3][73] : 0;
-  a12=arg[3]? arg[3][66] : 0;
-  a13=(a11*a12);
-  a14=arg[1]? arg[1][7] : 0;
-  a13=(a13*a14);
-  a15=arg[3]? arg[3][70] : 0;
-  a16=(a11*a10);
-  a15=(a15*a16);
-  a17=arg[3]? arg[3][71] : 0;
-  a18=arg[3]? arg[3][72] : 0;
-  a18=(a16/a18);
-  a18=tanh(a18);
-  a17=(a17*a18);
-  a15=(a15+a17);
-  a17=(a11*a15);
-  a17=(a13-a17);
-  a11=casadi_sq(a11);
-  a18=arg[3]? arg[3][69] : 0;
-  a11=(a11*a18);
-  a19=arg[2]? arg[2][4] : 0;
-  a11=(a11*a19);
-  a17=(a17-a11);
-  if (res[0]!=0) res[0][5]=a17;
-  a11=arg[1]? arg[1][2] : 0;
-  if (res[0]!=0) res[0][6]=a11;
-  a19=arg[1]? arg[1][5] : 0;
-  if (res[0]!=0) res[0][7]=a19;
-  a20=arg[3]? arg[3][87] : 0;
-  a21=arg[3]? arg[3][80] : 0;
-  a22=(a20*a21);
-  a23=arg[1]? arg[1][8] : 0;
-  a22=(a22*a23);
-  a24=arg[3]? arg[3][84] : 0;
-  a25=(a20*a19);
-  a24=(a24*a25);
-  a26=arg[3]? arg[3][85] : 0;
-  a27=arg[3]? arg[3][86] : 0;
-  a27=(a25/a27);
-  a27=tanh(a27);
-  a26=(a26*a27);
-  a24=(a24+a26);
-  a26=(a20*a24);
-  a26=(a22-a26);
-  a20=casadi_sq(a20);
-  a27=arg[3]? arg[3][83] : 0;
-  a20=(a20*a27);
-  a28=arg[2]? arg[2][5] : 0;
-  a20=(a20*a28);
-  a26=(a26-a20);
-  if (res[0]!=0) res[0][8]=a26;
-  if (res[0]!=0) res[0][9]=a05;
-  a20=arg[3]? arg[3][62] : 0;
-  a28=arg[4]? arg[4][0] : 0;
-  a29=arg[3]? arg[3][63] : 0;
-  a30=(a29*a05);
-  a30=(a28-a30);
-  a20=(a20*a30);
-  a30=arg[3]? arg[3][60] : 0;
-  a31=(a20-a30);
-  a32=0.;
-  a33=casadi_fmax(a31,a32);
-  a34=arg[3]? arg[3][64] : 0;
-  a31=casadi_fabs(a31);
-  a31=(a31/a34);
-  a31=(-a31);
-  a31=exp(a31);
-  a31=casadi_log1p(a31);
-  a31=(a34*a31);
-  a33=(a33+a31);
-  a33=(a20-a33);
-  a20=(a20+a30);
-  a30=(-a20);
-  a30=casadi_fmax(a30,a32);
-  a20=casadi_fabs(a20);
-  a20=(a20/a34);
-  a20=(-a20);
-  a20=exp(a20);
-  a20=casadi_log1p(a20);
-  a34=(a34*a20);
-  a30=(a30+a34);
-  a33=(a33+a30);
-  a29=(a29*a05);
-  a29=(a33-a29);
-  if (res[0]!=0) res[0][10]=a29;
-  if (res[0]!=0) res[0][11]=a28;
-  if (res[0]!=0) res[0][12]=a04;
-  if (res[0]!=0) res[0][13]=a08;
-  a29=(a29*a05);
-  if (res[0]!=0) res[0][14]=a29;
-  a29=arg[3]? arg[3][53] : 0;
-  a08=casadi_sq(a05);
-  a29=(a29*a08);
-  if (res[0]!=0) res[0][15]=a29;
-  a06=(a06*a07);
-  if (res[0]!=0) res[0][16]=a06;
-  a06=arg[3]? arg[3][51] : 0;
-  a06=(a06-a03);
-  a06=(a06*a07);
-  a06=(a06*a05);
-  if (res[0]!=0) res[0][17]=a06;
-  if (res[0]!=0) res[0][18]=a33;
-  if (res[0]!=0) res[0][19]=a14;
-  a33=arg[3]? arg[3][76] : 0;
-  a06=arg[4]? arg[4][1] : 0;
-  a03=arg[3]? arg[3][77] : 0;
-  a29=(a03*a14);
-  a29=(a06-a29);
-  a33=(a33*a29);
-  a29=arg[3]? arg[3][74] : 0;
-  a08=(a33-a29);
-  a04=casadi_fmax(a08,a32);
-  a28=arg[3]? arg[3][78] : 0;
-  a08=casadi_fabs(a08);
-  a08=(a08/a28);
-  a08=(-a08);
-  a08=exp(a08);
-  a08=casadi_log1p(a08);
-  a08=(a28*a08);
-  a04=(a04+a08);
-  a04=(a33-a04);
-  a33=(a33+a29);
-  a29=(-a33);
-  a29=casadi_fmax(a29,a32);
-  a33=casadi_fabs(a33);
-  a33=(a33/a28);
-  a33=(-a33);
-  a33=exp(a33);
-  a33=casadi_log1p(a33);
-  a28=(a28*a33);
-  a29=(a29+a28);
-  a04=(a04+a29);
-  a03=(a03*a14);
-  a03=(a04-a03);
-  if (res[0]!=0) res[0][20]=a03;
-  if (res[0]!=0) res[0][21]=a06;
-  if (res[0]!=0) res[0][22]=a13;
-  if (res[0]!=0) res[0][23]=a17;
-  a03=(a03*a14);
-  if (res[0]!=0) res[0][24]=a03;
-  a03=arg[3]? arg[3][67] : 0;
-  a17=casadi_sq(a14);
-  a03=(a03*a17);
-  if (res[0]!=0) res[0][25]=a03;
-  a15=(a15*a16);
-  if (res[0]!=0) res[0][26]=a15;
-  a15=arg[3]? arg[3][65] : 0;
-  a15=(a15-a12);
-  a15=(a15*a16);
-  a15=(a15*a14);
-  if (res[0]!=0) res[0][27]=a15;
-  if (res[0]!=0) res[0][28]=a04;
-  if (res[0]!=0) res[0][29]=a23;
-  a04=arg[3]? arg[3][90] : 0;
-  a15=arg[4]? arg[4][2] : 0;
-  a12=arg[3]? arg[3][91] : 0;
-  a03=(a12*a23);
-  a03=(a15-a03);
-  a04=(a04*a03);
-  a03=arg[3]? arg[3][88] : 0;
-  a17=(a04-a03);
-  a13=casadi_fmax(a17,a32);
-  a06=arg[3]? arg[3][92] : 0;
-  a17=casadi_fabs(a17);
-  a17=(a17/a06);
-  a17=(-a17);
-  a17=exp(a17);
-  a17=casadi_log1p(a17);
-  a17=(a06*a17);
-  a13=(a13+a17);
-  a13=(a04-a13);
-  a04=(a04+a03);
-  a03=(-a04);
-  a03=casadi_fmax(a03,a32);
-  a04=casadi_fabs(a04);
-  a04=(a04/a06);
-  a04=(-a04);
-  a04=exp(a04);
-  a04=casadi_log1p(a04);
-  a06=(a06*a04);
-  a03=(a03+a06);
-  a13=(a13+a03);
-  a12=(a12*a23);
-  a12=(a13-a12);
-  if (res[0]!=0) res[0][30]=a12;
-  if (res[0]!=0) res[0][31]=a15;
-  if (res[0]!=0) res[0][32]=a22;
-  if (res[0]!=0) res[0][33]=a26;
-  a12=(a12*a23);
-  if (res[0]!=0) res[0][34]=a12;
-  a12=arg[3]? arg[3][81] : 0;
-  a26=casadi_sq(a23);
-  a12=(a12*a26);
-  if (res[0]!=0) res[0][35]=a12;
-  a24=(a24*a25);
-  if (res[0]!=0) res[0][36]=a24;
-  a24=arg[3]? arg[3][79] : 0;
-  a24=(a24-a21);
-  a24=(a24*a25);
-  a24=(a24*a23);
-  if (res[0]!=0) res[0][37]=a24;
-  if (res[0]!=0) res[0][38]=a13;
-  a13=arg[3]? arg[3][13] : 0;
-  a24=1.;
-  a21=cos(a00);
-  a21=(a24-a21);
-  a12=(a24-a21);
-  a26=arg[3]? arg[3][16] : 0;
-  a22=(a12*a26);
-  a00=sin(a00);
-  a15=arg[3]? arg[3][18] : 0;
-  a03=(a00*a15);
-  a22=(a22-a03);
-  a13=(a13-a22);
-  a22=arg[3]? arg[3][29] : 0;
-  a03=cos(a02);
-  a03=(a24-a03);
-  a06=(a24-a03);
-  a04=arg[3]? arg[3][32] : 0;
-  a32=(a06*a04);
-  a02=sin(a02);
-  a17=arg[3]? arg[3][33] : 0;
-  a29=(a02*a17);
-  a32=(a32-a29);
-  a22=(a22-a32);
-  a32=(a12*a22);
-  a29=arg[3]? arg[3][31] : 0;
-  a28=arg[3]? arg[3][34] : 0;
-  a29=(a29-a28);
-  a28=(a00*a29);
-  a32=(a32-a28);
-  a32=(a13+a32);
-  a28=(a12*a06);
-  a33=arg[3]? arg[3][45] : 0;
-  a08=cos(a11);
-  a08=(a24-a08);
-  a30=(a24-a08);
-  a34=arg[3]? arg[3][48] : 0;
-  a20=(a30*a34);
-  a11=sin(a11);
-  a31=arg[3]? arg[3][49] : 0;
-  a35=(a11*a31);
-  a20=(a20-a35);
-  a33=(a33-a20);
-  a20=(a28*a33);
-  a35=(a12*a02);
-  a36=arg[3]? arg[3][46] : 0;
-  a37=(a11*a34);
-  a08=(a24-a08);
-  a38=(a08*a31);
-  a37=(a37+a38);
-  a36=(a36-a37);
-  a37=(a35*a36);
-  a20=(a20-a37);
-  a37=arg[3]? arg[3][47] : 0;
-  a38=arg[3]? arg[3][50] : 0;
-  a37=(a37-a38);
-  a38=(a00*a37);
-  a20=(a20-a38);
-  a20=(a32+a20);
-  a38=4.0000000000000002e-01;
-  a39=(a28*a30);
-  a40=(a35*a11);
-  a39=(a39-a40);
-  a40=(a38*a39);
-  a40=(a20+a40);
-  if (res[0]!=0) res[0][39]=a40;
-  a40=arg[3]? arg[3][14] : 0;
-  a41=arg[3]? arg[3][17] : 0;
-  a40=(a40-a41);
-  a41=arg[3]? arg[3][30] : 0;
-  a42=(a02*a04);
-  a03=(a24-a03);
-  a43=(a03*a17);
-  a42=(a42+a43);
-  a41=(a41-a42);
-  a41=(a40+a41);
-  a42=(a02*a33);
-  a43=(a03*a36);
-  a42=(a42+a43);
-  a42=(a41+a42);
-  a43=(a02*a30);
-  a44=(a03*a11);
-  a43=(a43+a44);
-  a44=(a38*a43);
-  a44=(a42+a44);
-  if (res[0]!=0) res[0][40]=a44;
-  a44=arg[3]? arg[3][15] : 0;
-  a45=(a00*a26);
-  a24=(a24-a21);
-  a21=(a24*a15);
-  a45=(a45+a21);
-  a44=(a44-a45);
-  a45=(a00*a22);
-  a21=(a24*a29);
-  a45=(a45+a21);
-  a45=(a44+a45);
-  a21=(a00*a06);
-  a46=(a21*a33);
-  a47=(a00*a02);
-  a48=(a47*a36);
-  a46=(a46-a48);
-  a48=(a24*a37);
-  a46=(a46+a48);
-  a46=(a45+a46);
-  a48=(a21*a30);
-  a49=(a47*a11);
-  a48=(a48-a49);
-  a38=(a38*a48);
-  a38=(a46+a38);
-  if (res[0]!=0) res[0][41]=a38;
-  a38=5.0000000000000000e-01;
-  a15=(a15*a01);
-  a49=arg[3]? arg[3][3] : 0;
-  a50=arg[3]? arg[3][6] : 0;
-  a51=(a01*a50);
-  a51=(a15-a51);
-  a51=(a49*a51);
-  a52=(a15*a51);
-  a26=(a26*a01);
-  a53=arg[3]? arg[3][4] : 0;
-  a54=(a01*a53);
-  a54=(a54-a26);
-  a54=(a49*a54);
-  a55=(a26*a54);
-  a52=(a52-a55);
-  a51=(a50*a51);
-  a54=(a53*a54);
-  a51=(a51-a54);
-  a54=arg[3]? arg[3][8] : 0;
-  a54=(a54*a01);
-  a51=(a51-a54);
-  a51=(a01*a51);
-  a52=(a52-a51);
-  a52=(a38*a52);
-  a51=arg[3]? arg[3][25] : 0;
-  a51=(a51*a10);
-  a54=arg[3]? arg[3][27] : 0;
-  a55=(a02*a01);
-  a56=(a54*a55);
-  a57=arg[3]? arg[3][28] : 0;
-  a58=(a03*a01);
-  a59=(a57*a58);
-  a56=(a56+a59);
-  a51=(a51-a56);
-  a56=arg[3]? arg[3][20] : 0;
-  a59=arg[3]? arg[3][19] : 0;
-  a60=(a10*a56);
-  a61=arg[3]? arg[3][22] : 0;
-  a62=(a55*a61);
-  a60=(a60+a62);
-  a29=(a01*a29);
-  a15=(a15-a29);
-  a29=(a02*a15);
-  a04=(a04*a10);
-  a29=(a29+a04);
-  a60=(a60-a29);
-  a60=(a59*a60);
-  a04=(a56*a60);
-  a62=arg[3]? arg[3][21] : 0;
-  a06=(a06*a15);
-  a17=(a17*a10);
-  a06=(a06+a17);
-  a17=(a58*a61);
-  a15=(a10*a62);
-  a17=(a17+a15);
-  a17=(a06-a17);
-  a17=(a59*a17);
-  a15=(a62*a17);
-  a04=(a04-a15);
-  a51=(a51+a04);
-  a51=(a10*a51);
-  a54=(a54*a10);
-  a04=arg[3]? arg[3][23] : 0;
-  a04=(a04*a55);
-  a15=arg[3]? arg[3][26] : 0;
-  a63=(a15*a58);
-  a04=(a04+a63);
-  a54=(a54-a04);
-  a01=(a01*a22);
-  a01=(a01-a26);
-  a26=(a58*a56);
-  a22=(a55*a62);
-  a26=(a26-a22);
-  a26=(a01+a26);
-  a26=(a59*a26);
-  a22=(a62*a26);
-  a04=(a61*a60);
-  a22=(a22-a04);
-  a54=(a54+a22);
-  a54=(a55*a54);
-  a57=(a57*a10);
-  a15=(a15*a55);
-  a22=arg[3]? arg[3][24] : 0;
-  a22=(a22*a58);
-  a15=(a15+a22);
-  a57=(a57-a15);
-  a15=(a61*a17);
-  a22=(a56*a26);
-  a15=(a15-a22);
-  a57=(a57+a15);
-  a57=(a58*a57);
-  a54=(a54+a57);
-  a51=(a51-a54);
-  a17=(a06*a17);
-  a60=(a29*a60);
-  a17=(a17-a60);
-  a26=(a01*a26);
-  a17=(a17+a26);
-  a51=(a51+a17);
-  a51=(a38*a51);
-  a52=(a52+a51);
-  a51=(a11*a55);
-  a17=(a08*a58);
-  a51=(a51-a17);
-  a17=arg[3]? arg[3][40] : 0;
-  a17=(a17*a51);
-  a26=arg[3]? arg[3][42] : 0;
-  a60=(a30*a55);
-  a54=(a11*a58);
-  a60=(a60+a54);
-  a54=(a26*a60);
-  a17=(a17-a54);
-  a54=arg[3]? arg[3][44] : 0;
-  a57=(a10+a19);
-  a15=(a54*a57);
-  a17=(a17+a15);
-  a15=arg[3]? arg[3][38] : 0;
-  a22=arg[3]? arg[3][35] : 0;
-  a04=(a58*a37);
-  a63=(a10*a36);
-  a04=(a04+a63);
-  a06=(a06-a04);
-  a30=(a30*a06);
-  a10=(a10*a33);
-  a37=(a55*a37);
-  a10=(a10+a37);
-  a10=(a10-a29);
-  a29=(a11*a10);
-  a30=(a30+a29);
-  a31=(a31*a19);
-  a30=(a30+a31);
-  a31=(a51*a15);
-  a29=arg[3]? arg[3][37] : 0;
-  a37=(a57*a29);
-  a31=(a31-a37);
-  a31=(a30+a31);
-  a31=(a22*a31);
-  a37=(a15*a31);
-  a04=arg[3]? arg[3][36] : 0;
-  a58=(a58*a33);
-  a55=(a55*a36);
-  a58=(a58-a55);
-  a01=(a01+a58);
-  a58=(a60*a29);
-  a55=(a51*a04);
-  a58=(a58+a55);
-  a58=(a01-a58);
-  a58=(a22*a58);
-  a55=(a04*a58);
-  a37=(a37-a55);
-  a17=(a17+a37);
-  a17=(a51*a17);
-  a26=(a26*a51);
-  a37=arg[3]? arg[3][39] : 0;
-  a37=(a37*a60);
-  a26=(a26-a37);
-  a37=arg[3]? arg[3][43] : 0;
-  a55=(a37*a57);
-  a26=(a26+a55);
-  a55=(a29*a58);
-  a10=(a08*a10);
-  a06=(a11*a06);
-  a10=(a10-a06);
-  a34=(a34*a19);
-  a10=(a10-a34);
-  a34=(a57*a04);
-  a19=(a60*a15);
-  a34=(a34+a19);
-  a34=(a10+a34);
-  a34=(a22*a34);
-  a19=(a15*a34);
-  a55=(a55-a19);
-  a26=(a26+a55);
-  a26=(a60*a26);
-  a17=(a17-a26);
-  a54=(a54*a51);
-  a37=(a37*a60);
-  a54=(a54-a37);
-  a37=arg[3]? arg[3][41] : 0;
-  a37=(a37*a57);
-  a54=(a54+a37);
-  a37=(a04*a34);
-  a60=(a29*a31);
-  a37=(a37-a60);
-  a54=(a54+a37);
-  a57=(a57*a54);
-  a17=(a17+a57);
-  a30=(a30*a31);
-  a10=(a10*a34);
-  a30=(a30+a10);
-  a01=(a01*a58);
-  a30=(a30+a01);
-  a17=(a17+a30);
-  a17=(a38*a17);
-  a52=(a52+a17);
-  a09=(a38*a09);
-  a07=casadi_sq(a07);
-  a09=(a09*a07);
-  a18=(a38*a18);
-  a16=casadi_sq(a16);
-  a18=(a18*a16);
-  a09=(a09+a18);
-  a27=(a38*a27);
-  a25=casadi_sq(a25);
-  a27=(a27*a25);
-  a09=(a09+a27);
-  a52=(a52+a09);
-  if (res[0]!=0) res[0][42]=a52;
-  a52=arg[3]? arg[3][0] : 0;
-  a12=(a12*a53);
-  a09=(a00*a50);
-  a12=(a12-a09);
-  a13=(a13+a12);
-  a13=(a52*a13);
-  a12=arg[3]? arg[3][1] : 0;
-  a09=arg[3]? arg[3][5] : 0;
-  a40=(a40+a09);
-  a40=(a12*a40);
-  a13=(a13+a40);
-  a40=arg[3]? arg[3][2] : 0;
-  a53=(a00*a53);
-  a50=(a24*a50);
-  a53=(a53+a50);
-  a44=(a44+a53);
-  a44=(a40*a44);
-  a13=(a13+a44);
-  a49=(a49*a13);
-  a13=(a28*a56);
-  a44=(a35*a62);
-  a13=(a13-a44);
-  a44=(a00*a61);
-  a13=(a13-a44);
-  a32=(a32+a13);
-  a32=(a52*a32);
-  a13=(a02*a56);
-  a44=(a03*a62);
-  a13=(a13+a44);
-  a41=(a41+a13);
-  a41=(a12*a41);
-  a32=(a32+a41);
-  a56=(a21*a56);
-  a62=(a47*a62);
-  a56=(a56-a62);
-  a61=(a24*a61);
-  a56=(a56+a61);
-  a45=(a45+a56);
-  a45=(a40*a45);
-  a32=(a32+a45);
-  a59=(a59*a32);
-  a49=(a49+a59);
-  a39=(a39*a04);
-  a28=(a28*a11);
-  a35=(a35*a08);
-  a28=(a28+a35);
-  a28=(a28*a29);
-  a39=(a39-a28);
-  a00=(a00*a15);
-  a39=(a39-a00);
-  a20=(a20+a39);
-  a52=(a52*a20);
-  a43=(a43*a04);
-  a03=(a03*a08);
-  a02=(a02*a11);
-  a03=(a03-a02);
-  a03=(a03*a29);
-  a43=(a43+a03);
-  a42=(a42+a43);
-  a12=(a12*a42);
-  a52=(a52+a12);
-  a48=(a48*a04);
-  a21=(a21*a11);
-  a47=(a47*a08);
-  a21=(a21+a47);
-  a21=(a21*a29);
-  a48=(a48-a21);
-  a24=(a24*a15);
-  a48=(a48+a24);
-  a46=(a46+a48);
-  a40=(a40*a46);
-  a52=(a52+a40);
-  a22=(a22*a52);
-  a49=(a49+a22);
-  a49=(-a49);
-  if (res[0]!=0) res[0][43]=a49;
-  a49=arg[3]? arg[3][54] : 0;
-  a49=(a38*a49);
-  a05=casadi_sq(a05);
-  a49=(a49*a05);
-  a05=arg[3]? arg[3][68] : 0;
-  a05=(a38*a05);
-  a14=casadi_sq(a14);
-  a05=(a05*a14);
-  a49=(a49+a05);
-  a05=arg[3]? arg[3][82] : 0;
-  a38=(a38*a05);
-  a23=casadi_sq(a23);
-  a38=(a38*a23);
-  a49=(a49+a38);
-  if (res[0]!=0) res[0][44]=a49;
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[1]? arg[1][3] : 0;
+  if (res[0]!=0) res[0][1]=a0;
+  a1=arg[3]? arg[3][59] : 0;
+  a2=arg[3]? arg[3][52] : 0;
+  a2=(a1*a2);
+  a3=arg[1]? arg[1][6] : 0;
+  a2=(a2*a3);
+  a3=arg[3]? arg[3][56] : 0;
+  a0=(a1*a0);
+  a3=(a3*a0);
+  a4=arg[3]? arg[3][57] : 0;
+  a5=arg[3]? arg[3][58] : 0;
+  a0=(a0/a5);
+  a0=tanh(a0);
+  a4=(a4*a0);
+  a3=(a3+a4);
+  a3=(a1*a3);
+  a2=(a2-a3);
+  a1=casadi_sq(a1);
+  a3=arg[3]? arg[3][55] : 0;
+  a1=(a1*a3);
+  a3=arg[2]? arg[2][3] : 0;
+  a1=(a1*a3);
+  a2=(a2-a1);
+  if (res[0]!=0) res[0][2]=a2;
+  a2=arg[1]? arg[1][1] : 0;
+  if (res[0]!=0) res[0][3]=a2;
+  a2=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][4]=a2;
+  a1=arg[3]? arg[3][73] : 0;
+  a3=arg[3]? arg[3][66] : 0;
+  a3=(a1*a3);
+  a4=arg[1]? arg[1][7] : 0;
+  a3=(a3*a4);
+  a4=arg[3]? arg[3][70] : 0;
+  a2=(a1*a2);
+  a4=(a4*a2);
+  a0=arg[3]? arg[3][71] : 0;
+  a5=arg[3]? arg[3][72] : 0;
+  a2=(a2/a5);
+  a2=tanh(a2);
+  a0=(a0*a2);
+  a4=(a4+a0);
+  a4=(a1*a4);
+  a3=(a3-a4);
+  a1=casadi_sq(a1);
+  a4=arg[3]? arg[3][69] : 0;
+  a1=(a1*a4);
+  a4=arg[2]? arg[2][4] : 0;
+  a1=(a1*a4);
+  a3=(a3-a1);
+  if (res[0]!=0) res[0][5]=a3;
+  a3=arg[1]? arg[1][2] : 0;
+  if (res[0]!=0) res[0][6]=a3;
+  a3=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][7]=a3;
+  a1=arg[3]? arg[3][87] : 0;
+  a4=arg[3]? arg[3][80] : 0;
+  a4=(a1*a4);
+  a0=arg[1]? arg[1][8] : 0;
+  a4=(a4*a0);
+  a0=arg[3]? arg[3][84] : 0;
+  a3=(a1*a3);
+  a0=(a0*a3);
+  a2=arg[3]? arg[3][85] : 0;
+  a5=arg[3]? arg[3][86] : 0;
+  a3=(a3/a5);
+  a3=tanh(a3);
+  a2=(a2*a3);
+  a0=(a0+a2);
+  a0=(a1*a0);
+  a4=(a4-a0);
+  a1=casadi_sq(a1);
+  a0=arg[3]? arg[3][83] : 0;
+  a1=(a1*a0);
+  a0=arg[2]? arg[2][5] : 0;
+  a1=(a1*a0);
+  a4=(a4-a1);
+  if (res[0]!=0) res[0][8]=a4;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f0(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_checkout(void) {
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_0_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_release(int mem) {
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_0_release(int mem) {
 }
 
-CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_incref(void) {
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_0_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_decref(void) {
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_0_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_n_in(void) { return 5;}
+CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_0_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_0_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real emdyn_robot3_nogravity_outputs_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real emdyn_robot3_nogravity_outputs_0_default_in(casadi_int i) {
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_0_name_in(casadi_int i) {
   switch (i) {
     case 0: return "t";
     case 1: return "x";
@@ -788,14 +228,14 @@ CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_name_in(casadi_i
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_0_name_out(casadi_int i) {
   switch (i) {
     case 0: return "y";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_0_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
@@ -806,14 +246,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_sparsity_i
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_0_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s4;
+    case 0: return casadi_s1;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_0_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -821,7 +261,827 @@ CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_work(casadi_int *sz_arg,
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_0_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* emdyn_robot3_nogravity_outputs_1:(t,x[9],xd[9],p[93],u[3])->(y[30]) */
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
+  a00=arg[1]? arg[1][6] : 0;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[3]? arg[3][62] : 0;
+  a02=arg[4]? arg[4][0] : 0;
+  a03=arg[3]? arg[3][63] : 0;
+  a04=(a03*a00);
+  a04=(a02-a04);
+  a01=(a01*a04);
+  a04=arg[3]? arg[3][60] : 0;
+  a05=(a01-a04);
+  a06=0.;
+  a07=casadi_fmax(a05,a06);
+  a08=arg[3]? arg[3][64] : 0;
+  a05=casadi_fabs(a05);
+  a05=(a05/a08);
+  a05=(-a05);
+  a05=exp(a05);
+  a05=casadi_log1p(a05);
+  a05=(a08*a05);
+  a07=(a07+a05);
+  a07=(a01-a07);
+  a01=(a01+a04);
+  a04=(-a01);
+  a04=casadi_fmax(a04,a06);
+  a01=casadi_fabs(a01);
+  a01=(a01/a08);
+  a01=(-a01);
+  a01=exp(a01);
+  a01=casadi_log1p(a01);
+  a08=(a08*a01);
+  a04=(a04+a08);
+  a07=(a07+a04);
+  a03=(a03*a00);
+  a03=(a07-a03);
+  if (res[0]!=0) res[0][1]=a03;
+  if (res[0]!=0) res[0][2]=a02;
+  a02=arg[3]? arg[3][59] : 0;
+  a04=arg[3]? arg[3][52] : 0;
+  a08=(a02*a04);
+  a08=(a08*a00);
+  if (res[0]!=0) res[0][3]=a08;
+  a01=arg[3]? arg[3][56] : 0;
+  a05=arg[1]? arg[1][3] : 0;
+  a05=(a02*a05);
+  a01=(a01*a05);
+  a09=arg[3]? arg[3][57] : 0;
+  a10=arg[3]? arg[3][58] : 0;
+  a10=(a05/a10);
+  a10=tanh(a10);
+  a09=(a09*a10);
+  a01=(a01+a09);
+  a09=(a02*a01);
+  a08=(a08-a09);
+  a02=casadi_sq(a02);
+  a09=arg[3]? arg[3][55] : 0;
+  a02=(a02*a09);
+  a09=arg[2]? arg[2][3] : 0;
+  a02=(a02*a09);
+  a08=(a08-a02);
+  if (res[0]!=0) res[0][4]=a08;
+  a03=(a03*a00);
+  if (res[0]!=0) res[0][5]=a03;
+  a03=arg[3]? arg[3][53] : 0;
+  a08=casadi_sq(a00);
+  a03=(a03*a08);
+  if (res[0]!=0) res[0][6]=a03;
+  a01=(a01*a05);
+  if (res[0]!=0) res[0][7]=a01;
+  a01=arg[3]? arg[3][51] : 0;
+  a01=(a01-a04);
+  a01=(a01*a05);
+  a01=(a01*a00);
+  if (res[0]!=0) res[0][8]=a01;
+  if (res[0]!=0) res[0][9]=a07;
+  a07=arg[1]? arg[1][7] : 0;
+  if (res[0]!=0) res[0][10]=a07;
+  a01=arg[3]? arg[3][76] : 0;
+  a00=arg[4]? arg[4][1] : 0;
+  a05=arg[3]? arg[3][77] : 0;
+  a04=(a05*a07);
+  a04=(a00-a04);
+  a01=(a01*a04);
+  a04=arg[3]? arg[3][74] : 0;
+  a03=(a01-a04);
+  a08=casadi_fmax(a03,a06);
+  a02=arg[3]? arg[3][78] : 0;
+  a03=casadi_fabs(a03);
+  a03=(a03/a02);
+  a03=(-a03);
+  a03=exp(a03);
+  a03=casadi_log1p(a03);
+  a03=(a02*a03);
+  a08=(a08+a03);
+  a08=(a01-a08);
+  a01=(a01+a04);
+  a04=(-a01);
+  a04=casadi_fmax(a04,a06);
+  a01=casadi_fabs(a01);
+  a01=(a01/a02);
+  a01=(-a01);
+  a01=exp(a01);
+  a01=casadi_log1p(a01);
+  a02=(a02*a01);
+  a04=(a04+a02);
+  a08=(a08+a04);
+  a05=(a05*a07);
+  a05=(a08-a05);
+  if (res[0]!=0) res[0][11]=a05;
+  if (res[0]!=0) res[0][12]=a00;
+  a00=arg[3]? arg[3][73] : 0;
+  a04=arg[3]? arg[3][66] : 0;
+  a02=(a00*a04);
+  a02=(a02*a07);
+  if (res[0]!=0) res[0][13]=a02;
+  a01=arg[3]? arg[3][70] : 0;
+  a03=arg[1]? arg[1][4] : 0;
+  a03=(a00*a03);
+  a01=(a01*a03);
+  a09=arg[3]? arg[3][71] : 0;
+  a10=arg[3]? arg[3][72] : 0;
+  a10=(a03/a10);
+  a10=tanh(a10);
+  a09=(a09*a10);
+  a01=(a01+a09);
+  a09=(a00*a01);
+  a02=(a02-a09);
+  a00=casadi_sq(a00);
+  a09=arg[3]? arg[3][69] : 0;
+  a00=(a00*a09);
+  a09=arg[2]? arg[2][4] : 0;
+  a00=(a00*a09);
+  a02=(a02-a00);
+  if (res[0]!=0) res[0][14]=a02;
+  a05=(a05*a07);
+  if (res[0]!=0) res[0][15]=a05;
+  a05=arg[3]? arg[3][67] : 0;
+  a02=casadi_sq(a07);
+  a05=(a05*a02);
+  if (res[0]!=0) res[0][16]=a05;
+  a01=(a01*a03);
+  if (res[0]!=0) res[0][17]=a01;
+  a01=arg[3]? arg[3][65] : 0;
+  a01=(a01-a04);
+  a01=(a01*a03);
+  a01=(a01*a07);
+  if (res[0]!=0) res[0][18]=a01;
+  if (res[0]!=0) res[0][19]=a08;
+  a08=arg[1]? arg[1][8] : 0;
+  if (res[0]!=0) res[0][20]=a08;
+  a01=arg[3]? arg[3][90] : 0;
+  a07=arg[4]? arg[4][2] : 0;
+  a03=arg[3]? arg[3][91] : 0;
+  a04=(a03*a08);
+  a04=(a07-a04);
+  a01=(a01*a04);
+  a04=arg[3]? arg[3][88] : 0;
+  a05=(a01-a04);
+  a02=casadi_fmax(a05,a06);
+  a00=arg[3]? arg[3][92] : 0;
+  a05=casadi_fabs(a05);
+  a05=(a05/a00);
+  a05=(-a05);
+  a05=exp(a05);
+  a05=casadi_log1p(a05);
+  a05=(a00*a05);
+  a02=(a02+a05);
+  a02=(a01-a02);
+  a01=(a01+a04);
+  a04=(-a01);
+  a04=casadi_fmax(a04,a06);
+  a01=casadi_fabs(a01);
+  a01=(a01/a00);
+  a01=(-a01);
+  a01=exp(a01);
+  a01=casadi_log1p(a01);
+  a00=(a00*a01);
+  a04=(a04+a00);
+  a02=(a02+a04);
+  a03=(a03*a08);
+  a03=(a02-a03);
+  if (res[0]!=0) res[0][21]=a03;
+  if (res[0]!=0) res[0][22]=a07;
+  a07=arg[3]? arg[3][87] : 0;
+  a04=arg[3]? arg[3][80] : 0;
+  a00=(a07*a04);
+  a00=(a00*a08);
+  if (res[0]!=0) res[0][23]=a00;
+  a01=arg[3]? arg[3][84] : 0;
+  a06=arg[1]? arg[1][5] : 0;
+  a06=(a07*a06);
+  a01=(a01*a06);
+  a05=arg[3]? arg[3][85] : 0;
+  a09=arg[3]? arg[3][86] : 0;
+  a09=(a06/a09);
+  a09=tanh(a09);
+  a05=(a05*a09);
+  a01=(a01+a05);
+  a05=(a07*a01);
+  a00=(a00-a05);
+  a07=casadi_sq(a07);
+  a05=arg[3]? arg[3][83] : 0;
+  a07=(a07*a05);
+  a05=arg[2]? arg[2][5] : 0;
+  a07=(a07*a05);
+  a00=(a00-a07);
+  if (res[0]!=0) res[0][24]=a00;
+  a03=(a03*a08);
+  if (res[0]!=0) res[0][25]=a03;
+  a03=arg[3]? arg[3][81] : 0;
+  a00=casadi_sq(a08);
+  a03=(a03*a00);
+  if (res[0]!=0) res[0][26]=a03;
+  a01=(a01*a06);
+  if (res[0]!=0) res[0][27]=a01;
+  a01=arg[3]? arg[3][79] : 0;
+  a01=(a01-a04);
+  a01=(a01*a06);
+  a01=(a01*a08);
+  if (res[0]!=0) res[0][28]=a01;
+  if (res[0]!=0) res[0][29]=a02;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f1(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_1_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_1_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_1_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_1_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_1_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_1_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real emdyn_robot3_nogravity_outputs_1_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_1_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "xd";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_1_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_1_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s1;
+    case 3: return casadi_s2;
+    case 4: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_1_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* emdyn_robot3_nogravity_outputs_2:(t,x[9],xd[9],p[93],u[3])->(y[6]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
+  a00=arg[3]? arg[3][13] : 0;
+  a01=1.;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=cos(a02);
+  a03=(a01-a03);
+  a04=(a01-a03);
+  a05=arg[3]? arg[3][16] : 0;
+  a06=(a04*a05);
+  a02=sin(a02);
+  a07=arg[3]? arg[3][18] : 0;
+  a08=(a02*a07);
+  a06=(a06-a08);
+  a00=(a00-a06);
+  a06=arg[3]? arg[3][29] : 0;
+  a08=arg[1]? arg[1][1] : 0;
+  a09=cos(a08);
+  a09=(a01-a09);
+  a10=(a01-a09);
+  a11=arg[3]? arg[3][32] : 0;
+  a12=(a10*a11);
+  a08=sin(a08);
+  a13=arg[3]? arg[3][33] : 0;
+  a14=(a08*a13);
+  a12=(a12-a14);
+  a06=(a06-a12);
+  a12=(a04*a06);
+  a14=arg[3]? arg[3][31] : 0;
+  a15=arg[3]? arg[3][34] : 0;
+  a14=(a14-a15);
+  a15=(a02*a14);
+  a12=(a12-a15);
+  a12=(a00+a12);
+  a15=(a04*a10);
+  a16=arg[3]? arg[3][45] : 0;
+  a17=arg[1]? arg[1][2] : 0;
+  a18=cos(a17);
+  a18=(a01-a18);
+  a19=(a01-a18);
+  a20=arg[3]? arg[3][48] : 0;
+  a21=(a19*a20);
+  a17=sin(a17);
+  a22=arg[3]? arg[3][49] : 0;
+  a23=(a17*a22);
+  a21=(a21-a23);
+  a16=(a16-a21);
+  a21=(a15*a16);
+  a23=(a04*a08);
+  a24=arg[3]? arg[3][46] : 0;
+  a25=(a17*a20);
+  a18=(a01-a18);
+  a26=(a18*a22);
+  a25=(a25+a26);
+  a24=(a24-a25);
+  a25=(a23*a24);
+  a21=(a21-a25);
+  a25=arg[3]? arg[3][47] : 0;
+  a26=arg[3]? arg[3][50] : 0;
+  a25=(a25-a26);
+  a26=(a02*a25);
+  a21=(a21-a26);
+  a21=(a12+a21);
+  a26=4.0000000000000002e-01;
+  a27=(a15*a19);
+  a28=(a23*a17);
+  a27=(a27-a28);
+  a28=(a26*a27);
+  a28=(a21+a28);
+  if (res[0]!=0) res[0][0]=a28;
+  a28=arg[3]? arg[3][14] : 0;
+  a29=arg[3]? arg[3][17] : 0;
+  a28=(a28-a29);
+  a29=arg[3]? arg[3][30] : 0;
+  a30=(a08*a11);
+  a09=(a01-a09);
+  a31=(a09*a13);
+  a30=(a30+a31);
+  a29=(a29-a30);
+  a29=(a28+a29);
+  a30=(a08*a16);
+  a31=(a09*a24);
+  a30=(a30+a31);
+  a30=(a29+a30);
+  a31=(a08*a19);
+  a32=(a09*a17);
+  a31=(a31+a32);
+  a32=(a26*a31);
+  a32=(a30+a32);
+  if (res[0]!=0) res[0][1]=a32;
+  a32=arg[3]? arg[3][15] : 0;
+  a33=(a02*a05);
+  a01=(a01-a03);
+  a03=(a01*a07);
+  a33=(a33+a03);
+  a32=(a32-a33);
+  a33=(a02*a06);
+  a03=(a01*a14);
+  a33=(a33+a03);
+  a33=(a32+a33);
+  a03=(a02*a10);
+  a34=(a03*a16);
+  a35=(a02*a08);
+  a36=(a35*a24);
+  a34=(a34-a36);
+  a36=(a01*a25);
+  a34=(a34+a36);
+  a34=(a33+a34);
+  a36=(a03*a19);
+  a37=(a35*a17);
+  a36=(a36-a37);
+  a26=(a26*a36);
+  a26=(a34+a26);
+  if (res[0]!=0) res[0][2]=a26;
+  a26=5.0000000000000000e-01;
+  a37=arg[1]? arg[1][3] : 0;
+  a07=(a07*a37);
+  a38=arg[3]? arg[3][3] : 0;
+  a39=arg[3]? arg[3][6] : 0;
+  a40=(a37*a39);
+  a40=(a07-a40);
+  a40=(a38*a40);
+  a41=(a07*a40);
+  a05=(a05*a37);
+  a42=arg[3]? arg[3][4] : 0;
+  a43=(a37*a42);
+  a43=(a43-a05);
+  a43=(a38*a43);
+  a44=(a05*a43);
+  a41=(a41-a44);
+  a40=(a39*a40);
+  a43=(a42*a43);
+  a40=(a40-a43);
+  a43=arg[3]? arg[3][8] : 0;
+  a43=(a43*a37);
+  a40=(a40-a43);
+  a40=(a37*a40);
+  a41=(a41-a40);
+  a41=(a26*a41);
+  a40=arg[1]? arg[1][4] : 0;
+  a43=arg[3]? arg[3][25] : 0;
+  a43=(a43*a40);
+  a44=arg[3]? arg[3][27] : 0;
+  a45=(a08*a37);
+  a46=(a44*a45);
+  a47=arg[3]? arg[3][28] : 0;
+  a48=(a09*a37);
+  a49=(a47*a48);
+  a46=(a46+a49);
+  a43=(a43-a46);
+  a46=arg[3]? arg[3][20] : 0;
+  a49=arg[3]? arg[3][19] : 0;
+  a50=(a40*a46);
+  a51=arg[3]? arg[3][22] : 0;
+  a52=(a45*a51);
+  a50=(a50+a52);
+  a14=(a37*a14);
+  a07=(a07-a14);
+  a14=(a08*a07);
+  a11=(a11*a40);
+  a14=(a14+a11);
+  a50=(a50-a14);
+  a50=(a49*a50);
+  a11=(a46*a50);
+  a52=arg[3]? arg[3][21] : 0;
+  a10=(a10*a07);
+  a13=(a13*a40);
+  a10=(a10+a13);
+  a13=(a48*a51);
+  a07=(a40*a52);
+  a13=(a13+a07);
+  a13=(a10-a13);
+  a13=(a49*a13);
+  a07=(a52*a13);
+  a11=(a11-a07);
+  a43=(a43+a11);
+  a43=(a40*a43);
+  a44=(a44*a40);
+  a11=arg[3]? arg[3][23] : 0;
+  a11=(a11*a45);
+  a07=arg[3]? arg[3][26] : 0;
+  a53=(a07*a48);
+  a11=(a11+a53);
+  a44=(a44-a11);
+  a06=(a37*a06);
+  a06=(a06-a05);
+  a05=(a48*a46);
+  a11=(a45*a52);
+  a05=(a05-a11);
+  a05=(a06+a05);
+  a05=(a49*a05);
+  a11=(a52*a05);
+  a53=(a51*a50);
+  a11=(a11-a53);
+  a44=(a44+a11);
+  a44=(a45*a44);
+  a47=(a47*a40);
+  a07=(a07*a45);
+  a11=arg[3]? arg[3][24] : 0;
+  a11=(a11*a48);
+  a07=(a07+a11);
+  a47=(a47-a07);
+  a07=(a51*a13);
+  a11=(a46*a05);
+  a07=(a07-a11);
+  a47=(a47+a07);
+  a47=(a48*a47);
+  a44=(a44+a47);
+  a43=(a43-a44);
+  a13=(a10*a13);
+  a50=(a14*a50);
+  a13=(a13-a50);
+  a05=(a06*a05);
+  a13=(a13+a05);
+  a43=(a43+a13);
+  a43=(a26*a43);
+  a41=(a41+a43);
+  a43=(a17*a45);
+  a13=(a18*a48);
+  a43=(a43-a13);
+  a13=arg[3]? arg[3][40] : 0;
+  a13=(a13*a43);
+  a05=arg[3]? arg[3][42] : 0;
+  a50=(a19*a45);
+  a44=(a17*a48);
+  a50=(a50+a44);
+  a44=(a05*a50);
+  a13=(a13-a44);
+  a44=arg[3]? arg[3][44] : 0;
+  a47=arg[1]? arg[1][5] : 0;
+  a07=(a40+a47);
+  a11=(a44*a07);
+  a13=(a13+a11);
+  a11=arg[3]? arg[3][38] : 0;
+  a53=arg[3]? arg[3][35] : 0;
+  a54=(a48*a25);
+  a55=(a40*a24);
+  a54=(a54+a55);
+  a10=(a10-a54);
+  a19=(a19*a10);
+  a54=(a40*a16);
+  a25=(a45*a25);
+  a54=(a54+a25);
+  a54=(a54-a14);
+  a14=(a17*a54);
+  a19=(a19+a14);
+  a22=(a22*a47);
+  a19=(a19+a22);
+  a22=(a43*a11);
+  a14=arg[3]? arg[3][37] : 0;
+  a25=(a07*a14);
+  a22=(a22-a25);
+  a22=(a19+a22);
+  a22=(a53*a22);
+  a25=(a11*a22);
+  a55=arg[3]? arg[3][36] : 0;
+  a48=(a48*a16);
+  a45=(a45*a24);
+  a48=(a48-a45);
+  a06=(a06+a48);
+  a48=(a50*a14);
+  a45=(a43*a55);
+  a48=(a48+a45);
+  a48=(a06-a48);
+  a48=(a53*a48);
+  a45=(a55*a48);
+  a25=(a25-a45);
+  a13=(a13+a25);
+  a13=(a43*a13);
+  a05=(a05*a43);
+  a25=arg[3]? arg[3][39] : 0;
+  a25=(a25*a50);
+  a05=(a05-a25);
+  a25=arg[3]? arg[3][43] : 0;
+  a45=(a25*a07);
+  a05=(a05+a45);
+  a45=(a14*a48);
+  a54=(a18*a54);
+  a10=(a17*a10);
+  a54=(a54-a10);
+  a20=(a20*a47);
+  a54=(a54-a20);
+  a20=(a07*a55);
+  a10=(a50*a11);
+  a20=(a20+a10);
+  a20=(a54+a20);
+  a20=(a53*a20);
+  a10=(a11*a20);
+  a45=(a45-a10);
+  a05=(a05+a45);
+  a05=(a50*a05);
+  a13=(a13-a05);
+  a44=(a44*a43);
+  a25=(a25*a50);
+  a44=(a44-a25);
+  a25=arg[3]? arg[3][41] : 0;
+  a25=(a25*a07);
+  a44=(a44+a25);
+  a25=(a55*a20);
+  a50=(a14*a22);
+  a25=(a25-a50);
+  a44=(a44+a25);
+  a07=(a07*a44);
+  a13=(a13+a07);
+  a19=(a19*a22);
+  a54=(a54*a20);
+  a19=(a19+a54);
+  a06=(a06*a48);
+  a19=(a19+a06);
+  a13=(a13+a19);
+  a13=(a26*a13);
+  a41=(a41+a13);
+  a13=arg[3]? arg[3][55] : 0;
+  a13=(a26*a13);
+  a19=arg[3]? arg[3][59] : 0;
+  a19=(a19*a37);
+  a19=casadi_sq(a19);
+  a13=(a13*a19);
+  a19=arg[3]? arg[3][69] : 0;
+  a19=(a26*a19);
+  a37=arg[3]? arg[3][73] : 0;
+  a37=(a37*a40);
+  a37=casadi_sq(a37);
+  a19=(a19*a37);
+  a13=(a13+a19);
+  a19=arg[3]? arg[3][83] : 0;
+  a19=(a26*a19);
+  a37=arg[3]? arg[3][87] : 0;
+  a37=(a37*a47);
+  a37=casadi_sq(a37);
+  a19=(a19*a37);
+  a13=(a13+a19);
+  a41=(a41+a13);
+  if (res[0]!=0) res[0][3]=a41;
+  a41=arg[3]? arg[3][0] : 0;
+  a04=(a04*a42);
+  a13=(a02*a39);
+  a04=(a04-a13);
+  a00=(a00+a04);
+  a00=(a41*a00);
+  a04=arg[3]? arg[3][1] : 0;
+  a13=arg[3]? arg[3][5] : 0;
+  a28=(a28+a13);
+  a28=(a04*a28);
+  a00=(a00+a28);
+  a28=arg[3]? arg[3][2] : 0;
+  a42=(a02*a42);
+  a39=(a01*a39);
+  a42=(a42+a39);
+  a32=(a32+a42);
+  a32=(a28*a32);
+  a00=(a00+a32);
+  a38=(a38*a00);
+  a00=(a15*a46);
+  a32=(a23*a52);
+  a00=(a00-a32);
+  a32=(a02*a51);
+  a00=(a00-a32);
+  a12=(a12+a00);
+  a12=(a41*a12);
+  a00=(a08*a46);
+  a32=(a09*a52);
+  a00=(a00+a32);
+  a29=(a29+a00);
+  a29=(a04*a29);
+  a12=(a12+a29);
+  a46=(a03*a46);
+  a52=(a35*a52);
+  a46=(a46-a52);
+  a51=(a01*a51);
+  a46=(a46+a51);
+  a33=(a33+a46);
+  a33=(a28*a33);
+  a12=(a12+a33);
+  a49=(a49*a12);
+  a38=(a38+a49);
+  a27=(a27*a55);
+  a15=(a15*a17);
+  a23=(a23*a18);
+  a15=(a15+a23);
+  a15=(a15*a14);
+  a27=(a27-a15);
+  a02=(a02*a11);
+  a27=(a27-a02);
+  a21=(a21+a27);
+  a41=(a41*a21);
+  a31=(a31*a55);
+  a09=(a09*a18);
+  a08=(a08*a17);
+  a09=(a09-a08);
+  a09=(a09*a14);
+  a31=(a31+a09);
+  a30=(a30+a31);
+  a04=(a04*a30);
+  a41=(a41+a04);
+  a36=(a36*a55);
+  a03=(a03*a17);
+  a35=(a35*a18);
+  a03=(a03+a35);
+  a03=(a03*a14);
+  a36=(a36-a03);
+  a01=(a01*a11);
+  a36=(a36+a01);
+  a34=(a34+a36);
+  a28=(a28*a34);
+  a41=(a41+a28);
+  a53=(a53*a41);
+  a38=(a38+a53);
+  a38=(-a38);
+  if (res[0]!=0) res[0][4]=a38;
+  a38=arg[3]? arg[3][54] : 0;
+  a38=(a26*a38);
+  a53=arg[1]? arg[1][6] : 0;
+  a53=casadi_sq(a53);
+  a38=(a38*a53);
+  a53=arg[3]? arg[3][68] : 0;
+  a53=(a26*a53);
+  a41=arg[1]? arg[1][7] : 0;
+  a41=casadi_sq(a41);
+  a53=(a53*a41);
+  a38=(a38+a53);
+  a53=arg[3]? arg[3][82] : 0;
+  a26=(a26*a53);
+  a53=arg[1]? arg[1][8] : 0;
+  a53=casadi_sq(a53);
+  a26=(a26*a53);
+  a38=(a38+a26);
+  if (res[0]!=0) res[0][5]=a38;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_2_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_2_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_2_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void emdyn_robot3_nogravity_outputs_2_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_2_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int emdyn_robot3_nogravity_outputs_2_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real emdyn_robot3_nogravity_outputs_2_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_2_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "xd";
+    case 3: return "p";
+    case 4: return "u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* emdyn_robot3_nogravity_outputs_2_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_2_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s1;
+    case 3: return casadi_s2;
+    case 4: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* emdyn_robot3_nogravity_outputs_2_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int emdyn_robot3_nogravity_outputs_2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

@@ -70,6 +70,8 @@ static const double tree_rbd_R_cj[117] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0
 static const double tree_rbd_q_lock[13] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
 static const double tree_rbd_marker_pos[12] = {0.0, 0.008, -0.16, 0.0, -0.008, -0.16, 0.0, 0.008, -0.16, 0.0, -0.008, -0.16};
 static const rbd_model tree_rbd_model = {.n_links = 13, .nq = 19, .nv = 18, .parent = tree_rbd_parent, .type = tree_rbd_type, .q_index = tree_rbd_q_index, .v_index = tree_rbd_v_index, .axis = tree_rbd_axis, .R_pj = tree_rbd_R_pj, .R_cj = tree_rbd_R_cj, .q_lock = tree_rbd_q_lock, .p_index = tree_rbd_p_index, .p_gravity = tree_rbd_p_gravity, .n_markers = 4, .marker_link = tree_rbd_marker_link, .marker_pos = tree_rbd_marker_pos};
+static const int output_group_start[4] = {0, 49, 169, 190};
+static const emdyn_function output_groups[3] = {{.eval = emdyn_solo12_outputs_0, .work = emdyn_solo12_outputs_0_work, .sparsity_out = emdyn_solo12_outputs_0_sparsity_out}, {.eval = emdyn_solo12_outputs_1, .work = emdyn_solo12_outputs_1_work, .sparsity_out = emdyn_solo12_outputs_1_sparsity_out}, {.eval = emdyn_solo12_outputs_2, .work = emdyn_solo12_outputs_2_work, .sparsity_out = emdyn_solo12_outputs_2_sparsity_out}};
 static const emdyn_signal *const inputs[12] = {&input_0, &input_1, &input_2, &input_3, &input_4, &input_5, &input_6, &input_7, &input_8, &input_9, &input_10, &input_11};
 
 const emdyn_model emdyn_solo12_model = {
@@ -80,7 +82,7 @@ const emdyn_model emdyn_solo12_model = {
     .ny = 190,
     .residual = {.eval = emdyn_solo12_residual_rest, .work = emdyn_solo12_residual_rest_work, .sparsity_out = emdyn_solo12_residual_rest_sparsity_out},
     .newton = {.eval = emdyn_solo12_newton_rest, .work = emdyn_solo12_newton_rest_work, .sparsity_out = emdyn_solo12_newton_rest_sparsity_out},
-    .outputs = {.eval = emdyn_solo12_outputs, .work = emdyn_solo12_outputs_work, .sparsity_out = emdyn_solo12_outputs_sparsity_out},
+    .outputs = {.eval = 0, .work = 0, .sparsity_out = 0},
     .state_names = state_names,
     .output_names = output_names,
     .param_names = param_names,
@@ -108,6 +110,9 @@ const emdyn_model emdyn_solo12_model = {
     .dep_v = dep_v,
     .rbd = &tree_rbd_model,
     .coupling = 0,
+    .n_output_groups = 3,
+    .output_groups = output_groups,
+    .output_group_start = output_group_start,
     .nq = 19,
     .n_qblocks = 13,
     .qblock = qblock,

@@ -17,24 +17,60 @@ extern "C" {
 #define casadi_int long long int
 #endif
 
-int emdyn_ur5_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int emdyn_ur5_outputs_checkout(void);
-void emdyn_ur5_outputs_release(int mem);
-void emdyn_ur5_outputs_incref(void);
-void emdyn_ur5_outputs_decref(void);
-casadi_int emdyn_ur5_outputs_n_in(void);
-casadi_int emdyn_ur5_outputs_n_out(void);
-casadi_real emdyn_ur5_outputs_default_in(casadi_int i);
-const char* emdyn_ur5_outputs_name_in(casadi_int i);
-const char* emdyn_ur5_outputs_name_out(casadi_int i);
-const casadi_int* emdyn_ur5_outputs_sparsity_in(casadi_int i);
-const casadi_int* emdyn_ur5_outputs_sparsity_out(casadi_int i);
-int emdyn_ur5_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int emdyn_ur5_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define emdyn_ur5_outputs_SZ_ARG 5
-#define emdyn_ur5_outputs_SZ_RES 1
-#define emdyn_ur5_outputs_SZ_IW 0
-#define emdyn_ur5_outputs_SZ_W 0
+int emdyn_ur5_outputs_0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int emdyn_ur5_outputs_0_checkout(void);
+void emdyn_ur5_outputs_0_release(int mem);
+void emdyn_ur5_outputs_0_incref(void);
+void emdyn_ur5_outputs_0_decref(void);
+casadi_int emdyn_ur5_outputs_0_n_in(void);
+casadi_int emdyn_ur5_outputs_0_n_out(void);
+casadi_real emdyn_ur5_outputs_0_default_in(casadi_int i);
+const char* emdyn_ur5_outputs_0_name_in(casadi_int i);
+const char* emdyn_ur5_outputs_0_name_out(casadi_int i);
+const casadi_int* emdyn_ur5_outputs_0_sparsity_in(casadi_int i);
+const casadi_int* emdyn_ur5_outputs_0_sparsity_out(casadi_int i);
+int emdyn_ur5_outputs_0_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int emdyn_ur5_outputs_0_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define emdyn_ur5_outputs_0_SZ_ARG 5
+#define emdyn_ur5_outputs_0_SZ_RES 1
+#define emdyn_ur5_outputs_0_SZ_IW 0
+#define emdyn_ur5_outputs_0_SZ_W 0
+int emdyn_ur5_outputs_1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int emdyn_ur5_outputs_1_checkout(void);
+void emdyn_ur5_outputs_1_release(int mem);
+void emdyn_ur5_outputs_1_incref(void);
+void emdyn_ur5_outputs_1_decref(void);
+casadi_int emdyn_ur5_outputs_1_n_in(void);
+casadi_int emdyn_ur5_outputs_1_n_out(void);
+casadi_real emdyn_ur5_outputs_1_default_in(casadi_int i);
+const char* emdyn_ur5_outputs_1_name_in(casadi_int i);
+const char* emdyn_ur5_outputs_1_name_out(casadi_int i);
+const casadi_int* emdyn_ur5_outputs_1_sparsity_in(casadi_int i);
+const casadi_int* emdyn_ur5_outputs_1_sparsity_out(casadi_int i);
+int emdyn_ur5_outputs_1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int emdyn_ur5_outputs_1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define emdyn_ur5_outputs_1_SZ_ARG 5
+#define emdyn_ur5_outputs_1_SZ_RES 1
+#define emdyn_ur5_outputs_1_SZ_IW 0
+#define emdyn_ur5_outputs_1_SZ_W 0
+int emdyn_ur5_outputs_2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int emdyn_ur5_outputs_2_checkout(void);
+void emdyn_ur5_outputs_2_release(int mem);
+void emdyn_ur5_outputs_2_incref(void);
+void emdyn_ur5_outputs_2_decref(void);
+casadi_int emdyn_ur5_outputs_2_n_in(void);
+casadi_int emdyn_ur5_outputs_2_n_out(void);
+casadi_real emdyn_ur5_outputs_2_default_in(casadi_int i);
+const char* emdyn_ur5_outputs_2_name_in(casadi_int i);
+const char* emdyn_ur5_outputs_2_name_out(casadi_int i);
+const casadi_int* emdyn_ur5_outputs_2_sparsity_in(casadi_int i);
+const casadi_int* emdyn_ur5_outputs_2_sparsity_out(casadi_int i);
+int emdyn_ur5_outputs_2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int emdyn_ur5_outputs_2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define emdyn_ur5_outputs_2_SZ_ARG 5
+#define emdyn_ur5_outputs_2_SZ_RES 1
+#define emdyn_ur5_outputs_2_SZ_IW 0
+#define emdyn_ur5_outputs_2_SZ_W 0
 void ur5_outputs_casadi_version(int* major, int* minor, int* patch);
 int ur5_outputs_casadi_int_size(void);
 int ur5_outputs_casadi_real_size(void);
