@@ -177,17 +177,16 @@ class Result:
     def y(self) -> np.ndarray:
         """Outputs, shape (len(t), ny), columns ``output_names`` (computed on first use)."""
         if self._y is None:
-            if self.output_groups:
-                y = np.hstack([self._block(g) for g in range(len(self.output_groups))]) if self.output_names \
-                    else np.zeros((len(self.t), 0))
-            else:
+            if self.output_groups and self._y_blocks:  # the groups not read yet, then side by side
+                y = np.hstack([self._block(g) for g in range(len(self.output_groups))])
+            else:  # all in one pass over the times (the source's default group, -1: all)
                 y = np.asarray(self._y_source(), dtype=float)
             if y.shape != (len(self.t), len(self.output_names)):
                 raise ValueError(f"the outputs of '{self.model}' came back with shape {y.shape}, expected "
                                  f"{(len(self.t), len(self.output_names))}")
             object.__setattr__(self, "_y", _read_only(y))
             object.__setattr__(self, "_y_source", None)
-            if not self.output_groups:  # (a group is checked when it is computed)
+            if not self._y_blocks:  # (a group read before is checked when it was computed)
                 _warn_non_finite(self.model, self.t, self.output_names, y)
             self._y_blocks.clear()
         return self._y
