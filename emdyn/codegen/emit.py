@@ -105,7 +105,13 @@ def generate(dae) -> GeneratedModel:
     groups = tuple(f"outputs_{k}" for k in range(len(dae.output_groups)))
     fns = dae.functions(prefix, residual + newton + (groups or ("outputs",)))
     files = _casadi_files(f"{name}_residual", [fns[f] for f in residual])
-    files.update(_casadi_files(f"{name}_newton", [fns[f] for f in newton]))
+    newton_files = _casadi_files(f"{name}_newton", [fns[f] for f in newton])
+    if not kernel:
+        # the symbolic Newton matrix is most of a small model's compile time and is evaluated
+        # about once per ten residuals: at -O1 it compiles in 0.66x the time of -Os (5-6 DOF)
+        # with the run as fast (benchmarks/README.md, "Design measurements: Newton file at -O1")
+        newton_files[f"{name}_newton.c"] = NEWTON_PRAGMA + newton_files[f"{name}_newton.c"]
+    files.update(newton_files)
     # The named outputs are evaluated once per output time, not per step, yet they are
     # most of the C of a large model and of its compile time: their own file, compiled
     # without optimisation once it is large, where that cuts the compile time most.
@@ -132,6 +138,13 @@ def _casadi_files(basename: str, functions) -> dict:
         return {p.name: p.read_text() for p in sorted(Path(tmp).iterdir())}
 
 
+#: Compile the symbolic Newton matrix's file at -O1 whatever the command line says (gcc; other
+#: compilers keep the command line's level).
+NEWTON_PRAGMA = """/* emdyn: the Newton matrix is evaluated about once per ten residuals; compile it at -O1 */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize ("O1")
+#endif
+"""
 #: Outputs C larger than this is compiled unoptimised (see generate).
 UNOPTIMIZED_OUTPUTS_BYTES = 150_000
 #: Compile the file it heads without optimisation, whatever the command line says.

@@ -62,12 +62,12 @@ from emdyn.spec.units import joint_position_text
 #: Code-generation backends: CasADi C for everything (``symbolic``), or the C kernel
 #: runtime/rbd.c for the mechanism plus CasADi C for the rest (``kernel``). ``auto``
 #: picks the kernel for loop-free trees of at least KERNEL_MIN_DOF joint velocities. From
-#: 5 DOF on, the symbolic Newton matrix compiles 2.5x (5 DOF) to 21x slower than the
-#: kernel's, while the kernel runs 0-27 % slower below ~8 DOF and faster above; at 2-3 DOF
-#: the symbolic backend compiles within 1.6x and runs 20-35 % faster (benchmarks/README.md,
-#: "Backend choice").
+#: 6 DOF on, the symbolic library compiles 3.2x (UR5) to 7.5x (Panda) slower than the
+#: kernel's, while the kernel runs at most 1.10x slower (6 DOF) and as fast or faster from 7;
+#: up to 5 DOF the symbolic backend compiles within 1.84x of the kernel and runs 14-35 %
+#: faster (benchmarks/README.md, "Backend choice").
 BACKENDS = ("auto", "symbolic", "kernel")
-KERNEL_MIN_DOF = 5
+KERNEL_MIN_DOF = 6
 #: A start the loop closure changed by more than this (relative, at least absolute) is
 #: warned about: well above the assembly's Newton tolerance, far below any intent.
 MOVED_START_TOL = 1e-9
