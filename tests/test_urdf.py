@@ -147,25 +147,30 @@ def test_mimic_joint_is_an_exact_coupling_in_a_simulation():
 
 
 def _motor_reference(model, pm, t_grid):
-    """The motor-driven robot as an ODE: Pinocchio's M(q) and bias, plus each motor's
-    rotor inertia N^2 J, gear friction and armature circuit (seed Eq. 13-15, 23-24; the
-    driver's smooth saturation never engages at these voltages), integrated by Radau."""
-    mp, data = UrdfMap(model, pm), pm.createData()
+    """The motor-driven robot as an ODE: Pinocchio's forward dynamics with each motor's
+    rotor inertia N^2 J as the joint's armature, plus gear friction and the armature circuit
+    (seed Eq. 13-15, 23-24; the driver's smooth saturation never engages at these voltages),
+    integrated by Radau. Forward dynamics by Pinocchio's ABA; for a model with mimic joints,
+    which its ABA does not take, by its CRBA and bias forces and a linear solve."""
+    mp = UrdfMap(model, pm)
     nq, nv = model.tree.nq, model.tree.nv
     motors = []
+    armature = np.zeros(pm.nv)
     for m in model.spec.motors:
         lk = model.tree.link_of_joint(m.joint)
         inp = m.input
         motors.append((lk.v_index, m, inp))
+        armature += mp.P[:, lk.v_index] * m.gear ** 2 * m.rotor_inertia
+    pm.armature = armature
+    data = pm.createData()
+    mimic = any(pm.joints[i].shortname() == "JointModelMimic" for i in range(1, pm.njoints))
     frictions = [(model.tree.link_of_joint(f.joint).v_index, f) for f in model.spec.force_elements]
     free = [lk for lk in model.tree.links if lk.joint.type == "free" and lk.nq]
 
     def rhs(t, x):
         q, v, cur = x[:nq], x[nq:nq + nv], x[nq + nv:]
         qp, vp = mp.q(q), mp.v(v)
-        M = mp.P.T @ pin.crba(pm, data, qp) @ mp.P
-        M = np.triu(M) + np.triu(M, 1).T
-        tau = -mp.tau(pin.nonLinearEffects(pm, data, qp, vp))
+        tau = np.zeros(nv)
         di = np.zeros(len(motors))
         for k, (vi, m, inp) in enumerate(motors):
             w = m.gear * v[vi]
@@ -175,7 +180,6 @@ def _motor_reference(model, pm, t_grid):
             di[k] = (v_t - m.Ra * cur[k] - m.Ka * w) / m.La
             friction = m.damping * w + m.static_friction * math.tanh(w / m.friction_smoothing)
             tau[vi] += m.gear * (m.Kb * cur[k] - friction)
-            M[vi, vi] += m.gear ** 2 * m.rotor_inertia
         for vi, f in frictions:
             tau[vi] -= f.viscous * v[vi] + f.coulomb * math.tanh(v[vi] / f.smoothing)
         qd = v.copy() if not free else None
@@ -197,7 +201,13 @@ def _motor_reference(model, pm, t_grid):
                                                                     qw * wx + qy * wz - qz * wy,
                                                                     qw * wy - qx * wz + qz * wx,
                                                                     qw * wz + qx * wy - qy * wx])
-        return np.concatenate([qd, np.linalg.solve(M, tau), di])
+        if mimic:
+            M = mp.P.T @ pin.crba(pm, data, qp) @ mp.P  # (armature included)
+            M = np.triu(M) + np.triu(M, 1).T
+            a = np.linalg.solve(M, tau - mp.tau(pin.nonLinearEffects(pm, data, qp, vp)))
+        else:
+            a = mp.P.T @ pin.aba(pm, data, qp, vp, mp.P @ tau)
+        return np.concatenate([qd, a, di])
 
     x0 = np.array(model.default_x0(), dtype=float)
     sol = solve_ivp(rhs, (0.0, t_grid[-1]), x0, method="Radau", t_eval=t_grid, rtol=1e-12, atol=1e-13)
