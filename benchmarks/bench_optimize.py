@@ -274,7 +274,7 @@ def main(argv=None):
               f"(L-BFGS, minutes on robot3's 9 states; not attempted); its re-simulation error is against that "
               f"model. Below, its input and the plain cosine are "
               f"re-simulated on the full specs/antenna.yaml (125 states) with V_in = 0 after T; E_vib is the "
-              f"vibration energy apart from rigid motion (emdyn/optimize/vibration.py).\n")
+              f"vibration energy apart from rigid motion (emdyn/optimization/vibration.py).\n")
     if not args.no_readme:
         write_section(header + "\n" + text + "\n\n" + vibration_table(vib))
         print(f"wrote {README}")

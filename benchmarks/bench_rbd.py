@@ -48,7 +48,7 @@ import pinocchio as pin
 
 import emdyn
 from emdyn.codegen.compiler import DEFAULT_FLAGS
-from emdyn.codegen.rbd_tables import tables_from_model, to_c
+from emdyn.codegen.rbd_tables import tables_from_dae, to_c
 from emdyn.mechanics import spatial as sp
 from emdyn.runtime.rbd_binding import RUNTIME, RbdKernel, build_library
 
@@ -324,7 +324,7 @@ def run_size(n: int, tmp: Path, libs: dict, skip: dict, log) -> dict:
     model = emdyn.load(spec)
     log(f"n={n}: emdyn model {time.perf_counter() - t0:.1f} s")
     t0 = time.perf_counter()
-    tables = tables_from_model(model)
+    tables = tables_from_dae(model.dae)
     row = {"n": n, "nq": model.tree.nq, "nv": model.tree.nv, "tables_s": time.perf_counter() - t0}
     rng = np.random.default_rng(n)
     state = (model.parameter_vector(), rng.uniform(-np.pi, np.pi, model.tree.nq), rng.normal(size=model.tree.nv),
@@ -398,7 +398,7 @@ def render(rows, meta) -> str:
          f"- {meta['emdyn']}; Python {meta['python']}, casadi {meta['casadi']}, pinocchio {meta['pinocchio']}",
          "- task: serial chains of n revolute links (axes cycling z, y, x; every joint frame rotated; "
          "off-centre, non-diagonal inertias; gravity); one seeded random (q, v, a)",
-         "- kernel: `emdyn/runtime/rbd.c` from tables (`emdyn/runtime/rbd_tables.py`), timed by a C loop "
+         "- kernel: `emdyn/runtime/rbd.c` from tables (`emdyn/codegen/rbd_tables.py`), timed by a C loop "
          "(`tests/c/rbd_harness.c`); \"derivatives\" is one `rbd_id_derivatives` call giving tau, M, "
          "dID/dq and dID/dv — what the Newton matrix `dF/dx + cj dF/dx'` needs from the mechanism",
          "- peers compute (dID/dq, dID/dv, M): CasADi SX (`ca.jacobian` of emdyn's `model.mechanism.inverse_dynamics`, "
@@ -485,7 +485,7 @@ def meta() -> dict:
 
     commit = first(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"])
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "emdyn/runtime/rbd.c",
-                            "emdyn/runtime/rbd.h", "emdyn/runtime/arena.h", "emdyn/runtime/rbd_tables.py"],
+                            "emdyn/runtime/rbd.h", "emdyn/runtime/arena.h", "emdyn/codegen/rbd_tables.py"],
                            capture_output=True, text=True).stdout.strip()
     return {"date": datetime.date.today().isoformat(), "nproc": os.cpu_count(), "cpu": cpu,
             "gcc": first(["gcc", "--version"]), "python": platform.python_version(), "casadi": ca.__version__,

@@ -556,7 +556,8 @@ def main(argv=None) -> int:
         rec["case_label"] = "antenna"
         recs.append(rec)
         skipped[("antenna", "symbolic")] = ("the expanded symbolic Newton matrix of the 61-DOF antenna is 28 MB of C "
-                                            "that gcc did not finish in 10 minutes (emdyn/model.py, KERNEL_MIN_DOF)")
+                                            "that gcc did not finish in 10 minutes "
+                                            "(emdyn/model/passes.py, KERNEL_MIN_DOF)")
         prev_symbolic = None
         for n in sizes:
             for backend in ("kernel", "symbolic"):
