@@ -6,6 +6,8 @@ substring where they carry computed numbers.
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 import emdyn
@@ -714,6 +716,10 @@ def test_a_spec_file_is_bounded_and_regular(tmp_path, write_spec):
 
     with pytest.raises(SpecError, match="not a regular file"):
         load_spec("/dev/zero")
+    fifo = tmp_path / "pipe.yaml"  # opened without blocking: a FIFO with no writer hung the open
+    os.mkfifo(fifo)
+    with pytest.raises(SpecError, match="not a regular file"):
+        load_spec(fifo)
     big = write_spec(GOOD + "# " + "x" * MAX_FILE_BYTES + "\n")
     with pytest.raises(SpecError, match=r"larger than 2 MiB; a spec is far smaller \(a long table"):
         load_spec(big)

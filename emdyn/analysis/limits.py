@@ -54,7 +54,6 @@ def limit_violations(model, result) -> list:
     so a brief excursion between two of them is not seen.
     """
     out = []
-    names = set(result.output_names) | set(result.state_names)
     for j in model.spec.joints:
         lim = j.limits
         if lim is None:
@@ -68,7 +67,7 @@ def limit_violations(model, result) -> list:
         if lim.effort is not None:
             checks.append(("effort", f"{j.name}.torque", lim.effort, 0.0))
         for quantity, signal, bound, side in checks:
-            if signal not in names:
+            if signal not in result:
                 continue
             values = np.asarray(result[signal], dtype=float)
             excess = (values - bound) * side if side else np.abs(values) - bound

@@ -20,6 +20,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from emdyn.codegen.cache import feed_text
 from emdyn.codegen.compiler import build_shared_library
 from emdyn.codegen.emit import generate
 
@@ -94,7 +95,7 @@ def model_inputs_digest(dae, spec) -> str:
     it (start state, parameter values: the loop assembly's are numerical), the backend and
     the mode. Two models with one digest emit the same C."""
     h = hashlib.sha256()
-    _feed(h, f"emdyn-model-inputs-1|{code_digest()}|casadi {casadi.__version__}|numpy {np.__version__}")
+    feed_text(h, f"emdyn-model-inputs-1|{code_digest()}|casadi {casadi.__version__}|numpy {np.__version__}")
     _canonical(h, {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name not in _NOT_IN_C})
     _canonical(h, (dae.name, dae.mode, dae.backend, dae.states, dae.inputs, dae.parameters.names,
                    np.asarray(dae.parameters.values, dtype=float), dae.output_names, dae.output_units, dae.x0,
@@ -119,44 +120,38 @@ def _digest_of(package: Path, signature: tuple) -> str:
     h = hashlib.sha256()
     for path, _, _ in signature:
         path = Path(path)
-        _feed(h, path.relative_to(package).as_posix() if path.is_relative_to(package) else path.name)
-        _feed(h, path.read_bytes().decode("utf-8"))
+        feed_text(h, path.relative_to(package).as_posix() if path.is_relative_to(package) else path.name)
+        feed_text(h, path.read_bytes().decode("utf-8"))
     return h.hexdigest()
-
-
-def _feed(h, text: str) -> None:
-    data = text.encode("utf-8")
-    h.update(len(data).to_bytes(8, "little"))
-    h.update(data)
 
 
 def _canonical(h, obj) -> None:
     """Feed ``obj`` to ``h`` unambiguously: its type and every value exactly (floats by
     their hex form, arrays by their bytes). A type not listed is an error, not a guess."""
     if obj is None or isinstance(obj, (bool, int, str)):
-        _feed(h, f"{type(obj).__name__}:{obj!r}")
+        feed_text(h, f"{type(obj).__name__}:{obj!r}")
     elif isinstance(obj, float):
-        _feed(h, f"float:{obj.hex()}")
+        feed_text(h, f"float:{obj.hex()}")
     elif isinstance(obj, np.ndarray):
         a = np.ascontiguousarray(obj)
-        _feed(h, f"ndarray:{a.dtype.str}:{a.shape}")
+        feed_text(h, f"ndarray:{a.dtype.str}:{a.shape}")
         h.update(a.tobytes())
     elif isinstance(obj, np.generic):
         _canonical(h, obj.item())
     elif isinstance(obj, (tuple, list)):
-        _feed(h, f"{type(obj).__name__}:{len(obj)}")
+        feed_text(h, f"{type(obj).__name__}:{len(obj)}")
         for item in obj:
             _canonical(h, item)
     elif isinstance(obj, dict):
-        _feed(h, f"dict:{len(obj)}")
+        feed_text(h, f"dict:{len(obj)}")
         for key in sorted(obj, key=repr):
             _canonical(h, key)
             _canonical(h, obj[key])
     elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         fields = dataclasses.fields(obj)
-        _feed(h, f"{type(obj).__module__}.{type(obj).__qualname__}:{len(fields)}")
+        feed_text(h, f"{type(obj).__module__}.{type(obj).__qualname__}:{len(fields)}")
         for f in fields:
-            _feed(h, f.name)
+            feed_text(h, f.name)
             _canonical(h, getattr(obj, f.name))
     else:
         raise TypeError(f"internal: no canonical form for a {type(obj).__name__} in a model's inputs")

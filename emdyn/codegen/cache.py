@@ -110,7 +110,7 @@ def resolve_cache_root(cache_dir: Path | str | None) -> Path:
     return Path(platformdirs.user_cache_dir(APP_NAME)).absolute()
 
 
-def _feed(hasher, text: str) -> None:
+def feed_text(hasher, text: str) -> None:
     """Hash ``text`` length-prefixed, so no two field sequences collide by concatenation."""
     data = text.encode("utf-8")
     hasher.update(f"{len(data)}:".encode("ascii"))
@@ -141,21 +141,21 @@ def compute_key(sources: Mapping[str, str], *, compiler_id: str, flags: Sequence
         64 hex digits.
     """
     h = hashlib.sha256()
-    _feed(h, f"emdyn-codegen-cache-format-{FORMAT_VERSION}")
-    _feed(h, emdyn_version)
-    _feed(h, compiler_id)
-    _feed(h, f"flags:{len(flags)}")
+    feed_text(h, f"emdyn-codegen-cache-format-{FORMAT_VERSION}")
+    feed_text(h, emdyn_version)
+    feed_text(h, compiler_id)
+    feed_text(h, f"flags:{len(flags)}")
     for flag in flags:
-        _feed(h, flag)
-    _feed(h, f"sources:{len(sources)}")
+        feed_text(h, flag)
+    feed_text(h, f"sources:{len(sources)}")
     for src_name in sorted(sources):
-        _feed(h, src_name)
-        _feed(h, sources[src_name])
+        feed_text(h, src_name)
+        feed_text(h, sources[src_name])
     headers = extra_headers or {}
-    _feed(h, f"include-headers:{len(headers)}")
+    feed_text(h, f"include-headers:{len(headers)}")
     for label in sorted(headers):
-        _feed(h, label)
-        _feed(h, headers[label])
+        feed_text(h, label)
+        feed_text(h, headers[label])
     return h.hexdigest()
 
 

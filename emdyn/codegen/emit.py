@@ -77,7 +77,7 @@ class GeneratedModel:
     @property
     def descriptor(self) -> str:
         """C symbol of the ``emdyn_model`` descriptor."""
-        return f"{self.prefix}model"
+        return descriptor_symbol(self.prefix)
 
 
 #: Appended to the C name of a model in ideal-torque mode: its motor and ideal builds
@@ -89,6 +89,11 @@ def c_name(dae) -> str:
     """The C identifier of a DAE's files and symbols: the spec name, with
     :data:`IDEAL_SUFFIX` in ideal-torque mode."""
     return c_identifier(dae.name) + (IDEAL_SUFFIX if dae.mode == "ideal" else "")
+
+
+def descriptor_symbol(prefix: str) -> str:
+    """C symbol of the ``emdyn_model`` descriptor of the model whose symbols start ``prefix``."""
+    return f"{prefix}model"
 
 
 def model_prefix(name: str) -> str:
@@ -301,5 +306,5 @@ def _descriptor(dae, name: str, prefix: str) -> str:
         "nq": dae.nq, "n_qblocks": len(qblocks) // 4, "qblock": "qblock",
     }
     body = initializer("emdyn_model", {k: str(v) for k, v in fields.items()}, separator=",\n    ")
-    lines += ["", f"const emdyn_model {prefix}model = {{", f"    {body},", "};", ""]
+    lines += ["", f"const emdyn_model {descriptor_symbol(prefix)} = {{", f"    {body},", "};", ""]
     return "\n".join(lines)

@@ -68,22 +68,23 @@ def tables_from_dae(dae) -> dict:
     for i, lk in enumerate(tree.links):
         j = lk.joint
         parent.append(lk.parent)
-        if lk.mimic is not None:
+        if lk.nq or lk.mimic is not None:  # a coordinate of the kernel's own
             types.append(_TYPE_CODE[j.type])
             q_index.append(len(q_of))
             v_index.append(len(v_of))
-            lead_q, lead_v, mult, offset = lk.mimic
-            q_of.append(lead_q), q_scale.append(float(mult)), q_offset.append(float(offset))
-            v_of.append(lead_v), v_scale.append(float(mult))
-        elif lk.nq:
-            types.append(_TYPE_CODE[j.type])
-            q_index.append(len(q_of))
-            v_index.append(len(v_of))
-            q_of += range(lk.q_index, lk.q_index + lk.nq)
-            q_scale += [1.0] * lk.nq
-            q_offset += [0.0] * lk.nq
-            v_of += range(lk.v_index, lk.v_index + lk.nv)
-            v_scale += [1.0] * lk.nv
+            if lk.mimic is not None:
+                lead_q, lead_v, mult, offset = lk.mimic
+                q_of.append(lead_q)
+                q_scale.append(float(mult))
+                q_offset.append(float(offset))
+                v_of.append(lead_v)
+                v_scale.append(float(mult))
+            else:
+                q_of += range(lk.q_index, lk.q_index + lk.nq)
+                q_scale += [1.0] * lk.nq
+                q_offset += [0.0] * lk.nq
+                v_of += range(lk.v_index, lk.v_index + lk.nv)
+                v_scale += [1.0] * lk.nv
         else:  # fixed or locked: only a locked revolute/prismatic has a motion (at q0)
             types.append(_TYPE_CODE[j.type] if j.type in ("revolute", "prismatic") else RBD_FIXED)
             q_index.append(-1)
@@ -142,14 +143,15 @@ def to_c(tables: dict, prefix: str) -> str:
     lines.append(f"static const rbd_model {name['model']} = {{{body}}};")
     coupling = tables.get("coupling")
     if coupling is not None:
-        cname = {f: c_identifier(f"{prefix}coupling_{f}") for f in _COUPLING_INT + _COUPLING_DOUBLE + ("map",)}
+        cname = {f: c_identifier(f"{prefix}coupling_{f}") for f in _COUPLING_INT + _COUPLING_DOUBLE}
         for f in _COUPLING_INT:
             lines.append(c_array("int", cname[f], [int(x) for x in coupling[f]], str))
         for f in _COUPLING_DOUBLE:
             lines.append(c_array("double", cname[f], [float(x) for x in coupling[f]], c_double))
         cfields = {"nq": str(int(coupling["nq"])), "nv": str(int(coupling["nv"])),
                    **{f: cname[f] for f in _COUPLING_INT + _COUPLING_DOUBLE}}
-        lines.append(f"static const emdyn_coupling {cname['map']} = {{{initializer('emdyn_coupling', cfields)}}};")
+        lines.append(f"static const emdyn_coupling {coupling_name(prefix)} = "
+                     f"{{{initializer('emdyn_coupling', cfields)}}};")
     return "\n".join(lines) + "\n"
 
 

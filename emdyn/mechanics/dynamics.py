@@ -94,18 +94,7 @@ def joint_kinematics(lk: TreeLink, ls: LinkSymbols, q, v, a) -> JointKinematics:
     zero = ca.DM.zeros(3, 1)
     S: tuple = ()
     columns: tuple = ()
-    if lk.mimic is not None:  # q = multiplier * q_leader + offset: the leader's coordinate moves it
-        q_lead, v_lead, mult, offset = lk.mimic
-        qj = mult * q[q_lead] + offset
-        a_c = Rcj @ ca.DM(axis)
-        if j.type == "revolute":
-            Rm, pm = sp.axis_angle(axis, qj), zero
-            S = ((a_c, sp.cross(ls.child_offset, a_c)),)
-        else:
-            Rm, pm = ca.DM.eye(3), ca.DM(axis) * qj
-            S = ((zero, a_c),)
-        columns = ((v_lead, mult),)
-    elif lk.nq == 0:  # fixed, or locked at q0
+    if lk.nq == 0 and lk.mimic is None:  # fixed, or locked at q0
         qj = j.q0[0] if j.q0 else 0.0
         if j.type == "revolute":
             Rm, pm = sp.axis_angle(axis, qj), zero
@@ -114,7 +103,12 @@ def joint_kinematics(lk: TreeLink, ls: LinkSymbols, q, v, a) -> JointKinematics:
         else:
             Rm, pm = ca.DM.eye(3), zero
     elif j.type in ("revolute", "prismatic"):
-        qj = q[lk.q_index]
+        if lk.mimic is not None:  # q = multiplier * q_leader + offset: the leader's coordinate moves it
+            q_lead, v_lead, mult, offset = lk.mimic
+            qj = mult * q[q_lead] + offset
+            columns = ((v_lead, mult),)
+        else:
+            qj = q[lk.q_index]
         a_c = Rcj @ ca.DM(axis)  # axis in child coordinates
         if j.type == "revolute":
             Rm, pm = sp.axis_angle(axis, qj), zero

@@ -82,9 +82,10 @@ def build_tree(spec) -> KinematicTree:
         qi += nq
         vi += nv
     by_joint = {lk.joint.name: lk for lk in links}
-    links = [lk if lk.joint.mimic is None else
-             replace(lk, mimic=(by_joint[lk.joint.mimic.joint].q_index, by_joint[lk.joint.mimic.joint].v_index,
-                                lk.joint.mimic.multiplier, lk.joint.mimic.offset))
-             for lk in links]
+    for i, lk in enumerate(links):  # a mimic joint moves with its leader's coordinate
+        m = lk.joint.mimic
+        if m is not None:
+            lead = by_joint[m.joint]
+            links[i] = replace(lk, mimic=(lead.q_index, lead.v_index, m.multiplier, m.offset))
     assert all(b.name in joint_of for b in spec.bodies)
     return KinematicTree(tuple(links), qi, vi)

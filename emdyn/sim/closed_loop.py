@@ -25,6 +25,7 @@ the closed loop").
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from numbers import Integral, Real
@@ -305,11 +306,14 @@ def _result(lib, model, p, blocks, held, samples, info, complete: bool, rtol, at
 
     groups = model.dae.output_groups
 
-    def outputs(group=-1):  # on the first read of an output (Result.y); the step tables only then
-        signals = [sig.step(sample_t, held[:, i], initial=held[0, i]) if len(held) else sig.constant(0.0)
-                   for i in range(len(model.inputs))]
+    @functools.cache
+    def signals():  # the step tables, made on the first read of an output and kept for the other groups
+        return [sig.step(sample_t, held[:, i], initial=held[0, i]) if len(held) else sig.constant(0.0)
+                for i in range(len(model.inputs))]
+
+    def outputs(group=-1):  # on the first read of an output (Result.y), or of one group's
         width = ny if group < 0 else groups[group][1] - groups[group][0]
-        return lib.outputs(p=p, signals=signals, t0=0.0, tstops=sample_t[1:], t=t_done, x=x_done, xd=xd_done,
+        return lib.outputs(p=p, signals=signals(), t0=0.0, tstops=sample_t[1:], t=t_done, x=x_done, xd=xd_done,
                            ny=width, rtol=rtol, atol=atol_v, group=group)
 
     return Result(model.name, model.spec.mode, t_done, model.state_names, x_done, xd_done, model.output_names,

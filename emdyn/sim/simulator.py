@@ -16,7 +16,7 @@ from numbers import Real
 import numpy as np
 
 from emdyn.codegen.build import build_model
-from emdyn.codegen.emit import c_name, generate, model_prefix
+from emdyn.codegen.emit import c_name, descriptor_symbol, generate, model_prefix
 from emdyn.electrical import signals as sig
 from emdyn.errors import CompileError, SimulationError
 from emdyn.runtime.binding import (
@@ -123,7 +123,7 @@ class Simulator:
         self._generated = generated
         self.build = build
         self.runtime = runtime
-        self._lib = Library(runtime.path, build.path, model_prefix(c_name(model.dae)) + "model")
+        self._lib = Library(runtime.path, build.path, descriptor_symbol(model_prefix(c_name(model.dae))))
         # per-call constants of the nominal case (private arrays, never handed out) and of
         # the model: every line of Python per call is a visible share of a short simulation
         # (benchmarks/README.md, "Design measurements: Python overhead of a simulation")

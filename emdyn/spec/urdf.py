@@ -43,9 +43,7 @@ it declares a DTD.
 from __future__ import annotations
 
 import math
-import os
 import re
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,6 +52,7 @@ import numpy as np
 from emdyn.errors import SpecError, SpecIssue
 from emdyn.spec.geometry import rpy_matrix
 from emdyn.spec.reader import ELEMENT_NAME_RULE, MAX_ELEMENT_NAME, is_element_name
+from emdyn.spec.yaml_source import read_regular_file
 
 #: Largest URDF read [bytes]. The largest robot of example-robot-data (TIAGo dual) is 211 kB.
 MAX_URDF_BYTES = 8 * 2**20
@@ -122,25 +121,11 @@ def read_urdf(path, *, floating: bool = False, package_dirs=()) -> UrdfRobot:
         problem with its URDF line.
     """
     file = str(path)
-    root = _parse(file, _read_bounded(file))
+    data = read_regular_file(file, MAX_URDF_BYTES, field="<urdf>", what="a URDF",
+                             too_large=f"larger than {MAX_URDF_BYTES // 2**20} MiB; the largest robot of "
+                                       "example-robot-data is ~0.2 MB")
+    root = _parse(file, data)
     return _Converter(file, floating, [Path(d) for d in package_dirs]).convert(root)
-
-
-def _read_bounded(file: str) -> bytes:
-    try:
-        # before opening: opening a FIFO for reading blocks until something writes to it
-        if not stat.S_ISREG(os.stat(file).st_mode):
-            raise SpecError([SpecIssue(file, None, "<urdf>", "not a regular file; give the path of a URDF")])
-        with open(file, "rb") as fh:
-            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-                raise SpecError([SpecIssue(file, None, "<urdf>", "not a regular file; give the path of a URDF")])
-            data = fh.read(MAX_URDF_BYTES + 1)
-    except OSError as exc:
-        raise SpecError([SpecIssue(file, None, "<urdf>", f"cannot read: {exc.strerror}")]) from None
-    if len(data) > MAX_URDF_BYTES:
-        raise SpecError([SpecIssue(file, None, "<urdf>", f"larger than {MAX_URDF_BYTES // 2**20} MiB; the largest "
-                                   "robot of example-robot-data is ~0.2 MB")])
-    return data
 
 
 def _parse(file: str, data: bytes):
@@ -178,10 +163,7 @@ class _Converter:
         self.issues.append(SpecIssue(self.file, getattr(element, "sourceline", None), fieldpath, message))
 
     def drop(self, element, what):
-        # printable text only: the list becomes comments of an imported spec, where a
-        # newline from an attribute (&#10;) would start a YAML line of its own
-        what = "".join(c if c.isprintable() else "?" for c in what[:300])
-        self.dropped.append(f"line {element.sourceline}: {what}")
+        self.dropped.append(f"line {element.sourceline}: {_printable(what, 300)}")
 
     # -- numbers -----------------------------------------------------------------------
     def numbers(self, element, attr, n, default, fieldpath):
@@ -203,7 +185,7 @@ class _Converter:
         return None if v is None else v[0]
 
     def origin(self, element, fieldpath):
-        """``<origin xyz rpy>`` of ``element`` -> (position, rotation matrix)."""
+        """``<origin xyz rpy>`` of ``element`` -> (xyz, rpy), each None if invalid."""
         o = element.find("origin")
         xyz = self.numbers(o, "xyz", 3, (0.0, 0.0, 0.0), fieldpath + ".position")
         rpy = self.numbers(o, "rpy", 3, (0.0, 0.0, 0.0), fieldpath + ".rpy")
@@ -510,6 +492,13 @@ class _Converter:
         self.lines[("joints", ROOT_JOINT)] = root.sourceline
 
 
+def _printable(text: str, limit: int = 200) -> str:
+    """``text`` cut to ``limit`` characters, each unprintable one as '?': what the URDF says
+    becomes comments of an imported spec, where a newline from an attribute (&#10;) would
+    start a YAML line of its own."""
+    return "".join(c if c.isprintable() else "?" for c in text[:limit])
+
+
 def spec_text(robot: UrdfRobot, *, name: str | None = None, gravity=(0.0, 0.0, -9.81)) -> str:
     """The editable emdyn spec (YAML text) equivalent to ``robot``: its bodies, joints and
     joint friction written out, what was dropped and the transmissions' reductions as
@@ -517,18 +506,15 @@ def spec_text(robot: UrdfRobot, *, name: str | None = None, gravity=(0.0, 0.0, -
     import yaml  # the spec stage's own YAML library
 
     model_name = name or re.sub(r"[^A-Za-z0-9_]", "_", robot.name)
-    printable = lambda text: "".join(c if c.isprintable() else "?" for c in text[:200])
     if not model_name[:1].isalpha():
         model_name = "robot_" + model_name
     data = {"format": "emdyn/1", "name": model_name,
-            "description": f"imported from {printable(Path(robot.file).name)} by emdyn import",
+            "description": f"imported from {_printable(Path(robot.file).name)} by emdyn import",
             "gravity": [float(g) for g in gravity],
             "bodies": robot.bodies, "joints": robot.joints}
     if robot.force_elements:
         data["force_elements"] = robot.force_elements
-    # comments hold printable text only: a newline in the robot's name (&#10;) would start a
-    # YAML line of its own
-    head = [f"# {printable(Path(robot.file).name)}, robot '{printable(robot.name)}', imported by `emdyn import`: "
+    head = [f"# {_printable(Path(robot.file).name)}, robot '{_printable(robot.name)}', imported by `emdyn import`: "
             f"{len(robot.bodies)} links, {len(robot.joints)} joints.",
             "# Add motors: {<name>: {catalog: ..., joint: <joint>, gear: ..., driver: ..., input: ...}}."]
     if robot.reductions:

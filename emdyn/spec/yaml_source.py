@@ -209,6 +209,32 @@ def _convert_collection(node, loader, path, lines, issues, file, seen):
     return [_convert(item, loader, path + (i,), lines, issues, file, seen) for i, item in enumerate(node.value)]
 
 
+def read_regular_file(file: str, limit: int, *, field: str, what: str, too_large: str) -> bytes:
+    """The bytes of ``file``, a regular file of at most ``limit`` bytes.
+
+    Opened without blocking: opening a FIFO for reading would wait for a writer. A device
+    (/dev/zero), a FIFO or a folder has no end to read and is refused.
+
+    Raises
+    ------
+    SpecError
+        Naming ``file`` and ``field``: unreadable, not a regular file, or larger than
+        ``limit`` (the message ``too_large``); ``what`` names what was expected.
+    """
+    try:
+        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise SpecError([SpecIssue(file, None, field, f"not a regular file (a device, a pipe or a folder?); "
+                                           f"give the path of {what}")])
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise SpecError([SpecIssue(file, None, field, f"cannot read: {exc.strerror}")]) from None
+    if len(data) > limit:
+        raise SpecError([SpecIssue(file, None, field, too_large)])
+    return data
+
+
 def load_document(path: str | Path) -> Document:
     """Read and safely parse one YAML file.
 
@@ -218,19 +244,9 @@ def load_document(path: str | Path) -> Document:
         The file is missing, is not valid YAML, or repeats a key.
     """
     file = str(path)
-    try:
-        with open(path, "rb") as fh:
-            mode = os.fstat(fh.fileno()).st_mode
-            if not stat.S_ISREG(mode):  # a device (/dev/zero), a FIFO, a folder: no end to read
-                raise SpecError([SpecIssue(file, None, "<file>", "not a regular file (a device, a pipe or a "
-                                           "folder?); give the path of a YAML file")])
-            data = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise SpecError([SpecIssue(file, None, "<file>", f"cannot read: {exc.strerror}")]) from None
-    if len(data) > MAX_FILE_BYTES:
-        raise SpecError([SpecIssue(file, None, "<file>", f"larger than {MAX_FILE_BYTES // 2**20} MiB; a spec is far "
-                                   f"smaller (a long table of times and values belongs in a CSV file: "
-                                   f"type: table, csv: <file>)")])
+    data = read_regular_file(file, MAX_FILE_BYTES, field="<file>", what="a YAML file",
+                             too_large=f"larger than {MAX_FILE_BYTES // 2**20} MiB; a spec is far smaller (a long "
+                                       f"table of times and values belongs in a CSV file: type: table, csv: <file>)")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
