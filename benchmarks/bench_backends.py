@@ -26,7 +26,6 @@ import datetime
 import importlib.metadata
 import json
 import os
-import platform
 import signal
 import statistics
 import subprocess
@@ -120,22 +119,15 @@ def run_one(spec: Path, backend: str, reps: int) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def render(rows, args) -> str:
+    from bench_simulate import machine
+
     import emdyn
 
     out = ["<!-- bench_backends:start -->", "## Backend choice: symbolic vs kernel (issue 20, item 4)", "",
            f"`python benchmarks/bench_backends.py{' --quick' if args.quick else ''}`, "
-           f"{datetime.date.today().isoformat()}, emdyn {emdyn.__version__}, {cpu_model()} ({os.cpu_count()} CPUs). "
+           f"{datetime.date.today().isoformat()}, emdyn {emdyn.__version__}, {machine()['cpu']} "
+           f"({os.cpu_count()} CPUs). "
            f"Cold compile: code generation + model-library gcc into an empty cache; run: {T_END:g} s at rtol "
            f"{RTOL:g}, median of {args.reps}. Each in its own process, build limit {BUILD_LIMIT:.0f} s.", "",
            "| robot | DOF | compile symbolic [s] | compile kernel [s] | run symbolic [ms] | run kernel [ms] | auto "

@@ -42,8 +42,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_simulate import machine  # noqa: E402
+
 import peers  # noqa: E402
-from bench_backends import IMPORTED, cpu_model, overlay_spec, robots_folder  # noqa: E402
+from bench_backends import IMPORTED, overlay_spec, robots_folder  # noqa: E402
 from readme_section import write_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -245,7 +247,8 @@ def render(rows, args) -> str:
 
     lines = ["<!-- bench_robots:start -->", "## Real robots from URDF (issue 20, item 8)", "",
              f"`python benchmarks/bench_robots.py{' --quick' if args.quick else ''}`, "
-             f"{datetime.date.today().isoformat()}, emdyn {emdyn.__version__}, {cpu_model()} ({os.cpu_count()} CPUs). "
+             f"{datetime.date.today().isoformat()}, emdyn {emdyn.__version__}, {machine()['cpu']} "
+             f"({os.cpu_count()} CPUs). "
              f"Motor mode, {T_END:g} s, {N_OUT} output times; emdyn at rtol {RTOL:g} (atol {ATOL_PER_RTOL:g} rtol), "
              f"error = largest joint-coordinate difference from emdyn at rtol {RTOL_REF:g}; IDAS (CasADi SX VM, the "
              f"same residual) at the loosest rtol of {IDAS_RTOLS[0]:g}..{IDAS_RTOLS[-1]:g} whose error is at most "
